@@ -1,0 +1,1 @@
+"""The ``nanopos`` command line.  Nothing in the library imports this package."""

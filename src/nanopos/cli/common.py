@@ -1,0 +1,55 @@
+"""Small helpers shared by the CLI verbs: JSON output, one-line errors, key=value parsing."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from typing import Any
+
+import numpy as np
+import typer
+
+from nanopos.errors import NanoposError
+
+
+def _default(o: Any):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, complex):
+        return {"re": o.real, "im": o.imag}
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def emit_json(obj: Any) -> None:
+    """Print ``obj`` as JSON on stdout (numpy scalars/arrays converted)."""
+    typer.echo(json.dumps(obj, indent=2, default=_default, allow_nan=False))
+
+
+def fail(message: str, code: int = 2) -> None:
+    """Print ``nanopos: error: message`` on stderr and exit with ``code``."""
+    typer.echo(f"nanopos: error: {message}", err=True)
+    raise typer.Exit(code)
+
+
+def parse_assignments(items: list[str] | None, what: str = "KEY=VALUE") -> dict[str, float]:
+    """Parse ``["m2=10", "m4=-5"]`` into ``{"m2": 10.0, "m4": -5.0}`` with clear errors."""
+    out: dict[str, float] = {}
+    for item in items or []:
+        if "=" not in item:
+            raise NanoposError(f"expected {what}, got '{item}'")
+        k, v = item.split("=", 1)
+        try:
+            val = float(v)
+        except ValueError:
+            raise NanoposError(f"value of '{k}' must be a number, got '{v}'") from None
+        if not math.isfinite(val):
+            raise NanoposError(f"value of '{k}' must be finite, got '{v}'")
+        out[k.strip()] = val
+    return out
+
+
+def is_tty() -> bool:
+    return sys.stderr.isatty()

@@ -1,0 +1,91 @@
+"""Entry point of the ``nanopos`` command.
+
+Verb groups live in their own modules (``nanopos.cli.<verb>``), each exposing a
+``typer.Typer`` named ``app``; they are attached here.  Errors are printed as one line
+(``nanopos: error: ...``), never as a traceback.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+import typer
+from typer.exceptions import Abort, Exit, TyperException
+
+from nanopos import __version__
+from nanopos.errors import NanoposError
+
+app = typer.Typer(
+    name="nanopos",
+    help="Design tools, controllers and a digital twin for flexure-based large-range nanopositioners.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    context_settings={"help_option_names": ["-h", "--help"]},
+)
+
+# verb group module -> help line shown by `nanopos --help`
+_GROUPS = {
+    "design": "Chapter II design tools: MMA, trade-off, bearing, wire, thermal.",
+    "flexure": "Chapter IV flexure mechanism dynamics: modes, zeros, Bode, Monte Carlo, NMP check.",
+    "identify": "System identification: excitation, FRF estimation, transfer-function fitting.",
+    "simulate": "Run experiments on the digital twin (single-axis, XY).",
+    "ilc": "Iterative learning control: analysis, runs, offline updates for real rigs.",
+}
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"nanopos {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
+                                       help="Print the version and exit.")) -> None:
+    """nanopos: the thesis' models, design tools, controllers and digital twin."""
+
+
+from nanopos.cli import reproduce as _reproduce  # noqa: E402
+
+app.command("reproduce")(_reproduce.reproduce)
+
+for _name, _help in _GROUPS.items():
+    try:
+        _mod = importlib.import_module(f"nanopos.cli.{_name}")
+    except ModuleNotFoundError as _exc:
+        if _exc.name != f"nanopos.cli.{_name}":
+            raise
+        continue
+    app.add_typer(_mod.app, name=_name, help=_help)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the CLI; returns the exit code (0 ok, 1 failure, 2 bad usage)."""
+    cmd = typer.main.get_command(app)
+    try:
+        rv = cmd.main(args=argv if argv is not None else sys.argv[1:], prog_name="nanopos",
+                      standalone_mode=False)
+        return rv if isinstance(rv, int) else 0
+    except Exit as exc:
+        return exc.exit_code
+    except Abort:
+        typer.echo("nanopos: aborted", err=True)
+        return 130
+    except TyperException as exc:  # click's usage errors (typer vendors click)
+        msg = exc.format_message().replace("\n", " ")
+        ctx = getattr(exc, "ctx", None)
+        hint = f" (see '{ctx.command_path} --help')" if ctx is not None else ""
+        typer.echo(f"nanopos: error: {msg}{hint}", err=True)
+        return exc.exit_code
+    except NanoposError as exc:
+        typer.echo(f"nanopos: error: {exc}", err=True)
+        return 1
+    except KeyboardInterrupt:
+        typer.echo("nanopos: interrupted", err=True)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

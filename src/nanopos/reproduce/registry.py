@@ -1,0 +1,284 @@
+"""Claims registry: catalogue loading, producer discovery, status rules, results.json.
+
+Status rules (applied in :meth:`Claim.evaluate`):
+
+* ``not-implemented`` - no computed value yet;
+* ``withheld`` - the thesis keeps the value back (thesis is null); the computed value is
+  reported for independent comparison;
+* ``reproduced`` - |computed - thesis| <= tolerance (absolute, in the claim's unit);
+* ``deviates`` - outside the tolerance; a written reason (``note``) is mandatory.
+
+A claim may also carry a ``reconciled`` value: a second, clearly labelled number obtained
+under a stated hypothesis (e.g. a loop-gain factor).  It never replaces ``computed``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import math
+import os
+import pkgutil
+import tempfile
+import time
+import tomllib
+import traceback
+from dataclasses import asdict, dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, Callable, Iterable
+
+from nanopos.errors import NanoposError
+
+STATUSES = ("reproduced", "deviates", "withheld", "not-implemented")
+CHAPTER_TITLES = {
+    "ch2": "Chapter II - Moving magnet actuation and single-axis design",
+    "appb": "Appendix B - Servo amplifier",
+    "ch3": "Chapter III - Control of the single-axis system",
+    "ch4": "Chapter IV - Dynamics of the XY flexure mechanism",
+    "ch5": "Chapter V - Control of the XY system",
+}
+CHAPTER_ORDER = ("ch2", "appb", "ch3", "ch4", "ch5")
+
+
+@dataclass(frozen=True)
+class ClaimSpec:
+    """A catalogued thesis claim (what is claimed, not what we computed)."""
+
+    id: str
+    chapter: str
+    source: str
+    quantity: str
+    unit: str
+    thesis: float | None
+    tolerance: float | None
+
+
+@dataclass
+class Claim:
+    """A claim with its computed value and status, as written to results.json."""
+
+    id: str
+    chapter: str
+    source: str
+    quantity: str
+    unit: str
+    thesis: float | None
+    computed: float | None
+    tolerance: float | None
+    status: str
+    note: str
+    reconciled: dict[str, Any] | None = None
+
+    @classmethod
+    def from_spec(cls, spec: ClaimSpec) -> "Claim":
+        return cls(spec.id, spec.chapter, spec.source, spec.quantity, spec.unit, spec.thesis,
+                   None, spec.tolerance, "not-implemented", "")
+
+    def evaluate(self) -> None:
+        """Set ``status`` from ``computed``, ``thesis`` and ``tolerance``."""
+        if self.computed is None:
+            self.status = "not-implemented"
+        elif self.thesis is None:
+            self.status = "withheld"
+        elif self.tolerance is not None and abs(self.computed - self.thesis) <= self.tolerance * (1 + 1e-12):
+            self.status = "reproduced"
+        else:
+            self.status = "deviates"
+            if not self.note.strip():
+                self.note = "MISSING REASON: the producer reported a deviation without explaining it"
+
+    def to_json(self) -> dict[str, Any]:
+        d = asdict(self)
+        return d
+
+
+def load_catalog() -> dict[str, ClaimSpec]:
+    """All catalogued claims, keyed by id, in catalogue order."""
+    with (resources.files("nanopos.reproduce") / "catalog.toml").open("rb") as fh:
+        data = tomllib.load(fh)
+    out: dict[str, ClaimSpec] = {}
+    for entry in data["claim"]:
+        thesis = entry["thesis"]
+        if thesis == "withheld":
+            thesis = None
+        spec = ClaimSpec(entry["id"], entry["chapter"], entry["source"], entry["quantity"],
+                         entry["unit"], None if thesis is None else float(thesis),
+                         None if "tolerance" not in entry else float(entry["tolerance"]))
+        if spec.id in out:
+            raise RuntimeError(f"duplicate claim id in catalog: {spec.id}")
+        out[spec.id] = spec
+    return out
+
+
+@dataclass
+class Figure:
+    chapter: str
+    name: str
+    path: str  # relative to the report directory
+    caption: str
+
+
+class ProducerContext:
+    """What a producer writes into: claim values and figures.
+
+    Producers must only set claims of the chapters they declare in ``CHAPTERS``.
+    """
+
+    def __init__(self, claims: dict[str, Claim], out_dir: Path, producer: str, chapters: Iterable[str]):
+        self._claims = claims
+        self.out_dir = out_dir
+        self.figures_dir = out_dir / "figures"
+        self.producer = producer
+        self.chapters = tuple(chapters)
+        self.figures: list[Figure] = []
+        self.extra: dict[str, Any] = {}
+
+    def set(self, claim_id: str, computed: float | bool | None, note: str = "",
+            reconciled: dict[str, Any] | None = None) -> None:
+        """Record the computed value of ``claim_id`` (booleans are stored as 1/0).
+
+        ``reconciled`` is an optional ``{"value": float, "hypothesis": str}``.
+        """
+        if claim_id not in self._claims:
+            raise KeyError(f"{self.producer}: unknown claim id '{claim_id}' (not in catalog.toml)")
+        claim = self._claims[claim_id]
+        if claim.chapter not in self.chapters:
+            raise KeyError(f"{self.producer}: claim '{claim_id}' is outside its chapters {self.chapters}")
+        if computed is not None:
+            computed = float(computed)
+            if not math.isfinite(computed):
+                raise ValueError(f"{self.producer}: computed value of '{claim_id}' is not finite")
+        if reconciled is not None:
+            if set(reconciled) - {"value", "hypothesis"} or "value" not in reconciled:
+                raise ValueError("reconciled must be {'value': float, 'hypothesis': str}")
+            reconciled = {"value": float(reconciled["value"]),
+                          "hypothesis": str(reconciled.get("hypothesis", ""))}
+        claim.computed = computed
+        claim.note = note
+        claim.reconciled = reconciled
+        claim.evaluate()
+
+    def figure(self, chapter: str, name: str, fig, caption: str) -> Path:
+        """Save a matplotlib Figure as ``figures/<name>.png`` and list it in the report."""
+        if chapter not in self.chapters:
+            raise KeyError(f"{self.producer}: figure chapter '{chapter}' not in {self.chapters}")
+        self.figures_dir.mkdir(parents=True, exist_ok=True)
+        path = self.figures_dir / f"{name}.png"
+        fig.savefig(path, dpi=100, bbox_inches="tight")
+        self.figures.append(Figure(chapter, name, f"figures/{name}.png", caption))
+        return path
+
+
+@dataclass
+class ProducerInfo:
+    name: str
+    chapters: tuple[str, ...]
+    produce: Callable[[ProducerContext], None]
+    title: str
+
+
+def producers() -> list[ProducerInfo]:
+    """Discover producer modules in :mod:`nanopos.reproduce.producers` (sorted by ORDER, name)."""
+    import nanopos.reproduce.producers as pkg
+
+    found = []
+    for mod in pkgutil.iter_modules(pkg.__path__):
+        if mod.name.startswith("_"):
+            continue
+        m = importlib.import_module(f"{pkg.__name__}.{mod.name}")
+        if not hasattr(m, "produce") or not hasattr(m, "CHAPTERS"):
+            continue
+        found.append((getattr(m, "ORDER", 50), ProducerInfo(mod.name, tuple(m.CHAPTERS), m.produce,
+                                                            (m.__doc__ or mod.name).strip().splitlines()[0])))
+    found.sort(key=lambda t: (t[0], t[1].name))
+    return [p for _, p in found]
+
+
+@dataclass
+class ReproductionResult:
+    claims: list[Claim]
+    figures: list[Figure]
+    errors: dict[str, str] = field(default_factory=dict)
+    timings_s: dict[str, float] = field(default_factory=dict)
+    out_dir: Path | None = None
+
+    def by_status(self) -> dict[str, int]:
+        counts = {s: 0 for s in STATUSES}
+        for c in self.claims:
+            counts[c.status] += 1
+        return counts
+
+
+def parse_chapters(only: str | Iterable[str] | None) -> set[str] | None:
+    """Validate a chapter selection such as ``"ch3,ch5"``."""
+    if only is None:
+        return None
+    items = [s.strip() for s in (only.split(",") if isinstance(only, str) else only) if s.strip()]
+    bad = [s for s in items if s not in CHAPTER_ORDER]
+    if bad or not items:
+        raise NanoposError(
+            f"unknown chapter(s) {', '.join(bad) or '(empty)'}; choose from {', '.join(CHAPTER_ORDER)}")
+    return set(items)
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically (temp file in the same folder, then rename)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def run_reproduction(out_dir: str | Path = "nanopos-report", only: str | Iterable[str] | None = None,
+                     on_progress: Callable[[str, int, int], None] | None = None,
+                     write: bool = True) -> ReproductionResult:
+    """Compute the registered claims (optionally of some chapters only) and write the report.
+
+    Writes ``out_dir/results.json`` (``{"claims": [...]}``), ``out_dir/report.html`` and
+    ``out_dir/figures/``.  A producer that fails is recorded in ``errors`` and its claims
+    stay ``not-implemented``; the other producers still run.
+    """
+    chapters = parse_chapters(only)
+    out = Path(out_dir)
+    catalog = load_catalog()
+    claims = {cid: Claim.from_spec(s) for cid, s in catalog.items()
+              if chapters is None or s.chapter in chapters}
+    selected = [p for p in producers() if chapters is None or set(p.chapters) & chapters]
+    result = ReproductionResult([], [], out_dir=out)
+    for k, prod in enumerate(selected):
+        if on_progress:
+            on_progress(prod.title, k, len(selected))
+        ctx = ProducerContext(claims, out, prod.name, prod.chapters)
+        t0 = time.perf_counter()
+        try:
+            prod.produce(ctx)
+        except Exception as exc:  # recorded, shown in the report and by the CLI
+            result.errors[prod.name] = f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=6)}"
+        result.timings_s[prod.name] = time.perf_counter() - t0
+        result.figures += [f for f in ctx.figures if chapters is None or f.chapter in chapters]
+    if on_progress:
+        on_progress("writing report", len(selected), len(selected))
+    for c in claims.values():
+        if c.computed is None and not c.note:
+            c.note = "not implemented yet"
+    result.claims = list(claims.values())
+    if write:
+        write_results(result)
+    return result
+
+
+def write_results(result: ReproductionResult) -> None:
+    from nanopos.reproduce.report import render_html
+
+    out = result.out_dir
+    assert out is not None
+    payload = {"claims": [c.to_json() for c in result.claims]}
+    write_atomic(out / "results.json", json.dumps(payload, indent=2))
+    write_atomic(out / "report.html", render_html(result))

@@ -1,0 +1,94 @@
+"""HTML report: one table per chapter (thesis vs computed vs status) and its figures."""
+
+from __future__ import annotations
+
+import datetime as _dt
+import html
+from typing import TYPE_CHECKING
+
+from nanopos import __version__
+
+if TYPE_CHECKING:
+    from nanopos.reproduce.registry import ReproductionResult
+
+_CSS = """
+body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:2rem auto;max-width:1200px;color:#222}
+h1{font-size:1.6rem} h2{margin-top:2.5rem;border-bottom:2px solid #ddd;padding-bottom:.3rem}
+table{border-collapse:collapse;width:100%;font-size:.85rem;margin:.5rem 0 1rem}
+th,td{border:1px solid #ddd;padding:.3rem .45rem;vertical-align:top;text-align:left}
+th{background:#f4f4f4} td.num{text-align:right;font-variant-numeric:tabular-nums;white-space:nowrap}
+.reproduced{background:#e6f6e6} .deviates{background:#fff1db} .withheld{background:#e8eefc}
+.not-implemented{background:#eee;color:#777}
+.status{font-weight:600;white-space:nowrap} .note{color:#444;max-width:32rem}
+figure{display:inline-block;margin:.5rem;max-width:560px;vertical-align:top}
+figure img{max-width:100%;border:1px solid #eee} figcaption{font-size:.8rem;color:#555}
+.summary span{margin-right:1.2rem} pre.err{background:#fee;padding:.5rem;white-space:pre-wrap;font-size:.75rem}
+"""
+
+# Marks, once the page has loaded, how many figures decoded; used by the browser test.
+_SCRIPT = """
+window.addEventListener('load', function () {
+  var imgs = Array.prototype.slice.call(document.images);
+  var ok = imgs.filter(function (i) { return i.complete && i.naturalWidth > 0; }).length;
+  document.body.setAttribute('data-images-total', String(imgs.length));
+  document.body.setAttribute('data-images-loaded', String(ok));
+});
+"""
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return "&mdash;"
+    if isinstance(v, float):
+        if v == 0:
+            return "0"
+        a = abs(v)
+        if a >= 1e5 or a < 1e-3:
+            return f"{v:.3e}"
+        return f"{v:.4g}"
+    return html.escape(str(v))
+
+
+def render_html(result: "ReproductionResult") -> str:
+    from nanopos.reproduce.registry import CHAPTER_ORDER, CHAPTER_TITLES
+
+    counts = result.by_status()
+    parts = [
+        "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>",
+        "<title>nanopos reproduction report</title>",
+        f"<style>{_CSS}</style><script>{_SCRIPT}</script></head><body>",
+        "<h1>nanopos &mdash; reproduction of the thesis' claims</h1>",
+        f"<p>nanopos {__version__}, generated {_dt.datetime.now().strftime('%Y-%m-%d %H:%M')}. "
+        "Computed values come from the stated physics and parameters; where they differ from the "
+        "thesis the note says why (see docs/thesis-notes.md). Tolerances are absolute, in the claim's unit.</p>",
+        "<p class='summary'>" + "".join(f"<span class='{s}'>{s}: {n}</span>" for s, n in counts.items()) + "</p>",
+    ]
+    if result.errors:
+        parts.append("<h2>Producer errors</h2>")
+        for name, err in result.errors.items():
+            parts.append(f"<p><b>{html.escape(name)}</b></p><pre class='err'>{html.escape(err)}</pre>")
+    chapters = [c for c in CHAPTER_ORDER if any(cl.chapter == c for cl in result.claims)]
+    for ch in chapters:
+        parts.append(f"<section id='{ch}' class='chapter'><h2>{html.escape(CHAPTER_TITLES.get(ch, ch))}</h2>")
+        parts.append("<table class='claims'><thead><tr><th>id</th><th>quantity</th><th>source</th>"
+                     "<th>unit</th><th>thesis</th><th>computed</th><th>tol.</th><th>status</th>"
+                     "<th>note / reconciled value</th></tr></thead><tbody>")
+        for c in (cl for cl in result.claims if cl.chapter == ch):
+            rec = ""
+            if c.reconciled:
+                rec = (f"<br><i>reconciled: {_fmt(c.reconciled['value'])}</i> "
+                       f"({html.escape(c.reconciled.get('hypothesis', ''))})")
+            thesis = "withheld" if c.thesis is None and c.status != "not-implemented" else _fmt(c.thesis)
+            parts.append(
+                f"<tr class='{c.status}'><td><code>{html.escape(c.id)}</code></td>"
+                f"<td>{html.escape(c.quantity)}</td><td>{html.escape(c.source)}</td>"
+                f"<td>{html.escape(c.unit)}</td><td class='num'>{thesis}</td>"
+                f"<td class='num'>{_fmt(c.computed)}</td><td class='num'>{_fmt(c.tolerance)}</td>"
+                f"<td class='status'>{c.status}</td><td class='note'>{html.escape(c.note)}{rec}</td></tr>")
+        parts.append("</tbody></table>")
+        for f in (f for f in result.figures if f.chapter == ch):
+            parts.append(f"<figure><img src='{html.escape(f.path)}' alt='{html.escape(f.name)}'>"
+                         f"<figcaption>{html.escape(f.caption)}</figcaption></figure>")
+        parts.append("</section>")
+    parts.append("</body></html>")
+    return "\n".join(parts)
