@@ -92,6 +92,34 @@ class TransferFunctionSpec:
             num = num * self.to_si
         return control.tf(num, den)
 
+    def as_ss(self, si: bool = True):
+        """The transfer function as a well-conditioned :class:`control.StateSpace`.
+
+        Built as a cascade of the printed first/second-order factors (each numerator factor
+        paired with a denominator factor of at least its order), not from the expanded
+        polynomials: for Eq. (5.2) (11th order, coefficients up to 1e30) a companion-form
+        realisation is too ill-conditioned to sample at 10 kHz.
+        """
+        import control
+
+        gain = self.gain * (self.to_si if si else 1.0)
+        dens = sorted(self.den, key=len, reverse=True)
+        used = [False] * len(dens)
+        sections = []
+        for nf in sorted(self.num, key=len, reverse=True):
+            for j, df in enumerate(dens):
+                if not used[j] and len(df) >= len(nf):
+                    used[j] = True
+                    sections.append((nf, df))
+                    break
+            else:
+                raise ValueError(f"transfer function '{self.name}' is improper; cannot build a state space")
+        sections += [((1.0,), df) for j, df in enumerate(dens) if not used[j]]
+        sys = control.ss([], [], [], [[gain]])
+        for nf, df in sections:
+            sys = control.ss(control.tf(list(nf), list(df))) * sys
+        return sys
+
 
 @dataclass
 class ParameterSet:

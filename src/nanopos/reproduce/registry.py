@@ -125,8 +125,11 @@ class ProducerContext:
     Producers must only set claims of the chapters they declare in ``CHAPTERS``.
     """
 
-    def __init__(self, claims: dict[str, Claim], out_dir: Path, producer: str, chapters: Iterable[str]):
+    def __init__(self, claims: dict[str, Claim], out_dir: Path, producer: str, chapters: Iterable[str],
+                 catalog: dict[str, ClaimSpec] | None = None, selected: set[str] | None = None):
         self._claims = claims
+        self._catalog = catalog if catalog is not None else {k: None for k in claims}
+        self.selected = selected  # chapters being reproduced (None: all)
         self.out_dir = out_dir
         self.figures_dir = out_dir / "figures"
         self.producer = producer
@@ -140,11 +143,14 @@ class ProducerContext:
 
         ``reconciled`` is an optional ``{"value": float, "hypothesis": str}``.
         """
-        if claim_id not in self._claims:
+        if claim_id not in self._catalog:
             raise KeyError(f"{self.producer}: unknown claim id '{claim_id}' (not in catalog.toml)")
-        claim = self._claims[claim_id]
-        if claim.chapter not in self.chapters:
+        chapter = claim_id.split(".")[0]
+        if chapter not in self.chapters:
             raise KeyError(f"{self.producer}: claim '{claim_id}' is outside its chapters {self.chapters}")
+        if claim_id not in self._claims:  # catalogued, but its chapter is not being reproduced
+            return
+        claim = self._claims[claim_id]
         if computed is not None:
             computed = float(computed)
             if not math.isfinite(computed):
@@ -159,12 +165,18 @@ class ProducerContext:
         claim.reconciled = reconciled
         claim.evaluate()
 
+    def wants(self, chapter: str) -> bool:
+        """True if ``chapter`` is being reproduced (producers may skip work for the others)."""
+        return self.selected is None or chapter in self.selected
+
     def figure(self, chapter: str, name: str, fig, caption: str) -> Path:
         """Save a matplotlib Figure as ``figures/<name>.png`` and list it in the report."""
         if chapter not in self.chapters:
             raise KeyError(f"{self.producer}: figure chapter '{chapter}' not in {self.chapters}")
-        self.figures_dir.mkdir(parents=True, exist_ok=True)
         path = self.figures_dir / f"{name}.png"
+        if not self.wants(chapter):
+            return path
+        self.figures_dir.mkdir(parents=True, exist_ok=True)
         fig.savefig(path, dpi=100, bbox_inches="tight")
         self.figures.append(Figure(chapter, name, f"figures/{name}.png", caption))
         return path
@@ -238,11 +250,12 @@ def write_atomic(path: Path, text: str) -> None:
 
 def run_reproduction(out_dir: str | Path = "nanopos-report", only: str | Iterable[str] | None = None,
                      on_progress: Callable[[str, int, int], None] | None = None,
-                     write: bool = True) -> ReproductionResult:
+                     write: bool = True, producer_names: Iterable[str] | None = None) -> ReproductionResult:
     """Compute the registered claims (optionally of some chapters only) and write the report.
 
     Writes ``out_dir/results.json`` (``{"claims": [...]}``), ``out_dir/report.html`` and
-    ``out_dir/figures/``.  A producer that fails is recorded in ``errors`` and its claims
+    ``out_dir/figures/``.  ``producer_names`` restricts the run to some producers (by module
+    name); claims of the others stay ``not-implemented``.  A producer that fails is recorded in ``errors`` and its claims
     stay ``not-implemented``; the other producers still run.
     """
     chapters = parse_chapters(only)
@@ -251,18 +264,24 @@ def run_reproduction(out_dir: str | Path = "nanopos-report", only: str | Iterabl
     claims = {cid: Claim.from_spec(s) for cid, s in catalog.items()
               if chapters is None or s.chapter in chapters}
     selected = [p for p in producers() if chapters is None or set(p.chapters) & chapters]
+    if producer_names is not None:
+        names = set(producer_names)
+        unknown = names - {p.name for p in producers()}
+        if unknown:
+            raise NanoposError(f"unknown producer(s): {', '.join(sorted(unknown))}")
+        selected = [p for p in selected if p.name in names]
     result = ReproductionResult([], [], out_dir=out)
     for k, prod in enumerate(selected):
         if on_progress:
             on_progress(prod.title, k, len(selected))
-        ctx = ProducerContext(claims, out, prod.name, prod.chapters)
+        ctx = ProducerContext(claims, out, prod.name, prod.chapters, catalog, chapters)
         t0 = time.perf_counter()
         try:
             prod.produce(ctx)
         except Exception as exc:  # recorded, shown in the report and by the CLI
             result.errors[prod.name] = f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=6)}"
         result.timings_s[prod.name] = time.perf_counter() - t0
-        result.figures += [f for f in ctx.figures if chapters is None or f.chapter in chapters]
+        result.figures += ctx.figures
     if on_progress:
         on_progress("writing report", len(selected), len(selected))
     for c in claims.values():

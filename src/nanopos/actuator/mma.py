@@ -1,0 +1,194 @@
+"""Lumped-parameter MMA model of §2.2.1, Eqs. (2.1)-(2.7), the dynamic actuator constant
+beta, its map over the dimensional proportions (Fig. 2.6 analog) and a constrained optimiser
+of the proportions (Eqs. (2.10), (2.11)).
+
+Symbols (Fig. 2.3): l_m magnet length, l_p pole (flux path) length, r_m magnet radius, t_m
+radial air-gap thickness (all filled by coil, assumption 4), alpha a geometric scale factor,
+B_r remanence [T], d wire diameter [m], rho_c coil resistivity [ohm m], rho_m magnet density
+[kg/m^3].  Eq. (2.3)-(2.4) count one d x d square per wire, i.e. a copper fill of pi/4;
+``copper_fill`` rescales beta by sqrt(4 f / pi) (K_t ~ N, R ~ N).
+All inputs and outputs in SI units; functions broadcast over numpy arrays.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from nanopos.errors import NanoposError
+
+MU0 = 4e-7 * math.pi
+LUMPED_FILL = math.pi / 4
+
+
+def magnetomotive_force(remanence, magnet_length, alpha=1.0, mu_m=MU0):
+    """F_m = alpha B_r l_m / mu_m [A], Eq. (2.1)."""
+    return alpha * np.asarray(remanence) * np.asarray(magnet_length) / mu_m
+
+
+def magnet_reluctance(magnet_length, magnet_radius, alpha=1.0, mu_m=MU0):
+    """R_m = l_m / (pi alpha mu_m r_m^2) [1/H], Eq. (2.1)."""
+    return np.asarray(magnet_length) / (math.pi * alpha * mu_m * np.asarray(magnet_radius) ** 2)
+
+
+def gap_reluctance(pole_length, magnet_radius, gap_thickness, alpha=1.0):
+    """R_g = ln(1 + t_m/r_m) / (2 pi alpha mu0 l_p) [1/H], Eq. (2.1)."""
+    return np.log1p(np.asarray(gap_thickness) / np.asarray(magnet_radius)) / (
+        2 * math.pi * alpha * MU0 * np.asarray(pole_length))
+
+
+def flux(mmf, magnet_rel, gap_rel):
+    """phi = F_m / (R_m + 2 R_g) [Wb], Eq. (2.2)."""
+    return np.asarray(mmf) / (np.asarray(magnet_rel) + 2 * np.asarray(gap_rel))
+
+
+def gap_flux_density(phi, pole_length, magnet_radius, gap_thickness, alpha=1.0):
+    """B_g = phi / (2 pi alpha^2 l_p (r_m + t_m/2)) [T], Eq. (2.2)."""
+    return np.asarray(phi) / (2 * math.pi * alpha ** 2 * np.asarray(pole_length)
+                              * (np.asarray(magnet_radius) + np.asarray(gap_thickness) / 2))
+
+
+def actuator_force(current, phi, gap_thickness, wire_diameter, alpha=1.0):
+    """F = i phi 2 alpha t_m / d^2 [N], Eq. (2.3) (two coils, d x d per wire)."""
+    return np.asarray(current) * np.asarray(phi) * 2 * alpha * np.asarray(gap_thickness) / np.asarray(
+        wire_diameter) ** 2
+
+
+def coil_power(current, resistivity, pole_length, magnet_radius, gap_thickness, wire_diameter, alpha=1.0):
+    """P = i^2 rho_c 16 alpha^3 l_p t_m (r_m + t_m/2) / d^4 [W], Eq. (2.4)."""
+    return np.asarray(current) ** 2 * resistivity * 16 * alpha ** 3 * np.asarray(pole_length) * np.asarray(
+        gap_thickness) * (np.asarray(magnet_radius) + np.asarray(gap_thickness) / 2) / np.asarray(
+        wire_diameter) ** 4
+
+
+def moving_mass(magnet_density, magnet_radius, magnet_length, alpha=1.0):
+    """m_a = rho_m pi alpha^3 r_m^2 l_m [kg], Eq. (2.5)."""
+    return np.asarray(magnet_density) * math.pi * alpha ** 3 * np.asarray(magnet_radius) ** 2 * np.asarray(
+        magnet_length)
+
+
+def beta_from_constants(force_constant, resistance, mass):
+    """beta = K_t / (sqrt(R) sqrt(m_a)) [sqrt(Hz)], Eq. (2.7)."""
+    kt, R, m = (np.asarray(v, dtype=float) for v in (force_constant, resistance, mass))
+    if np.any(R <= 0) or np.any(m <= 0):
+        raise NanoposError("resistance and moving mass must be positive")
+    return kt / np.sqrt(R * m)
+
+
+def beta_closed_form(remanence, magnet_length, pole_length, magnet_radius, gap_thickness,
+                     resistivity, magnet_density, copper_fill=LUMPED_FILL):
+    """beta [sqrt(Hz)] from Eq. (2.6); independent of alpha, d and i."""
+    lm, lp, rm, tm = (np.asarray(v, dtype=float) for v in (magnet_length, pole_length, magnet_radius,
+                                                            gap_thickness))
+    den = lm * lp / rm ** 2 + np.log1p(tm / rm)
+    root = np.sqrt(math.pi * lm * lp * tm / (4 * resistivity * magnet_density * rm ** 2 * (rm + tm / 2)))
+    return np.asarray(remanence) / den * root * np.sqrt(copper_fill / LUMPED_FILL)
+
+
+def beta_lumped(remanence, magnet_length, pole_length, magnet_radius, gap_thickness, resistivity,
+                magnet_density, alpha=1.0, wire_diameter=0.455e-3, current=1.0, copper_fill=LUMPED_FILL):
+    """beta = F / sqrt(P m_a) [sqrt(Hz)] composed from Eqs. (2.1)-(2.5) step by step."""
+    fm = magnetomotive_force(remanence, magnet_length, alpha)
+    phi = flux(fm, magnet_reluctance(magnet_length, magnet_radius, alpha),
+               gap_reluctance(pole_length, magnet_radius, gap_thickness, alpha))
+    F = actuator_force(current, phi, gap_thickness, wire_diameter, alpha)
+    P = coil_power(current, resistivity, pole_length, magnet_radius, gap_thickness, wire_diameter, alpha)
+    m = moving_mass(magnet_density, magnet_radius, magnet_length, alpha)
+    return F / np.sqrt(P * m) * np.sqrt(copper_fill / LUMPED_FILL)
+
+
+def beta_scaling_spread(alphas, **kw) -> float:
+    """Relative spread (max - min)/mean of beta_lumped over scale factors ``alphas`` (Eq. 2.6: 0)."""
+    b = np.array([beta_lumped(alpha=a, **kw) for a in np.atleast_1d(alphas)])
+    return float((b.max() - b.min()) / b.mean())
+
+
+def beta_map(magnet_radius, gap_thickness, magnet_length, pole_length, remanence=1.45,
+             resistivity=1.72e-8, magnet_density=7500.0, copper_fill=LUMPED_FILL):
+    """beta [sqrt(Hz)] on a grid of magnet radius x coil thickness [m] (Fig. 2.6 analog).
+
+    Returns an array of shape (len(gap_thickness), len(magnet_radius)).
+    """
+    R, T = np.meshgrid(np.asarray(magnet_radius, dtype=float), np.asarray(gap_thickness, dtype=float))
+    return beta_closed_form(remanence, magnet_length, pole_length, R, T, resistivity, magnet_density,
+                            copper_fill)
+
+
+def min_magnet_length(stroke: float, coil_separation: float) -> float:
+    """l_m >= 2 Delta_0 + l_g [m], Eq. (2.10)."""
+    return 2 * stroke + coil_separation
+
+
+def min_coil_length(stroke: float, magnet_radius) -> float:
+    """l_c >= 2 Delta_0 + r_m [m], Eq. (2.11) (flux path width ~ magnet radius)."""
+    return 2 * stroke + np.asarray(magnet_radius)
+
+
+@dataclass(frozen=True)
+class ProportionOptimum:
+    """Result of :func:`optimise_proportions` (lengths in metres)."""
+
+    magnet_radius: float
+    coil_thickness: float
+    coil_length: float
+    magnet_length: float
+    beta: float
+    active: tuple[str, ...]
+
+
+def optimise_proportions(stroke: float = 5e-3, coil_separation: float = 10e-3, magnet_length: float | None = None,
+                         radius_bounds=(3e-3, 30e-3), thickness_bounds=(2e-3, 30e-3),
+                         max_outer_radius: float | None = 36.8e-3, non_coil_radial: float = 9.1e-3,
+                         remanence: float = 1.45, resistivity: float = 1.72e-8, magnet_density: float = 7500.0,
+                         copper_fill: float = LUMPED_FILL) -> ProportionOptimum:
+    """Maximise the lumped beta (Eq. 2.6) over (r_m, t_c, l_c) under the design constraints.
+
+    Constraints: l_m = max(given, 2 Delta_0 + l_g) (Eq. 2.10); l_c >= 2 Delta_0 + r_m (Eq. 2.11);
+    r_m + t_c + ``non_coil_radial`` (gap + bobbin + back iron) <= ``max_outer_radius``.
+    The coil length plays the role of l_p.  Returns the optimum and the active constraints.
+    """
+    from scipy.optimize import minimize
+
+    lm_min = min_magnet_length(stroke, coil_separation)
+    if magnet_length is None:
+        magnet_length = lm_min
+    elif magnet_length < lm_min * (1 - 1e-9):
+        raise NanoposError(
+            f"magnet length {magnet_length*1e3:.4g} mm is too short for a +/-{stroke*1e3:.4g} mm stroke: Eq. (2.10) "
+            f"needs l_m >= 2*Delta_0 + l_g = {lm_min*1e3:.4g} mm (short by {(lm_min-magnet_length)*1e3:.4g} mm)")
+    scale = 1e-3
+
+    def neg_beta(p):
+        rm, tc, lc = p * scale
+        return -float(beta_closed_form(remanence, magnet_length, lc, rm, tc, resistivity, magnet_density,
+                                       copper_fill))
+
+    cons = [{"type": "ineq", "fun": lambda p: p[2] - (2 * stroke + p[0] * scale) / scale}]
+    if max_outer_radius is not None:
+        cons.append({"type": "ineq",
+                     "fun": lambda p: (max_outer_radius - non_coil_radial) / scale - p[0] - p[1]})
+    bounds = [tuple(b / scale for b in radius_bounds), tuple(b / scale for b in thickness_bounds),
+              ((2 * stroke + radius_bounds[0]) / scale, 200.0)]
+    best = None
+    for r0 in (0.3, 0.6):
+        x0 = np.array([radius_bounds[0] + r0 * (radius_bounds[1] - radius_bounds[0]),
+                       thickness_bounds[0] + 0.3 * (thickness_bounds[1] - thickness_bounds[0]), 0.0]) / scale
+        x0[2] = (2 * stroke) / scale + x0[0] + 5
+        if max_outer_radius is not None and x0[0] + x0[1] > (max_outer_radius - non_coil_radial) / scale:
+            x0[1] = max(bounds[1][0], (max_outer_radius - non_coil_radial) / scale - x0[0] - 1)
+        res = minimize(neg_beta, x0, method="SLSQP", bounds=bounds, constraints=cons,
+                       options={"ftol": 1e-12, "maxiter": 500})
+        if best is None or res.fun < best.fun:
+            best = res
+    rm, tc, lc = best.x * scale
+    active = []
+    if abs(lc - (2 * stroke + rm)) < 1e-6:
+        active.append("coil length (Eq. 2.11)")
+    if max_outer_radius is not None and abs(rm + tc + non_coil_radial - max_outer_radius) < 1e-6:
+        active.append("outer radius")
+    for name, v, (lo, hi) in (("magnet radius", rm, radius_bounds), ("coil thickness", tc, thickness_bounds)):
+        if abs(v - lo) < 1e-6 or abs(v - hi) < 1e-6:
+            active.append(f"{name} bound")
+    return ProportionOptimum(float(rm), float(tc), float(lc), float(magnet_length), float(-best.fun), tuple(active))

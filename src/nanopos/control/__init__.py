@@ -1,0 +1,1 @@
+"""Control: loop analysis, controllers, feedforward and iterative learning control."""

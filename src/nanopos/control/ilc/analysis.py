@@ -1,0 +1,189 @@
+"""Convergence analysis of ILC loops (§3.4.1-3.4.2, §5.3).
+
+For the serial architecture of Fig. 3.10 with a stable LTI closed loop T(z), the
+iteration-to-iteration error dynamics are Eq. (3.11)::
+
+    e∞ - e_{j+1} = Q(z)·(1 - L(z)·T(z))·(e∞ - e_j)
+
+so |Q(1 - LT)| < 1 on the unit circle (Eq. 3.10) is sufficient for monotonic convergence
+(in the 2-norm of periodic signals, and for long trials), and the error converges to
+Eq. (3.12)  e∞ = (1 - Q) / (1 - Q(1 - LT)) · e0.
+
+``T`` may be a discrete python-control system (``dt`` = 1/fs), or any callable returning
+the complex response at an array of frequencies in hertz.  L and Q are
+:class:`~nanopos.control.ilc.filters.IlcFilter` objects.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control
+import numpy as np
+
+from nanopos.control.ilc.filters import IlcFilter, unity_q
+from nanopos.errors import NanoposError, require
+
+
+def response(sys, f_hz) -> np.ndarray:
+    """Complex response of ``sys`` at ``f_hz`` [Hz] (discrete LTI at z = e^{jωdt}, IlcFilter, or callable)."""
+    f = np.asarray(f_hz, dtype=float)
+    if isinstance(sys, IlcFilter):
+        return sys.frequency_response(f)
+    if isinstance(sys, control.LTI):
+        require(control.isdtime(sys, strict=True), "T must be discrete-time (use control.sample_system or sampled_loop)")
+        return np.asarray(sys(np.exp(2j * np.pi * f * sys.dt)), dtype=complex).reshape(f.shape)
+    if callable(sys):
+        return np.asarray(sys(f), dtype=complex).reshape(f.shape)
+    raise NanoposError(f"cannot evaluate a frequency response of {type(sys).__name__}")
+
+
+def frequency_grid(fs: float, n: int = 20000, f_min_hz: float = 0.1) -> np.ndarray:
+    """Linear grid from ``f_min_hz`` to just below Nyquist [Hz] (dense enough for lightly damped modes)."""
+    require(fs > 0, f"sample rate must be positive, got {fs}")
+    return np.linspace(f_min_hz, 0.5 * fs * (1 - 1e-6), int(n))
+
+
+def learning_operator(T, L: IlcFilter, Q: IlcFilter | None, f_hz) -> np.ndarray:
+    """Q(e^{jω})·(1 - L(e^{jω})·T(e^{jω})) at ``f_hz`` [Hz] (Eq. 3.10, 3.11)."""
+    q = 1.0 if Q is None else response(Q, f_hz)
+    return q * (1.0 - response(L, f_hz) * response(T, f_hz))
+
+
+@dataclass(frozen=True)
+class Convergence:
+    """Result of :func:`convergence_criterion`."""
+
+    max_value: float          # max over ω of |Q(1 - LT)| [-]
+    f_at_max_hz: float        # where the maximum occurs [Hz]
+    exit_hz: float | None     # lowest frequency where |Q(1-LT)| > 1 [Hz], None if never
+    f_hz: np.ndarray          # grid [Hz]
+    values: np.ndarray        # complex Q(1 - LT) on the grid (Nyquist plot data)
+
+    @property
+    def monotonic(self) -> bool:
+        """True if the sufficient condition of Eq. (3.10) holds on the grid."""
+        return self.max_value < 1.0
+
+
+def convergence_criterion(T, L: IlcFilter, Q: IlcFilter | None = None, f_hz=None, n: int = 20000) -> Convergence:
+    """Monotonic-convergence criterion max_ω |Q(1 - L·T)| (Eq. 3.10) and where it exceeds 1.
+
+    The exit frequency is refined by bisection between grid points.
+    """
+    fs = L.fs
+    f = frequency_grid(fs, n) if f_hz is None else np.asarray(f_hz, dtype=float)
+    v = learning_operator(T, L, Q, f)
+    mag = np.abs(v)
+    i = int(np.argmax(mag))
+    above = np.nonzero(mag > 1.0)[0]
+    exit_hz = None
+    if above.size:
+        k = int(above[0])
+        if k == 0:
+            exit_hz = float(f[0])
+        else:
+            lo, hi = f[k - 1], f[k]
+            g = lambda x: float(np.abs(learning_operator(T, L, Q, np.array([x]))[0])) - 1.0  # noqa: E731
+            for _ in range(50):
+                mid = 0.5 * (lo + hi)
+                if g(mid) > 0:
+                    hi = mid
+                else:
+                    lo = mid
+            exit_hz = float(0.5 * (lo + hi))
+    return Convergence(float(mag[i]), float(f[i]), exit_hz, f, v)
+
+
+def converged_error(e0, T, L: IlcFilter, Q: IlcFilter | None = None) -> np.ndarray:
+    """Converged periodic error e∞ = (1 - Q)/(1 - Q(1 - LT))·e0 (Eq. 3.12), applied by FFT.
+
+    ``e0``: one period of the initial error [m] at the sample rate of L.
+    """
+    e0 = np.asarray(e0, dtype=float)
+    require(e0.ndim == 1 and e0.size >= 2, "e0 must be a 1-D array of at least 2 samples")
+    n = e0.size
+    f = np.fft.rfftfreq(n, 1.0 / L.fs)
+    q = np.ones_like(f, dtype=complex) if Q is None else response(Q, f)
+    lt = response(L, f) * response(T, f)
+    den = 1.0 - q * (1.0 - lt)
+    require(bool(np.all(np.abs(den) > 1e-12)), "1 - Q(1-LT) vanishes at a bin: the converged error is undefined")
+    return np.fft.irfft((1.0 - q) / den * np.fft.rfft(e0), n=n)
+
+
+def _closed_loop_stable(Lloop) -> bool:
+    cl = control.feedback(Lloop, 1)
+    p = control.poles(cl)
+    return bool(np.all(np.abs(p) < 1.0)) if control.isdtime(cl, strict=True) else bool(np.all(np.real(p) < 0))
+
+
+@dataclass(frozen=True)
+class GainRobustness:
+    """Plant-gain range (factors) that keeps the loop stable and max|Q(1-LT)| < 1."""
+
+    lower_factor: float       # smallest admissible gain factor (e.g. 0.55)
+    upper_factor: float       # largest admissible gain factor (e.g. 1.45)
+
+    @property
+    def symmetric_pct(self) -> float:
+        """Largest ±variation [%] around nominal kept inside the admissible range."""
+        return 100.0 * min(1.0 - self.lower_factor, self.upper_factor - 1.0)
+
+
+def gain_robustness(loop, L: IlcFilter, Q: IlcFilter | None = None, k_max: float = 3.0,
+                    n_grid: int = 111, f_hz=None) -> GainRobustness:
+    """Largest plant-gain variation keeping the loop stable and the criterion (Eq. 3.10) < 1.
+
+    ``loop`` is the nominal discrete loop gain P(z)C(z) the learning filter L was designed
+    for; the plant gain is scaled by k, T_k = kPC/(1 + kPC), while L and Q stay fixed.  The
+    admissible interval around k = 1 is scanned on a grid and refined by bisection.
+    """
+    f = frequency_grid(L.fs, 6000) if f_hz is None else np.asarray(f_hz, float)
+    Lf = response(loop, f)
+
+    def ok(k: float) -> bool:
+        if not _closed_loop_stable(k * loop):
+            return False
+        T = k * Lf / (1 + k * Lf)
+        q = 1.0 if Q is None else response(Q, f)
+        return bool(np.max(np.abs(q * (1 - response(L, f) * T))) < 1.0)
+
+    require(ok(1.0), "the nominal design does not satisfy the criterion; gain robustness is undefined")
+
+    def edge(direction: float, limit: float) -> float:
+        ks = 1.0 + direction * np.linspace(0, abs(limit - 1.0), n_grid)
+        good = 1.0
+        for k in ks[1:]:
+            if ok(float(k)):
+                good = float(k)
+            else:
+                lo, hi = good, float(k)
+                for _ in range(30):
+                    mid = 0.5 * (lo + hi)
+                    if ok(mid):
+                        lo = mid
+                    else:
+                        hi = mid
+                return lo
+        return good
+
+    return GainRobustness(edge(-1.0, 1e-3), edge(+1.0, k_max))
+
+
+def iterations_to_reach(rms, target: float) -> int | None:
+    """First iteration index whose RMS is <= ``target`` (same unit), or None."""
+    r = np.asarray(rms, float)
+    idx = np.nonzero(r <= target)[0]
+    return int(idx[0]) if idx.size else None
+
+
+def settled_iteration(rms, rel_tol: float = 0.1, window: int = 5) -> int:
+    """First iteration from which the RMS stays within (1 ± rel_tol)·(final level).
+
+    The final level is the median of the last ``window`` iterations.
+    """
+    r = np.asarray(rms, float)
+    require(r.size >= 2, "need at least two iterations")
+    final = float(np.median(r[-window:]))
+    outside = np.nonzero(np.abs(r - final) > rel_tol * final)[0]
+    return int(outside[-1] + 1) if outside.size else 0

@@ -1,0 +1,221 @@
+"""A linear stand-in rig: the discrete closed loop of P, C (and F) at the loop rate.
+
+:class:`LinearLoopRig` implements the rig protocol used by
+:class:`~nanopos.control.ilc.runner.IlcRun`::
+
+    measured = rig.run_iteration(reference, ilc_input)      # arrays [m], length N
+
+for the serial ILC architecture of Fig. 3.10: the loop command is F(z)·y_d + u (the ILC
+input bypasses F, so the learning sees T(z) = PC/(1+PC), the T of Eq. 3.10).  The sensor
+adds white noise (RMS ``noise_rms`` [m], e.g. the 4 nm encoder jitter of §3.2) and,
+optionally, quantisation; the measured output is T·r_loop + S·n.  Consecutive calls
+continue from the previous state (continuous periodic operation, like the rig), so the
+first iterations contain the start-up transient; :meth:`reset` returns to rest.
+
+All filtering is done by ``scipy.signal.sosfilt`` over the whole iteration with the
+filter state carried between calls (no per-sample Python loop).
+
+The models are built as series connections of the printed factors (:func:`factored_ss`)
+rather than by multiplying out the polynomials: the 14th-order XY loop has poles and
+zeros clustered near z = 1, and the expanded transfer function is numerically wrong (its
+discretised closed loop comes out unstable).
+"""
+
+from __future__ import annotations
+
+import json
+
+import control
+import numpy as np
+import scipy.signal as sps
+
+from nanopos import params
+from nanopos.control.ilc.filters import discrete_zpk
+from nanopos.errors import NanoposError, require
+
+
+def factored_ss(set_name: str, tf_name: str, si: bool = True) -> control.StateSpace:
+    """State-space model of a printed transfer function, built factor by factor.
+
+    Each denominator factor is paired with a numerator factor of no higher degree and the
+    sections are connected in series, which keeps the realisation well conditioned.
+    """
+    spec = params.load(set_name).tf(tf_name)
+    nums = sorted((np.asarray(f, float) for f in spec.num), key=len, reverse=True)
+    dens = sorted((np.asarray(f, float) for f in spec.den), key=len, reverse=True)
+    sections = []
+    while dens:
+        d = dens.pop(0)
+        idx = next((i for i, n in enumerate(nums) if len(n) <= len(d)), None)
+        n = nums.pop(idx) if idx is not None else np.array([1.0])
+        sections.append(control.ss(control.tf(n, d)))
+    require(not nums, f"{set_name}.{tf_name}: improper transfer function (more zeros than poles)")
+    sys = sections[0]
+    for s in sections[1:]:
+        sys = s * sys
+    return (spec.gain * (spec.to_si if si else 1.0)) * sys
+
+
+def sampled(sys, fs: float, method: str) -> control.StateSpace:
+    """Discretise ``sys`` at ``fs`` [Hz] (``"zoh"`` for plants, ``"tustin"`` for controllers)."""
+    return control.sample_system(control.ss(sys), 1.0 / fs, method)
+
+
+def closed_loop(P, C, fs: float = 10_000.0, controller_method: str = "tustin",
+                loop_gain_factor: float = 1.0) -> tuple[control.StateSpace, control.StateSpace]:
+    """(T(z), S(z)) of the sampled loop: P by ZOH, C by ``controller_method``, loop gain × k.
+
+    T = kPC/(1+kPC) from the loop command to the output, S = 1/(1+kPC) from sensor noise to
+    the measured output.  ``loop_gain_factor`` k = 1 is the thesis' printed models.
+    """
+    require(loop_gain_factor > 0, f"loop gain factor must be positive, got {loop_gain_factor}")
+    Pd = sampled(P, fs, "zoh")
+    Cd = sampled(C, fs, controller_method)
+    Lz = loop_gain_factor * (Pd * Cd)
+    T = control.feedback(Lz, 1)
+    S = control.feedback(control.ss([], [], [], [[1.0]], 1.0 / fs), Lz)
+    for name, sys in (("T", T), ("S", S)):
+        if np.max(np.abs(control.poles(sys))) >= 1.0:
+            raise NanoposError(f"the sampled closed loop is unstable ({name} has a pole outside the unit circle)")
+    return T, S
+
+
+def single_axis_loop(fs: float = 10_000.0, loop_gain_factor: float = 1.0):
+    """(T, S, F) of the single-axis system: Eq. (3.1)-(3.4) sampled at ``fs`` [Hz]."""
+    P = factored_ss("single_axis", "P")
+    C = factored_ss("single_axis", "C")
+    T, S = closed_loop(P, C, fs, "tustin", loop_gain_factor)
+    F = sampled(factored_ss("single_axis", "F"), fs, "tustin")
+    return T, S, F
+
+
+def xy_axis_loop(fs: float = 10_000.0, loop_gain_factor: float = 1.0):
+    """(T, S) of one XY axis: G_yy, C_yy of Eq. (5.2)-(5.3) sampled at ``fs`` [Hz]."""
+    G = factored_ss("xy", "Gyy")
+    C = factored_ss("xy", "Cyy")
+    return closed_loop(G, C, fs, "tustin", loop_gain_factor)
+
+
+def to_sos(sys) -> np.ndarray:
+    """Second-order sections of a discrete SISO system (via its accurate zeros and poles)."""
+    z, p, k, _ = discrete_zpk(sys)
+    require(len(z) <= len(p), "system must be proper to be simulated")
+    return sps.zpk2sos(z, p, k)
+
+
+class _SosChannel:
+    """A SISO discrete filter with carried state (sosfilt over whole blocks)."""
+
+    def __init__(self, sys):
+        self.sos = to_sos(sys) if sys is not None else None
+        self.reset()
+
+    def reset(self):
+        self.zi = None if self.sos is None else np.zeros((self.sos.shape[0], 2))
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        if self.sos is None:
+            return np.asarray(x, float).copy()
+        y, self.zi = sps.sosfilt(self.sos, x, zi=self.zi)
+        return y
+
+
+class LinearLoopRig:
+    """Discrete closed loop of P, C, F with sensor noise; a rig for :class:`IlcRun`.
+
+    Parameters: ``T``, ``S`` discrete closed-loop systems (see :func:`single_axis_loop`),
+    ``F`` the command pre-filter (None for none), ``noise_rms`` [m] white sensor noise,
+    ``quantization`` [m] sensor step (0 for none), ``seed`` for the noise,
+    ``input_limit`` [m] on |u| (None for none) – saturation raises in the runner.
+    """
+
+    def __init__(self, T, S=None, F=None, noise_rms: float = 0.0, quantization: float = 0.0,
+                 seed: int = 0, fs: float = 10_000.0):
+        require(noise_rms >= 0 and quantization >= 0, "noise RMS and quantization must be >= 0 m")
+        self.fs = float(fs)
+        self.T = T
+        self._t = _SosChannel(T)
+        self._s = _SosChannel(S) if (S is not None and noise_rms > 0) else None
+        self._f = _SosChannel(F) if F is not None else None
+        self.noise_rms = float(noise_rms)
+        self.quantization = float(quantization)
+        self.seed = int(seed)
+        self._rng = np.random.default_rng(self.seed)
+
+    @classmethod
+    def single_axis(cls, noise_rms: float = 4e-9, quantization: float = 0.0, seed: int = 0,
+                    loop_gain_factor: float = 1.0, fs: float = 10_000.0) -> "LinearLoopRig":
+        """The single-axis loop of Chapter III (P, C, F of Eqs. 3.1-3.4) at ``fs``."""
+        T, S, F = single_axis_loop(fs, loop_gain_factor)
+        return cls(T, S, F, noise_rms, quantization, seed, fs)
+
+    @classmethod
+    def xy_axis(cls, noise_rms: float = 4e-9, seed: int = 0, loop_gain_factor: float = 1.0,
+                fs: float = 10_000.0) -> "LinearLoopRig":
+        """One axis of the XY stage (G_yy, C_yy of Eqs. 5.2-5.3), no pre-filter."""
+        T, S = xy_axis_loop(fs, loop_gain_factor)
+        return cls(T, S, None, noise_rms, 0.0, seed, fs)
+
+    def reset(self) -> None:
+        """Return to rest and restart the noise sequence."""
+        for ch in (self._t, self._s, self._f):
+            if ch is not None:
+                ch.reset()
+        self._rng = np.random.default_rng(self.seed)
+
+    def run_iteration(self, reference, ilc_input) -> np.ndarray:
+        """Run one iteration: measured output [m] for ``reference`` y_d and ILC input u [m]."""
+        r = np.asarray(reference, float)
+        u = np.asarray(ilc_input, float)
+        require(r.ndim == 1 and r.shape == u.shape, f"reference and ILC input must be 1-D of equal length, got {r.shape}, {u.shape}")
+        require(bool(np.all(np.isfinite(r)) and np.all(np.isfinite(u))), "reference/ILC input must be finite")
+        cmd = (self._f(r) if self._f is not None else r) + u
+        y = self._t(cmd)
+        if self._s is not None:
+            y = y + self._s(self._rng.normal(0.0, self.noise_rms, r.size))
+        if self.quantization > 0:
+            y = np.round(y / self.quantization) * self.quantization
+        return y
+
+    # ------------------------------------------------------------------ resume support
+    def get_state(self) -> str:
+        """Everything needed to continue identically (filter states, noise generator), as JSON."""
+        st = {"rng": self._rng.bit_generator.state,
+              "zi": [None if ch is None or ch.zi is None else ch.zi.tolist() for ch in (self._t, self._s, self._f)]}
+        return json.dumps(st)
+
+    def set_state(self, state: str) -> None:
+        """Restore a state from :meth:`get_state`."""
+        st = json.loads(state)
+        self._rng = np.random.default_rng()
+        self._rng.bit_generator.state = st["rng"]
+        for ch, zi in zip((self._t, self._s, self._f), st["zi"]):
+            if ch is not None and zi is not None:
+                ch.zi = np.asarray(zi, float)
+
+
+class MultiAxisRig:
+    """Independent per-axis rigs driven with (N, k) arrays (the XY stage until the XY twin exists)."""
+
+    def __init__(self, rigs):
+        require(len(rigs) >= 1, "need at least one axis rig")
+        self.rigs = list(rigs)
+        self.fs = self.rigs[0].fs
+
+    def reset(self) -> None:
+        for r in self.rigs:
+            r.reset()
+
+    def run_iteration(self, reference, ilc_input) -> np.ndarray:
+        r = np.asarray(reference, float)
+        u = np.asarray(ilc_input, float)
+        require(r.ndim == 2 and r.shape == u.shape and r.shape[1] == len(self.rigs),
+                f"expected (N, {len(self.rigs)}) reference and ILC input, got {r.shape}, {u.shape}")
+        return np.column_stack([rig.run_iteration(r[:, k], u[:, k]) for k, rig in enumerate(self.rigs)])
+
+    def get_state(self) -> str:
+        return json.dumps([r.get_state() for r in self.rigs])
+
+    def set_state(self, state: str) -> None:
+        for r, s in zip(self.rigs, json.loads(state)):
+            r.set_state(s)

@@ -1,0 +1,362 @@
+"""ILC update laws, vectorised over whole iterations (FFT or scipy filtering, no per-sample loop).
+
+A law maps the recorded history of ILC inputs u_j [m] and errors e_j = y_d - y_j [m]
+(lists, oldest first, newest last, at most ``memory`` entries) to the next ILC input::
+
+    u_next = law.update(us, es)
+
+Laws never keep hidden state: everything they need is in the history, so a run can be
+resumed from its log (see :mod:`nanopos.control.ilc.runner`).  Arrays are (N,) for one
+axis or (N, k) for k axes.
+
+* :class:`ClassicalIlc` – u_{j+1} = Q[u_j + L e_j], Eq. (3.9);
+* :class:`ThreeBufferIlc` – u_{j+1} = Q[u_{j-2} + L e_{j-2}], Eq. (3.13), filtering the
+  middle of the stacked iterations j-3, j-2, j-1 as Appendix A does;
+* :class:`ExcessZeroIlc` – u_{j+1} = Q[u_j + z^-m L(z) e_j(k+m)], Eq. (5.7);
+* :class:`AveragingIlc` – the classical law fed with the averages of the last M inputs and
+  errors (ILC input averaging, §3.6 / §1.7 item 4);
+* :class:`NormOptimalIlc` – lifted norm-optimal ILC with input and rate (iteration-change)
+  weights, diagonalised by the FFT for periodic operation; :func:`norm_optimal_matrices`
+  gives the dense finite-trial form;
+* :class:`PerAxisIlc` and :class:`CrossCoupledIlc` – MIMO: independent per-axis laws and
+  cross-coupled ILC on the contour error (§5.5, [142]).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+import scipy.signal as sps
+
+from nanopos.control.ilc.analysis import response
+from nanopos.control.ilc.filters import BOUNDARIES, IlcFilter, shift, unity_q
+from nanopos.errors import NanoposError, require
+
+
+def _check_history(us: Sequence, es: Sequence, need: int = 1) -> tuple[list, list]:
+    require(len(us) == len(es), f"history lengths differ: {len(us)} inputs, {len(es)} errors")
+    require(len(us) >= need, f"the update needs at least {need} recorded iteration(s), got {len(us)}")
+    us = [np.asarray(u, dtype=float) for u in us]
+    es = [np.asarray(e, dtype=float) for e in es]
+    shape = us[-1].shape
+    for a in us + es:
+        require(a.shape == shape, f"all recorded iterations must have shape {shape}, got {a.shape}")
+        require(bool(np.all(np.isfinite(a))), "recorded iteration contains NaN or infinite samples")
+    return us, es
+
+
+class _FftCache:
+    """Cache of filter responses at rfft bins, keyed by the iteration length."""
+
+    def __init__(self):
+        self._c: dict[tuple, np.ndarray] = {}
+
+    def get(self, key: tuple, fn) -> np.ndarray:
+        if key not in self._c:
+            self._c[key] = fn()
+        return self._c[key]
+
+
+@dataclass
+class ClassicalIlc:
+    """u_{j+1} = Q[u_j + L e_j] (Eq. 3.9).
+
+    ``boundary="periodic"`` (default) applies L and Q as exact circular operators by FFT
+    (continuous periodic operation); ``"pad"`` filters a finite trial with scipy padding.
+    """
+
+    L: IlcFilter
+    Q: IlcFilter = field(default_factory=unity_q)
+    boundary: str = "periodic"
+    memory: int = 1
+
+    def __post_init__(self):
+        require(self.boundary in BOUNDARIES, f"boundary must be one of {', '.join(BOUNDARIES)}")
+        require(abs(self.L.fs - self.Q.fs) < 1e-9 * self.L.fs, "L and Q must share one sample rate")
+        self._cache = _FftCache()
+
+    @property
+    def fs(self) -> float:
+        return self.L.fs
+
+    def _responses(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        return self._cache.get(("ql", n), lambda: (self.Q.rfft_response(n),
+                                                    self.Q.rfft_response(n) * self.L.rfft_response(n)))
+
+    def step(self, u: np.ndarray, e: np.ndarray) -> np.ndarray:
+        """One update from one iteration's (u, e)."""
+        if self.boundary == "periodic":
+            n = u.shape[0]
+            hq, hql = self._responses(n)
+            if u.ndim == 2:
+                hq, hql = hq[:, None], hql[:, None]
+            return np.fft.irfft(hq * np.fft.rfft(u, axis=0) + hql * np.fft.rfft(e, axis=0), n=n, axis=0)
+        return self.Q.apply(u + self.L.apply(e, "pad"), "pad")
+
+    def update(self, us: Sequence, es: Sequence) -> np.ndarray:
+        us, es = _check_history(us, es)
+        return self.step(us[-1], es[-1])
+
+
+@dataclass
+class ThreeBufferIlc:
+    """u_{j+1} = Q[u_{j-2} + L e_{j-2}] (Eq. 3.13) with Appendix A's non-causal filtering.
+
+    The learning signal x_i = u_i + L e_i is formed on the stack of the three buffered
+    iterations [j-3, j-2, j-1] (the lead as a circular shift of the stack, as the
+    ``circshift`` of Appendix A), the stack is filtered forward-backward by Q and its middle
+    third is kept; iterations not yet recorded count as zeros (Appendix A's buffers start
+    at zero).  The newest iteration j is not used, which is what leaves a whole iteration
+    for the computation.  Read literally, u_{j+1} depends only on iteration j-2: three
+    interleaved learning sequences, each converging at the rate of Eq. (3.9).
+    """
+
+    L: IlcFilter
+    Q: IlcFilter = field(default_factory=unity_q)
+    memory: int = 4
+
+    @property
+    def fs(self) -> float:
+        return self.L.fs
+
+    def update(self, us: Sequence, es: Sequence) -> np.ndarray:
+        us, es = _check_history(us, es)
+        zero = np.zeros_like(us[-1])
+        # index from the newest (j): j-3, j-2, j-1
+        def x(back: int) -> np.ndarray:
+            if len(us) > back:
+                return us[-1 - back], es[-1 - back]
+            return zero, zero
+        parts = [x(3), x(2), x(1)]
+        n = zero.shape[0]
+        u_stack = np.concatenate([p[0] for p in parts], axis=0)
+        e_stack = np.concatenate([p[1] for p in parts], axis=0)
+        # L on the stack: causal part by lfilter, lead by circular shift of the stack
+        le = np.roll(self.L._causal(e_stack), -self.L.lead, axis=0)
+        v = self.Q._causal(u_stack + le)
+        return v[n:2 * n]
+
+
+@dataclass
+class ExcessZeroIlc:
+    """u_{j+1} = Q[u_j + z^-m L(z) e_j(k+m)] (Eq. 5.7): causal filtering of the advanced error.
+
+    ``L`` with ``lead`` = m excess zeros; e is advanced by m samples (periodic wrap or
+    edge hold) and filtered by the causal z^-m·L.  For periodic iterations the causal
+    filter is run over three periods and the last is kept (steady state); the result equals
+    :class:`ClassicalIlc` to the decay of L's transient.
+    """
+
+    L: IlcFilter
+    Q: IlcFilter = field(default_factory=unity_q)
+    boundary: str = "periodic"
+    memory: int = 1
+
+    @property
+    def fs(self) -> float:
+        return self.L.fs
+
+    def update(self, us: Sequence, es: Sequence) -> np.ndarray:
+        us, es = _check_history(us, es)
+        u, e = us[-1], es[-1]
+        m = self.L.lead
+        n = e.shape[0]
+        e_adv = shift(e, m, self.boundary)
+        if self.boundary == "periodic":
+            stack = np.concatenate([e_adv, e_adv, e_adv], axis=0)
+            sos = self.L.sos
+            le = (self.L.gain * stack if sos is None else sps.sosfilt(sos, stack, axis=0))[2 * n:]
+        else:
+            causal = IlcFilter(self.L.zeros, self.L.poles, self.L.gain, 0, False, self.L.fs)
+            le = causal._causal(e_adv)
+        return self.Q.apply(u + le, self.boundary)
+
+
+@dataclass
+class AveragingIlc:
+    """ILC input averaging: the base law applied to the means of the last M inputs and errors.
+
+    u_{j+1} = Q[ū_j + L ē_j], ū_j = (1/M)·Σ_{i<M} u_{j-i}, ē_j likewise.  The fixed point is
+    that of the base law, the random (non-repeating) part of e enters the update with
+    1/sqrt(M) of its RMS, and the iteration dynamics stay stable whenever
+    max|Q(1-LT)| < 1 (the characteristic roots of z^M = (a/M)·Σ z^i lie inside |z| < 1).
+    """
+
+    base: ClassicalIlc
+    window: int = 4
+
+    def __post_init__(self):
+        require(int(self.window) >= 1, f"averaging window must be >= 1 iteration, got {self.window}")
+
+    @property
+    def memory(self) -> int:
+        return int(self.window)
+
+    @property
+    def fs(self) -> float:
+        return self.base.fs
+
+    def update(self, us: Sequence, es: Sequence) -> np.ndarray:
+        us, es = _check_history(us, es)
+        k = min(len(us), int(self.window))
+        return self.base.step(np.mean(us[-k:], axis=0), np.mean(es[-k:], axis=0))
+
+
+@dataclass
+class NormOptimalIlc:
+    """Norm-optimal ILC for periodic operation (lifted system diagonalised by the FFT).
+
+    Minimises, each iteration, J = ||e_{j+1}||² + s·||u_{j+1}||² + r·||u_{j+1} - u_j||²
+    with e_{j+1} = e_j - G(u_{j+1} - u_j), G the (circulant) lifted closed loop T(z):
+
+        u_{j+1} = (GᵀG + sI + rI)^-1 [(GᵀG + rI) u_j + Gᵀ e_j]
+
+    which is diagonal in the Fourier basis: U⁺ = ((|G|²+r)U + conj(G)E)/(|G|²+s+r).
+    ``input_weight`` s [-] trades converged error for input size (s = 0: zero error),
+    ``rate_weight`` r [-] slows learning and adds robustness.  Always monotone for exact G.
+    """
+
+    T: object
+    fs: float = 10_000.0
+    input_weight: float = 0.0
+    rate_weight: float = 0.1
+    memory: int = 1
+
+    def __post_init__(self):
+        require(self.input_weight >= 0 and self.rate_weight >= 0, "norm-optimal weights must be >= 0")
+        require(self.input_weight + self.rate_weight > 0, "norm-optimal: input and rate weight cannot both be 0")
+        self._cache = _FftCache()
+
+    def _g(self, n: int) -> np.ndarray:
+        return self._cache.get(("g", n), lambda: response(self.T, np.fft.rfftfreq(n, 1.0 / self.fs)))
+
+    def update(self, us: Sequence, es: Sequence) -> np.ndarray:
+        us, es = _check_history(us, es)
+        u, e = us[-1], es[-1]
+        n = u.shape[0]
+        g = self._g(n)
+        g2 = np.abs(g) ** 2
+        s, r = self.input_weight, self.rate_weight
+        a, b = (g2 + r) / (g2 + s + r), np.conj(g) / (g2 + s + r)
+        if u.ndim == 2:
+            a, b = a[:, None], b[:, None]
+        return np.fft.irfft(a * np.fft.rfft(u, axis=0) + b * np.fft.rfft(e, axis=0), n=n, axis=0)
+
+
+def lifted_matrix(op, n: int) -> np.ndarray:
+    """Dense N×N matrix of a linear operator on iterations (columns = responses to unit vectors).
+
+    ``op``: an :class:`IlcFilter` (periodic application) or a callable x -> y.
+    """
+    require(1 <= n <= 4096, f"lifted matrices are for small N (<= 4096), got {n}")
+    f = (lambda x: op.apply(x, "periodic")) if isinstance(op, IlcFilter) else op
+    eye = np.eye(n)
+    return np.column_stack([f(eye[:, k]) for k in range(n)])
+
+
+def norm_optimal_matrices(G: np.ndarray, input_weight: float = 0.0, rate_weight: float = 0.1,
+                          error_weight: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Dense lifted norm-optimal gains (Lu, Le) with u_{j+1} = Lu·u_j + Le·e_j for a finite trial.
+
+    ``G``: N×N lifted plant (lower-triangular Toeplitz of T's impulse response for a trial
+    that starts at rest, circulant for periodic operation).  Weights as in
+    :class:`NormOptimalIlc`, plus ``error_weight`` on ||e||².
+    """
+    G = np.asarray(G, dtype=float)
+    require(G.ndim == 2 and G.shape[0] == G.shape[1], "G must be a square matrix")
+    n = G.shape[0]
+    H = error_weight * G.T @ G
+    M = H + (input_weight + rate_weight) * np.eye(n)
+    Lu = np.linalg.solve(M, H + rate_weight * np.eye(n))
+    Le = np.linalg.solve(M, error_weight * G.T)
+    return Lu, Le
+
+
+@dataclass
+class PerAxisIlc:
+    """Independent SISO laws per axis on (N, k) arrays (§5.3: identical ILCs along X and Y)."""
+
+    laws: Sequence
+
+    @property
+    def memory(self) -> int:
+        return max(int(getattr(l, "memory", 1)) for l in self.laws)
+
+    @property
+    def fs(self) -> float:
+        return self.laws[0].fs
+
+    def update(self, us: Sequence, es: Sequence) -> np.ndarray:
+        us, es = _check_history(us, es)
+        require(us[-1].ndim == 2 and us[-1].shape[1] == len(self.laws),
+                f"per-axis ILC expects (N, {len(self.laws)}) arrays, got {us[-1].shape}")
+        cols = []
+        for k, law in enumerate(self.laws):
+            m = int(getattr(law, "memory", 1))
+            cols.append(law.update([u[:, k] for u in us[-m:]], [e[:, k] for e in es[-m:]]))
+        return np.column_stack(cols)
+
+
+def path_normals(reference: np.ndarray) -> np.ndarray:
+    """Unit normals (N, 2) of a closed planar reference path (N, 2) [m], by periodic differences.
+
+    The normal is the tangent rotated by -90°, i.e. it points outward for a
+    counter-clockwise circle, so n·e is the radial (contour) error.
+    """
+    r = np.asarray(reference, dtype=float)
+    require(r.ndim == 2 and r.shape[1] == 2 and r.shape[0] >= 3, "reference must be an (N, 2) array, N >= 3")
+    t = (np.roll(r, -1, axis=0) - np.roll(r, 1, axis=0))
+    norm = np.linalg.norm(t, axis=1, keepdims=True)
+    require(bool(np.all(norm > 0)), "reference path has stationary points; contour normals are undefined")
+    t = t / norm
+    return np.column_stack([t[:, 1], -t[:, 0]])
+
+
+def contour_error(reference: np.ndarray, error: np.ndarray) -> np.ndarray:
+    """Contour error ε = n·e [m] (component of the tracking error normal to the path)."""
+    n = path_normals(reference)
+    e = np.asarray(error, float)
+    require(e.shape == n.shape, f"error must have the reference's shape {n.shape}, got {e.shape}")
+    return np.sum(n * e, axis=1)
+
+
+def radial_error(reference_center, measured: np.ndarray, radius: float) -> np.ndarray:
+    """Radial deviation |p - c| - R [m] of measured points (N, 2) from a circle (centre, radius)."""
+    p = np.asarray(measured, float) - np.asarray(reference_center, float)[None, :]
+    return np.linalg.norm(p, axis=1) - float(radius)
+
+
+@dataclass
+class CrossCoupledIlc:
+    """Cross-coupled ILC (CCILC): per-axis learning plus learning on the contour error.
+
+    u_{j+1,a} = Q_a[u_{j,a} + L_a e_{j,a} + λ_c·L_a(n_a ε_j)],   ε_j = n·e_j,
+
+    with n the unit normal of the reference path (so the contour error is fed back along
+    the normal, as in Barton & Alleyne's CCILC [142]).  ``contour_gain`` λ_c = 0 reduces
+    to independent per-axis ILC.
+    """
+
+    laws: Sequence[ClassicalIlc]
+    reference: np.ndarray
+    contour_gain: float = 0.5
+    memory: int = 1
+
+    def __post_init__(self):
+        require(len(self.laws) == 2, "CCILC needs exactly two axis laws (X, Y)")
+        require(self.contour_gain >= 0, "contour gain must be >= 0")
+        self._n = path_normals(self.reference)
+
+    @property
+    def fs(self) -> float:
+        return self.laws[0].fs
+
+    def update(self, us: Sequence, es: Sequence) -> np.ndarray:
+        us, es = _check_history(us, es)
+        u, e = us[-1], es[-1]
+        require(u.shape == self._n.shape, f"CCILC expects arrays shaped like the reference {self._n.shape}")
+        eps = np.sum(self._n * e, axis=1)
+        e_eff = e + self.contour_gain * self._n * eps[:, None]
+        return np.column_stack([law.step(u[:, k], e_eff[:, k]) for k, law in enumerate(self.laws)])

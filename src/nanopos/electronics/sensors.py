@@ -1,0 +1,117 @@
+"""Position sensors and floor vibration.
+
+* :class:`Encoder` - Renishaw RELM/Si-HN-4000/SiGNUM linear encoder (§3.2, §3.3, §4.1.2):
+  reading = quantize(x / (1 + alpha dT) + jitter, 5 nm), jitter white Gaussian 4 nm RMS
+  (Fig. 3.7: interpolation jitter, 20-25 nm peak-to-peak).  ``alpha dT`` is the optional
+  thermal expansion of the scale (0.6 ppm/K: 60 nm over 10 mm for 10 C, §2.3.2).
+* :class:`CapacitanceProbe` - Lion Precision C23-C (§4.1.2): 1 nm resolution (RMS noise),
+  50 um range mapped onto the +-10 V 16-bit ADC (0.76 nm step); readings outside the
+  range saturate and are counted.  On the XY stage it reads the small relative motion
+  between the intermediate and the motion stage and is summed with the encoder.
+* :func:`floor_vibration` - band-limited Gaussian output disturbance [m].
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import signal
+
+from nanopos import params
+from nanopos.electronics.daq import quantize
+from nanopos.errors import NanoposError
+
+
+@dataclass(frozen=True)
+class Encoder:
+    """Linear encoder: quantization step [m], jitter RMS [m], scale expansion [1/K]."""
+
+    step: float = 5e-9
+    jitter_rms: float = 4e-9
+    expansion: float = 0.6e-6
+
+    def __post_init__(self):
+        if not self.step > 0:
+            raise NanoposError(f"encoder step must be positive [m], got {self.step!r}")
+        if not self.jitter_rms >= 0:
+            raise NanoposError(f"encoder jitter must be >= 0 [m RMS], got {self.jitter_rms!r}")
+
+    @classmethod
+    def from_params(cls, ps=None) -> "Encoder":
+        ps = ps or params.load("twin")
+        return cls(ps.value("encoder_quantization"), ps.value("encoder_jitter_rms"),
+                   ps.value("encoder_scale_expansion"))
+
+    def scale_factor(self, delta_t: float = 0.0) -> float:
+        """Reading per metre of true motion for a scale warmer by ``delta_t`` [K]."""
+        return 1.0 / (1.0 + self.expansion * delta_t)
+
+    def measure(self, x, rng: np.random.Generator | int | None = None, delta_t: float = 0.0) -> np.ndarray:
+        """Encoder readings [m] of the true displacement ``x`` [m]."""
+        x = np.asarray(x, dtype=float)
+        rng = np.random.default_rng(rng)
+        jit = self.jitter_rms * rng.standard_normal(x.shape) if self.jitter_rms > 0 else 0.0
+        return quantize(x * self.scale_factor(delta_t) + jit, self.step)
+
+
+@dataclass(frozen=True)
+class CapacitanceProbe:
+    """Capacitance probe: range [m] (full span), resolution [m RMS], ADC bits."""
+
+    span: float = 50e-6
+    resolution: float = 1e-9
+    bits: int = 16
+
+    def __post_init__(self):
+        if not self.span > 0:
+            raise NanoposError(f"probe range must be positive [m], got {self.span!r}")
+
+    @classmethod
+    def from_params(cls, ps=None) -> "CapacitanceProbe":
+        ps = ps or params.load("twin")
+        return cls(ps.value("capacitance_probe_range"), ps.value("capacitance_probe_resolution"),
+                   int(ps.value("dac_bits")))
+
+    @property
+    def step(self) -> float:
+        """ADC step referred to displacement [m]: span / 2**bits."""
+        return self.span / 2 ** self.bits
+
+    @property
+    def limits(self) -> tuple[float, float]:
+        return -self.span / 2, self.span / 2 - self.step
+
+    def measure(self, d, rng: np.random.Generator | int | None = None) -> tuple[np.ndarray, int]:
+        """Readings [m] of the gap change ``d`` [m] and the number of out-of-range samples."""
+        d = np.asarray(d, dtype=float)
+        rng = np.random.default_rng(rng)
+        noisy = d + (self.resolution * rng.standard_normal(d.shape) if self.resolution > 0 else 0.0)
+        q = quantize(noisy, self.step)
+        lo, hi = self.limits
+        n_out = int(np.count_nonzero((q < lo) | (q > hi)))
+        return np.clip(q, lo, hi), n_out
+
+
+def floor_vibration(n: int, fs: float, rms: float, band: tuple[float, float] = (1.0, 100.0),
+                    rng: np.random.Generator | int | None = None) -> np.ndarray:
+    """Band-limited Gaussian floor vibration [m], ``n`` samples at ``fs`` [Hz], RMS ``rms`` [m].
+
+    White noise through a 4th-order Butterworth band-pass ``band`` [Hz], scaled to the exact
+    sample RMS (so a short record has exactly ``rms``).
+    """
+    if n < 0 or not fs > 0:
+        raise NanoposError(f"need n >= 0 samples and fs > 0 Hz, got n={n!r}, fs={fs!r}")
+    if not rms >= 0:
+        raise NanoposError(f"floor vibration RMS must be >= 0 [m], got {rms!r}")
+    lo, hi = band
+    if not (0 < lo < hi < fs / 2):
+        raise NanoposError(f"vibration band must satisfy 0 < f_lo < f_hi < fs/2, got {band!r} at fs={fs:g} Hz")
+    if n == 0 or rms == 0:
+        return np.zeros(n)
+    rng = np.random.default_rng(rng)
+    sos = signal.butter(4, [lo, hi], btype="bandpass", fs=fs, output="sos")
+    w = signal.sosfilt(sos, rng.standard_normal(n + int(5 * fs / lo)))[-n:]
+    s = math.sqrt(float(np.mean(w ** 2)))
+    return w * (rms / s) if s > 0 else w

@@ -1,0 +1,361 @@
+"""Modes, zeros, NMP count/margin/damping, residue screen, modal expansion, zero loci (§4.4-4.5).
+
+All numerics are batched over ``B`` models (leading axis) with numpy's stacked linear algebra.
+
+Zeros of an undamped SISO transfer function ``G(s) = c (M s^2 + K)^-1 b`` are found in
+``mu = s^2`` from the (n-1)x(n-1) pencil ``N_b^T (K + mu M) N_c`` (``N_b`` spans null(b^T),
+``N_c`` spans null(c)): a real negative ``mu`` is a pair of zeros on the imaginary axis, a
+complex ``mu`` a zero quartet (one NMP complex pair), a positive ``mu`` a real NMP pair.
+With stiffness-proportional damping ``D = beta K`` the same pencil gives
+``s^2 = mu (1 + beta s)``; a zero crosses the imaginary axis at
+``beta* = |Im nu| / sqrt(Re nu)``, ``nu = -1/mu``, which is the smallest damping that
+makes that zero minimum phase.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from nanopos.errors import NanoposError
+from nanopos.flexure import library as _lib
+from nanopos.flexure import mechanism as _m
+
+TWO_PI = 2.0 * np.pi
+#: |Re z|/|z| below which a zero is taken to lie on the imaginary axis (numerical noise of
+#: exact pole-zero cancellations is ~1e-8; the thesis' NMP zeros have margins ~1e-3..1e-1)
+MARGIN_TOL = 1e-6
+
+
+@dataclass
+class FlexureModel:
+    """A mechanism linearised at one or more operating points (batched ``lin``)."""
+
+    mech: _m.Mechanism
+    compiled: _m.Compiled
+    equilibrium: _m.Equilibrium
+    lin: _m.Linearized
+    y_op: np.ndarray            # operating-point values [m], (B,)
+    m_factor: np.ndarray        # (B, n_stage)
+    k_factor: np.ndarray        # (B, n_pfm)
+
+    def siso(self, input: str | None = None, output: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(b, c) of one input/output pair, batched: (B, n), (B, n)."""
+        i = self.mech.input_index(input)
+        o = self.mech.output_index(output)
+        return self.lin.b[:, :, i], self.lin.c[:, o, :]
+
+
+def compile_description(desc_or_name) -> _m.Compiled:
+    """Build and compile a description dict, a bundled name or a TOML path."""
+    desc = desc_or_name if isinstance(desc_or_name, Mapping) else _lib.description(desc_or_name)
+    return _m.compile_mechanism(_m.build(desc))
+
+
+def linear_models(cm: _m.Compiled, y_op=None, m_factor=None, k_factor=None, *, geometric: bool = True,
+                  op_input: str | None = None, op_output: str | None = None, check: bool = True) -> FlexureModel:
+    """Static equilibrium + linearisation for a batch of operating points and asymmetries.
+
+    ``y_op`` [m]: operating-point value(s) of the mechanism's ``operating_point.output``
+    reached by its ``operating_point.input`` (default: the description's value).
+    ``m_factor`` (B, n_stage) and ``k_factor`` (B, n_pfm) scale stage masses and PFM stiffnesses.
+    """
+    mech = cm.mech
+    op = dict(mech.operating_point)
+    op_in = op_input or op.get("input")
+    op_out = op_output or op.get("output")
+    if y_op is None:
+        y_op = float(op.get("value", 0.0))
+    y = np.atleast_1d(np.asarray(y_op, dtype=float))
+    if not np.all(np.isfinite(y)):
+        raise NanoposError("operating point must be finite (metres)")
+    Bn = max(len(y), 1 if m_factor is None else np.atleast_2d(m_factor).shape[0],
+             1 if k_factor is None else np.atleast_2d(k_factor).shape[0])
+    y = np.broadcast_to(y, (Bn,)).astype(float)
+    mf = _m._batch(m_factor, Bn, (len(cm.mass),), "mass factors")
+    kf = _m._batch(k_factor, Bn, (cm.n_pfm,), "stiffness factors")
+    kf = kf * np.array([e.stiffness_factor for e in mech.pfms])
+    if op_in is None or op_out is None or np.all(y == 0):
+        eq = _m.Equilibrium(np.zeros((Bn, cm.n)), np.zeros((Bn, cm.n_pfm + cm.R.shape[0])), np.zeros(Bn), 0)
+    else:
+        fdir = cm.B[:, mech.input_index(op_in)]
+        crow = cm.C[mech.output_index(op_out)]
+        eq = _m.equilibrium(cm, fdir, target=(crow, y), k_factor=kf)
+    lin = _m.linearize(cm, eq, m_factor=mf, k_factor=kf, geometric=geometric)
+    if check:
+        _m.check_stable(cm, lin)
+    return FlexureModel(mech, cm, eq, lin, y, mf, kf)
+
+
+def model(mechanism="mech2", y_op=None, mass_dev: Mapping[str, float] | None = None,
+          stiffness_dev: Mapping[str, float] | None = None, *, geometric: bool = True,
+          thickness: float | None = None) -> FlexureModel:
+    """One linearised model: ``mechanism`` is ``mech1``/``mech2``/``xy``, a TOML path or a dict.
+
+    ``mass_dev`` {stage: percent} (Eq. 4.18), ``stiffness_dev`` {PFM or DPFM name: percent}.
+    """
+    desc = mechanism if isinstance(mechanism, Mapping) else _lib.description(mechanism, thickness)
+    mech = _m.build(desc)
+    cm = _m.compile_mechanism(mech)
+    mf = _m.mass_factors(mech, mass_dev)[None]
+    kf = (_m.stiffness_factors(mech, stiffness_dev) / np.array([e.stiffness_factor for e in mech.pfms]))[None]
+    return linear_models(cm, y_op, mf, kf, geometric=geometric)
+
+
+# ------------------------------------------------------------------------------------------ modes
+
+
+def modes(lin: _m.Linearized) -> tuple[np.ndarray, np.ndarray]:
+    """Natural frequencies [Hz] (B, n) ascending and mass-normalised mode shapes (B, n, n).
+
+    Mode shapes are in reduced coordinates; ``lin.T @ shapes`` gives stage coordinates.
+    """
+    L = np.linalg.cholesky(lin.M)
+    Li = np.linalg.inv(L)
+    A = Li @ lin.K @ np.swapaxes(Li, 1, 2)
+    w2, V = np.linalg.eigh(0.5 * (A + np.swapaxes(A, 1, 2)))
+    phi = np.swapaxes(Li, 1, 2) @ V
+    return np.sqrt(np.clip(w2, 0.0, None)) / TWO_PI, phi
+
+
+def mode_shapes_stage(lin: _m.Linearized, phi: np.ndarray) -> np.ndarray:
+    """Mode shapes in stage coordinates (B, N, n), each mode scaled to unit max |component|."""
+    full = lin.T @ phi
+    mx = np.max(np.abs(full), axis=1, keepdims=True)
+    j = np.argmax(np.abs(full), axis=1)[:, None, :]
+    sign = np.sign(np.take_along_axis(full, j, axis=1))
+    return full / (mx * sign)
+
+
+def residues(lin: _m.Linearized, b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Modal expansion G(s) = sum r_i / (s^2 + w_i^2), Eq. (4.19): (f_i [Hz], r_i [1/kg])."""
+    f, phi = modes(lin)
+    r = np.einsum("bi,bij->bj", c, phi) * np.einsum("bij,bi->bj", phi, b)
+    return f, r
+
+
+def residue_screen(r: np.ndarray, rel_tol: float = 1e-6) -> np.ndarray:
+    """Necessary condition for complex NMP zeros (Rath, Cui & Awtar 2021), batched -> bool (B,).
+
+    Undamped G(jw) changes sign between two adjacent poles whose residues share a sign, so
+    such an interval holds an imaginary-axis zero; with all n-1 intervals like that every
+    zero is accounted for and none can be complex.  Returns True where complex zeros are
+    *possible* (some adjacent residues differ in sign, or a residue below ``rel_tol`` times
+    the largest makes its sign uncertain), False where they are impossible.
+    """
+    r = np.asarray(r, dtype=float)
+    scale = np.max(np.abs(r), axis=1, keepdims=True)
+    s = np.sign(r)
+    s[np.abs(r) <= rel_tol * scale] = 0.0
+    prod = s[:, 1:] * s[:, :-1]
+    return np.any(prod <= 0, axis=1)
+
+
+# ------------------------------------------------------------------------------------------ zeros
+
+
+def _null_of_vector(v: np.ndarray) -> np.ndarray:
+    """Orthonormal basis of the complement of each row vector: (B, n) -> (B, n, n-1)."""
+    _, _, vh = np.linalg.svd(v[:, None, :], full_matrices=True)
+    return np.swapaxes(vh[:, 1:, :], 1, 2)
+
+
+def zeros_mu(lin: _m.Linearized, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Transmission zeros in mu = s^2 of c (M s^2 + K)^-1 b, batched (B, n-1) complex.
+
+    Infinite zeros (relative degree > 2) are returned as nan.
+    """
+    Nb = _null_of_vector(b)
+    Nc = _null_of_vector(c)
+    Kz = np.swapaxes(Nb, 1, 2) @ lin.K @ Nc
+    Mz = np.swapaxes(Nb, 1, 2) @ lin.M @ Nc
+    try:
+        cond = np.linalg.cond(Mz)
+    except np.linalg.LinAlgError:
+        cond = np.full(len(Mz), np.inf)
+    out = np.full(Kz.shape[:2], np.nan + 0j, dtype=complex)
+    ok = cond < 1e12
+    if np.any(ok):
+        out[ok] = np.linalg.eigvals(-np.linalg.solve(Mz[ok], Kz[ok]))
+    if np.any(~ok):
+        import scipy.linalg as sla
+        for j in np.nonzero(~ok)[0]:
+            w = sla.eigvals(-Kz[j], Mz[j])
+            out[j, :len(w)] = np.where(np.isfinite(w) & (np.abs(w) < 1e30), w, np.nan)
+    order = np.argsort(np.where(np.isnan(out.real), np.inf, np.abs(out)), axis=1)
+    return np.take_along_axis(out, order, axis=1)
+
+
+def zeros_s(mu: np.ndarray) -> np.ndarray:
+    """All zeros in s (B, 2m): for each mu the two roots +-sqrt(mu) [rad/s]."""
+    r = np.sqrt(mu.astype(complex))
+    return np.concatenate([r, -r], axis=1)
+
+
+@dataclass
+class NMPSummary:
+    """NMP result with its robustness margin (batched arrays)."""
+
+    nmp_pairs: np.ndarray          # complex NMP pairs in the band (int)
+    nmp_pairs_total: np.ndarray    # complex NMP pairs at any frequency
+    nmp_real: np.ndarray           # real positive zeros (any frequency)
+    nmp_margin: np.ndarray         # |Re z|/|z| of the worst NMP zero (0 if minimum phase)
+    damping_to_min_phase: np.ndarray   # beta [s]: smallest D = beta K making G minimum phase
+    zeta_equivalent: np.ndarray    # beta * |z| / 2 at the zero that needs the most damping
+    worst_zero_hz: np.ndarray      # |z| / 2 pi of the worst NMP zero (nan if none)
+
+
+def nmp_summary(mu: np.ndarray, band_hz: tuple[float, float] = (100.0, 200.0),
+                margin_tol: float = MARGIN_TOL) -> NMPSummary:
+    """Count NMP complex pairs in ``band_hz``, margins and the damping that removes them."""
+    lo, hi = band_hz
+    if not (0 <= lo < hi):
+        raise NanoposError(f"band must be LO,HI with 0 <= LO < HI in Hz, got {band_hz}")
+    mu = np.asarray(mu, dtype=complex)
+    valid = np.isfinite(mu.real)
+    mu0 = np.where(valid, mu, -1.0)
+    z = np.sqrt(mu0)                        # principal root, Re >= 0
+    absz = np.abs(z)
+    margin = np.where(absz > 0, np.abs(z.real) / np.where(absz > 0, absz, 1.0), 0.0)
+    nmp = valid & (margin > margin_tol)
+    cplx = nmp & (np.abs(mu0.imag) > margin_tol * np.abs(mu0))
+    upper = cplx & (mu0.imag > 0)           # one entry per conjugate pair
+    real_pos = nmp & ~cplx & (mu0.real > 0)
+    fz = absz / TWO_PI
+    in_band = (fz >= lo) & (fz <= hi)
+    pairs = np.sum(upper & in_band, axis=1)
+    pairs_total = np.sum(upper, axis=1)
+    n_real = np.sum(real_pos, axis=1)
+    worst_margin = np.max(np.where(nmp, margin, 0.0), axis=1)
+    nu = -1.0 / np.where(np.abs(mu0) > 0, mu0, 1.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        beta = np.where(cplx & (nu.real > 0), np.abs(nu.imag) / np.sqrt(np.abs(nu.real)), 0.0)
+        beta = np.where(cplx & (nu.real <= 0), np.inf, beta)
+    beta = np.where(real_pos, np.inf, beta)
+    bmax = np.max(beta, axis=1)
+    jb = np.argmax(beta, axis=1)
+    zeta = bmax * np.take_along_axis(absz, jb[:, None], axis=1)[:, 0] / 2.0
+    jw = np.argmax(np.where(nmp, margin, -1.0), axis=1)
+    worst_f = np.where(np.any(nmp, axis=1), np.take_along_axis(fz, jw[:, None], axis=1)[:, 0], np.nan)
+    return NMPSummary(pairs, pairs_total, n_real, worst_margin, bmax, zeta, worst_f)
+
+
+def damped_zeros(mu: np.ndarray, beta: float) -> np.ndarray:
+    """Zeros in s with stiffness-proportional damping D = beta K: roots of s^2 - beta mu s - mu."""
+    mu = np.asarray(mu, dtype=complex)
+    disc = np.sqrt((beta * mu) ** 2 + 4.0 * mu)
+    return np.concatenate([(beta * mu + disc) / 2.0, (beta * mu - disc) / 2.0], axis=-1)
+
+
+# ----------------------------------------------------------------------- frequency domain / LTI
+
+
+def frequency_response(lin: _m.Linearized, b: np.ndarray, c: np.ndarray, f_hz: np.ndarray,
+                       beta: float = 0.0, alpha: float = 0.0) -> np.ndarray:
+    """G(j 2 pi f) = c (K - w^2 M + j w (alpha M + beta K))^-1 b [m/N], batched (B, F)."""
+    f = np.asarray(f_hz, dtype=float)
+    w = TWO_PI * f
+    D = alpha * lin.M + beta * lin.K
+    Z = (lin.K[:, None] - (w**2)[None, :, None, None] * lin.M[:, None]
+         + 1j * w[None, :, None, None] * D[:, None])
+    x = np.linalg.solve(Z, np.broadcast_to(b[:, None, :, None], Z.shape[:3] + (1,)).astype(complex))[..., 0]
+    return np.einsum("bi,bfi->bf", c, x)
+
+
+def state_space(fm: FlexureModel, index: int = 0, input: str | None = None, output: str | None = None,
+                beta: float = 0.0, alpha: float = 0.0):
+    """python-control StateSpace [N -> m] of one batch member; D = alpha M + beta K."""
+    import control
+
+    lin = fm.lin
+    M, K = lin.M[index], lin.K[index]
+    b, c = (v[index] for v in fm.siso(input, output))
+    n = M.shape[0]
+    Mi = np.linalg.inv(M)
+    D = alpha * M + beta * K
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-Mi @ K, -Mi @ D]])
+    Bm = np.concatenate([np.zeros(n), Mi @ b])[:, None]
+    Cm = np.concatenate([c, np.zeros(n)])[None, :]
+    return control.ss(A, Bm, Cm, np.zeros((1, 1)))
+
+
+def transfer_function(fm: FlexureModel, index: int = 0, input: str | None = None,
+                      output: str | None = None, beta: float = 0.0, alpha: float = 0.0):
+    """python-control TransferFunction [m/N] of one batch member."""
+    import control
+
+    return control.ss2tf(state_space(fm, index, input, output, beta, alpha))
+
+
+# ----------------------------------------------------------------------------- summaries / loci
+
+
+def analyse(fm: FlexureModel, input: str | None = None, output: str | None = None,
+            band_hz: tuple[float, float] = (100.0, 200.0)) -> dict:
+    """Modes, zeros and NMP summary of every batch member as plain arrays."""
+    b, c = fm.siso(input, output)
+    f, phi = modes(fm.lin)
+    mu = zeros_mu(fm.lin, b, c)
+    nmp = nmp_summary(mu, band_hz)
+    fr, r = residues(fm.lin, b, c)
+    return {"modes_hz": f, "shapes": phi, "mu": mu, "zeros": zeros_s(mu), "nmp": nmp,
+            "residues": r, "screen_possible": residue_screen(r)}
+
+
+def zero_locus(mechanism, parameter: str, values: Sequence[float], *, y_op=None,
+               mass_dev: Mapping[str, float] | None = None, stage: str = "2", input=None, output=None,
+               geometric: bool = True, thickness: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Zeros (in s, rad/s) versus a parameter: ``'mass_dev'`` of ``stage`` [%] or ``'y_op'`` [m].
+
+    Returns (values (P,), zeros (P, 2m)); Fig. 4.12 (a)/(b).
+    """
+    desc = mechanism if isinstance(mechanism, Mapping) else _lib.description(mechanism, thickness)
+    mech = _m.build(desc)
+    cm = _m.compile_mechanism(mech)
+    vals = np.asarray(values, dtype=float)
+    base = _m.mass_factors(mech, mass_dev)
+    if parameter == "mass_dev":
+        mf = np.repeat(base[None], len(vals), axis=0)
+        mf[:, mech.stage_index(stage)] = 1.0 + vals / 100.0
+        fm = linear_models(cm, y_op, mf, geometric=geometric)
+    elif parameter == "y_op":
+        fm = linear_models(cm, vals, np.repeat(base[None], len(vals), axis=0), geometric=geometric)
+    else:
+        raise NanoposError(f"zero locus parameter must be 'mass_dev' or 'y_op', got '{parameter}'")
+    b, c = fm.siso(input, output)
+    return vals, zeros_s(zeros_mu(fm.lin, b, c))
+
+
+def nmp_threshold(mechanism, mass_dev: Mapping[str, float], y_max: float, *, n_grid: int = 201,
+                  band_hz=(100.0, 200.0), input=None, output=None, thickness=None,
+                  geometric: bool = True) -> float:
+    """Smallest operating point in [0, y_max] [m] where an NMP pair appears (bisection refined); nan if none."""
+    desc = mechanism if isinstance(mechanism, Mapping) else _lib.description(mechanism, thickness)
+    mech = _m.build(desc)
+    cm = _m.compile_mechanism(mech)
+    mf = _m.mass_factors(mech, mass_dev)
+
+    def count(y):
+        y = np.atleast_1d(y)
+        fm = linear_models(cm, y, np.repeat(mf[None], len(y), axis=0), geometric=geometric)
+        b, c = fm.siso(input, output)
+        return nmp_summary(zeros_mu(fm.lin, b, c), band_hz).nmp_pairs
+
+    grid = np.linspace(0.0, y_max, n_grid)
+    n = count(grid)
+    hit = np.nonzero(n > 0)[0]
+    if hit.size == 0:
+        return float("nan")
+    j = hit[0]
+    if j == 0:
+        return 0.0
+    lo, hi = grid[j - 1], grid[j]
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        if count(mid)[0] > 0:
+            hi = mid
+        else:
+            lo = mid
+    return float(hi)

@@ -1,0 +1,195 @@
+"""Symmetric double-parallelogram (DP) flexure bearing of the single-axis stage, §2.3.3.
+
+The bearing is two DPFMs in parallel (one each side of the motion stage); each DPFM is two
+PFMs in series through a secondary stage; each PFM is two beams (thickness T in-plane,
+width W out-of-plane, length L, spacing B).  Models:
+
+* motion stiffness: 12 EI/L^3 per beam, Eq. (4.1) with p = 0 (k_PFM = 2 a EI/L^3, k_DPFM =
+  a EI/L^3, Eq. (4.7)); bearing = 2 k_DPFM;
+* yield-limited stroke: a fixed-guided beam deflected by d carries sigma = 3 E T d / L^2;
+  each PFM takes half the stage stroke;
+* natural frequency with the moving masses (stage, actuator mover, secondary stages that
+  move half as far: effective mass m_s/4 each);
+* in-plane off-axis (bearing-direction, "X") stiffness versus stroke from the beam constraint
+  model: elastic + elastokinematic axial compliance of the PFMs (Eq. 4.2) in series with the
+  DPFM's kinematic compliance 2 i^2 D^2/(k_PFM L^2): an axial load is taken up by a
+  transverse shift of the secondary stage (the linearised Eq. (4.9) with the secondary free);
+* out-of-plane ("Z") stiffness: guided-beam bending about the strong axis plus the torsion the
+  Z load causes through the in-plane S-shaped deflection (energy method, the torque arm is the
+  deflected centre line, the redundant end torque minimising the energy).  This part is not in
+  the beam constraint model (which is planar) and is an engineering estimate;
+* snap-in check: the smallest off-axis stiffness over the stroke against the actuator's
+  negative (destabilising) stiffness, passed in as a number.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from nanopos.errors import NanoposError
+from nanopos.flexure import pfm as _pfm
+
+N_BEAMS_PER_PFM = 2
+
+
+def _pos(name: str, value: float, allow_zero: bool = False) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise NanoposError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+        raise NanoposError(f"{name} must be {'>= 0' if allow_zero else '> 0'} (SI units), got {value!r}")
+    return v
+
+
+def beam_motion_stiffness(youngs_modulus, width, thickness, length):
+    """Fixed-guided beam transverse stiffness 12 E I / L^3 [N/m], I = W T^3/12 (Eq. 4.1, p = 0)."""
+    return 12.0 * _pfm.bending_stiffness_scale(youngs_modulus, width, thickness, length)
+
+
+def dp_motion_stiffness(youngs_modulus, width, thickness, length):
+    """Symmetric DP bearing motion stiffness [N/m]: 2 DPFMs x (2 PFMs in series) x 2 beams = 2 k_beam."""
+    return 2.0 * beam_motion_stiffness(youngs_modulus, width, thickness, length)
+
+
+def beam_bending_stress(youngs_modulus, thickness, length, beam_deflection):
+    """Peak bending stress of a fixed-guided beam, sigma = 3 E T d / L^2 [Pa]."""
+    return 3.0 * np.asarray(youngs_modulus) * np.asarray(thickness) * np.abs(beam_deflection) / np.asarray(length) ** 2
+
+
+def safety_factor(yield_strength, youngs_modulus, thickness, length, stroke):
+    """Yield safety factor at a stage stroke [m] (each PFM deflects stroke/2)."""
+    return yield_strength / beam_bending_stress(youngs_modulus, thickness, length, np.asarray(stroke) / 2.0)
+
+
+def yield_limited_stroke(yield_strength, youngs_modulus, thickness, length, safety=4.0):
+    """Largest stage stroke [m] (one side) keeping ``safety`` against yield."""
+    return 2.0 * yield_strength * length**2 / (safety * 3.0 * youngs_modulus * thickness)
+
+
+def dp_natural_frequency(stiffness, stage_mass, moving_mass=0.0, secondary_mass=0.0, n_secondary=2):
+    """sqrt(k / m_eff) / 2 pi [Hz], m_eff = stage + mover + n_secondary * m_secondary / 4."""
+    m_eff = stage_mass + moving_mass + n_secondary * secondary_mass / 4.0
+    return np.sqrt(stiffness / m_eff) / (2.0 * np.pi)
+
+
+def dpfm_bearing_x_stiffness(youngs_modulus, width, thickness, length, stroke, i=_pfm.BCM_I,
+                             r=_pfm.BCM_R, a=_pfm.BCM_A):
+    """In-plane bearing-direction stiffness of one DPFM at stage displacement ``stroke`` [N/m].
+
+    Series of: the two PFMs' axial stiffness EI/(c_x L^3) at deflection stroke/2 (Eq. 4.2)
+    and the kinematic term k_PFM L^2 / (2 i^2 D^2) (D = stroke, secondary stage free).
+    """
+    d = np.abs(np.asarray(stroke, dtype=float))
+    k_ax = _pfm.pfm_axial_stiffness(youngs_modulus, width, thickness, length, d / 2.0, r)
+    k_pfm = 2.0 * a * _pfm.bending_stiffness_scale(youngs_modulus, width, thickness, length)
+    with np.errstate(divide="ignore"):
+        inv_kin = np.where(d > 0, 2.0 * i**2 * d**2 / (k_pfm * length**2), 0.0)
+    return 1.0 / (2.0 / k_ax + inv_kin)
+
+
+def beam_z_stiffness(youngs_modulus, shear_modulus, width, thickness, length, beam_deflection):
+    """Out-of-plane stiffness of one guided beam deflected in-plane by ``beam_deflection`` [N/m].
+
+    1/k = L^3/(12 E I_z) + (17/140) d^2 L / (G J), I_z = T W^3/12, J = W T^3/3 (1 - 0.63 T/W).
+    The 17/140 factor is the integral of (y(s) - mean y)^2 for the S-shape y = d (3 s^2 - 2 s^3).
+    """
+    Iz = thickness * width**3 / 12.0
+    J = width * thickness**3 / 3.0 * (1.0 - 0.63 * thickness / width)
+    d = np.asarray(beam_deflection, dtype=float)
+    return 1.0 / (length**3 / (12.0 * youngs_modulus * Iz) + (17.0 / 140.0) * d**2 * length / (shear_modulus * J))
+
+
+@dataclass(frozen=True)
+class DPBearing:
+    """Result of :func:`dp_bearing` (SI units)."""
+
+    motion_stiffness: float            # N/m
+    stroke: float                      # m (design stroke, one side)
+    max_beam_stress: float             # Pa at the stroke
+    safety_factor: float               # yield / stress at the stroke
+    stroke_at_design_safety: float     # m, stroke allowed by the design safety factor
+    natural_frequency: float           # Hz with the moving masses
+    moving_mass: float                 # kg effective
+    offaxis_x_stiffness: float         # N/m at the stroke (bearing, both DPFMs)
+    offaxis_z_stiffness: float         # N/m at the stroke
+    offaxis_x_stiffness_centre: float  # N/m at zero displacement
+    offaxis_z_stiffness_centre: float  # N/m at zero displacement
+    negative_stiffness: float          # N/m, actuator's destabilising off-axis stiffness
+    snap_in_margin: float              # min off-axis stiffness over the stroke / negative stiffness
+    snap_in_stable: bool
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def offaxis_stiffness_curve(displacement, thickness, width, length, youngs_modulus=68.9e9, shear_modulus=26e9):
+    """(k_x, k_z) of the whole bearing [N/m] at stage displacement(s) [m]."""
+    d = np.asarray(displacement, dtype=float)
+    kx = 2.0 * dpfm_bearing_x_stiffness(youngs_modulus, width, thickness, length, d)
+    kz_beam = beam_z_stiffness(youngs_modulus, shear_modulus, width, thickness, length, np.abs(d) / 2.0)
+    # per PFM 2 beams in parallel, 2 PFMs in series per DPFM, 2 DPFMs in parallel
+    kz = 2.0 * kz_beam
+    return kx, kz
+
+
+def dp_bearing(thickness: float, width: float, length: float, spacing: float, *,
+               youngs_modulus: float = 68.9e9, shear_modulus: float = 26.0e9,
+               yield_strength: float = 276e6, stroke: float = 5e-3, design_safety: float = 4.0,
+               stage_mass: float = 0.042, moving_mass: float = 0.106, secondary_mass: float = 0.0,
+               negative_stiffness: float = 1.3e3) -> DPBearing:
+    """Design figures of a symmetric DP flexure bearing (§2.3.3), all SI.
+
+    ``spacing`` [m] is the beam spacing B of each parallelogram; it must exceed the beam
+    thickness (it sets the rotational stiffness, Eq. (4.3), not the figures returned here).
+    ``negative_stiffness`` [N/m] is the actuator's destabilising off-axis stiffness (a
+    positive number), e.g. 1.3e3 from §2.3.3 or an MMA model's value.
+    """
+    T = _pos("thickness", thickness)
+    W = _pos("width", width)
+    L = _pos("length", length)
+    B = _pos("spacing", spacing)
+    E = _pos("youngs_modulus", youngs_modulus)
+    G = _pos("shear_modulus", shear_modulus)
+    sy = _pos("yield_strength", yield_strength)
+    d = _pos("stroke", stroke)
+    sf_d = _pos("design_safety", design_safety)
+    ms = _pos("stage_mass", stage_mass)
+    mm = _pos("moving_mass", moving_mass, allow_zero=True)
+    msec = _pos("secondary_mass", secondary_mass, allow_zero=True)
+    kneg = _pos("negative_stiffness", negative_stiffness, allow_zero=True)
+    if B <= T:
+        raise NanoposError(f"spacing ({B:g} m) must exceed the beam thickness ({T:g} m)")
+    if T >= L / 10:
+        raise NanoposError(f"thickness ({T:g} m) must be well below length/10 ({L / 10:g} m) for the beam model")
+    if d / 2.0 > 0.1 * L:
+        raise NanoposError(f"stroke {d:g} m deflects each beam by {d / 2:g} m, beyond the beam constraint "
+                           f"model's 10 % of L ({0.1 * L:g} m)")
+    k = float(dp_motion_stiffness(E, W, T, L))
+    sigma = float(beam_bending_stress(E, T, L, d / 2.0))
+    sf = sy / sigma
+    fn = float(dp_natural_frequency(k, ms, mm, msec, n_secondary=2))
+    kx, kz = offaxis_stiffness_curve(np.array([0.0, d]), T, W, L, E, G)
+    kmin = float(min(kx.min(), kz.min()))
+    margin = kmin / kneg if kneg > 0 else math.inf
+    return DPBearing(k, d, sigma, float(sf), float(yield_limited_stroke(sy, E, T, L, sf_d)), fn,
+                     ms + mm + 2 * msec / 4.0, float(kx[1]), float(kz[1]), float(kx[0]), float(kz[0]),
+                     kneg, float(margin), bool(margin > 1.0))
+
+
+def thesis_bearing(**overrides) -> DPBearing:
+    """:func:`dp_bearing` with the parameter set ``bearing`` (§2.3.3); keyword overrides allowed."""
+    from nanopos import params
+
+    p = params.load("bearing")
+    kw = dict(thickness=p.value("beam_thickness"), width=p.value("beam_width"), length=p.value("beam_length"),
+              spacing=p.value("beam_spacing"), youngs_modulus=p.value("youngs_modulus"),
+              shear_modulus=p.value("shear_modulus"), yield_strength=p.value("yield_strength"),
+              stroke=p.value("stroke"), design_safety=p.value("safety_factor_design"),
+              stage_mass=p.value("stage_mass"), moving_mass=p.value("actuator_moving_mass"),
+              secondary_mass=p.value("secondary_stage_mass"), negative_stiffness=p.value("mma_negative_stiffness"))
+    kw.update(overrides)
+    return dp_bearing(**kw)

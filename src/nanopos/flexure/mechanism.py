@@ -1,0 +1,649 @@
+"""A general lumped-parameter builder for planar mechanisms of rigid stages and PFMs (§4.4).
+
+A mechanism is described as data (a dict, or a TOML file with the same keys, see
+``docs/flexure.md``): rigid **stages** (2 planar DoF: X, Y), **PFMs** joining two stages (or a
+stage and ``ground``) in a given orientation, **DPFMs** (two PFMs in series through a
+secondary stage, folded so that their kinematic errors cancel), linear **springs**,
+**rollers** (a stage that may move only along one axis), force **inputs** and displacement
+**outputs**.
+
+Physics of one PFM (beam constraint model, Eqs. (4.1)-(4.4)).  With ``u`` the unit vector
+along the beams (from the base stage towards the end stage), ``v`` the transverse (DoF)
+direction and ``d = r_end - r_base`` the relative displacement:
+
+* transverse spring of stiffness ``k = 2 a EI/L^3`` acting on ``Y = v.d``;
+* axial relation ``g = u.d - i Y^2/L - c P = 0``, Eq. (4.2), with ``c = c_x L^3/(EI)`` the
+  axial compliance (``model="full"``) or ``c = 0``, the simplified kinematic constraint of
+  Eq. (4.4) (``model="simplified"``, the thesis' choice).  The axial force ``P`` is the
+  relation's Lagrange multiplier.
+
+Stationarity of this energy gives Eq. (4.1) exactly: ``F = (2 a EI/L^3 - 2 i P/L) Y``;
+the load-stiffening is the curvature of the axial relation (geometric stiffness), which the
+linearisation keeps unless ``geometric_stiffness=False``.  Rotations are not modelled
+(Eq. (4.5), Theta ~ 0): every stage has the two translational DoF only.
+
+Everything below is batched: a compiled mechanism is evaluated for ``B`` parameter sets at
+once (stage mass factors, PFM stiffness factors, loads) with numpy's stacked linear algebra.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from nanopos.errors import NanoposError
+from nanopos.flexure import pfm as _pfm
+
+GROUND = "ground"
+
+_BEAM_KEYS = {"length", "thickness", "height", "youngs_modulus"}
+_ALLOWED = {
+    "stage": {"name", "mass"},
+    "pfm": {"name", "base", "end", "beam_axis_deg", "stiffness_factor"} | _BEAM_KEYS,
+    "dpfm": {"name", "ends", "secondary", "beam_axis_deg", "stiffness_factor"} | _BEAM_KEYS,
+    "spring": {"name", "stages", "axis_deg", "stiffness"},
+    "roller": {"name", "stage", "free_axis_deg"},
+    "input": {"name", "stage", "axis_deg"},
+    "output": {"name", "stage", "axis_deg"},
+}
+_TOP = {"name", "description", "model", "beam", "stage", "pfm", "dpfm", "spring", "roller", "input",
+        "output", "operating_point", "bcm"}
+
+
+def _unit(angle_deg: float) -> np.ndarray:
+    a = math.radians(angle_deg)
+    v = np.array([math.cos(a), math.sin(a)])
+    v[np.abs(v) < 1e-15] = 0.0
+    return v
+
+
+@dataclass(frozen=True)
+class PFMElement:
+    """One parallelogram flexure module between ``base`` and ``end`` (SI units)."""
+
+    name: str
+    base: str
+    end: str
+    beam_axis_deg: float
+    length: float
+    thickness: float
+    height: float
+    youngs_modulus: float
+    stiffness_factor: float = 1.0
+
+    @property
+    def stiffness_scale(self) -> float:
+        """EI/L^3 of one beam [N/m]."""
+        return float(_pfm.bending_stiffness_scale(self.youngs_modulus, self.height, self.thickness, self.length))
+
+
+@dataclass(frozen=True)
+class Mechanism:
+    """A validated mechanism description (see module docstring)."""
+
+    name: str
+    stages: tuple[tuple[str, float], ...]           # (name, mass [kg]) of movable stages
+    pfms: tuple[PFMElement, ...]
+    springs: tuple[tuple[str, str, str, float, float], ...]  # name, a, b, axis_deg, k [N/m]
+    rollers: tuple[tuple[str, str, float], ...]     # name, stage, free axis [deg]
+    inputs: tuple[tuple[str, str, float], ...]      # name, stage, axis [deg]
+    outputs: tuple[tuple[str, str, float], ...]
+    model: str = "simplified"
+    operating_point: Mapping[str, Any] = field(default_factory=dict)
+    bcm: Mapping[str, float] = field(default_factory=dict)
+    description: str = ""
+
+    @property
+    def stage_names(self) -> list[str]:
+        return [s for s, _ in self.stages]
+
+    def stage_index(self, name: str) -> int:
+        try:
+            return self.stage_names.index(name)
+        except ValueError:
+            raise NanoposError(f"mechanism '{self.name}' has no stage '{name}'; stages: "
+                               f"{', '.join(self.stage_names)}") from None
+
+    @property
+    def n_coords(self) -> int:
+        return 2 * len(self.stages)
+
+    def coord_names(self) -> list[str]:
+        return [f"{s}.{ax}" for s in self.stage_names for ax in ("x", "y")]
+
+    def input_index(self, name: str | None) -> int:
+        return _pick(self.inputs, name, "input", self.name)
+
+    def output_index(self, name: str | None) -> int:
+        return _pick(self.outputs, name, "output", self.name)
+
+
+def _pick(items, name, what, mech) -> int:
+    if not items:
+        raise NanoposError(f"mechanism '{mech}' defines no {what}")
+    if name is None:
+        return 0
+    names = [it[0] for it in items]
+    if name not in names:
+        raise NanoposError(f"mechanism '{mech}' has no {what} '{name}'; {what}s: {', '.join(names)}")
+    return names.index(name)
+
+
+# ---------------------------------------------------------------------------------------------
+# description -> Mechanism (validation with messages naming the element)
+
+
+def _num(where: str, key: str, value, positive: bool = False, allow_zero: bool = False) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise NanoposError(f"{where}: '{key}' must be a number, got {value!r}") from None
+    if not math.isfinite(x):
+        raise NanoposError(f"{where}: '{key}' must be finite, got {value!r}")
+    if positive and (x < 0 or (x == 0 and not allow_zero)):
+        raise NanoposError(f"{where}: '{key}' must be {'>= 0' if allow_zero else '> 0'} (SI units), got {x:g}")
+    return x
+
+
+def _check_keys(kind: str, where: str, entry: Mapping[str, Any]) -> None:
+    if not isinstance(entry, Mapping):
+        raise NanoposError(f"{where}: expected a table of keys, got {entry!r}")
+    extra = set(entry) - _ALLOWED[kind]
+    if extra:
+        raise NanoposError(f"{where}: unknown key(s) {', '.join(sorted(extra))}; allowed: "
+                           f"{', '.join(sorted(_ALLOWED[kind]))}")
+    if "name" not in entry:
+        raise NanoposError(f"{where}: missing 'name'")
+
+
+def build(description: Mapping[str, Any]) -> Mechanism:
+    """Validate a mechanism description (dict or parsed TOML) and return a :class:`Mechanism`.
+
+    Every error names the offending element, e.g. ``pfm 'A1.2': 'length' must be > 0``.
+    """
+    if not isinstance(description, Mapping):
+        raise NanoposError("a mechanism description must be a table (dict)")
+    name = str(description.get("name", "user"))
+    extra = set(description) - _TOP
+    if extra:
+        raise NanoposError(f"mechanism '{name}': unknown section(s) {', '.join(sorted(extra))}; "
+                           f"allowed: {', '.join(sorted(_TOP))}")
+    model = description.get("model", "simplified")
+    if model not in ("simplified", "full"):
+        raise NanoposError(f"mechanism '{name}': model must be 'simplified' (Eq. 4.4) or 'full' (Eq. 4.2), got {model!r}")
+    beam = dict(description.get("beam", {}))
+    bad = set(beam) - _BEAM_KEYS
+    if bad:
+        raise NanoposError(f"mechanism '{name}': unknown beam key(s) {', '.join(sorted(bad))}; allowed: "
+                           f"{', '.join(sorted(_BEAM_KEYS))}")
+
+    stages: list[tuple[str, float]] = []
+    for k, st in enumerate(description.get("stage", [])):
+        where = f"stage #{k + 1}"
+        _check_keys("stage", where, st)
+        sname = str(st["name"])
+        where = f"stage '{sname}'"
+        if sname == GROUND:
+            raise NanoposError(f"{where}: 'ground' is reserved for the fixed frame")
+        if sname in (s for s, _ in stages):
+            raise NanoposError(f"{where}: duplicate stage name")
+        if "mass" not in st:
+            raise NanoposError(f"{where}: missing 'mass' [kg]")
+        stages.append((sname, _num(where, "mass", st["mass"], positive=True)))
+    if not stages:
+        raise NanoposError(f"mechanism '{name}': no stages defined")
+    known = {s for s, _ in stages} | {GROUND}
+
+    def ref(where: str, key: str, s) -> str:
+        s = str(s)
+        if s not in known:
+            raise NanoposError(f"{where}: '{key}' refers to unknown stage '{s}'; stages: "
+                               f"{', '.join(sorted(known))}")
+        return s
+
+    def beam_of(where: str, entry: Mapping[str, Any]) -> dict[str, float]:
+        vals = {}
+        for key in sorted(_BEAM_KEYS):
+            if key in entry:
+                vals[key] = _num(where, key, entry[key], positive=True)
+            elif key in beam:
+                vals[key] = _num(f"mechanism '{name}' beam", key, beam[key], positive=True)
+            else:
+                raise NanoposError(f"{where}: beam '{key}' not given (set it on the element or in [beam])")
+        return vals
+
+    pfms: list[PFMElement] = []
+    names_seen: set[str] = set()
+
+    def add_pfm(where, nm, base, end, axis, entry):
+        if nm in names_seen:
+            raise NanoposError(f"{where}: duplicate element name '{nm}'")
+        names_seen.add(nm)
+        if base == end:
+            raise NanoposError(f"{where}: base and end are the same stage '{base}'")
+        sf = _num(where, "stiffness_factor", entry.get("stiffness_factor", 1.0), positive=True)
+        pfms.append(PFMElement(nm, base, end, axis, stiffness_factor=sf, **beam_of(where, entry)))
+
+    for k, e in enumerate(description.get("pfm", [])):
+        where = f"pfm #{k + 1}"
+        _check_keys("pfm", where, e)
+        where = f"pfm '{e['name']}'"
+        for key in ("base", "end", "beam_axis_deg"):
+            if key not in e:
+                raise NanoposError(f"{where}: missing '{key}'")
+        add_pfm(where, str(e["name"]), ref(where, "base", e["base"]), ref(where, "end", e["end"]),
+                _num(where, "beam_axis_deg", e["beam_axis_deg"]), e)
+
+    for k, e in enumerate(description.get("dpfm", [])):
+        where = f"dpfm #{k + 1}"
+        _check_keys("dpfm", where, e)
+        where = f"dpfm '{e['name']}'"
+        for key in ("ends", "secondary", "beam_axis_deg"):
+            if key not in e:
+                raise NanoposError(f"{where}: missing '{key}'")
+        ends = e["ends"]
+        if not isinstance(ends, (list, tuple)) or len(ends) != 2:
+            raise NanoposError(f"{where}: 'ends' must list two stages, e.g. ends = [\"1\", \"ground\"]")
+        sec = ref(where, "secondary", e["secondary"])
+        if sec == GROUND:
+            raise NanoposError(f"{where}: the secondary stage cannot be ground")
+        a, b = ref(where, "ends[0]", ends[0]), ref(where, "ends[1]", ends[1])
+        if sec in (a, b) or a == b:
+            raise NanoposError(f"{where}: ends and secondary must be three different stages")
+        axis = _num(where, "beam_axis_deg", e["beam_axis_deg"])
+        # folded DPFM: both PFMs have their base on the secondary stage, beams pointing the
+        # same way, so the two kinematic errors cancel for equal deflections (Eq. 4.9)
+        add_pfm(where, f"{e['name']}.1", sec, a, axis, e)
+        add_pfm(where, f"{e['name']}.2", sec, b, axis, e)
+
+    springs = []
+    for k, e in enumerate(description.get("spring", [])):
+        where = f"spring #{k + 1}"
+        _check_keys("spring", where, e)
+        where = f"spring '{e['name']}'"
+        sts = e.get("stages")
+        if not isinstance(sts, (list, tuple)) or len(sts) != 2:
+            raise NanoposError(f"{where}: 'stages' must list two stages (one may be \"ground\")")
+        a, b = ref(where, "stages[0]", sts[0]), ref(where, "stages[1]", sts[1])
+        if a == b:
+            raise NanoposError(f"{where}: a spring needs two different stages")
+        if "stiffness" not in e or "axis_deg" not in e:
+            raise NanoposError(f"{where}: needs 'stiffness' [N/m] and 'axis_deg'")
+        springs.append((str(e["name"]), a, b, _num(where, "axis_deg", e["axis_deg"]),
+                        _num(where, "stiffness", e["stiffness"], positive=True)))
+
+    rollers = []
+    for k, e in enumerate(description.get("roller", [])):
+        where = f"roller #{k + 1}"
+        _check_keys("roller", where, e)
+        where = f"roller '{e['name']}'"
+        if "stage" not in e or "free_axis_deg" not in e:
+            raise NanoposError(f"{where}: needs 'stage' and 'free_axis_deg'")
+        st = ref(where, "stage", e["stage"])
+        if st == GROUND:
+            raise NanoposError(f"{where}: ground cannot ride on a roller")
+        rollers.append((str(e["name"]), st, _num(where, "free_axis_deg", e["free_axis_deg"])))
+
+    def ports(kind):
+        out = []
+        for k, e in enumerate(description.get(kind, [])):
+            where = f"{kind} #{k + 1}"
+            _check_keys(kind, where, e)
+            where = f"{kind} '{e['name']}'"
+            if "stage" not in e or "axis_deg" not in e:
+                raise NanoposError(f"{where}: needs 'stage' and 'axis_deg'")
+            st = ref(where, "stage", e["stage"])
+            if st == GROUND:
+                raise NanoposError(f"{where}: cannot act on ground")
+            out.append((str(e["name"]), st, _num(where, "axis_deg", e["axis_deg"])))
+        return tuple(out)
+
+    bcm = dict(description.get("bcm", {}))
+    bad = set(bcm) - {"a", "r", "i"}
+    if bad:
+        raise NanoposError(f"mechanism '{name}': unknown bcm coefficient(s) {', '.join(sorted(bad))}; allowed: a, r, i")
+
+    mech = Mechanism(name, tuple(stages), tuple(pfms), tuple(springs), tuple(rollers), ports("input"),
+                     ports("output"), model, dict(description.get("operating_point", {})),
+                     {k: float(v) for k, v in bcm.items()}, str(description.get("description", "")))
+    _check_connectivity(mech)
+    return mech
+
+
+def _check_connectivity(mech: Mechanism) -> None:
+    used: dict[str, int] = {s: 0 for s in mech.stage_names}
+    for e in mech.pfms:
+        for s in (e.base, e.end):
+            if s != GROUND:
+                used[s] += 1
+    for _, a, b, _, _ in mech.springs:
+        for s in (a, b):
+            if s != GROUND:
+                used[s] += 1
+    for _, s, _ in mech.rollers:
+        used[s] += 1
+    lonely = [s for s, n in used.items() if n == 0]
+    if lonely:
+        raise NanoposError(f"mechanism '{mech.name}': stage '{lonely[0]}' has no connection "
+                           "(no PFM, DPFM, spring or roller attaches it)")
+
+
+# ---------------------------------------------------------------------------------------------
+# compiled, batched numerics
+
+
+@dataclass
+class Compiled:
+    """Arrays of a mechanism, ready for batched evaluation (N = 2 x number of stages)."""
+
+    mech: Mechanism
+    mass: np.ndarray          # (n_stage,) kg
+    W: np.ndarray             # (n_pfm, N) transverse selectors v.d
+    A: np.ndarray             # (n_pfm, N) axial selectors u.d
+    gamma: np.ndarray         # (n_pfm,) i/L [1/m]
+    k_pfm: np.ndarray         # (n_pfm,) transverse stiffness 2 a EI/L^3 [N/m]
+    scale: np.ndarray         # (n_pfm,) EI/L^3 [N/m]
+    length: np.ndarray        # (n_pfm,) m
+    t_over_l: np.ndarray      # (n_pfm,)
+    R: np.ndarray             # (n_roll, N) roller constraint rows
+    K_spring: np.ndarray      # (N, N)
+    B: np.ndarray             # (N, n_in)
+    C: np.ndarray             # (n_out, N)
+    r_coef: float
+    full: bool
+
+    @property
+    def n(self) -> int:
+        return self.W.shape[1]
+
+    @property
+    def n_pfm(self) -> int:
+        return self.W.shape[0]
+
+    @property
+    def n_rigid(self) -> int:
+        return self.R.shape[0] + (0 if self.full else self.n_pfm)
+
+
+def _selector(mech: Mechanism, stage: str, direction: np.ndarray) -> np.ndarray:
+    row = np.zeros(mech.n_coords)
+    if stage == GROUND:
+        return row
+    j = mech.stage_index(stage)
+    row[2 * j:2 * j + 2] = direction
+    return row
+
+
+def compile_mechanism(mech: Mechanism) -> Compiled:
+    """Turn a :class:`Mechanism` into the selector arrays used by the batched numerics."""
+    a_c = mech.bcm.get("a", _pfm.BCM_A)
+    i_c = mech.bcm.get("i", _pfm.BCM_I)
+    r_c = mech.bcm.get("r", _pfm.BCM_R)
+    n = mech.n_coords
+    W = np.zeros((len(mech.pfms), n))
+    A = np.zeros((len(mech.pfms), n))
+    gamma = np.zeros(len(mech.pfms))
+    k = np.zeros(len(mech.pfms))
+    scale = np.zeros(len(mech.pfms))
+    length = np.zeros(len(mech.pfms))
+    tl = np.zeros(len(mech.pfms))
+    for j, e in enumerate(mech.pfms):
+        u = _unit(e.beam_axis_deg)
+        v = np.array([-u[1], u[0]])
+        W[j] = _selector(mech, e.end, v) - _selector(mech, e.base, v)
+        A[j] = _selector(mech, e.end, u) - _selector(mech, e.base, u)
+        gamma[j] = i_c / e.length
+        scale[j] = e.stiffness_scale
+        k[j] = 2.0 * a_c * scale[j] * e.stiffness_factor
+        length[j] = e.length
+        tl[j] = e.thickness / e.length
+    R = np.zeros((len(mech.rollers), n))
+    for j, (_, st, ax) in enumerate(mech.rollers):
+        f = _unit(ax)
+        R[j] = _selector(mech, st, np.array([-f[1], f[0]]))
+    Ks = np.zeros((n, n))
+    for _, a, b, ax, kk in mech.springs:
+        s = _selector(mech, b, _unit(ax)) - _selector(mech, a, _unit(ax))
+        Ks += kk * np.outer(s, s)
+    B = np.stack([_selector(mech, st, _unit(ax)) for _, st, ax in mech.inputs], axis=1) if mech.inputs \
+        else np.zeros((n, 0))
+    C = np.stack([_selector(mech, st, _unit(ax)) for _, st, ax in mech.outputs], axis=0) if mech.outputs \
+        else np.zeros((0, n))
+    mass = np.array([m for _, m in mech.stages])
+    return Compiled(mech, mass, W, A, gamma, k, scale, length, tl, R, Ks, B, C, r_c, mech.model == "full")
+
+
+def _batch(x, B: int, shape: tuple[int, ...], name: str) -> np.ndarray:
+    arr = np.asarray(1.0 if x is None else x, dtype=float)
+    try:
+        return np.broadcast_to(arr, (B,) + shape).astype(float)
+    except ValueError:
+        raise NanoposError(f"{name} must broadcast to {(B,) + shape}, got shape {arr.shape}") from None
+
+
+def stiffness_matrix(cm: Compiled, k_factor: np.ndarray) -> np.ndarray:
+    """Elastic stiffness K = sum_e k_e w_e w_e^T + springs [N/m], batched (B, N, N)."""
+    kk = k_factor * cm.k_pfm  # (B, n_pfm)
+    return np.einsum("be,ei,ej->bij", kk, cm.W, cm.W, optimize=True) + cm.K_spring
+
+
+def mass_matrix(cm: Compiled, m_factor: np.ndarray) -> np.ndarray:
+    """Diagonal mass matrix [kg] (B, N, N) from per-stage mass factors (B, n_stage)."""
+    m = np.repeat(m_factor * cm.mass, 2, axis=-1)
+    out = np.zeros(m.shape + (m.shape[-1],))
+    idx = np.arange(m.shape[-1])
+    out[:, idx, idx] = m
+    return out
+
+
+def _constraint_parts(cm: Compiled, q: np.ndarray, k_factor: np.ndarray):
+    """Relation values g, Jacobians G, compliances c and Hessian weights for all relations.
+
+    Relation order: PFM axial relations (n_pfm), then rollers.
+    """
+    Bn = q.shape[0]
+    y = q @ cm.W.T                                  # (B, n_pfm) transverse deflections [m]
+    g_p = q @ cm.A.T - cm.gamma * y**2              # Eq. (4.2)/(4.4) residual
+    G_p = cm.A[None] - 2.0 * (cm.gamma * y)[..., None] * cm.W[None]
+    if cm.full:
+        cx = _pfm.axial_compliance(y / cm.length, cm.t_over_l, cm.r_coef)
+        c_p = cx / (cm.scale * k_factor)            # L^3 c_x/(EI) [m/N]
+    else:
+        c_p = np.zeros_like(y)
+    g_r = q @ cm.R.T
+    G_r = np.broadcast_to(cm.R, (Bn,) + cm.R.shape)
+    g = np.concatenate([g_p, g_r], axis=1)
+    G = np.concatenate([G_p, G_r], axis=1)
+    c = np.concatenate([c_p, np.zeros_like(g_r)], axis=1)
+    return g, G, c
+
+
+def geometric_stiffness(cm: Compiled, lam: np.ndarray) -> np.ndarray:
+    """sum_e lambda_e Hess(g_e) = -2 W^T diag(lambda_e i/L) W [N/m], batched."""
+    lp = lam[:, :cm.n_pfm] * cm.gamma
+    return -2.0 * np.einsum("be,ei,ej->bij", lp, cm.W, cm.W, optimize=True)
+
+
+@dataclass
+class Equilibrium:
+    """Static equilibrium (batched): coordinates q [m], relation multipliers (axial forces) [N]."""
+
+    q: np.ndarray
+    lam: np.ndarray
+    load_scale: np.ndarray    # magnitude of the operating-point force [N] per batch member
+    iterations: int
+
+
+def equilibrium(cm: Compiled, force_dir: np.ndarray, *, force: np.ndarray | None = None,
+                target: tuple[np.ndarray, np.ndarray] | None = None,
+                k_factor: np.ndarray | None = None, tol: float = 1e-12, max_iter: int = 50) -> Equilibrium:
+    """Nonlinear static equilibrium under a load ``s * force_dir`` (Newton on the KKT system).
+
+    Either ``force`` (B,) [N] gives ``s``, or ``target = (c_row (N,), value (B,) [m])`` asks for
+    the ``s`` that puts ``c_row . q`` at ``value``.  Solves ``K q - s f + G^T lam = 0``,
+    ``g(q) - c lam = 0``.
+    """
+    N = cm.n
+    if force is None and target is None:
+        raise NanoposError("equilibrium needs a force or a target displacement")
+    Bn = len(force) if force is not None else len(target[1])
+    kf = _batch(k_factor, Bn, (cm.n_pfm,), "stiffness factors")
+    K = stiffness_matrix(cm, kf)
+    nrel = cm.n_pfm + cm.R.shape[0]
+    q = np.zeros((Bn, N))
+    lam = np.zeros((Bn, nrel))
+    s = np.asarray(force, dtype=float).copy() if force is not None else np.zeros(Bn)
+    fdir = np.asarray(force_dir, dtype=float)
+    extra = 1 if target is not None else 0
+    size = N + nrel + extra
+    it = 0
+    for it in range(1, max_iter + 1):
+        g, G, c = _constraint_parts(cm, q, kf)
+        r1 = np.einsum("bij,bj->bi", K, q) - s[:, None] * fdir + np.einsum("bki,bk->bi", G, lam)
+        r2 = g - c * lam
+        res = [r1, r2]
+        J = np.zeros((Bn, size, size))
+        J[:, :N, :N] = K + geometric_stiffness(cm, lam)
+        J[:, :N, N:N + nrel] = np.swapaxes(G, 1, 2)
+        J[:, N:N + nrel, :N] = G
+        idx = np.arange(nrel)
+        J[:, N + idx, N + idx] = -c
+        if target is not None:
+            crow, val = target
+            res.append((q @ crow - val)[:, None])
+            J[:, :N, -1] = -fdir
+            J[:, -1, :N] = crow
+        rvec = np.concatenate(res, axis=1)
+        try:
+            dx = np.linalg.solve(J, -rvec[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            raise NanoposError(f"mechanism '{cm.mech.name}': static equilibrium is singular "
+                               "(an unconstrained DoF or redundant constraints)") from None
+        q = q + dx[:, :N]
+        lam = lam + dx[:, N:N + nrel]
+        if target is not None:
+            s = s + dx[:, -1]
+        scale = max(1e-9, float(np.max(np.abs(q))) if q.size else 1.0)
+        if np.max(np.abs(dx[:, :N])) <= tol * max(scale, 1e-3) and it > 1:
+            break
+    else:
+        raise NanoposError(f"mechanism '{cm.mech.name}': static equilibrium did not converge "
+                           f"in {max_iter} Newton steps (operating point beyond the model's range?)")
+    return Equilibrium(q, lam, s, it)
+
+
+@dataclass
+class Linearized:
+    """Linearised model M z'' + K z = b u, y = c z in independent coordinates (batched).
+
+    ``T`` maps the reduced coordinates z to all stage coordinates q = T z.
+    """
+
+    M: np.ndarray     # (B, n, n) kg
+    K: np.ndarray     # (B, n, n) N/m
+    b: np.ndarray     # (B, n, n_in)
+    c: np.ndarray     # (B, n_out, n)
+    T: np.ndarray     # (B, N, n)
+    coord_names: list[str]
+    input_names: list[str]
+    output_names: list[str]
+
+
+def linearize(cm: Compiled, eq: Equilibrium, *, m_factor: np.ndarray | None = None,
+              k_factor: np.ndarray | None = None, geometric: bool = True) -> Linearized:
+    """Linearise about a static equilibrium; constraints are eliminated by a null-space basis.
+
+    Tangent stiffness: elastic K + geometric sum(lambda Hess g) (dropped if ``geometric`` is
+    False) + compliant relations G_c^T diag(1/c) G_c (``model='full'``).
+    """
+    Bn = eq.q.shape[0]
+    kf = _batch(k_factor, Bn, (cm.n_pfm,), "stiffness factors")
+    mf = _batch(m_factor, Bn, (len(cm.mass),), "mass factors")
+    K = stiffness_matrix(cm, kf)
+    if geometric:
+        K = K + geometric_stiffness(cm, eq.lam)
+    g, G, c = _constraint_parts(cm, eq.q, kf)
+    if cm.full:
+        Gc = G[:, :cm.n_pfm]
+        cc = c[:, :cm.n_pfm]
+        K = K + np.einsum("bki,bk,bkj->bij", Gc, 1.0 / cc, Gc)
+        Gr = G[:, cm.n_pfm:]
+    else:
+        Gr = G
+    N = cm.n
+    nr = Gr.shape[1]
+    if nr:
+        _, sv, vh = np.linalg.svd(Gr, full_matrices=True)
+        if np.any(sv[:, -1] < 1e-9 * np.maximum(sv[:, 0], 1e-30)):
+            raise NanoposError(f"mechanism '{cm.mech.name}': redundant constraints (two rollers or PFMs "
+                               "constrain the same motion)")
+        T = np.swapaxes(vh[:, nr:, :], 1, 2)
+    else:
+        T = np.broadcast_to(np.eye(N), (Bn, N, N)).copy()
+    M = mass_matrix(cm, mf)
+    Tt = np.swapaxes(T, 1, 2)
+    Mr = Tt @ M @ T
+    Kr = Tt @ K @ T
+    Kr = 0.5 * (Kr + np.swapaxes(Kr, 1, 2))
+    br = Tt @ cm.B
+    cr = cm.C @ T
+    n = T.shape[2]
+    return Linearized(Mr, Kr, br, cr, T, [f"z{j + 1}" for j in range(n)],
+                      [n_ for n_, _, _ in cm.mech.inputs], [n_ for n_, _, _ in cm.mech.outputs])
+
+
+def check_stable(cm: Compiled, lin: Linearized) -> None:
+    """Raise a message naming the stage/axis of an unconstrained (zero-stiffness) DoF."""
+    w = np.linalg.eigvalsh(lin.K)
+    scale = np.max(np.abs(w), axis=1)
+    bad = np.nonzero(w[:, 0] <= 1e-9 * scale)[0]
+    if bad.size:
+        b = bad[0]
+        vals, vecs = np.linalg.eigh(lin.K[b])
+        full = lin.T[b] @ vecs[:, 0]
+        j = int(np.argmax(np.abs(full)))
+        names = cm.mech.coord_names()
+        if vals[0] < -1e-9 * scale[b]:
+            raise NanoposError(f"mechanism '{cm.mech.name}': unstable at this operating point (negative "
+                               f"tangent stiffness, mostly along {names[j]}); the axial loads buckle a PFM")
+        raise NanoposError(f"mechanism '{cm.mech.name}': unconstrained DoF along {names[j]} (no PFM, "
+                           "spring or roller restrains it)")
+
+
+def direction_vector(mech: Mechanism, stage: str, axis_deg: float) -> np.ndarray:
+    """Coordinate selector of ``stage`` along ``axis_deg`` (N,)."""
+    if stage not in mech.stage_names:
+        mech.stage_index(stage)
+    return _selector(mech, stage, _unit(axis_deg))
+
+
+def mass_factors(mech: Mechanism, deviations_pct: Mapping[str, float] | None) -> np.ndarray:
+    """Per-stage mass factors 1 + delta/100, Eq. (4.18), from {stage: percent}."""
+    f = np.ones(len(mech.stages))
+    for st, pct in (deviations_pct or {}).items():
+        j = mech.stage_index(str(st))
+        if not math.isfinite(pct) or pct <= -100:
+            raise NanoposError(f"mass deviation of stage '{st}' must be > -100 %, got {pct}")
+        f[j] = 1.0 + pct / 100.0
+    return f
+
+
+def stiffness_factors(mech: Mechanism, deviations_pct: Mapping[str, float] | None) -> np.ndarray:
+    """Per-PFM stiffness factors from {pfm name or dpfm name: percent} (times the element's own factor)."""
+    names = [e.name for e in mech.pfms]
+    f = np.array([e.stiffness_factor for e in mech.pfms])
+    for key, pct in (deviations_pct or {}).items():
+        hit = [j for j, n in enumerate(names) if n == key or n.rsplit(".", 1)[0] == key]
+        if not hit:
+            raise NanoposError(f"no PFM or DPFM named '{key}'; PFMs: {', '.join(names)}")
+        if not math.isfinite(pct) or pct <= -100:
+            raise NanoposError(f"stiffness deviation of '{key}' must be > -100 %, got {pct}")
+        f[hit] *= 1.0 + pct / 100.0
+    return f
+
+
+def stages_of(mech: Mechanism, names: Sequence[str]) -> list[int]:
+    return [mech.stage_index(n) for n in names]

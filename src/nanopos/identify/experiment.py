@@ -1,0 +1,256 @@
+"""Identification experiments: excite a rig, estimate the FRF, fit a model (§3.2.1, §5.2).
+
+A *rig* is any callable mapping an input record u [V] to an output record y [m] at a
+sample rate fs [Hz] - the digital twin (``nanopos.sim.SingleAxisTwin.run_open_loop``), a
+wrapper around recorded hardware, or :class:`LinearRig` (a thesis transfer function with
+encoder noise and quantisation, used only to test this module without the twin).
+
+:func:`chirp_identification` reproduces the thesis workflow: a periodic chirp from
+f_min to f_max whose amplitude is scheduled from a prior model so that the stage stays
+within a displacement bound (10 um in §3.2.1), a pilot-based rescale if the measured
+peak exceeds the bound, the periodic FRF estimator with noise variance, log-binning and
+an invfreqs-equivalent fit of chosen orders.
+
+:func:`identify_on_twin` runs it on ``nanopos.sim`` (single-axis or the Y axis of the XY
+twin) with the thesis' model structure (Eq. 3.1: 2/5; Eq. 5.2: 9/11 with the fixed
+(s - 7500)/(s + 7500) pair).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from nanopos.errors import NanoposError
+from nanopos.identify import excitation as exc
+from nanopos.identify.fit import FitResult, fit_report, fit_tf, fit_with_delay_search, nmp_pair
+from nanopos.identify.frf import FRF, log_bin, periodic_estimate
+
+Progress = Callable[[str, float], None]
+
+
+@dataclass
+class ChirpDesign:
+    """Experiment design (SI): band [Hz], sweep law, period [s], number of averaged periods,
+    transient periods skipped, displacement bound [m], actuator range [V], amplitude
+    margin on the prior model, and the fraction of the period tapered at each end."""
+
+    f_min: float = 1.0
+    f_max: float = 1000.0
+    method: str = "logarithmic"
+    period_s: float = 2.0
+    n_periods: int = 4
+    n_skip: int = 1
+    bound_m: float = 10e-6
+    u_max: float = 10.0
+    margin: float = 0.5
+    taper_fraction: float = 0.02
+
+
+@dataclass
+class IdentificationResult:
+    """Everything an identification run produced (SI units)."""
+
+    frf: FRF
+    frf_fit: FRF
+    fit: FitResult
+    report: list[dict]
+    fs: float
+    u: np.ndarray
+    y: np.ndarray
+    peak_displacement_m: float
+    design: ChirpDesign | None = None
+    notes: list[str] = field(default_factory=list)
+
+
+class LinearRig:
+    """A transfer function G(s) [m/V] sampled with ZOH at fs, plus white position noise
+    (``noise_rms`` [m]) and encoder quantisation (``quantum`` [m]).
+
+    Test stand-in for the twin; simulation is vectorised (scipy ``sosfilt``).
+    """
+
+    def __init__(self, G, fs: float = 10_000.0, noise_rms: float = 0.0, quantum: float = 0.0, seed: int = 0):
+        num = np.trim_zeros(np.asarray(G.num[0][0], dtype=float), "f")
+        den = np.asarray(G.den[0][0], dtype=float)
+        if num.size > den.size:
+            raise NanoposError("LinearRig needs a proper transfer function")
+        z, p = np.roots(num), np.roots(den)
+        k = num[0] / den[0]
+        if np.min(np.abs(p[:, None] - p[None, :]) + np.eye(p.size) * 1e300) < 1e-9 * np.max(np.abs(p)):
+            raise NanoposError("LinearRig needs distinct poles")
+        # exact ZOH equivalent of the modal (partial-fraction) form: G = D + sum r_i/(s - p_i);
+        # r_i = k prod(p_i - z) / prod_{j != i}(p_i - p_j) is well conditioned even at order 11
+        diff = p[:, None] - p[None, :]
+        np.fill_diagonal(diff, 1.0)
+        self._r = k * np.prod(p[:, None] - z[None, :], axis=1) / np.prod(diff, axis=1) if z.size else \
+            k / np.prod(diff, axis=1)
+        self._d = k if num.size == den.size else 0.0
+        T = 1.0 / fs
+        self._a = np.exp(p * T)
+        self._b = np.where(np.abs(p) > 0, self._r * (self._a - 1) / np.where(p == 0, 1, p), self._r * T)
+        self.fs = float(fs)
+        self.noise_rms = float(noise_rms)
+        self.quantum = float(quantum)
+        self._rng = np.random.default_rng(seed)
+
+    def __call__(self, u: np.ndarray) -> np.ndarray:
+        from scipy import signal
+
+        u = np.asarray(u, dtype=float)
+        y = self._d * u
+        for a, b in zip(self._a, self._b):  # one vectorised filter per pole (not per sample)
+            y = y + np.real(signal.lfilter([0.0, b], [1.0, -a], u))
+        if self.noise_rms:
+            y = y + self._rng.normal(0.0, self.noise_rms, y.size)
+        if self.quantum:
+            y = self.quantum * np.round(y / self.quantum)
+        return y
+
+
+def _peak(y: np.ndarray) -> float:
+    return float(np.max(np.abs(y - np.mean(y))))
+
+
+def chirp_excitation(design: ChirpDesign, fs: float, prior_gain: Callable[[np.ndarray], np.ndarray] | None):
+    """One period of the scheduled chirp and the full periodic input record [V]."""
+    if prior_gain is None:
+        amp = design.u_max
+    else:
+        amp = exc.amplitude_schedule(prior_gain, design.bound_m, design.u_max, design.margin)
+    _, u1 = exc.chirp_signal(design.f_min, design.f_max, design.period_s, fs, amp, design.method,
+                             taper_s=design.taper_fraction * design.period_s)
+    return u1, exc.repeat_periods(u1, design.n_skip + design.n_periods)
+
+
+def chirp_identification(rig: Callable[[np.ndarray], np.ndarray], fs: float, nb: int, na: int,
+                         design: ChirpDesign | None = None,
+                         prior_gain: Callable[[np.ndarray], np.ndarray] | None = None,
+                         known=None, delay_s: float | str = "estimate", method: str = "sk",
+                         per_decade: int = 50, weights="relative", max_reruns: int = 2,
+                         progress: Progress | None = None) -> IdentificationResult:
+    """Run the §3.2.1 workflow on ``rig`` and fit a B/A model of orders nb/na.
+
+    ``prior_gain(f_hz)`` -> |G| [m/V] schedules the chirp amplitude (None: constant
+    ``u_max``).  If the measured peak displacement exceeds ``design.bound_m`` the input is
+    scaled down (linear response assumed) and the experiment rerun, up to ``max_reruns``.
+    ``delay_s`` [s] is a fixed known delay, or ``"estimate"`` to search it in [0, 10/fs]
+    (see :func:`~nanopos.identify.fit.fit_with_delay_search`).
+    """
+    design = design or ChirpDesign()
+    say = progress or (lambda msg, frac: None)
+    u1, u = chirp_excitation(design, fs, prior_gain)
+    n_period = u1.size
+    notes = []
+    for attempt in range(max_reruns + 1):
+        say(f"running chirp experiment ({u.size / fs:.0f} s of data)", 0.1 + 0.1 * attempt)
+        y = np.asarray(rig(u), dtype=float)
+        if y.shape != u.shape:
+            raise NanoposError(f"rig returned {y.shape} samples for an input of {u.shape}")
+        peak = _peak(y)
+        if peak <= design.bound_m:
+            break
+        u, k = exc.scale_to_bound(u, y, design.bound_m, 0.9)
+        notes.append(f"peak {peak * 1e6:.2f} um exceeded the {design.bound_m * 1e6:g} um bound; input scaled by {k:.3f}")
+    else:
+        raise NanoposError(f"the stage stays above the {design.bound_m * 1e6:g} um bound after {max_reruns} rescales")
+    say("estimating the frequency response", 0.5)
+    frf = periodic_estimate(u, y, fs, n_period, design.n_skip)
+    frf = frf.band(design.f_min, design.f_max)
+    frf_fit = log_bin(frf, per_decade) if per_decade else frf
+    say("fitting the transfer function", 0.7)
+    if isinstance(delay_s, str):
+        if delay_s != "estimate":
+            raise NanoposError(f"delay must be a number of seconds or 'estimate', got '{delay_s}'")
+        fit = fit_with_delay_search(frf_fit, nb, na, 10.0 / fs, method=method, known=known, weights=weights)
+    else:
+        fit = fit_tf(frf_fit, nb, na, method=method, known=known, delay_s=float(delay_s), weights=weights)
+    rep = fit_report(frf, fit)
+    say("done", 1.0)
+    return IdentificationResult(frf, frf_fit, fit, rep, fs, u, y, peak, design, notes)
+
+
+# --------------------------------------------------------------------------- on the twin
+
+TWIN_SYSTEMS = ("single-axis", "xy")
+
+
+def twin_setup(system: str) -> dict:
+    """Thesis model structure and prior for ``system``: orders, known factor, prior model.
+
+    single-axis: Eq. (3.1), orders 2/5, no fixed factor; xy (Y axis): Eq. (5.2), orders 9/11
+    with the fixed NMP pair (s - 7500)/(s + 7500).  The prior (the thesis model itself) is
+    only used to schedule the chirp amplitude, never as a fit target.
+    """
+    from nanopos.plant import linear
+
+    if system == "single-axis":
+        return {"nb": 2, "na": 5, "known": None, "prior": linear.single_axis_plant(),
+                "equation": "Eq. (3.1)"}
+    if system == "xy":
+        return {"nb": 9, "na": 11, "known": nmp_pair(7500.0), "prior": linear.xy_plant(),
+                "equation": "Eq. (5.2)"}
+    raise NanoposError(f"unknown twin '{system}'; choose from {', '.join(TWIN_SYSTEMS)}")
+
+
+def twin_available() -> bool:
+    """Whether the digital twin (``nanopos.sim``) can be imported."""
+    try:
+        from nanopos.sim import SingleAxisTwin, XYTwin  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def twin_rig(system: str, seed: int = 0):
+    """(rig callable u[V] -> y[m], fs [Hz]) for the twin; XY drives and reads the Y axis."""
+    if system not in TWIN_SYSTEMS:
+        raise NanoposError(f"unknown twin '{system}'; choose from {', '.join(TWIN_SYSTEMS)}")
+    try:
+        from nanopos.sim import SingleAxisTwin, XYTwin
+    except ImportError as e:
+        raise NanoposError(f"the digital twin (nanopos.sim) is not available: {e}") from None
+    if system == "single-axis":
+        twin = SingleAxisTwin(seed=seed)
+        return (lambda u: np.asarray(twin.run_open_loop(u), dtype=float)), float(twin.fs)
+    twin = XYTwin(seed=seed)
+
+    def rig(u):
+        U = np.column_stack([np.zeros_like(u), u])
+        Y = np.asarray(twin.run_open_loop(U), dtype=float)
+        return Y[:, 1]
+
+    return rig, float(twin.fs)
+
+
+def identify_on_twin(system: str = "single-axis", seed: int = 0, design: ChirpDesign | None = None,
+                     method: str = "sk", nb: int | None = None, na: int | None = None,
+                     progress: Progress | None = None, allow_surrogate: bool = False,
+                     delay_s: float | str = "estimate") -> IdentificationResult:
+    """Chirp identification of the twin with the thesis' model structure (see :func:`twin_setup`).
+
+    With ``allow_surrogate`` and no ``nanopos.sim``, a :class:`LinearRig` of the thesis
+    model with 4 nm RMS noise and 5 nm quantisation (§3.2, §3.3) stands in; the result's
+    ``notes`` say so.
+    """
+    setup = twin_setup(system)
+    notes = []
+    if twin_available():
+        rig, fs = twin_rig(system, seed)
+    elif allow_surrogate:
+        rig, fs = LinearRig(setup["prior"], 10_000.0, 4e-9, 5e-9, seed), 10_000.0
+        notes.append("nanopos.sim not available: ran on a linear surrogate of "
+                     f"{setup['equation']} with 4 nm RMS noise and 5 nm quantisation")
+    else:
+        raise NanoposError("the digital twin (nanopos.sim) is not available")
+    prior = setup["prior"]
+
+    def prior_gain(f_hz):
+        return np.abs(prior(2j * np.pi * np.asarray(f_hz)))
+
+    res = chirp_identification(rig, fs, nb if nb is not None else setup["nb"], na if na is not None else setup["na"],
+                               design, prior_gain, setup["known"], delay_s, method, progress=progress)
+    res.notes = notes + res.notes
+    return res

@@ -1,0 +1,453 @@
+"""Continuous-time transfer-function fitting to frequency-response data (Eqs. 3.1, 5.2).
+
+The thesis fits its plants with MATLAB's ``invfreqs`` [104].  Python has no equivalent
+(scipy issue 4497), so this module provides one:
+
+* :func:`fit_sk` - Levy's linearised least squares (Levy 1959) refined by
+  Sanathanan-Koerner iterations (Sanathanan & Koerner 1963), with per-point weights,
+  chosen numerator/denominator orders, stability enforcement by reflecting unstable poles
+  into the left half plane (as ``invfreqs``/``polystab``), a fixed known delay
+  exp(-s tau) or a fixed known factor such as the NMP pair (s - 7500)/(s + 7500) of
+  Eq. (5.2), and an optional final Gauss-Newton (output-error) refinement like
+  ``invfreqs(..., iter)``;
+* :func:`fit_aaa` - second method: poles from scipy's AAA rational approximation
+  (``scipy.interpolate.AAA``, Nakatsukasa-Sete-Trefethen 2018) applied to the
+  conjugate-symmetric data, reflected stable, then the numerator of the chosen order by
+  weighted linear least squares;
+* :func:`fit_report` - relative error per frequency band;
+* :func:`modal_table`, :func:`first_resonance_hz`, :func:`real_poles_hz` - read the
+  physics (natural frequencies [Hz], damping ratios) off a fitted model.
+
+Frequencies are in Hz at the interface, angular frequencies [rad/s] inside the models.
+Fitting is done in the scaled variable sigma = s / omega0 (omega0 = highest fitted
+angular frequency) to keep the Vandermonde columns well conditioned.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+
+from nanopos.errors import NanoposError
+from nanopos.identify.frf import FRF
+
+
+@dataclass
+class FitResult:
+    """A fitted model ``tf(s) * exp(-s delay_s)``.
+
+    tf : control.TransferFunction (SI: output unit per input unit), including any fixed
+    known factor; delay_s : fixed delay [s] (not part of ``tf``); method : fitter used;
+    orders : (numerator, denominator) degree of ``tf``; iterations : SK iterations run;
+    converged : whether the SK iteration met its tolerance; cost : weighted squared error.
+    """
+
+    tf: object
+    delay_s: float = 0.0
+    method: str = ""
+    orders: tuple[int, int] = (0, 0)
+    iterations: int = 0
+    converged: bool = True
+    cost: float = float("nan")
+    reflected: int = 0
+    info: dict = field(default_factory=dict)
+
+    @property
+    def num(self) -> np.ndarray:
+        """Numerator coefficients in s (highest power first), SI."""
+        return np.asarray(self.tf.num[0][0], dtype=float)
+
+    @property
+    def den(self) -> np.ndarray:
+        """Denominator coefficients in s (highest power first, monic), SI."""
+        return np.asarray(self.tf.den[0][0], dtype=float)
+
+    def poles(self) -> np.ndarray:
+        """Poles [rad/s]."""
+        return np.roots(self.den)
+
+    def zeros(self) -> np.ndarray:
+        """Zeros [rad/s]."""
+        return np.roots(self.num)
+
+    def response(self, f_hz: np.ndarray) -> np.ndarray:
+        """Complex response of the model (with delay) at ``f_hz`` [Hz]."""
+        s = 2j * np.pi * np.asarray(f_hz, dtype=float)
+        return np.polyval(self.num, s) / np.polyval(self.den, s) * np.exp(-s * self.delay_s)
+
+    def dc_gain(self) -> float:
+        """Static gain [output/input] (inf for a pole at the origin)."""
+        d = self.den[-1]
+        return float(self.num[-1] / d) if d != 0 else float("inf")
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def nmp_pair(a_rad_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The all-pass factor (s - a)/(s + a) of Eq. (5.2) (a = 7500 rad/s there) as (num, den)."""
+    if not (np.isfinite(a_rad_s) and a_rad_s > 0):
+        raise NanoposError(f"NMP pair frequency must be a positive number of rad/s, got {a_rad_s!r}")
+    return np.array([1.0, -a_rad_s]), np.array([1.0, a_rad_s])
+
+
+def reflect_unstable(poly: np.ndarray) -> tuple[np.ndarray, int]:
+    """Reflect roots with positive real part into the LHP (like MATLAB ``polystab``, s-domain).
+
+    Returns the new real polynomial with the same leading coefficient and how many roots
+    were reflected.  Magnitude response of B/A is unchanged by the reflection.
+    """
+    poly = np.asarray(poly, dtype=float)
+    r = np.roots(poly)
+    bad = r.real > 0
+    if not np.any(bad):
+        return poly, 0
+    r = np.where(bad, -r.real + 1j * r.imag, r)
+    return np.real(poly[0] * np.poly(r)), int(np.count_nonzero(bad))
+
+
+def _weights(frf: FRF, weights) -> np.ndarray:
+    H = frf.response
+    if weights is None or (isinstance(weights, str) and weights == "relative"):
+        w = 1.0 / np.maximum(np.abs(H) ** 2, np.finfo(float).tiny)
+    elif isinstance(weights, str) and weights == "uniform":
+        w = np.ones(H.size)
+    elif isinstance(weights, str) and weights == "variance":
+        if frf.variance is None:
+            raise NanoposError("weights='variance' needs an FRF with a variance (use the periodic estimator)")
+        w = 1.0 / np.maximum(frf.variance, np.finfo(float).tiny * np.abs(H) ** 2 + np.finfo(float).tiny)
+    elif isinstance(weights, str) and weights == "coherence":
+        if frf.coherence is None:
+            raise NanoposError("weights='coherence' needs an FRF with a coherence")
+        c = np.clip(frf.coherence, 0, 1 - 1e-12)
+        w = c / (1 - c) / np.maximum(np.abs(H) ** 2, np.finfo(float).tiny)
+    elif isinstance(weights, str):
+        raise NanoposError(f"weights must be 'relative', 'uniform', 'variance', 'coherence' or an array; got '{weights}'")
+    else:
+        w = np.asarray(weights, dtype=float)
+        if w.shape != H.shape or np.any(w < 0) or not np.all(np.isfinite(w)):
+            raise NanoposError(f"weights must be {H.size} finite non-negative numbers")
+    return w / np.max(w)
+
+
+def _prepare(frf: FRF, nb: int, na: int, known, delay_s: float):
+    if not isinstance(frf, FRF):
+        raise NanoposError("fit needs an FRF (see nanopos.identify.frf)")
+    for name, v in (("numerator order", nb), ("denominator order", na)):
+        if int(v) != v or v < 0:
+            raise NanoposError(f"{name} must be a non-negative integer, got {v!r}")
+    kn, kd = (np.array([1.0]), np.array([1.0])) if known is None else (
+        np.atleast_1d(np.asarray(known[0], dtype=float)), np.atleast_1d(np.asarray(known[1], dtype=float)))
+    nb_free, na_free = int(nb) - (kn.size - 1), int(na) - (kd.size - 1)
+    if nb_free < 0 or na_free < 1:
+        raise NanoposError(f"orders ({nb}/{na}) leave nothing to fit after the known factor "
+                           f"of degree {kn.size - 1}/{kd.size - 1}")
+    if nb_free > na_free:
+        raise NanoposError(f"numerator order {nb} exceeds denominator order {na}: the model must be proper")
+    if not np.isfinite(delay_s) or delay_s < 0:
+        raise NanoposError(f"delay must be a non-negative number of seconds, got {delay_s!r}")
+    H = np.asarray(frf.response, dtype=complex)
+    f = np.asarray(frf.f_hz, dtype=float)
+    if f.size < nb_free + na_free + 1:
+        raise NanoposError(f"{f.size} frequency points cannot determine {nb_free + na_free + 1} coefficients")
+    if not np.all(np.isfinite(H)) or np.any(f <= 0):
+        raise NanoposError("FRF must have finite responses at positive frequencies")
+    s = 2j * np.pi * f
+    Hk = np.polyval(kn, s) / np.polyval(kd, s) * np.exp(-s * delay_s)
+    return f, s, H / Hk, kn, kd, nb_free, na_free
+
+
+def _assemble(b_sig, a_sig, w0, kn, kd, order_nb, order_na):
+    """Unscale sigma-domain coefficients (ascending) to an s-domain TF times the known factor."""
+    import control
+
+    b = b_sig / w0 ** np.arange(b_sig.size)
+    a = a_sig / w0 ** np.arange(a_sig.size)
+    num = np.polymul(b[::-1], kn) / a[-1]
+    den = np.polymul(a[::-1], kd) / a[-1]
+    den_lead = den[0]
+    return control.tf(num / den_lead, den / den_lead)
+
+
+def _numerator_ls(sig, Hn, a_sig, nb, sw):
+    """Weighted LS numerator (ascending, sigma-domain) for a fixed denominator."""
+    A = np.polyval(a_sig[::-1], sig)
+    M = (sig[:, None] ** np.arange(nb + 1)) / A[:, None] * sw[:, None]
+    rhs = Hn * sw
+    Mr = np.vstack([M.real, M.imag])
+    rr = np.concatenate([rhs.real, rhs.imag])
+    scale = np.linalg.norm(Mr, axis=0)
+    scale[scale == 0] = 1
+    x = np.linalg.lstsq(Mr / scale, rr, rcond=None)[0] / scale
+    return x
+
+
+def _cost(sig, Hn, b_sig, a_sig, w):
+    e = np.polyval(b_sig[::-1], sig) / np.polyval(a_sig[::-1], sig) - Hn
+    return float(np.sum(w * np.abs(e) ** 2))
+
+
+# --------------------------------------------------------------------------- fitters
+
+
+def fit_sk(frf: FRF, nb: int, na: int, weights="relative", max_iter: int = 50, tol: float = 1e-10,
+           stable: bool = True, known: tuple[Sequence[float], Sequence[float]] | None = None,
+           delay_s: float = 0.0, refine: bool = True,
+           on_iteration: Callable[[int, float], None] | None = None) -> FitResult:
+    """invfreqs-equivalent fit of B(s)/A(s) (deg B = nb, deg A = na) to ``frf``.
+
+    Levy's linearisation minimises sum_i w_i |B(s_i) - H_i A(s_i)|^2 (A monic); each
+    Sanathanan-Koerner iteration divides the weights by |A_prev(s_i)|^2 so that the
+    converged solution minimises the true (output) error sum_i w_i |B/A - H_i|^2 to first
+    order.  With ``stable`` unstable roots of A are reflected each iteration.  ``known`` =
+    (num, den) s-polynomials of a fixed factor (e.g. :func:`nmp_pair`), included in nb/na;
+    ``delay_s`` [s] a fixed delay.  ``refine`` runs a final Gauss-Newton output-error
+    minimisation (scipy.optimize.least_squares) from the SK solution.
+
+    ``weights``: 'relative' (1/|H|^2, default; errors are relative), 'uniform', 'variance'
+    (1/var H, from :func:`~nanopos.identify.frf.periodic_estimate`), 'coherence', or an array.
+    """
+    f, s, Hn, kn, kd, nbf, naf = _prepare(frf, nb, na, known, delay_s)
+    w = _weights(frf, weights)
+    w0 = float(np.max(np.abs(s)))
+    sig = s / w0
+    sw = np.sqrt(w)
+    Vb = sig[:, None] ** np.arange(nbf + 1)
+    Va = -Hn[:, None] * sig[:, None] ** np.arange(naf)
+    rhs0 = Hn * sig**naf
+    a = np.zeros(naf + 1)
+    a[-1] = 1.0
+    A_prev = np.ones(sig.size, dtype=complex)
+    converged, reflected, it = False, 0, 0
+    b = np.zeros(nbf + 1)
+    for it in range(1, max_iter + 1):
+        wt = sw / np.abs(A_prev)
+        M = np.hstack([Vb, Va]) * wt[:, None]
+        rhs = rhs0 * wt
+        Mr = np.vstack([M.real, M.imag])
+        rr = np.concatenate([rhs.real, rhs.imag])
+        scale = np.linalg.norm(Mr, axis=0)
+        scale[scale == 0] = 1
+        x = np.linalg.lstsq(Mr / scale, rr, rcond=None)[0] / scale
+        b = x[: nbf + 1]
+        a_new = np.concatenate([x[nbf + 1:], [1.0]])
+        if stable:
+            p, k = reflect_unstable(a_new[::-1])
+            a_new = p[::-1] / p[0]
+            reflected = k
+            if k:
+                b = _numerator_ls(sig, Hn, a_new, nbf, sw)
+        change = np.linalg.norm(a_new - a) / np.linalg.norm(a_new)
+        a = a_new
+        A_prev = np.polyval(a[::-1], sig)
+        if on_iteration is not None:
+            on_iteration(it, _cost(sig, Hn, b, a, w))
+        if change < tol:
+            converged = True
+            break
+    method = "Levy + Sanathanan-Koerner"
+    cost = _cost(sig, Hn, b, a, w)
+    if refine:
+        b2, a2, c2 = _gauss_newton(sig, Hn, b, a, w, stable, nbf)
+        if c2 < cost:
+            b, a, cost = b2, a2, c2
+            method += " + Gauss-Newton"
+    tf = _assemble(b, a, w0, kn, kd, nb, na)
+    return FitResult(tf, delay_s, method, (int(nb), int(na)), it, converged, cost, reflected,
+                     {"omega0_rad_s": w0, "weights": weights if isinstance(weights, str) else "array"})
+
+
+def _gauss_newton(sig, Hn, b, a, w, stable, nbf):
+    """Output-error refinement of (b, a) (ascending, sigma-domain, a monic)."""
+    from scipy.optimize import least_squares
+
+    sw = np.sqrt(w)
+    na = a.size - 1
+
+    def unpack(x):
+        return x[: nbf + 1], np.concatenate([x[nbf + 1:], [1.0]])
+
+    def resid(x):
+        bb, aa = unpack(x)
+        e = (np.polyval(bb[::-1], sig) / np.polyval(aa[::-1], sig) - Hn) * sw
+        return np.concatenate([e.real, e.imag])
+
+    x0 = np.concatenate([b, a[:na]])
+    try:
+        sol = least_squares(resid, x0, method="lm", x_scale="jac", max_nfev=200 * x0.size,
+                            xtol=1e-14, ftol=1e-14, gtol=1e-14)
+    except Exception:  # pragma: no cover - numerical failure keeps the SK solution
+        return b, a, np.inf
+    bb, aa = unpack(sol.x)
+    if stable:
+        p, k = reflect_unstable(aa[::-1])
+        if k:
+            aa = p[::-1] / p[0]
+            bb = _numerator_ls(sig, Hn, aa, nbf, sw)
+    return bb, aa, _cost(sig, Hn, bb, aa, w)
+
+
+def fit_aaa(frf: FRF, nb: int, na: int, weights="relative", stable: bool = True,
+            known: tuple[Sequence[float], Sequence[float]] | None = None, delay_s: float = 0.0) -> FitResult:
+    """Second fitter: AAA poles (scipy.interpolate.AAA) + weighted LS numerator.
+
+    AAA is run on the conjugate-symmetric data {(j w, H), (-j w, conj H)} with
+    ``max_terms = na_free + 1`` (giving na_free poles); the poles are made a real
+    polynomial, reflected stable, and the numerator of degree nb is then the weighted
+    linear least-squares solution for that denominator.  AAA places its poles by
+    minimising the absolute (not relative) error greedily, so it suits data of moderate
+    dynamic range best; see :func:`fit_sk` for the arguments.
+    """
+    try:
+        from scipy.interpolate import AAA
+    except ImportError as exc:  # pragma: no cover - scipy < 1.15
+        raise NanoposError("fit_aaa needs scipy >= 1.15 (scipy.interpolate.AAA)") from exc
+    f, s, Hn, kn, kd, nbf, naf = _prepare(frf, nb, na, known, delay_s)
+    w = _weights(frf, weights)
+    w0 = float(np.max(np.abs(s)))
+    sig = s / w0
+    z = np.concatenate([sig, np.conj(sig)])
+    vals = np.concatenate([Hn, np.conj(Hn)])
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        r = AAA(z, vals, rtol=0.0, max_terms=naf + 1, clean_up=False)
+    poles = np.asarray(r.poles())
+    if poles.size != naf:
+        raise NanoposError(f"AAA returned {poles.size} poles, {naf} were asked for; lower the order")
+    a = np.real(np.poly(poles))[::-1]  # ascending, monic
+    a = a / a[-1]
+    reflected = 0
+    if stable:
+        p, reflected = reflect_unstable(a[::-1])
+        a = p[::-1] / p[0]
+    sw = np.sqrt(w)
+    b = _numerator_ls(sig, Hn, a, nbf, sw)
+    cost = _cost(sig, Hn, b, a, w)
+    tf = _assemble(b, a, w0, kn, kd, nb, na)
+    return FitResult(tf, delay_s, "AAA poles + LS numerator", (int(nb), int(na)), 1, True, cost, reflected,
+                     {"omega0_rad_s": w0, "weights": weights if isinstance(weights, str) else "array"})
+
+
+def fit_tf(frf: FRF, nb: int, na: int, method: str = "sk", **kw) -> FitResult:
+    """Fit with ``method`` = 'sk' (:func:`fit_sk`), 'aaa' (:func:`fit_aaa`) or 'best'.
+
+    'best' runs both and keeps the one with the lower weighted output error, recording the
+    other's cost in ``info['other_cost']``.
+    """
+    if method == "sk":
+        return fit_sk(frf, nb, na, **kw)
+    if method == "aaa":
+        kw.pop("max_iter", None), kw.pop("tol", None), kw.pop("refine", None), kw.pop("on_iteration", None)
+        return fit_aaa(frf, nb, na, **kw)
+    if method == "best":
+        r1 = fit_sk(frf, nb, na, **kw)
+        kw2 = {k: v for k, v in kw.items() if k not in ("max_iter", "tol", "refine", "on_iteration")}
+        try:
+            r2 = fit_aaa(frf, nb, na, **kw2)
+        except NanoposError:
+            return r1
+        best, other = (r1, r2) if r1.cost <= r2.cost else (r2, r1)
+        best.info["other_method"] = other.method
+        best.info["other_cost"] = other.cost
+        return best
+    raise NanoposError(f"fit method must be 'sk', 'aaa' or 'best', got '{method}'")
+
+
+# --------------------------------------------------------------------------- quality and physics
+
+
+DEFAULT_BANDS_HZ = ((1, 10), (10, 100), (100, 1000), (1000, 10000))
+
+
+def fit_report(frf: FRF, fit: FitResult, bands: Sequence[tuple[float, float]] | None = None) -> list[dict]:
+    """Relative error |H_fit - H| / |H| per frequency band [Hz].
+
+    Returns one dict per band with points, median and max relative error, RMS magnitude
+    error [dB] and RMS phase error [deg]; bands without data are omitted.
+    """
+    H = frf.response
+    Hf = fit.response(frf.f_hz)
+    rel = np.abs(Hf - H) / np.abs(H)
+    mag_db = 20 * np.log10(np.abs(Hf) / np.abs(H))
+    ph = np.degrees(np.angle(Hf / H))
+    out = []
+    for lo, hi in (bands or DEFAULT_BANDS_HZ):
+        m = (frf.f_hz >= lo) & (frf.f_hz < hi)
+        if not np.any(m):
+            continue
+        out.append({"band_hz": [float(lo), float(hi)], "points": int(np.count_nonzero(m)),
+                    "median_rel_error": float(np.median(rel[m])), "max_rel_error": float(np.max(rel[m])),
+                    "rms_mag_error_db": float(np.sqrt(np.mean(mag_db[m] ** 2))),
+                    "rms_phase_error_deg": float(np.sqrt(np.mean(ph[m] ** 2)))})
+    return out
+
+
+def modal_table(roots: np.ndarray) -> list[dict]:
+    """Natural frequency [Hz] and damping ratio of each real root / conjugate pair.
+
+    One entry per real root (kind 'real', zeta = +-1) or per pair (kind 'complex', the
+    root with positive imaginary part), sorted by frequency.
+    """
+    out = []
+    for r in np.asarray(roots, dtype=complex):
+        wn = abs(r)
+        if abs(r.imag) <= 1e-9 * max(wn, 1.0):
+            out.append({"kind": "real", "f_hz": wn / (2 * np.pi), "zeta": float(-np.sign(r.real)) if wn else 1.0,
+                        "root": complex(r.real, 0.0)})
+        elif r.imag > 0:
+            out.append({"kind": "complex", "f_hz": wn / (2 * np.pi), "zeta": float(-r.real / wn), "root": complex(r)})
+    out.sort(key=lambda d: d["f_hz"])
+    return out
+
+
+def first_resonance_hz(fit: FitResult, f_min: float = 0.0) -> float:
+    """Natural frequency [Hz] of the lowest complex pole pair above ``f_min`` [Hz]."""
+    for m in modal_table(fit.poles()):
+        if m["kind"] == "complex" and m["f_hz"] >= f_min:
+            return float(m["f_hz"])
+    raise NanoposError("the fitted model has no complex pole pair (no resonance)")
+
+
+def real_poles_hz(fit: FitResult) -> np.ndarray:
+    """Break frequencies [Hz] of the real poles, ascending."""
+    return np.array([m["f_hz"] for m in modal_table(fit.poles()) if m["kind"] == "real"])
+
+
+def fit_with_delay_search(frf: FRF, nb: int, na: int, max_delay_s: float, n_grid: int = 21,
+                          method: str = "sk", **kw) -> FitResult:
+    """Fit with the pure delay [s] chosen in [0, max_delay_s] to minimise the weighted cost.
+
+    A sampled rig lags its continuous model by at least half a sample (zero-order hold of
+    the DAC, T/2 = 50 us at 10 kHz: 18 deg at 1 kHz) plus any computation delay; a
+    low-order rational model cannot absorb that lag and would bend its poles to mimic it.
+    The delay is scanned on ``n_grid`` points, then refined by bounded scalar
+    minimisation around the best one.  ``info['delay_scan']`` holds the scan.
+    """
+    from scipy.optimize import minimize_scalar
+
+    if not (np.isfinite(max_delay_s) and max_delay_s > 0):
+        raise NanoposError(f"max_delay_s must be a positive number of seconds, got {max_delay_s!r}")
+    kw.pop("delay_s", None)
+    grid = np.linspace(0.0, max_delay_s, int(n_grid))
+    costs = []
+    for d in grid:
+        try:
+            costs.append(fit_tf(frf, nb, na, method=method, delay_s=float(d), **kw).cost)
+        except NanoposError:
+            costs.append(np.inf)
+    k = int(np.argmin(costs))
+    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
+    if hi > lo:
+        res = minimize_scalar(lambda d: fit_tf(frf, nb, na, method=method, delay_s=float(d), **kw).cost,
+                              bounds=(lo, hi), method="bounded", options={"xatol": 1e-3 * (hi - lo) + 1e-12})
+        best_d = float(res.x) if res.fun <= costs[k] else float(grid[k])
+    else:
+        best_d = float(grid[k])
+    out = fit_tf(frf, nb, na, method=method, delay_s=best_d, **kw)
+    out.info["delay_scan"] = {"delay_s": grid.tolist(), "cost": [float(c) for c in costs]}
+    out.info["delay_estimated"] = True
+    return out

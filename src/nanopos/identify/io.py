@@ -1,0 +1,344 @@
+"""Reading recorded identification data and writing/reading fitted models.
+
+Recorded data (from a real rig or the twin) is read from CSV, HDF5 or MATLAB ``.mat``
+files holding an input column (e.g. amplifier command [V]), an output column (position
+[m]), optionally a reference column (closed-loop three-point method) and a sample rate:
+
+* CSV: a header row of column names (comma separated); comment lines starting with ``#``
+  may carry ``# fs = 10000``; a ``t`` column [s] may give the rate instead;
+* HDF5: one 1-D dataset per signal (paths like ``run1/u`` allowed); the rate as a
+  dataset or a root/parent attribute named ``fs`` or ``sample_rate``;
+* MAT: one variable per signal; ``fs`` as a variable (v7.3 files are read as HDF5).
+
+Every malformed file raises :class:`~nanopos.errors.NanoposError` with one line naming the
+problem.  Fitted models are written as a nanopos parameter TOML (``[tf.<name>]`` with
+gain and numerator/denominator factors, the format of ``nanopos.params``) so that
+``nanopos.params.load(path).tf(name).as_tf()`` reads them back; files are written
+atomically and never overwritten without ``overwrite=True``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io as _io
+import os
+import re
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from nanopos.errors import NanoposError
+
+FS_NAMES = ("fs", "sample_rate", "Fs", "samplerate")
+
+
+@dataclass(frozen=True)
+class Recording:
+    """An identification record: input u, output y (and reference r), sampled at fs [Hz]."""
+
+    u: np.ndarray
+    y: np.ndarray
+    fs: float
+    r: np.ndarray | None = None
+    source: str = ""
+
+    @property
+    def n(self) -> int:
+        return int(self.u.shape[0])
+
+    @property
+    def duration_s(self) -> float:
+        return self.n / self.fs
+
+
+# --------------------------------------------------------------------------- readers
+
+
+def _read_csv(path: Path) -> tuple[dict[str, np.ndarray], dict[str, float]]:
+    meta: dict[str, float] = {}
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise NanoposError(f"{path}: not a text CSV file (cannot decode as UTF-8)") from None
+    lines = text.splitlines()
+    body_start = 0
+    for i, line in enumerate(lines):
+        if line.lstrip().startswith("#"):
+            m = re.match(r"#\s*([A-Za-z_]+)\s*[=:]\s*([-+0-9.eE]+)\s*$", line.strip())
+            if m:
+                try:
+                    meta[m.group(1)] = float(m.group(2))
+                except ValueError:
+                    pass
+            body_start = i + 1
+        elif line.strip() == "":
+            body_start = i + 1
+        else:
+            break
+    body = lines[body_start:]
+    if not body:
+        raise NanoposError(f"{path}: no header row with column names")
+    reader = csv.reader(_io.StringIO("\n".join(body)))
+    header = [h.strip() for h in next(reader)]
+    if len(set(header)) != len(header) or any(h == "" for h in header):
+        raise NanoposError(f"{path}: header row must hold distinct, non-empty column names, got {header}")
+    rows = []
+    for k, row in enumerate(reader, start=body_start + 2):
+        if not row or all(c.strip() == "" for c in row):
+            continue
+        if len(row) != len(header):
+            raise NanoposError(f"{path}: line {k} has {len(row)} fields, the header has {len(header)}")
+        try:
+            rows.append([float(c) for c in row])
+        except ValueError:
+            raise NanoposError(f"{path}: line {k} holds a non-numeric value: {','.join(row)[:60]}") from None
+    if not rows:
+        raise NanoposError(f"{path}: header but no data rows")
+    data = np.asarray(rows, dtype=float)
+    return {h: data[:, j] for j, h in enumerate(header)}, meta
+
+
+def _read_hdf5(path: Path) -> tuple[dict[str, np.ndarray], dict[str, float]]:
+    import h5py
+
+    cols: dict[str, np.ndarray] = {}
+    meta: dict[str, float] = {}
+    try:
+        fh = h5py.File(path, "r")
+    except OSError as exc:
+        raise NanoposError(f"{path}: not a readable HDF5 file ({str(exc).splitlines()[0]})") from None
+    with fh:
+        def visit(name, obj):
+            if isinstance(obj, h5py.Dataset) and obj.dtype.kind in "fiu":
+                arr = np.asarray(obj[()], dtype=float)
+                cols[name] = arr
+                base = name.rsplit("/", 1)[-1]
+                cols.setdefault(base, arr)
+            for k, v in obj.attrs.items():
+                if k in FS_NAMES and np.size(v) == 1:
+                    meta.setdefault(k, float(np.asarray(v).ravel()[0]))
+        for k, v in fh.attrs.items():
+            if k in FS_NAMES and np.size(v) == 1:
+                meta[k] = float(np.asarray(v).ravel()[0])
+        fh.visititems(visit)
+    return cols, meta
+
+
+def _read_mat(path: Path) -> tuple[dict[str, np.ndarray], dict[str, float]]:
+    from scipy import io as sio
+
+    try:
+        raw = sio.loadmat(str(path), squeeze_me=True)
+    except NotImplementedError:  # MATLAB v7.3 = HDF5
+        return _read_hdf5(path)
+    except Exception as exc:
+        raise NanoposError(f"{path}: not a readable MAT file ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})") from None
+    cols = {}
+    for k, v in raw.items():
+        if k.startswith("__"):
+            continue
+        a = np.asarray(v)
+        if a.dtype.kind in "fiu":
+            cols[k] = a.astype(float)
+    return cols, {}
+
+
+def _column(cols: dict[str, np.ndarray], name: str, path: Path, what: str) -> np.ndarray:
+    if name not in cols:
+        known = ", ".join(sorted(k for k in cols if "/" not in k)[:20]) or "(none)"
+        raise NanoposError(f"{path}: no {what} column '{name}'; available: {known}")
+    a = np.squeeze(np.asarray(cols[name], dtype=float))
+    if a.ndim != 1:
+        raise NanoposError(f"{path}: {what} '{name}' must be one-dimensional, has shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        bad = int(np.argmax(~np.isfinite(a)))
+        raise NanoposError(f"{path}: {what} '{name}' holds NaN/inf (first at sample {bad})")
+    return a
+
+
+def read_recording(path: str | Path, input: str = "u", output: str = "y", reference: str | None = None,
+                   fs: float | None = None, time: str = "t") -> Recording:
+    """Read an identification record from CSV/HDF5/MAT (see the module docstring).
+
+    ``input``/``output``/``reference`` name the columns (datasets, variables); ``fs`` [Hz]
+    overrides the file's rate; otherwise the rate comes from the file's ``fs`` metadata or
+    from a uniformly sampled time column ``time`` [s].
+    """
+    p = Path(path)
+    if not p.exists():
+        raise NanoposError(f"{p}: no such file")
+    if p.is_dir():
+        raise NanoposError(f"{p}: is a folder, expected a CSV, HDF5 or MAT file")
+    suffix = p.suffix.lower()
+    if suffix in (".csv", ".txt"):
+        cols, meta = _read_csv(p)
+    elif suffix in (".h5", ".hdf5", ".hdf"):
+        cols, meta = _read_hdf5(p)
+    elif suffix == ".mat":
+        cols, meta = _read_mat(p)
+    else:
+        raise NanoposError(f"{p}: unknown file type '{suffix}'; use .csv, .h5/.hdf5 or .mat")
+    u = _column(cols, input, p, "input")
+    y = _column(cols, output, p, "output")
+    r = _column(cols, reference, p, "reference") if reference else None
+    if y.size != u.size or (r is not None and r.size != u.size):
+        raise NanoposError(f"{p}: input, output (and reference) must have equal lengths, got "
+                           f"{u.size}, {y.size}" + ("" if r is None else f", {r.size}"))
+    if u.size < 16:
+        raise NanoposError(f"{p}: only {u.size} samples; need at least 16")
+    rate = _sample_rate(fs, cols, meta, time, p, u.size)
+    return Recording(u, y, rate, r, str(p))
+
+
+def _sample_rate(fs, cols, meta, time, p, n) -> float:
+    if fs is not None:
+        rate = float(fs)
+    else:
+        from_meta = next((meta[k] for k in FS_NAMES if k in meta), None)
+        if from_meta is None:
+            from_meta = next((float(np.ravel(cols[k])[0]) for k in FS_NAMES if k in cols and np.size(cols[k]) == 1), None)
+        if from_meta is not None:
+            rate = from_meta
+        elif time in cols:
+            t = np.ravel(cols[time])
+            if t.size != n:
+                raise NanoposError(f"{p}: time column '{time}' has {t.size} samples, signals have {n}")
+            dt = np.diff(t)
+            if np.any(dt <= 0):
+                raise NanoposError(f"{p}: time column '{time}' is not strictly increasing")
+            if np.max(np.abs(dt - dt.mean())) > 1e-6 * dt.mean() + 1e-12:
+                raise NanoposError(f"{p}: time column '{time}' is not uniformly sampled; resample or pass --fs")
+            rate = 1.0 / dt.mean()
+        else:
+            raise NanoposError(f"{p}: sample rate unknown; pass fs (--fs), add an 'fs' entry or a '{time}' column")
+    if not (np.isfinite(rate) and rate > 0):
+        raise NanoposError(f"{p}: sample rate must be a positive number of Hz, got {rate!r}")
+    return rate
+
+
+# --------------------------------------------------------------------------- writers
+
+
+def _write_atomic_bytes(path: Path, data: bytes, overwrite: bool) -> None:
+    if path.exists() and not overwrite:
+        raise NanoposError(f"{path} exists; pass --force (overwrite=True) to replace it")
+    if path.exists() and path.is_dir():
+        raise NanoposError(f"{path} is a folder")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def real_factors(roots: np.ndarray, tol: float = 1e-9) -> list[list[float]]:
+    """Monic real factors [1, -p] / [1, -2 Re r, |r|^2] of a root set, slowest first."""
+    roots = np.asarray(roots, dtype=complex)
+    out: list[tuple[float, list[float]]] = []
+    for r in roots:
+        if abs(r.imag) <= tol * max(abs(r), 1.0):
+            out.append((abs(r), [1.0, float(-r.real)]))
+        elif r.imag > 0:
+            out.append((abs(r), [1.0, float(-2 * r.real), float(abs(r) ** 2)]))
+    out.sort(key=lambda t: t[0])
+    return [f for _, f in out]
+
+
+def write_model_toml(path: str | Path, fit, name: str = "fit", *, input: str = "input", input_unit: str = "V",
+                     output: str = "output", output_unit: str = "m", source: str = "nanopos identify",
+                     extra: dict | None = None, overwrite: bool = False) -> Path:
+    """Write a fitted model (:class:`~nanopos.identify.fit.FitResult`) as a parameter TOML.
+
+    The transfer function is stored like the thesis prints it: a gain times monic real
+    first/second-order factors of numerator and denominator (SI coefficients, ``to_si =
+    1``).  The delay, method, orders and ``extra`` (e.g. the fit report) go to the
+    ``[identify]`` table.  Readable with :func:`read_model_toml` or ``nanopos.params.load``.
+    """
+    import tomli_w
+
+    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name):
+        raise NanoposError(f"model name must be an identifier (letters, digits, _), got '{name}'")
+    p = Path(path)
+    if p.suffix != ".toml":
+        raise NanoposError(f"model file must end in .toml, got '{p.name}'")
+    num, den = np.asarray(fit.num, dtype=float), np.asarray(fit.den, dtype=float)
+    nz = np.trim_zeros(num, "f")
+    gain = float(nz[0] / den[0])
+    doc = {
+        "meta": {"name": p.stem, "description": f"transfer function {name} fitted by {source}"},
+        "tf": {name: {
+            "source": source,
+            "input": input, "input_unit": input_unit, "output": output, "output_unit": output_unit,
+            "gain": gain,
+            "num": real_factors(np.roots(nz)),
+            "den": real_factors(np.roots(den)),
+            "to_si": 1.0,
+            "si_unit": f"{output_unit}/{input_unit}",
+            "note": f"{fit.method}; orders {fit.orders[0]}/{fit.orders[1]}"
+                    + (f"; times exp(-s*{fit.delay_s:g}) (delay in [identify])" if fit.delay_s else ""),
+        }},
+        "identify": {"delay_s": float(fit.delay_s), "method": fit.method,
+                     "orders": [int(fit.orders[0]), int(fit.orders[1])],
+                     "iterations": int(fit.iterations), "converged": bool(fit.converged),
+                     **_toml_safe(extra or {})},
+    }
+    _write_atomic_bytes(p, tomli_w.dumps(doc).encode("utf-8"), overwrite)
+    return p
+
+
+def _toml_safe(obj):
+    if isinstance(obj, dict):
+        return {str(k): _toml_safe(v) for k, v in obj.items() if v is not None}
+    if isinstance(obj, (list, tuple)):
+        return [_toml_safe(v) for v in obj]
+    if isinstance(obj, (np.floating, float)):
+        return float(obj)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, np.ndarray):
+        return _toml_safe(obj.tolist())
+    return obj
+
+
+def read_model_toml(path: str | Path, name: str = "fit"):
+    """Read a model TOML written by :func:`write_model_toml`.
+
+    Returns ``(tf, delay_s, info)``: a ``control.TransferFunction`` (SI), the delay [s]
+    and the ``[identify]`` table.
+    """
+    from nanopos import params
+
+    p = Path(path)
+    if not p.exists():
+        raise NanoposError(f"{p}: no such file")
+    if p.suffix != ".toml":
+        raise NanoposError(f"{p}: a model file must end in .toml")
+    try:
+        ps = params.load(p)
+        spec = ps.tf(name)
+    except (KeyError, TypeError, ValueError) as exc:
+        if isinstance(exc, NanoposError):
+            raise
+        raise NanoposError(f"{p}: malformed model ({type(exc).__name__}: {exc})") from None
+    info = ps.raw.get("identify", {})
+    return spec.as_tf(True), float(info.get("delay_s", 0.0)), info
+
+
+def write_signal_csv(path: str | Path, columns: dict[str, np.ndarray], fs: float, overwrite: bool = False) -> Path:
+    """Write signals (e.g. an excitation for a real rig) as CSV with a ``# fs = ...`` line."""
+    p = Path(path)
+    names = list(columns)
+    data = np.column_stack([np.asarray(columns[k], dtype=float) for k in names])
+    buf = _io.StringIO()
+    buf.write(f"# fs = {float(fs):.17g}\n")
+    buf.write(",".join(names) + "\n")
+    np.savetxt(buf, data, delimiter=",", fmt="%.10g")
+    _write_atomic_bytes(p, buf.getvalue().encode("utf-8"), overwrite)
+    return p

@@ -1,0 +1,210 @@
+"""Sampled-data simulation engine: continuous plant under a discrete controller.
+
+The loop runs at the controller rate fs (10 kHz).  Each sample k:
+
+1. the sensors read the plant output at t_k (quantized encoder + jitter, optional
+   capacitance probe summed with it, output disturbance, thermal scale factor);
+2. the discrete controller (Tustin, Eq. (3.2)/(5.3)) maps e_k = r_k - y_k to u_k;
+   with ``delay=1`` the command computed at k is applied at k+1 (computation delay);
+3. the DAC quantizes and clips u (saturation counted), the amplifier distortion
+   polynomial and input-referred noise are applied;
+4. the plant, discretised *exactly* by zero-order hold at fs/n_sub, advances over the
+   sample; position-dependent actuator terms (K_t(x), reluctance force, back-EMF
+   non-uniformity) enter as extra inputs re-evaluated at every sub-step.
+
+Everything runs inside one numba kernel (``cache=True``) over a whole experiment; the
+state is returned so that the next call continues from it (periodic operation).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control
+import numpy as np
+from numba import njit
+from scipy.linalg import expm
+
+from nanopos.errors import NanoposError
+
+
+# ----------------------------------------------------------------------------- discretisation
+def zoh_matrices(sys: control.StateSpace, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Exact ZOH discretisation (Ad, Bd, C, D) of a continuous state-space system, step ``dt`` [s].
+
+    Uses the block matrix exponential expm([[A, B], [0, 0]] dt) = [[Ad, Bd], [0, I]].
+    """
+    if not dt > 0:
+        raise NanoposError(f"time step must be positive [s], got {dt!r}")
+    A, B = np.asarray(sys.A, float), np.asarray(sys.B, float)
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n] = A * dt
+    M[:n, n:] = B * dt
+    E = expm(M)
+    return E[:n, :n].copy(), E[:n, n:].copy(), np.asarray(sys.C, float).copy(), np.asarray(sys.D, float).copy()
+
+
+def discrete_controller(C, dt: float, method: str = "tustin") -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Discrete state-space matrices of the controller ``C`` (continuous TF/SS or discrete)."""
+    if isinstance(C, control.TransferFunction) or isinstance(C, control.StateSpace):
+        if control.isdtime(C, strict=True):
+            if abs(C.dt - dt) > 1e-12 * dt:
+                raise NanoposError(f"controller sample time {C.dt} s does not match the loop's {dt} s")
+            Cd = C
+        else:
+            Cd = control.sample_system(C, dt, method=method)
+        ss = control.ss(Cd)
+        return (np.asarray(ss.A, float), np.asarray(ss.B, float), np.asarray(ss.C, float),
+                np.asarray(ss.D, float))
+    raise NanoposError(f"controller must be a python-control TransferFunction or StateSpace, got {type(C).__name__}")
+
+
+def block_diag_ss(mats: list[tuple[np.ndarray, ...]]):
+    """Block-diagonal stacking of discrete (A, B, C, D) tuples (independent channels)."""
+    from scipy.linalg import block_diag
+
+    return tuple(block_diag(*[m[i] for m in mats]) for i in range(4))
+
+
+# ----------------------------------------------------------------------------- kernel
+@njit(cache=True)
+def _round_to(x, q):
+    return q * np.round(x / q)
+
+
+@njit(cache=True)
+def loop_kernel(rf, u_ol, n_amp, n_s1, n_s2, d_out,
+                Ac, Bc, Cc, Dc, xc,
+                Ap, Bp, Cp, xp, n_sub,
+                closed, delay, u_prev,
+                dac_q, dac_lo, dac_hi,
+                dist2, dist3,
+                nl_on, kt0, kt_poly, fr_poly,
+                q1, q2, kappa, probe_lo, probe_hi, scale,
+                y_meas, y_true, u_out, aux):
+    """Run the sampled loop over len(rf) samples (see module doc).  Mutates xc, xp, u_prev.
+
+    Shapes (nch channels): rf, u_ol, n_amp, n_s1, n_s2, d_out: (N, nch); controller (Ac..Dc)
+    acts on nch errors; plant inputs are [command (nch), force (nch), voltage (nch)], plant
+    outputs [position, current, velocity, drive voltage] x nch.  kt_poly/fr_poly: (nch, P)
+    polynomial coefficients (ascending, x^1.. for K_t(x)/K_t0 - 1; x^0.. for the reluctance
+    force [N]).  Returns counts [dac saturations, probe out-of-range].
+    """
+    N = rf.shape[0]
+    nch = rf.shape[1]
+    nxc = xc.shape[0]
+    nxp = xp.shape[0]
+    nin = Bp.shape[1]
+    nout = Cp.shape[0]
+    e = np.zeros(nch)
+    u = np.zeros(nch)
+    uin = np.zeros(nin)
+    yp = np.zeros(nout)
+    tmp_c = np.zeros(nxc)
+    tmp_p = np.zeros(nxp)
+    n_dac = 0
+    n_probe = 0
+    P1 = kt_poly.shape[1]
+    P2 = fr_poly.shape[1]
+    for k in range(N):
+        # plant outputs at t_k
+        for o in range(nout):
+            s = 0.0
+            for j in range(nxp):
+                s += Cp[o, j] * xp[j]
+            yp[o] = s
+            aux[k, o] = s
+        # sensors
+        for c in range(nch):
+            xt = yp[c] + d_out[k, c]
+            y_true[k, c] = xt
+            a = xt * (1.0 - kappa) * scale + n_s1[k, c]
+            ym = _round_to(a, q1)
+            if kappa != 0.0:
+                b = _round_to(kappa * xt + n_s2[k, c], q2)
+                if b < probe_lo:
+                    b = probe_lo
+                    n_probe += 1
+                elif b > probe_hi:
+                    b = probe_hi
+                    n_probe += 1
+                ym += b
+            y_meas[k, c] = ym
+            e[c] = rf[k, c] - ym
+        # controller
+        for c in range(nch):
+            if closed:
+                s = 0.0
+                for j in range(nxc):
+                    s += Cc[c, j] * xc[j]
+                for i in range(nch):
+                    s += Dc[c, i] * e[i]
+                u[c] = s
+            else:
+                u[c] = u_ol[k, c]
+        if closed:
+            for j in range(nxc):
+                s = 0.0
+                for i in range(nxc):
+                    s += Ac[j, i] * xc[i]
+                for i in range(nch):
+                    s += Bc[j, i] * e[i]
+                tmp_c[j] = s
+            for j in range(nxc):
+                xc[j] = tmp_c[j]
+        # delay, DAC, amplifier distortion + noise
+        for c in range(nch):
+            uc = u[c]
+            if delay:
+                ua = u_prev[c]
+                u_prev[c] = uc
+            else:
+                ua = uc
+            v = _round_to(ua, dac_q)
+            if v < dac_lo:
+                v = dac_lo
+                n_dac += 1
+            elif v > dac_hi:
+                v = dac_hi
+                n_dac += 1
+            u_out[k, c] = v
+            uin[c] = v + dist2[c] * v * v + dist3[c] * v * v * v + n_amp[k, c]
+        # plant over the sample, n_sub exact ZOH sub-steps
+        for sub in range(n_sub):
+            if sub > 0:
+                for o in range(nout):
+                    s = 0.0
+                    for j in range(nxp):
+                        s += Cp[o, j] * xp[j]
+                    yp[o] = s
+            if nl_on:
+                for c in range(nch):
+                    x = yp[c]
+                    cur = yp[nch + c]
+                    vel = yp[2 * nch + c]
+                    dk = 0.0
+                    xn = 1.0
+                    for p in range(P1):
+                        xn *= x
+                        dk += kt_poly[c, p] * xn
+                    fr = 0.0
+                    xn = 1.0
+                    for p in range(P2):
+                        fr += fr_poly[c, p] * xn
+                        xn *= x
+                    uin[nch + c] = kt0[c] * dk * cur + fr
+                    uin[2 * nch + c] = -kt0[c] * dk * vel
+            for j in range(nxp):
+                s = 0.0
+                for i in range(nxp):
+                    s += Ap[j, i] * xp[i]
+                for i in range(nin):
+                    s += Bp[j, i] * uin[i]
+                tmp_p[j] = s
+            for j in range(nxp):
+                xp[j] = tmp_p[j]
+    out = np.zeros(2, dtype=np.int64)
+    out[0] = n_dac
+    out[1] = n_probe
+    return out

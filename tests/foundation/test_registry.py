@@ -1,0 +1,106 @@
+"""Claims catalogue, status rules, producer context and the written results."""
+
+import json
+
+import pytest
+
+from nanopos.errors import NanoposError
+from nanopos.reproduce import registry
+from nanopos.reproduce.registry import Claim, ClaimSpec, ProducerContext
+
+ISSUE2_IDS = [
+    "ch3.plant.open_loop_bandwidth_hz", "ch3.plant.coil_pole_hz", "ch3.loop.phase_margin_deg",
+    "ch3.loop.gain_margin_db", "ch3.loop.crossover_hz", "ch3.loop.sensitivity_bandwidth_hz",
+    "ch3.loop.sampling_phase_loss_deg", "ch3.loop.s_at_10hz_db", "ch3.loop.t_phase_at_2hz_deg",
+    "ch3.track.fb_error_peak_um", "ch3.track.fbff_error_peak_um", "ch5.loop.phase_margin_deg",
+    "ch5.loop.gain_margin_db", "ch5.loop.crossover_hz", "ch5.hold.area_ratio",
+]
+THESIS = {"ch3.loop.phase_margin_deg": 43, "ch3.loop.crossover_hz": 240, "ch5.loop.gain_margin_db": 12.9,
+          "ch3.track.fbff_error_peak_um": 2.5, "ch5.hold.area_ratio": 4}
+
+
+def test_catalog_complete_and_consistent():
+    cat = registry.load_catalog()
+    for cid in ISSUE2_IDS:
+        assert cid in cat
+    for cid, v in THESIS.items():
+        assert cat[cid].thesis == v
+    for spec in cat.values():
+        assert spec.id.split(".")[0] == spec.chapter
+        assert spec.chapter in registry.CHAPTER_ORDER
+        if spec.thesis is None:
+            assert spec.tolerance is None
+        else:
+            assert spec.tolerance is not None and spec.tolerance >= 0
+    assert cat["ch4.mech2.nmp_threshold_y_mm"].thesis is None  # withheld
+
+
+def _claim(thesis=10.0, tol=1.0):
+    return Claim.from_spec(ClaimSpec("ch3.x", "ch3", "Eq. (0)", "q", "Hz", thesis, tol))
+
+
+def test_status_rules():
+    c = _claim()
+    c.evaluate()
+    assert c.status == "not-implemented"
+    c.computed = 10.9
+    c.evaluate()
+    assert c.status == "reproduced"
+    c.computed = 11.5
+    c.evaluate()
+    assert c.status == "deviates" and c.note.startswith("MISSING REASON")
+    w = _claim(thesis=None, tol=None)
+    w.computed = 3.0
+    w.evaluate()
+    assert w.status == "withheld"
+
+
+def test_context_validates(tmp_path):
+    claims = {"ch3.x": _claim()}
+    ctx = ProducerContext(claims, tmp_path, "t", ("ch3",))
+    with pytest.raises(KeyError):
+        ctx.set("ch3.unknown", 1.0)
+    with pytest.raises(ValueError):
+        ctx.set("ch3.x", float("nan"))
+    with pytest.raises(ValueError):
+        ctx.set("ch3.x", 1.0, reconciled={"val": 1})
+    ctx.set("ch3.x", True)
+    assert claims["ch3.x"].computed == 1.0
+    other = ProducerContext(claims, tmp_path, "t", ("ch5",))
+    with pytest.raises(KeyError):
+        other.set("ch3.x", 1.0)
+
+
+def test_parse_chapters():
+    assert registry.parse_chapters("ch3, ch5") == {"ch3", "ch5"}
+    assert registry.parse_chapters(None) is None
+    with pytest.raises(NanoposError, match="ch9"):
+        registry.parse_chapters("ch3,ch9")
+
+
+def test_loops_producer_writes_all_issue2_claims(tmp_path):
+    res = registry.run_reproduction(tmp_path, "ch3,ch5", producer_names=["loops"])
+    assert not res.errors
+    data = json.loads((tmp_path / "results.json").read_text())
+    fields = {"id", "chapter", "source", "quantity", "unit", "thesis", "computed", "tolerance", "status", "note"}
+    by_id = {c["id"]: c for c in data["claims"]}
+    for cid in ISSUE2_IDS:
+        c = by_id[cid]
+        assert fields <= set(c)
+        assert c["computed"] is not None
+        assert c["status"] in ("reproduced", "deviates")
+        if c["status"] == "deviates":
+            assert c["note"] and not c["note"].startswith("MISSING")
+    # only the selected chapters appear
+    assert {c["chapter"] for c in data["claims"]} == {"ch3", "ch5"}
+    assert len(list((tmp_path / "figures").glob("*.png"))) >= 7
+    # reconciled values are labelled with their hypothesis
+    pm = by_id["ch3.loop.phase_margin_deg"]
+    assert pm["reconciled"]["hypothesis"] and pm["reconciled"]["value"] > pm["computed"]
+
+
+def test_atomic_write_leaves_no_temp_files(tmp_path):
+    registry.write_atomic(tmp_path / "a.json", "{}")
+    registry.write_atomic(tmp_path / "a.json", "{\"x\": 1}")
+    assert [p.name for p in tmp_path.iterdir()] == ["a.json"]
+    assert json.loads((tmp_path / "a.json").read_text()) == {"x": 1}
