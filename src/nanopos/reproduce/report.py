@@ -12,14 +12,15 @@ if TYPE_CHECKING:
     from nanopos.reproduce.registry import ReproductionResult
 
 _CSS = """
-body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:2rem auto;max-width:1200px;color:#222}
+body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:2rem auto;max-width:1600px;padding:0 1rem;color:#222}
 h1{font-size:1.6rem} h2{margin-top:2.5rem;border-bottom:2px solid #ddd;padding-bottom:.3rem}
 table{border-collapse:collapse;width:100%;font-size:.85rem;margin:.5rem 0 1rem}
 th,td{border:1px solid #ddd;padding:.3rem .45rem;vertical-align:top;text-align:left}
 th{background:#f4f4f4} td.num{text-align:right;font-variant-numeric:tabular-nums;white-space:nowrap}
 .reproduced{background:#e6f6e6} .deviates{background:#fff1db} .withheld{background:#e8eefc}
 .not-implemented{background:#eee;color:#777}
-.status{font-weight:600;white-space:nowrap} .note{color:#444;max-width:32rem}
+.status{font-weight:600;white-space:nowrap} .note{color:#444;min-width:24rem;font-size:.8rem}
+td code{font-size:.75rem;overflow-wrap:anywhere} td:first-child{min-width:15rem} td:nth-child(2){min-width:10rem} .fn{font-size:.8rem;color:#444}
 figure{display:inline-block;margin:.5rem;max-width:560px;vertical-align:top}
 figure img{max-width:100%;border:1px solid #eee} figcaption{font-size:.8rem;color:#555}
 .summary span{margin-right:1.2rem} pre.err{background:#fee;padding:.5rem;white-space:pre-wrap;font-size:.75rem}
@@ -72,20 +73,26 @@ def render_html(result: "ReproductionResult") -> str:
         parts.append(f"<section id='{ch}' class='chapter'><h2>{html.escape(CHAPTER_TITLES.get(ch, ch))}</h2>")
         parts.append("<table class='claims'><thead><tr><th>id</th><th>quantity</th><th>source</th>"
                      "<th>unit</th><th>thesis</th><th>computed</th><th>tol.</th><th>status</th>"
-                     "<th>note / reconciled value</th></tr></thead><tbody>")
+                     "<th>reconciled</th><th>note</th></tr></thead><tbody>")
+        hypotheses: list[str] = []
         for c in (cl for cl in result.claims if cl.chapter == ch):
             rec = ""
             if c.reconciled:
-                rec = (f"<br><i>reconciled: {_fmt(c.reconciled['value'])}</i> "
-                       f"({html.escape(c.reconciled.get('hypothesis', ''))})")
+                hyp = c.reconciled.get("hypothesis", "")
+                if hyp not in hypotheses:
+                    hypotheses.append(hyp)
+                rec = f"{_fmt(c.reconciled['value'])} <sup>[{hypotheses.index(hyp) + 1}]</sup>"
             thesis = "withheld" if c.thesis is None and c.status != "not-implemented" else _fmt(c.thesis)
             parts.append(
                 f"<tr class='{c.status}'><td><code>{html.escape(c.id)}</code></td>"
                 f"<td>{html.escape(c.quantity)}</td><td>{html.escape(c.source)}</td>"
                 f"<td>{html.escape(c.unit)}</td><td class='num'>{thesis}</td>"
                 f"<td class='num'>{_fmt(c.computed)}</td><td class='num'>{_fmt(c.tolerance)}</td>"
-                f"<td class='status'>{c.status}</td><td class='note'>{html.escape(c.note)}{rec}</td></tr>")
+                f"<td class='status'>{c.status}</td><td class='num'>{rec}</td>"
+                f"<td class='note'>{html.escape(c.note)}</td></tr>")
         parts.append("</tbody></table>")
+        for i, hyp in enumerate(hypotheses, 1):
+            parts.append(f"<p class='fn'>[{i}] reconciled under the hypothesis: {html.escape(hyp)}</p>")
         for f in (f for f in result.figures if f.chapter == ch):
             parts.append(f"<figure><img src='{html.escape(f.path)}' alt='{html.escape(f.name)}'>"
                          f"<figcaption>{html.escape(f.caption)}</figcaption></figure>")
