@@ -36,8 +36,8 @@ def _check(x, fs: float, f0: float) -> np.ndarray:
 
 
 def _spectrum(x: np.ndarray, fs: float):
-    f, p = signal.periodogram(x, fs=fs, window="blackmanharris", detrend=False, scaling="spectrum")
-    return f, p  # p: power [unit^2] per bin, lines summed over the lobe give their mean square
+    f, p = signal.periodogram(x, fs=fs, window="blackmanharris", detrend=False, scaling="density")
+    return f, p * (f[1] - f[0])  # power per bin [unit^2]: a line summed over its lobe = its mean square
 
 
 def _line_mask(f: np.ndarray, fc: float, df: float) -> np.ndarray:

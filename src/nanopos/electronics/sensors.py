@@ -1,8 +1,8 @@
 """Position sensors and floor vibration.
 
 * :class:`Encoder` - Renishaw RELM/Si-HN-4000/SiGNUM linear encoder (§3.2, §3.3, §4.1.2):
-  reading = quantize(x / (1 + alpha dT) + jitter, 5 nm), jitter white Gaussian 4 nm RMS
-  (Fig. 3.7: interpolation jitter, 20-25 nm peak-to-peak).  ``alpha dT`` is the optional
+  reading = quantize(x / (1 + alpha dT) + jitter, 5 nm), jitter white Gaussian 3.73 nm RMS so
+  that a clamped stage reads 4 nm RMS (Fig. 3.7: 4 nm RMS, 20-25 nm peak-to-peak).  ``alpha dT`` is the optional
   thermal expansion of the scale (0.6 ppm/K: 60 nm over 10 mm for 10 C, §2.3.2).
 * :class:`CapacitanceProbe` - Lion Precision C23-C (§4.1.2): 1 nm resolution (RMS noise),
   50 um range mapped onto the +-10 V 16-bit ADC (0.76 nm step); readings outside the
@@ -24,6 +24,17 @@ from nanopos.electronics.daq import quantize
 from nanopos.errors import NanoposError
 
 
+def jitter_for_reading_noise(reading_rms: float, step: float) -> float:
+    """Jitter RMS [m] whose quantized reading has ``reading_rms`` [m]: sqrt(r^2 - q^2/12).
+
+    Valid when the jitter is large against the step (dithered quantizer, error variance q^2/12).
+    """
+    v = reading_rms ** 2 - step ** 2 / 12.0
+    if v < 0:
+        raise NanoposError(f"reading noise {reading_rms!r} m is below the quantization noise of a {step!r} m step")
+    return math.sqrt(v)
+
+
 @dataclass(frozen=True)
 class Encoder:
     """Linear encoder: quantization step [m], jitter RMS [m], scale expansion [1/K]."""
@@ -40,8 +51,10 @@ class Encoder:
 
     @classmethod
     def from_params(cls, ps=None) -> "Encoder":
+        """The Renishaw encoder: 5 nm step, jitter such that a clamped stage reads 4 nm RMS (Fig. 3.7)."""
         ps = ps or params.load("twin")
-        return cls(ps.value("encoder_quantization"), ps.value("encoder_jitter_rms"),
+        q = ps.value("encoder_quantization")
+        return cls(q, jitter_for_reading_noise(ps.value("encoder_reading_noise_rms"), q),
                    ps.value("encoder_scale_expansion"))
 
     def scale_factor(self, delta_t: float = 0.0) -> float:

@@ -55,38 +55,45 @@ def compile_description(desc_or_name) -> _m.Compiled:
 
 
 def linear_models(cm: _m.Compiled, y_op=None, m_factor=None, k_factor=None, *, geometric: bool = True,
-                  op_input: str | None = None, op_output: str | None = None, check: bool = True) -> FlexureModel:
+                  op_inputs: Sequence[str] | None = None, op_outputs: Sequence[str] | None = None,
+                  check: bool = True) -> FlexureModel:
     """Static equilibrium + linearisation for a batch of operating points and asymmetries.
 
-    ``y_op`` [m]: operating-point value(s) of the mechanism's ``operating_point.output``
-    reached by its ``operating_point.input`` (default: the description's value).
+    ``y_op`` [m], shape (B,) or (B, k): operating-point values of the outputs ``op_outputs``
+    (default: the description's ``operating_point.output``) reached by loads on
+    ``op_inputs`` (default ``operating_point.input``); e.g. for the XY mechanism
+    ``op_inputs=["Fx", "Fy"], op_outputs=["X1", "Y1"]`` and ``y_op`` of shape (B, 2).
     ``m_factor`` (B, n_stage) and ``k_factor`` (B, n_pfm) scale stage masses and PFM stiffnesses.
     """
     mech = cm.mech
     op = dict(mech.operating_point)
-    op_in = op_input or op.get("input")
-    op_out = op_output or op.get("output")
+    ins = list(op_inputs) if op_inputs is not None else ([op["input"]] if "input" in op else [])
+    outs = list(op_outputs) if op_outputs is not None else ([op["output"]] if "output" in op else [])
+    if len(ins) != len(outs):
+        raise NanoposError("operating point: give one load input per target output")
     if y_op is None:
         y_op = float(op.get("value", 0.0))
-    y = np.atleast_1d(np.asarray(y_op, dtype=float))
+    y = np.asarray(y_op, dtype=float)
     if not np.all(np.isfinite(y)):
         raise NanoposError("operating point must be finite (metres)")
-    Bn = max(len(y), 1 if m_factor is None else np.atleast_2d(m_factor).shape[0],
+    k = max(len(ins), 1)
+    y = y.reshape(-1, k) if y.ndim <= 1 else y
+    Bn = max(y.shape[0], 1 if m_factor is None else np.atleast_2d(m_factor).shape[0],
              1 if k_factor is None else np.atleast_2d(k_factor).shape[0])
-    y = np.broadcast_to(y, (Bn,)).astype(float)
+    y = np.broadcast_to(y, (Bn, k)).astype(float)
     mf = _m._batch(m_factor, Bn, (len(cm.mass),), "mass factors")
     kf = _m._batch(k_factor, Bn, (cm.n_pfm,), "stiffness factors")
     kf = kf * np.array([e.stiffness_factor for e in mech.pfms])
-    if op_in is None or op_out is None or np.all(y == 0):
-        eq = _m.Equilibrium(np.zeros((Bn, cm.n)), np.zeros((Bn, cm.n_pfm + cm.R.shape[0])), np.zeros(Bn), 0)
+    if not ins or np.all(y == 0):
+        eq = _m.Equilibrium(np.zeros((Bn, cm.n)), np.zeros((Bn, cm.n_pfm + cm.R.shape[0])), np.zeros((Bn, k)), 0)
     else:
-        fdir = cm.B[:, mech.input_index(op_in)]
-        crow = cm.C[mech.output_index(op_out)]
-        eq = _m.equilibrium(cm, fdir, target=(crow, y), k_factor=kf)
+        F = np.stack([cm.B[:, mech.input_index(i)] for i in ins], axis=1)
+        rows = np.stack([cm.C[mech.output_index(o)] for o in outs], axis=0)
+        eq = _m.equilibrium(cm, F, target=(rows, y), k_factor=kf)
     lin = _m.linearize(cm, eq, m_factor=mf, k_factor=kf, geometric=geometric)
     if check:
         _m.check_stable(cm, lin)
-    return FlexureModel(mech, cm, eq, lin, y, mf, kf)
+    return FlexureModel(mech, cm, eq, lin, y[:, 0] if k == 1 else y, mf, kf)
 
 
 def model(mechanism="mech2", y_op=None, mass_dev: Mapping[str, float] | None = None,

@@ -110,6 +110,12 @@ def xy(thickness: float | None = None) -> dict[str, Any]:
         else:
             m = p["m"]
         st.append({"name": str(j), "mass": m})
+    # schematic drawing positions (Fig. 4.14 layout; not used by the physics)
+    layout = {"1": (0, 0), "2": (-1, 0.45), "3": (-2, 0), "4": (-2.6, -0.8), "5": (0.8, -2.6), "6": (0, -2),
+              "7": (0.45, -1), "8": (1, 0.45), "9": (2, 0), "10": (2.6, -0.8), "11": (0.8, 2.6), "12": (0, 2),
+              "13": (0.45, 1)}
+    for s_ in st:
+        s_["position"] = list(layout[s_["name"]])
     d = [
         {"name": "A1", "ends": ["1", "3"], "secondary": "2", "beam_axis_deg": 0.0},        # DoF Y
         {"name": "A2", "ends": ["3", "ground"], "secondary": "4", "beam_axis_deg": 90.0},  # DoF X

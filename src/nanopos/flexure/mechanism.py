@@ -41,7 +41,7 @@ GROUND = "ground"
 
 _BEAM_KEYS = {"length", "thickness", "height", "youngs_modulus"}
 _ALLOWED = {
-    "stage": {"name", "mass"},
+    "stage": {"name", "mass", "position"},
     "pfm": {"name", "base", "end", "beam_axis_deg", "stiffness_factor"} | _BEAM_KEYS,
     "dpfm": {"name", "ends", "secondary", "beam_axis_deg", "stiffness_factor"} | _BEAM_KEYS,
     "spring": {"name", "stages", "axis_deg", "stiffness"},
@@ -95,6 +95,7 @@ class Mechanism:
     operating_point: Mapping[str, Any] = field(default_factory=dict)
     bcm: Mapping[str, float] = field(default_factory=dict)
     description: str = ""
+    positions: Mapping[str, tuple[float, float]] = field(default_factory=dict)  # drawing only
 
     @property
     def stage_names(self) -> list[str]:
@@ -151,6 +152,8 @@ def _num(where: str, key: str, value, positive: bool = False, allow_zero: bool =
 def _check_keys(kind: str, where: str, entry: Mapping[str, Any]) -> None:
     if not isinstance(entry, Mapping):
         raise NanoposError(f"{where}: expected a table of keys, got {entry!r}")
+    if "name" in entry:
+        where = f"{kind} '{entry['name']}'"
     extra = set(entry) - _ALLOWED[kind]
     if extra:
         raise NanoposError(f"{where}: unknown key(s) {', '.join(sorted(extra))}; allowed: "
@@ -181,6 +184,7 @@ def build(description: Mapping[str, Any]) -> Mechanism:
                            f"{', '.join(sorted(_BEAM_KEYS))}")
 
     stages: list[tuple[str, float]] = []
+    positions: dict[str, tuple[float, float]] = {}
     for k, st in enumerate(description.get("stage", [])):
         where = f"stage #{k + 1}"
         _check_keys("stage", where, st)
@@ -193,6 +197,11 @@ def build(description: Mapping[str, Any]) -> Mechanism:
         if "mass" not in st:
             raise NanoposError(f"{where}: missing 'mass' [kg]")
         stages.append((sname, _num(where, "mass", st["mass"], positive=True)))
+        if "position" in st:
+            pp = st["position"]
+            if not isinstance(pp, (list, tuple)) or len(pp) != 2:
+                raise NanoposError(f"{where}: 'position' must be [x, y] (drawing only)")
+            positions[sname] = (_num(where, "position", pp[0]), _num(where, "position", pp[1]))
     if not stages:
         raise NanoposError(f"mechanism '{name}': no stages defined")
     known = {s for s, _ in stages} | {GROUND}
@@ -308,7 +317,7 @@ def build(description: Mapping[str, Any]) -> Mechanism:
 
     mech = Mechanism(name, tuple(stages), tuple(pfms), tuple(springs), tuple(rollers), ports("input"),
                      ports("output"), model, dict(description.get("operating_point", {})),
-                     {k: float(v) for k, v in bcm.items()}, str(description.get("description", "")))
+                     {k: float(v) for k, v in bcm.items()}, str(description.get("description", "")), positions)
     _check_connectivity(mech)
     return mech
 
@@ -473,61 +482,73 @@ class Equilibrium:
 
     q: np.ndarray
     lam: np.ndarray
-    load_scale: np.ndarray    # magnitude of the operating-point force [N] per batch member
+    load_scale: np.ndarray    # magnitudes of the operating-point loads [N], (B, k)
     iterations: int
 
 
 def equilibrium(cm: Compiled, force_dir: np.ndarray, *, force: np.ndarray | None = None,
                 target: tuple[np.ndarray, np.ndarray] | None = None,
                 k_factor: np.ndarray | None = None, tol: float = 1e-12, max_iter: int = 50) -> Equilibrium:
-    """Nonlinear static equilibrium under a load ``s * force_dir`` (Newton on the KKT system).
+    """Nonlinear static equilibrium under loads ``F s`` (Newton on the KKT system), batched.
 
-    Either ``force`` (B,) [N] gives ``s``, or ``target = (c_row (N,), value (B,) [m])`` asks for
-    the ``s`` that puts ``c_row . q`` at ``value``.  Solves ``K q - s f + G^T lam = 0``,
-    ``g(q) - c lam = 0``.
+    ``force_dir`` (N,) or (N, k): load directions.  Either ``force`` (B,) or (B, k) [N] gives
+    the magnitudes ``s``, or ``target = (rows (N,) or (k, N), values (B,) or (B, k) [m])`` asks
+    for the ``s`` that put ``rows . q`` at ``values``.  Solves ``K q - F s + G^T lam = 0``,
+    ``g(q) - c lam = 0`` (+ ``rows q = values``).
     """
     N = cm.n
     if force is None and target is None:
         raise NanoposError("equilibrium needs a force or a target displacement")
-    Bn = len(force) if force is not None else len(target[1])
+    F = np.asarray(force_dir, dtype=float)
+    F = F[:, None] if F.ndim == 1 else F
+    nk = F.shape[1]
+    if target is not None:
+        rows = np.atleast_2d(np.asarray(target[0], dtype=float))
+        vals = np.asarray(target[1], dtype=float)
+        vals = vals.reshape(len(vals), -1) if vals.ndim <= 1 else vals
+        if rows.shape[0] != nk or vals.shape[1] != nk:
+            raise NanoposError("equilibrium: one target per load direction is needed")
+        Bn = vals.shape[0]
+    else:
+        s0 = np.asarray(force, dtype=float)
+        s0 = s0.reshape(len(s0), -1) if s0.ndim <= 1 else s0
+        Bn = s0.shape[0]
     kf = _batch(k_factor, Bn, (cm.n_pfm,), "stiffness factors")
     K = stiffness_matrix(cm, kf)
     nrel = cm.n_pfm + cm.R.shape[0]
     q = np.zeros((Bn, N))
     lam = np.zeros((Bn, nrel))
-    s = np.asarray(force, dtype=float).copy() if force is not None else np.zeros(Bn)
-    fdir = np.asarray(force_dir, dtype=float)
-    extra = 1 if target is not None else 0
+    s = np.zeros((Bn, nk)) if target is not None else s0.copy()
+    extra = nk if target is not None else 0
     size = N + nrel + extra
+    idx = np.arange(nrel)
     it = 0
     for it in range(1, max_iter + 1):
         g, G, c = _constraint_parts(cm, q, kf)
-        r1 = np.einsum("bij,bj->bi", K, q) - s[:, None] * fdir + np.einsum("bki,bk->bi", G, lam)
-        r2 = g - c * lam
-        res = [r1, r2]
+        r1 = np.einsum("bij,bj->bi", K, q) - s @ F.T + np.einsum("bki,bk->bi", G, lam)
+        res = [r1, g - c * lam]
         J = np.zeros((Bn, size, size))
         J[:, :N, :N] = K + geometric_stiffness(cm, lam)
         J[:, :N, N:N + nrel] = np.swapaxes(G, 1, 2)
         J[:, N:N + nrel, :N] = G
-        idx = np.arange(nrel)
         J[:, N + idx, N + idx] = -c
         if target is not None:
-            crow, val = target
-            res.append((q @ crow - val)[:, None])
-            J[:, :N, -1] = -fdir
-            J[:, -1, :N] = crow
+            res.append(q @ rows.T - vals)
+            J[:, :N, N + nrel:] = -F
+            J[:, N + nrel:, :N] = rows
         rvec = np.concatenate(res, axis=1)
         try:
             dx = np.linalg.solve(J, -rvec[..., None])[..., 0]
         except np.linalg.LinAlgError:
             raise NanoposError(f"mechanism '{cm.mech.name}': static equilibrium is singular "
                                "(an unconstrained DoF or redundant constraints)") from None
+        if not np.all(np.isfinite(dx)):
+            raise NanoposError(f"mechanism '{cm.mech.name}': static equilibrium diverged")
         q = q + dx[:, :N]
         lam = lam + dx[:, N:N + nrel]
         if target is not None:
-            s = s + dx[:, -1]
-        scale = max(1e-9, float(np.max(np.abs(q))) if q.size else 1.0)
-        if np.max(np.abs(dx[:, :N])) <= tol * max(scale, 1e-3) and it > 1:
+            s = s + dx[:, N + nrel:]
+        if it > 1 and np.max(np.abs(dx[:, :N])) <= tol * max(float(np.max(np.abs(q))), 1e-3):
             break
     else:
         raise NanoposError(f"mechanism '{cm.mech.name}': static equilibrium did not converge "

@@ -83,6 +83,8 @@ def chirp_signal(f_min: float, f_max: float, duration: float, fs: float,
         Time [s] and signal.
     """
     _check_band(f_min, f_max, fs)
+    if method not in ("linear", "logarithmic"):
+        raise NanoposError(f"chirp method must be 'linear' or 'logarithmic', got '{method}'")
     if not (np.isfinite(duration) and duration > 0):
         raise NanoposError(f"chirp duration must be a positive number of seconds, got {duration!r}")
     n = int(round(duration * fs))
@@ -126,7 +128,7 @@ def amplitude_schedule(gain_m_per_unit: Callable[[np.ndarray], np.ndarray], boun
         raise NanoposError(f"margin must be in (0, 1], got {margin!r}")
     if not (window_octaves >= 0):
         raise NanoposError(f"window_octaves must be non-negative, got {window_octaves!r}")
-    per_oct = 48
+    per_oct = 192
     grid = np.geomspace(f_range[0], f_range[1], int(np.log2(f_range[1] / f_range[0]) * per_oct) + 1)
     g = np.abs(np.asarray(gain_m_per_unit(grid), dtype=float))
     half = int(round(window_octaves * per_oct))

@@ -187,11 +187,14 @@ def twin_setup(system: str) -> dict:
     from nanopos.plant import linear
 
     if system == "single-axis":
+        # u_max: 80 % of the 25 V drive limit divided by the 5 V/V amplifier gain (§3.2, App. B)
         return {"nb": 2, "na": 5, "known": None, "prior": linear.single_axis_plant(),
-                "equation": "Eq. (3.1)"}
+                "equation": "Eq. (3.1)", "u_max": 4.0}
     if system == "xy":
+        # u_max: at 4 V (4 A at 1 A/V) the twin's coil drive peaks at 33 V / 25 W, above its
+        # 25 V / 20 W limits; 2 V keeps it near half of both
         return {"nb": 9, "na": 11, "known": nmp_pair(7500.0), "prior": linear.xy_plant(),
-                "equation": "Eq. (5.2)"}
+                "equation": "Eq. (5.2)", "u_max": 2.0}
     raise NanoposError(f"unknown twin '{system}'; choose from {', '.join(TWIN_SYSTEMS)}")
 
 
@@ -231,18 +234,21 @@ def identify_on_twin(system: str = "single-axis", seed: int = 0, design: ChirpDe
                      delay_s: float | str = "estimate") -> IdentificationResult:
     """Chirp identification of the twin with the thesis' model structure (see :func:`twin_setup`).
 
+    The default design is :class:`ChirpDesign` with the system's actuator range ``u_max``.
+
     With ``allow_surrogate`` and no ``nanopos.sim``, a :class:`LinearRig` of the thesis
     model with 4 nm RMS noise and 5 nm quantisation (§3.2, §3.3) stands in; the result's
     ``notes`` say so.
     """
     setup = twin_setup(system)
+    design = design or ChirpDesign(u_max=setup["u_max"])
     notes = []
     if twin_available():
         rig, fs = twin_rig(system, seed)
     elif allow_surrogate:
         rig, fs = LinearRig(setup["prior"], 10_000.0, 4e-9, 5e-9, seed), 10_000.0
-        notes.append("nanopos.sim not available: ran on a linear surrogate of "
-                     f"{setup['equation']} with 4 nm RMS noise and 5 nm quantisation")
+        notes.append(f"a linear surrogate of {setup['equation']} with 4 nm RMS noise and 5 nm quantisation "
+                     "(nanopos.sim not available)")
     else:
         raise NanoposError("the digital twin (nanopos.sim) is not available")
     prior = setup["prior"]

@@ -221,6 +221,7 @@ def fit_sk(frf: FRF, nb: int, na: int, weights="relative", max_iter: int = 50, t
     a[-1] = 1.0
     A_prev = np.ones(sig.size, dtype=complex)
     converged, reflected, it = False, 0, 0
+    ever_reflected = False
     b = np.zeros(nbf + 1)
     for it in range(1, max_iter + 1):
         wt = sw / np.abs(A_prev)
@@ -233,12 +234,11 @@ def fit_sk(frf: FRF, nb: int, na: int, weights="relative", max_iter: int = 50, t
         x = np.linalg.lstsq(Mr / scale, rr, rcond=None)[0] / scale
         b = x[: nbf + 1]
         a_new = np.concatenate([x[nbf + 1:], [1.0]])
-        if stable:
+        if stable:  # reflect unstable roots of A, keep B: |B/A| is unchanged (invfreqs/polystab)
             p, k = reflect_unstable(a_new[::-1])
             a_new = p[::-1] / p[0]
             reflected = k
-            if k:
-                b = _numerator_ls(sig, Hn, a_new, nbf, sw)
+            ever_reflected = ever_reflected or k > 0
         change = np.linalg.norm(a_new - a) / np.linalg.norm(a_new)
         a = a_new
         A_prev = np.polyval(a[::-1], sig)
@@ -249,14 +249,17 @@ def fit_sk(frf: FRF, nb: int, na: int, weights="relative", max_iter: int = 50, t
             break
     method = "Levy + Sanathanan-Koerner"
     cost = _cost(sig, Hn, b, a, w)
-    if refine:
+    if refine and not (stable and reflected):
+        # (skipped when the SK solution needed reflection: the data are not those of a stable
+        # model of this order, and the magnitude-preserving reflected fit is kept)
         b2, a2, c2 = _gauss_newton(sig, Hn, b, a, w, stable, nbf)
         if c2 < cost:
             b, a, cost = b2, a2, c2
             method += " + Gauss-Newton"
     tf = _assemble(b, a, w0, kn, kd, nb, na)
     return FitResult(tf, delay_s, method, (int(nb), int(na)), it, converged, cost, reflected,
-                     {"omega0_rad_s": w0, "weights": weights if isinstance(weights, str) else "array"})
+                     {"omega0_rad_s": w0, "weights": weights if isinstance(weights, str) else "array",
+                      "reflected_during_iterations": ever_reflected})
 
 
 def _gauss_newton(sig, Hn, b, a, w, stable, nbf):
@@ -285,7 +288,6 @@ def _gauss_newton(sig, Hn, b, a, w, stable, nbf):
         p, k = reflect_unstable(aa[::-1])
         if k:
             aa = p[::-1] / p[0]
-            bb = _numerator_ls(sig, Hn, aa, nbf, sw)
     return bb, aa, _cost(sig, Hn, bb, aa, w)
 
 
@@ -360,11 +362,9 @@ def fit_tf(frf: FRF, nb: int, na: int, method: str = "sk", **kw) -> FitResult:
 # --------------------------------------------------------------------------- quality and physics
 
 
-DEFAULT_BANDS_HZ = ((1, 10), (10, 100), (100, 1000), (1000, 10000))
-
-
 def fit_report(frf: FRF, fit: FitResult, bands: Sequence[tuple[float, float]] | None = None) -> list[dict]:
-    """Relative error |H_fit - H| / |H| per frequency band [Hz].
+    """Relative error |H_fit - H| / |H| per frequency band [Hz] (lo <= f < hi; the top band
+    includes its upper edge; default: the decades covering the data).
 
     Returns one dict per band with points, median and max relative error, RMS magnitude
     error [dB] and RMS phase error [deg]; bands without data are omitted.
@@ -375,8 +375,13 @@ def fit_report(frf: FRF, fit: FitResult, bands: Sequence[tuple[float, float]] | 
     mag_db = 20 * np.log10(np.abs(Hf) / np.abs(H))
     ph = np.degrees(np.angle(Hf / H))
     out = []
-    for lo, hi in (bands or DEFAULT_BANDS_HZ):
-        m = (frf.f_hz >= lo) & (frf.f_hz < hi)
+    if bands is None:  # whole decades covering the data
+        lo_d, hi_d = int(np.floor(np.log10(frf.f_hz.min()))), int(np.ceil(np.log10(frf.f_hz.max())))
+        bands = [(10.0**k, 10.0 ** (k + 1)) for k in range(lo_d, max(hi_d, lo_d + 1))]
+    bands = list(bands)
+    top = max(hi for _, hi in bands)
+    for lo, hi in bands:
+        m = (frf.f_hz >= lo) & ((frf.f_hz < hi) | ((hi == top) & (frf.f_hz <= hi)))
         if not np.any(m):
             continue
         out.append({"band_hz": [float(lo), float(hi)], "points": int(np.count_nonzero(m)),
@@ -424,25 +429,29 @@ def fit_with_delay_search(frf: FRF, nb: int, na: int, max_delay_s: float, n_grid
     A sampled rig lags its continuous model by at least half a sample (zero-order hold of
     the DAC, T/2 = 50 us at 10 kHz: 18 deg at 1 kHz) plus any computation delay; a
     low-order rational model cannot absorb that lag and would bend its poles to mimic it.
-    The delay is scanned on ``n_grid`` points, then refined by bounded scalar
-    minimisation around the best one.  ``info['delay_scan']`` holds the scan.
+    The delay is scanned on ``n_grid`` points (SK fits without the Gauss-Newton step), then
+    refined by bounded scalar minimisation around the best one; the final fit at that
+    delay is refined as requested.  ``info['delay_scan']`` holds the scan.
     """
     from scipy.optimize import minimize_scalar
 
     if not (np.isfinite(max_delay_s) and max_delay_s > 0):
         raise NanoposError(f"max_delay_s must be a positive number of seconds, got {max_delay_s!r}")
     kw.pop("delay_s", None)
+    scan_kw = dict(kw)
+    if method in ("sk", "best"):
+        scan_kw["refine"] = False  # the scan compares SK solutions; the final fit is refined
     grid = np.linspace(0.0, max_delay_s, int(n_grid))
     costs = []
     for d in grid:
         try:
-            costs.append(fit_tf(frf, nb, na, method=method, delay_s=float(d), **kw).cost)
+            costs.append(fit_tf(frf, nb, na, method=method, delay_s=float(d), **scan_kw).cost)
         except NanoposError:
             costs.append(np.inf)
     k = int(np.argmin(costs))
     lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
     if hi > lo:
-        res = minimize_scalar(lambda d: fit_tf(frf, nb, na, method=method, delay_s=float(d), **kw).cost,
+        res = minimize_scalar(lambda d: fit_tf(frf, nb, na, method=method, delay_s=float(d), **scan_kw).cost,
                               bounds=(lo, hi), method="bounded", options={"xatol": 1e-3 * (hi - lo) + 1e-12})
         best_d = float(res.x) if res.fun <= costs[k] else float(grid[k])
     else:

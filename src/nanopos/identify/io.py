@@ -272,7 +272,7 @@ def write_model_toml(path: str | Path, fit, name: str = "fit", *, input: str = "
     nz = np.trim_zeros(num, "f")
     gain = float(nz[0] / den[0])
     doc = {
-        "meta": {"name": p.stem, "description": f"transfer function {name} fitted by {source}"},
+        "meta": {"name": p.stem, "description": f"transfer function '{name}' from {source}"},
         "tf": {name: {
             "source": source,
             "input": input, "input_unit": input_unit, "output": output, "output_unit": output_unit,

@@ -60,6 +60,66 @@ def discrete_controller(C, dt: float, method: str = "tustin") -> tuple[np.ndarra
     raise NanoposError(f"controller must be a python-control TransferFunction or StateSpace, got {type(C).__name__}")
 
 
+def modal_form(A: np.ndarray, B: np.ndarray, C: np.ndarray, max_cond: float = 1e8):
+    """Real modal (block-diagonal) similarity transform of a discrete system (A, B, C).
+
+    A = T J T^-1 with J made of 1x1 (real eigenvalue) and 2x2 [[a, b], [-b, a]] blocks; returns
+    (J, T^-1 B, C T, T).  The same input/output map with at most two nonzeros per row of J, so
+    the per-sample update costs O(n) instead of O(n^2).  Falls back to the identity transform
+    (returns the input) if the eigenvector matrix is worse conditioned than ``max_cond``.
+    """
+    n = A.shape[0]
+    if n == 0:
+        return A, B, C, np.eye(0)
+    lam, V = np.linalg.eig(A)
+    order = np.lexsort((np.imag(lam), np.real(lam)))
+    lam, V = lam[order], V[:, order]
+    T = np.zeros((n, n))
+    J = np.zeros((n, n))
+    j = 0
+    used = np.zeros(n, bool)
+    cols = []
+    for k in range(n):
+        if used[k]:
+            continue
+        if abs(lam[k].imag) <= 1e-12 * max(1.0, abs(lam[k])):
+            T[:, j] = V[:, k].real / np.linalg.norm(V[:, k].real)
+            J[j, j] = lam[k].real
+            used[k] = True
+            j += 1
+        else:
+            # partner: the conjugate
+            cand = [m for m in range(n) if not used[m] and m != k]
+            m = min(cand, key=lambda m: abs(lam[m] - np.conj(lam[k])))
+            lk = lam[k] if lam[k].imag > 0 else lam[m]
+            vk = V[:, k] if lam[k].imag > 0 else V[:, m]
+            sc = np.linalg.norm(vk)
+            T[:, j], T[:, j + 1] = vk.real / sc, vk.imag / sc
+            J[j, j] = J[j + 1, j + 1] = lk.real
+            J[j, j + 1], J[j + 1, j] = lk.imag, -lk.imag
+            used[k] = used[m] = True
+            j += 2
+    if np.linalg.cond(T) > max_cond:
+        return A, B, C, np.eye(n)
+    Ti = np.linalg.inv(T)
+    Jc = Ti @ A @ T
+    if np.max(np.abs(Jc - J)) > 1e-9 * max(1.0, np.max(np.abs(J))):
+        return A, B, C, np.eye(n)
+    return J, Ti @ B, C @ T, T
+
+
+def row_ranges(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """First and one-past-last nonzero column of each row of ``A`` (int64 arrays)."""
+    n = A.shape[0]
+    lo = np.zeros(n, np.int64)
+    hi = np.zeros(n, np.int64)
+    for j in range(n):
+        nz = np.nonzero(A[j])[0]
+        if nz.size:
+            lo[j], hi[j] = nz[0], nz[-1] + 1
+    return lo, hi
+
+
 def block_diag_ss(mats: list[tuple[np.ndarray, ...]]):
     """Block-diagonal stacking of discrete (A, B, C, D) tuples (independent channels)."""
     from scipy.linalg import block_diag
@@ -68,15 +128,15 @@ def block_diag_ss(mats: list[tuple[np.ndarray, ...]]):
 
 
 # ----------------------------------------------------------------------------- kernel
-@njit(cache=True)
+@njit(cache=True, fastmath=True)
 def _round_to(x, q):
     return q * np.round(x / q)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=True)
 def loop_kernel(rf, u_ol, n_amp, n_s1, n_s2, d_out,
                 Ac, Bc, Cc, Dc, xc,
-                Ap, Bp, Cp, xp, n_sub,
+                Ap, Bp, Cp, xp, n_sub, rlo, rhi,
                 closed, delay, u_prev,
                 dac_q, dac_lo, dac_hi,
                 dist2, dist3,
@@ -85,6 +145,7 @@ def loop_kernel(rf, u_ol, n_amp, n_s1, n_s2, d_out,
                 y_meas, y_true, u_out, aux):
     """Run the sampled loop over len(rf) samples (see module doc).  Mutates xc, xp, u_prev.
 
+    rlo/rhi: nonzero column range of each row of Ap (see :func:`modal_form`, :func:`row_ranges`).
     Shapes (nch channels): rf, u_ol, n_amp, n_s1, n_s2, d_out: (N, nch); controller (Ac..Dc)
     acts on nch errors; plant inputs are [command (nch), force (nch), voltage (nch)], plant
     outputs [position, current, velocity, drive voltage] x nch.  kt_poly/fr_poly: (nch, P)
@@ -197,7 +258,7 @@ def loop_kernel(rf, u_ol, n_amp, n_s1, n_s2, d_out,
                     uin[2 * nch + c] = -kt0[c] * dk * vel
             for j in range(nxp):
                 s = 0.0
-                for i in range(nxp):
+                for i in range(rlo[j], rhi[j]):
                     s += Ap[j, i] * xp[i]
                 for i in range(nin):
                     s += Bp[j, i] * uin[i]

@@ -1,0 +1,294 @@
+"""MMA design summary from the FE engine, cached force-stroke curves, and the twin's API.
+
+:func:`mma_design` evaluates an MMA geometry and coil against the drive limits (Eqs.
+(2.3)-(2.7), (2.10), Fig. 2.9) with the axisymmetric FE solve of
+:mod:`nanopos.actuator.magnetics`.  The curves K_t(x) [N/A] and F0(x) [N] are cached as
+JSON (never pickle) under ``$NANOPOS_CACHE_DIR`` (default ``$XDG_CACHE_HOME/nanopos`` or
+``~/.cache/nanopos``) keyed by a hash of the geometry, turns and mesh, and in memory.
+
+:func:`mma_force_profile` is what the digital twin uses: it returns K_t(x), F0(x), R and L
+from the source named in the parameter set ``mma`` ([twin] source = "thesis" | "fe").
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from nanopos import params as _params
+from nanopos.actuator import coil as _coil
+from nanopos.actuator import magnetics as _mag
+from nanopos.actuator import mma as _lumped
+from nanopos.actuator.geometry import MMAGeometry
+from nanopos.errors import NanoposError
+
+DRIVER_RATING = 20.0  # W, §2.3 (servo amplifier rated for 20 W)
+SOURCES = ("fe", "thesis")
+_MEMORY: dict[str, dict[str, Any]] = {}
+_CACHE_VERSION = 1
+
+
+def cache_dir() -> Path:
+    """Folder of the on-disk curve cache (``$NANOPOS_CACHE_DIR`` or the user cache dir)."""
+    env = os.environ.get("NANOPOS_CACHE_DIR")
+    if env:
+        return Path(env) / "mma"
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "nanopos" / "mma"
+
+
+def _write_json_atomic(path: Path, obj: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            json.dump(obj, fh)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def fe_curves(geometry: MMAGeometry, turns_per_coil: float, mesh: str | float = "coarse",
+              n_kt: int = 41, n_f0: int = 6, use_cache: bool = True) -> dict[str, Any]:
+    """FE curves over the magnet's full allowed stroke +/-(l_m - l_g)/2 (Eq. 2.10).
+
+    Returns a dict with ``x_kt`` [m], ``kt`` [N/A] (one coil solve, reciprocity),
+    ``x_f0`` [m] and ``f0`` [N] (``n_f0`` magnet solves for x >= 0, mirrored: F0 is odd),
+    ``inductance`` [H], ``iron_b_per_amp`` [T/A] and ``iron_b_magnet`` [T].
+    """
+    xmax = geometry.max_stroke()
+    if xmax <= 0:
+        raise NanoposError(
+            f"magnet length {geometry.magnet_length*1e3:.4g} mm leaves no stroke with a coil separation of "
+            f"{geometry.coil_separation*1e3:.4g} mm (Eq. 2.10 needs l_m > l_g)")
+    key = f"{geometry.key()}-{turns_per_coil:.6g}-{mesh}-{n_kt}-{n_f0}-v{_CACHE_VERSION}"
+    if use_cache and key in _MEMORY:
+        return _MEMORY[key]
+    path = cache_dir() / f"{key}.json"
+    if use_cache and path.is_file():
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+            data = {k: (np.asarray(v) if isinstance(v, list) else v) for k, v in data.items()}
+            _MEMORY[key] = data
+            return data
+        except (OSError, ValueError):
+            pass  # a corrupt cache entry is recomputed
+    x_kt = np.linspace(-xmax, xmax, n_kt)
+    sol = _mag.coil_solve(geometry, turns_per_coil, x=x_kt, mesh=mesh)
+    xp = np.linspace(0.0, xmax, n_f0)
+    fp = _mag.reluctance_force(geometry, xp, mesh=mesh)
+    fp[0] = 0.0  # exactly zero by symmetry at the centre
+    x_f0 = np.concatenate([-xp[:0:-1], xp])
+    f0 = np.concatenate([-fp[:0:-1], fp])
+    data = {"x_kt": x_kt, "kt": sol.force_constant, "x_f0": x_f0, "f0": f0,
+            "inductance": sol.inductance, "iron_b_per_amp": sol.peak_iron_flux_density_per_amp,
+            "iron_b_magnet": float(_mag.magnet_field_peak_iron(geometry, mesh=mesh)), "n_dofs": int(sol.n_dofs)}
+    _MEMORY[key] = data
+    if use_cache:
+        try:
+            _write_json_atomic(path, {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in data.items()})
+        except OSError:
+            pass  # an unwritable cache folder only costs time
+    return data
+
+
+@dataclass(frozen=True)
+class MMADesign:
+    """Evaluated MMA design (SI units).  See :func:`mma_design`."""
+
+    geometry: MMAGeometry
+    wire_diameter: float
+    copper_fill: float
+    turns_per_coil: float
+    resistance: float
+    inductance: float
+    electrical_time_constant: float
+    force_constant: float          # K_t at x = 0 [N/A]
+    force_constant_min: float      # smallest K_t over +/- stroke [N/A]
+    nonuniformity: float           # (K_t(0) - min K_t)/K_t(0) over +/- stroke [-]
+    actuator_constant: float       # K_t/sqrt(R) [N/sqrt(W)]
+    moving_mass: float             # [kg]
+    beta: float                    # [sqrt(Hz)]
+    beta_lumped: float             # Eq. (2.6) with the same fill [sqrt(Hz)]
+    max_current: float             # [A], min(sqrt(P/R), V/R)
+    max_voltage_at_power: float    # sqrt(P R) [V]
+    force_at_max_current: float    # K_t(0) i_max [N]
+    force_at_power_limit: float    # (K_t/sqrt(R)) sqrt(P_max) [N], ignoring the voltage limit
+    reluctance_force_at_stroke: float  # F0(+stroke) [N] (negative: towards the centre)
+    peak_iron_flux_density: float  # magnet + coil at i_max [T] (upper bound)
+    stroke: float
+    power_limit: float
+    voltage_limit: float | None
+    warnings: tuple[str, ...] = ()
+    curves: dict[str, Any] = field(default_factory=dict, repr=False)
+
+    def summary(self) -> dict[str, float | str | list]:
+        """A JSON-ready dict in SI units."""
+        out: dict[str, Any] = {k: getattr(self, k) for k in (
+            "wire_diameter", "copper_fill", "turns_per_coil", "resistance", "inductance",
+            "electrical_time_constant", "force_constant", "force_constant_min", "nonuniformity",
+            "actuator_constant", "moving_mass", "beta", "beta_lumped", "max_current", "max_voltage_at_power",
+            "force_at_max_current", "force_at_power_limit", "reluctance_force_at_stroke",
+            "peak_iron_flux_density", "stroke", "power_limit", "voltage_limit")}
+        out["warnings"] = list(self.warnings)
+        return out
+
+
+def mma_design(geometry: MMAGeometry | None = None, wire_diameter: float | None = None,
+               copper_fill: float | None = None, stroke: float | None = None, power_limit: float | None = None,
+               voltage_limit: float | None = None, resistivity: float | None = None,
+               driver_rating: float = DRIVER_RATING, mesh: str | float = "coarse",
+               use_cache: bool = True) -> MMADesign:
+    """Evaluate an MMA: coil (turns, R, L, tau_e), K_t(x) and F0(x) by FE, K_t/sqrt(R), beta,
+    current/voltage/force at the drive limits.  Defaults: parameter set ``mma`` (thesis design).
+
+    Refuses (NanoposError): negative sizes, coils that do not fit the back iron, a wire that
+    does not fit the winding window, a stroke beyond Eq. (2.10), a power above the driver rating.
+    """
+    ps = _params.load("mma")
+    g = geometry or MMAGeometry.from_params(ps)
+    d = ps.value("wire_diameter") if wire_diameter is None else float(wire_diameter)
+    f = ps.value("copper_fill") if copper_fill is None else float(copper_fill)
+    s = ps.value("stroke") if stroke is None else float(stroke)
+    P = ps.value("power_limit") if power_limit is None else float(power_limit)
+    V = ps.value("voltage_limit") if voltage_limit is None else voltage_limit
+    rho = ps.value("copper_resistivity") if resistivity is None else float(resistivity)
+    n_coils = int(ps.value("n_coils"))
+    if not (math.isfinite(P) and P > 0):
+        raise NanoposError(f"power limit must be a positive number of watts, got {P!r}")
+    if P > driver_rating * (1 + 1e-12):
+        raise NanoposError(f"power {P:g} W is above the driver rating of {driver_rating:g} W "
+                           f"(by {P - driver_rating:g} W); §2.3 limits the MMA to 20 W")
+    if V is not None and not (math.isfinite(V) and V > 0):
+        raise NanoposError(f"voltage limit must be a positive number of volts, got {V!r}")
+    if not (math.isfinite(rho) and rho > 0):
+        raise NanoposError(f"resistivity must be positive (ohm m), got {rho!r}")
+    g.check_stroke(s)
+    if not (math.isfinite(d) and d > 0):
+        raise NanoposError(f"wire diameter must be a positive length in metres, got {d!r}")
+    N = float(_coil.coil_turns(d, g.coil_thickness, g.coil_length, f))
+    if N < 1:
+        raise NanoposError(f"a {d*1e3:.3g} mm wire gives {N:.2g} turns in the winding window; need at least 1")
+    R = float(_coil.coil_resistance(N, d, g.coil_inner_radius, g.coil_thickness, n_coils, rho))
+    curves = fe_curves(g, N, mesh=mesh, use_cache=use_cache)
+    kt_s = CubicSpline(curves["x_kt"], curves["kt"])
+    f0_s = CubicSpline(curves["x_f0"], curves["f0"])
+    xs = np.linspace(-s, s, 201)
+    kt0 = float(kt_s(0.0))
+    ktmin = float(np.min(kt_s(xs)))
+    L = float(curves["inductance"])
+    tau, _ = _coil.electrical_time_constant(L, R)
+    m = g.magnet_mass
+    imax = float(_coil.max_continuous_current(R, P, V))
+    warnings = []
+    lc_min = float(_lumped.min_coil_length(s, g.magnet_radius))
+    if g.coil_length < lc_min:
+        warnings.append(f"coil length {g.coil_length*1e3:.3g} mm is below Eq. (2.11) 2*Delta_0 + r_m = "
+                        f"{lc_min*1e3:.3g} mm: expect a larger force drop at the stroke ends")
+    bpk = float(curves["iron_b_magnet"] + curves["iron_b_per_amp"] * imax)
+    sat = ps.value("iron_saturation")
+    if bpk > sat:
+        warnings.append(f"peak back-iron flux density {bpk:.2f} T exceeds saturation {sat:.2f} T: the linear-iron "
+                        f"FE overestimates the force")
+    lp = g.coil_length
+    beta_l = float(_lumped.beta_closed_form(g.remanence, g.magnet_length, lp, g.magnet_radius, g.coil_thickness,
+                                            rho, g.magnet_density, f))
+    return MMADesign(
+        geometry=g, wire_diameter=d, copper_fill=f, turns_per_coil=N, resistance=R, inductance=L,
+        electrical_time_constant=float(tau), force_constant=kt0, force_constant_min=ktmin,
+        nonuniformity=(kt0 - ktmin) / kt0, actuator_constant=kt0 / math.sqrt(R), moving_mass=m,
+        beta=kt0 / math.sqrt(R * m), beta_lumped=beta_l, max_current=imax,
+        max_voltage_at_power=math.sqrt(P * R), force_at_max_current=kt0 * imax,
+        force_at_power_limit=kt0 / math.sqrt(R) * math.sqrt(P), reluctance_force_at_stroke=float(f0_s(s)),
+        peak_iron_flux_density=bpk, stroke=s, power_limit=P, voltage_limit=V, warnings=tuple(warnings),
+        curves=curves)
+
+
+# ------------------------------------------------------------------ twin API
+@dataclass(frozen=True)
+class MMAForceProfile:
+    """Force-stroke model of the MMA for the digital twin: F(x, i) = F0(x) + K_t(x) i.
+
+    ``x`` is the magnet (stage) position [m] from the centre of the stroke, ``i`` the coil
+    current [A].  ``source`` says where the numbers come from; ``provenance`` explains each.
+    """
+
+    source: str
+    x_range: tuple[float, float]
+    resistance: float     # [ohm]
+    inductance: float     # [H]
+    moving_mass: float    # [kg]
+    _kt: Any = field(repr=False)
+    _f0: Any = field(repr=False)
+    provenance: dict[str, str] = field(default_factory=dict)
+
+    def _check(self, x) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        lo, hi = self.x_range
+        if np.any(x < lo - 1e-12) or np.any(x > hi + 1e-12):
+            raise NanoposError(f"magnet position outside the modelled range [{lo*1e3:.3g}, {hi*1e3:.3g}] mm")
+        return x
+
+    def kt(self, x):
+        """Force constant K_t(x) [N/A]."""
+        return self._kt(self._check(x))
+
+    def f0(self, x):
+        """Zero-current magnet/back-iron force F0(x) [N] (negative for x > 0: towards the centre)."""
+        return self._f0(self._check(x))
+
+    def force(self, x, current):
+        """Total axial force [N] on the mover: F0(x) + K_t(x) i."""
+        return self.f0(x) + self.kt(x) * np.asarray(current, dtype=float)
+
+
+def mma_force_profile(source: str | None = None, geometry: MMAGeometry | None = None,
+                      mesh: str | float = "coarse", use_cache: bool = True) -> MMAForceProfile:
+    """The MMA constants the twin uses, from ``source`` = "fe" or "thesis".
+
+    ``source=None`` takes it from the parameter set ``mma`` ([twin] source).
+    * "fe": K_t(x) and F0(x) from the FE solve of ``geometry`` (default: thesis design with
+      the assumed copper fill), R from the coil model, L from the FE.
+    * "thesis": K_t(0) = (K_t/sqrt(R)) sqrt(R) from Table 2.1 (4.5 N/sqrt(W), 44.3 ohm),
+      K_t(x) = K_t(0) (1 - u (x/Delta_0)^2) with the Table 2.1 non-uniformity u = 9 % (the
+      parabolic shape is an assumption; Fig. 2.7 itself is not available), R and L of
+      Table 2.1, m_a = 106 g; F0(x) is the FE curve, since the thesis gives no number for it.
+    """
+    ps = _params.load("mma")
+    if source is None:
+        source = str(ps.section("twin").get("source", "thesis"))
+    if source not in SOURCES:
+        raise NanoposError(f"unknown MMA constants source '{source}'; choose from {', '.join(SOURCES)}")
+    des = mma_design(geometry, mesh=mesh, use_cache=use_cache)
+    c = des.curves
+    x_range = (float(c["x_kt"][0]), float(c["x_kt"][-1]))
+    f0 = CubicSpline(c["x_f0"], c["f0"])
+    if source == "fe":
+        kt = CubicSpline(c["x_kt"], c["kt"])
+        return MMAForceProfile("fe", x_range, des.resistance, des.inductance, des.moving_mass, kt, f0, {
+            "kt": f"axisymmetric FE (scikit-fem P2, {mesh} mesh), reciprocity, {des.turns_per_coil:.0f} turns/coil",
+            "f0": "axisymmetric FE magnet-only solves (iron minus iron-free)",
+            "resistance": f"coil model: fill {des.copper_fill:g}, wire {des.wire_diameter*1e3:.3g} mm",
+            "inductance": "FE field energy at 1 A", "moving_mass": "magnet volume x assumed density"})
+    R = ps.value("thesis_resistance")
+    kt0 = ps.value("thesis_actuator_constant") * math.sqrt(R)
+    u = ps.value("thesis_nonuniformity")
+    s = ps.value("stroke")
+    kt = lambda x: kt0 * (1.0 - u * (np.asarray(x) / s) ** 2)  # noqa: E731
+    return MMAForceProfile("thesis", x_range, R, ps.value("thesis_inductance"), ps.value("thesis_moving_mass"),
+                           kt, f0, {
+                               "kt": "Table 2.1: 4.5 N/sqrt(W) x sqrt(44.3 ohm) = %.2f N/A; parabolic 9 %% drop at "
+                                     "+/-5 mm (shape assumed)" % kt0,
+                               "f0": "FE curve (thesis Fig. 2.8 has no stated number)",
+                               "resistance": "Table 2.1 (measured)", "inductance": "Table 2.1",
+                               "moving_mass": "Table 2.1"})

@@ -1,0 +1,84 @@
+"""System-level trade-off imposed by beta on an MMA-driven flexure stage, Eqs. (2.8)-(2.9).
+
+For a sinusoidal scan Delta = Delta_0 cos(omega t) the actuator must supply
+F = (m + m_a) |omega_n^2 - omega^2| Delta_0 (Eq. 2.8); with F = beta sqrt(m_a) sqrt(P)
+(Eq. 2.7) this bounds what the stage can reach (Eq. 2.9):
+
+    beta sqrt(m_a) / (m + m_a) >= Delta_0 |omega_n^2 - omega^2| / sqrt(P).
+
+Functions take frequencies in Hz at the boundary and return Hz; masses in kg, stroke in m,
+power in W, beta in sqrt(Hz) (= N / (sqrt(W) sqrt(kg))).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from nanopos.errors import NanoposError
+
+DRIVER_RATING = 20.0  # W, §2.3
+
+
+def _check(beta, actuator_mass, stage_mass, power=None, stroke=None, scan_frequency=None,
+           driver_rating=DRIVER_RATING):
+    for name, v in (("beta", beta), ("actuator mass", actuator_mass)):
+        if np.any(~np.isfinite(np.asarray(v, float))) or np.any(np.asarray(v, float) <= 0):
+            raise NanoposError(f"{name} must be positive")
+    if np.any(np.asarray(stage_mass, float) < 0):
+        raise NanoposError("stage mass must be >= 0 kg")
+    if power is not None:
+        p = np.asarray(power, float)
+        if np.any(p <= 0):
+            raise NanoposError("power must be positive (W)")
+        if np.any(p > driver_rating * (1 + 1e-12)):
+            over = float(np.max(p) - driver_rating)
+            raise NanoposError(f"power {float(np.max(p)):g} W is above the driver rating of {driver_rating:g} W "
+                               f"(by {over:g} W)")
+    if stroke is not None and np.any(np.asarray(stroke, float) <= 0):
+        raise NanoposError("stroke must be a positive length in metres")
+    if scan_frequency is not None and np.any(np.asarray(scan_frequency, float) < 0):
+        raise NanoposError("scan frequency must be >= 0 Hz")
+
+
+def actuation_force(total_mass, natural_frequency_hz, scan_frequency_hz, stroke):
+    """Force amplitude [N] for a sinusoidal scan, Eq. (2.8): (m + m_a) |w_n^2 - w^2| Delta_0."""
+    wn, w = 2 * math.pi * np.asarray(natural_frequency_hz), 2 * math.pi * np.asarray(scan_frequency_hz)
+    return np.asarray(total_mass) * np.abs(wn ** 2 - w ** 2) * np.asarray(stroke)
+
+
+def max_natural_frequency(beta, actuator_mass, stage_mass, power, stroke, scan_frequency_hz,
+                          driver_rating=DRIVER_RATING):
+    """Largest natural frequency [Hz] (above the scan frequency) that Eq. (2.9) allows.
+
+    omega_n^2 = omega^2 + beta sqrt(m_a) sqrt(P) / ((m + m_a) Delta_0).
+    """
+    _check(beta, actuator_mass, stage_mass, power, stroke, scan_frequency_hz, driver_rating)
+    w = 2 * math.pi * np.asarray(scan_frequency_hz, float)
+    wn2 = w ** 2 + np.asarray(beta) * np.sqrt(actuator_mass) * np.sqrt(power) / (
+        (np.asarray(stage_mass) + actuator_mass) * np.asarray(stroke))
+    return np.sqrt(wn2) / (2 * math.pi)
+
+
+def power_needed(beta, actuator_mass, stage_mass, natural_frequency_hz, stroke, scan_frequency_hz):
+    """Power [W] needed for the scan, Eq. (2.9) solved for P (not limited by the driver)."""
+    _check(beta, actuator_mass, stage_mass, None, stroke, scan_frequency_hz)
+    F = actuation_force(np.asarray(stage_mass) + actuator_mass, natural_frequency_hz, scan_frequency_hz, stroke)
+    return (F / (np.asarray(beta) * np.sqrt(actuator_mass))) ** 2
+
+
+def range_reachable(beta, actuator_mass, stage_mass, natural_frequency_hz, power, scan_frequency_hz,
+                    driver_rating=DRIVER_RATING):
+    """Largest scan amplitude Delta_0 [m] reachable, Eq. (2.9) solved for Delta_0 (inf at resonance)."""
+    _check(beta, actuator_mass, stage_mass, power, None, scan_frequency_hz, driver_rating)
+    wn, w = 2 * math.pi * np.asarray(natural_frequency_hz, float), 2 * math.pi * np.asarray(scan_frequency_hz, float)
+    with np.errstate(divide="ignore"):
+        return np.asarray(beta) * np.sqrt(actuator_mass) * np.sqrt(power) / (
+            (np.asarray(stage_mass) + actuator_mass) * np.abs(wn ** 2 - w ** 2))
+
+
+def best_actuator_mass(beta, stage_mass):
+    """Actuator mass [kg] maximising sqrt(m_a)/(m + m_a) in Eq. (2.9): m_a = m (for fixed beta)."""
+    _check(beta, 1.0, stage_mass)
+    return np.asarray(stage_mass, float)

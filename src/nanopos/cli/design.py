@@ -1,0 +1,337 @@
+"""``nanopos design ...``: Chapter II design tools (MMA, trade-off, bearing, wire, thermal).
+
+Lengths in metres, powers in watts, frequencies in hertz.  Defaults are the thesis design.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+import typer
+
+from nanopos.cli.common import emit_json
+from nanopos.errors import NanoposError
+
+app = typer.Typer(no_args_is_help=True, help="Chapter II design tools: MMA, trade-off, bearing, wire, thermal.")
+
+_PLOT_HELP = "Write a figure to FILE (.png, .pdf or .svg)."
+_FORCE_HELP = "Overwrite an existing --plot file."
+
+
+def _save_plot(fig, path: Path | None, force: bool) -> None:
+    if path is None:
+        return
+    if path.suffix.lower() not in (".png", ".pdf", ".svg"):
+        raise NanoposError(f"--plot {path}: unsupported extension '{path.suffix}'; use .png, .pdf or .svg")
+    if path.exists() and not force:
+        raise NanoposError(f"--plot {path} exists; pass --force to overwrite it")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=120, bbox_inches="tight")
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    typer.echo(f"wrote {path}", err=True)
+
+
+def _print_table(rows: list[tuple[str, str]]) -> None:
+    w = max(len(k) for k, _ in rows)
+    for k, v in rows:
+        typer.echo(f"{k:<{w}}  {v}")
+
+
+@app.command("mma")
+def mma_cmd(
+    magnet_radius: Optional[float] = typer.Option(None, help="Magnet radius r_m [m] (thesis 12.7e-3)."),
+    magnet_length: Optional[float] = typer.Option(None, help="Magnet length l_m [m] (thesis 25.4e-3)."),
+    coil_thickness: Optional[float] = typer.Option(None, help="Coil radial thickness t_c [m] (thesis 15e-3)."),
+    coil_length: Optional[float] = typer.Option(None, help="Axial length of each coil l_c [m] (thesis 26e-3)."),
+    coil_separation: Optional[float] = typer.Option(None, help="Axial gap between the coils l_g [m] (thesis 10e-3)."),
+    back_iron_thickness: Optional[float] = typer.Option(None, help="Back-iron thickness t_s [m] (thesis 7.6e-3)."),
+    back_iron_length: Optional[float] = typer.Option(None, help="Back-iron length l_s [m] (thesis 65e-3)."),
+    iron_mu_r: Optional[float] = typer.Option(None, help="Relative permeability of the (linear) back iron."),
+    wire_diameter: Optional[float] = typer.Option(None, help="Bare wire diameter d [m] (thesis 0.455e-3, 25 AWG)."),
+    fill: Optional[float] = typer.Option(None, help="Copper fill factor of the winding window (assumed 0.63)."),
+    stroke: Optional[float] = typer.Option(None, help="Design stroke Delta_0 (one side) [m] (thesis 5e-3)."),
+    power: Optional[float] = typer.Option(None, help="Power limit [W] (thesis 20; refused above the driver rating)."),
+    voltage: Optional[float] = typer.Option(None, help="Supply voltage limit [V] (thesis 25)."),
+    mesh: str = typer.Option("coarse", help="FE mesh preset: coarse, medium or fine."),
+    radial: bool = typer.Option(False, "--radial", help="Also compute the negative radial stiffness with "
+                                "magpylib-material-response (slow: about a minute; cached)."),
+    json_out: bool = typer.Option(False, "--json", help="Print the results as JSON (SI units)."),
+    plot: Optional[Path] = typer.Option(None, "--plot", metavar="FILE", help=_PLOT_HELP + " K_t(x) and F0(x)."),
+    force: bool = typer.Option(False, "--force", help=_FORCE_HELP),
+) -> None:
+    """Evaluate a moving magnet actuator: FE force-stroke profile, K_t/sqrt(R), beta, coil, limits."""
+    from nanopos.actuator import MMAGeometry, mma_design
+
+    over = {k: v for k, v in dict(magnet_radius=magnet_radius, magnet_length=magnet_length,
+                                  coil_thickness=coil_thickness, coil_length=coil_length,
+                                  coil_separation=coil_separation, back_iron_thickness=back_iron_thickness,
+                                  back_iron_length=back_iron_length, iron_relative_permeability=iron_mu_r).items()
+            if v is not None}
+    g = MMAGeometry.from_params(**over)
+    d = mma_design(g, wire_diameter=wire_diameter, copper_fill=fill, stroke=stroke, power_limit=power,
+                   voltage_limit=voltage, mesh=mesh)
+    out = d.summary()
+    if radial:
+        from nanopos.actuator.radial import radial_stiffness
+
+        out["radial_stiffness"] = radial_stiffness(g)
+    if json_out:
+        emit_json(out)
+    else:
+        rows = [("turns per coil", f"{d.turns_per_coil:.0f}"), ("resistance", f"{d.resistance:.2f} ohm"),
+                ("inductance (FE)", f"{d.inductance*1e3:.1f} mH"),
+                ("electrical time constant", f"{d.electrical_time_constant*1e3:.2f} ms"),
+                ("K_t at centre", f"{d.force_constant:.2f} N/A"),
+                ("force non-uniformity", f"{d.nonuniformity*100:.2f} % over +/-{d.stroke*1e3:g} mm"),
+                ("actuator constant K_t/sqrt(R)", f"{d.actuator_constant:.3f} N/sqrt(W)"),
+                ("moving mass (magnet)", f"{d.moving_mass*1e3:.1f} g"),
+                ("beta (FE)", f"{d.beta:.2f} sqrt(Hz)"), ("beta (lumped Eq. 2.6)", f"{d.beta_lumped:.2f} sqrt(Hz)"),
+                ("max continuous current", f"{d.max_current:.3f} A"),
+                ("voltage at power limit", f"{d.max_voltage_at_power:.1f} V"),
+                ("force at max current", f"{d.force_at_max_current:.2f} N"),
+                ("reluctance force at +stroke", f"{d.reluctance_force_at_stroke:.3f} N"),
+                ("peak back-iron |B| (bound)", f"{d.peak_iron_flux_density:.3f} T")]
+        if radial:
+            rows.append(("radial stiffness (MMR)", f"{out['radial_stiffness']/1e3:.3f} N/mm"))
+        _print_table(rows)
+        for w in d.warnings:
+            typer.echo(f"warning: {w}", err=True)
+    if plot is not None:
+        from nanopos.actuator.ironfree import force_constant_ironfree
+        from nanopos.actuator.plots import fig_force_profile
+
+        c = d.curves
+        fig = fig_force_profile(c["x_kt"], c["kt"], c["x_f0"], c["f0"],
+                                force_constant_ironfree(g, d.turns_per_coil, c["x_kt"]))
+        _save_plot(fig, plot, force)
+
+
+@app.command("proportions")
+def proportions_cmd(
+    stroke: float = typer.Option(5e-3, help="Stroke Delta_0 [m]; sets l_m >= 2 Delta_0 + l_g (Eq. 2.10)."),
+    coil_separation: float = typer.Option(10e-3, help="Coil separation l_g [m]."),
+    magnet_length: Optional[float] = typer.Option(None, help="Fix l_m [m] (default: the Eq. 2.10 minimum)."),
+    max_outer_radius: float = typer.Option(36.8e-3, help="Radial size limit [m] (0 for none)."),
+    json_out: bool = typer.Option(False, "--json", help="Print the optimum as JSON (SI units)."),
+    plot: Optional[Path] = typer.Option(None, "--plot", metavar="FILE", help=_PLOT_HELP + " beta map (Fig. 2.6)."),
+    force: bool = typer.Option(False, "--force", help=_FORCE_HELP),
+) -> None:
+    """Best magnet radius / coil thickness / coil length for beta (lumped Eq. 2.6) under Eqs. (2.10)-(2.11)."""
+    from nanopos.actuator import mma as lm
+
+    opt = lm.optimise_proportions(stroke=stroke, coil_separation=coil_separation, magnet_length=magnet_length,
+                                  max_outer_radius=max_outer_radius or None)
+    res = {"magnet_radius": opt.magnet_radius, "coil_thickness": opt.coil_thickness,
+           "coil_length": opt.coil_length, "magnet_length": opt.magnet_length, "beta_lumped": opt.beta,
+           "active_constraints": list(opt.active)}
+    if json_out:
+        emit_json(res)
+    else:
+        _print_table([("magnet length", f"{opt.magnet_length*1e3:.2f} mm"),
+                      ("magnet radius", f"{opt.magnet_radius*1e3:.2f} mm"),
+                      ("coil thickness", f"{opt.coil_thickness*1e3:.2f} mm"),
+                      ("coil length", f"{opt.coil_length*1e3:.2f} mm"),
+                      ("beta (lumped)", f"{opt.beta:.2f} sqrt(Hz)"),
+                      ("active constraints", ", ".join(opt.active) or "none")])
+    if plot is not None:
+        from nanopos.actuator.plots import fig_beta_map
+
+        r = np.linspace(4e-3, 25e-3, 60)
+        t = np.linspace(3e-3, 25e-3, 60)
+        B = lm.beta_map(r, t, opt.magnet_length, opt.coil_length)
+        _save_plot(fig_beta_map(r, t, B, optimum=(opt.magnet_radius, opt.coil_thickness)), plot, force)
+
+
+@app.command("tradeoff")
+def tradeoff_cmd(
+    beta: float = typer.Option(14.0, help="Dynamic actuator constant beta [sqrt(Hz)] (thesis 14)."),
+    actuator_mass: float = typer.Option(0.106, help="Actuator moving mass m_a [kg] (thesis 0.106)."),
+    stage_mass: float = typer.Option(0.042, help="Stage mass m [kg] (thesis 0.042)."),
+    power: float = typer.Option(20.0, help="Power [W] (thesis 20; refused above the driver rating)."),
+    stroke: float = typer.Option(5e-3, help="Scan amplitude Delta_0 [m] (thesis 5e-3)."),
+    scan_frequency: float = typer.Option(10.0, help="Scan frequency [Hz] (thesis 10)."),
+    natural_frequency: Optional[float] = typer.Option(None, help="If given [Hz]: also the power needed and the "
+                                                      "range reachable at this natural frequency."),
+    driver_rating: float = typer.Option(20.0, help="Driver power rating [W]."),
+    json_out: bool = typer.Option(False, "--json", help="Print the results as JSON (SI units, Hz)."),
+    plot: Optional[Path] = typer.Option(None, "--plot", metavar="FILE", help=_PLOT_HELP + " f_n,max vs power."),
+    force: bool = typer.Option(False, "--force", help=_FORCE_HELP),
+) -> None:
+    """Eq. (2.9): the highest natural frequency an MMA stage can have, and the inverse questions."""
+    from nanopos.actuator import tradeoff as tr
+
+    fn = float(tr.max_natural_frequency(beta, actuator_mass, stage_mass, power, stroke, scan_frequency,
+                                        driver_rating))
+    res = {"max_natural_frequency": fn, "beta": beta, "actuator_mass": actuator_mass, "stage_mass": stage_mass,
+           "power": power, "stroke": stroke, "scan_frequency": scan_frequency,
+           "best_actuator_mass_for_fixed_beta": float(tr.best_actuator_mass(beta, stage_mass))}
+    if natural_frequency is not None:
+        res["natural_frequency"] = natural_frequency
+        res["power_needed"] = float(tr.power_needed(beta, actuator_mass, stage_mass, natural_frequency, stroke,
+                                                    scan_frequency))
+        rr = float(tr.range_reachable(beta, actuator_mass, stage_mass, natural_frequency, power, scan_frequency,
+                                      driver_rating))
+        res["range_reachable"] = rr if math.isfinite(rr) else None
+    if json_out:
+        emit_json(res)
+    else:
+        rows = [("max natural frequency", f"{fn:.2f} Hz")]
+        if natural_frequency is not None:
+            rows.append((f"power needed at {natural_frequency:g} Hz", f"{res['power_needed']:.2f} W"))
+            rows.append((f"range reachable at {natural_frequency:g} Hz",
+                         "unbounded (at resonance)" if res["range_reachable"] is None
+                         else f"+/-{res['range_reachable']*1e3:.3f} mm"))
+        _print_table(rows)
+    if plot is not None:
+        from nanopos.actuator.plots import fig_tradeoff
+
+        P = np.linspace(0.5, driver_rating, 60)
+        bs = [beta / 2, beta, 2 * beta]
+        curves = [tr.max_natural_frequency(b, actuator_mass, stage_mass, P, stroke, scan_frequency, driver_rating)
+                  for b in bs]
+        _save_plot(fig_tradeoff(bs, P, curves, (power, fn)), plot, force)
+
+
+@app.command("wire")
+def wire_cmd(
+    power: float = typer.Option(20.0, help="Power to dissipate [W] (thesis 20)."),
+    voltage_limit: float = typer.Option(25.0, help="Supply voltage limit [V] (thesis 25)."),
+    gauge_min: int = typer.Option(18, help="Thickest AWG gauge to list."),
+    gauge_max: int = typer.Option(32, help="Thinnest AWG gauge to list."),
+    fill: Optional[float] = typer.Option(None, help="Copper fill factor (assumed 0.63)."),
+    json_out: bool = typer.Option(False, "--json", help="Print the table as JSON (SI units)."),
+    plot: Optional[Path] = typer.Option(None, "--plot", metavar="FILE", help=_PLOT_HELP + " Fig. 2.9 analog."),
+    force: bool = typer.Option(False, "--force", help=_FORCE_HELP),
+) -> None:
+    """Wire-gauge trade-off of current vs voltage at a fixed power (Fig. 2.9) for the thesis coil window."""
+    from nanopos import params
+    from nanopos.actuator import coil
+    from nanopos.actuator.geometry import MMAGeometry
+
+    if gauge_min > gauge_max or gauge_min < 0 or gauge_max > 46:
+        raise NanoposError(f"gauges must satisfy 0 <= gauge-min <= gauge-max <= 46, got {gauge_min}..{gauge_max}")
+    if not (power > 0 and voltage_limit > 0):
+        raise NanoposError("power and voltage limit must be positive")
+    ps = params.load("mma")
+    g = MMAGeometry.from_params(ps)
+    f = ps.value("copper_fill") if fill is None else fill
+    gauges = np.arange(gauge_min, gauge_max + 1)
+    d = coil.awg_diameter(gauges)
+    tab = coil.wire_tradeoff(d, g.coil_inner_radius, g.coil_thickness, g.coil_length, f, power,
+                             int(ps.value("n_coils")), ps.value("copper_resistivity"))
+    imax = coil.max_continuous_current(tab["resistance"], power, voltage_limit)
+    ok = tab["voltage"] <= voltage_limit
+    # the thinnest wire whose voltage at full power stays under the limit
+    choice = int(gauges[ok][-1]) if np.any(ok) else None
+    rows = [{"awg": int(a), "wire_diameter": float(di), "turns_per_coil": float(n), "resistance": float(r),
+             "current_at_power": float(i), "voltage_at_power": float(v), "max_current_with_voltage_limit": float(m)}
+            for a, di, n, r, i, v, m in zip(gauges, d, tab["turns_per_coil"], tab["resistance"], tab["current"],
+                                            tab["voltage"], imax)]
+    if json_out:
+        emit_json({"power": power, "voltage_limit": voltage_limit, "copper_fill": f, "rows": rows,
+                   "thinnest_gauge_within_voltage_limit": choice})
+    else:
+        typer.echo(f"{'AWG':>4} {'d [mm]':>7} {'N/coil':>7} {'R [ohm]':>8} {'I@P [A]':>8} {'V@P [V]':>8} "
+                   f"{'Imax [A]':>8}")
+        for r in rows:
+            typer.echo(f"{r['awg']:>4} {r['wire_diameter']*1e3:7.3f} {r['turns_per_coil']:7.0f} "
+                       f"{r['resistance']:8.2f} {r['current_at_power']:8.3f} {r['voltage_at_power']:8.2f} "
+                       f"{r['max_current_with_voltage_limit']:8.3f}")
+        typer.echo(f"thinnest gauge with V <= {voltage_limit:g} V at {power:g} W: {choice}")
+    if plot is not None:
+        from nanopos.actuator.plots import fig_wire_tradeoff
+
+        _save_plot(fig_wire_tradeoff(d, tab["current"], tab["voltage"], voltage_limit,
+                                     ps.value("wire_diameter"), gauges), plot, force)
+
+
+@app.command("bearing")
+def bearing_cmd(
+    thickness: Optional[float] = typer.Option(None, help="Beam thickness T [m] (thesis 0.75e-3)."),
+    width: Optional[float] = typer.Option(None, help="Beam width W [m] (thesis 25.4e-3)."),
+    length: Optional[float] = typer.Option(None, help="Beam length L [m] (thesis 80e-3)."),
+    spacing: Optional[float] = typer.Option(None, help="Beam spacing B [m] (thesis 40e-3)."),
+    stroke: Optional[float] = typer.Option(None, help="Stroke (one side) [m] (thesis 5e-3)."),
+    stage_mass: Optional[float] = typer.Option(None, help="Stage mass [kg] (thesis 0.042)."),
+    moving_mass: Optional[float] = typer.Option(None, help="Actuator moving mass [kg] (thesis 0.106)."),
+    negative_stiffness: Optional[float] = typer.Option(None, help="Actuator's destabilising off-axis stiffness "
+                                                       "[N/m] (thesis 1.3e3)."),
+    json_out: bool = typer.Option(False, "--json", help="Print the results as JSON (SI units)."),
+) -> None:
+    """Double-parallelogram flexure bearing (wraps nanopos.flexure.bearing): stiffness, stroke, f_n, off-axis."""
+    try:
+        from nanopos.flexure import bearing as fb
+    except ModuleNotFoundError as exc:
+        if exc.name and exc.name.startswith("nanopos.flexure"):
+            raise NanoposError("the DP bearing model (nanopos.flexure.bearing) is not available yet") from None
+        raise
+    kw = {k: v for k, v in dict(thickness=thickness, width=width, length=length, spacing=spacing, stroke=stroke,
+                                stage_mass=stage_mass, moving_mass=moving_mass,
+                                negative_stiffness=negative_stiffness).items() if v is not None}
+    b = fb.thesis_bearing(**kw)
+    out = b.as_dict()
+    if json_out:
+        emit_json(out)
+    else:
+        _print_table([("motion stiffness", f"{b.motion_stiffness/1e3:.3f} N/mm"),
+                      ("safety factor at stroke", f"{b.safety_factor:.2f}"),
+                      ("natural frequency", f"{b.natural_frequency:.2f} Hz"),
+                      ("off-axis X at stroke", f"{b.offaxis_x_stiffness/1e3:.1f} N/mm"),
+                      ("off-axis Z at stroke", f"{b.offaxis_z_stiffness/1e3:.1f} N/mm"),
+                      ("snap-in margin", f"{b.snap_in_margin:.1f} ({'stable' if b.snap_in_stable else 'UNSTABLE'})")])
+
+
+@app.command("thermal")
+def thermal_cmd(
+    tms: bool = typer.Option(True, "--tms/--no-tms", help="With or without the thermal management system."),
+    power: float = typer.Option(20.0, help="Coil power [W] (thesis 20)."),
+    hours: float = typer.Option(4.0, help="Duration [h] (thesis 4)."),
+    json_out: bool = typer.Option(False, "--json", help="Print final and peak rises as JSON (kelvin)."),
+    plot: Optional[Path] = typer.Option(None, "--plot", metavar="FILE", help=_PLOT_HELP +
+                                        " Fig. 2.18 analog (both cases)."),
+    force: bool = typer.Option(False, "--force", help=_FORCE_HELP),
+) -> None:
+    """Lumped thermal network of coil, bobbin, housing, heat pipes, ice packs and stage (Fig. 2.18)."""
+    from nanopos import params
+    from nanopos.thermal import encoder_expansion, tms_run
+
+    if not (math.isfinite(hours) and 0 < hours <= 48):
+        raise NanoposError(f"--hours must be in (0, 48], got {hours:g}")
+    if power > 20.0:
+        raise NanoposError(f"power {power:g} W is above the driver rating of 20 W (by {power - 20:g} W)")
+    r = tms_run(tms, duration=hours * 3600, power=power)
+    names = r["names"]
+    ps = params.load("thermal")
+    res = {"with_tms": tms, "power": power, "duration": hours * 3600,
+           "final_rise": {n: float(r["rise"][k, -1]) for k, n in enumerate(names) if n != "ice"},
+           "peak_abs_rise": {n: float(np.max(np.abs(r["rise"][k]))) for k, n in enumerate(names) if n != "ice"}}
+    res["encoder_expansion"] = float(encoder_expansion(res["peak_abs_rise"]["stage"], ps.value("encoder_length"),
+                                                       ps.value("encoder_cte")))
+    if tms and r["melt"] is not None:
+        res["ice_melt_fraction_end"] = float(r["melt"][-1])
+    if json_out:
+        emit_json(res)
+    else:
+        rows = [(f"{n} rise at end", f"{v:.2f} degC") for n, v in res["final_rise"].items()]
+        rows.append(("encoder expansion (10 mm, peak stage rise)", f"{res['encoder_expansion']*1e9:.1f} nm"))
+        if "ice_melt_fraction_end" in res:
+            rows.append(("ice melted at end", f"{res['ice_melt_fraction_end']*100:.0f} %"))
+        _print_table(rows)
+    if plot is not None:
+        from nanopos.actuator.plots import fig_thermal
+
+        a = tms_run(True, duration=hours * 3600, power=power)
+        b = tms_run(False, duration=hours * 3600, power=power)
+        _save_plot(fig_thermal(a["t"], a["rise"], b["rise"], names), plot, force)

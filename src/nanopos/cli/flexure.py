@@ -1,0 +1,288 @@
+"""``nanopos flexure ...``: Chapter IV mechanism dynamics from the command line.
+
+Lengths in metres, masses/stiffness deviations in percent, frequencies in Hz on output.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import List, Optional
+
+import numpy as np
+import typer
+
+from nanopos.cli.common import emit_json, parse_assignments
+from nanopos.errors import NanoposError
+
+app = typer.Typer(
+    help="Chapter IV flexure mechanism dynamics: modes, zeros, Bode, Monte Carlo, NMP check.\n\n"
+         "MECHANISM is mech1 (Fig. 4.5), mech2 (Fig. 4.9), xy (Fig. 4.14) or a TOML file describing "
+         "your own mechanism (see docs/flexure.md).",
+    no_args_is_help=True,
+)
+
+MECH_HELP = "mech1, mech2, xy, or a TOML file describing a mechanism."
+YOP_HELP = ("Operating point [m]: value of the description's operating-point output (Y of the motion stage "
+            "for the bundled mechanisms). Default: the description's value (5e-3 for mech1/mech2, 0 for xy).")
+MASS_HELP = "Stage mass deviation, STAGE=PERCENT (Eq. 4.18), repeatable, e.g. --mass-dev 2=10."
+STIFF_HELP = "PFM or DPFM stiffness deviation, NAME=PERCENT, repeatable, e.g. --stiffness-dev A1=2."
+BAND_HELP = "Frequency band LO,HI [Hz] in which NMP complex pairs are counted (default 100,200)."
+
+
+def _band(text: str) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in text.split(","))
+    except ValueError:
+        raise NanoposError(f"--band must be LO,HI in Hz (e.g. 100,200), got '{text}'") from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0 <= lo < hi):
+        raise NanoposError(f"--band needs 0 <= LO < HI, got '{text}'")
+    return lo, hi
+
+
+def _model(mech: str, y_op, mass_dev, stiffness_dev, thickness, geometric):
+    from nanopos.flexure import analysis as A
+
+    if thickness is not None and not (math.isfinite(thickness) and thickness > 0):
+        raise NanoposError(f"--thickness must be a positive length in metres, got {thickness}")
+    return A.model(mech, y_op=y_op, mass_dev=parse_assignments(mass_dev, "STAGE=PERCENT"),
+                   stiffness_dev=parse_assignments(stiffness_dev, "NAME=PERCENT"), geometric=geometric,
+                   thickness=thickness)
+
+
+def _common_json(fm, y_op):
+    return {"mechanism": fm.mech.name, "model": fm.mech.model, "y_op_m": float(np.atleast_1d(fm.y_op)[0]),
+            "dof": int(fm.lin.M.shape[1])}
+
+
+@app.command()
+def modes(
+    mechanism: str = typer.Argument(..., help=MECH_HELP),
+    y_op: Optional[float] = typer.Option(None, "--y-op", metavar="METRES", help=YOP_HELP),
+    mass_dev: Optional[List[str]] = typer.Option(None, "--mass-dev", metavar="STAGE=PERCENT", help=MASS_HELP),
+    stiffness_dev: Optional[List[str]] = typer.Option(None, "--stiffness-dev", metavar="NAME=PERCENT", help=STIFF_HELP),
+    thickness: Optional[float] = typer.Option(None, "--thickness", metavar="METRES", help="Override the beam thickness T [m]."),
+    no_geometric: bool = typer.Option(False, "--no-geometric", help="Drop the geometric-stiffness terms of the axial loads."),
+    plot: Optional[Path] = typer.Option(None, "--plot", metavar="FILE", help="Draw the mode shapes (stages moving) to FILE (png/pdf/svg)."),
+    as_json: bool = typer.Option(False, "--json", help="Print JSON."),
+) -> None:
+    """Natural frequencies [Hz] and mode shapes of the linearised mechanism (Figs. 4.8, 4.10)."""
+    from nanopos.flexure import analysis as A
+
+    fm = _model(mechanism, y_op, mass_dev, stiffness_dev, thickness, not no_geometric)
+    f, phi = A.modes(fm.lin)
+    shapes = A.mode_shapes_stage(fm.lin, phi)[0]
+    names = fm.mech.coord_names()
+    if plot is not None:
+        from nanopos.flexure import plots
+        plots.save(plots.mode_shapes_figure(fm), plot)
+    if as_json:
+        out = _common_json(fm, y_op)
+        out["modes_hz"] = f[0].tolist()
+        out["shapes"] = [{n: float(shapes[i, k]) for i, n in enumerate(names)} for k in range(shapes.shape[1])]
+        emit_json(out)
+        return
+    typer.echo(f"{fm.mech.name}: {fm.lin.M.shape[1]} DoF at operating point {np.atleast_1d(fm.y_op)[0] * 1e3:g} mm")
+    for k, fk in enumerate(f[0]):
+        j = np.argsort(-np.abs(shapes[:, k]))[:3]
+        dom = ", ".join(f"{names[i]} {shapes[i, k]:+.2f}" for i in j)
+        typer.echo(f"  mode {k + 1:2d}: {fk:9.3f} Hz   ({dom})")
+
+
+@app.command()
+def zeros(
+    mechanism: str = typer.Argument(..., help=MECH_HELP),
+    y_op: Optional[float] = typer.Option(None, "--y-op", metavar="METRES", help=YOP_HELP),
+    mass_dev: Optional[List[str]] = typer.Option(None, "--mass-dev", metavar="STAGE=PERCENT", help=MASS_HELP),
+    stiffness_dev: Optional[List[str]] = typer.Option(None, "--stiffness-dev", metavar="NAME=PERCENT", help=STIFF_HELP),
+    band: str = typer.Option("100,200", "--band", metavar="LO,HI", help=BAND_HELP),
+    input: Optional[str] = typer.Option(None, "--input", help="Input name (default: the first, e.g. P or Fx)."),
+    output: Optional[str] = typer.Option(None, "--output", help="Output name (default: the first, e.g. X1)."),
+    thickness: Optional[float] = typer.Option(None, "--thickness", metavar="METRES", help="Override the beam thickness T [m]."),
+    no_geometric: bool = typer.Option(False, "--no-geometric", help="Drop the geometric-stiffness terms."),
+    as_json: bool = typer.Option(False, "--json", help="Print JSON: zeros, nmp_pairs, nmp_margin, damping_to_min_phase."),
+) -> None:
+    """Transmission zeros of G(s) (undamped) with NMP count, margin and the damping that removes them."""
+    from nanopos.flexure import analysis as A
+
+    lo_hi = _band(band)
+    fm = _model(mechanism, y_op, mass_dev, stiffness_dev, thickness, not no_geometric)
+    b, c = fm.siso(input, output)
+    mu = A.zeros_mu(fm.lin, b, c)
+    nmp = A.nmp_summary(mu, lo_hi)
+    fr, r = A.residues(fm.lin, b, c)
+    z = A.zeros_s(mu)[0]
+    z = z[np.isfinite(z.real)]
+    z = z[np.lexsort((z.real, np.abs(z)))]
+    out = _common_json(fm, y_op)
+    out.update({
+        "input": fm.lin.input_names[fm.mech.input_index(input)],
+        "output": fm.lin.output_names[fm.mech.output_index(output)],
+        "zeros": [{"re": float(v.real), "im": float(v.imag), "hz": float(abs(v) / (2 * np.pi))} for v in z],
+        "band_hz": list(lo_hi),
+        "nmp_pairs": int(nmp.nmp_pairs[0]),
+        "nmp_pairs_any_frequency": int(nmp.nmp_pairs_total[0]),
+        "nmp_real_zeros": int(nmp.nmp_real[0]),
+        "nmp_margin": float(nmp.nmp_margin[0]),
+        "damping_to_min_phase": {"beta_s": _finite(nmp.damping_to_min_phase[0]),
+                                 "zeta_at_zero": _finite(nmp.zeta_equivalent[0])},
+        "residue_screen_possible": bool(A.residue_screen(r)[0]),
+        "modes_hz": fr[0].tolist(),
+        "residues_per_kg": r[0].tolist(),
+    })
+    if as_json:
+        emit_json(out)
+        return
+    typer.echo(f"{out['mechanism']} {out['input']} -> {out['output']} at {out['y_op_m'] * 1e3:g} mm")
+    for v in z:
+        if v.imag >= 0:
+            mark = "  NMP" if v.real > 0 and abs(v.real) / abs(v) > A.MARGIN_TOL else ""
+            typer.echo(f"  zero {v.real:+12.4f} {v.imag:+12.4f}j rad/s  |z| = {abs(v) / 2 / np.pi:8.3f} Hz{mark}")
+    typer.echo(f"NMP complex pairs in {lo_hi[0]:g}-{lo_hi[1]:g} Hz: {out['nmp_pairs']}   margin |Re z|/|z| = "
+               f"{out['nmp_margin']:.3g}   stiffness-proportional damping to minimum phase: beta = "
+               f"{nmp.damping_to_min_phase[0]:.3g} s (zeta ~ {nmp.zeta_equivalent[0]:.3g} at the zero)")
+
+
+def _finite(x: float):
+    return float(x) if math.isfinite(x) else None
+
+
+@app.command()
+def bode(
+    mechanism: str = typer.Argument(..., help=MECH_HELP),
+    y_op: Optional[List[float]] = typer.Option(None, "--y-op", metavar="METRES",
+                                               help="Operating point(s) [m], repeatable: one curve each."),
+    mass_dev: Optional[List[str]] = typer.Option(None, "--mass-dev", metavar="STAGE=PERCENT", help=MASS_HELP),
+    stiffness_dev: Optional[List[str]] = typer.Option(None, "--stiffness-dev", metavar="NAME=PERCENT", help=STIFF_HELP),
+    fmin: float = typer.Option(5.0, "--fmin", help="Lowest frequency [Hz]."),
+    fmax: float = typer.Option(300.0, "--fmax", help="Highest frequency [Hz]."),
+    points: int = typer.Option(2000, "--points", help="Number of frequencies (log spaced)."),
+    zeta: float = typer.Option(1e-3, "--zeta", help="Stiffness-proportional damping as a damping ratio at 150 Hz "
+                               "(the thesis uses an 'infinitesimal' amount)."),
+    input: Optional[str] = typer.Option(None, "--input", help="Input name."),
+    output: Optional[str] = typer.Option(None, "--output", help="Output name."),
+    thickness: Optional[float] = typer.Option(None, "--thickness", metavar="METRES", help="Override the beam thickness T [m]."),
+    plot: Optional[Path] = typer.Option(None, "--plot", metavar="FILE", help="Write the Bode plot to FILE."),
+    as_json: bool = typer.Option(False, "--json", help="Print JSON (frequency, magnitude [m/N], phase [deg])."),
+) -> None:
+    """Frequency response of G(s) [m/N] over operating points (Figs. 4.7, 4.11, 4.15, 4.16)."""
+    from nanopos.flexure import analysis as A
+
+    if not (0 < fmin < fmax) or points < 2:
+        raise NanoposError("need 0 < --fmin < --fmax and --points >= 2")
+    if not (0 <= zeta < 1):
+        raise NanoposError("--zeta must be in [0, 1)")
+    ys = list(y_op) if y_op else [None]
+    f = np.logspace(np.log10(fmin), np.log10(fmax), points)
+    beta = 2 * zeta / (2 * np.pi * 150.0)
+    curves = []
+    for y in ys:
+        fm = _model(mechanism, y, mass_dev, stiffness_dev, thickness, True)
+        b, c = fm.siso(input, output)
+        H = A.frequency_response(fm.lin, b, c, f, beta=beta)[0]
+        ph = np.unwrap(np.angle(H)) * 180 / np.pi
+        curves.append({"y_op_m": float(np.atleast_1d(fm.y_op)[0]), "magnitude_m_per_n": np.abs(H).tolist(),
+                       "phase_deg": ph.tolist()})
+    if plot is not None:
+        from nanopos.flexure import plots
+        plots.save(plots.bode_figure(f, curves, title=f"{fm.mech.name}"), plot)
+    if as_json:
+        emit_json({"mechanism": fm.mech.name, "frequency_hz": f.tolist(), "curves": curves})
+        return
+    for cv in curves:
+        mag = np.array(cv["magnitude_m_per_n"])
+        typer.echo(f"{fm.mech.name} at {cv['y_op_m'] * 1e3:g} mm: |G| at {f[0]:g} Hz = {mag[0]:.3g} m/N, "
+                   f"phase at {f[-1]:g} Hz = {cv['phase_deg'][-1]:.1f} deg")
+    if plot is not None:
+        typer.echo(f"wrote {plot}")
+
+
+@app.command("nmp-check")
+def nmp_check(
+    mechanism: str = typer.Argument(..., help=MECH_HELP),
+    y_max: float = typer.Option(5e-3, "--y-max", metavar="METRES", help="Check operating points in [-Y_MAX, Y_MAX] [m]."),
+    points: int = typer.Option(41, "--points", help="Number of operating points."),
+    mass_dev: Optional[List[str]] = typer.Option(None, "--mass-dev", metavar="STAGE=PERCENT", help=MASS_HELP),
+    stiffness_dev: Optional[List[str]] = typer.Option(None, "--stiffness-dev", metavar="NAME=PERCENT", help=STIFF_HELP),
+    band: str = typer.Option("100,200", "--band", metavar="LO,HI", help=BAND_HELP),
+    input: Optional[str] = typer.Option(None, "--input", help="Input name."),
+    output: Optional[str] = typer.Option(None, "--output", help="Output name."),
+    thickness: Optional[float] = typer.Option(None, "--thickness", metavar="METRES", help="Override the beam thickness T [m]."),
+    as_json: bool = typer.Option(False, "--json", help="Print JSON."),
+) -> None:
+    """Design check: is G(s) minimum phase over the whole operating range? (§4.5, Fig. 4.16)
+
+    Exit code 0 when minimum phase everywhere, 3 when NMP zeros appear somewhere.
+    """
+    from nanopos.flexure import analysis as A
+    from nanopos.flexure import mechanism as Mm
+    from nanopos.flexure import library as L
+
+    if not (math.isfinite(y_max) and y_max > 0) or points < 2:
+        raise NanoposError("--y-max must be a positive length [m] and --points >= 2")
+    lo_hi = _band(band)
+    mech = Mm.build(L.description(mechanism, thickness))
+    cm = Mm.compile_mechanism(mech)
+    ys = np.linspace(-y_max, y_max, points)
+    mf = np.repeat(Mm.mass_factors(mech, parse_assignments(mass_dev, "STAGE=PERCENT"))[None], points, 0)
+    kf = Mm.stiffness_factors(mech, parse_assignments(stiffness_dev, "NAME=PERCENT"))
+    kf = np.repeat((kf / np.array([e.stiffness_factor for e in mech.pfms]))[None], points, 0)
+    fm = A.linear_models(cm, ys, mf, kf)
+    b, c = fm.siso(input, output)
+    nmp = A.nmp_summary(A.zeros_mu(fm.lin, b, c), lo_hi)
+    bad = (nmp.nmp_pairs_total + nmp.nmp_real) > 0
+    out = {"mechanism": mech.name, "y_op_m": ys.tolist(), "nmp_pairs": nmp.nmp_pairs.tolist(),
+           "nmp_margin": nmp.nmp_margin.tolist(), "minimum_phase_everywhere": bool(not bad.any()),
+           "worst_nmp_margin": float(nmp.nmp_margin.max()),
+           "damping_to_min_phase": {"beta_s": _finite(float(nmp.damping_to_min_phase.max())),
+                                    "zeta_at_zero": _finite(float(nmp.zeta_equivalent.max()))}}
+    if as_json:
+        emit_json(out)
+    else:
+        if not bad.any():
+            typer.echo(f"{mech.name}: minimum phase at all {points} operating points in ±{y_max * 1e3:g} mm")
+        else:
+            yb = ys[bad]
+            typer.echo(f"{mech.name}: NMP zeros at {bad.sum()} of {points} operating points "
+                       f"({yb.min() * 1e3:g} .. {yb.max() * 1e3:g} mm); worst margin |Re z|/|z| = "
+                       f"{nmp.nmp_margin.max():.3g}; stiffness-proportional damping beta = "
+                       f"{nmp.damping_to_min_phase.max():.3g} s (zeta ~ {nmp.zeta_equivalent.max():.3g}) removes them")
+    if bad.any():
+        raise typer.Exit(3)
+
+
+@app.command()
+def montecarlo(
+    mechanism: str = typer.Argument(..., help=MECH_HELP),
+    out: Path = typer.Option(..., "--out", metavar="FILE.h5", help="HDF5 results file (reopen with nanopos.flexure.montecarlo.load)."),
+    samples: int = typer.Option(200, "--samples", help="Random asymmetry draws per operating point."),
+    grid: int = typer.Option(5, "--grid", help="Operating points per axis over the workspace (grid x grid for xy)."),
+    y_max: float = typer.Option(5e-3, "--range", metavar="METRES", help="Half range of the workspace [m]."),
+    mass_tol: float = typer.Option(5.0, "--mass-tol", metavar="PERCENT", help="Mass tolerance: uniform +-PERCENT per stage."),
+    stiffness_tol: float = typer.Option(2.0, "--stiffness-tol", metavar="PERCENT", help="Stiffness tolerance: uniform +-PERCENT per PFM."),
+    mass_dev: Optional[List[str]] = typer.Option(None, "--mass-dev", metavar="STAGE=PERCENT", help="Intentional mass offsets added to every draw."),
+    band: str = typer.Option("100,200", "--band", metavar="LO,HI", help=BAND_HELP),
+    seed: int = typer.Option(0, "--seed", help="Random seed."),
+    workers: int = typer.Option(2, "--workers", help="Workers of the local dask cluster."),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", metavar="ADDRESS", help="Use an existing dask scheduler (tcp://host:port)."),
+    chunk: int = typer.Option(500, "--chunk", help="Models per task (one batched eigen-problem each)."),
+    force: bool = typer.Option(False, "--force", help="Overwrite FILE if it exists."),
+    as_json: bool = typer.Option(False, "--json", help="Print the NMP probability map as JSON."),
+) -> None:
+    """Random asymmetry x operating points -> probability of NMP zeros over the workspace (dask)."""
+    from nanopos.flexure import montecarlo as mc
+
+    spec = mc.MonteCarloSpec(mechanism=mechanism, samples=samples, grid=grid, half_range=y_max,
+                             mass_tol_pct=mass_tol, stiffness_tol_pct=stiffness_tol,
+                             mass_offset_pct=parse_assignments(mass_dev, "STAGE=PERCENT"),
+                             band_hz=_band(band), seed=seed, chunk=chunk)
+    res = mc.run(spec, out, workers=workers, scheduler=scheduler, overwrite=force, progress=not as_json)
+    if as_json:
+        emit_json(res.summary())
+        return
+    s = res.summary()
+    typer.echo(f"{s['models']} models in {s['wall_s']:.2f} s ({s['models_per_s']:.0f} models/s); "
+               f"P(NMP) overall = {s['p_nmp_overall']:.3f}; exact zeros skipped by the residue screen: "
+               f"{s['screened_out_fraction']:.1%}; wrote {out}")
+    for row in s["map"]:
+        typer.echo("  " + " ".join(f"{p:5.2f}" for p in row))

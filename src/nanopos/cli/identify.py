@@ -1,0 +1,408 @@
+"""``nanopos identify``: FRF estimation and transfer-function fitting (§3.2.1, §5.2).
+
+    nanopos identify --on-twin single-axis --out p.toml --plot p.png
+    nanopos identify --data rec.csv --input u --output y --fs 10000 --orders 2/5 --out p.toml
+    nanopos identify excite chirp.csv --f-min 1 --f-max 1000 --bound-um 10
+    nanopos identify show p.toml
+
+Units at this edge: frequencies in Hz, displacement bound in um, delay in us; files and
+the library are SI (input V, output m unless --output-scale says otherwise).
+"""
+
+from __future__ import annotations
+
+from enum import Enum
+from pathlib import Path
+
+import numpy as np
+import typer
+
+from nanopos.cli.common import emit_json
+from nanopos.errors import NanoposError
+
+app = typer.Typer(no_args_is_help=False, invoke_without_command=True,
+                  context_settings={"help_option_names": ["-h", "--help"]},
+                  help="System identification: excitation, FRF estimation, transfer-function fitting.")
+
+
+class Twin(str, Enum):
+    single_axis = "single-axis"
+    xy = "xy"
+
+
+class Estimator(str, Enum):
+    auto = "auto"
+    h1 = "h1"
+    h2 = "h2"
+    periodic = "periodic"
+    three_point = "three-point"
+
+
+class Method(str, Enum):
+    sk = "sk"
+    aaa = "aaa"
+    best = "best"
+
+
+class Sweep(str, Enum):
+    logarithmic = "log"
+    linear = "linear"
+
+
+class Weights(str, Enum):
+    relative = "relative"
+    uniform = "uniform"
+    variance = "variance"
+    coherence = "coherence"
+
+
+def parse_orders(text: str | None) -> tuple[int, int] | None:
+    """'2/5' -> (2, 5) (numerator/denominator degree)."""
+    if text is None:
+        return None
+    parts = text.replace(",", "/").split("/")
+    try:
+        nb, na = (int(p) for p in parts)
+    except ValueError:
+        raise NanoposError(f"--orders must look like NB/NA (e.g. 2/5), got '{text}'") from None
+    if nb < 0 or na < 1 or nb > na:
+        raise NanoposError(f"--orders {text}: need 0 <= NB <= NA and NA >= 1")
+    return nb, na
+
+
+def parse_delay(text: str) -> float | str:
+    """'estimate' or a delay in microseconds -> 'estimate' or seconds."""
+    if text.strip().lower() == "estimate":
+        return "estimate"
+    try:
+        v = float(text)
+    except ValueError:
+        raise NanoposError(f"--delay-us must be 'estimate' or a number of microseconds, got '{text}'") from None
+    if not np.isfinite(v) or v < 0:
+        raise NanoposError(f"--delay-us must be non-negative, got {text}")
+    return v * 1e-6
+
+
+def _progress():
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    return Progress(TextColumn("[bold]{task.description:<48}"), BarColumn(), TimeElapsedColumn(),
+                    console=Console(stderr=True), transient=True)
+
+
+def _summary(fit, report) -> dict:
+    from nanopos.identify.fit import modal_table
+
+    def rows(roots):
+        return [{"kind": m["kind"], "f_hz": m["f_hz"], "zeta": m["zeta"]} for m in modal_table(roots)]
+
+    return {"method": fit.method, "orders": list(fit.orders), "delay_s": fit.delay_s,
+            "dc_gain": fit.dc_gain(), "iterations": fit.iterations, "converged": fit.converged,
+            "poles": rows(fit.poles()), "zeros": rows(fit.zeros()), "quality": report,
+            "num": fit.num.tolist(), "den": fit.den.tolist()}
+
+
+def _print_summary(summ: dict, header: str) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    con = Console()
+    con.print(f"[bold]{header}[/bold]")
+    con.print(f"fit: {summ['method']}, orders {summ['orders'][0]}/{summ['orders'][1]}, "
+              f"delay {summ['delay_s'] * 1e6:.1f} us, DC gain {summ['dc_gain'] * 1e6:.4g} um/V")
+    t = Table("", "kind", "f [Hz]", "zeta [-]")
+    for what in ("poles", "zeros"):
+        for r in summ[what]:
+            t.add_row(what[:-1], r["kind"], f"{r['f_hz']:.2f}", f"{r['zeta']:.4f}")
+    con.print(t)
+    q = Table("band [Hz]", "points", "median rel. err", "max rel. err", "RMS |.| err [dB]", "RMS phase err [deg]")
+    for b in summ["quality"]:
+        q.add_row(f"{b['band_hz'][0]:g}-{b['band_hz'][1]:g}", str(b["points"]), f"{b['median_rel_error']:.3g}",
+                  f"{b['max_rel_error']:.3g}", f"{b['rms_mag_error_db']:.3g}", f"{b['rms_phase_error_deg']:.3g}")
+    con.print(q)
+
+
+def _check_outputs(out: Path | None, plot: Path | None, force: bool) -> None:
+    for p, what in ((out, "--out"), (plot, "--plot")):
+        if p is None:
+            continue
+        if p.exists() and p.is_dir():
+            raise NanoposError(f"{what} {p} is a folder; give a file name")
+        if p.exists() and not force:
+            raise NanoposError(f"{what} {p} exists; pass --force to overwrite it")
+    if out is not None and out.suffix != ".toml":
+        raise NanoposError(f"--out must end in .toml, got '{out.name}'")
+    if plot is not None and plot.suffix.lower() not in (".png", ".pdf", ".svg"):
+        raise NanoposError(f"--plot must end in .png, .pdf or .svg, got '{plot.name}'")
+
+
+def _save_plot(fig, plot: Path, force: bool) -> None:
+    import os
+    import tempfile
+
+    plot.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=plot.parent, prefix=f".{plot.name}.", suffix=plot.suffix)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=110, bbox_inches="tight")
+        os.replace(tmp, plot)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+@app.callback(invoke_without_command=True)
+def identify(
+    ctx: typer.Context,
+    data: Path = typer.Option(None, "--data", metavar="FILE",
+                              help="Recorded data: .csv (header row; '# fs = ...' line or a time column), "
+                                   ".h5/.hdf5 or .mat, with input and output columns."),
+    on_twin: Twin = typer.Option(None, "--on-twin", help="Run a chirp experiment (§3.2.1) on the digital twin "
+                                                          "instead of reading data: single-axis or xy (Y axis)."),
+    input: str = typer.Option("u", "--input", metavar="NAME", help="Input column/dataset/variable (plant input, V)."),
+    output: str = typer.Option("y", "--output", metavar="NAME", help="Output column (plant output, m; see --output-scale)."),
+    reference: str = typer.Option(None, "--reference", metavar="NAME",
+                                  help="Reference column of a closed-loop record: the plant is estimated by the "
+                                       "three-point method P = H_ry/H_ru."),
+    fs: float = typer.Option(None, "--fs", metavar="HZ", help="Sample rate [Hz] (overrides the file's)."),
+    output_scale: float = typer.Option(1.0, "--output-scale", metavar="K",
+                                       help="Multiply the output column by K to get metres (1e-6 if it is in um)."),
+    estimator: Estimator = typer.Option(Estimator.auto, "--estimator",
+                                        help="FRF estimator for --data: h1/h2 (Welch), periodic (needs "
+                                             "--period-samples), three-point (needs --reference); auto picks."),
+    period_samples: int = typer.Option(None, "--period-samples", metavar="N",
+                                       help="Samples per period of a periodic excitation (periodic estimator)."),
+    skip_periods: int = typer.Option(1, "--skip-periods", metavar="N", help="Transient periods to discard."),
+    nperseg: int = typer.Option(None, "--nperseg", metavar="N", help="Welch segment length (H1/H2)."),
+    orders: str = typer.Option(None, "--orders", metavar="NB/NA",
+                               help="Numerator/denominator degree, e.g. 2/5 (twin default: 2/5 single-axis as "
+                                    "Eq. 3.1, 9/11 xy as Eq. 5.2)."),
+    nmp_pair: float = typer.Option(None, "--nmp-pair", metavar="RAD_S",
+                                   help="Fix a factor (s - a)/(s + a) in the model (Eq. 5.2 has a = 7500 rad/s; "
+                                        "default for --on-twin xy)."),
+    delay_us: str = typer.Option("estimate", "--delay-us", metavar="US|estimate",
+                                 help="Fixed pure delay [us] of the model, or 'estimate' to search 0..10 samples."),
+    method: Method = typer.Option(Method.sk, "--method",
+                                  help="sk: Levy + Sanathanan-Koerner (invfreqs-like); aaa: scipy AAA poles; "
+                                       "best: both, keep the lower error."),
+    weights: Weights = typer.Option(Weights.relative, "--weights", help="Fit weights (relative = 1/|H|^2)."),
+    f_min: float = typer.Option(1.0, "--f-min", metavar="HZ", help="Lowest frequency used [Hz]."),
+    f_max: float = typer.Option(1000.0, "--f-max", metavar="HZ", help="Highest frequency used [Hz]."),
+    per_decade: int = typer.Option(50, "--per-decade", metavar="N",
+                                   help="Average the FRF into N log-spaced bins per decade before fitting (0: off)."),
+    bound_um: float = typer.Option(10.0, "--bound-um", metavar="UM",
+                                   help="Twin: keep the stage within this displacement [um] (§3.2.1: 10)."),
+    u_max: float = typer.Option(None, "--u-max", metavar="V",
+                                help="Twin: largest input amplitude [V] (default 4 single-axis, 2 xy: within the "
+                                     "drive's 25 V / 20 W limits)."),
+    sweep: Sweep = typer.Option(Sweep.logarithmic, "--sweep", help="Twin: chirp sweep law."),
+    period_s: float = typer.Option(2.0, "--period-s", metavar="S", help="Twin: chirp period [s] (resolution 1/S Hz)."),
+    periods: int = typer.Option(4, "--periods", metavar="N", help="Twin: averaged chirp periods (plus one transient)."),
+    seed: int = typer.Option(0, "--seed", help="Twin: noise seed."),
+    name: str = typer.Option("fit", "--name", help="Name of the transfer function in the model TOML."),
+    out: Path = typer.Option(None, "--out", metavar="FILE.toml", help="Write the fitted model (nanopos TOML)."),
+    plot: Path = typer.Option(None, "--plot", metavar="FILE.png", help="Write a Bode plot of data and fit."),
+    force: bool = typer.Option(False, "--force", help="Overwrite existing --out/--plot files."),
+    as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+) -> None:
+    """Identify a plant from recorded data (--data) or on the digital twin (--on-twin): estimate the
+    frequency response, fit a stable continuous-time transfer function (invfreqs-equivalent), report
+    poles/zeros and the fit error per band, and optionally write the model TOML and a Bode plot."""
+    if ctx.invoked_subcommand is not None:
+        return
+    if data is None and on_twin is None:
+        typer.echo(ctx.get_help())
+        raise typer.Exit(0)
+    if data is not None and on_twin is not None:
+        raise NanoposError("give either --data FILE or --on-twin SYSTEM, not both")
+    orders_t = parse_orders(orders)
+    delay = parse_delay(delay_us)
+    _check_outputs(out, plot, force)
+    if not (0 < f_min < f_max):
+        raise NanoposError(f"need 0 < --f-min < --f-max, got {f_min} and {f_max}")
+    if per_decade < 0:
+        raise NanoposError(f"--per-decade must be >= 0, got {per_decade}")
+
+    from nanopos.identify import experiment as ex
+    from nanopos.identify.fit import fit_report, fit_tf, fit_with_delay_search, nmp_pair as _nmp
+    from nanopos.identify.frf import log_bin
+
+    known = _nmp(nmp_pair) if nmp_pair is not None else None
+    reference_model = None
+    with _progress() as prog:
+        task = prog.add_task("starting", total=1.0)
+
+        def say(msg: str, frac: float) -> None:
+            prog.update(task, description=msg[:48], completed=frac)
+
+        if on_twin is not None:
+            system = on_twin.value
+            setup = ex.twin_setup(system)
+            nb, na = orders_t or (setup["nb"], setup["na"])
+            if nmp_pair is None:
+                known = setup["known"]
+            design = ex.ChirpDesign(f_min=f_min, f_max=f_max, method="logarithmic" if sweep == Sweep.logarithmic
+                                    else "linear", period_s=period_s, n_periods=periods, bound_m=bound_um * 1e-6,
+                                    u_max=setup["u_max"] if u_max is None else u_max)
+            if period_s <= 0 or periods < 1:
+                raise NanoposError("--period-s must be positive and --periods at least 1")
+            if not ex.twin_available():
+                raise NanoposError("the digital twin (nanopos.sim) is not available in this installation")
+            rig, rate = ex.twin_rig(system, seed)
+            prior = setup["prior"]
+            say("designing the chirp", 0.05)
+            res = ex.chirp_identification(rig, rate, nb, na, design,
+                                          lambda f: np.abs(prior(2j * np.pi * np.asarray(f))), known, delay,
+                                          method.value, per_decade, weights.value, progress=say)
+            frf, fit, report = res.frf, res.fit, res.report
+            header = f"twin {system}: chirp {f_min:g}-{f_max:g} Hz, peak displacement {res.peak_displacement_m * 1e6:.2f} um"
+            reference_model = prior
+            extra = {"twin": system, "seed": seed, "peak_displacement_m": res.peak_displacement_m,
+                     "notes": res.notes}
+            in_name, out_name = ("servo amplifier command", "stage position") if system == "single-axis" else \
+                ("Y current driver command", "Y stage position")
+        else:
+            if orders_t is None:
+                raise NanoposError("--orders NB/NA is required with --data (e.g. 2/5 as Eq. 3.1)")
+            nb, na = orders_t
+            from nanopos.identify.frf import h1_estimate, h2_estimate, periodic_estimate, three_point_estimate
+            from nanopos.identify.io import read_recording
+
+            say(f"reading {data.name}", 0.05)
+            rec = read_recording(data, input, output, reference, fs)
+            if not np.isfinite(output_scale) or output_scale == 0:
+                raise NanoposError(f"--output-scale must be a finite non-zero number, got {output_scale}")
+            y = rec.y * output_scale
+            est = estimator.value
+            if est == "auto":
+                est = "three-point" if reference else ("periodic" if period_samples else "h1")
+            say(f"estimating the FRF ({est})", 0.3)
+            if est == "three-point":
+                if rec.r is None:
+                    raise NanoposError("--estimator three-point needs --reference NAME")
+                frf = three_point_estimate(rec.r, rec.u, y, rec.fs, period_samples, skip_periods, nperseg)
+            elif est == "periodic":
+                if not period_samples:
+                    raise NanoposError("--estimator periodic needs --period-samples N")
+                frf = periodic_estimate(rec.u, y, rec.fs, period_samples, skip_periods)
+            elif est == "h2":
+                frf = h2_estimate(rec.u, y, rec.fs, nperseg)
+            else:
+                frf = h1_estimate(rec.u, y, rec.fs, nperseg)
+            frf = frf.band(f_min, min(f_max, rec.fs / 2))
+            frf_fit = log_bin(frf, per_decade) if per_decade else frf
+            say("fitting the transfer function", 0.6)
+            if delay == "estimate":
+                fit = fit_with_delay_search(frf_fit, nb, na, 10.0 / rec.fs, method=method.value, known=known,
+                                            weights=weights.value)
+            else:
+                fit = fit_tf(frf_fit, nb, na, method=method.value, known=known, delay_s=delay, weights=weights.value)
+            report = fit_report(frf, fit)
+            header = f"{data}: {rec.n} samples at {rec.fs:g} Hz, FRF by {frf.method}"
+            extra = {"data": str(data), "fs_hz": rec.fs, "estimator": frf.method}
+            in_name, out_name = input, output
+        say("writing results", 0.95)
+    summ = _summary(fit, report)
+    written = []
+    if out is not None:
+        from nanopos.identify.io import write_model_toml
+
+        extra.update({"f_band_hz": [f_min, f_max], "quality": report})
+        write_model_toml(out, fit, name, input=in_name, output=out_name, extra=extra, overwrite=force,
+                         source=f"nanopos identify ({fit.method})")
+        written.append(str(out))
+    if plot is not None:
+        from nanopos.identify.plot import bode_data_vs_fit
+
+        fig = bode_data_vs_fit(frf, fit, header, reference=reference_model,
+                               reference_label="thesis model (prior)")
+        _save_plot(fig, plot, force)
+        written.append(str(plot))
+    if as_json:
+        emit_json({"summary": header, **summ, "written": written})
+        return
+    _print_summary(summ, header)
+    for w in written:
+        typer.echo(f"wrote {w}")
+
+
+@app.command("excite")
+def excite(
+    out: Path = typer.Argument(..., metavar="FILE.csv", help="CSV file to write (columns t [s], u [V])."),
+    kind: str = typer.Option("chirp", "--kind", help="chirp or multisine."),
+    f_min: float = typer.Option(1.0, "--f-min", metavar="HZ", help="Lowest frequency [Hz]."),
+    f_max: float = typer.Option(1000.0, "--f-max", metavar="HZ", help="Highest frequency [Hz]."),
+    fs: float = typer.Option(10_000.0, "--fs", metavar="HZ", help="Sample rate [Hz] (thesis: 10 kHz)."),
+    period_s: float = typer.Option(2.0, "--period-s", metavar="S", help="Length of one period [s]."),
+    periods: int = typer.Option(5, "--periods", metavar="N", help="Number of periods (first one is transient)."),
+    sweep: Sweep = typer.Option(Sweep.logarithmic, "--sweep", help="Chirp sweep law."),
+    bound_um: float = typer.Option(None, "--bound-um", metavar="UM",
+                                   help="Schedule the chirp amplitude with a prior model to keep the stage within "
+                                        "UM micrometres (needs --prior)."),
+    prior: str = typer.Option(None, "--prior", metavar="single-axis|xy|FILE.toml",
+                              help="Prior model for amplitude scheduling: a thesis plant or a model TOML."),
+    u_max: float = typer.Option(1.0, "--u-max", metavar="V", help="Largest amplitude [V] (multisine: RMS)."),
+    force: bool = typer.Option(False, "--force", help="Overwrite FILE."),
+) -> None:
+    """Write an excitation signal for a real rig: a periodic (optionally amplitude-scheduled) chirp or a
+    Schroeder-phase multisine on exact FFT lines. Record u and y with it and run `nanopos identify --data`."""
+    from nanopos.identify import excitation as exc
+    from nanopos.identify.io import write_signal_csv
+
+    if out.suffix.lower() != ".csv":
+        raise NanoposError(f"excite writes CSV; FILE must end in .csv, got '{out.name}'")
+    if period_s <= 0 or periods < 1:
+        raise NanoposError("--period-s must be positive and --periods at least 1")
+    n = int(round(period_s * fs))
+    if kind == "chirp":
+        amp = u_max
+        if bound_um is not None:
+            if prior is None:
+                raise NanoposError("--bound-um needs --prior single-axis|xy|FILE.toml")
+            G = _load_prior(prior)
+            amp = exc.amplitude_schedule(lambda f: np.abs(G(2j * np.pi * np.asarray(f))), bound_um * 1e-6, u_max)
+        _, u1 = exc.chirp_signal(f_min, f_max, n / fs, fs, amp, "logarithmic" if sweep == Sweep.logarithmic
+                                 else "linear", taper_s=0.02 * period_s)
+    elif kind == "multisine":
+        lines = exc.multisine_lines(f_min, f_max, fs, n)
+        u1 = exc.schroeder_multisine(lines, n, rms=u_max)
+    else:
+        raise NanoposError(f"--kind must be chirp or multisine, got '{kind}'")
+    u = exc.repeat_periods(u1, periods)
+    write_signal_csv(out, {"t": np.arange(u.size) / fs, "u": u}, fs, overwrite=force)
+    typer.echo(f"wrote {out}: {u.size} samples, {periods} periods of {n} (use --period-samples {n}), "
+               f"peak {np.max(np.abs(u)):.4g} V")
+
+
+def _load_prior(prior: str):
+    from nanopos.plant import linear
+
+    if prior == "single-axis":
+        return linear.single_axis_plant()
+    if prior == "xy":
+        return linear.xy_plant()
+    from nanopos.identify.io import read_model_toml
+
+    tf, _, _ = read_model_toml(prior)
+    return tf
+
+
+@app.command("show")
+def show(
+    model: Path = typer.Argument(..., metavar="FILE.toml", help="Model written by `nanopos identify --out`."),
+    name: str = typer.Option("fit", "--name", help="Transfer function name in the file."),
+    as_json: bool = typer.Option(False, "--json", help="Print as JSON."),
+) -> None:
+    """Read back a fitted model TOML and print its poles, zeros and DC gain."""
+    from nanopos.identify.fit import FitResult
+    from nanopos.identify.io import read_model_toml
+
+    tf, delay, info = read_model_toml(model, name)
+    fit = FitResult(tf, delay, info.get("method", ""), tuple(info.get("orders", (0, 0))),
+                    int(info.get("iterations", 0)), bool(info.get("converged", True)))
+    summ = _summary(fit, info.get("quality", []))
+    if as_json:
+        emit_json(summ)
+        return
+    _print_summary(summ, f"{model} [{name}]")

@@ -1,0 +1,186 @@
+"""``nanopos simulate single-axis|xy EXPERIMENT``: run an experiment on the digital twin.
+
+Prints the metrics (or JSON with --json), saves an HDF5 log of the run (refusing to
+overwrite without --force) and optionally a plot.  Lengths in metres, times in seconds.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from nanopos.cli.common import emit_json
+from nanopos.errors import NanoposError
+
+app = typer.Typer(no_args_is_help=True, context_settings={"help_option_names": ["-h", "--help"]},
+                  help="Run experiments on the digital twin (10 kHz sampled loop, thesis parameters).")
+
+SINGLE = ("hold", "step", "sine", "triangle", "chirp")
+XY = ("hold", "step", "sine", "circle", "chirp")
+
+
+def _experiment(name: str, allowed, amplitude, frequency, periods, duration, size, steps, diameter, dwell):
+    from nanopos.sim import experiments as ex
+
+    if name not in allowed:
+        raise NanoposError(f"unknown experiment '{name}'; choose from {', '.join(allowed)}")
+    if name == "hold":
+        return ex.Hold(duration=duration or 2.0)
+    if name == "step":
+        return ex.Step(size=size, n_steps=steps, dwell=dwell)
+    if name == "sine":
+        return ex.Sine(amplitude=amplitude, frequency=frequency, periods=periods)
+    if name == "triangle":
+        return ex.BandLimitedTriangle(amplitude=amplitude, frequency=frequency, periods=periods)
+    if name == "circle":
+        return ex.Circle(diameter=diameter, frequency=frequency, periods=periods)
+    return ex.Chirp(amplitude=amplitude if amplitude < 1 else 0.005, duration=duration or 4.0)
+
+
+def _finish(result, twin_name: str, attrs: dict, log: Path | None, force: bool, as_json: bool, plot: Path | None):
+    from nanopos.sim.log import save_hdf5
+
+    if plot is not None and plot.exists() and not force:
+        raise NanoposError(f"{plot} exists; choose another --plot file or pass --force")
+    saved = None
+    if log is not None:
+        saved = save_hdf5(log, result, attrs, force=force)
+    if plot is not None:
+        _plot(result, plot)
+    out = {"twin": twin_name, "experiment": result.name, "metrics": result.metrics,
+           "limits": result.record.limits, "log": str(saved) if saved else None}
+    if as_json:
+        emit_json(out)
+        return
+    typer.echo(f"{twin_name} / {result.name}:")
+    for k, v in result.metrics.items():
+        typer.echo(f"  {k:<22} {_fmt(k, v)}")
+    lim = result.record.limits
+    typer.echo(f"  {'peak command':<22} {lim['peak_command_v']:.3f} V   peak drive {lim['peak_voltage_v']:.2f} V   "
+               f"mean power {lim['mean_power_w']:.3f} W")
+    for p in lim.get("exceeded", []):
+        typer.echo(f"  LIMIT: {p}")
+    if saved:
+        typer.echo(f"log: {saved}")
+
+
+def _fmt(k: str, v: float) -> str:
+    if k.endswith("_m"):
+        a = abs(v)
+        if a < 1e-6:
+            return f"{v * 1e9:.3f} nm"
+        if a < 1e-3:
+            return f"{v * 1e6:.3f} um"
+        return f"{v * 1e3:.4f} mm"
+    if k.endswith("_s"):
+        return f"{v * 1e3:.2f} ms"
+    if k.endswith("_w"):
+        return f"{v:.4g} W"
+    if k.endswith("_v"):
+        return f"{v:.4g} V"
+    if k.endswith("_db"):
+        return f"{v:.2f} dB"
+    return f"{v:.6g}"
+
+
+def _plot(result, path: Path) -> None:
+    import numpy as np
+    from matplotlib.figure import Figure
+
+    rec = result.record
+    fig = Figure(figsize=(7, 5))
+    a1, a2 = fig.subplots(2, 1, sharex=True)
+    y = np.atleast_2d(rec.y.T).T
+    e = np.atleast_2d(rec.error.T).T
+    labels = ["X", "Y"] if y.shape[1] == 2 else [""]
+    for j in range(y.shape[1]):
+        a1.plot(rec.t, y[:, j] * 1e6, lw=0.6, label=f"measured {labels[j]}".strip())
+        a2.plot(rec.t, e[:, j] * 1e6, lw=0.6, label=f"error {labels[j]}".strip())
+    a1.set_ylabel("position [um]")
+    a2.set_ylabel("r - y [um]")
+    a2.set_xlabel("time [s]")
+    a1.legend()
+    a1.set_title(f"{result.name}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100, bbox_inches="tight")
+
+
+_OPT = dict(
+    amplitude=typer.Option(4e-3, "--amplitude", help="Amplitude \\[m] (sine/triangle) or chirp amplitude \\[V]."),
+    frequency=typer.Option(2.0, "--frequency", help="Frequency \\[Hz] of sine/triangle/circle."),
+    periods=typer.Option(4, "--periods", min=1, help="Periods to run (the last one is measured)."),
+    duration=typer.Option(None, "--duration", help="Duration \\[s] of hold/chirp (default 2 s / 4 s)."),
+    size=typer.Option(2e-3, "--size", help="Step size \\[m] (thesis: 2e-3 and 20e-9; XY 1.5e-3)."),
+    steps=typer.Option(2, "--steps", min=1, help="Number of steps."),
+    dwell=typer.Option(0.5, "--dwell", help="Time at each step level \\[s]."),
+    seed=typer.Option(0, "--seed", help="Random seed (noise streams)."),
+    fidelity=typer.Option("full", "--fidelity", help="'full' (physical/nonlinear) or 'linear' (identified TF)."),
+    no_noise=typer.Option(False, "--no-noise", help="Switch off amplifier noise and encoder jitter."),
+    delay=typer.Option(False, "--delay", help="Add one sample of computation delay."),
+    on_limit=typer.Option("raise", "--on-limit", help="What to do when a limit is exceeded: raise, warn, ignore."),
+    log=typer.Option(None, "--log", help="HDF5 log file (default: sim-<twin>-<experiment>.h5)."),
+    no_log=typer.Option(False, "--no-log", help="Do not write an HDF5 log."),
+    force=typer.Option(False, "--force", help="Overwrite existing log/plot files."),
+    as_json=typer.Option(False, "--json", help="Print the result as JSON."),
+    plot=typer.Option(None, "--plot", help="Save a plot of position and error to FILE (png, pdf, svg)."),
+)
+
+
+@app.command("single-axis")
+def single_axis(
+    experiment: str = typer.Argument(..., help=f"One of: {', '.join(SINGLE)}."),
+    amplitude: float = _OPT["amplitude"], frequency: float = _OPT["frequency"], periods: int = _OPT["periods"],
+    duration: float = _OPT["duration"], size: float = _OPT["size"], steps: int = _OPT["steps"],
+    dwell: float = _OPT["dwell"], seed: int = _OPT["seed"], fidelity: str = _OPT["fidelity"],
+    feedforward: bool = typer.Option(False, "--feedforward", help="Apply F(s) of Eq. (3.4) to the reference."),
+    bobbin: str = typer.Option("aluminium", "--bobbin", help="Bobbin material (full fidelity): aluminium or plastic."),
+    thd: str = typer.Option("appendix_b", "--thd", help="Driver THD calibration: appendix_b (-87 dB) or ch3 (-90 dB)."),
+    no_noise: bool = _OPT["no_noise"], delay: bool = _OPT["delay"], on_limit: str = _OPT["on_limit"],
+    log: Path = _OPT["log"], no_log: bool = _OPT["no_log"], force: bool = _OPT["force"],
+    as_json: bool = _OPT["as_json"], plot: Path = _OPT["plot"],
+) -> None:
+    """Single-axis rig of Chapter III: P(s)/physical plant, C(s), optional F(s), voltage-mode driver.
+
+    Example: nanopos simulate single-axis sine --amplitude 4e-3 --frequency 2 --feedforward --json
+    """
+    from nanopos.sim import SingleAxisTwin
+
+    exp = _experiment(experiment, SINGLE, amplitude, frequency, periods, duration, size, steps, None, dwell)
+    twin = SingleAxisTwin(seed=seed, fidelity=fidelity, bobbin=bobbin, noise=not no_noise, feedforward=feedforward,
+                          delay=delay, thd=thd, on_limit=on_limit)
+    result = exp.run(twin)
+    attrs = {"twin": "single-axis", "fidelity": fidelity, "seed": seed, "feedforward": feedforward,
+             "bobbin": bobbin, "noise": not no_noise, "delay": delay}
+    log = None if no_log else (log or Path(f"sim-single-axis-{experiment}.h5"))
+    _finish(result, "single-axis", attrs, log, force, as_json, plot)
+
+
+@app.command("xy")
+def xy(
+    experiment: str = typer.Argument(..., help=f"One of: {', '.join(XY)}."),
+    amplitude: float = typer.Option(1e-3, "--amplitude", help="Amplitude \\[m] of a Y sine or chirp amplitude \\[V]."),
+    frequency: float = typer.Option(1.0, "--frequency", help="Frequency \\[Hz] of sine/circle."),
+    periods: int = _OPT["periods"], duration: float = _OPT["duration"],
+    size: float = typer.Option(1.5e-3, "--size", help="Y step size \\[m] (Fig. 5.8: 1.5e-3 and 20e-9)."),
+    steps: int = _OPT["steps"], dwell: float = _OPT["dwell"],
+    diameter: float = typer.Option(5e-3, "--diameter", help="Circle diameter \\[m] (§5.2: 5e-3)."),
+    coupling: float = typer.Option(None, "--coupling", help="Cross-axis coupling \\[rad] (default 0.01)."),
+    seed: int = _OPT["seed"], fidelity: str = _OPT["fidelity"], no_noise: bool = _OPT["no_noise"],
+    delay: bool = _OPT["delay"], on_limit: str = _OPT["on_limit"], log: Path = _OPT["log"],
+    no_log: bool = _OPT["no_log"], force: bool = _OPT["force"], as_json: bool = _OPT["as_json"],
+    plot: Path = _OPT["plot"],
+) -> None:
+    """XY rig of Chapter V: Eq. (5.2) per axis + coupling, C_yy per axis, current-mode drivers.
+
+    Example: nanopos simulate xy circle --diameter 5e-3 --frequency 1 --json
+    """
+    from nanopos.sim import XYTwin
+
+    exp = _experiment(experiment, XY, amplitude, frequency, periods, duration, size, steps, diameter, dwell)
+    twin = XYTwin(seed=seed, fidelity=fidelity, noise=not no_noise, delay=delay, coupling=coupling, on_limit=on_limit)
+    result = exp.run(twin)
+    attrs = {"twin": "xy", "fidelity": fidelity, "seed": seed, "noise": not no_noise, "delay": delay,
+             "coupling": twin.plant.info["coupling"]}
+    log = None if no_log else (log or Path(f"sim-xy-{experiment}.h5"))
+    _finish(result, "xy", attrs, log, force, as_json, plot)

@@ -1,0 +1,224 @@
+"""The thesis' ILC experiments (§3.5, §5.3-5.4), runnable on the digital twin or the linear rig.
+
+Every experiment returns plain arrays in SI units.  The rig is built by :func:`make_rig`:
+``"twin"`` (:class:`nanopos.sim.SingleAxisTwin` / :class:`nanopos.sim.XYTwin`, with
+nonlinearities and noise) or ``"linear"`` (:class:`~nanopos.control.ilc.rig.LinearLoopRig`,
+the sampled P, C, F loop with encoder jitter).  ``loop_gain_factor`` scales the feedback
+controller (1 = the printed Eqs. (3.2)/(5.3)); it exists to test the hypothesis, recorded
+in docs/notes/ilc.md, that the printed single-axis loop gain is higher than the one the
+thesis' margins describe.
+"""
+
+from __future__ import annotations
+
+import functools
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from nanopos.control.ilc import filters as F
+from nanopos.control.ilc import rig as R
+from nanopos.control.ilc import update as U
+from nanopos.control.ilc import waveforms as W
+from nanopos.control.ilc.runner import IlcRun
+from nanopos.errors import NanoposError, require
+
+FS = 10_000.0
+#: §3.5.1: λ, γ; Appendix A's Q (7th order, 400 Hz) and the text's Q (5th order, 500 Hz)
+SINGLE_AXIS_DESIGN = {"gain": 0.5, "lead_samples": 6, "q_order": 7, "q_cutoff_hz": 400.0}
+TEXT_Q = {"q_order": 5, "q_cutoff_hz": 500.0}
+#: §5.3: λ, Q 7th order 200 Hz, ZPETC of T_yy
+XY_DESIGN = {"gain": 0.5, "q_order": 7, "q_cutoff_hz": 200.0}
+
+
+def twin_status() -> str:
+    """"" if the digital twin (:mod:`nanopos.sim`) imports and runs a few samples, else the reason."""
+    try:
+        from nanopos.sim import SingleAxisTwin, XYTwin
+
+        SingleAxisTwin(seed=0).run_iteration(np.zeros(8), np.zeros(8))
+        XYTwin(seed=0).run_iteration(np.zeros((8, 2)), np.zeros((8, 2)))
+    except Exception as exc:  # the twin is developed in parallel: fall back, say why
+        return f"{type(exc).__name__}: {str(exc).splitlines()[0][:160]}"
+    return ""
+
+
+def twin_available() -> bool:
+    """True when the digital twin can be built and run."""
+    return twin_status() == ""
+
+
+@functools.lru_cache(maxsize=None)
+def reconciling_loop_gain_factor(quantity: str = "crossover", target: float = 240.0) -> float:
+    """Loop-gain factor k for which k·P(s)C(s) (Eqs. 3.1-3.2) has the thesis' crossover [Hz] or PM [deg].
+
+    ``quantity``: "crossover" (240 Hz, §3.3; the hypothesis the loop-analysis producer uses)
+    or "phase_margin" (43°).  Used only for clearly labelled reconciled values.
+    """
+    from nanopos.control.analysis import loop_margins, reconciling_gain
+    from nanopos.plant.linear import single_axis_controller, single_axis_plant
+
+    require(quantity in ("crossover", "phase_margin"), "quantity must be crossover or phase_margin")
+    L = single_axis_plant() * single_axis_controller()
+    pick = (lambda m: m.gain_crossover_hz) if quantity == "crossover" else (lambda m: m.phase_margin_deg)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        k = reconciling_gain(lambda k: pick(loop_margins(k * L)), target, 0.3, 1.2, 91)
+    if k is None:
+        raise NanoposError(f"no loop-gain factor in 0.3..1.2 gives {quantity} = {target}")
+    return float(k)
+
+
+def make_rig(system: str = "single_axis", backend: str = "twin", seed: int = 0, loop_gain_factor: float = 1.0):
+    """A rig for :class:`IlcRun`: ``system`` single_axis | xy, ``backend`` twin | linear."""
+    require(system in ("single_axis", "xy"), f"system must be single_axis or xy, got '{system}'")
+    require(backend in ("twin", "linear"), f"backend must be twin or linear, got '{backend}'")
+    if backend == "twin":
+        require(twin_available(), "the digital twin (nanopos.sim) is not available; use backend 'linear'")
+        from nanopos.sim import SingleAxisTwin, XYTwin
+
+        if system == "single_axis":
+            from nanopos.plant.linear import single_axis_controller
+
+            return SingleAxisTwin(seed=seed, feedforward=True, on_limit="ignore",
+                                  controller=loop_gain_factor * single_axis_controller())
+        from nanopos.plant.linear import xy_controller
+
+        return XYTwin(seed=seed, on_limit="ignore", controller=loop_gain_factor * xy_controller())
+    if system == "single_axis":
+        return R.LinearLoopRig.single_axis(noise_rms=4e-9, seed=seed, loop_gain_factor=loop_gain_factor)
+    return R.MultiAxisRig([R.LinearLoopRig.xy_axis(noise_rms=4e-9, seed=seed + k, loop_gain_factor=loop_gain_factor)
+                           for k in range(2)])
+
+
+def single_axis_law(kind: str = "classical", gain: float = 0.5, lead_samples: int = 6, q_order: int = 7,
+                    q_cutoff_hz: float = 400.0, fs: float = FS):
+    """The §3.4 phase-lead ILC: ``kind`` classical (Eq. 3.9) | three-buffer (Eq. 3.13)."""
+    L = F.phase_lead(gain, lead_samples, fs)
+    Q = F.butterworth_q(q_order, q_cutoff_hz, fs)
+    if kind == "classical":
+        return U.ClassicalIlc(L, Q)
+    if kind == "three-buffer":
+        return U.ThreeBufferIlc(L, Q)
+    raise NanoposError(f"law must be classical or three-buffer, got '{kind}'")
+
+
+def xy_law(gain: float = 0.5, q_order: int = 7, q_cutoff_hz: float = 200.0, fs: float = FS,
+           contour_gain: float | None = None, reference=None):
+    """Per-axis ZPETC ILC of §5.3 (Eq. 5.6 structure from T_yy), or CCILC if ``contour_gain``."""
+    T, _ = R.xy_axis_loop(fs)
+    L = F.zpetc(T, gain)
+    Q = F.butterworth_q(q_order, q_cutoff_hz, fs)
+    laws = [U.ClassicalIlc(L, Q), U.ClassicalIlc(L, Q)]
+    if contour_gain is None:
+        return U.PerAxisIlc(laws)
+    return U.CrossCoupledIlc(laws, reference, contour_gain)
+
+
+@dataclass
+class Experiment:
+    """Result of an ILC experiment (SI units)."""
+
+    reference: np.ndarray
+    rms_error: np.ndarray          # per iteration [m]
+    first_error: np.ndarray        # iteration 0 (u = 0) [m]
+    last_error: np.ndarray         # last iteration [m]
+    last_output: np.ndarray        # last iteration, measured [m]
+    first_output: np.ndarray       # iteration 0, measured [m]
+    fs: float
+    stop_reason: str
+
+    @property
+    def command_rms(self) -> float:
+        return float(np.sqrt(np.mean(self.reference ** 2)))
+
+
+def run_experiment(rig, law, reference, iterations: int, warmup_iterations: int = 1, u0=None) -> Experiment:
+    """Run ``iterations`` ILC iterations (no stopping rule: a diverging run is reported as it is)."""
+    run = IlcRun(rig, law, reference, iterations, warmup_iterations=warmup_iterations, diverge_after=None,
+                 keep_history=True, u0=u0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = run.run()
+    ref = np.asarray(reference, float)
+    return Experiment(ref, res.rms_error, res.errors[0], res.errors[-1], res.last_output,
+                      ref - res.errors[0], rig.fs, res.stop_reason)
+
+
+def sine_reference(amplitude: float = 4e-3, frequency_hz: float = 2.0, fs: float = FS) -> np.ndarray:
+    """One period of the §3.5.1 command (4 mm, 2 Hz)."""
+    return W.sine(amplitude, frequency_hz, W.samples_per_period(frequency_hz, fs), fs)
+
+
+def xy_sine_reference(amplitude: float = 1e-3, frequency_hz: float = 1.0, fs: float = FS) -> np.ndarray:
+    """(N, 2) reference of §5.3: Y sine (1 mm, 1 Hz), X at rest."""
+    y = W.sine(amplitude, frequency_hz, W.samples_per_period(frequency_hz, fs), fs)
+    return np.column_stack([np.zeros_like(y), y])
+
+
+def circle_rms_radial_error(rig, diameter: float, frequency_hz: float, law=None, iterations: int = 0,
+                            warmup_periods: int = 1) -> tuple[float, np.ndarray, np.ndarray, np.ndarray | None]:
+    """RMS radial (contour) error [m] of a circle (§5.4): feedback only, or after ILC iterations.
+
+    Returns (rms, reference (N,2), measured (N,2) of the last period, rms per iteration or None).
+    """
+    ref = W.circle(diameter, frequency_hz, FS)
+    if law is None or iterations == 0:
+        zero = np.zeros_like(ref)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            for _ in range(warmup_periods):
+                rig.run_iteration(ref, zero)
+            y = rig.run_iteration(ref, zero)
+        rad = U.radial_error(np.zeros(2), y, diameter / 2)
+        return float(np.sqrt(np.mean(rad ** 2))), ref, y, None
+    ex = run_experiment(rig, law, ref, iterations, warmup_periods)
+    rad = U.radial_error(np.zeros(2), ex.last_output, diameter / 2)
+    return float(np.sqrt(np.mean(rad ** 2))), ref, ex.last_output, ex.rms_error
+
+
+# ---------------------------------------------------------------------------- baseline
+def kt_feedforward(reference, kt_ratio, P, C, fs: float = FS) -> np.ndarray:
+    """Model-based nonlinear feedforward inverting K_t(x) (§3.6 baseline), as a serial input [m].
+
+    With the force-stroke non-uniformity ρ(x) = K_t(x)/K_t0, the plant sees the command u
+    scaled by ρ: an input disturbance d = (ρ(y_d) - 1)·u_nom with u_nom = P⁻¹·y_d [V] the
+    nominal command.  Adding Δr = -C⁻¹·d to the loop reference cancels it to first order
+    (T·Δr = -P·S·d).  Periodic: evaluated by FFT at the harmonics of one period.
+    ``kt_ratio``: callable x [m] -> ρ [-]; ``P``, ``C``: continuous LTI (V/m, m→V... SI).
+    """
+    from nanopos.control.ilc.analysis import response  # noqa: F401  (kept for symmetry)
+
+    r = np.asarray(reference, float)
+    n = r.size
+    f = np.fft.rfftfreq(n, 1.0 / fs)
+    s = 2j * np.pi * f
+    Pj = np.asarray(P(s), complex)
+    Cj = np.asarray(C(s[1:]), complex)
+    Rf = np.fft.rfft(r)
+    Uf = np.zeros_like(Rf)
+    Uf[1:] = Rf[1:] / Pj[1:]
+    Uf[0] = Rf[0] / Pj[0] if np.isfinite(Pj[0]) and Pj[0] != 0 else 0.0
+    u_nom = np.fft.irfft(Uf, n=n)
+    d = (np.asarray(kt_ratio(r), float) - 1.0) * u_nom
+    Df = np.fft.rfft(d)
+    Xf = np.zeros_like(Df)
+    Xf[1:] = -Df[1:] / Cj
+    return np.fft.irfft(Xf, n=n)
+
+
+def twin_kt_ratio(rig):
+    """ρ(x) = K_t(x)/K_t0 of the twin's physical plant (channel 0)."""
+    pl = rig.plant
+    coeffs = np.asarray(pl.kt_poly[0], float)
+
+    def rho(x):
+        x = np.asarray(x, float)
+        out = np.ones_like(x)
+        xn = np.ones_like(x)
+        for c in coeffs:
+            xn = xn * x
+            out = out + c * xn
+        return out
+    return rho

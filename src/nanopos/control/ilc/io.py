@@ -1,0 +1,326 @@
+"""Offline ILC for rigs that run their own real-time loop: config, recorded iterations, next input.
+
+``nanopos ilc update --log trial.h5|.mat|.csv --config ilc.toml --out u_next.csv`` reads
+one recorded iteration (error e [m] and the ILC input u [m] that was applied), computes
+u_next with the configured law and writes it as CSV.  Inputs of the wrong length, with
+NaNs, or recorded at a sample rate other than the configured one are refused.
+
+Config (TOML, SI units)::
+
+    fs_hz = 10000.0            # loop / sample rate [Hz]
+    n_samples = 5000           # samples per iteration
+    law = "classical"          # classical | excess-zero | norm-optimal
+    boundary = "periodic"      # periodic (continuous operation) | pad (finite trials)
+
+    [learning]
+    kind = "phase-lead"        # phase-lead | zpetc | zmetc | nmp-ignore | shaped
+    gain = 0.5                 # λ
+    lead_samples = 6           # γ (phase-lead, shaped)
+    loop = "single_axis"       # model for zpetc/zmetc/nmp-ignore/norm-optimal: single_axis | xy_axis
+    loop_gain_factor = 1.0
+    # shaped: low_gain, high_gain, corner_hz ; norm-optimal: input_weight, rate_weight
+
+    [robustness]
+    kind = "butterworth"       # butterworth | none
+    order = 7
+    cutoff_hz = 400.0
+
+    [signals]                  # names of the recorded signals (defaults shown)
+    error = ["e", "error", "tracking_error"]
+    input = ["u", "ilc_input", "u_ilc"]
+    time = ["t", "time", "t_s"]
+
+Recorded iterations: a nanopos HDF5 log (last iteration), a MAT file (flat variables, or a
+dSPACE ControlDesk-style struct with ``X.Data`` time and ``Y(i).Name/Data`` signals) or a
+CSV file with a header row (``t, e, u`` by default; ``# fs_hz = ...`` comment allowed).
+"""
+
+from __future__ import annotations
+
+import csv
+import io as _io
+import math
+import os
+import tempfile
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from nanopos.control.ilc import filters as F
+from nanopos.control.ilc import update as U
+from nanopos.errors import NanoposError, require
+
+LAWS = ("classical", "excess-zero", "norm-optimal")
+LEARNING = ("phase-lead", "zpetc", "zmetc", "nmp-ignore", "shaped")
+DEFAULT_SIGNALS = {"error": ["e", "error", "tracking_error"], "input": ["u", "ilc_input", "u_ilc"],
+                   "time": ["t", "time", "t_s"]}
+
+
+@dataclass
+class IlcConfig:
+    """A parsed offline-ILC configuration (see module docstring)."""
+
+    fs_hz: float
+    n_samples: int
+    law: str = "classical"
+    boundary: str = "periodic"
+    learning: dict = field(default_factory=lambda: {"kind": "phase-lead", "gain": 0.5, "lead_samples": 6})
+    robustness: dict = field(default_factory=lambda: {"kind": "butterworth", "order": 7, "cutoff_hz": 400.0})
+    signals: dict = field(default_factory=lambda: dict(DEFAULT_SIGNALS))
+
+    def __post_init__(self):
+        require(isinstance(self.fs_hz, (int, float)) and math.isfinite(self.fs_hz) and self.fs_hz > 0,
+                f"config: fs_hz must be a positive number, got {self.fs_hz!r}")
+        require(isinstance(self.n_samples, int) and self.n_samples >= 8,
+                f"config: n_samples must be an integer >= 8, got {self.n_samples!r}")
+        require(self.law in LAWS, f"config: law must be one of {', '.join(LAWS)}, got '{self.law}'")
+        require(self.boundary in F.BOUNDARIES, f"config: boundary must be one of {', '.join(F.BOUNDARIES)}")
+        kind = self.learning.get("kind", "phase-lead")
+        require(kind in LEARNING, f"config: learning.kind must be one of {', '.join(LEARNING)}, got '{kind}'")
+
+    # ------------------------------------------------------------------ building
+    def _loop(self):
+        from nanopos.control.ilc import rig as R
+
+        name = self.learning.get("loop", "single_axis")
+        k = float(self.learning.get("loop_gain_factor", 1.0))
+        if name == "single_axis":
+            return R.single_axis_loop(self.fs_hz, k)[0]
+        if name == "xy_axis":
+            return R.xy_axis_loop(self.fs_hz, k)[0]
+        raise NanoposError(f"config: learning.loop must be single_axis or xy_axis, got '{name}'")
+
+    def learning_filter(self) -> F.IlcFilter:
+        """L(z) from ``[learning]``."""
+        lr = self.learning
+        kind = lr.get("kind", "phase-lead")
+        gain = float(lr.get("gain", 0.5))
+        if kind == "phase-lead":
+            return F.phase_lead(gain, int(lr.get("lead_samples", 0)), self.fs_hz)
+        if kind == "shaped":
+            return F.shaped_gain(float(lr.get("low_gain", gain)), float(lr.get("high_gain", gain / 2)),
+                                 float(lr.get("corner_hz", 50.0)), int(lr.get("lead_samples", 0)), self.fs_hz)
+        inv = {"zpetc": F.zpetc, "zmetc": F.zmetc, "nmp-ignore": F.nmp_ignore}[kind]
+        return inv(self._loop(), gain)
+
+    def q_filter(self) -> F.IlcFilter:
+        """Q(z) from ``[robustness]``."""
+        rb = self.robustness
+        kind = rb.get("kind", "butterworth")
+        if kind == "none":
+            return F.unity_q(self.fs_hz)
+        require(kind == "butterworth", f"config: robustness.kind must be butterworth or none, got '{kind}'")
+        return F.butterworth_q(int(rb.get("order", 7)), float(rb.get("cutoff_hz", 400.0)), self.fs_hz)
+
+    def build_law(self):
+        """The configured update law."""
+        if self.law == "norm-optimal":
+            lr = self.learning
+            return U.NormOptimalIlc(self._loop(), self.fs_hz, float(lr.get("input_weight", 0.0)),
+                                    float(lr.get("rate_weight", 0.1)))
+        L, Q = self.learning_filter(), self.q_filter()
+        if self.law == "excess-zero":
+            return U.ExcessZeroIlc(L, Q, self.boundary)
+        return U.ClassicalIlc(L, Q, self.boundary)
+
+
+def load_config(path: str | Path) -> IlcConfig:
+    """Parse an ``ilc.toml`` (errors name the file and the bad key)."""
+    p = Path(path)
+    require(p.exists(), f"{p}: no such config file")
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise NanoposError(f"{p}: not valid TOML ({exc})") from None
+    known = {"fs_hz", "n_samples", "law", "boundary", "learning", "robustness", "signals"}
+    extra = sorted(set(data) - known)
+    require(not extra, f"{p}: unknown key(s) {', '.join(extra)}; allowed: {', '.join(sorted(known))}")
+    require("fs_hz" in data and "n_samples" in data, f"{p}: fs_hz and n_samples are required")
+    signals = dict(DEFAULT_SIGNALS)
+    for k, v in data.get("signals", {}).items():
+        require(k in DEFAULT_SIGNALS, f"{p}: unknown signal role '{k}'; allowed: error, input, time")
+        signals[k] = [v] if isinstance(v, str) else list(v)
+    try:
+        return IlcConfig(float(data["fs_hz"]), data["n_samples"], data.get("law", "classical"),
+                         data.get("boundary", "periodic"), dict(data.get("learning", {})),
+                         dict(data.get("robustness", {"kind": "butterworth", "order": 7, "cutoff_hz": 400.0})),
+                         signals)
+    except NanoposError as exc:
+        raise NanoposError(f"{p}: {exc}") from None
+
+
+# ============================================================================ recorded data
+@dataclass
+class RecordedIteration:
+    """One recorded iteration: error e [m], applied ILC input u [m], sample rate [Hz] (None if not recorded)."""
+
+    error: np.ndarray
+    ilc_input: np.ndarray
+    fs_hz: float | None
+    source: str
+
+
+def _pick(names: dict, wanted: list[str]):
+    low = {k.lower(): k for k in names}
+    for w in wanted:
+        if w.lower() in low:
+            return names[low[w.lower()]]
+    return None
+
+
+def _fs_from_time(t: np.ndarray) -> float | None:
+    t = np.asarray(t, float).ravel()
+    if t.size < 2:
+        return None
+    d = np.diff(t)
+    require(bool(np.all(np.isfinite(d))) and bool(np.all(d > 0)), "time vector must be finite and increasing")
+    dt = float(np.median(d))
+    require(float(np.max(np.abs(d - dt))) <= 1e-3 * dt, "time vector is not uniformly sampled")
+    return 1.0 / dt
+
+
+def _read_csv(p: Path, signals: dict) -> RecordedIteration:
+    text = p.read_text(encoding="utf-8")
+    fs = None
+    rows = []
+    for line in text.splitlines():
+        s = line.strip()
+        if not s:
+            continue
+        if s.startswith("#"):
+            body = s.lstrip("#").strip()
+            if body.replace(" ", "").lower().startswith("fs_hz="):
+                try:
+                    fs = float(body.split("=", 1)[1])
+                except ValueError:
+                    raise NanoposError(f"{p}: bad '# fs_hz = ...' comment: '{s}'") from None
+            continue
+        rows.append(s)
+    require(len(rows) >= 2, f"{p}: needs a header row and at least one data row")
+    reader = csv.reader(_io.StringIO("\n".join(rows)))
+    header = [h.strip() for h in next(reader)]
+    try:
+        data = np.array([[float(v) for v in r] for r in reader], dtype=float)
+    except ValueError as exc:
+        raise NanoposError(f"{p}: non-numeric value in the data rows ({exc})") from None
+    require(data.ndim == 2 and data.shape[1] == len(header), f"{p}: rows must have {len(header)} columns")
+    cols = {h: data[:, i] for i, h in enumerate(header)}
+    return _assemble(cols, signals, fs, str(p))
+
+
+def _read_mat(p: Path, signals: dict) -> RecordedIteration:
+    import scipy.io
+
+    try:
+        m = scipy.io.loadmat(p, squeeze_me=True, struct_as_record=False)
+    except Exception as exc:
+        raise NanoposError(f"{p}: not a readable MAT file ({exc})") from None
+    cols = {k: v for k, v in m.items() if not k.startswith("__")}
+    fs = None
+    # dSPACE ControlDesk export: one struct with X (time) and Y (named signals)
+    for v in list(cols.values()):
+        if hasattr(v, "X") and hasattr(v, "Y"):
+            ys = np.atleast_1d(v.Y)
+            flat = {str(getattr(y, "Name", f"y{i}")).split("/")[-1].strip('"'): np.asarray(y.Data, float)
+                    for i, y in enumerate(ys)}
+            flat["t"] = np.asarray(np.atleast_1d(v.X)[0].Data, float)
+            cols = flat
+            break
+    if "fs_hz" in cols or "fs" in cols:
+        fs = float(np.asarray(cols.get("fs_hz", cols.get("fs"))).ravel()[0])
+    return _assemble({k: np.asarray(v) for k, v in cols.items()}, signals, fs, str(p))
+
+
+def _read_h5(p: Path, signals: dict) -> RecordedIteration:
+    import h5py
+
+    from nanopos.control.ilc.runner import LOG_FORMAT
+
+    try:
+        with h5py.File(p, "r") as f:
+            if f.attrs.get("format") == LOG_FORMAT:
+                require(f["e"].shape[0] >= 1, f"{p}: the ILC log holds no iteration yet")
+                return RecordedIteration(f["e"][-1], f["u"][-1], float(f.attrs["fs_hz"]), f"{p} (iteration {f['e'].shape[0] - 1})")
+            cols = {k: f[k][()] for k in f.keys() if isinstance(f[k], h5py.Dataset)}
+            fs = float(f.attrs["fs_hz"]) if "fs_hz" in f.attrs else None
+    except OSError as exc:
+        raise NanoposError(f"{p}: not a readable HDF5 file ({exc})") from None
+    return _assemble(cols, signals, fs, str(p))
+
+
+def _assemble(cols: dict, signals: dict, fs: float | None, source: str) -> RecordedIteration:
+    e = _pick(cols, signals["error"])
+    require(e is not None, f"{source}: no error signal named {' / '.join(signals['error'])} "
+                           f"(found: {', '.join(sorted(cols)) or 'nothing'})")
+    u = _pick(cols, signals["input"])
+    t = _pick(cols, signals["time"])
+    if t is not None:
+        fs_t = _fs_from_time(t)
+        if fs is not None and fs_t is not None:
+            require(abs(fs - fs_t) <= 1e-6 * fs, f"{source}: fs_hz {fs} disagrees with the time vector ({fs_t:.6g} Hz)")
+        fs = fs_t if fs is None else fs
+    e = np.asarray(e, float).ravel()
+    u = np.zeros_like(e) if u is None else np.asarray(u, float).ravel()
+    require(u.shape == e.shape, f"{source}: error and ILC input have different lengths ({e.size} vs {u.size})")
+    return RecordedIteration(e, u, fs, source)
+
+
+def read_recorded_iteration(path: str | Path, config: IlcConfig) -> RecordedIteration:
+    """Read and validate one recorded iteration against ``config`` (length, NaN, sample rate)."""
+    p = Path(path)
+    require(p.exists(), f"{p}: no such file")
+    ext = p.suffix.lower()
+    if ext in (".h5", ".hdf5"):
+        rec = _read_h5(p, config.signals)
+    elif ext == ".mat":
+        rec = _read_mat(p, config.signals)
+    elif ext == ".csv":
+        rec = _read_csv(p, config.signals)
+    else:
+        raise NanoposError(f"{p}: unsupported log type '{ext}'; use .h5, .mat or .csv")
+    validate_iteration(rec, config)
+    return rec
+
+
+def validate_iteration(rec: RecordedIteration, config: IlcConfig) -> None:
+    """Refuse NaNs, wrong length and a mismatched sample rate (one-line NanoposError)."""
+    for name, x in (("error", rec.error), ("ILC input", rec.ilc_input)):
+        bad = int(np.count_nonzero(~np.isfinite(x)))
+        require(bad == 0, f"{rec.source}: the {name} contains {bad} NaN/infinite sample(s); refusing to learn from it")
+    require(rec.error.size == config.n_samples,
+            f"{rec.source}: {rec.error.size} samples recorded, the config expects n_samples = {config.n_samples}")
+    if rec.fs_hz is not None:
+        require(abs(rec.fs_hz - config.fs_hz) <= 1e-6 * config.fs_hz,
+                f"{rec.source}: recorded at {rec.fs_hz:.6g} Hz, the config expects fs_hz = {config.fs_hz:.6g} Hz")
+
+
+def next_input(rec: RecordedIteration, config: IlcConfig) -> np.ndarray:
+    """u_next [m] from one recorded iteration with the configured law."""
+    law = config.build_law()
+    if hasattr(law, "L"):
+        require(abs(law.L.fs - config.fs_hz) < 1e-9 * config.fs_hz, "learning filter rate differs from fs_hz")
+    return law.update([rec.ilc_input], [rec.error])
+
+
+def write_input_csv(path: str | Path, u: np.ndarray, fs_hz: float, force: bool = False) -> Path:
+    """Write ``t_s, u_m`` CSV atomically; refuse to overwrite unless ``force``."""
+    p = Path(path)
+    require(not p.exists() or force, f"{p}: exists; pass --force to overwrite")
+    require(bool(np.all(np.isfinite(u))), "refusing to write a non-finite ILC input")
+    t = np.arange(len(u)) / fs_hz
+    buf = _io.StringIO()
+    buf.write(f"# fs_hz = {fs_hz:.10g}\n# nanopos ILC input for the next iteration [m]\nt_s,u_m\n")
+    np.savetxt(buf, np.column_stack([t, u]), delimiter=",", fmt="%.12g")
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(buf.getvalue())
+        os.replace(tmp, p)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return p

@@ -1,0 +1,182 @@
+"""Command waveforms for the ILC experiments: sine, circle, and the band-limited triangle of §3.5.2.
+
+The band-limited triangle ("perfectly linear (constant velocity) region within ±2 mm while
+minimizing the power content beyond the first three harmonics", §3.5.2, [108]) is designed
+here as a least-squares problem on the samples of one period:
+
+* the signal is odd and half- and quarter-wave symmetric (like a triangle), so only odd
+  sine harmonics appear; one quarter period determines it;
+* on the linear region |x| <= ``linear_range`` the samples are fixed to x = v·t;
+* the remaining samples of the quarter (and, optionally, the peak x(T/4) = amplitude) are
+  chosen to minimise the power of the periodic signal beyond harmonic ``keep_harmonics``
+  (3), i.e. ||(I - P₃)x||² with P₃ the projection on harmonics 0..3.
+
+With the speed v given, the peak follows from the design; with the peak given, the speed
+is found by minimising the same cost over v (:func:`band_limited_triangle`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from nanopos.errors import require
+
+
+def sine(amplitude: float, frequency_hz: float, n_samples: int, fs: float = 10_000.0, phase: float = 0.0) -> np.ndarray:
+    """One period (or ``n_samples``) of A·sin(2πft + φ) [same unit as ``amplitude``]."""
+    require(frequency_hz > 0 and fs > 0 and n_samples >= 2, "sine: frequency, fs must be > 0 and n >= 2")
+    t = np.arange(int(n_samples)) / fs
+    return amplitude * np.sin(2 * np.pi * frequency_hz * t + phase)
+
+
+def samples_per_period(frequency_hz: float, fs: float = 10_000.0) -> int:
+    """Whole number of samples in one period; refuses frequencies that do not divide fs."""
+    n = fs / frequency_hz
+    require(abs(n - round(n)) < 1e-9 * n, f"{frequency_hz} Hz does not give a whole number of samples at {fs} Hz")
+    return int(round(n))
+
+
+def circle(diameter: float, frequency_hz: float, fs: float = 10_000.0, periods: int = 1) -> np.ndarray:
+    """(N, 2) counter-clockwise circle of ``diameter`` [m] centred at 0: x = R cos, y = R sin (§5.4)."""
+    require(diameter > 0, f"circle diameter must be positive, got {diameter}")
+    n = samples_per_period(frequency_hz, fs) * int(periods)
+    t = np.arange(n) / fs
+    w = 2 * np.pi * frequency_hz
+    r = 0.5 * diameter
+    return np.column_stack([r * np.cos(w * t), r * np.sin(w * t)])
+
+
+@dataclass(frozen=True)
+class Triangle:
+    """A designed band-limited triangle: one period of samples and its figures of merit."""
+
+    x: np.ndarray                 # one period [m]
+    fs: float                     # [Hz]
+    frequency_hz: float
+    speed: float                  # slope in the linear region [m/s]
+    linear_range: float           # half-width of the linear region [m]
+    peak: float                   # max |x| [m]
+    high_harmonic_fraction: float  # power beyond the kept harmonics / total power [-]
+
+    def harmonic_amplitudes(self, n: int = 15) -> np.ndarray:
+        """Amplitudes [m] of harmonics 0..n-1 of the period."""
+        X = np.fft.rfft(self.x) / len(self.x) * 2
+        X[0] /= 2
+        return np.abs(X[:n])
+
+
+def _quarter_to_period(q: np.ndarray, n: int) -> np.ndarray:
+    """Full period from the quarter q[0..n/4] of an odd, half/quarter-wave symmetric signal."""
+    n4 = n // 4
+    half = np.empty(n // 2)
+    half[: n4 + 1] = q
+    half[n4 + 1:] = q[1: n // 2 - n4][::-1]
+    return np.concatenate([half, -half])
+
+
+def _low_projector_basis(n: int, keep: int) -> np.ndarray:
+    k = np.arange(n)
+    cols = [np.ones(n)]
+    for h in range(1, keep + 1):
+        cols += [np.cos(2 * np.pi * h * k / n), np.sin(2 * np.pi * h * k / n)]
+    Qb, _ = np.linalg.qr(np.column_stack(cols))
+    return Qb
+
+
+def _images(i: int, n: int) -> list[tuple[int, float]]:
+    """Period indices (and signs) that quarter sample i maps to under the triangle symmetries."""
+    h = n // 2
+    idx = {i: 1.0, h - i: 1.0, (h + i) % n: -1.0, (n - i) % n: -1.0}
+    return list(idx.items())
+
+
+def _design(speed: float, linear_range: float, frequency_hz: float, fs: float, keep: int,
+            amplitude: float | None) -> tuple[np.ndarray, float]:
+    """Least-squares design for a given slope; returns (one period, power fraction beyond ``keep``)."""
+    n = samples_per_period(frequency_hz, fs)
+    require(n % 4 == 0, "the period must hold a multiple of 4 samples")
+    n4 = n // 4
+    t = np.arange(n4 + 1) / fs
+    lin = speed * t <= linear_range * (1 + 1e-12)
+    require(lin.sum() >= 2 and not lin[-1], "the linear region must end before the quarter period")
+    fixed = lin.copy()
+    q0 = np.where(lin, speed * t, 0.0)
+    if amplitude is not None:
+        fixed[-1] = True
+        q0[-1] = amplitude
+    free = np.nonzero(~fixed)[0]
+    base = _quarter_to_period(q0, n)
+    Qb = _low_projector_basis(n, keep)                 # n × m orthonormal (harmonics 0..keep)
+    # columns of the free samples are sparse (<= 4 entries ±1): assemble D = colsᵀcols,
+    # M = Qbᵀcols and colsᵀbase without forming cols
+    m = Qb.shape[1]
+    D = np.empty(free.size)
+    M = np.zeros((m, free.size))
+    cb = np.empty(free.size)
+    for j, i in enumerate(free):
+        im = _images(int(i), n)
+        D[j] = len(im)
+        ids = np.array([a for a, _ in im])
+        sg = np.array([b for _, b in im])
+        M[:, j] = Qb[ids].T @ sg
+        cb[j] = sg @ base[ids]
+    qbase = Qb.T @ base
+    rhs = -(cb - M.T @ qbase)                          # Aᵀb with A = (I-P)cols, b = -(I-P)base
+    # (D - MᵀM) z = rhs by the Woodbury identity
+    Dinv = 1.0 / D
+    K = np.eye(m) - (M * Dinv) @ M.T
+    y = Dinv * rhs
+    z = y + Dinv * (M.T @ np.linalg.solve(K, M @ y))
+    q = q0.copy()
+    q[free] = z
+    x = _quarter_to_period(q, n)
+    hp = x - Qb @ (Qb.T @ x)
+    return x, float(np.sum(hp ** 2) / np.sum(x ** 2))
+
+
+def band_limited_triangle(frequency_hz: float = 2.0, linear_range: float = 2e-3, speed: float | None = None,
+                          amplitude: float | None = 4e-3, fs: float = 10_000.0, keep_harmonics: int = 3) -> Triangle:
+    """Design the band-limited triangle of §3.5.2 (SI: ``linear_range``, ``amplitude`` [m], ``speed`` [m/s]).
+
+    Give ``speed`` (and optionally ``amplitude``) to fix the slope, or only ``amplitude``
+    to find the slope that minimises the power beyond ``keep_harmonics`` for that peak.
+    """
+    require(linear_range > 0, "linear range must be positive (metres)")
+    require(speed is not None or amplitude is not None, "give the speed, the amplitude, or both")
+    if amplitude is not None:
+        require(amplitude > linear_range, "amplitude must exceed the linear range")
+    quarter = 0.25 / frequency_hz
+    v_min = linear_range / quarter * 1.02
+    if speed is None:
+        # slope minimising the power beyond the kept harmonics, among designs whose peak
+        # does not exceed the amplitude (the peak is imposed at T/4)
+        def cost(v: float) -> float:
+            x, frac = _design(v, linear_range, frequency_hz, fs, keep_harmonics, amplitude)
+            return frac if np.max(np.abs(x)) <= amplitude * (1 + 1e-9) else 1.0 + np.max(np.abs(x)) / amplitude
+        grid = np.linspace(v_min, 2 * np.pi * frequency_hz * amplitude * 1.5, 41)
+        costs = np.array([cost(v) for v in grid])
+        require(bool(np.any(costs < 1.0)), "no band-limited triangle stays within the amplitude")
+        i = int(np.argmin(costs))
+        lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]
+        res = minimize_scalar(cost, bounds=(lo, hi), method="bounded", options={"xatol": 1e-7})
+        speed = float(res.x) if np.isfinite(res.fun) and res.fun <= costs[i] else float(grid[i])
+    require(speed >= v_min, f"speed must exceed {v_min:.4g} m/s for a linear region of ±{linear_range} m")
+    x, frac = _design(speed, linear_range, frequency_hz, fs, keep_harmonics, amplitude)
+    return Triangle(x, fs, frequency_hz, float(speed), float(linear_range), float(np.max(np.abs(x))), frac)
+
+
+def linear_region_speed(x: np.ndarray, fs: float, linear_range: float) -> float:
+    """Slope [m/s] of a least-squares line through the samples with |x| <= linear_range on the rising edge."""
+    x = np.asarray(x, float)
+    v = np.gradient(x) * fs
+    sel = (np.abs(x) <= linear_range) & (v > 0)
+    require(sel.sum() >= 3, "no rising linear region found")
+    t = np.arange(x.size)[sel] / fs
+    # the rising region around t = 0 may wrap: use the contiguous block containing index 0
+    idx = np.nonzero(sel)[0]
+    block = idx[idx < x.size // 2]
+    tt = block / fs
+    return float(np.polyfit(tt, x[block], 1)[0])

@@ -1,0 +1,283 @@
+"""Monte Carlo of random asymmetry x operating points -> probability of NMP zeros (§4.5).
+
+Per-stage mass and per-PFM stiffness deviations are drawn uniformly within a tolerance,
+for every operating point of a grid over the workspace (2-D (X, Y) for the XY mechanism,
+1-D for mechanisms with one operating-point load).  Work is split into chunks, each one
+batched evaluation (stacked eigen-problems, no Python loop per model), run on a
+dask.distributed cluster: a LocalCluster by default or an existing scheduler address.
+The residue screen (Rath, Cui & Awtar 2021) skips the exact zero computation for models
+where complex NMP zeros are impossible.  Results go to an HDF5 file that :func:`load` reopens.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from nanopos.errors import NanoposError
+from nanopos.flexure import analysis as A
+from nanopos.flexure import library as L
+from nanopos.flexure import mechanism as Mm
+
+FORMAT = "nanopos.flexure.montecarlo/1"
+
+
+@dataclass
+class MonteCarloSpec:
+    """What to sample. Percentages are uniform half-widths; lengths in metres."""
+
+    mechanism: Any = "xy"                 # name, TOML path or description dict
+    samples: int = 200                    # draws per operating point
+    grid: int = 5                         # operating points per axis
+    half_range: float = 5e-3              # workspace half range [m]
+    mass_tol_pct: float = 5.0
+    stiffness_tol_pct: float = 2.0
+    mass_offset_pct: Mapping[str, float] = field(default_factory=dict)
+    band_hz: tuple[float, float] = (100.0, 200.0)
+    seed: int = 0
+    chunk: int = 500
+    op_inputs: tuple[str, ...] | None = None
+    op_outputs: tuple[str, ...] | None = None
+
+    def validate(self) -> None:
+        for name in ("samples", "grid", "chunk"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, np.integer)) or v < 1:
+                raise NanoposError(f"Monte Carlo '{name}' must be a positive integer, got {v!r}")
+        if not (math.isfinite(self.half_range) and 0 <= self.half_range <= 10e-3):
+            raise NanoposError(f"workspace half range must be in [0, 0.01] m, got {self.half_range}")
+        for name in ("mass_tol_pct", "stiffness_tol_pct"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and 0 <= v < 100):
+                raise NanoposError(f"Monte Carlo '{name}' must be in [0, 100) percent, got {v}")
+
+
+def _description(spec: MonteCarloSpec) -> dict:
+    return dict(spec.mechanism) if isinstance(spec.mechanism, Mapping) else L.description(spec.mechanism)
+
+
+def _ops(mech: Mm.Mechanism, spec: MonteCarloSpec) -> tuple[list[str], list[str]]:
+    if spec.op_inputs is not None:
+        return list(spec.op_inputs), list(spec.op_outputs or ())
+    ins = [n for n, _, _ in mech.inputs]
+    outs = [n for n, _, _ in mech.outputs]
+    if {"Fx", "Fy"} <= set(ins) and {"X1", "Y1"} <= set(outs):
+        return ["Fx", "Fy"], ["X1", "Y1"]
+    op = mech.operating_point
+    return [op["input"]], [op["output"]]
+
+
+def draw(spec: MonteCarloSpec, mech: Mm.Mechanism, n_ops: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Operating-point index, mass factors (n, n_stage) and stiffness factors (n, n_pfm) of all draws."""
+    rng = np.random.default_rng(spec.seed)
+    n = n_ops * spec.samples
+    base = Mm.mass_factors(mech, spec.mass_offset_pct)
+    mf = base * (1.0 + rng.uniform(-1, 1, (n, len(mech.stages))) * spec.mass_tol_pct / 100.0)
+    kf = 1.0 + rng.uniform(-1, 1, (n, len(mech.pfms))) * spec.stiffness_tol_pct / 100.0
+    op_idx = np.repeat(np.arange(n_ops), spec.samples)
+    return op_idx, mf, kf
+
+
+def evaluate_chunk(description: Mapping[str, Any], y_op: np.ndarray, m_factor: np.ndarray,
+                   k_factor: np.ndarray, band_hz=(100.0, 200.0), op_inputs=None, op_outputs=None,
+                   input: str | None = None, output: str | None = None) -> dict[str, np.ndarray]:
+    """One batched evaluation (runs on a worker): NMP pairs, margin, damping, screen flag."""
+    cm = Mm.compile_mechanism(Mm.build(description))
+    fm = A.linear_models(cm, y_op, m_factor, k_factor, op_inputs=op_inputs, op_outputs=op_outputs, check=False)
+    b, c = fm.siso(input, output)
+    f, r = A.residues(fm.lin, b, c)
+    possible = A.residue_screen(r)
+    n = len(possible)
+    pairs = np.zeros(n, dtype=np.int16)
+    margin = np.zeros(n)
+    beta = np.zeros(n)
+    zeta = np.zeros(n)
+    idx = np.nonzero(possible)[0]
+    if idx.size:
+        sub = Mm.Linearized(fm.lin.M[idx], fm.lin.K[idx], fm.lin.b[idx], fm.lin.c[idx], fm.lin.T[idx],
+                            fm.lin.coord_names, fm.lin.input_names, fm.lin.output_names)
+        s = A.nmp_summary(A.zeros_mu(sub, b[idx], c[idx]), band_hz)
+        pairs[idx] = s.nmp_pairs
+        margin[idx] = s.nmp_margin
+        beta[idx] = s.damping_to_min_phase
+        zeta[idx] = s.zeta_equivalent
+    return {"nmp_pairs": pairs, "nmp_margin": margin, "damping_beta_s": beta, "zeta": zeta,
+            "screen_possible": possible, "mode1_hz": f[:, 0]}
+
+
+@dataclass
+class MonteCarloResult:
+    spec: dict
+    grid_x: np.ndarray     # (gx,) m
+    grid_y: np.ndarray     # (gy,) m
+    op_index: np.ndarray   # (n,)
+    y_op: np.ndarray       # (n, k) m
+    m_factor: np.ndarray
+    k_factor: np.ndarray
+    data: dict[str, np.ndarray]
+    wall_s: float
+    path: Path | None = None
+
+    def probability_map(self) -> np.ndarray:
+        """P(at least one NMP pair in the band) per operating point, shape (gy, gx)."""
+        n_ops = len(self.grid_x) * len(self.grid_y)
+        hit = np.bincount(self.op_index, weights=(self.data["nmp_pairs"] > 0).astype(float), minlength=n_ops)
+        cnt = np.bincount(self.op_index, minlength=n_ops)
+        return (hit / np.maximum(cnt, 1)).reshape(len(self.grid_y), len(self.grid_x))
+
+    def summary(self) -> dict:
+        n = len(self.op_index)
+        return {"models": int(n), "wall_s": float(self.wall_s), "models_per_s": float(n / max(self.wall_s, 1e-9)),
+                "grid_x_m": self.grid_x.tolist(), "grid_y_m": self.grid_y.tolist(),
+                "map": self.probability_map().tolist(),
+                "p_nmp_overall": float(np.mean(self.data["nmp_pairs"] > 0)),
+                "median_margin_when_nmp": float(np.median(self.data["nmp_margin"][self.data["nmp_pairs"] > 0]))
+                if np.any(self.data["nmp_pairs"] > 0) else 0.0,
+                "screened_out_fraction": float(1.0 - np.mean(self.data["screen_possible"])),
+                "path": str(self.path) if self.path else None}
+
+
+def _grid(spec: MonteCarloSpec, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    g = np.linspace(-spec.half_range, spec.half_range, spec.grid) if spec.grid > 1 else np.zeros(1)
+    if k == 2:
+        X, Y = np.meshgrid(g, g)
+        return g, g, np.stack([X.ravel(), Y.ravel()], axis=1)
+    return np.zeros(1), g, g[:, None]
+
+
+def run(spec: MonteCarloSpec, out: str | Path | None = None, *, workers: int = 2, scheduler: str | None = None,
+        processes: bool = True, overwrite: bool = False, progress: bool = False, client=None) -> MonteCarloResult:
+    """Run the Monte Carlo; ``workers=0`` runs in this process (no dask). Writes HDF5 to ``out``."""
+    spec.validate()
+    if out is not None:
+        out = Path(out)
+        if out.exists() and not overwrite:
+            raise NanoposError(f"{out} exists; pass --force (overwrite=True) to replace it")
+        if out.suffix not in (".h5", ".hdf5"):
+            raise NanoposError(f"results file must end in .h5 or .hdf5, got '{out.name}'")
+    desc = _description(spec)
+    mech = Mm.build(desc)
+    ins, outs = _ops(mech, spec)
+    gx, gy, ops = _grid(spec, len(ins))
+    op_idx, mf, kf = draw(spec, mech, len(ops))
+    y = ops[op_idx]
+    chunks = [slice(a, min(a + spec.chunk, len(op_idx))) for a in range(0, len(op_idx), spec.chunk)]
+    args = [(desc, y[s], mf[s], kf[s], tuple(spec.band_hz), ins, outs) for s in chunks]
+    t0 = time.perf_counter()
+    results: list[dict | None] = [None] * len(chunks)
+    prog = None
+    if progress:
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
+
+        prog = Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
+                        TimeElapsedColumn(), transient=True)
+        prog.start()
+        task = prog.add_task("Monte Carlo chunks", total=len(chunks))
+    try:
+        if workers == 0 and scheduler is None and client is None:
+            for j, a in enumerate(args):
+                results[j] = evaluate_chunk(*a)
+                if prog:
+                    prog.advance(task)
+        else:
+            results = _run_dask(args, workers, scheduler, processes, client, prog, task if prog else None)
+    finally:
+        if prog:
+            prog.stop()
+    wall = time.perf_counter() - t0
+    data = {k: np.concatenate([r[k] for r in results]) for k in results[0]}
+    spec_d = {k: (v if not isinstance(v, Mapping) else dict(v)) for k, v in asdict(spec).items()}
+    if isinstance(spec.mechanism, Mapping):
+        spec_d["mechanism"] = desc.get("name", "user")
+    res = MonteCarloResult(spec_d, gx, gy, op_idx, y, mf, kf, data, wall, out)
+    if out is not None:
+        save(res, out, desc)
+    return res
+
+
+def _run_dask(args, workers, scheduler, processes, client, prog, task):
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    own_client = client is None
+    cluster = None
+    if own_client:
+        if scheduler:
+            try:
+                client = Client(scheduler, timeout="10s")
+            except Exception as exc:  # noqa: BLE001 - report the address, not a traceback
+                raise NanoposError(f"cannot connect to dask scheduler '{scheduler}': {exc}") from None
+        else:
+            if workers < 1:
+                raise NanoposError("--workers must be >= 1 for a local cluster (0 runs without dask)")
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=processes,
+                                   dashboard_address=None)
+            client = Client(cluster)
+    try:
+        futs = [client.submit(evaluate_chunk, *a, pure=False) for a in args]
+        index = {f.key: j for j, f in enumerate(futs)}
+        results = [None] * len(futs)
+        for f in as_completed(futs):
+            results[index[f.key]] = f.result()
+            if prog:
+                prog.advance(task)
+        return results
+    finally:
+        if own_client:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+
+
+def save(res: MonteCarloResult, path: str | Path, description: Mapping | None = None) -> Path:
+    """Write results to HDF5 atomically (temp file in the same folder, then rename)."""
+    import h5py
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".h5.tmp")
+    os.close(fd)
+    try:
+        with h5py.File(tmp, "w") as h:
+            h.attrs["format"] = FORMAT
+            h.attrs["spec"] = json.dumps(res.spec, default=str)
+            if description is not None:
+                h.attrs["description"] = json.dumps(description, default=float)
+            h.attrs["wall_s"] = res.wall_s
+            for name in ("grid_x", "grid_y", "op_index", "y_op", "m_factor", "k_factor"):
+                h.create_dataset(name, data=getattr(res, name), compression="gzip")
+            g = h.create_group("results")
+            for k, v in res.data.items():
+                g.create_dataset(k, data=v, compression="gzip")
+            h.create_dataset("probability_map", data=res.probability_map())
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+def load(path: str | Path) -> MonteCarloResult:
+    """Reopen a results file written by :func:`run`."""
+    import h5py
+
+    path = Path(path)
+    if not path.is_file():
+        raise NanoposError(f"no such results file: {path}")
+    try:
+        with h5py.File(path, "r") as h:
+            if h.attrs.get("format") != FORMAT:
+                raise NanoposError(f"{path} is not a nanopos Monte Carlo results file")
+            data = {k: h["results"][k][()] for k in h["results"]}
+            return MonteCarloResult(json.loads(h.attrs["spec"]), h["grid_x"][()], h["grid_y"][()],
+                                    h["op_index"][()], h["y_op"][()], h["m_factor"][()], h["k_factor"][()],
+                                    data, float(h.attrs["wall_s"]), path)
+    except OSError as exc:
+        raise NanoposError(f"{path}: cannot read HDF5 ({exc})") from None

@@ -1,0 +1,413 @@
+"""Physical plant models for the digital twin (continuous time, SI units).
+
+Single axis (Chapters II-III), voltage-mode drive::
+
+    amplifier   dV_a/dt = w_a (G_a u - V_a)                       (Appendix B, 5 V/V, 10 kHz)
+    coil        L di/dt + M_b di_b/dt = V_a - R i - K_e(x) v      (R = 44.3 ohm, L = 133 mH, §2.4.1)
+    bobbin      L_b di_b/dt + M_b di/dt = -R_b i_b - K_b v        (aluminium shorted turn, Fig. 2.20)
+    force       F = K_t(x) i + K_b i_b + F_r(x)                    (Fig. 2.8: Lorentz + reluctance)
+    stage       M x'' = F - c x' - 2 k2 (x - s)                    (stage + magnet, rigid shaft)
+    secondary   2 m s'' = -2 k1 s + 2 k2 (x - s) - c_s s'          (DP secondary stages in phase, Fig. 3.2b/c)
+    out-of-plane modes (Fig. 3.2d/e) q_j'' + 2 z w_j q_j' + w_j^2 q_j = F / M, read with a small
+    coupling eps into the encoder:  y = x + eps (q_110 + q_153).
+
+K_t(x) = K_t0 (1 + d(x)) with d(x) = a1 x + a2 x^2: a drop of 9 % at one stroke end
+(Table 2.1) and 5.4 % at the other (asymmetric, §2.3.1 item 5); K_e(x) = K_t(x).  The
+reluctance force F_r(x) = -k_r x + F_a (x/D)^2 (0.8 N towards the centre at 5 mm); its
+linear part -k_r x belongs to the total stiffness.  The nonlinear parts enter the
+sampled-data engine as extra force/voltage inputs, so the linear limit is exactly the
+state-space model returned here.
+
+Parameters: R, L, K_t (= 4.5 N/sqrt(W) x sqrt(R), Table 2.1) and the drive are fixed by
+the thesis.  The mechanical parameters (M, c, k, the secondary-stage zero/pole, c_s) and the
+effective inductance are *identified* by least squares against the measured P(s), Eq.
+(3.1), because the design values (m + m_a = 148 g, 3.43 N/mm) together with a back-EMF
+constant K_e = K_t = 30 V s/m do not reproduce Eq. (3.1)'s high-frequency gain (see
+docs/notes/twin.md).  The identified values are reported beside the design values.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import control
+import numpy as np
+
+from nanopos import params
+from nanopos.errors import NanoposError
+
+BOBBINS = ("aluminium", "plastic")
+
+
+@dataclass(frozen=True)
+class PlantModel:
+    """A continuous plant ready for the engine.
+
+    sys: inputs [command u (V) x nch, force perturbation (N) x nch, coil-voltage perturbation
+    (V) x nch]; outputs [position (m), current (A), velocity (m/s), drive voltage (V)] x nch
+    (drive voltage is 0 where not modelled as a state).  kt0 [N/A], kt_poly (nch, P)
+    coefficients of K_t(x)/K_t0 - 1 in x^1..x^P [1/m^p], fr_poly (nch, P) coefficients of the
+    nonlinear reluctance force in x^0.. [N/m^p]; coil_resistance [ohm], coil_inductance [H],
+    back_emf [V s/m] per channel; drive "voltage" or "current".
+    """
+
+    sys: control.StateSpace
+    nch: int
+    drive: str
+    kt0: np.ndarray
+    kt_poly: np.ndarray
+    fr_poly: np.ndarray
+    coil_resistance: np.ndarray
+    coil_inductance: np.ndarray
+    back_emf: np.ndarray
+    description: str = ""
+    info: dict = field(default_factory=dict)
+
+    def position_tf(self, channel: int = 0, input_channel: int | None = None) -> control.StateSpace:
+        """Linear response command [V] -> position [m] of one channel (SISO state space)."""
+        j = channel if input_channel is None else input_channel
+        s = self.sys
+        return control.ss(s.A, s.B[:, [j]], s.C[[channel], :], s.D[[channel], [j]])
+
+
+
+def cascade_ss(spec) -> control.StateSpace:
+    """Well-conditioned state space of a factored thesis TF (``TransferFunctionSpec``), SI units.
+
+    The factors are realised as a series of 1st/2nd-order sections (zeros paired with the
+    poles in printed order) instead of expanding the polynomials: the expanded 11th-order
+    G_yy(s) gives a realisation whose lightly damped 337/422 Hz closed-loop poles are
+    wrongly unstable under 10 kHz sampling; the cascade is accurate to rounding.
+    """
+    nq = [list(f) for f in spec.num if len(f) == 3]
+    nl = [list(f) for f in spec.num if len(f) == 2]
+    dq = [list(f) for f in spec.den if len(f) == 3]
+    dl = [list(f) for f in spec.den if len(f) == 2]
+    if any(len(f) > 3 for f in list(spec.num) + list(spec.den)):
+        raise NanoposError(f"{spec.name}: factors must be of order 1 or 2 for a cascade realisation")
+    blocks = []
+    # pair zeros with poles of the same order, leftover poles as pure sections first
+    num_q, den_q = nq, dq
+    extra = len(den_q) - len(num_q)
+    for d in den_q[:max(extra, 0)]:
+        blocks.append(control.tf([1.0], d))
+    for n, d in zip(num_q, den_q[max(extra, 0):]):
+        blocks.append(control.tf(n, d))
+    extra_l = len(dl) - len(nl)
+    for d in dl[:max(extra_l, 0)]:
+        blocks.append(control.tf([1.0], d))
+    for n, d in zip(nl, dl[max(extra_l, 0):]):
+        blocks.append(control.tf(n, d))
+    if len(num_q) > len(den_q) or len(nl) > len(dl):
+        raise NanoposError(f"{spec.name}: improper factor pairing for a cascade realisation")
+    sys = control.ss([], [], [], [[spec.gain * spec.to_si]])
+    for b in blocks:
+        sys = control.ss(b) * sys
+    return sys
+
+# ----------------------------------------------------------------------------- actuator profile
+def force_constant_ratio_coefficients(nonuniformity: float, asymmetry: float, stroke: float) -> tuple[float, float]:
+    """(a1 [1/m], a2 [1/m^2]) of K_t(x)/K_t0 = 1 + a1 x + a2 x^2.
+
+    The larger end drop equals ``nonuniformity`` (Table 2.1: 0.09); the odd part is
+    ``asymmetry`` times it, so the drops are n at x = -stroke and n (1 - 2 asymmetry) at +stroke.
+    """
+    if not (0 <= nonuniformity < 1 and 0 <= asymmetry <= 0.5 and stroke > 0):
+        raise NanoposError("need 0 <= nonuniformity < 1, 0 <= asymmetry <= 0.5 and stroke > 0 m, "
+                           f"got {nonuniformity!r}, {asymmetry!r}, {stroke!r}")
+    odd = asymmetry * nonuniformity
+    even = nonuniformity - odd
+    return odd / stroke, -even / stroke ** 2
+
+
+def force_constant_profile(x, kt0: float, a1: float, a2: float) -> np.ndarray:
+    """K_t(x) [N/A] = K_t0 (1 + a1 x + a2 x^2), x [m] (Fig. 2.16b analog)."""
+    x = np.asarray(x, dtype=float)
+    return kt0 * (1.0 + a1 * x + a2 * x * x)
+
+
+def reluctance_force(x, centring_force: float, asymmetry_force: float, stroke: float) -> np.ndarray:
+    """Zero-current magnet/back-iron force [N] (Fig. 2.8, i = 0): -F_s x/D + F_a (x/D)^2."""
+    u = np.asarray(x, dtype=float) / stroke
+    return -centring_force * u + asymmetry_force * u * u
+
+
+# ----------------------------------------------------------------------------- bobbin
+def bobbin_shell(ps=None) -> dict:
+    """Equivalent shorted turn of the aluminium bobbin (two shells under the two coils, in series).
+
+    R_b = 2 rho 2 pi r_b / (t_b l_c) [ohm]; K_b = 2 B 2 pi r_b [N/A] (Lorentz force per ampere
+    of azimuthal shell current in the radial gap field B); the shell is treated as a winding
+    with the turns ratio K_b/K_t, so L_b = L (K_b/K_t)^2 and M_b = k_c sqrt(L L_b).
+    """
+    ps = ps or params.load("twin")
+    rho = ps.value("aluminium_resistivity")
+    rb = ps.value("bobbin_radius")
+    tb = ps.value("bobbin_wall_thickness")
+    lc = ps.value("coil_length")
+    B = ps.value("air_gap_flux_density")
+    sa = params.load("single_axis")
+    L = sa.value("coil_inductance")
+    kt = ps.value("force_constant")
+    Rb = 2 * rho * 2 * math.pi * rb / (tb * lc)
+    Kb = 2 * B * 2 * math.pi * rb
+    Lb = L * (Kb / kt) ** 2
+    kc = 0.9
+    return {"R_b": Rb, "K_b": Kb, "L_b": Lb, "M_b": kc * math.sqrt(L * Lb), "k_c": kc,
+            "corner_hz": Rb / Lb / (2 * math.pi), "damping_n_s_per_m": Kb ** 2 / Rb}
+
+
+# ----------------------------------------------------------------------------- lumped DP mechanics
+def dp_lumped_parameters(M: float, k_total: float, f_zero: float, f_pole: float) -> dict:
+    """k1, k2 [N/m] and secondary mass m [kg] of the symmetric DP model from the zero/pole pair.
+
+    With the secondary stages moving in phase: zero w_z^2 = (k1 + k2)/m, the two poles obey
+    w1^2 w2^2 = k_total w_z^2 / M and w1^2 + w2^2 = 2 k2/M + w_z^2, k_total = 2 k1 k2/(k1 + k2).
+    """
+    wz, w2 = 2 * math.pi * f_zero, 2 * math.pi * f_pole
+    if not (M > 0 and k_total > 0 and w2 > wz > 0):
+        raise NanoposError(f"need M > 0, k > 0 and pole frequency > zero frequency, got {M}, {k_total}, {f_zero}, {f_pole}")
+    w1s = k_total * wz ** 2 / (M * w2 ** 2)
+    k2 = M * (w1s + w2 ** 2 - wz ** 2) / 2
+    if not 2 * k2 > k_total:
+        raise NanoposError("zero/pole pair incompatible with the DP lumped model (k2 too small)")
+    k1 = k_total * k2 / (2 * k2 - k_total)
+    m = (k1 + k2) / wz ** 2
+    return {"k1": k1, "k2": k2, "m_secondary": m, "f1_hz": math.sqrt(w1s) / (2 * math.pi)}
+
+
+def _single_axis_ss(p: dict) -> control.StateSpace:
+    """State space of the single-axis electromechanical model for the parameter dict ``p``."""
+    names = ["Va", "i", "x", "v", "s", "sv", "q1", "q1v", "q2", "q2v"]
+    n = len(names)
+    ix = {k: j for j, k in enumerate(names)}
+    A = np.zeros((n, n))
+    B = np.zeros((n, 3))
+    wa = 2 * math.pi * p["amp_bw"]
+    A[ix["Va"], ix["Va"]] = -wa
+    B[ix["Va"], 0] = wa * p["amp_gain"]
+    R, L, Kt = p["R"], p["L"], p["Kt"]
+    A[ix["i"], ix["Va"]] = 1.0 / L
+    A[ix["i"], ix["i"]] = -R / L
+    A[ix["i"], ix["v"]] = -p["Ke"] / L
+    B[ix["i"], 2] = 1.0 / L
+    M, c, k1, k2, m, cs = p["M"], p["c"], p["k1"], p["k2"], p["m"], p["c_s"]
+    frow = np.zeros(n)
+    frow[ix["i"]] = Kt
+    A[ix["x"], ix["v"]] = 1.0
+    A[ix["v"], :] += frow / M
+    A[ix["v"], ix["v"]] += -c / M
+    A[ix["v"], ix["x"]] += -2 * k2 / M
+    A[ix["v"], ix["s"]] += 2 * k2 / M
+    B[ix["v"], 1] = 1.0 / M
+    A[ix["s"], ix["sv"]] = 1.0
+    A[ix["sv"], ix["s"]] = -2 * (k1 + k2) / (2 * m)
+    A[ix["sv"], ix["x"]] = 2 * k2 / (2 * m)
+    A[ix["sv"], ix["sv"]] = -cs / (2 * m)
+    for q, f in (("q1", p["f_twist"]), ("q2", p["f_rod"])):
+        w = 2 * math.pi * f
+        A[ix[q], ix[q + "v"]] = 1.0
+        A[ix[q + "v"], ix[q]] = -w * w
+        A[ix[q + "v"], ix[q + "v"]] = -2 * p["zeta_modes"] * w
+        A[ix[q + "v"], :] += frow / M
+        B[ix[q + "v"], 1] = 1.0 / M
+    C = np.zeros((4, n))
+    C[0, ix["x"]] = 1.0
+    C[0, ix["q1"]] = p["eps"]
+    C[0, ix["q2"]] = p["eps"]
+    C[1, ix["i"]] = 1.0
+    C[2, ix["v"]] = 1.0
+    C[3, ix["Va"]] = 1.0
+    return control.ss(A, B, C, np.zeros((4, 3)), states=names,
+                      inputs=["u", "dF", "dV"], outputs=["x", "i", "v", "Va"])
+
+
+@lru_cache(maxsize=2)
+def identify_single_axis() -> dict:
+    """Physical parameters of the single-axis stage that reproduce Eq. (3.1) exactly.
+
+    Eq. (3.1) factors as P(s) = G_a K_t / (L s + R) * H_m(s): its real pole is R/L (333.1 rad/s,
+    §3.2.1) and the rest is a 4th-order mechanical compliance.  With G_a = 5 V/V and
+    K_t = 29.95 N/A (Table 2.1) the lumped DP model (stage + magnet M, secondary stages m,
+    springs k1, k2, dampers c, c_s) is solved from H_m's coefficients:
+
+    * high-frequency gain: M = G_a K_t / (1.28e10 um/V s^3 x 1e-6 x L);
+    * zero (s^2 + 5.63 s + 3.34e5): (k1 + k2)/m = 3.34e5, c_s/(2m) = 5.63;
+    * s^2 and s^0 of the denominator: 2 k2/M and k1/m;  c/M = 150.5 (first-mode damping).
+
+    The fit pole at exactly R/L leaves no room for the back-EMF coupling K_t K_e s/(L s + R)
+    (it would move the electrical pole to about 32 Hz with K_e = K_t), so the identified
+    model carries K_e = 0 and the back-EMF damping is part of c (see docs/notes/twin.md).
+    """
+    tw = params.load("twin")
+    sa = params.load("single_axis")
+    dr = params.load("driver")
+    spec = sa.tf("P")
+    gain = spec.gain * spec.to_si  # m/V s^-3 high-frequency gain
+    (z1, z0) = spec.num[0][1:]
+    dens = [d for d in spec.den if len(d) == 3]
+    (b1, b0), (d1, d0) = dens[0][1:], dens[1][1:]
+    R, L = sa.value("coil_resistance"), sa.value("coil_inductance")
+    Ga, Kt = dr.value("voltage_mode_gain"), tw.value("force_constant")
+    M = Ga * Kt / (gain * L)
+    s2 = b0 + d0 + b1 * d1
+    s0 = b0 * d0
+    c_over_M = b1
+    two_k2_over_M = s2 - z0 - z1 * c_over_M
+    k2 = two_k2_over_M * M / 2
+    k1_over_m = s0 / two_k2_over_M  # from s^0: 2k2/M * (k1+k2)/m - 2k2^2/(M m) = 2k2/M * k1/m
+    m = k2 / (z0 - k1_over_m)
+    k1 = k1_over_m * m
+    p = {"R": R, "L": L, "Kt": Kt, "Ke": 0.0, "amp_gain": Ga, "amp_bw": dr.value("voltage_mode_bandwidth"),
+         "M": M, "c": c_over_M * M, "k1": k1, "k2": k2, "m": m, "c_s": 2 * m * z1,
+         "k_total": 2 * k1 * k2 / (k1 + k2),
+         "f_twist": tw.value("twist_mode"), "f_rod": tw.value("rod_mode"),
+         "zeta_modes": tw.value("modal_damping"), "eps": tw.value("out_of_plane_coupling"),
+         "design": {"M": tw.value("stage_mass") + tw.value("mover_mass"), "k_total": tw.value("bearing_stiffness")}}
+    # the two dampers cannot satisfy all four damping coefficients at once: refine c, c_s by
+    # least squares on the complex relative error over 1-400 Hz (out-of-plane modes off)
+    from scipy.optimize import least_squares
+
+    from nanopos.plant.linear import single_axis_plant
+
+    f = np.logspace(0, math.log10(400.0), 300)
+    sv = 2j * math.pi * f
+    Pr = np.asarray(single_axis_plant()(sv), complex).ravel()
+
+    def resid(z):
+        q = dict(p, c=float(np.exp(z[0])), c_s=float(np.exp(z[1])), eps=0.0)
+        sys = _single_axis_ss(q)
+        A, B, C = sys.A, sys.B[:, 0], sys.C[0]
+        I = np.eye(A.shape[0])
+        r = np.array([C @ np.linalg.solve(x * I - A, B) for x in sv]) / Pr - 1.0
+        return np.concatenate([r.real, r.imag])
+
+    sol = least_squares(resid, np.log([p["c"], p["c_s"]]))
+    p["c"], p["c_s"] = float(np.exp(sol.x[0])), float(np.exp(sol.x[1]))
+    return p
+
+
+def linear_match(model: "PlantModel", f_hz=None) -> dict:
+    """Relative deviation |P_model / P_3.1 - 1| of a single-axis model on ``f_hz`` [Hz]."""
+    from nanopos.plant.linear import single_axis_plant
+
+    f = np.logspace(0, 3, 400) if f_hz is None else np.asarray(f_hz, float)
+    s = 2j * np.pi * f
+    G = model.position_tf()
+    a = np.asarray(G(s), complex).ravel()
+    b = np.asarray(single_axis_plant()(s), complex).ravel()
+    err = np.abs(a / b - 1)
+    return {"f_hz": f, "rel_error": err, "max_rel_error": float(err.max()),
+            "phase_deg": np.degrees(np.angle(a / b))}
+
+
+def single_axis_physical(bobbin: str = "aluminium", identified: dict | None = None) -> PlantModel:
+    """The physical single-axis plant (voltage-mode drive) as a :class:`PlantModel`.
+
+    ``bobbin="aluminium"`` is the identified rig (its response is Eq. (3.1) plus the weakly
+    coupled out-of-plane modes).  ``bobbin="plastic"`` removes the eddy-current damping of
+    the bobbin shorted turn, c_eddy = K_b^2 / R_b (:func:`bobbin_shell`), from c, for the
+    Fig. 2.20 comparison.
+    """
+    if bobbin not in BOBBINS:
+        raise NanoposError(f"bobbin must be one of {', '.join(BOBBINS)}, got {bobbin!r}")
+    p = dict(identified or identify_single_axis())
+    tw = params.load("twin")
+    shell = bobbin_shell(tw)
+    if bobbin == "plastic":
+        p["c"] = max(p["c"] - shell["damping_n_s_per_m"], 0.0)
+    sys = _single_axis_ss(p)
+    stroke = tw.value("stroke")
+    a1, a2 = force_constant_ratio_coefficients(tw.value("force_nonuniformity"), tw.value("force_asymmetry"), stroke)
+    fa = tw.value("reluctance_force_asymmetry")
+    return PlantModel(sys=sys, nch=1, drive="voltage", kt0=np.array([p["Kt"]]),
+                      kt_poly=np.array([[a1, a2]]), fr_poly=np.array([[0.0, 0.0, fa / stroke ** 2]]),
+                      coil_resistance=np.array([p["R"]]), coil_inductance=np.array([p["L"]]),
+                      back_emf=np.array([p["Ke"]]),
+                      description=f"physical single-axis plant, {bobbin} bobbin, voltage-mode drive",
+                      info={"bobbin": bobbin, "eddy_damping_n_s_per_m": shell["damping_n_s_per_m"],
+                            "centring_stiffness_n_per_m": tw.value("reluctance_force_at_stroke") / stroke,
+                            **{k: p[k] for k in ("M", "c", "k1", "k2", "m", "c_s", "k_total", "Kt", "R", "L")}})
+
+
+def single_axis_linear() -> PlantModel:
+    """P(s) of Eq. (3.1) [V -> m] plus auxiliary amplifier/coil states for power reporting.
+
+    The position output is exactly Eq. (3.1); the auxiliary current i = V_a/(R + L s) and
+    drive voltage V_a = 5 u (10 kHz) ignore back-EMF (used only for the limit checks).
+    """
+    from nanopos.plant.linear import single_axis_plant
+
+    sa = params.load("single_axis")
+    dr = params.load("driver")
+    P = cascade_ss(sa.tf("P"))
+    n = P.nstates
+    R, L = sa.value("coil_resistance"), sa.value("coil_inductance")
+    wa = 2 * math.pi * dr.value("voltage_mode_bandwidth")
+    ga = dr.value("voltage_mode_gain")
+    A = np.zeros((n + 2, n + 2))
+    B = np.zeros((n + 2, 3))
+    A[:n, :n] = P.A
+    B[:n, 0] = P.B[:, 0]
+    A[n, n] = -wa
+    B[n, 0] = wa * ga
+    A[n + 1, n] = 1 / L
+    A[n + 1, n + 1] = -R / L
+    C = np.zeros((4, n + 2))
+    C[0, :n] = P.C[0]
+    C[1, n + 1] = 1.0
+    C[2, :n] = P.C[0] @ P.A  # velocity (relative degree 3: C B = 0)
+    C[3, n] = 1.0
+    sys = control.ss(A, B, C, np.zeros((4, 3)))
+    tw = params.load("twin")
+    return PlantModel(sys=sys, nch=1, drive="voltage", kt0=np.array([tw.value("force_constant")]),
+                      kt_poly=np.zeros((1, 1)), fr_poly=np.zeros((1, 1)), coil_resistance=np.array([R]),
+                      coil_inductance=np.array([L]), back_emf=np.array([tw.value("force_constant")]),
+                      description="identified P(s), Eq. (3.1)")
+
+
+def xy_plant(coupling: float | None = None) -> PlantModel:
+    """XY plant: G_yy(s) of Eq. (5.2) on both axes with a cross-axis coupling [V -> m].
+
+    The commands are mixed by [[1, e], [e, 1]] before the per-axis plants (an actuator or
+    sensor misalignment of e rad), so G_xy = G_yx = e G_yy: the cross terms are 1/e below the
+    direct ones at every frequency (Fig. 5.2: > 50x under 100 Hz).  Auxiliary states: the
+    current-mode driver (1 A/V, 1 kHz) gives the coil current for the power checks.
+    """
+    from nanopos.plant.linear import xy_plant as gyy
+
+    tw = params.load("twin")
+    xy = params.load("xy")
+    dr = params.load("driver")
+    e = tw.value("cross_axis_coupling") if coupling is None else float(coupling)
+    if not (math.isfinite(e) and abs(e) < 1):
+        raise NanoposError(f"cross-axis coupling must be finite with |e| < 1, got {coupling!r}")
+    G = cascade_ss(xy.tf("Gyy"))
+    n = G.nstates
+    wa = 2 * math.pi * dr.value("current_mode_bandwidth")
+    gi = dr.value("current_mode_gain")
+    N = 2 * (n + 1)
+    A = np.zeros((N, N))
+    B = np.zeros((N, 6))
+    C = np.zeros((8, N))
+    mix = np.array([[1.0, e], [e, 1.0]])
+    for a in range(2):
+        o = a * (n + 1)
+        A[o:o + n, o:o + n] = G.A
+        for b in range(2):
+            B[o:o + n, b] = G.B[:, 0] * mix[a, b]
+        A[o + n, o + n] = -wa
+        B[o + n, a] = wa * gi
+        C[a, o:o + n] = G.C[0]
+        C[2 + a, o + n] = 1.0
+        C[4 + a, o:o + n] = G.C[0] @ G.A
+    sys = control.ss(A, B, C, np.zeros((8, 6)))
+    kt = xy.value("voice_coil_force_constant")
+    return PlantModel(sys=sys, nch=2, drive="current", kt0=np.array([kt, kt]), kt_poly=np.zeros((2, 1)),
+                      fr_poly=np.zeros((2, 1)),
+                      coil_resistance=np.full(2, tw.value("voice_coil_resistance")),
+                      coil_inductance=np.full(2, tw.value("voice_coil_inductance")), back_emf=np.array([kt, kt]),
+                      description=f"G_yy(s), Eq. (5.2), per axis with cross-axis coupling {e:g}",
+                      info={"coupling": e})

@@ -1,0 +1,233 @@
+"""Digital twin: hold noise, tracking with/without F(s), XY noise and coupling, servo amplifier.
+
+Every number here comes from running the twin (nanopos.sim) the way the rig was run:
+position holds read at the 1 kHz measurement bandwidth of §3.2, a 4 mm 2 Hz sine measured
+over its last period after a fade-in, an open-loop broadband excitation of the XY twin
+for the cross-axis FRFs, and the Appendix B test signal on the amplifier model.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from nanopos.electronics import ServoAmplifier, snr_db, thd_db
+from nanopos.identify.frf import h1_estimate
+from nanopos.plant import physical
+from nanopos.sim import SingleAxisTwin, XYTwin
+from nanopos.sim import experiments as ex
+
+CHAPTERS = ("ch3", "ch5", "appb")
+ORDER = 40
+SEED = 20260101
+
+
+def _window_pp(y: np.ndarray, fs: float, rate: float = 1000.0, window_s: float = 1.0) -> float:
+    """Mean peak-to-peak [m] of 1 s windows of ``y`` read at ``rate`` [Hz] (§3.2: 1 kHz)."""
+    step = max(1, int(round(fs / rate)))
+    z = y[::step]
+    n = int(round(window_s * rate))
+    k = z.size // n
+    return float(np.mean([np.ptp(z[j * n:(j + 1) * n]) for j in range(k)]))
+
+
+def _ch3(ctx) -> None:
+    fs = 10_000.0
+    # ---------------------------------------------------------------- hold (Fig. 3.6, 3.7)
+    twin = SingleAxisTwin(seed=SEED, fidelity="full")
+    hold = ex.Hold(duration=5.5, settle=0.5).run(twin)
+    y = hold.record.y[hold.window]
+    y = y - y.mean()
+    rms = float(np.std(y))
+    pp = _window_pp(y, fs)
+    # attribution: jitter only (amplifier noise off)
+    q = SingleAxisTwin(seed=SEED, fidelity="full", noise=False)
+    yq = ex.Hold(duration=2.5, settle=0.5).run(q).record.y[5000:]
+    ctx.set("ch3.hold.noise_rms_nm", rms * 1e9,
+            note=(f"full twin, 5 s hold after 0.5 s settling, measured (encoder) position RMS. Sources: 4 nm RMS "
+                  f"encoder jitter + 5 nm quantization + amplifier noise (SNR 110 dB) + 16-bit DAC steps, all "
+                  f"inside the loop; the true stage motion is {hold.metrics['true_noise_rms_m'] * 1e9:.2f} nm RMS. "
+                  f"Without amplifier noise and jitter (DAC + encoder quantization only) {np.std(yq) * 1e9:.2f} nm. "
+                  "The measured noise exceeds the jitter because S(z) amplifies sensor noise near its peak."))
+    ctx.set("ch3.hold.noise_pp_nm", pp * 1e9,
+            note=("mean peak-to-peak of 1 s windows read at 1 kHz (§3.2: measurements at 1 kHz bandwidth); "
+                  f"at the full 10 kHz rate the 1 s peak-to-peak is {_window_pp(y, fs, rate=fs) * 1e9:.1f} nm "
+                  "(Gaussian jitter: the peak-to-peak grows with the number of samples)."))
+    # ---------------------------------------------------------------- tracking (Fig. 3.8)
+    sine = ex.Sine(amplitude=4e-3, frequency=2.0, periods=4, measure_periods=1, fade_s=0.5)
+    fb = sine.run(SingleAxisTwin(seed=SEED, fidelity="full"))
+    ff = sine.run(SingleAxisTwin(seed=SEED, fidelity="full", feedforward=True))
+    lin = sine.run(SingleAxisTwin(seed=SEED, fidelity="linear", noise=False))
+    e_fb = fb.metrics["peak_error_m"] * 1e6
+    e_ff = ff.metrics["peak_error_m"] * 1e6
+    e_lin = lin.metrics["peak_error_m"] * 1e6
+    common = ("full twin (identified physical plant, K_t(x) -9 %/-5.4 % at the stroke ends, reluctance force, "
+              "amplifier THD -87 dB at 19 V pp, noise, 16-bit DAC, encoder), 4 mm 2 Hz sine, last of 4 periods")
+    ctx.set("ch3.track.sim_fb_error_peak_um", e_fb,
+            note=(f"{common}. The linear twin gives {e_lin:.1f} um, the same as 4 mm |S(j 4 pi)| of the printed loop "
+                  "(ch3.track.fb_error_peak_um): the twin adds almost nothing at 2 Hz. The thesis' 46 um is the "
+                  "measured error; the printed P and C predict a smaller 2 Hz phase error than the rig had "
+                  "(see ch3.track.fb_error_peak_um for the reconciling loop-gain factor)."))
+    ctx.set("ch3.track.sim_fbff_error_peak_um", e_ff,
+            note=(f"{common}, with F(s) of Eq. (3.4) (Tustin) on the reference. With the printed loop F over-corrects "
+                  "the 2 Hz phase (the residual is the 2 Hz component itself, not harmonics); the thesis designed F "
+                  "against the measured closed loop."))
+    ctx.set("ch3.track.ff_improvement_factor", e_fb / e_ff,
+            note=f"ratio of the two twin peak errors ({e_fb:.1f} um / {e_ff:.2f} um); follows from the two deviations above.")
+    # ---------------------------------------------------------------- figures
+    fig = Figure(figsize=(7, 3.2))
+    a1, a2 = fig.subplots(1, 2)
+    t = np.arange(y.size) / fs
+    a1.plot(t[:10000], y[:10000] * 1e9, lw=0.4)
+    a1.set_xlabel("time [s]")
+    a1.set_ylabel("hold error (measured) [nm]")
+    a2.hist(y * 1e9, bins=np.arange(-30, 31, 5) - 2.5, density=True)
+    a2.set_xlabel("measured position [nm]")
+    a2.set_ylabel("probability density [1/nm]")
+    fig.suptitle(f"Twin position hold: {rms * 1e9:.1f} nm RMS, {pp * 1e9:.0f} nm pp (1 kHz)")
+    ctx.figure("ch3", "twin_hold_noise", fig, "Fig. 3.6/3.7 analog: closed-loop position hold of the full twin "
+               "(measured = encoder reading, 5 nm steps).")
+    fig = Figure(figsize=(7, 5))
+    axs = fig.subplots(2, 1)
+    w = fb.window
+    tt = np.arange(w.stop - w.start) / fs
+    axs[0].plot(tt, fb.record.error[w] * 1e6, label="feedback only")
+    axs[0].plot(tt, ff.record.error[w] * 1e6, label="feedback + F(s)")
+    axs[0].set_xlabel("time [s]")
+    axs[0].set_ylabel("tracking error [um]")
+    axs[0].legend()
+    from scipy import signal
+
+    for rec, lab in ((fb, "feedback only"), (ff, "feedback + F(s)")):
+        f, p = signal.welch(rec.record.error[1 * 5000:], fs=fs, nperseg=10000)
+        axs[1].semilogx(f[1:], 10 * np.log10(p[1:] / 1e-12), label=lab)
+    axs[1].set_xlabel("frequency [Hz]")
+    axs[1].set_ylabel("error PSD [dB re 1 um^2/Hz]")
+    axs[1].set_xlim(1, 1000)
+    axs[1].legend()
+    ctx.figure("ch3", "twin_sine_tracking", fig, "Fig. 3.8 analog: 4 mm 2 Hz sine on the full twin, error with "
+               "and without F(s), and its power spectrum (harmonics from K_t(x), reluctance force and driver).")
+    # twin plant vs Eq. (3.1), aluminium and plastic bobbin
+    fz = np.logspace(0, 3, 400)
+    from nanopos.plant.linear import single_axis_plant
+
+    Pr = np.asarray(single_axis_plant()(2j * np.pi * fz)).ravel()
+    fig = Figure(figsize=(6.4, 5))
+    am, ap = fig.subplots(2, 1, sharex=True)
+    am.semilogx(fz, 20 * np.log10(np.abs(Pr) * 1e6), "k--", label="Eq. (3.1)")
+    ap.semilogx(fz, np.degrees(np.unwrap(np.angle(Pr))), "k--")
+    for b in physical.BOBBINS:
+        m = physical.single_axis_physical(b)
+        h = np.asarray(m.position_tf()(2j * np.pi * fz)).ravel()
+        am.semilogx(fz, 20 * np.log10(np.abs(h) * 1e6), label=f"twin, {b} bobbin")
+        ap.semilogx(fz, np.degrees(np.unwrap(np.angle(h))))
+    am.set_ylabel("|P| [dB re 1 um/V]")
+    ap.set_ylabel("phase [deg]")
+    ap.set_xlabel("frequency [Hz]")
+    am.legend()
+    ctx.figure("ch3", "twin_plant_vs_eq31", fig, "Fig. 3.1/2.20 analog: the twin's physical plant in its linear limit "
+               "against Eq. (3.1); the plastic bobbin removes the eddy-current damping.")
+
+
+def _ch5(ctx) -> None:
+    fs = 10_000.0
+    xy = XYTwin(seed=SEED, fidelity="full")
+    n = int(6 * fs)
+    rec = xy.run_closed_loop(np.zeros((n, 2)))
+    yc = rec.y[int(fs):, 1]
+    yc = yc - yc.mean()
+    xy_o = XYTwin(seed=SEED + 1, fidelity="full")
+    yo = xy_o.run_open_loop(np.zeros((n, 2)))[int(fs):, 1]
+    yo = yo - yo.mean()
+    closed, opened = float(np.std(yc)), float(np.std(yo))
+    true_c = float(np.std(rec.y_true[int(fs):, 1]))
+    ctx.set("ch5.hold.noise_rms_nm", closed * 1e9,
+            note=(f"XY twin, Y axis, 5 s hold, measured (encoder + capacitance probe) RMS; the true motion is "
+                  f"{true_c * 1e9:.2f} nm RMS. The measured value is dominated by the 4 nm encoder jitter, which the "
+                  "thesis' Fig. 5.7 noise also contains."))
+    ctx.set("ch5.hold.open_to_closed_ratio", opened / closed,
+            note=(f"open-loop measured noise {opened * 1e9:.2f} nm RMS (zero command, same sensors) over closed-loop "
+                  f"{closed * 1e9:.2f} nm. In the twin the amplifier noise (9.7 uA RMS white, from SNR 110 dB across "
+                  "2.2 ohm) moves the open-loop stage far less than the 4 nm sensor jitter, so open and closed loop "
+                  "read nearly the same. The thesis' 3.6x implies an open-loop input disturbance about "
+                  "14 nm RMS at the stage: low-frequency drift, floor vibration or driver noise below 100 Hz "
+                  "well above the white 110 dB floor."))
+    # cross-axis coupling from a broadband open-loop identification of the twin
+    idt = XYTwin(seed=SEED + 2, fidelity="full", on_limit="warn")
+    rng = np.random.default_rng(SEED)
+    m = int(20 * fs)
+    u = np.zeros((m, 2))
+    u[:, 0] = 0.05 * rng.standard_normal(m)
+    recid = idt.run_open_loop(u, record=True)
+    hxx = h1_estimate(u[:, 0], recid.y[:, 0], fs, nperseg=8192)
+    hyx = h1_estimate(u[:, 0], recid.y[:, 1], fs, nperseg=8192)
+    band = (hxx.f_hz >= 5) & (hxx.f_hz <= 100)
+    ratio = np.abs(hxx.response[band]) / np.abs(hyx.response[band])
+    e = physical.xy_plant().info["coupling"]
+    ctx.set("ch5.plant.cross_axis_ratio", float(np.min(ratio)),
+            note=(f"minimum |G_xx|/|G_yx| over 5-100 Hz, estimated (H1, Welch) from a 20 s open-loop white-noise "
+                  f"run of the XY twin. The twin's coupling is an assumed 0.01 rad misalignment (ratio {1 / e:.0f}); "
+                  "the thesis only bounds it (> 50x), so this checks the identification path, not the physics."))
+    fig = Figure(figsize=(6.4, 3.6))
+    ax = fig.subplots()
+    bins = np.linspace(-25, 25, 41)
+    ax.hist(yo * 1e9, bins=bins, density=True, histtype="step", label=f"open loop {opened * 1e9:.1f} nm RMS")
+    ax.hist(yc * 1e9, bins=bins, density=True, histtype="step", label=f"closed loop {closed * 1e9:.1f} nm RMS")
+    ax.set_xlabel("measured Y position [nm]")
+    ax.set_ylabel("probability density [1/nm]")
+    ax.legend()
+    ctx.figure("ch5", "twin_xy_hold_pdf", fig, "Fig. 5.7 analog: amplitude distribution of the XY twin's open- "
+               "and closed-loop positioning noise (Y axis).")
+    fig = Figure(figsize=(6.4, 3.6))
+    ax = fig.subplots()
+    ax.loglog(hxx.f_hz, np.abs(hxx.response) * 1e6, label="|G_xx| (twin, H1)")
+    ax.loglog(hyx.f_hz, np.abs(hyx.response) * 1e6, label="|G_yx| (twin, H1)")
+    ax.set_xlim(1, 1000)
+    ax.set_xlabel("frequency [Hz]")
+    ax.set_ylabel("magnitude [um/V]")
+    ax.legend()
+    ctx.figure("ch5", "twin_xy_cross_axis", fig, "Fig. 5.2 analog: direct and cross-axis FRFs identified from the XY twin.")
+
+
+def _appb(ctx) -> None:
+    fs = 10_000.0
+    t = np.arange(int(20 * fs)) / fs
+    out = {}
+    specs = []
+    for mode in ("voltage", "current"):
+        amp = ServoAmplifier.from_params(mode)
+        z = abs(complex(2.2, 2 * math.pi * 1.0 * 2.05e-3))
+        amp_out = 9.5 if mode == "voltage" else 9.5 / z
+        y = amp.output(amp_out / amp.gain * np.sin(2 * np.pi * t), fs, rng=SEED)
+        v = y if mode == "voltage" else y * 2.2  # voltage across the 2.2 ohm test coil (resistive part)
+        out[mode] = (snr_db(v, fs, 1.0), thd_db(v, fs, 1.0, 50.0))
+        specs.append((mode, v))
+    note = ("measured with nanopos.electronics.snr_db/thd_db (Appendix B definitions, THD up to 50 Hz) from a 20 s "
+            "record of the amplifier model at the Appendix B test signal (1 Hz, 19 V pp across 2.2 ohm). The model's "
+            "noise and distortion are *set* from these specifications, so this is a consistency check of the model "
+            "and the measurement functions, not an independent prediction.")
+    ctx.set("appb.driver.snr_db", out["voltage"][0], note=note + f" Current mode gives {out['current'][0]:.2f} dB.")
+    ctx.set("appb.driver.thd_voltage_mode_db", out["voltage"][1], note=note)
+    ctx.set("appb.driver.thd_current_mode_db", out["current"][1], note=note)
+    from scipy import signal
+
+    fig = Figure(figsize=(6.4, 3.6))
+    ax = fig.subplots()
+    for mode, v in specs:
+        f, p = signal.welch(v, fs=fs, nperseg=int(10 * fs), window="blackmanharris")
+        ax.semilogx(f[1:], 10 * np.log10(p[1:]), lw=0.6, label=f"{mode} mode")
+    ax.set_xlim(0.5, 5000)
+    ax.set_xlabel("frequency [Hz]")
+    ax.set_ylabel("PSD [dB re 1 V^2/Hz]")
+    ax.legend()
+    ctx.figure("appb", "twin_amplifier_psd", fig, "Fig. B.3 analog: power spectrum of the modelled servo-amplifier "
+               "output voltage at the Appendix B test signal.")
+
+
+def produce(ctx) -> None:
+    if "ch3" in ctx.chapters:
+        _ch3(ctx)
+    _ch5(ctx)
+    _appb(ctx)

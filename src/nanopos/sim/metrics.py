@@ -1,0 +1,67 @@
+"""Metrics of simulated (or measured) records; array in, number out, SI units.
+
+RMS / peak error [m], PSD [unit^2/Hz] (Welch), contour error of a circle [m], THD of an
+output (Appendix B definition, :func:`nanopos.electronics.distortion.thd_db`), power [W].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import signal
+
+from nanopos.electronics.distortion import thd_db as _thd_db
+from nanopos.errors import NanoposError
+
+
+def rms(x) -> float:
+    """Root mean square of ``x`` [unit of x] (mean included)."""
+    x = np.asarray(x, float)
+    return float(np.sqrt(np.mean(x ** 2)))
+
+
+def rms_ac(x) -> float:
+    """RMS about the mean (standard deviation) [unit of x]."""
+    return float(np.std(np.asarray(x, float)))
+
+
+def peak(x) -> float:
+    """Largest absolute value [unit of x]."""
+    return float(np.max(np.abs(np.asarray(x, float))))
+
+
+def peak_to_peak(x) -> float:
+    """max - min [unit of x]."""
+    x = np.asarray(x, float)
+    return float(x.max() - x.min())
+
+
+def psd(x, fs: float, nperseg: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """One-sided Welch PSD: frequencies [Hz], density [unit^2/Hz] (Hann, 50 % overlap)."""
+    x = np.asarray(x, float)
+    if x.ndim != 1 or x.size < 16:
+        raise NanoposError(f"PSD needs a 1-D record of at least 16 samples, got shape {x.shape}")
+    n = min(x.size, nperseg or min(x.size, int(fs)))
+    return signal.welch(x, fs=fs, nperseg=n)
+
+
+def contour_error(xy, center=(0.0, 0.0), radius: float | None = None) -> np.ndarray:
+    """Radial deviation [m] of points ``xy`` (N, 2) [m] from the circle (center, radius).
+
+    radius None: the commanded radius must be supplied by the caller; with None the mean
+    radius is used (a best-fit circle about ``center``).
+    """
+    xy = np.asarray(xy, float)
+    if xy.ndim != 2 or xy.shape[1] != 2:
+        raise NanoposError(f"contour error needs (N, 2) positions, got shape {xy.shape}")
+    r = np.hypot(xy[:, 0] - center[0], xy[:, 1] - center[1])
+    return r - (np.mean(r) if radius is None else radius)
+
+
+def output_thd_db(y, fs: float, f0: float, fmax: float = 50.0) -> float:
+    """THD [dB] of an output record at fundamental ``f0`` [Hz], harmonics up to ``fmax``."""
+    return _thd_db(y, fs, f0, fmax)
+
+
+def energy(power, fs: float) -> float:
+    """Energy [J] of a power record [W] sampled at ``fs`` [Hz]."""
+    return float(np.sum(np.asarray(power, float)) / fs)

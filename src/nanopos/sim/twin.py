@@ -1,0 +1,369 @@
+"""Digital twins of the single-axis (Ch. III) and XY (Ch. V) rigs.
+
+``SingleAxisTwin`` : P(s) of Eq. (3.1) (``fidelity="linear"``) or the physical plant of
+:mod:`nanopos.plant.physical` (``"full"``: K_t(x) non-uniformity, reluctance force,
+driver distortion, bobbin option) under C(s) of Eq. (3.2) discretised (Tustin) at 10 kHz,
+F(s) of Eq. (3.4) as command pre-filter, 16-bit DAC, amplifier noise (SNR 110 dB), encoder
+quantization (5 nm) and jitter (4 nm RMS).
+
+``XYTwin`` : G_yy(s) of Eq. (5.2) on both axes with cross-axis coupling, C_yy(s) of Eq.
+(5.3) per axis, current-mode driver (1 A/V), encoder + capacitance probe sum (§4.1.2).
+
+Both keep their state between calls (continuous periodic operation as on the rig, what
+the ILC runner needs); :meth:`reset` returns to rest.  Deterministic for a given seed.
+Actuator limits (DAC range, 25 V, 20 W) are checked after each call; by default a
+violation raises :class:`~nanopos.errors.NanoposError` (``on_limit="raise"``), or is
+reported in the record with a warning (``"warn"``).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+
+import control
+import numpy as np
+from scipy import signal
+
+from nanopos import params
+from nanopos.electronics.driver import ServoAmplifier
+from nanopos.errors import NanoposError
+from nanopos.plant import physical
+from nanopos.sim.engine import (block_diag_ss, discrete_controller, loop_kernel, modal_form, row_ranges,
+                                zoh_matrices)
+
+FIDELITIES = ("linear", "full")
+ON_LIMIT = ("raise", "warn", "ignore")
+
+
+@dataclass
+class SimRecord:
+    """Time series of one run (SI units; arrays are (N,) single-axis or (N, 2) XY).
+
+    t [s], r: reference as given [m], r_loop: reference seen by the loop after F(s) and the
+    ILC input [m], u: DAC output = amplifier command [V], y: measured position [m], y_true:
+    true position [m], current [A], voltage: drive voltage [V], power: coil dissipation i^2 R
+    [W]; limits: the actuator-limit report (DAC range, peak drive voltage vs 25 V, mean coil
+    power per channel vs the 20 W continuous rating; Appendix B's own test ran at 20.5 W mean).
+    """
+
+    t: np.ndarray
+    r: np.ndarray
+    r_loop: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+    y_true: np.ndarray
+    current: np.ndarray
+    voltage: np.ndarray
+    power: np.ndarray
+    fs: float
+    limits: dict = field(default_factory=dict)
+
+    @property
+    def error(self) -> np.ndarray:
+        """Tracking error r - y (measured) [m]."""
+        return self.r - self.y
+
+    def __getitem__(self, key):  # dict-style access as in the interface sketch
+        return getattr(self, key)
+
+
+class _Twin:
+    nch = 1
+
+    def __init__(self, plant: physical.PlantModel, controller, amp: ServoAmplifier, fs: float,
+                 prefilter, seed, noise: bool, delay: bool, n_sub: int, on_limit: str,
+                 floor_rms: float, thermal_delta_t: float, nonlinear: bool):
+        if on_limit not in ON_LIMIT:
+            raise NanoposError(f"on_limit must be one of {', '.join(ON_LIMIT)}, got {on_limit!r}")
+        if not (isinstance(n_sub, (int, np.integer)) and 1 <= n_sub <= 100):
+            raise NanoposError(f"n_sub must be an integer in 1..100, got {n_sub!r}")
+        if not (fs > 0 and math.isfinite(fs)):
+            raise NanoposError(f"loop rate must be positive [Hz], got {fs!r}")
+        tw = params.load("twin")
+        self.fs = float(fs)
+        self.dt = 1.0 / self.fs
+        self.plant = plant
+        self.amp = amp
+        self.seed = seed
+        self.noise = bool(noise)
+        self.delay = bool(delay)
+        self.n_sub = int(n_sub)
+        self.on_limit = on_limit
+        self.floor_rms = float(floor_rms)
+        self.thermal_delta_t = float(thermal_delta_t)
+        self.nonlinear = bool(nonlinear)
+        self.controller = controller
+        self.prefilter = prefilter
+        # discrete matrices
+        Ap, Bp, Cp, _ = zoh_matrices(plant.sys, self.dt / self.n_sub)
+        self._Ap, self._Bp, self._Cp, _ = modal_form(Ap, Bp, Cp)
+        self._rlo, self._rhi = row_ranges(self._Ap)
+        mats = [discrete_controller(controller, self.dt) for _ in range(self.nch)]
+        self._Ac, self._Bc, self._Cc, self._Dc = block_diag_ss(mats) if self.nch > 1 else mats[0]
+        if prefilter is not None:
+            Fd = control.sample_system(prefilter, self.dt, method="tustin")
+            self._F = (np.asarray(Fd.num[0][0], float), np.asarray(Fd.den[0][0], float))
+        else:
+            self._F = None
+        bits = int(tw.value("dac_bits"))
+        fsr = tw.value("dac_range")
+        self.dac_step = 2 * fsr / 2 ** bits
+        self.dac_limits = (-fsr, fsr - self.dac_step)
+        self.encoder_step = tw.value("encoder_quantization")
+        from nanopos.electronics.sensors import jitter_for_reading_noise
+
+        self.jitter_rms = (jitter_for_reading_noise(tw.value("encoder_reading_noise_rms"), self.encoder_step)
+                           if self.noise else 0.0)
+        self.expansion = tw.value("encoder_scale_expansion")
+        self._probe = (0.0, 1.0, 0.0, -1.0, 1.0)  # kappa, q2, noise rms, lo, hi
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+    def reset(self) -> None:
+        """Return to rest (zero states, zero time) and restart the random streams from the seed."""
+        self._xc = np.zeros(self._Ac.shape[0])
+        self._xp = np.zeros(self._Ap.shape[0])
+        self._uprev = np.zeros(self.nch)
+        self._k = 0
+        self._rng = np.random.default_rng(self.seed)
+        if self._F is not None:
+            zi = signal.lfilter_zi(*self._F)
+            self._Fzi = [zi * 0.0 for _ in range(self.nch)]
+
+    @property
+    def time(self) -> float:
+        """Simulated time so far [s]."""
+        return self._k * self.dt
+
+    # ------------------------------------------------------------------ helpers
+    def _as2d(self, a, name: str, n: int | None = None) -> np.ndarray:
+        a = np.asarray(a, dtype=float)
+        if self.nch == 1:
+            if a.ndim != 1:
+                raise NanoposError(f"{name} must be a 1-D array of samples [SI], got shape {a.shape}")
+            a = a[:, None]
+        elif a.ndim != 2 or a.shape[1] != 2:
+            raise NanoposError(f"{name} must be an (N, 2) array (columns X, Y) [SI], got shape {a.shape}")
+        if n is not None and a.shape[0] != n:
+            raise NanoposError(f"{name} must have {n} samples like the reference, got {a.shape[0]}")
+        if a.shape[0] == 0:
+            raise NanoposError(f"{name} is empty; give at least one sample at {self.fs:g} Hz")
+        if not np.all(np.isfinite(a)):
+            raise NanoposError(f"{name} contains NaN or infinite values")
+        return np.ascontiguousarray(a)
+
+    def _shape_out(self, a: np.ndarray) -> np.ndarray:
+        return a[:, 0].copy() if self.nch == 1 else a
+
+    def _prefilter(self, r: np.ndarray, use_ff: bool) -> np.ndarray:
+        if self._F is None or not use_ff:
+            return r.copy()
+        out = np.empty_like(r)
+        for c in range(self.nch):
+            out[:, c], self._Fzi[c] = signal.lfilter(self._F[0], self._F[1], r[:, c], zi=self._Fzi[c])
+        return out
+
+    def _noises(self, n: int):
+        rng = self._rng
+        z = np.zeros((n, self.nch))
+        n_amp = rng.standard_normal((n, self.nch)) * self.amp.input_noise_rms if self.noise else z
+        n_s1 = rng.standard_normal((n, self.nch)) * self.jitter_rms if self.jitter_rms > 0 else z
+        kappa, q2, s2, lo, hi = self._probe
+        n_s2 = rng.standard_normal((n, self.nch)) * s2 if (kappa and s2 > 0) else z
+        if self.floor_rms > 0:
+            from nanopos.electronics.sensors import floor_vibration
+
+            d = np.column_stack([floor_vibration(n, self.fs, self.floor_rms, rng=rng) for _ in range(self.nch)])
+        else:
+            d = z
+        return (np.ascontiguousarray(n_amp), np.ascontiguousarray(n_s1), np.ascontiguousarray(n_s2),
+                np.ascontiguousarray(d))
+
+    def _run(self, rf: np.ndarray, u_ol: np.ndarray, closed: bool):
+        n = rf.shape[0]
+        nch = self.nch
+        n_amp, n_s1, n_s2, d = self._noises(n)
+        y = np.empty((n, nch))
+        yt = np.empty((n, nch))
+        u = np.empty((n, nch))
+        aux = np.empty((n, self._Cp.shape[0]))
+        pl = self.plant
+        kappa, q2, _, lo, hi = self._probe
+        nl = self.nonlinear and pl.kt_poly.any() or (self.nonlinear and pl.fr_poly.any())
+        dist2 = np.full(nch, self.amp.c2)
+        dist3 = np.full(nch, self.amp.c3)
+        scale = 1.0 / (1.0 + self.expansion * self.thermal_delta_t)
+        counts = loop_kernel(rf, u_ol, n_amp, n_s1, n_s2, d,
+                             self._Ac, self._Bc, self._Cc, self._Dc, self._xc,
+                             self._Ap, self._Bp, self._Cp, self._xp, self.n_sub, self._rlo, self._rhi,
+                             closed, self.delay, self._uprev,
+                             self.dac_step, self.dac_limits[0], self.dac_limits[1],
+                             dist2, dist3, bool(nl), pl.kt0.astype(float), np.ascontiguousarray(pl.kt_poly, float),
+                             np.ascontiguousarray(pl.fr_poly, float),
+                             self.encoder_step, q2, kappa, lo, hi, scale,
+                             y, yt, u, aux)
+        t = (self._k + np.arange(n)) * self.dt
+        self._k += n
+        cur = aux[:, nch:2 * nch]
+        vel = aux[:, 2 * nch:3 * nch]
+        if pl.drive == "voltage":
+            volt = aux[:, 3 * nch:4 * nch].copy()
+        else:  # current drive: the driver supplies R i + L di/dt + K_e v
+            didt = np.gradient(cur, self.dt, axis=0) if n > 1 else np.zeros_like(cur)
+            volt = cur * pl.coil_resistance + didt * pl.coil_inductance + vel * pl.back_emf
+        power = cur ** 2 * pl.coil_resistance
+        limits = self._limits(u, volt, power, int(counts[0]), int(counts[1]), cur)
+        return t, y, yt, u, cur, volt, power, limits
+
+    power_rating: float | None = None
+    current_limit: float | None = None
+    check_voltage: bool = True
+
+    def _limits(self, u, volt, power, n_dac, n_probe, cur=None) -> dict:
+        lim = {"dac_saturated_samples": n_dac, "dac_range_v": self.dac_limits[1] + self.dac_step,
+               "peak_command_v": float(np.max(np.abs(u))),
+               "peak_voltage_v": float(np.max(np.abs(volt))), "voltage_limit_v": self.amp.voltage_limit,
+               "peak_power_w": float(np.max(power)), "mean_power_w": float(np.max(np.mean(power, axis=0))),
+               "power_rating_w": self.amp.power_rating, "probe_out_of_range_samples": n_probe}
+        problems = []
+        if n_dac:
+            problems.append(f"DAC saturated on {n_dac} samples (range +-{lim['dac_range_v']:g} V)")
+        if self.check_voltage and lim["peak_voltage_v"] > self.amp.voltage_limit:
+            problems.append(f"drive voltage peaked at {lim['peak_voltage_v']:.3g} V > {self.amp.voltage_limit:g} V limit")
+        peak_i = float(np.max(np.abs(cur))) if cur is not None else 0.0
+        lim["peak_current_a"] = peak_i
+        if self.current_limit is not None and peak_i > self.current_limit:
+            problems.append(f"coil current peaked at {peak_i:.3g} A > {self.current_limit:g} A "
+                            "(actuator peak force rating)")
+        if self.power_rating is not None and lim["mean_power_w"] > self.power_rating:
+            problems.append(f"mean coil power {lim['mean_power_w']:.3g} W > {self.amp.power_rating:g} W "
+                            "continuous rating of the driver")
+        if n_probe:
+            problems.append(f"capacitance probe out of its range on {n_probe} samples")
+        lim["exceeded"] = problems
+        if problems:
+            msg = "experiment exceeds actuator limits: " + "; ".join(problems)
+            if self.on_limit == "raise":
+                raise NanoposError(msg + " (reduce the amplitude, or pass on_limit='warn' to simulate anyway)")
+            if self.on_limit == "warn":
+                warnings.warn(msg, RuntimeWarning, stacklevel=4)
+        return lim
+
+    # ------------------------------------------------------------------ public API
+    def run_closed_loop(self, reference, ilc_input=None, feedforward: bool | None = None) -> SimRecord:
+        """Closed-loop run: reference [m] (and optional serial ILC input [m]) -> record.
+
+        The loop reference is F(s) r + ilc_input (Fig. 3.10, serial ILC); F is applied when
+        the twin has one and ``feedforward`` is not False.  Continues from the current state.
+        """
+        r = self._as2d(reference, "reference")
+        use_ff = self.use_feedforward if feedforward is None else bool(feedforward)
+        rf = self._prefilter(r, use_ff)
+        if ilc_input is not None:
+            rf = rf + self._as2d(ilc_input, "ilc_input", r.shape[0])
+        t, y, yt, u, cur, volt, power, lim = self._run(np.ascontiguousarray(rf), np.zeros_like(r), True)
+        so = self._shape_out
+        return SimRecord(t, so(r), so(rf), so(u), so(y), so(yt), so(cur), so(volt), so(power), self.fs, lim)
+
+    def run_iteration(self, reference, ilc_input=None) -> np.ndarray:
+        """One ILC iteration: returns the measured position [m] (length N), state continues."""
+        return self.run_closed_loop(reference, ilc_input).y
+
+    def run_open_loop(self, u_volts, record: bool = False):
+        """Open loop: amplifier command [V] -> measured position [m] (or the full record)."""
+        u = self._as2d(u_volts, "u_volts")
+        t, y, yt, ud, cur, volt, power, lim = self._run(np.zeros_like(u), u, False)
+        so = self._shape_out
+        if record:
+            return SimRecord(t, np.zeros_like(so(y)), np.zeros_like(so(y)), so(ud), so(y), so(yt), so(cur),
+                             so(volt), so(power), self.fs, lim)
+        return so(y)
+
+    def run_batch(self, references, ilc_inputs=None) -> list[SimRecord]:
+        """Run several independent closed-loop experiments (each from rest, seed offset by index)."""
+        out = []
+        seed0 = self.seed
+        for j, r in enumerate(references):
+            self.seed = None if seed0 is None else (seed0 + j if isinstance(seed0, int) else seed0)
+            self.reset()
+            out.append(self.run_closed_loop(r, None if ilc_inputs is None else ilc_inputs[j]))
+        self.seed = seed0
+        self.reset()
+        return out
+
+    def loop_tf(self):
+        """Sampled loop gain L(z) = P_zoh(z) C(z) [-] for channel 0 (direct term)."""
+        P = self.plant.position_tf()
+        Pd = control.sample_system(P, self.dt, method="zoh")
+        Cd = control.sample_system(self.controller, self.dt, method="tustin")
+        return Pd * Cd
+
+
+class SingleAxisTwin(_Twin):
+    """The single-axis rig of Chapter III (10 kHz loop, voltage-mode drive).
+
+    seed: int or None (noise streams); fidelity: "linear" (Eq. (3.1) plant, no nonlinearity)
+    or "full" (physical plant with K_t(x), reluctance force and amplifier distortion);
+    bobbin: "aluminium"/"plastic" (full only); noise: amplifier noise + encoder jitter;
+    feedforward: apply F(s) of Eq. (3.4) to the reference; delay: one-sample computation
+    delay; thd: amplifier THD calibration "appendix_b" (-87 dB at 19 V pp) or "ch3" (-90 dB at
+    15 V); floor_vibration_rms [m]; thermal_delta_t [K] (encoder scale expansion).
+    """
+
+    def __init__(self, seed: int | None = 0, fidelity: str = "full", *, bobbin: str = "aluminium",
+                 noise: bool = True, feedforward: bool = False, delay: bool = False, n_sub: int = 1,
+                 thd: str = "appendix_b", on_limit: str = "raise", floor_vibration_rms: float = 0.0,
+                 thermal_delta_t: float = 0.0, controller=None):
+        from nanopos.plant.linear import single_axis_controller, single_axis_feedforward
+
+        if fidelity not in FIDELITIES:
+            raise NanoposError(f"fidelity must be one of {', '.join(FIDELITIES)}, got {fidelity!r}")
+        sa = params.load("single_axis")
+        plant = physical.single_axis_linear() if fidelity == "linear" else physical.single_axis_physical(bobbin)
+        amp = ServoAmplifier.from_params("voltage", thd, noise=noise, distortion=(fidelity == "full"))
+        self.fidelity = fidelity
+        self.use_feedforward = bool(feedforward)
+        self.power_rating = amp.power_rating
+        super().__init__(plant, controller if controller is not None else single_axis_controller(), amp,
+                         sa.value("loop_rate"), single_axis_feedforward(), seed, noise, delay, n_sub, on_limit,
+                         floor_vibration_rms, thermal_delta_t, nonlinear=(fidelity == "full"))
+
+
+class XYTwin(_Twin):
+    """The XY rig of Chapter V: Eq. (5.2) per axis + cross coupling, C_yy per axis, current drive.
+
+    Arrays are (N, 2) with columns X, Y.  fidelity "full" adds the current-mode distortion
+    (-76 dB) and the encoder + capacitance-probe sensor sum; "linear" has a plain encoder.
+    coupling: cross-axis coupling e (default from twin.toml).
+    """
+
+    nch = 2
+
+    def __init__(self, seed: int | None = 0, fidelity: str = "full", *, noise: bool = True, delay: bool = False,
+                 coupling: float | None = None, on_limit: str = "raise", floor_vibration_rms: float = 0.0,
+                 thermal_delta_t: float = 0.0, controller=None):
+        from nanopos.plant.linear import xy_controller
+
+        if fidelity not in FIDELITIES:
+            raise NanoposError(f"fidelity must be one of {', '.join(FIDELITIES)}, got {fidelity!r}")
+        xy = params.load("xy")
+        tw = params.load("twin")
+        plant = physical.xy_plant(coupling)
+        amp = ServoAmplifier.from_params("current", noise=noise, distortion=(fidelity == "full"))
+        self.fidelity = fidelity
+        self.use_feedforward = False
+        # the thesis states no power or voltage rating for the XY drives (its own 1.5 mm steps
+        # over 9 mm need ~8 A, i.e. far above 20 W in the 2.2 ohm coil): check the voice coil's
+        # peak force rating 111.2 N / 11.12 N/A = 10 A instead (§4.1.3)
+        self.current_limit = xy.value("voice_coil_peak_force") / xy.value("voice_coil_force_constant")
+        self.check_voltage = False
+        super().__init__(plant, controller if controller is not None else xy_controller(), amp,
+                         xy.value("loop_rate"), None, seed, noise, delay, 1, on_limit, floor_vibration_rms,
+                         thermal_delta_t, nonlinear=False)
+        if fidelity == "full":
+            span = tw.value("capacitance_probe_range")
+            q2 = span / 2 ** int(tw.value("dac_bits"))
+            s2 = tw.value("capacitance_probe_resolution") if noise else 0.0
+            self._probe = (tw.value("intermediate_stage_fraction"), q2, s2, -span / 2, span / 2 - q2)

@@ -1,0 +1,230 @@
+"""Lumped thermal networks with latent-heat nodes, and the thesis' MMA/TMS/stage network.
+
+A network has N nodes with heat capacities C_k [J/K] (or, for a phase-change node, a mass
+[kg] with specific heats and a latent heat), conductances G_kl [W/K] between nodes,
+conductances g_k [W/K] to the fixed ambient T_a, and heat inputs q_k [W].  The state is the
+nodal enthalpy H [J]; energy balance (Fourier/Newton, lumped):
+
+    dH_k/dt = q_k - sum_l G_kl (T_k - T_l) - g_k (T_k - T_a),
+
+with T_k = T_ref + H_k / C_k for sensible nodes and, for a phase-change node of mass m at
+melting temperature T_m (enthalpy zero = solid at T_m):
+T = T_m + H/(m c_s) for H < 0, T_m for 0 <= H <= m L, T_m + (H - m L)/(m c_l) above.
+Integrated with scipy's LSODA over the whole horizon (no per-sample Python loop).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from nanopos import params as _params
+from nanopos.errors import NanoposError
+
+
+@dataclass(frozen=True)
+class PhaseChange:
+    """A melting node: mass [kg], melting temperature [degC], latent heat [J/kg], specific heats."""
+
+    mass: float
+    melt_temperature: float
+    latent_heat: float
+    solid_specific_heat: float
+    liquid_specific_heat: float
+
+    def temperature(self, H):
+        """Node temperature [degC] from its enthalpy H [J] (zero: solid at the melting point)."""
+        H = np.asarray(H, dtype=float)
+        m, L = self.mass, self.latent_heat
+        return np.where(H < 0, self.melt_temperature + H / (m * self.solid_specific_heat),
+                        np.where(H > m * L, self.melt_temperature + (H - m * L) / (m * self.liquid_specific_heat),
+                                 self.melt_temperature))
+
+    def melt_fraction(self, H):
+        """Liquid fraction [-] from the enthalpy H [J]."""
+        return np.clip(np.asarray(H, dtype=float) / (self.mass * self.latent_heat), 0.0, 1.0)
+
+
+@dataclass
+class ThermalNetwork:
+    """Nodes, capacities [J/K], node-node conductances [W/K], ambient conductances [W/K], heat [W]."""
+
+    names: list[str]
+    capacity: np.ndarray
+    conductance: np.ndarray        # symmetric N x N, zero diagonal
+    ambient_conductance: np.ndarray
+    heat: np.ndarray
+    ambient_temperature: float
+    phase_change: dict[int, PhaseChange] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        n = len(self.names)
+        self.capacity = np.asarray(self.capacity, dtype=float)
+        self.conductance = np.asarray(self.conductance, dtype=float)
+        self.ambient_conductance = np.asarray(self.ambient_conductance, dtype=float)
+        self.heat = np.asarray(self.heat, dtype=float)
+        if self.capacity.shape != (n,) or self.conductance.shape != (n, n) or self.heat.shape != (n,) \
+                or self.ambient_conductance.shape != (n,):
+            raise NanoposError("thermal network arrays do not match the number of nodes")
+        if np.any(self.conductance < 0) or np.any(self.ambient_conductance < 0):
+            raise NanoposError("thermal conductances must be >= 0 W/K")
+        if not np.allclose(self.conductance, self.conductance.T):
+            raise NanoposError("the conductance matrix must be symmetric")
+        for k in range(n):
+            if k not in self.phase_change and not self.capacity[k] > 0:
+                raise NanoposError(f"node '{self.names[k]}' needs a positive heat capacity (J/K)")
+
+    def index(self, name: str) -> int:
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise NanoposError(f"no thermal node '{name}'; nodes: {', '.join(self.names)}") from None
+
+    def laplacian(self) -> np.ndarray:
+        """The conduction matrix K [W/K]: K = diag(sum G + g) - G."""
+        G = self.conductance.copy()
+        np.fill_diagonal(G, 0.0)
+        return np.diag(G.sum(axis=1) + self.ambient_conductance) - G
+
+    def temperatures(self, H: np.ndarray) -> np.ndarray:
+        """Node temperatures [degC] for enthalpies H [J], shape (N,) or (N, T)."""
+        H = np.asarray(H, dtype=float)
+        T = self.ambient_temperature + H / self.capacity.reshape((-1,) + (1,) * (H.ndim - 1)).clip(min=1e-300)
+        for k, pc in self.phase_change.items():
+            T[k] = pc.temperature(H[k])
+        return T
+
+    def enthalpy(self, T0: np.ndarray, melt_fraction: dict[int, float] | None = None) -> np.ndarray:
+        """Enthalpies [J] for initial temperatures [degC] (phase nodes: at T_m with a melt fraction)."""
+        H = (np.asarray(T0, dtype=float) - self.ambient_temperature) * self.capacity
+        for k, pc in self.phase_change.items():
+            f = (melt_fraction or {}).get(k, 0.0)
+            H[k] = f * pc.mass * pc.latent_heat
+        return H
+
+    def steady_state(self) -> np.ndarray:
+        """Steady temperatures [degC] (phase-change nodes held at their melting point)."""
+        K = self.laplacian()
+        rhs = self.heat + self.ambient_conductance * self.ambient_temperature
+        fixed = list(self.phase_change)
+        free = [k for k in range(len(self.names)) if k not in fixed]
+        T = np.empty(len(self.names))
+        for k in fixed:
+            T[k] = self.phase_change[k].melt_temperature
+        if free:
+            Kff = K[np.ix_(free, free)]
+            r = rhs[free] - K[np.ix_(free, fixed)] @ T[fixed] if fixed else rhs[free]
+            T[free] = np.linalg.solve(Kff, r)
+        return T
+
+    def simulate(self, duration: float, T0: np.ndarray | None = None, n_out: int = 481,
+                 melt_fraction: dict[int, float] | None = None) -> dict[str, np.ndarray]:
+        """Transient from T0 [degC] (default: all at ambient) over ``duration`` [s].
+
+        Returns ``t`` [s], ``T`` [degC] shape (N, n_out) and ``melt`` (phase nodes' liquid fraction).
+        """
+        from scipy.integrate import solve_ivp
+
+        if not (math.isfinite(duration) and duration > 0):
+            raise NanoposError(f"duration must be a positive number of seconds, got {duration!r}")
+        n = len(self.names)
+        T0 = np.full(n, self.ambient_temperature) if T0 is None else np.asarray(T0, dtype=float)
+        H0 = self.enthalpy(T0, melt_fraction)
+        K = self.laplacian()
+        src = self.heat + self.ambient_conductance * self.ambient_temperature
+
+        def rhs(_t, H):
+            return src - K @ self.temperatures(H)
+
+        t = np.linspace(0.0, duration, n_out)
+        sol = solve_ivp(rhs, (0.0, duration), H0, t_eval=t, method="LSODA", rtol=1e-7, atol=1e-3,
+                        max_step=duration / 200)
+        if not sol.success:
+            raise NanoposError(f"thermal integration failed: {sol.message}")
+        T = self.temperatures(sol.y)
+        melt = {self.names[k]: pc.melt_fraction(sol.y[k]) for k, pc in self.phase_change.items()}
+        return {"t": sol.t, "T": T, "H": sol.y, "melt": melt}
+
+
+NODES = ("coil", "bobbin", "housing", "magnet", "frame", "stage", "ice")
+
+
+def mma_network(with_tms: bool, ps: "_params.ParameterSet | None" = None, power: float | None = None) -> ThermalNetwork:
+    """The MMA + stage network of §2.3.2 with (``with_tms``) or without the TMS (thermal.toml).
+
+    Without the TMS the housing loses heat to the room; with it, heat pipes join the
+    housing to the ice packs (sized by the thesis' rule: housing at room temperature in
+    steady state at the rated power), and the housing sits in an insulating acrylic box.
+    """
+    ps = ps or _params.load("thermal")
+    v = ps.value
+    P = v("power") if power is None else float(power)
+    if not (math.isfinite(P) and P >= 0):
+        raise NanoposError(f"power must be a non-negative number of watts, got {P!r}")
+    names = list(NODES)
+    n = len(names)
+    idx = {k: i for i, k in enumerate(names)}
+    G = np.zeros((n, n))
+
+    def link(a, b, g):
+        G[idx[a], idx[b]] += g
+        G[idx[b], idx[a]] += g
+
+    link("coil", "bobbin", v("g_coil_bobbin"))
+    link("coil", "housing", v("g_coil_housing"))
+    link("bobbin", "housing", v("g_bobbin_housing"))
+    link("bobbin", "magnet", v("g_bobbin_magnet"))
+    link("magnet", "stage", v("g_magnet_stage"))
+    link("housing", "frame", v("g_housing_frame"))
+    link("frame", "stage", v("g_frame_stage"))
+    h = v("h_ambient")
+    g_amb = np.zeros(n)
+    g_amb[idx["housing"]] = h * v("housing_area") * (v("box_insulation_factor") if with_tms else 1.0)
+    g_amb[idx["frame"]] = h * v("frame_area")
+    g_amb[idx["stage"]] = h * v("stage_area")
+    C = np.array([v("coil_capacity"), v("bobbin_capacity"), v("housing_capacity"), v("magnet_capacity"),
+                  v("frame_capacity"), v("stage_capacity"), 1.0])
+    heat = np.zeros(n)
+    heat[idx["coil"]] = P
+    Ta = v("room_temperature")
+    Tm = v("melt_temperature")
+    if with_tms:
+        rated = v("power")
+        if Ta <= Tm:
+            raise NanoposError("room temperature must be above the ice melting point for the TMS to work")
+        link("housing", "ice", v("g_heat_pipes_design_margin") * rated / (Ta - Tm))
+        g_amb[idx["ice"]] = v("g_ice_ambient")
+    else:
+        g_amb[idx["ice"]] = 0.0
+    pc = {idx["ice"]: PhaseChange(v("ice_mass"), Tm, v("latent_heat"), v("ice_specific_heat"),
+                                  v("water_specific_heat"))} if with_tms else {}
+    if not with_tms:
+        C[idx["ice"]] = 1.0  # detached dummy node, stays at ambient
+    return ThermalNetwork(names, C, G, g_amb, heat, Ta, pc)
+
+
+def tms_run(with_tms: bool, duration: float | None = None, power: float | None = None,
+            ps: "_params.ParameterSet | None" = None, n_out: int = 481) -> dict[str, np.ndarray]:
+    """4 h at 20 W (defaults) from room temperature: returns t [s], rises [K] per node, melt fraction."""
+    ps = ps or _params.load("thermal")
+    net = mma_network(with_tms, ps, power)
+    dur = ps.value("duration") if duration is None else float(duration)
+    T0 = np.full(len(net.names), net.ambient_temperature)
+    mf = {}
+    if with_tms:
+        k = net.index("ice")
+        T0[k] = ps.value("melt_temperature")
+        mf[k] = ps.value("ice_initial_melt_fraction")
+    res = net.simulate(dur, T0, n_out=n_out, melt_fraction=mf)
+    rise = res["T"] - net.ambient_temperature
+    return {"t": res["t"], "names": net.names, "rise": rise, "melt": res["melt"].get("ice"),
+            "network": net}
+
+
+def encoder_expansion(temperature_rise, length: float = 10e-3, cte: float = 0.75e-6):
+    """Thermal expansion [m] of an encoder scale: dL = alpha L dT (§2.3.2)."""
+    if length <= 0:
+        raise NanoposError("encoder length must be positive (m)")
+    return cte * length * np.asarray(temperature_rise, dtype=float)

@@ -1,0 +1,153 @@
+"""The digital twin: engine vs python-control, continuation, limits, interface contract."""
+
+import math
+import warnings
+
+import control
+import numpy as np
+import pytest
+
+from nanopos.control import analysis as an
+from nanopos.errors import NanoposError
+from nanopos.plant.linear import single_axis_controller, single_axis_plant
+from nanopos.sim import SingleAxisTwin, XYTwin
+from nanopos.sim.engine import discrete_controller, loop_kernel, zoh_matrices
+
+FS = 10_000.0
+
+
+def _sine(n, amp=4e-3, f=2.0, fade=0.5):
+    t = np.arange(n) / FS
+    w = np.minimum(t / fade, 1.0)
+    return amp * np.sin(2 * np.pi * f * t) * (0.5 - 0.5 * np.cos(np.pi * w))
+
+
+def test_kernel_matches_python_control_sampled_loop():
+    """Without quantization/noise the kernel is the ZOH plant under the Tustin controller."""
+    P = control.ss(single_axis_plant())
+    C = single_axis_controller()
+    Ap, Bp, Cp, _ = zoh_matrices(P, 1 / FS)
+    Ac, Bc, Cc, Dc = discrete_controller(C, 1 / FS)
+    n = 3000
+    r = (1e-3 * np.sin(2 * np.pi * 5 * np.arange(n) / FS))[:, None]
+    z = np.zeros((n, 1))
+    Bp3 = np.hstack([Bp, np.zeros((Bp.shape[0], 2))])
+    Cp4 = np.vstack([Cp, np.zeros((3, Cp.shape[1]))])
+    y = np.empty((n, 1)); yt = np.empty((n, 1)); u = np.empty((n, 1)); aux = np.empty((n, 4))
+    loop_kernel(r, z, z, z, z, z, Ac, Bc, Cc, Dc, np.zeros(Ac.shape[0]), Ap, Bp3, Cp4, np.zeros(Ap.shape[0]), 1,
+                np.zeros(Ap.shape[0], np.int64), np.full(Ap.shape[0], Ap.shape[0], np.int64),
+                True, False, np.zeros(1), 1e-15, -1e9, 1e9, np.zeros(1), np.zeros(1), False, np.ones(1),
+                np.zeros((1, 1)), np.zeros((1, 1)), 1e-18, 1.0, 0.0, -1.0, 1.0, 1.0, y, yt, u, aux)
+    Pd = control.ss(Ap, Bp, Cp, 0, 1 / FS)
+    Cd = control.ss(Ac, Bc, Cc, Dc, 1 / FS)
+    T = control.feedback(Pd * Cd)
+    ref = control.forced_response(T, U=r[:, 0]).outputs
+    assert np.max(np.abs(y[:, 0] - ref)) < 1e-9 * np.max(np.abs(ref)) + 1e-15
+
+
+def test_linear_twin_tracking_error_matches_sensitivity():
+    twin = SingleAxisTwin(seed=0, fidelity="linear", noise=False)
+    n = 30_000
+    rec = twin.run_closed_loop(_sine(n))
+    e = np.abs(rec.error[-5000:]).max()
+    L = an.sampled_loop(single_axis_plant(), single_axis_controller(), FS)
+    S = an.sensitivity(L)
+    expect = 4e-3 * abs(an.freqresp(S, 2.0))
+    assert e == pytest.approx(expect, rel=0.02)
+
+
+def test_feedforward_reduces_error():
+    a = SingleAxisTwin(seed=0, fidelity="linear", noise=False).run_closed_loop(_sine(20_000))
+    b = SingleAxisTwin(seed=0, fidelity="linear", noise=False, feedforward=True).run_closed_loop(_sine(20_000))
+    assert np.abs(b.error[-5000:]).max() < 0.5 * np.abs(a.error[-5000:]).max()
+
+
+@pytest.mark.parametrize("fidelity", ["linear", "full"])
+def test_run_iteration_continues_state(fidelity):
+    r = _sine(10_000, amp=0.2e-3)
+    one = SingleAxisTwin(seed=0, fidelity=fidelity, noise=False).run_iteration(np.concatenate([r, r]),
+                                                                              np.zeros(20_000))
+    tw = SingleAxisTwin(seed=0, fidelity=fidelity, noise=False)
+    y1 = tw.run_iteration(r, np.zeros_like(r))
+    y2 = tw.run_iteration(r, np.zeros_like(r))
+    assert np.array_equal(np.concatenate([y1, y2]), one)
+    assert tw.time == pytest.approx(2.0)
+    tw.reset()
+    assert np.array_equal(tw.run_iteration(r, np.zeros_like(r)), y1)
+
+
+def test_seed_determinism_and_independence():
+    r = np.zeros(5000)
+    a = SingleAxisTwin(seed=3).run_iteration(r, r)
+    b = SingleAxisTwin(seed=3).run_iteration(r, r)
+    c = SingleAxisTwin(seed=4).run_iteration(r, r)
+    assert np.array_equal(a, b) and not np.array_equal(a, c)
+
+
+def test_ilc_input_adds_to_loop_reference():
+    tw = SingleAxisTwin(seed=0, fidelity="linear", noise=False, feedforward=True)
+    r = _sine(4000)
+    ilc = 1e-6 * np.ones_like(r)
+    rec = tw.run_closed_loop(r, ilc)
+    tw2 = SingleAxisTwin(seed=0, fidelity="linear", noise=False, feedforward=True)
+    rec2 = tw2.run_closed_loop(r)
+    assert np.allclose(rec.r_loop - rec2.r_loop, 1e-6)
+
+
+def test_measured_is_quantized_to_encoder_step():
+    y = SingleAxisTwin(seed=0).run_iteration(_sine(3000), np.zeros(3000))
+    assert np.allclose(y / 5e-9, np.round(y / 5e-9), atol=1e-6)
+
+
+def test_limit_violation_raises_instead_of_clipping():
+    tw = SingleAxisTwin(seed=0)
+    r = 8e-3 * np.sin(2 * np.pi * 20 * np.arange(5000) / FS)
+    with pytest.raises(NanoposError, match="limits"):
+        tw.run_closed_loop(r)
+    tw = SingleAxisTwin(seed=0, on_limit="warn")
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        rec = tw.run_closed_loop(r)
+    assert rec.limits["exceeded"] and any("limits" in str(x.message) for x in w)
+    assert rec.limits["dac_saturated_samples"] > 0
+    assert np.max(np.abs(rec.u)) <= 10.0
+
+
+def test_open_loop_dc_gain_and_power():
+    tw = SingleAxisTwin(seed=0, fidelity="linear", noise=False)
+    rec = tw.run_open_loop(np.full(20_000, 0.5), record=True)
+    assert rec.y_true[-1] == pytest.approx(0.5 * control.dcgain(single_axis_plant()), rel=1e-3)
+    assert rec.current[-1] == pytest.approx(2.5 / 44.3, rel=1e-3)
+    assert rec.power[-1] == pytest.approx((2.5 / 44.3) ** 2 * 44.3, rel=1e-3)
+
+
+def test_input_validation():
+    tw = SingleAxisTwin(seed=0)
+    with pytest.raises(NanoposError):
+        tw.run_iteration(np.zeros((10, 2)), None)
+    with pytest.raises(NanoposError):
+        tw.run_iteration(np.zeros(10), np.zeros(9))
+    with pytest.raises(NanoposError):
+        tw.run_iteration(np.array([np.nan]), None)
+    with pytest.raises(NanoposError):
+        SingleAxisTwin(fidelity="medium")
+    with pytest.raises(NanoposError):
+        XYTwin().run_iteration(np.zeros(10), None)
+
+
+def test_xy_twin_stable_hold_and_cross_coupling():
+    xy = XYTwin(seed=0, noise=False, fidelity="linear")
+    n = 20_000
+    u = np.zeros((n, 2))
+    u[:, 0] = 0.01  # constant X command
+    y = xy.run_open_loop(u, record=True).y_true
+    assert y[-1, 1] / y[-1, 0] == pytest.approx(0.01, rel=0.02)
+    xy = XYTwin(seed=0)
+    rec = xy.run_closed_loop(np.zeros((n, 2)))
+    assert np.all(np.std(rec.y[n // 2:], axis=0) < 20e-9)
+
+
+def test_batch_runs_are_independent():
+    tw = SingleAxisTwin(seed=0, fidelity="linear")
+    recs = tw.run_batch([np.zeros(2000), np.zeros(2000)])
+    assert len(recs) == 2 and not np.array_equal(recs[0].y, recs[1].y)
