@@ -39,20 +39,22 @@ def main() -> None:
     mf = 1 + rng.uniform(-0.05, 0.05, (B, 13))
     kf = 1 + rng.uniform(-0.02, 0.02, (B, 16))
     pipeline(cm, y[:10], mf[:10], kf[:10])          # warm-up
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     n_batched = pipeline(cm, y, mf, kf)
-    t_b = time.perf_counter() - t0
+    t_b, c_b = time.perf_counter() - t0, time.process_time() - c0
     nb = 200
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     n_loop = np.concatenate([pipeline(cm, y[j:j + 1], mf[j:j + 1], kf[j:j + 1]) for j in range(nb)])
-    t_l = time.perf_counter() - t0
+    t_l, c_l = time.perf_counter() - t0, time.process_time() - c0
     assert np.array_equal(n_loop, n_batched[:nb])
     rate_b = B / t_b
     rate_l = nb / t_l
     print(f"XY models (equilibrium + linearisation + modes + zeros + NMP summary), one thread:")
-    print(f"  batched  : {rate_b:8.0f} models/s  ({B} models in {t_b:.2f} s)")
-    print(f"  per model: {rate_l:8.0f} models/s  (baseline, {nb} models)")
-    print(f"  ratio    : {rate_b / rate_l:8.1f} x   target >= 2000 models/s/core: {'met' if rate_b >= 2000 else 'NOT met'}")
+    cpu_b = B / c_b
+    print(f"  batched  : {rate_b:8.0f} models/s wall, {cpu_b:8.0f} models per CPU-second ({B} models in {t_b:.2f} s)")
+    print(f"  per model: {rate_l:8.0f} models/s wall, {nb / c_l:8.0f} models per CPU-second (baseline, {nb} models)")
+    print(f"  ratio    : {rate_b / rate_l:8.1f} x   target >= 2000 models/s/core (CPU time, robust to other load "
+          f"on the machine): {'met' if cpu_b >= 2000 else 'NOT met'}")
 
     from dask.distributed import Client, LocalCluster
 
@@ -69,8 +71,9 @@ def main() -> None:
     print(f"Monte Carlo ({spec.samples * spec.grid ** 2} models, chunks of {spec.chunk}): "
           f"1 worker {rates[1]:.0f} models/s, 2 workers {rates[2]:.0f} models/s, speed-up {rates[2] / rates[1]:.2f} x")
     print(json.dumps({"xy_models_per_s_batched_1core": round(rate_b, 1), "xy_models_per_s_loop_1core": round(rate_l, 1),
+                      "xy_models_per_cpu_s_batched": round(cpu_b, 1), "xy_models_per_cpu_s_loop": round(nb / c_l, 1),
                       "batched_over_loop": round(rate_b / rate_l, 2), "target_models_per_s": 2000,
-                      "target_met": bool(rate_b >= 2000), "mc_models_per_s_1worker": round(rates[1], 1),
+                      "target_met": bool(cpu_b >= 2000), "load_average_1min": round(os.getloadavg()[0], 2), "mc_models_per_s_1worker": round(rates[1], 1),
                       "mc_models_per_s_2workers": round(rates[2], 1),
                       "mc_speedup_2_vs_1": round(rates[2] / rates[1], 2), "cpu_count": os.cpu_count()}))
 

@@ -1,6 +1,7 @@
 """Benchmark of the digital-twin engine (issue 5).
 
-Prints controller samples per second of the full-fidelity single-axis and XY loops and the
+Prints controller samples per second of the full-fidelity single-axis and XY loops (end to
+end through ``run_closed_loop``, and the compiled kernel alone on warm buffers) and the
 speed-up against python-control's ``input_output_response`` running the *same* sampled
 loop (ZOH plant, Tustin controller, DAC/encoder quantization, K_t(x) and distortion) as a
 discrete-time nonlinear I/O system over a shorter horizon, in the same process.
@@ -30,6 +31,35 @@ def _rate(twin, n: int, shape) -> float:
         twin.reset()
         t0 = time.perf_counter()
         twin.run_closed_loop(r)
+        best = max(best, n / (time.perf_counter() - t0))
+    return best
+
+
+def _kernel_rate(twin, n: int) -> float:
+    """Samples/s of the compiled loop alone on warm (pre-touched) buffers, no Python wrapper."""
+    from nanopos.sim.engine import loop_kernel
+
+    nch = twin.nch
+    z = np.zeros((n, nch))
+    y, yt, u = np.empty((n, nch)), np.empty((n, nch)), np.empty((n, nch))
+    aux = np.empty((n, twin._Cp.shape[0]))
+    pl = twin.plant
+    kappa, q2, _, lo, hi = twin._probe
+
+    def call():
+        return loop_kernel(z, z, z, z, z, z, twin._Ac, twin._Bc, twin._Cc, twin._Dc, twin._xc.copy(),
+                           twin._Ap, twin._Bp, twin._Cp, twin._xp.copy(), 1, twin._rlo, twin._rhi, True, False,
+                           np.zeros(nch), twin.dac_step, twin.dac_limits[0], twin.dac_limits[1],
+                           np.full(nch, twin.amp.c2), np.full(nch, twin.amp.c3), bool(pl.kt_poly.any()),
+                           pl.kt0.astype(float), np.ascontiguousarray(pl.kt_poly, float),
+                           np.ascontiguousarray(pl.fr_poly, float), twin.encoder_step, q2, kappa, lo, hi, 1.0,
+                           y, yt, u, aux)
+
+    call()
+    best = 0.0
+    for _ in range(3):
+        t0 = time.perf_counter()
+        call()
         best = max(best, n / (time.perf_counter() - t0))
     return best
 
@@ -73,6 +103,8 @@ def main(quick: bool = False) -> dict:
     rate1 = _rate(sa, n1, lambda n: (n,))
     xy = XYTwin(seed=0, fidelity="full", noise=False)
     rate2 = _rate(xy, n2, lambda n: (n, 2))
+    k1 = _kernel_rate(SingleAxisTwin(seed=0, fidelity="full", noise=False), n1)
+    k2 = _kernel_rate(XYTwin(seed=0, fidelity="full", noise=False), n2)
     # python-control baseline on the same loop, shorter horizon
     sys_pc = _python_control_loop(SingleAxisTwin(seed=0, fidelity="full", noise=False))
     m = 2000 if quick else 5000
@@ -86,12 +118,15 @@ def main(quick: bool = False) -> dict:
     rec = tw.run_closed_loop(r)
     agree = float(np.max(np.abs(rec.y_true - np.asarray(res.outputs).ravel())))
     out = {"single_axis_samples_per_s": rate1, "xy_samples_per_s": rate2,
+           "single_axis_kernel_samples_per_s": k1, "xy_kernel_samples_per_s": k2,
            "python_control_samples_per_s": rate_pc, "speedup_vs_python_control": rate1 / rate_pc,
            "single_axis_real_time_factor": rate1 / 1e4, "xy_real_time_factor": rate2 / 1e4,
            "max_trajectory_difference_m": agree,
            "targets": {"single_axis_samples_per_s": 5e6, "xy_samples_per_s": 1e6, "speedup_vs_python_control": 1000}}
-    print(f"single-axis full loop : {rate1:12.4g} samples/s ({rate1 / 1e4:.0f}x real time)")
-    print(f"XY full loop          : {rate2:12.4g} samples/s ({rate2 / 1e4:.0f}x real time)")
+    print(f"single-axis full loop : {rate1:12.4g} samples/s ({rate1 / 1e4:.0f}x real time), end to end")
+    print(f"XY full loop          : {rate2:12.4g} samples/s ({rate2 / 1e4:.0f}x real time), end to end")
+    print(f"kernel alone (warm)   : {k1:12.4g} / {k2:.4g} samples/s (single-axis / XY; excludes allocation,")
+    print("                        noise generation and post-processing)")
     print(f"python-control loop   : {rate_pc:12.4g} samples/s  -> speed-up {rate1 / rate_pc:.0f}x")
     print(f"same-trajectory check : max |y_twin - y_python_control| = {agree:.3g} m")
     print(json.dumps(out))

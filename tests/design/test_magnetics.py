@@ -136,3 +136,14 @@ def test_geometry_refusals():
         fe.mesh_size(G, "ultra")
     with pytest.raises(NanoposError):
         fe.coil_solve(G, -5.0)
+
+
+@pytest.mark.slow
+def test_fine_mesh_agrees_with_coarse_default():
+    coarse = fe.coil_solve(G, N, x=X)
+    fine = fe.coil_solve(G, N, x=X, mesh="fine")
+    np.testing.assert_allclose(coarse.force_constant, fine.force_constant, rtol=1e-3)
+    assert coarse.inductance == pytest.approx(fine.inductance, rel=1e-3)
+    f_c = fe.reluctance_force(G, [5e-3])[0]
+    f_f = fe.reluctance_force(G, [5e-3], mesh="fine")[0]
+    assert f_c == pytest.approx(f_f, rel=1e-2)

@@ -62,12 +62,23 @@ def test_energy_balance_of_thesis_network():
     np.testing.assert_allclose(stored + lost, 20.0 * r["t"], rtol=2e-3, atol=5.0)
 
 
+def test_heat_pipes_sized_by_the_design_rule():
+    for target in ("bobbin", "housing"):
+        net = mma_network(True, design_target=target)
+        T = net.steady_state()
+        assert T[net.index(target)] == pytest.approx(net.ambient_temperature, abs=1e-6)
+    with pytest.raises(NanoposError):
+        mma_network(True, design_target="ice")
+
+
 def test_tms_keeps_stage_cooler_and_ice_melts():
-    a = tms_run(True)
+    a = tms_run(True, design_target="housing")
     b = tms_run(False)
+    c = tms_run(True)  # thesis rule: bobbin at room temperature -> housing and stage below it
     k = a["names"].index("stage")
     kb = a["names"].index("bobbin")
     assert np.max(np.abs(a["rise"][k])) < 0.5 < b["rise"][k, -1]
+    assert np.max(np.abs(c["rise"][k])) < b["rise"][k, -1] and c["rise"][k, -1] < 0
     assert b["rise"][kb, -1] > 3 * abs(a["rise"][kb, -1])
     assert 0 < a["melt"][-1] < 1  # sized for >= 4 h
     # the melt matches the energy drawn through the heat pipes

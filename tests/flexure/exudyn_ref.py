@@ -120,3 +120,67 @@ class GuidedBeams:
                                        ignoreAlgebraicEquations=True, useAbsoluteValues=True)
         w2 = np.sort(np.asarray(w2))
         return np.sqrt(w2[:n]) / (2 * np.pi)
+
+
+class PFMRigidStage:
+    """Two beams (spacing 2W) from ground to a rigid stage that may rotate: a PFM in Exudyn."""
+
+    def __init__(self, length, thickness, height, E, half_spacing, n_el=24, nu=0.33):
+        import exudyn as exu
+        import exudyn.itemInterface as ii
+
+        self.exu = exu
+        self.SC = exu.SystemContainer()
+        mbs = self.mbs = self.SC.AddSystem()
+        A = thickness * height
+        I = height * thickness**3 / 12.0
+        G = E / (2 * (1 + nu))
+        kw = dict(EI=E * I, EA=E * A, GA=5.0 / 6.0 * G * A, rho_a=1e-3 * A, rho_i=1e-3 * I)
+        nG = mbs.AddNode(ii.NodePointGround(referenceCoordinates=[0, 0, 0]))
+        self.mG = mbs.AddMarker(ii.MarkerNodeCoordinate(nodeNumber=nG, coordinate=0))
+        self.stage = mbs.AddNode(ii.NodeRigidBody2D(referenceCoordinates=[length, 0.0, 0.0]))
+        body = mbs.AddObject(ii.ObjectRigidBody2D(nodeNumber=self.stage, mass=0.1, inertia=1e-4))
+        for side in (+1, -1):
+            y0 = side * half_spacing
+            xs = np.linspace(0.0, length, n_el + 1)
+            nodes = [mbs.AddNode(ii.NodeRigidBody2D(referenceCoordinates=[x, y0, 0.0])) for x in xs]
+            le = length / n_el
+            for a, b in zip(nodes[:-1], nodes[1:]):
+                mbs.AddObject(ii.ObjectBeamGeometricallyExact2D(nodeNumbers=[a, b], length=le, massPerLength=kw["rho_a"],
+                                                                crossSectionInertia=kw["rho_i"], bendingStiffness=kw["EI"],
+                                                                axialStiffness=kw["EA"], shearStiffness=kw["GA"]))
+            for c in range(3):
+                self._fix(nodes[0], c)
+            mb = mbs.AddMarker(ii.MarkerBodyPosition(bodyNumber=body, localPosition=[0.0, y0, 0.0]))
+            mn = mbs.AddMarker(ii.MarkerNodePosition(nodeNumber=nodes[-1]))
+            mbs.AddObject(ii.ObjectJointRevolute2D(markerNumbers=[mb, mn]))
+            m1 = mbs.AddMarker(ii.MarkerNodeCoordinate(nodeNumber=self.stage, coordinate=2))
+            m2 = mbs.AddMarker(ii.MarkerNodeCoordinate(nodeNumber=nodes[-1], coordinate=2))
+            mbs.AddObject(ii.CoordinateConstraint(markerNumbers=[m1, m2]))
+        self.mT = mbs.AddMarker(ii.MarkerNodeCoordinate(nodeNumber=self.stage, coordinate=2))
+        self.torque = mbs.AddLoad(ii.LoadCoordinate(markerNumber=self.mT, load=0.0))
+        self.prescribed = False
+
+    def _fix(self, node, coord, offset=0.0):
+        import exudyn.itemInterface as ii
+
+        m = self.mbs.AddMarker(ii.MarkerNodeCoordinate(nodeNumber=node, coordinate=coord))
+        return self.mbs.AddObject(ii.CoordinateConstraint(markerNumbers=[self.mG, m], offset=offset))
+
+    def prescribe_stage_y(self, y):
+        self._fix(self.stage, 1, offset=y)
+        self.prescribed = True
+
+    def rotation_under_moment(self, moment):
+        exu = self.exu
+        self.mbs.SetLoadParameter(self.torque, "load", float(moment))
+        self.mbs.Assemble()
+        ss = exu.SimulationSettings()
+        ss.staticSolver.numberOfLoadSteps = 10
+        ss.staticSolver.newton.relativeTolerance = 1e-5
+        ss.staticSolver.newton.absoluteTolerance = 1e-12
+        ss.staticSolver.verboseMode = 0
+        ss.linearSolver.solverType = exu.LinearSolverType.EigenDense
+        if not exu.SolveStatic(self.mbs, ss):
+            raise RuntimeError("Exudyn static solve failed")
+        return float(self.mbs.GetNodeOutput(self.stage, exu.OutputVariableType.Coordinates)[2])

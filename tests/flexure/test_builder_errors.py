@@ -126,3 +126,10 @@ def test_bad_mass_deviation():
         A.model("mech2", mass_dev={"99": 10})
     with pytest.raises(NanoposError, match="> -100"):
         A.model("mech2", mass_dev={"2": -150})
+
+
+def test_redundant_constraints_are_named():
+    d = base()
+    d["roller"].append({"name": "r3bis", "stage": "3", "free_axis_deg": 0.0})
+    with pytest.raises(NanoposError, match="redundant constraints"):
+        A.model(d, 0.0)

@@ -68,3 +68,15 @@ def test_montecarlo_cli_refuses_overwrite(capsys, tmp_path):
     f.write_text("user data")
     rc, _, err = run(capsys, "montecarlo", "mech2", "--out", str(f), "--samples", "2", "--grid", "2", "--workers", "1")
     assert rc == 1 and "exists" in err and f.read_text() == "user data"
+
+
+def test_montecarlo_cli_writes_reopenable_file(capsys, tmp_path):
+    from nanopos.flexure import montecarlo as mc
+
+    f = tmp_path / "r.h5"
+    rc, out, _ = run(capsys, "montecarlo", "mech2", "--out", str(f), "--samples", "5", "--grid", "3",
+                     "--workers", "0", "--json")
+    assert rc == 0
+    d = json.loads(out)
+    assert d["models"] == 15 and len(d["map"]) == 3
+    assert mc.load(f).probability_map().tolist() == d["map"]

@@ -7,12 +7,10 @@ versus axial load <= 1 %.  Eigenvalues are taken about the deformed static state
 import numpy as np
 import pytest
 
-pytest.importorskip("exudyn")
+from nanopos.flexure import analysis as A
+from nanopos.flexure import pfm
 
-from nanopos.flexure import analysis as A  # noqa: E402
-from nanopos.flexure import pfm  # noqa: E402
-
-from .exudyn_ref import GuidedBeams  # noqa: E402
+from .exudyn_ref import GuidedBeams      # exudyn is in the 'test' extra: a missing install fails loudly
 
 L, T, H, E = 47.5e-3, 0.63e-3, 25e-3, 6.9e10
 EI = E * H * T**3 / 12
@@ -89,3 +87,35 @@ def test_dpfm_bearing_stiffness_versus_deflection(deflection):
     b, c = fm.siso("Fx", "X")
     k_builder = 1 / float(c[0] @ np.linalg.solve(fm.lin.K[0], b[0]))
     assert k_builder == pytest.approx(k_bcm, rel=1e-9)
+
+
+@pytest.mark.parametrize("deflection", [0.0, 2.5e-3])
+def test_pfm_rotation_eq_4_3_against_rigid_stage_model(deflection):
+    from .exudyn_ref import PFMRigidStage
+
+    W = 9.22e-3
+    ref = []
+    for M in (0.0, 1.0):
+        g = PFMRigidStage(L, T, H, E, W)
+        if deflection:
+            g.prescribe_stage_y(deflection)
+        # (nothing loads the undeflected, unmoved stage: its rotation is exactly zero)
+        ref.append(g.rotation_under_moment(M) if (M or deflection) else 0.0)
+    y = deflection / L
+    cth = float(pfm.rotational_compliance(y, T / L, L / W))
+    # rotational compliance dTheta/dM = c_theta L / EI (elastic + elastokinematic, Eq. 4.3)
+    assert ref[1] - ref[0] == pytest.approx(cth * L / EI, rel=5e-3)
+    # parasitic rotation under the transverse force that holds the deflection: Theta = -c_theta (c/a) f
+    f = deflection / L / float(pfm.transverse_compliance(0.0))
+    assert ref[0] == pytest.approx(float(pfm.pfm_rotation(y, f, 0.0, 0.0, T / L, L / W)), rel=1e-2, abs=1e-9)
+    # and the builder's rotation option reproduces the same compliance
+    d = {"name": "r", "model": "full", "rotation": True,
+         "beam": {"length": L, "thickness": T, "height": H, "youngs_modulus": E},
+         "stage": [{"name": "s", "mass": 0.1, "inertia": 1e-4}],
+         "pfm": [{"name": "p", "base": "ground", "end": "s", "beam_axis_deg": 0, "half_spacing": W}],
+         "input": [{"name": "M", "stage": "s", "dof": "rotation"}, {"name": "F", "stage": "s", "axis_deg": 90}],
+         "output": [{"name": "t", "stage": "s", "dof": "rotation"}, {"name": "Y", "stage": "s", "axis_deg": 90}],
+         "operating_point": {"input": "F", "output": "Y", "value": deflection}}
+    fm = A.model(d)
+    b, c = fm.siso("M", "t")
+    assert float(c[0] @ np.linalg.solve(fm.lin.K[0], b[0])) == pytest.approx(cth * L / EI, rel=1e-6)

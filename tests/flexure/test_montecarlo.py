@@ -23,6 +23,8 @@ def test_local_cluster_matches_in_process_and_reopens(tmp_path):
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cl, \
             Client(cl) as client:
         res = mc.run(s, tmp_path / "mc.h5", client=client)
+        via_address = mc.run(s, scheduler=cl.scheduler_address)      # --scheduler ADDRESS path
+    np.testing.assert_array_equal(via_address.data["nmp_pairs"], ref.data["nmp_pairs"])
     np.testing.assert_array_equal(res.data["nmp_pairs"], ref.data["nmp_pairs"])
     np.testing.assert_allclose(res.data["nmp_margin"], ref.data["nmp_margin"])
     back = mc.load(tmp_path / "mc.h5")
@@ -33,6 +35,8 @@ def test_local_cluster_matches_in_process_and_reopens(tmp_path):
     assert np.all(back.probability_map()[1] == 0)
     with pytest.raises(NanoposError, match="exists"):
         mc.run(s, tmp_path / "mc.h5", workers=0)
+    with pytest.raises(NanoposError, match="cannot connect"):
+        mc.run(s, scheduler="tcp://127.0.0.1:9", connect_timeout="1s")
 
 
 def test_chunk_results_agree_with_single_models():

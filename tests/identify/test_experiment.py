@@ -85,10 +85,10 @@ needs_twin = pytest.mark.skipif(not twin_available(), reason="nanopos.sim (digit
 @needs_twin
 def test_twin_identification_single_axis():
     """§3.2.1 on the twin: 25 Hz-class resonance and 53 Hz coil pole within 5 % of the twin's own plant."""
-    from nanopos.plant import physical
+    from nanopos.sim import SingleAxisTwin
 
     res = identify_on_twin("single-axis", seed=0)
-    truth = modal_table(physical.single_axis_physical("aluminium").position_tf().poles())
+    truth = modal_table(SingleAxisTwin(seed=0).plant.position_tf().poles())
     wn_true = next(m["f_hz"] for m in truth if m["kind"] == "complex")
     coil_true = next(m["f_hz"] for m in truth if m["kind"] == "real")
     assert res.peak_displacement_m <= 10e-6
@@ -107,3 +107,18 @@ def test_twin_identification_xy():
     res = identify_on_twin("xy", seed=0)
     assert res.peak_displacement_m <= 10e-6
     assert first_resonance_hz(res.fit) == pytest.approx(17.17, rel=0.05)
+
+
+@needs_twin
+def test_twin_closed_loop_three_point_identification_single_axis():
+    """Identification with the loop closed (Eq. 3.2 controller): three-point multisine method."""
+    from nanopos.identify.experiment import identify_on_twin_closed_loop
+    from nanopos.sim import SingleAxisTwin
+
+    res = identify_on_twin_closed_loop("single-axis", seed=0, n_periods=10)
+    truth = modal_table(SingleAxisTwin(seed=0).plant.position_tf().poles())
+    wn_true = next(m["f_hz"] for m in truth if m["kind"] == "complex")
+    assert res.peak_displacement_m <= 10e-6
+    assert first_resonance_hz(res.fit) == pytest.approx(wn_true, rel=0.05)
+    real = real_poles_hz(res.fit)
+    assert real[np.argmin(abs(real - 53))] == pytest.approx(53.01, rel=0.06)

@@ -151,3 +151,50 @@ def test_batch_runs_are_independent():
     tw = SingleAxisTwin(seed=0, fidelity="linear")
     recs = tw.run_batch([np.zeros(2000), np.zeros(2000)])
     assert len(recs) == 2 and not np.array_equal(recs[0].y, recs[1].y)
+
+
+@pytest.mark.slow
+def test_hold_noise_is_sensor_noise_shaped_by_sensitivity():
+    """Measured hold noise = 4 nm reading noise x sqrt(mean |S(e^jw)|^2) of the sampled loop."""
+    from nanopos.sim import experiments as ex
+
+    L = an.sampled_loop(single_axis_plant(), single_axis_controller(), FS)
+    f = np.linspace(0.05, FS / 2 - 0.05, 100_000)
+    gain = math.sqrt(np.mean(np.abs(an.freqresp(an.sensitivity(L), f)) ** 2))
+    h = ex.Hold(duration=10.5, settle=0.5).run(SingleAxisTwin(seed=11, fidelity="linear"))
+    assert h.metrics["noise_rms_m"] == pytest.approx(4e-9 * gain, rel=0.05)
+
+
+def test_clamped_encoder_reads_4nm_rms():
+    """Open loop, zero command: the reading noise is the Fig. 3.7 4 nm RMS (stage barely moves)."""
+    tw = SingleAxisTwin(seed=2, fidelity="linear")
+    y = tw.run_open_loop(np.zeros(50_000))
+    assert np.std(y[10_000:]) == pytest.approx(4e-9, rel=0.05)
+
+
+def test_thermal_expansion_hook_shifts_true_position():
+    """A 10 K warmer scale reads 0.6 ppm/K less: holding 4 mm puts the stage 24 nm further out."""
+    r = np.full(40_000, 4e-3)
+    r[:20_000] = 4e-3 * (0.5 - 0.5 * np.cos(np.pi * np.arange(20_000) / 20_000))
+    cold = SingleAxisTwin(seed=0).run_closed_loop(r)
+    warm = SingleAxisTwin(seed=0, thermal_delta_t=10.0).run_closed_loop(r)
+    shift = np.mean(warm.y_true[-10_000:]) - np.mean(cold.y_true[-10_000:])
+    assert shift == pytest.approx(4e-3 * 0.6e-6 * 10.0, rel=0.1)
+
+
+def test_floor_vibration_is_an_output_disturbance_rejected_at_low_frequency():
+    n = 40_000
+    quiet = SingleAxisTwin(seed=1, fidelity="linear", noise=False).run_closed_loop(np.zeros(n))
+    shaky = SingleAxisTwin(seed=1, fidelity="linear", noise=False, floor_vibration_rms=50e-9).run_closed_loop(np.zeros(n))
+    d = shaky.y[n // 4:] - quiet.y[n // 4:]
+    # the loop follows the measured (disturbed) output towards the reference: the remaining
+    # measured disturbance is S d, well below the 50 nm band-limited (1-100 Hz) input
+    assert 0 < np.std(d) < 50e-9
+
+
+def test_sub_steps_converge():
+    """The nonlinear terms held over one 100 us sample vs re-evaluated on 4 sub-steps."""
+    r = _sine(15_000)
+    a = SingleAxisTwin(seed=0, noise=False, n_sub=1).run_closed_loop(r)
+    b = SingleAxisTwin(seed=0, noise=False, n_sub=4).run_closed_loop(r)
+    assert np.max(np.abs(a.y_true - b.y_true)) < 1e-3 * np.max(np.abs(a.error[-5000:]))

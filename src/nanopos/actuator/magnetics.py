@@ -245,3 +245,108 @@ def magnet_field_peak_iron(geometry: MMAGeometry, mesh: str | float = "coarse") 
     m = _build_mesh(g, mesh_size(g, mesh), magnet_centers=(0.0,))
     b, psi = _solve(g, m, g.iron_relative_permeability, 1.0, 0.0, 0.0)
     return _peak_iron_b(g, b, psi)
+
+
+# ---------------------------------------------------------------- radial stiffness (Fourier mode m = 1)
+def _outer_dofs(basis, mesh):
+    rmax, zmax, zmin = mesh.p[0].max(), mesh.p[1].max(), mesh.p[1].min()
+    tol = 1e-9
+    return basis.get_dofs(lambda x: (x[0] > rmax - tol) | (x[1] > zmax - tol) | (x[1] < zmin + tol)).all()
+
+
+def _scalar_solve(g: MMAGeometry, mesh, iron_mu_r: float, mode: int, load=None, magnet_center: float = 0.0):
+    """Magnetic scalar potential phi [A] (H = -grad phi) of Fourier mode ``mode`` in (r, z).
+
+    Weak form of div(mu grad phi) = div(mu0 M) for phi(r, z) cos(m theta):
+    c_m int mu (grad u . grad v + m^2 u v / r^2) r dr dz = load(v), c_0 = 2 pi, c_1 = pi.
+    ``mode=0``: load = 2 pi B_r int_magnet dv/dz r dr dz (magnet at ``magnet_center``).
+    ``mode=1``: ``load`` is a callable basis -> vector (point loads).
+    """
+    from skfem import Basis, BilinearForm, ElementTriP2, LinearForm, condense, solve
+    from skfem.helpers import dot, grad
+
+    basis = Basis(mesh, ElementTriP2(), intorder=4)
+    m2 = float(mode) ** 2
+    cm = 2 * math.pi if mode == 0 else math.pi
+
+    @BilinearForm
+    def a(u, v, w):
+        nu, _, _ = _materials(g, iron_mu_r, w.x, None)
+        mu = 1.0 / nu
+        return cm * mu * (dot(grad(u), grad(v)) + m2 * u * v / w.x[0] ** 2) * w.x[0]
+
+    A = a.assemble(basis)
+    if mode == 0:
+        @LinearForm
+        def rhs(v, w):
+            _, _, mag = _materials(g, iron_mu_r, w.x, magnet_center)
+            return 2 * math.pi * g.remanence * mag * grad(v)[1] * w.x[0]
+
+        b = rhs.assemble(basis)
+        D = _outer_dofs(basis, mesh)
+    else:
+        b = load(basis)
+        D = basis.get_dofs().all()
+    return basis, solve(*condense(A, b, D=D))
+
+
+def _corner_loads(g: MMAGeometry, zc: float = 0.0):
+    zt, zb = zc + g.magnet_length / 2, zc - g.magnet_length / 2
+    pts = np.array([[g.magnet_radius, g.magnet_radius], [zt, zb]])
+    c = g.remanence * math.pi * g.magnet_radius
+
+    def load(basis):
+        P = basis.probes(pts).tocsr()
+        return c * np.asarray((P[0] - P[1]).toarray()).ravel()
+
+    return load, pts, c
+
+
+def magnet_energy(geometry: MMAGeometry, magnet_center: float, mesh: str | float = "coarse") -> float:
+    """Interaction energy [J] of the magnet with the back iron, U = 1/2 b A^-1 b (iron minus iron-free).
+
+    Scalar-potential (m = 0) form; -dU/dx is the reluctance force F0 (a check of the formulation).
+    """
+    g = geometry
+    m = _build_mesh(g, mesh_size(g, mesh), magnet_centers=(magnet_center,))
+    out = []
+    for mu in (g.iron_relative_permeability, 1.0):
+        basis, phi = _scalar_solve(g, m, mu, 0, magnet_center=magnet_center)
+        from skfem import LinearForm
+        from skfem.helpers import grad
+
+        @LinearForm
+        def rhs(v, w):
+            _, _, mag = _materials(g, mu, w.x, magnet_center)
+            return 2 * math.pi * g.remanence * mag * grad(v)[1] * w.x[0]
+
+        out.append(0.5 * float(rhs.assemble(basis) @ phi))
+    return out[0] - out[1]
+
+
+def radial_stiffness_fe(geometry: MMAGeometry, mesh: str | float = "coarse") -> float:
+    """Radial stiffness k_r = d^2U/de^2 [N/m] of the centred magnet (negative: destabilising).
+
+    Second-order perturbation of U = 1/2 b A^-1 b for a lateral magnet offset e (rigid magnet,
+    mu_r = 1, linear iron): the offset adds a cos(theta) (m = 1) source at the magnet's side,
+    b_1(v) = B_r pi r_m [v(r_m, z_t) - v(r_m, z_b)], and an m = 0 second-order source whose
+    action on the axisymmetric solution is b_2(phi_0) = B_r (pi r_m / 2) [d_r phi_0(r_m, z_t) -
+    d_r phi_0(r_m, z_b)].  k_r = b_1(A_1^-1 b_1) + 2 b_2(phi_0), iron minus iron-free on the same
+    mesh (the free-space value is zero by translation invariance; the subtraction removes the
+    singular self terms).  A 3-D result from two 2-D solves; cross-checked against
+    magpylib-material-response in tests/design.
+    """
+    g = geometry
+    m = _build_mesh(g, mesh_size(g, mesh), magnet_centers=(0.0,))
+    load, pts, c = _corner_loads(g)
+    h = 1e-3 * g.magnet_radius
+    total = []
+    for mu in (g.iron_relative_permeability, 1.0):
+        b1, phi1 = _scalar_solve(g, m, mu, 1, load=load)
+        P = b1.probes(pts)
+        k1 = c * float((P @ phi1)[0] - (P @ phi1)[1])
+        b0, phi0 = _scalar_solve(g, m, mu, 0)
+        dr = (_probe(b0, phi0, pts[0] + h, pts[1]) - _probe(b0, phi0, pts[0] - h, pts[1])) / (2 * h)
+        k2 = g.remanence * (math.pi * g.magnet_radius / 2) * float(dr[0] - dr[1])
+        total.append(k1 + 2 * k2)
+    return total[0] - total[1]

@@ -30,20 +30,29 @@ def fig_beta_scaling(alphas, actuator_constant, sqrt_mass, beta_line, fe_points=
     return fig
 
 
-def fig_beta_map(radius, thickness, beta, design=None, optimum=None) -> Figure:
-    """Fig. 2.6 analog: beta [sqrt(Hz)] over magnet radius and coil thickness [mm]."""
-    fig = Figure(figsize=(6, 4.2))
-    ax = fig.add_subplot()
-    cs = ax.contourf(np.asarray(radius) * 1e3, np.asarray(thickness) * 1e3, beta, levels=20)
-    ax.contour(np.asarray(radius) * 1e3, np.asarray(thickness) * 1e3, beta, levels=10, colors="k", linewidths=0.4)
-    fig.colorbar(cs, ax=ax, label="beta [sqrt(Hz)] (lumped, Eq. 2.6)")
-    if design is not None:
-        ax.plot(design[0] * 1e3, design[1] * 1e3, "w*", ms=12, label="thesis design (12.7, 15 mm)")
-    if optimum is not None:
-        ax.plot(optimum[0] * 1e3, optimum[1] * 1e3, "r^", ms=9, label="constrained optimum")
-    ax.set_xlabel("magnet radius r_m [mm]")
-    ax.set_ylabel("coil thickness t_c [mm]")
-    ax.legend(fontsize=7, loc="upper right")
+def fig_beta_map(radius, thickness, beta, design=None, optimum=None, fe=None) -> Figure:
+    """Fig. 2.6 analog: beta [sqrt(Hz)] over magnet radius and coil thickness [mm].
+
+    ``fe=(radius, thickness, beta)`` adds a second panel with the FE-evaluated map.
+    """
+    fig = Figure(figsize=(11 if fe is not None else 6, 4.2))
+    axes = fig.subplots(1, 2 if fe is not None else 1)
+    axes = np.atleast_1d(axes)
+    panels = [(radius, thickness, beta, "beta [sqrt(Hz)] (lumped, Eq. 2.6)", optimum)]
+    if fe is not None:
+        panels.append((fe[0], fe[1], fe[2], "beta [sqrt(Hz)] (axisymmetric FE, fill 0.63)", None))
+    for ax, (r, t, b, label, opt) in zip(axes, panels):
+        cs = ax.contourf(np.asarray(r) * 1e3, np.asarray(t) * 1e3, b, levels=20)
+        ax.contour(np.asarray(r) * 1e3, np.asarray(t) * 1e3, b, levels=10, colors="k", linewidths=0.4)
+        fig.colorbar(cs, ax=ax, label=label)
+        if design is not None:
+            ax.plot(design[0] * 1e3, design[1] * 1e3, "w*", ms=12, label="thesis design (12.7, 15 mm)")
+        if opt is not None:
+            ax.plot(opt[0] * 1e3, opt[1] * 1e3, "r^", ms=9, label="constrained optimum (lumped)")
+        ax.set_xlabel("magnet radius r_m [mm]")
+        ax.set_ylabel("coil thickness t_c [mm]")
+        ax.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
     return fig
 
 

@@ -292,3 +292,31 @@ def mma_force_profile(source: str | None = None, geometry: MMAGeometry | None = 
                                "f0": "FE curve (thesis Fig. 2.8 has no stated number)",
                                "resistance": "Table 2.1 (measured)", "inductance": "Table 2.1",
                                "moving_mass": "Table 2.1"})
+
+
+def beta_map_fe(magnet_radius, coil_thickness, geometry: MMAGeometry | None = None, copper_fill: float | None = None,
+                resistivity: float | None = None, mesh: str | float = "coarse"):
+    """FE beta [sqrt(Hz)] on a grid of magnet radius x coil thickness [m] (Fig. 2.6 analog).
+
+    Everything else as ``geometry`` (default: thesis design).  K_t(0) from one coil solve per
+    point; R from the coil model; m_a the magnet mass.  beta does not depend on the wire
+    diameter (K_t ~ N, R ~ N), so a nominal wire is used.  Shape (len(thickness), len(radius)).
+    """
+    from dataclasses import replace
+
+    ps = _params.load("mma")
+    g0 = geometry or MMAGeometry.from_params(ps)
+    f = ps.value("copper_fill") if copper_fill is None else float(copper_fill)
+    rho = ps.value("copper_resistivity") if resistivity is None else float(resistivity)
+    d = ps.value("wire_diameter")
+    rr = np.atleast_1d(np.asarray(magnet_radius, dtype=float))
+    tt = np.atleast_1d(np.asarray(coil_thickness, dtype=float))
+    out = np.empty((tt.size, rr.size))
+    for i, t in enumerate(tt):  # one FE solve per design point
+        for j, r in enumerate(rr):
+            g = replace(g0, magnet_radius=float(r), coil_thickness=float(t))
+            N = float(_coil.coil_turns(d, g.coil_thickness, g.coil_length, f))
+            R = float(_coil.coil_resistance(N, d, g.coil_inner_radius, g.coil_thickness, 2, rho))
+            kt = float(_mag.coil_solve(g, N, x=[0.0], mesh=mesh).force_constant[0])
+            out[i, j] = kt / math.sqrt(R * g.magnet_mass)
+    return out

@@ -1,6 +1,12 @@
 """Negative radial (off-axis) stiffness of the magnet in the back iron, §2.3.3 (3-D effect).
 
-The axisymmetric FE cannot give it, so this uses magpylib-material-response (MMR): the
+Two engines:
+
+* ``engine="fe"`` (default, about a second): second-order perturbation of the magnet/iron
+  energy with a Fourier-mode (m = 1) scalar-potential FE solve in the (r, z) plane,
+  :func:`nanopos.actuator.magnetics.radial_stiffness_fe`;
+* ``engine="mmr"`` (minutes, cached): a genuinely 3-D moment method,
+  magpylib-material-response (MMR): the
 back-iron tube is meshed into cylinder-segment cells of susceptibility chi = mu_r - 1, the
 magnet (polarisation B_r along z) polarises them (``apply_demag``, the magnet itself kept
 rigid, chi = 0), and magpylib-force integrates the force of the polarised iron on the
@@ -61,10 +67,15 @@ def mmr_force(geometry: MMAGeometry, position=(0.0, 0.0, 0.0), cells=DEFAULT_CEL
         except (OSError, ValueError, KeyError):
             pass
     import magpylib as magpy
-    import magpylib_material_response as mmr
-    from magpylib_force import getFT
-    from magpylib_material_response.demag import apply_demag
-    from magpylib_material_response.meshing import mesh_Cylinder
+
+    try:
+        import magpylib_material_response as mmr
+        from magpylib_force import getFT
+        from magpylib_material_response.demag import apply_demag
+        from magpylib_material_response.meshing import mesh_Cylinder
+    except ImportError:
+        raise NanoposError("the radial stiffness needs magpylib-material-response and magpylib-force "
+                           "(pip install 'nanopos[test]')") from None
 
     mmr.disable_logging()
     t0 = time.perf_counter()
@@ -91,8 +102,18 @@ def mmr_force(geometry: MMAGeometry, position=(0.0, 0.0, 0.0), cells=DEFAULT_CEL
 
 
 def radial_stiffness(geometry: MMAGeometry, offset: float = 0.5e-3, cells=DEFAULT_CELLS, magnet_cells: int = 200,
-                     use_cache: bool = True) -> float:
-    """Radial stiffness k_r = -F_x(offset)/offset [N/m] of the centred magnet (negative: unstable)."""
+                     use_cache: bool = True, engine: str = "mmr", mesh: str | float = "coarse") -> float:
+    """Radial stiffness [N/m] of the centred magnet (negative: destabilising).
+
+    ``engine="mmr"``: k_r = -F_x(offset)/offset from magpylib-material-response (``cells``,
+    ``magnet_cells``); ``engine="fe"``: the m = 1 FE perturbation (``mesh``; ``offset`` unused).
+    """
+    if engine == "fe":
+        from nanopos.actuator.magnetics import radial_stiffness_fe
+
+        return radial_stiffness_fe(geometry, mesh)
+    if engine != "mmr":
+        raise NanoposError(f"unknown radial-stiffness engine '{engine}'; choose fe or mmr")
     if not (0 < offset < 5e-3):
         raise NanoposError("offset must be in (0, 5 mm) (metres)")
     r = mmr_force(geometry, (offset, 0.0, 0.0), cells, magnet_cells, use_cache)

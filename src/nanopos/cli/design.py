@@ -23,18 +23,30 @@ _PLOT_HELP = "Write a figure to FILE (.png, .pdf or .svg)."
 _FORCE_HELP = "Overwrite an existing --plot file."
 
 
-def _save_plot(fig, path: Path | None, force: bool) -> None:
+def _check_plot(path: Path | None, force: bool) -> None:
+    """Validate a --plot target before any computation."""
     if path is None:
         return
     if path.suffix.lower() not in (".png", ".pdf", ".svg"):
         raise NanoposError(f"--plot {path}: unsupported extension '{path.suffix}'; use .png, .pdf or .svg")
     if path.exists() and not force:
         raise NanoposError(f"--plot {path} exists; pass --force to overwrite it")
+    if path.exists() and path.is_dir():
+        raise NanoposError(f"--plot {path} is a folder; give a file name")
+
+
+def _save_plot(fig, path: Path | None, force: bool) -> None:
+    if path is None:
+        return
+    _check_plot(path, force)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
     os.close(fd)
     try:
         fig.savefig(tmp, dpi=120, bbox_inches="tight")
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -65,13 +77,16 @@ def mma_cmd(
     power: Optional[float] = typer.Option(None, help="Power limit [W] (thesis 20; refused above the driver rating)."),
     voltage: Optional[float] = typer.Option(None, help="Supply voltage limit [V] (thesis 25)."),
     mesh: str = typer.Option("coarse", help="FE mesh preset: coarse, medium or fine."),
-    radial: bool = typer.Option(False, "--radial", help="Also compute the negative radial stiffness with "
-                                "magpylib-material-response (slow: about a minute; cached)."),
+    radial: bool = typer.Option(False, "--radial", help="Also compute the negative radial stiffness "
+                                "(see --radial-engine)."),
+    radial_engine: str = typer.Option("fe", help="Radial stiffness engine: fe (m = 1 Fourier-mode FE, about a "
+                                      "second) or mmr (magpylib-material-response 3-D, minutes, cached)."),
     json_out: bool = typer.Option(False, "--json", help="Print the results as JSON (SI units)."),
     plot: Optional[Path] = typer.Option(None, "--plot", metavar="FILE", help=_PLOT_HELP + " K_t(x) and F0(x)."),
     force: bool = typer.Option(False, "--force", help=_FORCE_HELP),
 ) -> None:
     """Evaluate a moving magnet actuator: FE force-stroke profile, K_t/sqrt(R), beta, coil, limits."""
+    _check_plot(plot, force)
     from nanopos.actuator import MMAGeometry, mma_design
 
     over = {k: v for k, v in dict(magnet_radius=magnet_radius, magnet_length=magnet_length,
@@ -86,7 +101,8 @@ def mma_cmd(
     if radial:
         from nanopos.actuator.radial import radial_stiffness
 
-        out["radial_stiffness"] = radial_stiffness(g)
+        out["radial_stiffness"] = radial_stiffness(g, engine=radial_engine, mesh=mesh)
+        out["radial_stiffness_engine"] = radial_engine
     if json_out:
         emit_json(out)
     else:
@@ -104,7 +120,7 @@ def mma_cmd(
                 ("reluctance force at +stroke", f"{d.reluctance_force_at_stroke:.3f} N"),
                 ("peak back-iron |B| (bound)", f"{d.peak_iron_flux_density:.3f} T")]
         if radial:
-            rows.append(("radial stiffness (MMR)", f"{out['radial_stiffness']/1e3:.3f} N/mm"))
+            rows.append((f"radial stiffness ({radial_engine})", f"{out['radial_stiffness']/1e3:.3f} N/mm"))
         _print_table(rows)
         for w in d.warnings:
             typer.echo(f"warning: {w}", err=True)
@@ -129,6 +145,7 @@ def proportions_cmd(
     force: bool = typer.Option(False, "--force", help=_FORCE_HELP),
 ) -> None:
     """Best magnet radius / coil thickness / coil length for beta (lumped Eq. 2.6) under Eqs. (2.10)-(2.11)."""
+    _check_plot(plot, force)
     from nanopos.actuator import mma as lm
 
     opt = lm.optimise_proportions(stroke=stroke, coil_separation=coil_separation, magnet_length=magnet_length,
@@ -170,6 +187,7 @@ def tradeoff_cmd(
     force: bool = typer.Option(False, "--force", help=_FORCE_HELP),
 ) -> None:
     """Eq. (2.9): the highest natural frequency an MMA stage can have, and the inverse questions."""
+    _check_plot(plot, force)
     from nanopos.actuator import tradeoff as tr
 
     fn = float(tr.max_natural_frequency(beta, actuator_mass, stage_mass, power, stroke, scan_frequency,
@@ -216,6 +234,7 @@ def wire_cmd(
     force: bool = typer.Option(False, "--force", help=_FORCE_HELP),
 ) -> None:
     """Wire-gauge trade-off of current vs voltage at a fixed power (Fig. 2.9) for the thesis coil window."""
+    _check_plot(plot, force)
     from nanopos import params
     from nanopos.actuator import coil
     from nanopos.actuator.geometry import MMAGeometry
@@ -298,12 +317,16 @@ def thermal_cmd(
     tms: bool = typer.Option(True, "--tms/--no-tms", help="With or without the thermal management system."),
     power: float = typer.Option(20.0, help="Coil power [W] (thesis 20)."),
     hours: float = typer.Option(4.0, help="Duration [h] (thesis 4)."),
+    design_target: str = typer.Option("bobbin", help="Node held at room temperature in steady state by the "
+                                      "heat-pipe sizing: bobbin (the thesis' rule), coil, housing, magnet, frame, "
+                                      "stage."),
     json_out: bool = typer.Option(False, "--json", help="Print final and peak rises as JSON (kelvin)."),
     plot: Optional[Path] = typer.Option(None, "--plot", metavar="FILE", help=_PLOT_HELP +
                                         " Fig. 2.18 analog (both cases)."),
     force: bool = typer.Option(False, "--force", help=_FORCE_HELP),
 ) -> None:
     """Lumped thermal network of coil, bobbin, housing, heat pipes, ice packs and stage (Fig. 2.18)."""
+    _check_plot(plot, force)
     from nanopos import params
     from nanopos.thermal import encoder_expansion, tms_run
 
@@ -311,7 +334,7 @@ def thermal_cmd(
         raise NanoposError(f"--hours must be in (0, 48], got {hours:g}")
     if power > 20.0:
         raise NanoposError(f"power {power:g} W is above the driver rating of 20 W (by {power - 20:g} W)")
-    r = tms_run(tms, duration=hours * 3600, power=power)
+    r = tms_run(tms, duration=hours * 3600, power=power, design_target=design_target)
     names = r["names"]
     ps = params.load("thermal")
     res = {"with_tms": tms, "power": power, "duration": hours * 3600,
@@ -332,6 +355,6 @@ def thermal_cmd(
     if plot is not None:
         from nanopos.actuator.plots import fig_thermal
 
-        a = tms_run(True, duration=hours * 3600, power=power)
+        a = tms_run(True, duration=hours * 3600, power=power, design_target=design_target)
         b = tms_run(False, duration=hours * 3600, power=power)
         _save_plot(fig_thermal(a["t"], a["rise"], b["rise"], names), plot, force)

@@ -23,11 +23,11 @@ app = typer.Typer(
 )
 
 MECH_HELP = "mech1, mech2, xy, or a TOML file describing a mechanism."
-YOP_HELP = ("Operating point [m]: value of the description's operating-point output (Y of the motion stage "
+YOP_HELP = ("Operating point \\[m]: value of the description's operating-point output (Y of the motion stage "
             "for the bundled mechanisms). Default: the description's value (5e-3 for mech1/mech2, 0 for xy).")
 MASS_HELP = "Stage mass deviation, STAGE=PERCENT (Eq. 4.18), repeatable, e.g. --mass-dev 2=10."
 STIFF_HELP = "PFM or DPFM stiffness deviation, NAME=PERCENT, repeatable, e.g. --stiffness-dev A1=2."
-BAND_HELP = "Frequency band LO,HI [Hz] in which NMP complex pairs are counted (default 100,200)."
+BAND_HELP = "Frequency band LO,HI \\[Hz] in which NMP complex pairs are counted (default 100,200)."
 
 
 def _band(text: str) -> tuple[float, float]:
@@ -40,14 +40,28 @@ def _band(text: str) -> tuple[float, float]:
     return lo, hi
 
 
-def _model(mech: str, y_op, mass_dev, stiffness_dev, thickness, geometric):
-    from nanopos.flexure import analysis as A
+MODEL_HELP = ("PFM axial relation: 'simplified' (rigid, Eq. 4.4, the thesis' choice) or 'full' "
+              "(elastic + elastokinematic compliance, Eq. 4.2). Default: the description's.")
+
+
+def _description(mech: str, thickness, model):
+    from nanopos.flexure import library as L
 
     if thickness is not None and not (math.isfinite(thickness) and thickness > 0):
         raise NanoposError(f"--thickness must be a positive length in metres, got {thickness}")
-    return A.model(mech, y_op=y_op, mass_dev=parse_assignments(mass_dev, "STAGE=PERCENT"),
-                   stiffness_dev=parse_assignments(stiffness_dev, "NAME=PERCENT"), geometric=geometric,
-                   thickness=thickness)
+    desc = L.description(mech, thickness)
+    if model is not None:
+        if model not in ("simplified", "full"):
+            raise NanoposError(f"--model must be 'simplified' or 'full', got '{model}'")
+        desc["model"] = model
+    return desc
+
+
+def _model(mech: str, y_op, mass_dev, stiffness_dev, thickness, geometric, model=None):
+    from nanopos.flexure import analysis as A
+
+    return A.model(_description(mech, thickness, model), y_op=y_op, mass_dev=parse_assignments(mass_dev, "STAGE=PERCENT"),
+                   stiffness_dev=parse_assignments(stiffness_dev, "NAME=PERCENT"), geometric=geometric)
 
 
 def _common_json(fm, y_op):
@@ -61,15 +75,16 @@ def modes(
     y_op: Optional[float] = typer.Option(None, "--y-op", metavar="METRES", help=YOP_HELP),
     mass_dev: Optional[List[str]] = typer.Option(None, "--mass-dev", metavar="STAGE=PERCENT", help=MASS_HELP),
     stiffness_dev: Optional[List[str]] = typer.Option(None, "--stiffness-dev", metavar="NAME=PERCENT", help=STIFF_HELP),
-    thickness: Optional[float] = typer.Option(None, "--thickness", metavar="METRES", help="Override the beam thickness T [m]."),
+    thickness: Optional[float] = typer.Option(None, "--thickness", metavar="METRES", help="Override the beam thickness T \\[m]."),
+    model: Optional[str] = typer.Option(None, "--model", metavar="simplified|full", help=MODEL_HELP),
     no_geometric: bool = typer.Option(False, "--no-geometric", help="Drop the geometric-stiffness terms of the axial loads."),
     plot: Optional[Path] = typer.Option(None, "--plot", metavar="FILE", help="Draw the mode shapes (stages moving) to FILE (png/pdf/svg)."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON."),
 ) -> None:
-    """Natural frequencies [Hz] and mode shapes of the linearised mechanism (Figs. 4.8, 4.10)."""
+    """Natural frequencies \\[Hz] and mode shapes of the linearised mechanism (Figs. 4.8, 4.10)."""
     from nanopos.flexure import analysis as A
 
-    fm = _model(mechanism, y_op, mass_dev, stiffness_dev, thickness, not no_geometric)
+    fm = _model(mechanism, y_op, mass_dev, stiffness_dev, thickness, not no_geometric, model)
     f, phi = A.modes(fm.lin)
     shapes = A.mode_shapes_stage(fm.lin, phi)[0]
     names = fm.mech.coord_names()
@@ -98,7 +113,8 @@ def zeros(
     band: str = typer.Option("100,200", "--band", metavar="LO,HI", help=BAND_HELP),
     input: Optional[str] = typer.Option(None, "--input", help="Input name (default: the first, e.g. P or Fx)."),
     output: Optional[str] = typer.Option(None, "--output", help="Output name (default: the first, e.g. X1)."),
-    thickness: Optional[float] = typer.Option(None, "--thickness", metavar="METRES", help="Override the beam thickness T [m]."),
+    thickness: Optional[float] = typer.Option(None, "--thickness", metavar="METRES", help="Override the beam thickness T \\[m]."),
+    model: Optional[str] = typer.Option(None, "--model", metavar="simplified|full", help=MODEL_HELP),
     no_geometric: bool = typer.Option(False, "--no-geometric", help="Drop the geometric-stiffness terms."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON: zeros, nmp_pairs, nmp_margin, damping_to_min_phase."),
 ) -> None:
@@ -106,7 +122,7 @@ def zeros(
     from nanopos.flexure import analysis as A
 
     lo_hi = _band(band)
-    fm = _model(mechanism, y_op, mass_dev, stiffness_dev, thickness, not no_geometric)
+    fm = _model(mechanism, y_op, mass_dev, stiffness_dev, thickness, not no_geometric, model)
     b, c = fm.siso(input, output)
     mu = A.zeros_mu(fm.lin, b, c)
     nmp = A.nmp_summary(mu, lo_hi)
@@ -151,21 +167,22 @@ def _finite(x: float):
 def bode(
     mechanism: str = typer.Argument(..., help=MECH_HELP),
     y_op: Optional[List[float]] = typer.Option(None, "--y-op", metavar="METRES",
-                                               help="Operating point(s) [m], repeatable: one curve each."),
+                                               help="Operating point(s) \\[m], repeatable: one curve each."),
     mass_dev: Optional[List[str]] = typer.Option(None, "--mass-dev", metavar="STAGE=PERCENT", help=MASS_HELP),
     stiffness_dev: Optional[List[str]] = typer.Option(None, "--stiffness-dev", metavar="NAME=PERCENT", help=STIFF_HELP),
-    fmin: float = typer.Option(5.0, "--fmin", help="Lowest frequency [Hz]."),
-    fmax: float = typer.Option(300.0, "--fmax", help="Highest frequency [Hz]."),
+    fmin: float = typer.Option(5.0, "--fmin", help="Lowest frequency \\[Hz]."),
+    fmax: float = typer.Option(300.0, "--fmax", help="Highest frequency \\[Hz]."),
     points: int = typer.Option(2000, "--points", help="Number of frequencies (log spaced)."),
     zeta: float = typer.Option(1e-3, "--zeta", help="Stiffness-proportional damping as a damping ratio at 150 Hz "
                                "(the thesis uses an 'infinitesimal' amount)."),
     input: Optional[str] = typer.Option(None, "--input", help="Input name."),
     output: Optional[str] = typer.Option(None, "--output", help="Output name."),
-    thickness: Optional[float] = typer.Option(None, "--thickness", metavar="METRES", help="Override the beam thickness T [m]."),
+    thickness: Optional[float] = typer.Option(None, "--thickness", metavar="METRES", help="Override the beam thickness T \\[m]."),
+    model: Optional[str] = typer.Option(None, "--model", metavar="simplified|full", help=MODEL_HELP),
     plot: Optional[Path] = typer.Option(None, "--plot", metavar="FILE", help="Write the Bode plot to FILE."),
-    as_json: bool = typer.Option(False, "--json", help="Print JSON (frequency, magnitude [m/N], phase [deg])."),
+    as_json: bool = typer.Option(False, "--json", help="Print JSON (frequency, magnitude \\[m/N], phase \\[deg])."),
 ) -> None:
-    """Frequency response of G(s) [m/N] over operating points (Figs. 4.7, 4.11, 4.15, 4.16)."""
+    """Frequency response of G(s) \\[m/N] over operating points (Figs. 4.7, 4.11, 4.15, 4.16)."""
     from nanopos.flexure import analysis as A
 
     if not (0 < fmin < fmax) or points < 2:
@@ -177,7 +194,7 @@ def bode(
     beta = 2 * zeta / (2 * np.pi * 150.0)
     curves = []
     for y in ys:
-        fm = _model(mechanism, y, mass_dev, stiffness_dev, thickness, True)
+        fm = _model(mechanism, y, mass_dev, stiffness_dev, thickness, True, model)
         b, c = fm.siso(input, output)
         H = A.frequency_response(fm.lin, b, c, f, beta=beta)[0]
         ph = np.unwrap(np.angle(H)) * 180 / np.pi
@@ -200,14 +217,15 @@ def bode(
 @app.command("nmp-check")
 def nmp_check(
     mechanism: str = typer.Argument(..., help=MECH_HELP),
-    y_max: float = typer.Option(5e-3, "--y-max", metavar="METRES", help="Check operating points in [-Y_MAX, Y_MAX] [m]."),
+    y_max: float = typer.Option(5e-3, "--y-max", metavar="METRES", help="Check operating points in \\[-Y_MAX, Y_MAX] \\[m]."),
     points: int = typer.Option(41, "--points", help="Number of operating points."),
     mass_dev: Optional[List[str]] = typer.Option(None, "--mass-dev", metavar="STAGE=PERCENT", help=MASS_HELP),
     stiffness_dev: Optional[List[str]] = typer.Option(None, "--stiffness-dev", metavar="NAME=PERCENT", help=STIFF_HELP),
     band: str = typer.Option("100,200", "--band", metavar="LO,HI", help=BAND_HELP),
     input: Optional[str] = typer.Option(None, "--input", help="Input name."),
     output: Optional[str] = typer.Option(None, "--output", help="Output name."),
-    thickness: Optional[float] = typer.Option(None, "--thickness", metavar="METRES", help="Override the beam thickness T [m]."),
+    thickness: Optional[float] = typer.Option(None, "--thickness", metavar="METRES", help="Override the beam thickness T \\[m]."),
+    model: Optional[str] = typer.Option(None, "--model", metavar="simplified|full", help=MODEL_HELP),
     as_json: bool = typer.Option(False, "--json", help="Print JSON."),
 ) -> None:
     """Design check: is G(s) minimum phase over the whole operating range? (§4.5, Fig. 4.16)
@@ -221,7 +239,7 @@ def nmp_check(
     if not (math.isfinite(y_max) and y_max > 0) or points < 2:
         raise NanoposError("--y-max must be a positive length [m] and --points >= 2")
     lo_hi = _band(band)
-    mech = Mm.build(L.description(mechanism, thickness))
+    mech = Mm.build(_description(mechanism, thickness, model))
     cm = Mm.compile_mechanism(mech)
     ys = np.linspace(-y_max, y_max, points)
     mf = np.repeat(Mm.mass_factors(mech, parse_assignments(mass_dev, "STAGE=PERCENT"))[None], points, 0)
@@ -257,13 +275,14 @@ def montecarlo(
     out: Path = typer.Option(..., "--out", metavar="FILE.h5", help="HDF5 results file (reopen with nanopos.flexure.montecarlo.load)."),
     samples: int = typer.Option(200, "--samples", help="Random asymmetry draws per operating point."),
     grid: int = typer.Option(5, "--grid", help="Operating points per axis over the workspace (grid x grid for xy)."),
-    y_max: float = typer.Option(5e-3, "--range", metavar="METRES", help="Half range of the workspace [m]."),
+    y_max: float = typer.Option(5e-3, "--range", metavar="METRES", help="Half range of the workspace \\[m]."),
     mass_tol: float = typer.Option(5.0, "--mass-tol", metavar="PERCENT", help="Mass tolerance: uniform +-PERCENT per stage."),
     stiffness_tol: float = typer.Option(2.0, "--stiffness-tol", metavar="PERCENT", help="Stiffness tolerance: uniform +-PERCENT per PFM."),
     mass_dev: Optional[List[str]] = typer.Option(None, "--mass-dev", metavar="STAGE=PERCENT", help="Intentional mass offsets added to every draw."),
     band: str = typer.Option("100,200", "--band", metavar="LO,HI", help=BAND_HELP),
     seed: int = typer.Option(0, "--seed", help="Random seed."),
-    workers: int = typer.Option(2, "--workers", help="Workers of the local dask cluster."),
+    workers: int = typer.Option(2, "--workers", help="Workers of the local dask cluster (0: run in this process, no dask)."),
+    model: Optional[str] = typer.Option(None, "--model", metavar="simplified|full", help=MODEL_HELP),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", metavar="ADDRESS", help="Use an existing dask scheduler (tcp://host:port)."),
     chunk: int = typer.Option(500, "--chunk", help="Models per task (one batched eigen-problem each)."),
     force: bool = typer.Option(False, "--force", help="Overwrite FILE if it exists."),
@@ -272,7 +291,9 @@ def montecarlo(
     """Random asymmetry x operating points -> probability of NMP zeros over the workspace (dask)."""
     from nanopos.flexure import montecarlo as mc
 
-    spec = mc.MonteCarloSpec(mechanism=mechanism, samples=samples, grid=grid, half_range=y_max,
+    if workers < 0:
+        raise NanoposError("--workers must be >= 0")
+    spec = mc.MonteCarloSpec(mechanism=_description(mechanism, None, model), samples=samples, grid=grid, half_range=y_max,
                              mass_tol_pct=mass_tol, stiffness_tol_pct=stiffness_tol,
                              mass_offset_pct=parse_assignments(mass_dev, "STAGE=PERCENT"),
                              band_hz=_band(band), seed=seed, chunk=chunk)

@@ -50,6 +50,7 @@ class Sweep(str, Enum):
 
 
 class Weights(str, Enum):
+    auto = "auto"
     relative = "relative"
     uniform = "uniform"
     variance = "variance"
@@ -186,11 +187,14 @@ def identify(
     method: Method = typer.Option(Method.sk, "--method",
                                   help="sk: Levy + Sanathanan-Koerner (invfreqs-like); aaa: scipy AAA poles; "
                                        "best: both, keep the lower error."),
-    weights: Weights = typer.Option(Weights.relative, "--weights", help="Fit weights (relative = 1/|H|^2)."),
+    weights: Weights = typer.Option(Weights.auto, "--weights",
+                                    help="Fit weights: relative = 1/|H|^2, variance = 1/var(H) (periodic estimator), "
+                                         "auto = variance when known, else relative."),
     f_min: float = typer.Option(1.0, "--f-min", metavar="HZ", help="Lowest frequency used [Hz]."),
     f_max: float = typer.Option(1000.0, "--f-max", metavar="HZ", help="Highest frequency used [Hz]."),
-    per_decade: int = typer.Option(50, "--per-decade", metavar="N",
-                                   help="Average the FRF into N log-spaced bins per decade before fitting (0: off)."),
+    per_decade: int = typer.Option(0, "--per-decade", metavar="N",
+                                   help="Average the FRF into N log-spaced bins per decade before fitting: faster, "
+                                        "but biases poles by a few per cent (0: off, default)."),
     bound_um: float = typer.Option(10.0, "--bound-um", metavar="UM",
                                    help="Twin: keep the stage within this displacement [um] (§3.2.1: 10)."),
     u_max: float = typer.Option(None, "--u-max", metavar="V",
@@ -198,8 +202,12 @@ def identify(
                                      "drive's 25 V / 20 W limits)."),
     sweep: Sweep = typer.Option(Sweep.logarithmic, "--sweep", help="Twin: chirp sweep law."),
     period_s: float = typer.Option(2.0, "--period-s", metavar="S", help="Twin: chirp period [s] (resolution 1/S Hz)."),
-    periods: int = typer.Option(4, "--periods", metavar="N", help="Twin: averaged chirp periods (plus one transient)."),
+    periods: int = typer.Option(None, "--periods", metavar="N",
+                                help="Twin: averaged periods, plus one transient (default 4 chirp, 10 closed loop)."),
     seed: int = typer.Option(0, "--seed", help="Twin: noise seed."),
+    closed_loop: bool = typer.Option(False, "--closed-loop",
+                                     help="Twin: identify with the loop closed (thesis controller), a multisine "
+                                          "reference and the three-point method, instead of the open-loop chirp."),
     name: str = typer.Option("fit", "--name", help="Name of the transfer function in the model TOML."),
     out: Path = typer.Option(None, "--out", metavar="FILE.toml", help="Write the fitted model (nanopos TOML)."),
     plot: Path = typer.Option(None, "--plot", metavar="FILE.png", help="Write a Bode plot of data and fit."),
@@ -240,6 +248,8 @@ def identify(
             system = on_twin.value
             setup = ex.twin_setup(system)
             nb, na = orders_t or (setup["nb"], setup["na"])
+            if periods is None:
+                periods = 10 if closed_loop else 4
             if nmp_pair is None:
                 known = setup["known"]
             design = ex.ChirpDesign(f_min=f_min, f_max=f_max, method="logarithmic" if sweep == Sweep.logarithmic
@@ -249,14 +259,22 @@ def identify(
                 raise NanoposError("--period-s must be positive and --periods at least 1")
             if not ex.twin_available():
                 raise NanoposError("the digital twin (nanopos.sim) is not available in this installation")
-            rig, rate = ex.twin_rig(system, seed)
             prior = setup["prior"]
-            say("designing the chirp", 0.05)
-            res = ex.chirp_identification(rig, rate, nb, na, design,
-                                          lambda f: np.abs(prior(2j * np.pi * np.asarray(f))), known, delay,
-                                          method.value, per_decade, weights.value, progress=say)
+            if closed_loop:
+                res = ex.identify_on_twin_closed_loop(system, seed, n_periods=periods, progress=say, f_min=f_min,
+                                                      f_max=f_max, period_s=period_s, bound_m=0.7 * bound_um * 1e-6,
+                                                      u_max=design.u_max, delay_s=delay, method=method.value)
+                what = "closed-loop multisine"
+            else:
+                rig, rate = ex.twin_rig(system, seed)
+                say("designing the chirp", 0.05)
+                res = ex.chirp_identification(rig, rate, nb, na, design,
+                                              lambda f: np.abs(prior(2j * np.pi * np.asarray(f))), known, delay,
+                                              method.value, per_decade, weights.value, progress=say)
+                what = "chirp"
             frf, fit, report = res.frf, res.fit, res.report
-            header = f"twin {system}: chirp {f_min:g}-{f_max:g} Hz, peak displacement {res.peak_displacement_m * 1e6:.2f} um"
+            header = (f"twin {system}: {what} {f_min:g}-{f_max:g} Hz, peak displacement "
+                      f"{res.peak_displacement_m * 1e6:.2f} um")
             reference_model = prior
             extra = {"twin": system, "seed": seed, "peak_displacement_m": res.peak_displacement_m,
                      "notes": res.notes}

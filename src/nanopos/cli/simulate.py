@@ -134,7 +134,7 @@ def single_axis(
     duration: float = _OPT["duration"], size: float = _OPT["size"], steps: int = _OPT["steps"],
     dwell: float = _OPT["dwell"], seed: int = _OPT["seed"], fidelity: str = _OPT["fidelity"],
     feedforward: bool = typer.Option(False, "--feedforward", help="Apply F(s) of Eq. (3.4) to the reference."),
-    bobbin: str = typer.Option("aluminium", "--bobbin", help="Bobbin material (full fidelity): aluminium or plastic."),
+    eddy: bool = typer.Option(False, "--eddy", help="Add the explicit aluminium-bobbin eddy-current shell (Fig. 2.20)."),
     thd: str = typer.Option("appendix_b", "--thd", help="Driver THD calibration: appendix_b (-87 dB) or ch3 (-90 dB)."),
     no_noise: bool = _OPT["no_noise"], delay: bool = _OPT["delay"], on_limit: str = _OPT["on_limit"],
     log: Path = _OPT["log"], no_log: bool = _OPT["no_log"], force: bool = _OPT["force"],
@@ -147,11 +147,11 @@ def single_axis(
     from nanopos.sim import SingleAxisTwin
 
     exp = _experiment(experiment, SINGLE, amplitude, frequency, periods, duration, size, steps, None, dwell)
-    twin = SingleAxisTwin(seed=seed, fidelity=fidelity, bobbin=bobbin, noise=not no_noise, feedforward=feedforward,
+    twin = SingleAxisTwin(seed=seed, fidelity=fidelity, eddy=eddy, noise=not no_noise, feedforward=feedforward,
                           delay=delay, thd=thd, on_limit=on_limit)
     result = exp.run(twin)
     attrs = {"twin": "single-axis", "fidelity": fidelity, "seed": seed, "feedforward": feedforward,
-             "bobbin": bobbin, "noise": not no_noise, "delay": delay}
+             "eddy": eddy, "noise": not no_noise, "delay": delay}
     log = None if no_log else (log or Path(f"sim-single-axis-{experiment}.h5"))
     _finish(result, "single-axis", attrs, log, force, as_json, plot)
 

@@ -5,7 +5,8 @@
   excluded from the noise.
 * THD (footnote 2): root-sum-of-squares of all harmonic components that can be
   distinguished from the noise floor, over the RMS of the fundamental; Appendix B counts
-  the harmonics up to 50 Hz (``fmax``).
+  the harmonics up to 50 Hz (``fmax``); for THD the noise floor is taken from the bins
+  outside the DC, fundamental and counted-harmonic lobes.
 
 Both are computed from a Blackman-Harris windowed periodogram: the power of a line is the
 sum over its main lobe (+-``lobe`` bins), which is exact for the window's equivalent noise
@@ -30,8 +31,9 @@ def _check(x, fs: float, f0: float) -> np.ndarray:
         raise NanoposError("record contains NaN or infinite samples")
     if not (fs > 0 and 0 < f0 < fs / 2):
         raise NanoposError(f"need fs > 0 and 0 < f0 < fs/2, got fs={fs!r} Hz, f0={f0!r} Hz")
-    if x.size / fs * f0 < 4:
-        raise NanoposError(f"record too short: {x.size / fs:.3g} s holds fewer than 4 periods of {f0:g} Hz")
+    if x.size / fs * f0 < 10:
+        raise NanoposError(f"record too short: {x.size / fs:.3g} s holds fewer than 10 periods of {f0:g} Hz "
+                           "(needed to separate the harmonics' window lobes)")
     return x
 
 
@@ -53,11 +55,10 @@ def _analyse(x, fs, f0, fmax):
     excluded |= fund
     harm_masks = []
     n = 2
-    while n * f0 < fs / 2 - _LOBE_BINS * df:
+    while n * f0 < fs / 2 - _LOBE_BINS * df and n * f0 <= fmax:
         m = _line_mask(f, n * f0, df)
         excluded |= m
-        if n * f0 <= fmax:
-            harm_masks.append((n, m))
+        harm_masks.append((n, m))
         n += 1
     noise_bins = ~excluded
     if np.count_nonzero(noise_bins) < 8:
@@ -88,7 +89,7 @@ def snr_db(x, fs: float, f0: float) -> float:
     """
     f, p, df, fund, _, noise_bins, floor, _ = _analyse(x, fs, f0, fs / 2)
     sig = p[fund].sum() - floor * fund.sum()
-    noise = float(np.mean(p[noise_bins])) * p.size
+    noise = floor * p.size
     if sig <= 0:
         raise NanoposError(f"no component at {f0:g} Hz above the noise floor")
     return float(10 * np.log10(sig / noise))

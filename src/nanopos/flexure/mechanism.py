@@ -19,8 +19,11 @@ direction and ``d = r_end - r_base`` the relative displacement:
 
 Stationarity of this energy gives Eq. (4.1) exactly: ``F = (2 a EI/L^3 - 2 i P/L) Y``;
 the load-stiffening is the curvature of the axial relation (geometric stiffness), which the
-linearisation keeps unless ``geometric_stiffness=False``.  Rotations are not modelled
-(Eq. (4.5), Theta ~ 0): every stage has the two translational DoF only.
+linearisation keeps unless ``geometric=False``.  By default every stage has the two
+translational DoF (Eq. (4.5), Theta ~ 0, as in the thesis).  With ``rotation = true`` stages
+get a third DoF (small rotations, inertia given per stage, PFMs attached at offsets): with
+``model="simplified"`` the PFM rotation is the rigid relation Theta = 0 (Eq. 4.5), with
+``model="full"`` each PFM adds its symmetric (Y, Theta) compliance from Eqs. (4.1) and (4.3).
 
 Everything below is batched: a compiled mechanism is evaluated for ``B`` parameter sets at
 once (stage mass factors, PFM stiffness factors, loads) with numpy's stacked linear algebra.
@@ -41,15 +44,17 @@ GROUND = "ground"
 
 _BEAM_KEYS = {"length", "thickness", "height", "youngs_modulus"}
 _ALLOWED = {
-    "stage": {"name", "mass", "position"},
-    "pfm": {"name", "base", "end", "beam_axis_deg", "stiffness_factor"} | _BEAM_KEYS,
-    "dpfm": {"name", "ends", "secondary", "beam_axis_deg", "stiffness_factor"} | _BEAM_KEYS,
+    "stage": {"name", "mass", "position", "inertia"},
+    "pfm": {"name", "base", "end", "beam_axis_deg", "stiffness_factor", "attach_base", "attach_end",
+            "half_spacing"} | _BEAM_KEYS,
+    "dpfm": {"name", "ends", "secondary", "beam_axis_deg", "stiffness_factor", "attach_ends",
+             "attach_secondary", "half_spacing"} | _BEAM_KEYS,
     "spring": {"name", "stages", "axis_deg", "stiffness"},
-    "roller": {"name", "stage", "free_axis_deg"},
-    "input": {"name", "stage", "axis_deg"},
-    "output": {"name", "stage", "axis_deg"},
+    "roller": {"name", "stage", "free_axis_deg", "free_rotation"},
+    "input": {"name", "stage", "axis_deg", "dof"},
+    "output": {"name", "stage", "axis_deg", "dof"},
 }
-_TOP = {"name", "description", "model", "beam", "stage", "pfm", "dpfm", "spring", "roller", "input",
+_TOP = {"name", "description", "model", "rotation", "beam", "stage", "pfm", "dpfm", "spring", "roller", "input",
         "output", "operating_point", "bcm"}
 
 
@@ -73,6 +78,9 @@ class PFMElement:
     height: float
     youngs_modulus: float
     stiffness_factor: float = 1.0
+    attach_base: tuple[float, float] = (0.0, 0.0)   # attachment offset on the base stage [m] (rotation only)
+    attach_end: tuple[float, float] = (0.0, 0.0)    # attachment offset on the end stage [m] (rotation only)
+    half_spacing: float = 0.0                       # W, half the beam spacing [m] (Eq. 4.3, rotation only)
 
     @property
     def stiffness_scale(self) -> float:
@@ -96,6 +104,13 @@ class Mechanism:
     bcm: Mapping[str, float] = field(default_factory=dict)
     description: str = ""
     positions: Mapping[str, tuple[float, float]] = field(default_factory=dict)  # drawing only
+    rotation: bool = False                          # 3 DoF per stage (x, y, theta)
+    inertias: tuple[float, ...] = ()                # kg m^2 per stage (rotation only)
+    roller_rotation: tuple[str, ...] = ()           # stages whose roller also blocks rotation
+
+    @property
+    def dof_per_stage(self) -> int:
+        return 3 if self.rotation else 2
 
     @property
     def stage_names(self) -> list[str]:
@@ -110,10 +125,11 @@ class Mechanism:
 
     @property
     def n_coords(self) -> int:
-        return 2 * len(self.stages)
+        return self.dof_per_stage * len(self.stages)
 
     def coord_names(self) -> list[str]:
-        return [f"{s}.{ax}" for s in self.stage_names for ax in ("x", "y")]
+        axes = ("x", "y", "theta") if self.rotation else ("x", "y")
+        return [f"{s}.{ax}" for s in self.stage_names for ax in axes]
 
     def input_index(self, name: str | None) -> int:
         return _pick(self.inputs, name, "input", self.name)
@@ -185,6 +201,10 @@ def build(description: Mapping[str, Any]) -> Mechanism:
 
     stages: list[tuple[str, float]] = []
     positions: dict[str, tuple[float, float]] = {}
+    rotation = description.get("rotation", False)
+    if not isinstance(rotation, bool):
+        raise NanoposError(f"mechanism '{name}': rotation must be true or false, got {rotation!r}")
+    inertias: list[float] = []
     for k, st in enumerate(description.get("stage", [])):
         where = f"stage #{k + 1}"
         _check_keys("stage", where, st)
@@ -197,6 +217,10 @@ def build(description: Mapping[str, Any]) -> Mechanism:
         if "mass" not in st:
             raise NanoposError(f"{where}: missing 'mass' [kg]")
         stages.append((sname, _num(where, "mass", st["mass"], positive=True)))
+        if rotation:
+            if "inertia" not in st:
+                raise NanoposError(f"{where}: 'inertia' [kg m^2] is needed when rotation = true")
+            inertias.append(_num(where, "inertia", st["inertia"], positive=True))
         if "position" in st:
             pp = st["position"]
             if not isinstance(pp, (list, tuple)) or len(pp) != 2:
@@ -227,14 +251,25 @@ def build(description: Mapping[str, Any]) -> Mechanism:
     pfms: list[PFMElement] = []
     names_seen: set[str] = set()
 
-    def add_pfm(where, nm, base, end, axis, entry):
+    def point(where, key, value):
+        if not isinstance(value, (list, tuple)) or len(value) != 2:
+            raise NanoposError(f"{where}: '{key}' must be an offset [x, y] in metres")
+        return (_num(where, key, value[0]), _num(where, key, value[1]))
+
+    def add_pfm(where, nm, base, end, axis, entry, rho_base=(0.0, 0.0), rho_end=(0.0, 0.0), w=None):
         if nm in names_seen:
             raise NanoposError(f"{where}: duplicate element name '{nm}'")
         names_seen.add(nm)
         if base == end:
             raise NanoposError(f"{where}: base and end are the same stage '{base}'")
         sf = _num(where, "stiffness_factor", entry.get("stiffness_factor", 1.0), positive=True)
-        pfms.append(PFMElement(nm, base, end, axis, stiffness_factor=sf, **beam_of(where, entry)))
+        if w is None:
+            w = _num(where, "half_spacing", entry["half_spacing"], positive=True) if "half_spacing" in entry else 0.0
+        if rotation and model == "full" and w <= 0:
+            raise NanoposError(f"{where}: 'half_spacing' W [m] is needed for the rotational compliance "
+                               "(Eq. 4.3) when rotation = true and model = 'full'")
+        pfms.append(PFMElement(nm, base, end, axis, stiffness_factor=sf, attach_base=rho_base, attach_end=rho_end,
+                               half_spacing=w, **beam_of(where, entry)))
 
     for k, e in enumerate(description.get("pfm", [])):
         where = f"pfm #{k + 1}"
@@ -244,7 +279,9 @@ def build(description: Mapping[str, Any]) -> Mechanism:
             if key not in e:
                 raise NanoposError(f"{where}: missing '{key}'")
         add_pfm(where, str(e["name"]), ref(where, "base", e["base"]), ref(where, "end", e["end"]),
-                _num(where, "beam_axis_deg", e["beam_axis_deg"]), e)
+                _num(where, "beam_axis_deg", e["beam_axis_deg"]), e,
+                point(where, "attach_base", e.get("attach_base", (0.0, 0.0))),
+                point(where, "attach_end", e.get("attach_end", (0.0, 0.0))))
 
     for k, e in enumerate(description.get("dpfm", [])):
         where = f"dpfm #{k + 1}"
@@ -265,8 +302,19 @@ def build(description: Mapping[str, Any]) -> Mechanism:
         axis = _num(where, "beam_axis_deg", e["beam_axis_deg"])
         # folded DPFM: both PFMs have their base on the secondary stage, beams pointing the
         # same way, so the two kinematic errors cancel for equal deflections (Eq. 4.9)
-        add_pfm(where, f"{e['name']}.1", sec, a, axis, e)
-        add_pfm(where, f"{e['name']}.2", sec, b, axis, e)
+        ae = e.get("attach_ends", [(0.0, 0.0), (0.0, 0.0)])
+        asec = e.get("attach_secondary", [(0.0, 0.0), (0.0, 0.0)])
+        if not (isinstance(ae, (list, tuple)) and len(ae) == 2 and isinstance(asec, (list, tuple)) and len(asec) == 2):
+            raise NanoposError(f"{where}: 'attach_ends' and 'attach_secondary' must each list two [x, y] offsets")
+        hs = e.get("half_spacing", [0.0, 0.0])
+        hs = list(hs) if isinstance(hs, (list, tuple)) else [hs, hs]
+        if len(hs) != 2:
+            raise NanoposError(f"{where}: 'half_spacing' must be one number or two (one per PFM)")
+        hs = [_num(where, "half_spacing", h, positive=True, allow_zero=True) for h in hs]
+        add_pfm(where, f"{e['name']}.1", sec, a, axis, e, point(where, "attach_secondary", asec[0]),
+                point(where, "attach_ends", ae[0]), hs[0])
+        add_pfm(where, f"{e['name']}.2", sec, b, axis, e, point(where, "attach_secondary", asec[1]),
+                point(where, "attach_ends", ae[1]), hs[1])
 
     springs = []
     for k, e in enumerate(description.get("spring", [])):
@@ -285,6 +333,7 @@ def build(description: Mapping[str, Any]) -> Mechanism:
                         _num(where, "stiffness", e["stiffness"], positive=True)))
 
     rollers = []
+    roller_rot: list[str] = []      # stages whose roller guide also blocks rotation
     for k, e in enumerate(description.get("roller", [])):
         where = f"roller #{k + 1}"
         _check_keys("roller", where, e)
@@ -294,7 +343,12 @@ def build(description: Mapping[str, Any]) -> Mechanism:
         st = ref(where, "stage", e["stage"])
         if st == GROUND:
             raise NanoposError(f"{where}: ground cannot ride on a roller")
+        fr = e.get("free_rotation", False)
+        if not isinstance(fr, bool):
+            raise NanoposError(f"{where}: 'free_rotation' must be true or false")
         rollers.append((str(e["name"]), st, _num(where, "free_axis_deg", e["free_axis_deg"])))
+        if rotation and not fr:
+            roller_rot.append(st)
 
     def ports(kind):
         out = []
@@ -302,12 +356,18 @@ def build(description: Mapping[str, Any]) -> Mechanism:
             where = f"{kind} #{k + 1}"
             _check_keys(kind, where, e)
             where = f"{kind} '{e['name']}'"
-            if "stage" not in e or "axis_deg" not in e:
+            dof = e.get("dof", "translation")
+            if dof not in ("translation", "rotation"):
+                raise NanoposError(f"{where}: 'dof' must be 'translation' or 'rotation', got {dof!r}")
+            if dof == "rotation" and not rotation:
+                raise NanoposError(f"{where}: a rotation {kind} needs rotation = true")
+            if "stage" not in e or (dof == "translation" and "axis_deg" not in e):
                 raise NanoposError(f"{where}: needs 'stage' and 'axis_deg'")
             st = ref(where, "stage", e["stage"])
             if st == GROUND:
                 raise NanoposError(f"{where}: cannot act on ground")
-            out.append((str(e["name"]), st, _num(where, "axis_deg", e["axis_deg"])))
+            ax = math.nan if dof == "rotation" else _num(where, "axis_deg", e["axis_deg"])
+            out.append((str(e["name"]), st, ax))
         return tuple(out)
 
     bcm = dict(description.get("bcm", {}))
@@ -317,7 +377,8 @@ def build(description: Mapping[str, Any]) -> Mechanism:
 
     mech = Mechanism(name, tuple(stages), tuple(pfms), tuple(springs), tuple(rollers), ports("input"),
                      ports("output"), model, dict(description.get("operating_point", {})),
-                     {k: float(v) for k, v in bcm.items()}, str(description.get("description", "")), positions)
+                     {k: float(v) for k, v in bcm.items()}, str(description.get("description", "")), positions,
+                     rotation, tuple(inertias), tuple(roller_rot))
     _check_connectivity(mech)
     return mech
 
@@ -363,6 +424,12 @@ class Compiled:
     C: np.ndarray             # (n_out, N)
     r_coef: float
     full: bool
+    Rt: np.ndarray | None = None      # (n_pfm, N) relative rotation rows (rotation with model 'full')
+    lw: np.ndarray | None = None      # (n_pfm,) L/W
+    c_over_a: float = _pfm.BCM_C / _pfm.BCM_A
+    inertia: np.ndarray | None = None  # (n_stage,) kg m^2
+    dep: np.ndarray | None = None      # coordinates eliminated by the rigid relations (pivots at q = 0)
+    ind: np.ndarray | None = None      # independent coordinates
 
     @property
     def n(self) -> int:
@@ -377,13 +444,41 @@ class Compiled:
         return self.R.shape[0] + (0 if self.full else self.n_pfm)
 
 
-def _selector(mech: Mechanism, stage: str, direction: np.ndarray) -> np.ndarray:
+def _selector(mech: Mechanism, stage: str, direction: np.ndarray, rho=(0.0, 0.0)) -> np.ndarray:
+    """Row r with r.q = direction . (displacement of the point at offset rho on ``stage``).
+
+    With rotation the point moves by theta z x rho (small rotations about the stage reference).
+    """
     row = np.zeros(mech.n_coords)
     if stage == GROUND:
         return row
+    nd = mech.dof_per_stage
     j = mech.stage_index(stage)
-    row[2 * j:2 * j + 2] = direction
+    row[nd * j:nd * j + 2] = direction
+    if mech.rotation:
+        row[nd * j + 2] = -direction[0] * rho[1] + direction[1] * rho[0]
     return row
+
+
+def _rotation_selector(mech: Mechanism, stage: str) -> np.ndarray:
+    row = np.zeros(mech.n_coords)
+    if stage != GROUND:
+        row[3 * mech.stage_index(stage) + 2] = 1.0
+    return row
+
+
+def _port(mech: Mechanism, stage: str, axis: float) -> np.ndarray:
+    return _rotation_selector(mech, stage) if math.isnan(axis) else _selector(mech, stage, _unit(axis))
+
+
+def _independent_rows(rows, n: int) -> np.ndarray:
+    """Keep the linearly independent ones of constant constraint rows (rotations tied in closed loops)."""
+    kept: list[np.ndarray] = []
+    for r in rows:
+        trial = np.array(kept + [r])
+        if np.linalg.matrix_rank(trial, tol=1e-9) == len(trial):
+            kept.append(r)
+    return np.array(kept).reshape(len(kept), n)
 
 
 def compile_mechanism(mech: Mechanism) -> Compiled:
@@ -399,11 +494,16 @@ def compile_mechanism(mech: Mechanism) -> Compiled:
     scale = np.zeros(len(mech.pfms))
     length = np.zeros(len(mech.pfms))
     tl = np.zeros(len(mech.pfms))
+    Rt = np.zeros((len(mech.pfms), n))
+    lw = np.zeros(len(mech.pfms))
     for j, e in enumerate(mech.pfms):
         u = _unit(e.beam_axis_deg)
         v = np.array([-u[1], u[0]])
-        W[j] = _selector(mech, e.end, v) - _selector(mech, e.base, v)
-        A[j] = _selector(mech, e.end, u) - _selector(mech, e.base, u)
+        W[j] = _selector(mech, e.end, v, e.attach_end) - _selector(mech, e.base, v, e.attach_base)
+        A[j] = _selector(mech, e.end, u, e.attach_end) - _selector(mech, e.base, u, e.attach_base)
+        if mech.rotation:
+            Rt[j] = _rotation_selector(mech, e.end) - _rotation_selector(mech, e.base)
+            lw[j] = e.length / e.half_spacing if e.half_spacing > 0 else 0.0
         gamma[j] = i_c / e.length
         scale[j] = e.stiffness_scale
         k[j] = 2.0 * a_c * scale[j] * e.stiffness_factor
@@ -417,12 +517,32 @@ def compile_mechanism(mech: Mechanism) -> Compiled:
     for _, a, b, ax, kk in mech.springs:
         s = _selector(mech, b, _unit(ax)) - _selector(mech, a, _unit(ax))
         Ks += kk * np.outer(s, s)
-    B = np.stack([_selector(mech, st, _unit(ax)) for _, st, ax in mech.inputs], axis=1) if mech.inputs \
+    B = np.stack([_port(mech, st, ax) for _, st, ax in mech.inputs], axis=1) if mech.inputs \
         else np.zeros((n, 0))
-    C = np.stack([_selector(mech, st, _unit(ax)) for _, st, ax in mech.outputs], axis=0) if mech.outputs \
+    C = np.stack([_port(mech, st, ax) for _, st, ax in mech.outputs], axis=0) if mech.outputs \
         else np.zeros((0, n))
     mass = np.array([m for _, m in mech.stages])
-    return Compiled(mech, mass, W, A, gamma, k, scale, length, tl, R, Ks, B, C, r_c, mech.model == "full")
+    full = mech.model == "full"
+    if mech.rotation:
+        rot = [_rotation_selector(mech, st) for st in mech.roller_rotation]
+        if not full:
+            rot += list(Rt)                     # Eq. (4.5): Theta = 0, a rigid relation per PFM
+        R = np.concatenate([R, _independent_rows(rot, n)], axis=0)
+    cm = Compiled(mech, mass, W, A, gamma, k, scale, length, tl, R, Ks, B, C, r_c, full,
+                  Rt if (mech.rotation and full) else None, lw, mech.bcm.get("c", _pfm.BCM_C) / a_c,
+                  np.array(mech.inertias) if mech.rotation else None)
+    G0 = R if full else np.concatenate([A, R], axis=0)
+    if G0.shape[0]:
+        import scipy.linalg as sla
+
+        _, rr, piv = sla.qr(G0, mode="economic", pivoting=True)
+        d = np.abs(np.diag(rr))
+        if G0.shape[0] > n or d[-1] < 1e-9 * d[0]:
+            raise NanoposError(f"mechanism '{mech.name}': redundant constraints (rollers/PFMs constrain the "
+                               "same motion twice)")
+        cm.dep = np.sort(piv[:G0.shape[0]])
+        cm.ind = np.sort(piv[G0.shape[0]:])
+    return cm
 
 
 def _batch(x, B: int, shape: tuple[int, ...], name: str) -> np.ndarray:
@@ -433,15 +553,40 @@ def _batch(x, B: int, shape: tuple[int, ...], name: str) -> np.ndarray:
         raise NanoposError(f"{name} must broadcast to {(B,) + shape}, got shape {arr.shape}") from None
 
 
-def stiffness_matrix(cm: Compiled, k_factor: np.ndarray) -> np.ndarray:
-    """Elastic stiffness K = sum_e k_e w_e w_e^T + springs [N/m], batched (B, N, N)."""
+def stiffness_matrix(cm: Compiled, k_factor: np.ndarray, q: np.ndarray | None = None) -> np.ndarray:
+    """Elastic stiffness K = sum_e k_e w_e w_e^T + springs [N/m], batched (B, N, N).
+
+    With rotation and ``model='full'`` each PFM contributes the inverse of its symmetric
+    (Y, Theta) compliance [[1/k, -(c/a) c_theta L^2/EI], [-(c/a) c_theta L^2/EI, c_theta L/EI]]
+    (Eqs. 4.1, 4.3), with c_theta evaluated at the deflection in ``q``.
+    """
     kk = k_factor * cm.k_pfm  # (B, n_pfm)
-    return np.einsum("be,ei,ej->bij", kk, cm.W, cm.W, optimize=True) + cm.K_spring
+    if cm.Rt is None:
+        return np.einsum("be,ei,ej->bij", kk, cm.W, cm.W, optimize=True) + cm.K_spring
+    y = np.zeros_like(kk) if q is None else q @ cm.W.T
+    cth = cm.lw**2 * _pfm.axial_compliance(y / cm.length, cm.t_over_l, cm.r_coef)
+    ei = cm.scale * cm.length**3 * k_factor
+    c_yy = 1.0 / kk
+    c_yt = -cm.c_over_a * cth * cm.length**2 / ei
+    c_tt = cth * cm.length / ei
+    det = c_yy * c_tt - c_yt**2
+    k_yy, k_yt, k_tt = c_tt / det, -c_yt / det, c_yy / det
+    K = (np.einsum("be,ei,ej->bij", k_yy, cm.W, cm.W, optimize=True)
+         + np.einsum("be,ei,ej->bij", k_yt, cm.W, cm.Rt, optimize=True)
+         + np.einsum("be,ei,ej->bij", k_yt, cm.Rt, cm.W, optimize=True)
+         + np.einsum("be,ei,ej->bij", k_tt, cm.Rt, cm.Rt, optimize=True))
+    return K + cm.K_spring
 
 
 def mass_matrix(cm: Compiled, m_factor: np.ndarray) -> np.ndarray:
-    """Diagonal mass matrix [kg] (B, N, N) from per-stage mass factors (B, n_stage)."""
-    m = np.repeat(m_factor * cm.mass, 2, axis=-1)
+    """Diagonal mass matrix [kg, kg m^2] (B, N, N) from per-stage mass factors (B, n_stage).
+
+    A mass factor scales a stage's inertia too.
+    """
+    if cm.inertia is not None:
+        m = np.stack([m_factor * cm.mass, m_factor * cm.mass, m_factor * cm.inertia], axis=-1).reshape(len(m_factor), -1)
+    else:
+        m = np.repeat(m_factor * cm.mass, 2, axis=-1)
     out = np.zeros(m.shape + (m.shape[-1],))
     idx = np.arange(m.shape[-1])
     out[:, idx, idx] = m
@@ -488,7 +633,7 @@ class Equilibrium:
 
 def equilibrium(cm: Compiled, force_dir: np.ndarray, *, force: np.ndarray | None = None,
                 target: tuple[np.ndarray, np.ndarray] | None = None,
-                k_factor: np.ndarray | None = None, tol: float = 1e-12, max_iter: int = 50) -> Equilibrium:
+                k_factor: np.ndarray | None = None, tol: float = 1e-10, max_iter: int = 50) -> Equilibrium:
     """Nonlinear static equilibrium under loads ``F s`` (Newton on the KKT system), batched.
 
     ``force_dir`` (N,) or (N, k): load directions.  Either ``force`` (B,) or (B, k) [N] gives
@@ -522,20 +667,25 @@ def equilibrium(cm: Compiled, force_dir: np.ndarray, *, force: np.ndarray | None
     extra = nk if target is not None else 0
     size = N + nrel + extra
     idx = np.arange(nrel)
+    J = np.zeros((Bn, size, size))          # KKT matrix, allocated once; constant blocks set once
+    if target is not None:
+        J[:, :N, N + nrel:] = -F
+        J[:, N + nrel:, :N] = rows
     it = 0
     for it in range(1, max_iter + 1):
+        if cm.Rt is not None:
+            K = stiffness_matrix(cm, kf, q)
         g, G, c = _constraint_parts(cm, q, kf)
         r1 = np.einsum("bij,bj->bi", K, q) - s @ F.T + np.einsum("bki,bk->bi", G, lam)
         res = [r1, g - c * lam]
-        J = np.zeros((Bn, size, size))
-        J[:, :N, :N] = K + geometric_stiffness(cm, lam)
+        J[:, :N, :N] = K
+        if it > 1:
+            J[:, :N, :N] += geometric_stiffness(cm, lam)
         J[:, :N, N:N + nrel] = np.swapaxes(G, 1, 2)
         J[:, N:N + nrel, :N] = G
         J[:, N + idx, N + idx] = -c
         if target is not None:
             res.append(q @ rows.T - vals)
-            J[:, :N, N + nrel:] = -F
-            J[:, N + nrel:, :N] = rows
         rvec = np.concatenate(res, axis=1)
         try:
             dx = np.linalg.solve(J, -rvec[..., None])[..., 0]
@@ -583,7 +733,7 @@ def linearize(cm: Compiled, eq: Equilibrium, *, m_factor: np.ndarray | None = No
     Bn = eq.q.shape[0]
     kf = _batch(k_factor, Bn, (cm.n_pfm,), "stiffness factors")
     mf = _batch(m_factor, Bn, (len(cm.mass),), "mass factors")
-    K = stiffness_matrix(cm, kf)
+    K = stiffness_matrix(cm, kf, eq.q)
     if geometric:
         K = K + geometric_stiffness(cm, eq.lam)
     g, G, c = _constraint_parts(cm, eq.q, kf)
@@ -597,11 +747,17 @@ def linearize(cm: Compiled, eq: Equilibrium, *, m_factor: np.ndarray | None = No
     N = cm.n
     nr = Gr.shape[1]
     if nr:
-        _, sv, vh = np.linalg.svd(Gr, full_matrices=True)
-        if np.any(sv[:, -1] < 1e-9 * np.maximum(sv[:, 0], 1e-30)):
-            raise NanoposError(f"mechanism '{cm.mech.name}': redundant constraints (two rollers or PFMs "
-                               "constrain the same motion)")
-        T = np.swapaxes(vh[:, nr:, :], 1, 2)
+        # coordinate partitioning q_dep = -G_dep^-1 G_ind q_ind (pivots chosen at q = 0)
+        Gd = Gr[:, :, cm.dep]
+        Gi = Gr[:, :, cm.ind]
+        try:
+            X = -np.linalg.solve(Gd, Gi)
+        except np.linalg.LinAlgError:
+            raise NanoposError(f"mechanism '{cm.mech.name}': the constraints become singular at this operating "
+                               "point") from None
+        T = np.zeros((Bn, N, N - nr))
+        T[:, cm.dep, :] = X
+        T[:, cm.ind, np.arange(N - nr)] = 1.0
     else:
         T = np.broadcast_to(np.eye(N), (Bn, N, N)).copy()
     M = mass_matrix(cm, mf)
@@ -635,10 +791,10 @@ def check_stable(cm: Compiled, lin: Linearized) -> None:
 
 
 def direction_vector(mech: Mechanism, stage: str, axis_deg: float) -> np.ndarray:
-    """Coordinate selector of ``stage`` along ``axis_deg`` (N,)."""
+    """Coordinate selector of ``stage`` along ``axis_deg`` (N,); ``nan`` selects its rotation."""
     if stage not in mech.stage_names:
         mech.stage_index(stage)
-    return _selector(mech, stage, _unit(axis_deg))
+    return _port(mech, stage, axis_deg)
 
 
 def mass_factors(mech: Mechanism, deviations_pct: Mapping[str, float] | None) -> np.ndarray:

@@ -154,7 +154,8 @@ def _grid(spec: MonteCarloSpec, k: int) -> tuple[np.ndarray, np.ndarray, np.ndar
 
 
 def run(spec: MonteCarloSpec, out: str | Path | None = None, *, workers: int = 2, scheduler: str | None = None,
-        processes: bool = True, overwrite: bool = False, progress: bool = False, client=None) -> MonteCarloResult:
+        processes: bool = True, overwrite: bool = False, progress: bool = False, client=None,
+        connect_timeout: str = "10s") -> MonteCarloResult:
     """Run the Monte Carlo; ``workers=0`` runs in this process (no dask). Writes HDF5 to ``out``."""
     spec.validate()
     if out is not None:
@@ -188,7 +189,8 @@ def run(spec: MonteCarloSpec, out: str | Path | None = None, *, workers: int = 2
                 if prog:
                     prog.advance(task)
         else:
-            results = _run_dask(args, workers, scheduler, processes, client, prog, task if prog else None)
+            results = _run_dask(args, workers, scheduler, processes, client, prog, task if prog else None,
+                                connect_timeout)
     finally:
         if prog:
             prog.stop()
@@ -203,7 +205,7 @@ def run(spec: MonteCarloSpec, out: str | Path | None = None, *, workers: int = 2
     return res
 
 
-def _run_dask(args, workers, scheduler, processes, client, prog, task):
+def _run_dask(args, workers, scheduler, processes, client, prog, task, connect_timeout="10s"):
     from dask.distributed import Client, LocalCluster, as_completed
 
     own_client = client is None
@@ -211,7 +213,7 @@ def _run_dask(args, workers, scheduler, processes, client, prog, task):
     if own_client:
         if scheduler:
             try:
-                client = Client(scheduler, timeout="10s")
+                client = Client(scheduler, timeout=connect_timeout)
             except Exception as exc:  # noqa: BLE001 - report the address, not a traceback
                 raise NanoposError(f"cannot connect to dask scheduler '{scheduler}': {exc}") from None
         else:

@@ -91,9 +91,10 @@ def mode_shapes_figure(fm, index: int = 0, max_modes: int = 10) -> Figure:
             for nm, pt in ((e.base, pa), (e.end, pb)):
                 if nm == "ground" and "ground" not in pos:
                     ax.plot(*pt, "ks", ms=4)
+        nd = 3 if getattr(mech, "rotation", False) else 2
         for j, n in enumerate(mech.stage_names):
             p0 = pos[n]
-            d = shapes[2 * j:2 * j + 2, k] * scale
+            d = shapes[nd * j:nd * j + 2, k] * scale
             ax.plot(*p0, "o", color="0.6", ms=5)
             ax.annotate("", xy=p0 + d, xytext=p0, arrowprops=dict(arrowstyle="->", color="C3"))
             ax.text(p0[0], p0[1] + 0.08, n, fontsize=7, ha="center")

@@ -129,20 +129,26 @@ def chirp_identification(rig: Callable[[np.ndarray], np.ndarray], fs: float, nb:
                          design: ChirpDesign | None = None,
                          prior_gain: Callable[[np.ndarray], np.ndarray] | None = None,
                          known=None, delay_s: float | str = "estimate", method: str = "sk",
-                         per_decade: int = 50, weights="relative", max_reruns: int = 2,
-                         progress: Progress | None = None) -> IdentificationResult:
+                         per_decade: int = 0, weights="auto", max_reruns: int = 2,
+                         progress: Progress | None = None, zoh: bool = True) -> IdentificationResult:
     """Run the §3.2.1 workflow on ``rig`` and fit a B/A model of orders nb/na.
 
     ``prior_gain(f_hz)`` -> |G| [m/V] schedules the chirp amplitude (None: constant
     ``u_max``).  If the measured peak displacement exceeds ``design.bound_m`` the input is
     scaled down (linear response assumed) and the experiment rerun, up to ``max_reruns``.
     ``delay_s`` [s] is a fixed known delay, or ``"estimate"`` to search it in [0, 10/fs]
-    (see :func:`~nanopos.identify.fit.fit_with_delay_search`).
+    (see :func:`~nanopos.identify.fit.fit_with_delay_search`).  ``per_decade`` > 0 log-bins
+    the FRF before fitting (faster, but averaging a curved response over a bin biases the
+    poles by a few per cent; default off).  ``weights="auto"`` uses the
+    periodic estimator's noise variance (maximum likelihood for output noise).  With ``zoh``
+    the rig is taken to drive the plant through a zero-order hold at fs (a DAC), whose sinc
+    droop is divided out of the data before fitting.
     """
     design = design or ChirpDesign()
     say = progress or (lambda msg, frac: None)
     u1, u = chirp_excitation(design, fs, prior_gain)
     n_period = u1.size
+    hold_fs = fs if zoh else None
     notes = []
     for attempt in range(max_reruns + 1):
         say(f"running chirp experiment ({u.size / fs:.0f} s of data)", 0.1 + 0.1 * attempt)
@@ -164,9 +170,11 @@ def chirp_identification(rig: Callable[[np.ndarray], np.ndarray], fs: float, nb:
     if isinstance(delay_s, str):
         if delay_s != "estimate":
             raise NanoposError(f"delay must be a number of seconds or 'estimate', got '{delay_s}'")
-        fit = fit_with_delay_search(frf_fit, nb, na, 10.0 / fs, method=method, known=known, weights=weights)
+        fit = fit_with_delay_search(frf_fit, nb, na, 10.0 / fs, method=method, known=known, weights=weights,
+                                    hold_fs=hold_fs)
     else:
-        fit = fit_tf(frf_fit, nb, na, method=method, known=known, delay_s=float(delay_s), weights=weights)
+        fit = fit_tf(frf_fit, nb, na, method=method, known=known, delay_s=float(delay_s), weights=weights,
+                     hold_fs=hold_fs)
     rep = fit_report(frf, fit)
     say("done", 1.0)
     return IdentificationResult(frf, frf_fit, fit, rep, fs, u, y, peak, design, notes)
@@ -260,3 +268,84 @@ def identify_on_twin(system: str = "single-axis", seed: int = 0, design: ChirpDe
                                design, prior_gain, setup["known"], delay_s, method, progress=progress)
     res.notes = notes + res.notes
     return res
+
+
+# --------------------------------------------------------------------------- closed loop
+
+
+def closed_loop_identification(run_closed: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], fs: float,
+                               nb: int, na: int, prior_plant, prior_controller, f_min: float = 1.0,
+                               f_max: float = 1000.0, period_s: float = 2.0, n_periods: int = 10,
+                               n_skip: int = 1, bound_m: float = 7e-6, u_max: float = 4.0, n_lines: int = 400,
+                               known=None, delay_s: float | str = "estimate", method: str = "sk",
+                               progress: Progress | None = None) -> IdentificationResult:
+    """Identify the plant while the loop is closed (three-point method, P = H_ry / H_ru).
+
+    The reference is a periodic Schroeder multisine on ``n_lines`` log-spaced FFT lines with
+    line amplitudes proportional to 1/|C S| of the prior loop (so the controller output is
+    spread evenly over frequency instead of peaking where C is large), scaled so that the
+    reference peak is ``bound_m`` [m] and the predicted command peak at most ``u_max`` [V].
+    ``run_closed(r)`` -> (u [V], y [m]) runs the loop.  See :func:`chirp_identification`
+    for the fit arguments.
+    """
+    from nanopos.identify.frf import three_point_estimate
+
+    say = progress or (lambda msg, frac: None)
+    n = int(round(period_s * fs))
+    lines = exc.multisine_lines(f_min, f_max, fs, n, grid="log", n_lines=n_lines)
+    s = 2j * np.pi * lines * fs / n
+    P, C = np.asarray(prior_plant(s)), np.asarray(prior_controller(s))
+    cs = np.abs(C / (1 + P * C))
+    amp = 1.0 / np.maximum(cs, 1e-12)
+    r1 = exc.schroeder_multisine(lines, n, amp / amp.max())
+    r1 *= bound_m / np.max(np.abs(r1))
+    spec = np.zeros(n // 2 + 1, complex)
+    spec[lines] = np.fft.rfft(r1)[lines] * (C / (1 + P * C))
+    u_pred = np.max(np.abs(np.fft.irfft(spec, n)))
+    if u_pred > u_max:
+        r1 *= u_max / u_pred
+    r = exc.repeat_periods(r1, n_skip + n_periods)
+    say(f"running closed-loop multisine ({r.size / fs:.0f} s of data)", 0.2)
+    u, y = run_closed(r)
+    u, y = np.asarray(u, dtype=float), np.asarray(y, dtype=float)
+    say("estimating the frequency response (three-point)", 0.5)
+    frf = three_point_estimate(r, u, y, fs, n_period=n, n_skip=n_skip).band(f_min, f_max)
+    say("fitting the transfer function", 0.7)
+    if isinstance(delay_s, str):
+        fit = fit_with_delay_search(frf, nb, na, 10.0 / fs, method=method, known=known, weights="auto",
+                                    hold_fs=fs)
+    else:
+        fit = fit_tf(frf, nb, na, method=method, known=known, delay_s=float(delay_s), weights="auto", hold_fs=fs)
+    say("done", 1.0)
+    return IdentificationResult(frf, frf, fit, fit_report(frf, fit), fs, u, y, _peak(y), None,
+                                [f"closed loop, three-point method, {n_periods} periods of {n} samples"])
+
+
+def identify_on_twin_closed_loop(system: str = "single-axis", seed: int = 0, n_periods: int = 10,
+                                 progress: Progress | None = None, **kw) -> IdentificationResult:
+    """:func:`closed_loop_identification` on the twin under its thesis controller (Eq. 3.2 / 5.3)."""
+    from nanopos.plant import linear
+
+    setup = twin_setup(system)
+    try:
+        from nanopos.sim import SingleAxisTwin, XYTwin
+    except ImportError as e:
+        raise NanoposError(f"the digital twin (nanopos.sim) is not available: {e}") from None
+    if system == "single-axis":
+        twin = SingleAxisTwin(seed=seed)
+        C = linear.single_axis_controller()
+
+        def run(r):
+            rec = twin.run_closed_loop(r)
+            return rec.u, rec.y
+    else:
+        twin = XYTwin(seed=seed)
+        C = linear.xy_controller()
+
+        def run(r):
+            rec = twin.run_closed_loop(np.column_stack([np.zeros_like(r), r]))
+            return np.asarray(rec.u)[:, 1], np.asarray(rec.y)[:, 1]
+
+    kw.setdefault("u_max", setup["u_max"])
+    return closed_loop_identification(run, float(twin.fs), setup["nb"], setup["na"], setup["prior"], C,
+                                      n_periods=n_periods, known=setup["known"], progress=progress, **kw)

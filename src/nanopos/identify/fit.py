@@ -36,7 +36,8 @@ from nanopos.identify.frf import FRF
 
 @dataclass
 class FitResult:
-    """A fitted model ``tf(s) * exp(-s delay_s)``.
+    """A fitted model ``tf(s) * exp(-s delay_s)`` (times the zero-order-hold droop
+    sinc(f/hold_fs) in :meth:`response` when the data came through a DAC at ``hold_fs``).
 
     tf : control.TransferFunction (SI: output unit per input unit), including any fixed
     known factor; delay_s : fixed delay [s] (not part of ``tf``); method : fitter used;
@@ -53,6 +54,7 @@ class FitResult:
     cost: float = float("nan")
     reflected: int = 0
     info: dict = field(default_factory=dict)
+    hold_fs: float | None = None
 
     @property
     def num(self) -> np.ndarray:
@@ -73,9 +75,11 @@ class FitResult:
         return np.roots(self.num)
 
     def response(self, f_hz: np.ndarray) -> np.ndarray:
-        """Complex response of the model (with delay) at ``f_hz`` [Hz]."""
-        s = 2j * np.pi * np.asarray(f_hz, dtype=float)
-        return np.polyval(self.num, s) / np.polyval(self.den, s) * np.exp(-s * self.delay_s)
+        """Complex response of the model (with delay and hold droop) at ``f_hz`` [Hz]."""
+        f = np.asarray(f_hz, dtype=float)
+        s = 2j * np.pi * f
+        h = np.polyval(self.num, s) / np.polyval(self.den, s) * np.exp(-s * self.delay_s)
+        return h * zoh_droop(f, self.hold_fs)
 
     def dc_gain(self) -> float:
         """Static gain [output/input] (inf for a pole at the origin)."""
@@ -110,6 +114,8 @@ def reflect_unstable(poly: np.ndarray) -> tuple[np.ndarray, int]:
 
 def _weights(frf: FRF, weights) -> np.ndarray:
     H = frf.response
+    if isinstance(weights, str) and weights == "auto":
+        weights = "variance" if frf.variance is not None and np.all(frf.variance > 0) else "relative"
     if weights is None or (isinstance(weights, str) and weights == "relative"):
         w = 1.0 / np.maximum(np.abs(H) ** 2, np.finfo(float).tiny)
     elif isinstance(weights, str) and weights == "uniform":
@@ -132,7 +138,20 @@ def _weights(frf: FRF, weights) -> np.ndarray:
     return w / np.max(w)
 
 
-def _prepare(frf: FRF, nb: int, na: int, known, delay_s: float):
+def zoh_droop(f_hz: np.ndarray, hold_fs: float | None) -> np.ndarray:
+    """Magnitude droop sinc(f/fs) of a zero-order hold at ``hold_fs`` [Hz] (1 if None).
+
+    A DAC holding each sample for T = 1/fs multiplies the response by
+    exp(-j w T/2) sin(w T/2)/(w T/2); the half-sample delay is left to ``delay_s``, this is
+    the real part of the factor (-1.6 % at 1 kHz for fs = 10 kHz).
+    """
+    f = np.asarray(f_hz, dtype=float)
+    if hold_fs is None:
+        return np.ones_like(f)
+    return np.sinc(f / hold_fs)
+
+
+def _prepare(frf: FRF, nb: int, na: int, known, delay_s: float, hold_fs: float | None = None):
     if not isinstance(frf, FRF):
         raise NanoposError("fit needs an FRF (see nanopos.identify.frf)")
     for name, v in (("numerator order", nb), ("denominator order", na)):
@@ -155,7 +174,9 @@ def _prepare(frf: FRF, nb: int, na: int, known, delay_s: float):
     if not np.all(np.isfinite(H)) or np.any(f <= 0):
         raise NanoposError("FRF must have finite responses at positive frequencies")
     s = 2j * np.pi * f
-    Hk = np.polyval(kn, s) / np.polyval(kd, s) * np.exp(-s * delay_s)
+    if hold_fs is not None and not (np.isfinite(hold_fs) and hold_fs > 2 * f.max()):
+        raise NanoposError(f"hold_fs must be a sample rate above twice the highest frequency, got {hold_fs!r}")
+    Hk = np.polyval(kn, s) / np.polyval(kd, s) * np.exp(-s * delay_s) * zoh_droop(f, hold_fs)
     return f, s, H / Hk, kn, kd, nb_free, na_free
 
 
@@ -195,7 +216,8 @@ def _cost(sig, Hn, b_sig, a_sig, w):
 def fit_sk(frf: FRF, nb: int, na: int, weights="relative", max_iter: int = 50, tol: float = 1e-10,
            stable: bool = True, known: tuple[Sequence[float], Sequence[float]] | None = None,
            delay_s: float = 0.0, refine: bool = True,
-           on_iteration: Callable[[int, float], None] | None = None) -> FitResult:
+           on_iteration: Callable[[int, float], None] | None = None, hold_fs: float | None = None,
+           refine_delay: bool = False) -> FitResult:
     """invfreqs-equivalent fit of B(s)/A(s) (deg B = nb, deg A = na) to ``frf``.
 
     Levy's linearisation minimises sum_i w_i |B(s_i) - H_i A(s_i)|^2 (A monic); each
@@ -204,12 +226,17 @@ def fit_sk(frf: FRF, nb: int, na: int, weights="relative", max_iter: int = 50, t
     order.  With ``stable`` unstable roots of A are reflected each iteration.  ``known`` =
     (num, den) s-polynomials of a fixed factor (e.g. :func:`nmp_pair`), included in nb/na;
     ``delay_s`` [s] a fixed delay.  ``refine`` runs a final Gauss-Newton output-error
-    minimisation (scipy.optimize.least_squares) from the SK solution.
+    minimisation (scipy.optimize.least_squares) from the SK solution; with ``refine_delay``
+    the delay is a free parameter of that step (``delay_s`` is its start).  ``hold_fs`` [Hz]: the
+    data were measured through a zero-order hold at this rate; its sinc droop is divided out
+    (see :func:`zoh_droop`) so that ``tf`` is the continuous plant.
 
     ``weights``: 'relative' (1/|H|^2, default; errors are relative), 'uniform', 'variance'
-    (1/var H, from :func:`~nanopos.identify.frf.periodic_estimate`), 'coherence', or an array.
+    (1/var H, from :func:`~nanopos.identify.frf.periodic_estimate`: the maximum-likelihood
+    weighting for output noise), 'auto' (variance if the FRF has one, else relative),
+    'coherence', or an array.
     """
-    f, s, Hn, kn, kd, nbf, naf = _prepare(frf, nb, na, known, delay_s)
+    f, s, Hn, kn, kd, nbf, naf = _prepare(frf, nb, na, known, delay_s, hold_fs)
     w = _weights(frf, weights)
     w0 = float(np.max(np.abs(s)))
     sig = s / w0
@@ -252,47 +279,55 @@ def fit_sk(frf: FRF, nb: int, na: int, weights="relative", max_iter: int = 50, t
     if refine and not (stable and reflected):
         # (skipped when the SK solution needed reflection: the data are not those of a stable
         # model of this order, and the magnitude-preserving reflected fit is kept)
-        b2, a2, c2 = _gauss_newton(sig, Hn, b, a, w, stable, nbf)
+        b2, a2, c2, th = _gauss_newton(sig, Hn, b, a, w, stable, nbf, refine_delay)
         if c2 < cost:
             b, a, cost = b2, a2, c2
-            method += " + Gauss-Newton"
+            delay_s = delay_s + th / w0
+            method += " + Gauss-Newton" + (" (with delay)" if refine_delay else "")
     tf = _assemble(b, a, w0, kn, kd, nb, na)
     return FitResult(tf, delay_s, method, (int(nb), int(na)), it, converged, cost, reflected,
                      {"omega0_rad_s": w0, "weights": weights if isinstance(weights, str) else "array",
-                      "reflected_during_iterations": ever_reflected})
+                      "reflected_during_iterations": ever_reflected}, hold_fs)
 
 
-def _gauss_newton(sig, Hn, b, a, w, stable, nbf):
-    """Output-error refinement of (b, a) (ascending, sigma-domain, a monic)."""
+def _gauss_newton(sig, Hn, b, a, w, stable, nbf, refine_delay=False):
+    """Output-error refinement of (b, a) (ascending, sigma-domain, a monic) and, with
+    ``refine_delay``, of an extra delay theta = omega0 * d_tau.  Returns (b, a, cost, theta)."""
     from scipy.optimize import least_squares
 
     sw = np.sqrt(w)
     na = a.size - 1
+    nd = 1 if refine_delay else 0
 
     def unpack(x):
-        return x[: nbf + 1], np.concatenate([x[nbf + 1:], [1.0]])
+        return x[: nbf + 1], np.concatenate([x[nbf + 1: nbf + 1 + na], [1.0]]), (x[-1] if nd else 0.0)
+
+    def model(bb, aa, th):
+        return np.polyval(bb[::-1], sig) / np.polyval(aa[::-1], sig) * np.exp(-sig * th)
 
     def resid(x):
-        bb, aa = unpack(x)
-        e = (np.polyval(bb[::-1], sig) / np.polyval(aa[::-1], sig) - Hn) * sw
+        bb, aa, th = unpack(x)
+        e = (model(bb, aa, th) - Hn) * sw
         return np.concatenate([e.real, e.imag])
 
-    x0 = np.concatenate([b, a[:na]])
+    x0 = np.concatenate([b, a[:na], [0.0] * nd])
     try:
         sol = least_squares(resid, x0, method="lm", x_scale="jac", max_nfev=200 * x0.size,
                             xtol=1e-14, ftol=1e-14, gtol=1e-14)
     except Exception:  # pragma: no cover - numerical failure keeps the SK solution
-        return b, a, np.inf
-    bb, aa = unpack(sol.x)
+        return b, a, np.inf, 0.0
+    bb, aa, th = unpack(sol.x)
     if stable:
         p, k = reflect_unstable(aa[::-1])
         if k:
             aa = p[::-1] / p[0]
-    return bb, aa, _cost(sig, Hn, bb, aa, w)
+    cost = float(np.sum(w * np.abs(model(bb, aa, th) - Hn) ** 2))
+    return bb, aa, cost, float(th)
 
 
 def fit_aaa(frf: FRF, nb: int, na: int, weights="relative", stable: bool = True,
-            known: tuple[Sequence[float], Sequence[float]] | None = None, delay_s: float = 0.0) -> FitResult:
+            known: tuple[Sequence[float], Sequence[float]] | None = None, delay_s: float = 0.0,
+            hold_fs: float | None = None) -> FitResult:
     """Second fitter: AAA poles (scipy.interpolate.AAA) + weighted LS numerator.
 
     AAA is run on the conjugate-symmetric data {(j w, H), (-j w, conj H)} with
@@ -306,7 +341,7 @@ def fit_aaa(frf: FRF, nb: int, na: int, weights="relative", stable: bool = True,
         from scipy.interpolate import AAA
     except ImportError as exc:  # pragma: no cover - scipy < 1.15
         raise NanoposError("fit_aaa needs scipy >= 1.15 (scipy.interpolate.AAA)") from exc
-    f, s, Hn, kn, kd, nbf, naf = _prepare(frf, nb, na, known, delay_s)
+    f, s, Hn, kn, kd, nbf, naf = _prepare(frf, nb, na, known, delay_s, hold_fs)
     w = _weights(frf, weights)
     w0 = float(np.max(np.abs(s)))
     sig = s / w0
@@ -331,7 +366,7 @@ def fit_aaa(frf: FRF, nb: int, na: int, weights="relative", stable: bool = True,
     cost = _cost(sig, Hn, b, a, w)
     tf = _assemble(b, a, w0, kn, kd, nb, na)
     return FitResult(tf, delay_s, "AAA poles + LS numerator", (int(nb), int(na)), 1, True, cost, reflected,
-                     {"omega0_rad_s": w0, "weights": weights if isinstance(weights, str) else "array"})
+                     {"omega0_rad_s": w0, "weights": weights if isinstance(weights, str) else "array"}, hold_fs)
 
 
 def fit_tf(frf: FRF, nb: int, na: int, method: str = "sk", **kw) -> FitResult:
@@ -422,18 +457,21 @@ def real_poles_hz(fit: FitResult) -> np.ndarray:
     return np.array([m["f_hz"] for m in modal_table(fit.poles()) if m["kind"] == "real"])
 
 
-def fit_with_delay_search(frf: FRF, nb: int, na: int, max_delay_s: float, n_grid: int = 21,
-                          method: str = "sk", **kw) -> FitResult:
+def fit_with_delay_search(frf: FRF, nb: int, na: int, max_delay_s: float, n_grid: int = 11,
+                          method: str = "sk", scan_points: int = 600, **kw) -> FitResult:
     """Fit with the pure delay [s] chosen in [0, max_delay_s] to minimise the weighted cost.
 
     A sampled rig lags its continuous model by at least half a sample (zero-order hold of
     the DAC, T/2 = 50 us at 10 kHz: 18 deg at 1 kHz) plus any computation delay; a
     low-order rational model cannot absorb that lag and would bend its poles to mimic it.
-    The delay is scanned on ``n_grid`` points (SK fits without the Gauss-Newton step), then
-    refined by bounded scalar minimisation around the best one; the final fit at that
-    delay is refined as requested.  ``info['delay_scan']`` holds the scan.
+    The delay is scanned on ``n_grid`` points with SK fits (on a log-binned copy of the data
+    when it has more than ``scan_points`` points, for speed), refined by bounded scalar
+    minimisation around the best one; for ``method='sk'`` the final fit on the full data then
+    frees the delay in its Gauss-Newton step.  ``info['delay_scan']`` holds the scan.
     """
     from scipy.optimize import minimize_scalar
+
+    from nanopos.identify.frf import log_bin
 
     if not (np.isfinite(max_delay_s) and max_delay_s > 0):
         raise NanoposError(f"max_delay_s must be a positive number of seconds, got {max_delay_s!r}")
@@ -441,22 +479,35 @@ def fit_with_delay_search(frf: FRF, nb: int, na: int, max_delay_s: float, n_grid
     scan_kw = dict(kw)
     if method in ("sk", "best"):
         scan_kw["refine"] = False  # the scan compares SK solutions; the final fit is refined
-    grid = np.linspace(0.0, max_delay_s, int(n_grid))
-    costs = []
-    for d in grid:
+    scan = frf
+    if frf.f_hz.size > scan_points:
+        decades = np.log10(frf.f_hz.max() / frf.f_hz.min())
+        scan = log_bin(frf, max(int(scan_points / max(decades, 1.0)), 10))
+        if scan.f_hz.size < nb + na + 2:
+            scan = frf
+
+    def cost(d):
         try:
-            costs.append(fit_tf(frf, nb, na, method=method, delay_s=float(d), **scan_kw).cost)
+            return fit_tf(scan, nb, na, method=method, delay_s=float(d), **scan_kw).cost
         except NanoposError:
-            costs.append(np.inf)
+            return np.inf
+
+    grid = np.linspace(0.0, max_delay_s, int(n_grid))
+    costs = [cost(d) for d in grid]
     k = int(np.argmin(costs))
     lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
+    best_d = float(grid[k])
     if hi > lo:
-        res = minimize_scalar(lambda d: fit_tf(frf, nb, na, method=method, delay_s=float(d), **scan_kw).cost,
-                              bounds=(lo, hi), method="bounded", options={"xatol": 1e-3 * (hi - lo) + 1e-12})
-        best_d = float(res.x) if res.fun <= costs[k] else float(grid[k])
+        res = minimize_scalar(cost, bounds=(lo, hi), method="bounded", options={"xatol": 1e-3 * (hi - lo) + 1e-12})
+        if res.fun <= costs[k]:
+            best_d = float(res.x)
+    if method == "sk" and kw.get("refine", True):
+        out = fit_sk(frf, nb, na, delay_s=best_d, refine_delay=True, **kw)
+        if out.delay_s < 0:  # a negative delay is not physical: keep the scanned one
+            out = fit_sk(frf, nb, na, delay_s=best_d, **kw)
     else:
-        best_d = float(grid[k])
-    out = fit_tf(frf, nb, na, method=method, delay_s=best_d, **kw)
-    out.info["delay_scan"] = {"delay_s": grid.tolist(), "cost": [float(c) for c in costs]}
+        out = fit_tf(frf, nb, na, method=method, delay_s=best_d, **kw)
+    out.info["delay_scan"] = {"delay_s": grid.tolist(), "cost": [float(c) for c in costs],
+                              "scan_points": int(scan.f_hz.size)}
     out.info["delay_estimated"] = True
     return out

@@ -38,7 +38,6 @@ import numpy as np
 from nanopos import params
 from nanopos.errors import NanoposError
 
-BOBBINS = ("aluminium", "plastic")
 
 
 @dataclass(frozen=True)
@@ -179,8 +178,13 @@ def dp_lumped_parameters(M: float, k_total: float, f_zero: float, f_pole: float)
 
 
 def _single_axis_ss(p: dict) -> control.StateSpace:
-    """State space of the single-axis electromechanical model for the parameter dict ``p``."""
-    names = ["Va", "i", "x", "v", "s", "sv", "q1", "q1v", "q2", "q2v"]
+    """State space of the single-axis electromechanical model for the parameter dict ``p``.
+
+    With ``p["eddy"]`` the bobbin shorted turn (R_b, L_b, M_b, K_b of :func:`bobbin_shell`)
+    is an extra electrical state coupled to the coil by M_b and to the magnet by K_b.
+    """
+    eddy = bool(p.get("eddy", False))
+    names = ["Va", "i"] + (["ib"] if eddy else []) + ["x", "v", "s", "sv", "q1", "q1v", "q2", "q2v"]
     n = len(names)
     ix = {k: j for j, k in enumerate(names)}
     A = np.zeros((n, n))
@@ -188,14 +192,30 @@ def _single_axis_ss(p: dict) -> control.StateSpace:
     wa = 2 * math.pi * p["amp_bw"]
     A[ix["Va"], ix["Va"]] = -wa
     B[ix["Va"], 0] = wa * p["amp_gain"]
-    R, L, Kt = p["R"], p["L"], p["Kt"]
-    A[ix["i"], ix["Va"]] = 1.0 / L
-    A[ix["i"], ix["i"]] = -R / L
-    A[ix["i"], ix["v"]] = -p["Ke"] / L
-    B[ix["i"], 2] = 1.0 / L
+    R, L, Kt, Ke = p["R"], p["L"], p["Kt"], p["Ke"]
+    if eddy:
+        E = np.array([[L, p["M_b"]], [p["M_b"], p["L_b"]]])
+        Ei = np.linalg.inv(E)
+        rhs = np.zeros((2, n))
+        rhs_b = np.zeros((2, 3))
+        rhs[0, ix["Va"]] = 1.0
+        rhs[0, ix["i"]] = -R
+        rhs[0, ix["v"]] = -Ke
+        rhs_b[0, 2] = 1.0
+        rhs[1, ix["ib"]] = -p["R_b"]
+        rhs[1, ix["v"]] = -p["K_b"]
+        A[[ix["i"], ix["ib"]], :] = Ei @ rhs
+        B[[ix["i"], ix["ib"]], :] = Ei @ rhs_b
+    else:
+        A[ix["i"], ix["Va"]] = 1.0 / L
+        A[ix["i"], ix["i"]] = -R / L
+        A[ix["i"], ix["v"]] = -Ke / L
+        B[ix["i"], 2] = 1.0 / L
     M, c, k1, k2, m, cs = p["M"], p["c"], p["k1"], p["k2"], p["m"], p["c_s"]
     frow = np.zeros(n)
     frow[ix["i"]] = Kt
+    if eddy:
+        frow[ix["ib"]] = p["K_b"]
     A[ix["x"], ix["v"]] = 1.0
     A[ix["v"], :] += frow / M
     A[ix["v"], ix["v"]] += -c / M
@@ -224,69 +244,103 @@ def _single_axis_ss(p: dict) -> control.StateSpace:
                       inputs=["u", "dF", "dV"], outputs=["x", "i", "v", "Va"])
 
 
-@lru_cache(maxsize=2)
-def identify_single_axis() -> dict:
-    """Physical parameters of the single-axis stage that reproduce Eq. (3.1) exactly.
+def _frf(sys: control.StateSpace, s: np.ndarray, out: int = 0, inp: int = 0) -> np.ndarray:
+    A, B, C = np.asarray(sys.A), np.asarray(sys.B)[:, inp], np.asarray(sys.C)[out]
+    eye = np.eye(A.shape[0])
+    return np.array([C @ np.linalg.solve(x * eye - A, B) for x in s])
 
-    Eq. (3.1) factors as P(s) = G_a K_t / (L s + R) * H_m(s): its real pole is R/L (333.1 rad/s,
-    §3.2.1) and the rest is a 4th-order mechanical compliance.  With G_a = 5 V/V and
-    K_t = 29.95 N/A (Table 2.1) the lumped DP model (stage + magnet M, secondary stages m,
-    springs k1, k2, dampers c, c_s) is solved from H_m's coefficients:
 
-    * high-frequency gain: M = G_a K_t / (1.28e10 um/V s^3 x 1e-6 x L);
-    * zero (s^2 + 5.63 s + 3.34e5): (k1 + k2)/m = 3.34e5, c_s/(2m) = 5.63;
-    * s^2 and s^0 of the denominator: 2 k2/M and k1/m;  c/M = 150.5 (first-mode damping).
+BACK_EMF = ("physical", "none")
 
-    The fit pole at exactly R/L leaves no room for the back-EMF coupling K_t K_e s/(L s + R)
-    (it would move the electrical pole to about 32 Hz with K_e = K_t), so the identified
-    model carries K_e = 0 and the back-EMF damping is part of c (see docs/notes/twin.md).
+
+@lru_cache(maxsize=4)
+def identify_single_axis(back_emf: str = "physical") -> dict:
+    """Physical parameters of the single-axis stage identified from Eq. (3.1).
+
+    Fixed by the thesis: R = 44.3 ohm, K_t = 4.5 N/sqrt(W) x sqrt(R) = 29.95 N/A (Table 2.1),
+    the 5 V/V, 10 kHz voltage-mode drive, the out-of-plane modes (Fig. 3.2d/e).
+
+    ``back_emf="physical"`` (default): K_e = K_t.  The stage mass M, damping c, total bearing
+    stiffness k, the effective coil inductance L, the secondary-stage zero/pole (DP lumped
+    model) and their damper c_s are fitted by least squares to the complex relative error
+    P_model/P_3.1 - 1 on 300 points over 1-400 Hz (out-of-plane modes off during the fit).
+    Started from the design values, this lands on M ~ 150 g and k ~ 3.36 N/mm (design:
+    148 g, 3.43 N/mm) with L ~ 90 mH: the back-EMF supplies the first-mode damping and moves the
+    electrical pole, and the aluminium shorted turn lowers the effective inductance
+    (§2.3.1) below the 133 mH read from the 3 ms step.
+
+    ``back_emf="none"``: Eq. (3.1) taken at face value, P = G_a K_t/(L s + R) H_m(s) with the
+    real pole at exactly R/L; solved in closed form (M = G_a K_t/(1.28e4 L), the DP springs
+    from the denominator's s^2 and s^0 terms), dampers refined by least squares.  This needs
+    M = 88 g and no back-EMF coupling, which the 30 V s/m of the MMA contradicts.
     """
-    tw = params.load("twin")
-    sa = params.load("single_axis")
-    dr = params.load("driver")
-    spec = sa.tf("P")
-    gain = spec.gain * spec.to_si  # m/V s^-3 high-frequency gain
-    (z1, z0) = spec.num[0][1:]
-    dens = [d for d in spec.den if len(d) == 3]
-    (b1, b0), (d1, d0) = dens[0][1:], dens[1][1:]
-    R, L = sa.value("coil_resistance"), sa.value("coil_inductance")
-    Ga, Kt = dr.value("voltage_mode_gain"), tw.value("force_constant")
-    M = Ga * Kt / (gain * L)
-    s2 = b0 + d0 + b1 * d1
-    s0 = b0 * d0
-    c_over_M = b1
-    two_k2_over_M = s2 - z0 - z1 * c_over_M
-    k2 = two_k2_over_M * M / 2
-    k1_over_m = s0 / two_k2_over_M  # from s^0: 2k2/M * (k1+k2)/m - 2k2^2/(M m) = 2k2/M * k1/m
-    m = k2 / (z0 - k1_over_m)
-    k1 = k1_over_m * m
-    p = {"R": R, "L": L, "Kt": Kt, "Ke": 0.0, "amp_gain": Ga, "amp_bw": dr.value("voltage_mode_bandwidth"),
-         "M": M, "c": c_over_M * M, "k1": k1, "k2": k2, "m": m, "c_s": 2 * m * z1,
-         "k_total": 2 * k1 * k2 / (k1 + k2),
-         "f_twist": tw.value("twist_mode"), "f_rod": tw.value("rod_mode"),
-         "zeta_modes": tw.value("modal_damping"), "eps": tw.value("out_of_plane_coupling"),
-         "design": {"M": tw.value("stage_mass") + tw.value("mover_mass"), "k_total": tw.value("bearing_stiffness")}}
-    # the two dampers cannot satisfy all four damping coefficients at once: refine c, c_s by
-    # least squares on the complex relative error over 1-400 Hz (out-of-plane modes off)
     from scipy.optimize import least_squares
 
     from nanopos.plant.linear import single_axis_plant
 
+    if back_emf not in BACK_EMF:
+        raise NanoposError(f"back_emf must be one of {', '.join(BACK_EMF)}, got {back_emf!r}")
+    tw = params.load("twin")
+    sa = params.load("single_axis")
+    dr = params.load("driver")
+    spec = sa.tf("P")
+    R, L0 = sa.value("coil_resistance"), sa.value("coil_inductance")
+    Ga, Kt = dr.value("voltage_mode_gain"), tw.value("force_constant")
+    design = {"M": tw.value("stage_mass") + tw.value("mover_mass"), "k_total": tw.value("bearing_stiffness"),
+              "L": L0, "f_zero": tw.value("secondary_mode_low"), "f_pole": tw.value("secondary_mode_high")}
+    base = {"R": R, "L": L0, "Kt": Kt, "Ke": Kt if back_emf == "physical" else 0.0, "amp_gain": Ga,
+            "amp_bw": dr.value("voltage_mode_bandwidth"), "f_twist": tw.value("twist_mode"),
+            "f_rod": tw.value("rod_mode"), "zeta_modes": tw.value("modal_damping"),
+            "eps": tw.value("out_of_plane_coupling"), "back_emf": back_emf, "design": design}
     f = np.logspace(0, math.log10(400.0), 300)
     sv = 2j * math.pi * f
     Pr = np.asarray(single_axis_plant()(sv), complex).ravel()
 
+    def lumped(q):
+        d = dp_lumped_parameters(q["M"], q["k_total"], q["f_zero"], q["f_pole"])
+        q.update(k1=d["k1"], k2=d["k2"], m=d["m_secondary"])
+        return q
+
+    if back_emf == "none":
+        gain = spec.gain * spec.to_si
+        (z1, z0) = spec.num[0][1:]
+        dens = [d for d in spec.den if len(d) == 3]
+        (b1, b0), (d1, d0) = dens[0][1:], dens[1][1:]
+        M = Ga * Kt / (gain * L0)
+        two_k2_over_M = b0 + d0 + b1 * d1 - z0 - z1 * b1
+        k2 = two_k2_over_M * M / 2
+        k1_over_m = b0 * d0 / two_k2_over_M
+        m = k2 / (z0 - k1_over_m)
+        k1 = k1_over_m * m
+        p = dict(base, M=M, c=b1 * M, k1=k1, k2=k2, m=m, c_s=2 * m * z1, k_total=2 * k1 * k2 / (k1 + k2))
+        p["f_zero"] = math.sqrt((k1 + k2) / m) / (2 * math.pi)
+        keys = ("c", "c_s")
+    else:
+        p = dict(base, M=design["M"], c=1.0, k_total=design["k_total"], f_zero=92.0, f_pole=99.0, c_s=0.2)
+        keys = ("M", "c", "k_total", "L", "f_zero", "f_pole", "c_s")
+
+    def unpack(z):
+        q = dict(p, eps=0.0)
+        for key, val in zip(keys, np.exp(z)):
+            q[key] = float(val)
+        return q if back_emf == "none" else lumped(q)
+
     def resid(z):
-        q = dict(p, c=float(np.exp(z[0])), c_s=float(np.exp(z[1])), eps=0.0)
-        sys = _single_axis_ss(q)
-        A, B, C = sys.A, sys.B[:, 0], sys.C[0]
-        I = np.eye(A.shape[0])
-        r = np.array([C @ np.linalg.solve(x * I - A, B) for x in sv]) / Pr - 1.0
+        try:
+            r = _frf(_single_axis_ss(unpack(z)), sv) / Pr - 1.0
+        except NanoposError:
+            return np.full(2 * f.size, 1e3)
         return np.concatenate([r.real, r.imag])
 
-    sol = least_squares(resid, np.log([p["c"], p["c_s"]]))
-    p["c"], p["c_s"] = float(np.exp(sol.x[0])), float(np.exp(sol.x[1]))
-    return p
+    sol = least_squares(resid, np.log([max(p[k], 1e-6) for k in keys]), max_nfev=2000)
+    q = unpack(sol.x)
+    q["eps"] = p["eps"]
+    if back_emf == "physical":
+        q["f_pole"] = float(q["f_pole"])
+    err = np.abs(_frf(_single_axis_ss(dict(q, eps=0.0)), sv) / Pr - 1.0)
+    q["fit"] = {"max_rel_error_1_400hz": float(err.max()), "rms_rel_error": float(np.sqrt(np.mean(err ** 2))),
+                "keys": list(keys)}
+    return q
 
 
 def linear_match(model: "PlantModel", f_hz=None) -> dict:
@@ -303,21 +357,26 @@ def linear_match(model: "PlantModel", f_hz=None) -> dict:
             "phase_deg": np.degrees(np.angle(a / b))}
 
 
-def single_axis_physical(bobbin: str = "aluminium", identified: dict | None = None) -> PlantModel:
+def single_axis_physical(eddy: bool = False, identified: dict | None = None,
+                         back_emf: str = "physical") -> PlantModel:
     """The physical single-axis plant (voltage-mode drive) as a :class:`PlantModel`.
 
-    ``bobbin="aluminium"`` is the identified rig (its response is Eq. (3.1) plus the weakly
-    coupled out-of-plane modes).  ``bobbin="plastic"`` removes the eddy-current damping of
-    the bobbin shorted turn, c_eddy = K_b^2 / R_b (:func:`bobbin_shell`), from c, for the
-    Fig. 2.20 comparison.
+    ``eddy=False`` (default) is the identified plant: its linear limit is Eq. (3.1) within the
+    fit error.  (Eq. (3.1) was measured with the aluminium bobbin, so its eddy effects are
+    absorbed in the identified parameters, chiefly the low effective inductance.)
+    ``eddy=True`` adds an explicit aluminium shorted turn (:func:`bobbin_shell`, geometry of
+    §2.3.1) on top, i.e. what a first-principles shell model says the bobbin's eddy currents
+    add (Fig. 2.20 comparison: extra first-mode damping and phase lag).
     """
-    if bobbin not in BOBBINS:
-        raise NanoposError(f"bobbin must be one of {', '.join(BOBBINS)}, got {bobbin!r}")
-    p = dict(identified or identify_single_axis())
+    p = dict(identified or identify_single_axis(back_emf))
     tw = params.load("twin")
     shell = bobbin_shell(tw)
-    if bobbin == "plastic":
-        p["c"] = max(p["c"] - shell["damping_n_s_per_m"], 0.0)
+    if eddy:
+        p.update(eddy=True, R_b=shell["R_b"], K_b=shell["K_b"], L_b=shell["L_b"],
+                 M_b=shell["k_c"] * math.sqrt(p["L"] * shell["L_b"] * (shell["L_b"] > 0)))
+        # keep the shell's turns ratio relative to the (effective) coil inductance
+        p["L_b"] = p["L"] * (shell["K_b"] / p["Kt"]) ** 2
+        p["M_b"] = shell["k_c"] * math.sqrt(p["L"] * p["L_b"])
     sys = _single_axis_ss(p)
     stroke = tw.value("stroke")
     a1, a2 = force_constant_ratio_coefficients(tw.value("force_nonuniformity"), tw.value("force_asymmetry"), stroke)
@@ -326,10 +385,24 @@ def single_axis_physical(bobbin: str = "aluminium", identified: dict | None = No
                       kt_poly=np.array([[a1, a2]]), fr_poly=np.array([[0.0, 0.0, fa / stroke ** 2]]),
                       coil_resistance=np.array([p["R"]]), coil_inductance=np.array([p["L"]]),
                       back_emf=np.array([p["Ke"]]),
-                      description=f"physical single-axis plant, {bobbin} bobbin, voltage-mode drive",
-                      info={"bobbin": bobbin, "eddy_damping_n_s_per_m": shell["damping_n_s_per_m"],
+                      description=f"physical single-axis plant (eddy shell {'on' if eddy else 'off'}, back-EMF {p['back_emf']}), voltage drive",
+                      info={"eddy": bool(eddy), "back_emf": p["back_emf"], "fit": p["fit"], "shell": shell,
                             "centring_stiffness_n_per_m": tw.value("reluctance_force_at_stroke") / stroke,
-                            **{k: p[k] for k in ("M", "c", "k1", "k2", "m", "c_s", "k_total", "Kt", "R", "L")}})
+                            **{k: p[k] for k in ("M", "c", "k1", "k2", "m", "c_s", "k_total", "Kt", "Ke", "R", "L")}})
+
+
+def eddy_effect(f_hz: float = 240.0) -> dict:
+    """Phase lag [deg] at ``f_hz`` and first-mode damping ratios with/without the aluminium shell."""
+    out = {}
+    for b, eddy in (("aluminium", True), ("plastic", False)):
+        m = single_axis_physical(eddy)
+        h = np.asarray(m.position_tf()(2j * math.pi * f_hz)).item()
+        poles = m.sys.poles()
+        first = poles[np.argmin(np.where(np.imag(poles) > 1, np.abs(poles), np.inf))]
+        out[b] = {"phase_deg": float(np.degrees(np.angle(h))), "zeta_first": float(-first.real / abs(first)),
+                  "f_first_hz": float(abs(first) / (2 * math.pi))}
+    out["extra_lag_deg"] = (out["plastic"]["phase_deg"] - out["aluminium"]["phase_deg"] + 180) % 360 - 180
+    return out
 
 
 def single_axis_linear() -> PlantModel:

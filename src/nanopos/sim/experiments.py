@@ -48,16 +48,16 @@ def _axes(twin) -> int:
     return getattr(twin, "nch", 1)
 
 
-def _tracking_metrics(rec: SimRecord, w: slice, fs: float, f0: float | None) -> dict:
+def _tracking_metrics(rec: SimRecord, w: slice, fs: float, f0: float | None, steady: slice | None = None) -> dict:
     e = rec.error[w]
     out = {"rms_error_m": M.rms(e), "peak_error_m": M.peak(e),
            "mean_power_w": float(np.mean(np.sum(np.atleast_2d(rec.power[w].T).T.reshape(len(e), -1), axis=1))),
            "peak_power_w": rec.limits.get("peak_power_w", 0.0), "peak_voltage_v": rec.limits.get("peak_voltage_v", 0.0)}
-    if f0 is not None and np.ndim(rec.y) == 1:
-        try:
-            out["output_thd_db"] = M.output_thd_db(rec.y[w], fs, f0)
-        except NanoposError:
-            pass
+    # THD of the output over the steady part (after the fade-in) when it holds >= 10 periods,
+    # so that the window's lobes of neighbouring harmonics do not overlap
+    ws = steady or w
+    if f0 is not None and np.ndim(rec.y) == 1 and (ws.stop - ws.start) / fs * f0 >= 10:
+        out["output_thd_db"] = M.output_thd_db(rec.y[ws], fs, f0)
     return out
 
 
@@ -169,7 +169,8 @@ class _Periodic:
         n = r.shape[0]
         nm = int(round(self.measure_periods * fs / self.frequency))
         w = slice(n - nm, n)
-        rec_m = _tracking_metrics(rec, w, fs, self.frequency)
+        n_steady = int(math.ceil(self.fade_s * self.frequency)) * int(round(fs / self.frequency))
+        rec_m = _tracking_metrics(rec, w, fs, self.frequency, slice(min(n_steady, n), n))
         return ExperimentResult(type(self).__name__.lower(), rec, rec_m, w)
 
 

@@ -306,13 +306,13 @@ class SingleAxisTwin(_Twin):
 
     seed: int or None (noise streams); fidelity: "linear" (Eq. (3.1) plant, no nonlinearity)
     or "full" (physical plant with K_t(x), reluctance force and amplifier distortion);
-    bobbin: "aluminium"/"plastic" (full only); noise: amplifier noise + encoder jitter;
+    eddy: add the explicit aluminium-bobbin shorted turn (Fig. 2.20; full only); noise: amplifier noise + encoder jitter;
     feedforward: apply F(s) of Eq. (3.4) to the reference; delay: one-sample computation
     delay; thd: amplifier THD calibration "appendix_b" (-87 dB at 19 V pp) or "ch3" (-90 dB at
     15 V); floor_vibration_rms [m]; thermal_delta_t [K] (encoder scale expansion).
     """
 
-    def __init__(self, seed: int | None = 0, fidelity: str = "full", *, bobbin: str = "aluminium",
+    def __init__(self, seed: int | None = 0, fidelity: str = "full", *, eddy: bool = False,
                  noise: bool = True, feedforward: bool = False, delay: bool = False, n_sub: int = 1,
                  thd: str = "appendix_b", on_limit: str = "raise", floor_vibration_rms: float = 0.0,
                  thermal_delta_t: float = 0.0, controller=None):
@@ -321,7 +321,7 @@ class SingleAxisTwin(_Twin):
         if fidelity not in FIDELITIES:
             raise NanoposError(f"fidelity must be one of {', '.join(FIDELITIES)}, got {fidelity!r}")
         sa = params.load("single_axis")
-        plant = physical.single_axis_linear() if fidelity == "linear" else physical.single_axis_physical(bobbin)
+        plant = physical.single_axis_linear() if fidelity == "linear" else physical.single_axis_physical(eddy)
         amp = ServoAmplifier.from_params("voltage", thd, noise=noise, distortion=(fidelity == "full"))
         self.fidelity = fidelity
         self.use_feedforward = bool(feedforward)

@@ -151,12 +151,15 @@ class ThermalNetwork:
 NODES = ("coil", "bobbin", "housing", "magnet", "frame", "stage", "ice")
 
 
-def mma_network(with_tms: bool, ps: "_params.ParameterSet | None" = None, power: float | None = None) -> ThermalNetwork:
+def mma_network(with_tms: bool, ps: "_params.ParameterSet | None" = None, power: float | None = None,
+                design_target: str | None = None) -> ThermalNetwork:
     """The MMA + stage network of §2.3.2 with (``with_tms``) or without the TMS (thermal.toml).
 
     Without the TMS the housing loses heat to the room; with it, heat pipes join the
-    housing to the ice packs (sized by the thesis' rule: housing at room temperature in
-    steady state at the rated power), and the housing sits in an insulating acrylic box.
+    housing to the ice packs and the housing sits in an insulating acrylic box.  The
+    heat-pipe conductance is sized so that node ``design_target`` (default from thermal.toml
+    [tms]: "bobbin", the thesis' stated rule) sits at room temperature in steady state at the
+    rated power.
     """
     ps = ps or _params.load("thermal")
     v = ps.value
@@ -190,26 +193,59 @@ def mma_network(with_tms: bool, ps: "_params.ParameterSet | None" = None, power:
     heat[idx["coil"]] = P
     Ta = v("room_temperature")
     Tm = v("melt_temperature")
-    if with_tms:
-        rated = v("power")
-        if Ta <= Tm:
-            raise NanoposError("room temperature must be above the ice melting point for the TMS to work")
-        link("housing", "ice", v("g_heat_pipes_design_margin") * rated / (Ta - Tm))
-        g_amb[idx["ice"]] = v("g_ice_ambient")
-    else:
-        g_amb[idx["ice"]] = 0.0
-    pc = {idx["ice"]: PhaseChange(v("ice_mass"), Tm, v("latent_heat"), v("ice_specific_heat"),
-                                  v("water_specific_heat"))} if with_tms else {}
     if not with_tms:
         C[idx["ice"]] = 1.0  # detached dummy node, stays at ambient
+        return ThermalNetwork(names, C, G, g_amb, heat, Ta, {})
+    if Ta <= Tm:
+        raise NanoposError("room temperature must be above the ice melting point for the TMS to work")
+    g_amb[idx["ice"]] = v("g_ice_ambient")
+    pc = {idx["ice"]: PhaseChange(v("ice_mass"), Tm, v("latent_heat"), v("ice_specific_heat"),
+                                  v("water_specific_heat"))}
+    target = design_target or str(ps.raw.get("tms", {}).get("design_target", "bobbin"))
+    if target not in names or target == "ice":
+        raise NanoposError(f"TMS design target must be one of {', '.join(names[:-1])}, got '{target}'")
+    rated = np.zeros(n)
+    rated[idx["coil"]] = v("power")  # the TMS is designed at the rated power, whatever P is run
+    g_hp = v("g_heat_pipes_design_margin") * heat_pipe_design_conductance(
+        ThermalNetwork(names, C, G.copy(), g_amb, rated, Ta, pc), "housing", "ice", target)
+    link("housing", "ice", g_hp)
     return ThermalNetwork(names, C, G, g_amb, heat, Ta, pc)
 
 
+def heat_pipe_design_conductance(net: ThermalNetwork, hot: str, cold: str, target: str) -> float:
+    """Conductance [W/K] from ``hot`` to ``cold`` that puts ``target`` at ambient in steady state.
+
+    The thesis' TMS design rule (§2.3.2): the steady-state coil bobbin temperature stays at
+    room temperature at the rated power.  Solved by bracketing on the linear steady state.
+    """
+    from scipy.optimize import brentq
+
+    ih, ic, it = net.index(hot), net.index(cold), net.index(target)
+
+    def excess(g):
+        G = net.conductance.copy()
+        G[ih, ic] += g
+        G[ic, ih] += g
+        T = ThermalNetwork(net.names, net.capacity, G, net.ambient_conductance, net.heat,
+                           net.ambient_temperature, net.phase_change).steady_state()
+        return T[it] - net.ambient_temperature
+
+    if excess(1e-9) <= 0:
+        return 0.0
+    hi = 1.0
+    while excess(hi) > 0:
+        hi *= 10
+        if hi > 1e6:
+            raise NanoposError(f"no heat-pipe conductance brings the {target} down to room temperature")
+    return float(brentq(excess, 0.0, hi, xtol=1e-10))
+
+
 def tms_run(with_tms: bool, duration: float | None = None, power: float | None = None,
-            ps: "_params.ParameterSet | None" = None, n_out: int = 481) -> dict[str, np.ndarray]:
+            ps: "_params.ParameterSet | None" = None, n_out: int = 481,
+            design_target: str | None = None) -> dict[str, np.ndarray]:
     """4 h at 20 W (defaults) from room temperature: returns t [s], rises [K] per node, melt fraction."""
     ps = ps or _params.load("thermal")
-    net = mma_network(with_tms, ps, power)
+    net = mma_network(with_tms, ps, power, design_target)
     dur = ps.value("duration") if duration is None else float(duration)
     T0 = np.full(len(net.names), net.ambient_temperature)
     mf = {}

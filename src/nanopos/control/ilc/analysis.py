@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from nanopos.control.ilc.filters import IlcFilter, unity_q
+from nanopos.control.ilc.filters import IlcFilter, discrete_zpk, unity_q
 from nanopos.errors import NanoposError, require
 
 
@@ -32,10 +32,34 @@ def response(sys, f_hz) -> np.ndarray:
         return sys.frequency_response(f)
     if isinstance(sys, control.LTI):
         require(control.isdtime(sys, strict=True), "T must be discrete-time (use control.sample_system or sampled_loop)")
-        return np.asarray(sys(np.exp(2j * np.pi * f * sys.dt)), dtype=complex).reshape(f.shape)
+        return zpk_response(sys, f)
     if callable(sys):
         return np.asarray(sys(f), dtype=complex).reshape(f.shape)
     raise NanoposError(f"cannot evaluate a frequency response of {type(sys).__name__}")
+
+
+def zpk_response(sys, f_hz) -> np.ndarray:
+    """Response of a discrete SISO LTI system at ``f_hz`` [Hz] in product (zero-pole-gain) form.
+
+    Much faster than state-space evaluation on dense grids and accurate for clustered
+    poles; the zeros/poles are computed from the state-space form once per system.
+    """
+    f = np.asarray(f_hz, dtype=float)
+    zpk = getattr(sys, "_nanopos_zpk", None)
+    if zpk is None:
+        zpk = discrete_zpk(sys)
+        try:
+            sys._nanopos_zpk = zpk     # memo on the object itself (no module-level state)
+        except AttributeError:  # pragma: no cover
+            pass
+    z, p, k, dt = zpk
+    x = np.exp(2j * np.pi * f * dt)
+    h = np.full(f.shape, k, dtype=complex)
+    for zi in z:
+        h = h * (x - zi)
+    for pi in p:
+        h = h / (x - pi)
+    return h
 
 
 def frequency_grid(fs: float, n: int = 20000, f_min_hz: float = 0.1) -> np.ndarray:

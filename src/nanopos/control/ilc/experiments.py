@@ -25,11 +25,21 @@ from nanopos.control.ilc.runner import IlcRun
 from nanopos.errors import NanoposError, require
 
 FS = 10_000.0
-#: §3.5.1: λ, γ; Appendix A's Q (7th order, 400 Hz) and the text's Q (5th order, 500 Hz)
-SINGLE_AXIS_DESIGN = {"gain": 0.5, "lead_samples": 6, "q_order": 7, "q_cutoff_hz": 400.0}
-TEXT_Q = {"q_order": 5, "q_cutoff_hz": 500.0}
-#: §5.3: λ, Q 7th order 200 Hz, ZPETC of T_yy
-XY_DESIGN = {"gain": 0.5, "q_order": 7, "q_cutoff_hz": 200.0}
+
+
+def design_parameters() -> dict:
+    """The thesis' ILC settings from ``params/data/ilc.toml`` (SI; Hz for cutoffs)."""
+    from nanopos import params
+
+    p = params.load("ilc")
+    return {
+        "single_axis": {"gain": p.value("sa_learning_gain"), "lead_samples": int(p.value("sa_phase_lead")),
+                        "q_order": int(p.value("sa_q_order_appendix_a")),
+                        "q_cutoff_hz": p.value("sa_q_cutoff_appendix_a")},
+        "text_q": {"q_order": int(p.value("sa_q_order_text")), "q_cutoff_hz": p.value("sa_q_cutoff_text")},
+        "xy": {"gain": p.value("xy_learning_gain"), "q_order": int(p.value("xy_q_order")),
+               "q_cutoff_hz": p.value("xy_q_cutoff")},
+    }
 
 
 def twin_status() -> str:
@@ -75,8 +85,10 @@ def make_rig(system: str = "single_axis", backend: str = "twin", seed: int = 0, 
     require(system in ("single_axis", "xy"), f"system must be single_axis or xy, got '{system}'")
     require(backend in ("twin", "linear"), f"backend must be twin or linear, got '{backend}'")
     if backend == "twin":
-        require(twin_available(), "the digital twin (nanopos.sim) is not available; use backend 'linear'")
-        from nanopos.sim import SingleAxisTwin, XYTwin
+        try:
+            from nanopos.sim import SingleAxisTwin, XYTwin
+        except ImportError as exc:
+            raise NanoposError(f"the digital twin (nanopos.sim) is not available ({exc}); use backend 'linear'") from None
 
         if system == "single_axis":
             from nanopos.plant.linear import single_axis_controller
@@ -158,7 +170,7 @@ def xy_sine_reference(amplitude: float = 1e-3, frequency_hz: float = 1.0, fs: fl
 
 
 def circle_rms_radial_error(rig, diameter: float, frequency_hz: float, law=None, iterations: int = 0,
-                            warmup_periods: int = 1) -> tuple[float, np.ndarray, np.ndarray, np.ndarray | None]:
+                            warmup_s: float = 2.0) -> tuple[float, np.ndarray, np.ndarray, np.ndarray | None]:
     """RMS radial (contour) error [m] of a circle (§5.4): feedback only, or after ILC iterations.
 
     Returns (rms, reference (N,2), measured (N,2) of the last period, rms per iteration or None).
@@ -166,14 +178,15 @@ def circle_rms_radial_error(rig, diameter: float, frequency_hz: float, law=None,
     ref = W.circle(diameter, frequency_hz, FS)
     if law is None or iterations == 0:
         zero = np.zeros_like(ref)
+        # warm-up: the end of the period (at most ``warmup_s``) so that the state runs into the period start
+        m = min(ref.shape[0], int(round(warmup_s * FS)))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            for _ in range(warmup_periods):
-                rig.run_iteration(ref, zero)
+            rig.run_iteration(ref[-m:], zero[-m:])
             y = rig.run_iteration(ref, zero)
         rad = U.radial_error(np.zeros(2), y, diameter / 2)
         return float(np.sqrt(np.mean(rad ** 2))), ref, y, None
-    ex = run_experiment(rig, law, ref, iterations, warmup_periods)
+    ex = run_experiment(rig, law, ref, iterations, 1)
     rad = U.radial_error(np.zeros(2), ex.last_output, diameter / 2)
     return float(np.sqrt(np.mean(rad ** 2))), ref, ex.last_output, ex.rms_error
 

@@ -97,10 +97,17 @@ def xy_axis_loop(fs: float = 10_000.0, loop_gain_factor: float = 1.0):
 
 
 def to_sos(sys) -> np.ndarray:
-    """Second-order sections of a discrete SISO system (via its accurate zeros and poles)."""
+    """Second-order sections of a discrete SISO system (via its accurate zeros and poles).
+
+    ``zpk2sos`` realises k·Π(1 - z_i z^-1)/Π(1 - p_i z^-1); the relative degree d of
+    k·Π(z - z_i)/Π(z - p_i) is restored with pure-delay sections (b = [0, 1, 0] or [0, 0, 1]).
+    """
     z, p, k, _ = discrete_zpk(sys)
     require(len(z) <= len(p), "system must be proper to be simulated")
-    return sps.zpk2sos(z, p, k)
+    sos = sps.zpk2sos(z, p, k)
+    d = len(p) - len(z)
+    delays = [[0.0, 0.0, 1.0, 1.0, 0.0, 0.0]] * (d // 2) + ([[0.0, 1.0, 0.0, 1.0, 0.0, 0.0]] if d % 2 else [])
+    return np.vstack([sos] + [np.asarray(delays)]) if delays else sos
 
 
 class _SosChannel:

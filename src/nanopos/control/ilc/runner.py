@@ -5,7 +5,9 @@ A *rig* is any object with ``run_iteration(reference, ilc_input) -> measured`` (
 :class:`~nanopos.control.ilc.rig.LinearLoopRig` are rigs; so is a thin wrapper around a
 real-time target.  If the rig also has ``get_state() -> str`` and ``set_state(str)``, its
 state is logged with every iteration so that a resumed simulation continues *exactly*
-as the uninterrupted one would.
+as the uninterrupted one would; a rig without them (a real rig, or the twin today) is
+brought back to periodic operation by ``max(1, warmup_iterations)`` unlogged iterations
+with the next input applied, and learning continues from the logged history.
 
 Log layout (``format = "nanopos-ilc-log/1"``)::
 
@@ -209,9 +211,13 @@ class IlcRun:
                 us, es, rms, state = self._load_history(log, memory)
                 start = len(rms)
                 if start:
-                    if state and hasattr(self.rig, "set_state"):
-                        self.rig.set_state(state)
                     u = self.law.update(us, es)
+                    if state and hasattr(self.rig, "set_state"):
+                        self.rig.set_state(state)          # exact continuation
+                    else:
+                        # a rig without a state API restarts from rest: bring it back to periodic
+                        # operation with the next input applied (not logged) before continuing
+                        self._warm(u, max(1, self.warmup))
                 else:
                     self._warm()
             else:
@@ -274,10 +280,10 @@ class IlcRun:
             if log is not None:
                 log.close()
 
-    def _warm(self) -> None:
-        zero = np.zeros_like(self.reference)
-        for _ in range(self.warmup):
-            self.rig.run_iteration(self.reference, zero)
+    def _warm(self, u=None, count: int | None = None) -> None:
+        u = np.zeros_like(self.reference) if u is None else u
+        for _ in range(self.warmup if count is None else count):
+            self.rig.run_iteration(self.reference, u)
 
 
 def read_log(path: str | Path) -> dict:

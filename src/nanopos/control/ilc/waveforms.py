@@ -20,6 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import sparse
 from scipy.optimize import minimize_scalar
 
 from nanopos.errors import require
@@ -94,8 +95,14 @@ def _images(i: int, n: int) -> list[tuple[int, float]]:
 
 
 def _design(speed: float, linear_range: float, frequency_hz: float, fs: float, keep: int,
-            amplitude: float | None) -> tuple[np.ndarray, float]:
-    """Least-squares design for a given slope; returns (one period, power fraction beyond ``keep``)."""
+            amplitude: float | None, weight_order: int = 2) -> tuple[np.ndarray, float]:
+    """Least-squares design for a given slope; returns (one period, power fraction beyond ``keep``).
+
+    Minimises the power beyond harmonic ``keep`` of the ``weight_order``-th periodic difference
+    of x (0: position, as literally stated; 1: velocity; 2: acceleration - the default, which
+    keeps x and its slope continuous where the linear region ends).  The reported fraction is
+    always that of the position.
+    """
     n = samples_per_period(frequency_hz, fs)
     require(n % 4 == 0, "the period must hold a multiple of 4 samples")
     n4 = n // 4
@@ -109,27 +116,29 @@ def _design(speed: float, linear_range: float, frequency_hz: float, fs: float, k
         q0[-1] = amplitude
     free = np.nonzero(~fixed)[0]
     base = _quarter_to_period(q0, n)
-    Qb = _low_projector_basis(n, keep)                 # n × m orthonormal (harmonics 0..keep)
-    # columns of the free samples are sparse (<= 4 entries ±1): assemble D = colsᵀcols,
-    # M = Qbᵀcols and colsᵀbase without forming cols
-    m = Qb.shape[1]
-    D = np.empty(free.size)
-    M = np.zeros((m, free.size))
-    cb = np.empty(free.size)
+    rows, cidx, vals = [], [], []
     for j, i in enumerate(free):
-        im = _images(int(i), n)
-        D[j] = len(im)
-        ids = np.array([a for a, _ in im])
-        sg = np.array([b for _, b in im])
-        M[:, j] = Qb[ids].T @ sg
-        cb[j] = sg @ base[ids]
-    qbase = Qb.T @ base
-    rhs = -(cb - M.T @ qbase)                          # Aᵀb with A = (I-P)cols, b = -(I-P)base
-    # (D - MᵀM) z = rhs by the Woodbury identity
-    Dinv = 1.0 / D
-    K = np.eye(m) - (M * Dinv) @ M.T
-    y = Dinv * rhs
-    z = y + Dinv * (M.T @ np.linalg.solve(K, M @ y))
+        for a, sgn in _images(int(i), n):
+            rows.append(a)
+            cidx.append(j)
+            vals.append(sgn)
+    cols = sparse.csc_matrix((vals, (rows, cidx)), shape=(n, free.size))
+    Qb = _low_projector_basis(n, keep)                 # n × m orthonormal (harmonics 0..keep)
+    # periodic difference operator D (circulant, sparse) applied weight_order times
+    D = sparse.identity(n, format="csr")
+    shift1 = sparse.csr_matrix((np.ones(n), (np.arange(n), (np.arange(n) - 1) % n)), shape=(n, n))
+    d1 = sparse.identity(n, format="csr") - shift1     # (D x)[k] = x[k] - x[k-1]
+    for _ in range(int(weight_order)):
+        D = d1 @ D
+    # (I-P) commutes with the circulant D; A = (I-P)·D·cols, b = -(I-P)·D·base; normal equations
+    K = (D.T @ D).tocsr()
+    Qd = D.T @ Qb                                       # so that Qbᵀ D cols = Qdᵀ cols
+    Mc = (cols.T @ Qd).T
+    Db = D @ base
+    Mb = Qb.T @ Db
+    AtA = (cols.T @ K @ cols).toarray() - Mc.T @ Mc
+    Atb = -(cols.T @ (D.T @ Db) - Mc.T @ Mb)
+    z = np.linalg.solve(AtA, Atb)
     q = q0.copy()
     q[free] = z
     x = _quarter_to_period(q, n)
@@ -138,11 +147,14 @@ def _design(speed: float, linear_range: float, frequency_hz: float, fs: float, k
 
 
 def band_limited_triangle(frequency_hz: float = 2.0, linear_range: float = 2e-3, speed: float | None = None,
-                          amplitude: float | None = 4e-3, fs: float = 10_000.0, keep_harmonics: int = 3) -> Triangle:
+                          amplitude: float | None = 4e-3, fs: float = 10_000.0, keep_harmonics: int = 3,
+                          weight_order: int = 2) -> Triangle:
     """Design the band-limited triangle of §3.5.2 (SI: ``linear_range``, ``amplitude`` [m], ``speed`` [m/s]).
 
     Give ``speed`` (and optionally ``amplitude``) to fix the slope, or only ``amplitude``
     to find the slope that minimises the power beyond ``keep_harmonics`` for that peak.
+    ``weight_order`` (default 2) weights harmonic k by k^(2·order) in the cost: the literal
+    unweighted cost (0) admits micrometre jumps where the linear region ends.
     """
     require(linear_range > 0, "linear range must be positive (metres)")
     require(speed is not None or amplitude is not None, "give the speed, the amplitude, or both")
@@ -154,17 +166,17 @@ def band_limited_triangle(frequency_hz: float = 2.0, linear_range: float = 2e-3,
         # slope minimising the power beyond the kept harmonics, among designs whose peak
         # does not exceed the amplitude (the peak is imposed at T/4)
         def cost(v: float) -> float:
-            x, frac = _design(v, linear_range, frequency_hz, fs, keep_harmonics, amplitude)
-            return frac if np.max(np.abs(x)) <= amplitude * (1 + 1e-9) else 1.0 + np.max(np.abs(x)) / amplitude
+            x, frac = _design(v, linear_range, frequency_hz, fs, keep_harmonics, amplitude, weight_order)
+            return frac if np.max(np.abs(x)) <= amplitude * (1 + 1e-9) else 1e6 + np.max(np.abs(x)) / amplitude
         grid = np.linspace(v_min, 2 * np.pi * frequency_hz * amplitude * 1.5, 41)
         costs = np.array([cost(v) for v in grid])
-        require(bool(np.any(costs < 1.0)), "no band-limited triangle stays within the amplitude")
+        require(bool(np.any(costs < 1e6)), "no band-limited triangle stays within the amplitude")
         i = int(np.argmin(costs))
         lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]
         res = minimize_scalar(cost, bounds=(lo, hi), method="bounded", options={"xatol": 1e-7})
         speed = float(res.x) if np.isfinite(res.fun) and res.fun <= costs[i] else float(grid[i])
     require(speed >= v_min, f"speed must exceed {v_min:.4g} m/s for a linear region of ±{linear_range} m")
-    x, frac = _design(speed, linear_range, frequency_hz, fs, keep_harmonics, amplitude)
+    x, frac = _design(speed, linear_range, frequency_hz, fs, keep_harmonics, amplitude, weight_order)
     return Triangle(x, fs, frequency_hz, float(speed), float(linear_range), float(np.max(np.abs(x))), frac)
 
 

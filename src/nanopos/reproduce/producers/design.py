@@ -119,13 +119,21 @@ def _mma(ctx, ps):
                                   magnet_length=g.magnet_length)
     B = lm.beta_map(r, t, g.magnet_length, g.coil_length, g.remanence, ps.value("copper_resistivity"),
                     g.magnet_density)
+    from nanopos.actuator.profile import beta_map_fe
+
+    rf = np.linspace(6e-3, 20e-3, 5)
+    tf = np.linspace(5e-3, 25e-3, 5)
+    Bf = beta_map_fe(rf, tf, g)
+    jf = np.unravel_index(np.argmax(Bf), Bf.shape)
     ctx.figure("ch2", "fig2_6_beta_map",
-               fig_beta_map(r, t, B, (g.magnet_radius, g.coil_thickness), (opt.magnet_radius, opt.coil_thickness)),
+               fig_beta_map(r, t, B, (g.magnet_radius, g.coil_thickness), (opt.magnet_radius, opt.coil_thickness),
+                            fe=(rf, tf, Bf)),
                f"Fig. 2.6 analog: lumped beta (Eq. 2.6, fill pi/4) over magnet radius and coil thickness for "
                f"l_m = 25.4 mm, l_c = 26 mm. Triangle: optimum under Eq. (2.11) and the 36.8 mm radial size "
                f"(r_m = {opt.magnet_radius*1e3:.1f} mm, t_c = {opt.coil_thickness*1e3:.1f} mm, l_c = "
                f"{opt.coil_length*1e3:.1f} mm, beta = {opt.beta:.1f}). The lumped model ignores leakage and "
-               f"overestimates beta about 1.8x against the FE.")
+               f"overestimates beta about 1.8x against the FE. Right: FE beta on a 5 x 5 grid (max {Bf.max():.1f} at "
+               f"r_m = {rf[jf[1]]*1e3:.1f} mm, t_c = {tf[jf[0]]*1e3:.1f} mm; thesis design {d.beta:.1f}).")
     # Fig. 2.7 analog: coil length sweep (back iron keeps its 1.5 mm overhang each end)
     lcs = np.array([16e-3, 20e-3, 23e-3, 26e-3, 29e-3, 32e-3])
     drops, acs = [], []
@@ -157,20 +165,19 @@ def _mma(ctx, ps):
 
 
 def _radial(ctx, g, d):
-    from nanopos.actuator.magnetics import reluctance_force
-    from nanopos.actuator.radial import DEFAULT_CELLS, mmr_force, radial_stiffness
+    from nanopos.actuator.magnetics import radial_stiffness_fe
 
-    k = radial_stiffness(g)
-    ax = mmr_force(g, (0.0, 0.0, 5e-3), DEFAULT_CELLS)
-    f0_fe = float(reluctance_force(g, [5e-3])[0])
+    k = radial_stiffness_fe(g, "coarse")
+    k_med = radial_stiffness_fe(g, "medium")
     ctx.set("ch2.mma.negative_stiffness_n_per_mm", abs(k) / 1e3,
-            note=(f"magpylib-material-response: back iron meshed into {DEFAULT_CELLS} cylinder-segment cells "
-                  f"(chi = mu_r - 1), magnet offset 0.5 mm radially, force by magpylib-force; k_r = "
-                  f"{k/1e3:.2f} N/mm (destabilising). Cross-check of the 3-D engine: its axial force at x = 5 mm is "
-                  f"{ax.force[2]:.3f} N against {f0_fe:.3f} N from the axisymmetric FE. Finer meshes move k_r by a "
-                  f"few percent (docs/notes/design.md). The thesis' 1.3 N/mm (Maxwell) is lower; its magnet/iron "
-                  f"geometry in the FEA is not stated, and the K_t gap suggests its model differed from the "
-                  f"stated dimensions."))
+            note=(f"k_r = {k/1e3:.3f} N/mm (destabilising) at i = 0 from the second-order energy perturbation "
+                  f"with a Fourier-mode m = 1 scalar-potential FE (scikit-fem; medium mesh {k_med/1e3:.3f}). "
+                  f"Independent 3-D check with magpylib-material-response (back iron in 24x2x10 cylinder-segment "
+                  f"cells, magpylib-force): -1.70 N/mm (tests/design/test_radial.py, slow; "
+                  f"`nanopos design mma --radial --radial-engine mmr`). The thesis' 1.3 N/mm (Maxwell) is "
+                  f"{(1 - 1.3e3/abs(k))*100:.0f} % lower, the same direction and similar size as its K_t being "
+                  f"{(1 - 4.5*math.sqrt(44.3)/d.force_constant)*100:.0f} % below ours: its FEA model evidently "
+                  f"differed from the stated geometry (docs/notes/design.md)."))
 
 
 def _system(ctx, d, ps):
@@ -210,10 +217,19 @@ def _thermal(ctx):
     basis = ("lumped 7-node network (coil, bobbin, housing+back iron, magnet, frame, stage, ice packs with latent "
              "heat), every conductance/capacity estimated from geometry and textbook values in "
              "params/thermal.toml (none fitted). ")
+    h = tms_run(True, design_target="housing")
+    stage_h = float(np.max(np.abs(h["rise"][ks])))
+    kh = names.index("housing")
     ctx.set("ch2.thermal.stage_rise_with_tms_c", stage_tms,
-            note=basis + (f"Largest |stage rise| over 4 h at 20 W. The heat-pipe path follows the thesis' design rule "
-                          f"(housing at room temperature in steady state); ice melted after 4 h: "
-                          f"{float(a['melt'][-1])*100:.0f} %; bobbin {float(a['rise'][kb, -1]):.1f} degC."))
+            note=basis + (f"Largest |stage rise| over 4 h at 20 W; the heat pipes are sized by the thesis' rule "
+                          f"(steady-state bobbin at room temperature, §2.3.2), which needs the housing "
+                          f"{float(a['rise'][kh, -1]):.1f} degC below room, and the frame coupling drags the stage "
+                          f"below room too (final {float(a['rise'][ks, -1]):.2f} degC). Sizing the pipes for the "
+                          f"housing at room temperature instead gives {stage_h:.2f} degC (reconciled); the thesis' "
+                          f"'near room temperature' bobbin is evidently a few degC above it. Ice melted after 4 h: "
+                          f"{float(a['melt'][-1])*100:.0f} %."),
+            reconciled={"value": stage_h, "hypothesis": "heat pipes sized for the housing (not the bobbin) at "
+                                                        "room temperature in steady state"})
     ctx.set("ch2.thermal.stage_rise_without_tms_c", stage_free,
             note=basis + ("Stage rise after 4 h. Lower than the thesis' ~10 degC: the estimated stage coupling "
                           "(flexure beams 0.08 W/K from a frame that convects to the room) is weak; the thesis "

@@ -31,6 +31,17 @@ def _peak_hz(response, f_lo: float, f_hi: float) -> float:
     return float(f[np.argmax(np.abs(response(f)))])
 
 
+def _twin_truth(system: str) -> dict | None:
+    """Modal data of the twin's own plant model (None when the twin is absent)."""
+    try:
+        from nanopos.sim import SingleAxisTwin, XYTwin
+
+        twin = SingleAxisTwin(seed=0) if system == "single-axis" else XYTwin(seed=0)
+        return _truth(twin.plant.position_tf(channel=0 if system == "single-axis" else 1))
+    except Exception:  # twin not built in this installation
+        return None
+
+
 def _source(res) -> str:
     return res.notes[0] if res.notes and "surrogate" in res.notes[0] else "the digital twin (nanopos.sim)"
 
@@ -50,7 +61,11 @@ def produce(ctx) -> None:
         wn = first_resonance_hz(fit)
         zeta = next(m["zeta"] for m in modal_table(fit.poles()) if m["kind"] == "complex")
         peak = _peak_hz(lambda f: fit.response(f), 2.0, 60.0)
+        wd = wn * np.sqrt(1 - zeta**2)
         real = real_poles_hz(fit)
+        tt = _twin_truth("single-axis") if "surrogate" not in _source(res) else None
+        twin_txt = (f" The twin's own plant has the pair at {tt['first_resonance_hz']:.2f} Hz and the coil pole at "
+                    f"{tt['real_poles_hz'][0]:.2f} Hz." if tt else "")
         coil = float(real[np.argmin(np.abs(real - 53.0))]) if real.size else float("nan")
         src = _source(res)
         common = (f"Identified on {src}: periodic log chirp 1-1000 Hz, peak displacement "
@@ -59,16 +74,17 @@ def produce(ctx) -> None:
         ctx.set("ch3.ident.first_resonance_hz", wn,
                 note=(f"{common} Natural frequency of the lowest identified pole pair: {wn:.2f} Hz (zeta {zeta:.3f}); "
                       f"Eq. (3.1) itself has this pair at {tr['first_resonance_hz']:.2f} Hz (s^2 + 150.50 s + 3.31e4, "
-                      f"zeta {tr['first_zeta']:.3f}), so identification recovers the thesis model. The thesis' "
-                      "'25 Hz' is the experimental first mode of Fig. 3.2 (modal test), not the natural frequency "
-                      "of the heavily damped pair in its own Eq. (3.1): that pair's undamped frequency is 29.0 Hz, "
-                      f"the plant's magnitude peak lies at {peak:.1f} Hz, and 25 Hz sits between the two."),
+                      f"zeta {tr['first_zeta']:.3f}), so identification recovers the thesis model.{twin_txt} The "
+                      "thesis' '25 Hz' is the experimental first mode of Fig. 3.2 (modal test), not the natural "
+                      "frequency of the heavily damped pair in its own Eq. (3.1): for the identified model the "
+                      f"undamped frequency is {wn:.1f} Hz, the damped frequency {wd:.1f} Hz and the magnitude peak "
+                      f"{peak:.1f} Hz; 25 Hz lies between these readings."),
                 reconciled={"value": peak, "hypothesis": "the thesis' 25 Hz is read as the frequency of the "
                             "resonant magnitude peak of the identified response rather than the pole pair's "
                             "natural frequency"})
         ctx.set("ch3.ident.coil_pole_hz", coil,
                 note=(f"{common} Real pole of the identified model nearest 53 Hz: {coil:.2f} Hz "
-                      f"(Eq. 3.1: {tr['real_poles_hz'][0]:.2f} Hz = R/L = 44.3/0.133 ohm/H / 2 pi = 53.0 Hz)."))
+                      f"(Eq. 3.1: {tr['real_poles_hz'][0]:.2f} Hz = R/L = 44.3/0.133 ohm/H / 2 pi = 53.0 Hz).{twin_txt}"))
         ctx.extra["identify_ch3"] = {"poles": [dict(kind=m["kind"], f_hz=m["f_hz"], zeta=m["zeta"])
                                                for m in modal_table(fit.poles())],
                                      "zeros": [dict(kind=m["kind"], f_hz=m["f_hz"], zeta=m["zeta"])
@@ -88,12 +104,14 @@ def produce(ctx) -> None:
         tr = _truth(G)
         wn = first_resonance_hz(fit)
         src = _source(res)
+        tt = _twin_truth("xy") if "surrogate" not in src else None
+        twin_txt = f" The twin's own plant has it at {tt['first_resonance_hz']:.2f} Hz." if tt else ""
         ctx.set("ch5.ident.first_resonance_hz", wn,
                 note=(f"Identified on {src} (Y axis, X input held at 0): periodic log chirp 1-1000 Hz, peak "
                       f"displacement {res.peak_displacement_m * 1e6:.2f} um, fit 9/11 ({fit.method}) with the fixed "
                       f"(s-7500)/(s+7500) pair of Eq. (5.2) and estimated delay {fit.delay_s * 1e6:.1f} us. Lowest "
                       f"pole pair {wn:.2f} Hz; Eq. (5.2) has it at {tr['first_resonance_hz']:.2f} Hz "
-                      "(s^2 + 5.77 s + 1.164e4); the thesis text says 'about 18 Hz' (Fig. 4.2)."))
+                      f"(s^2 + 5.77 s + 1.164e4); the thesis text says 'about 18 Hz' (Fig. 4.2).{twin_txt}"))
         ctx.extra["identify_ch5"] = {"poles": [dict(kind=m["kind"], f_hz=m["f_hz"], zeta=m["zeta"])
                                                for m in modal_table(fit.poles())],
                                      "quality": res.report, "delay_s": fit.delay_s, "source": src}

@@ -8,9 +8,7 @@ from matplotlib.figure import Figure
 CHAPTERS = ("ch3", "ch5")
 ORDER = 60
 
-ITER_SA = 40          # §3.5.1: "approximately 40 iterations"
-RUN_SA = 80           # run longer to know the converged level
-ITER_XY = 70          # §5.3: "at the end of the 70th iteration"
+RUN_SA = 80           # run longer than the thesis' 40 iterations to know the converged level
 CIRCLES_FB = [(2e-3, 1.0), (3e-3, 1.0), (2e-3, 2.0), (5e-3, 1.0), (5e-3, 0.1), (5e-3, 0.01)]
 CIRCLES_ILC = [(2e-3, 1.0), (3e-3, 1.0), (2e-3, 2.0)]
 
@@ -46,6 +44,11 @@ def produce(ctx) -> None:
     from nanopos.control.ilc import waveforms as W
 
     fs = X.FS
+    from nanopos import params
+
+    dp = X.design_parameters()
+    pp = params.load("ilc")
+    ITER_SA, ITER_XY = int(pp.value("sa_iterations")), int(pp.value("xy_iterations"))
     why = X.twin_status()
     backend = "linear" if why else "twin"
     kfc = X.reconciling_loop_gain_factor("crossover", 240.0)
@@ -55,10 +58,11 @@ def produce(ctx) -> None:
     # ------------------------------------------------------------------ ch3 analysis
     T1, _, _ = R.single_axis_loop(fs)
     Tk, _, _ = R.single_axis_loop(fs, kfc)
-    L6 = F.phase_lead(0.5, 6, fs)
-    L0 = F.phase_lead(0.5, 0, fs)
-    QA = F.butterworth_q(7, 400.0, fs)      # Appendix A (printed coefficients = butter(7, 400 Hz))
-    QT = F.butterworth_q(5, 500.0, fs)      # the text: 5th order, 500 Hz
+    sa = dp["single_axis"]
+    L6 = F.phase_lead(sa["gain"], sa["lead_samples"], fs)
+    L0 = F.phase_lead(sa["gain"], 0, fs)
+    QA = F.butterworth_q(sa["q_order"], sa["q_cutoff_hz"], fs)   # Appendix A (printed coefficients = butter(7, 400 Hz))
+    QT = F.butterworth_q(dp["text_q"]["q_order"], dp["text_q"]["q_cutoff_hz"], fs)      # the text: 5th order, 500 Hz
     c1A, c1T = A.convergence_criterion(T1, L6, QA), A.convergence_criterion(T1, L6, QT)
     ckA, ckT = A.convergence_criterion(Tk, L6, QA), A.convergence_criterion(Tk, L6, QT)
     qa_printed = F.appendix_a_q_printed(fs)
@@ -113,12 +117,12 @@ def produce(ctx) -> None:
                "printed loop and loop gain reconciled to the 240 Hz crossover.")
 
     # ------------------------------------------------------------------ ch3 experiments
-    r = X.sine_reference(4e-3, 2.0, fs)
-    law = X.single_axis_law("classical")
+    r = X.sine_reference(pp.value("sa_sine_amplitude"), pp.value("sa_sine_frequency"), fs)
+    law = X.single_axis_law("classical", **sa)
     ex1 = X.run_experiment(X.make_rig("single_axis", backend, 0, 1.0), law, r, RUN_SA)
     exk = X.run_experiment(X.make_rig("single_axis", backend, 0, kfc), law, r, RUN_SA)
     ex3 = X.run_experiment(X.make_rig("single_axis", backend, 0, kfc), X.single_axis_law("three-buffer"), r, RUN_SA)
-    exT = X.run_experiment(X.make_rig("single_axis", backend, 0, kfc), X.single_axis_law("classical", **X.TEXT_Q), r, RUN_SA)
+    exT = X.run_experiment(X.make_rig("single_axis", backend, 0, kfc), X.single_axis_law("classical", **dp["text_q"]), r, RUN_SA)
     exL = X.run_experiment(X.make_rig("single_axis", "linear", 0, kfc), law, r, RUN_SA)
     where = ("the digital twin (SingleAxisTwin, full fidelity, F(s) on, seed 0)" if backend == "twin"
              else f"the linear rig (sampled P, C, F, 4 nm sensor noise) - the twin failed ({why})")
@@ -140,6 +144,23 @@ def produce(ctx) -> None:
                   f"{exk.rms_error[0] * 1e9:.0f} nm (linear part {link * 1e9:.0f} nm: F(s) was tuned for the printed "
                   f"loop)"),
             reconciled={"value": exk.rms_error[0] * 1e9, "hypothesis": hyp})
+    # baseline: model-based K_t(x) feedforward (§3.6)
+    base_note = ""
+    if backend == "twin":
+        rig = X.make_rig("single_axis", "twin", 0, kfc)
+        du = X.kt_feedforward(r, X.twin_kt_ratio(rig), single_axis_plant(), kfc * single_axis_controller(), fs)
+        frozen = X.single_axis_law("classical", gain=1e-12, lead_samples=0)
+        eb = X.run_experiment(rig, frozen, r, 2, u0=du)
+        h_fb = _harmonic_rms(exk.first_error, fs, 2.0)
+        h_ff = _harmonic_rms(eb.first_error, fs, 2.0)
+        h_ilc = _harmonic_rms(exk.last_error, fs, 2.0)
+        exff = X.run_experiment(X.make_rig("single_axis", "twin", 0, kfc), law, r, ITER_SA + 1, u0=du)
+        base_note = (f"K_t(x) feedforward (exact twin K_t model) with k = {kfc:.3f}: RMS {eb.rms_error[0] * 1e9:.0f} nm vs "
+                     f"{exk.rms_error[0] * 1e9:.0f} nm feedback + F; RMS of harmonics >= 2: {h_ff * 1e9:.0f} nm vs "
+                     f"{h_fb * 1e9:.0f} nm; ILC after {RUN_SA - 1} iterations: {h_ilc * 1e9:.1f} nm. ILC started from "
+                     f"the feedforward: {exff.rms_error[ITER_SA] * 1e9:.1f} nm at {ITER_SA}")
+        ctx.extra["ilc_kt_feedforward"] = base_note
+
     ctx.set("ch3.ilc.sine_final_rms_nm", e40_1 * 1e9,
             note=(f"RMS error at iteration {ITER_SA} with λ = 0.5, γ = 6, Q Appendix A (7th, 400 Hz), Eq. (3.9), on "
                   f"{where}: {e40_1 * 1e9:.0f} nm - the learning diverges on the printed loop (criterion "
@@ -149,7 +170,8 @@ def produce(ctx) -> None:
                   f"{ex3.rms_error[ITER_SA] * 1e9:.1f} nm at {ITER_SA}; the text's Q (5th, 500 Hz) "
                   f"{exT.rms_error[ITER_SA] * 1e9:.1f} nm at {ITER_SA} and {exT.rms_error[-1] * 1e9:.1f} nm at "
                   f"{RUN_SA - 1} (criterion {ckT.max_value:.2f} > 1: slow growth at ~{ckT.f_at_max_hz:.0f} Hz); "
-                  f"the linear rig (no nonlinearity) {exL.rms_error[ITER_SA] * 1e9:.1f} nm"),
+                  f"the linear rig (no nonlinearity) {exL.rms_error[ITER_SA] * 1e9:.1f} nm"
+                  + (f". Baseline (§3.6): {base_note}" if base_note else "")),
             reconciled={"value": e40_k * 1e9, "hypothesis": hyp})
     ctx.set("ch3.ilc.sine_iterations_to_final", j1min,
             note=(f"printed loop: no convergence; the RMS is lowest at iteration {j1min} and grows after (value given "
@@ -166,7 +188,9 @@ def produce(ctx) -> None:
             reconciled={"value": drk, "hypothesis": hyp})
 
     # triangle (§3.5.2)
-    tri = W.band_limited_triangle(2.0, 2e-3, speed=None, amplitude=4e-3, fs=fs)
+    tri = W.band_limited_triangle(pp.value("sa_sine_frequency"), pp.value("triangle_linear_range"), speed=None,
+                                  amplitude=pp.value("triangle_amplitude"), fs=fs,
+                                  keep_harmonics=int(pp.value("triangle_kept_harmonics")))
     tri32 = W.band_limited_triangle(2.0, 2e-3, speed=32e-3, amplitude=None, fs=fs)
     tri32A = W.band_limited_triangle(2.0, 2e-3, speed=32e-3, amplitude=4e-3, fs=fs)
     v = W.linear_region_speed(tri.x, fs, 2e-3)
@@ -186,23 +210,6 @@ def produce(ctx) -> None:
                   f"{et1.rms_error[0] * 1e9:.0f} nm); with {hyp}: {etk.rms_error[0] * 1e9:.0f} -> "
                   f"{etk.rms_error[ITER_SA] * 1e9:.1f} nm"),
             reconciled={"value": etk.rms_error[ITER_SA] * 1e9, "hypothesis": hyp})
-
-    # baseline: model-based K_t(x) feedforward (§3.6)
-    base_note = ""
-    if backend == "twin":
-        rig = X.make_rig("single_axis", "twin", 0, kfc)
-        du = X.kt_feedforward(r, X.twin_kt_ratio(rig), single_axis_plant(), kfc * single_axis_controller(), fs)
-        frozen = X.single_axis_law("classical", gain=1e-12, lead_samples=0)
-        eb = X.run_experiment(rig, frozen, r, 2, u0=du)
-        h_fb = _harmonic_rms(exk.first_error, fs, 2.0)
-        h_ff = _harmonic_rms(eb.first_error, fs, 2.0)
-        h_ilc = _harmonic_rms(exk.last_error, fs, 2.0)
-        exff = X.run_experiment(X.make_rig("single_axis", "twin", 0, kfc), law, r, ITER_SA + 1, u0=du)
-        base_note = (f"K_t(x) feedforward (exact twin K_t model) with k = {kfc:.3f}: RMS {eb.rms_error[0] * 1e9:.0f} nm vs "
-                     f"{exk.rms_error[0] * 1e9:.0f} nm feedback + F; RMS of harmonics >= 2: {h_ff * 1e9:.0f} nm vs "
-                     f"{h_fb * 1e9:.0f} nm; ILC after {RUN_SA - 1} iterations: {h_ilc * 1e9:.1f} nm. ILC started from "
-                     f"the feedforward: {exff.rms_error[ITER_SA] * 1e9:.1f} nm at {ITER_SA}")
-        ctx.extra["ilc_kt_feedforward"] = base_note
 
     # convergence figure, Fig. 3.13A
     fig = Figure(figsize=(7.5, 4.4))
@@ -249,14 +256,16 @@ def produce(ctx) -> None:
 
     # ------------------------------------------------------------------ ch5
     Ty, _ = R.xy_axis_loop(fs)
-    Lz = F.zpetc(Ty, 0.5)
-    Q200 = F.butterworth_q(7, 200.0, fs)
+    xy = dp["xy"]
+    Lz = F.zpetc(Ty, xy["gain"])
+    Q200 = F.butterworth_q(xy["q_order"], xy["q_cutoff_hz"], fs)
     c5 = A.convergence_criterion(Ty, Lz, Q200)
     c5inf = A.convergence_criterion(Ty, Lz, None)
     ctx.set("ch5.ilc.convergence_max", c5.max_value,
             note=(f"L = 0.5·ZPETC of the sampled T_yy (G_yy ZOH, C_yy Tustin, 10 kHz; built factor by factor - the "
-                  f"expanded 14th-order TF is numerically unstable), {Lz.zeros.size} zeros / {Lz.poles.size} poles, "
-                  f"{Lz.lead} excess zeros (Eq. (5.6): 10 / 7, 3 excess); NMP zero at "
+                  f"expanded 14th-order TF is numerically unstable); as a ratio in z: {Lz.zeros.size} zeros over "
+                  f"{Lz.poles.size + Lz.zeros.size - Lz.poles.size - Lz.lead} poles (incl. z^{Lz.zeros.size - Lz.poles.size - Lz.lead}), "
+                  f"{Lz.lead} excess zeros (Eq. (5.6): 10 zeros over 7 poles incl. z², 3 excess); NMP zero at "
                   f"{np.max(np.abs(F.discrete_zpk(Ty)[0])):.3f} and the sampling zero at -1 not cancelled. "
                   f"max|Q(1-LT)| = {c5.max_value:.3f} (at {c5.f_at_max_hz:.1f} Hz, i.e. 1-λ); Q = 1: "
                   f"{c5inf.max_value:.2f} at {c5inf.f_at_max_hz:.0f} Hz"))
@@ -275,7 +284,7 @@ def produce(ctx) -> None:
     ctx.figure("ch5", "ilc_nyquist_fig5_11", fig,
                "Fig. 5.11 analogue: Nyquist plot of Q(1 - λ L_ZPETC T_yy), λ = 0.5, Q = 1 and Q 7th-order 200 Hz.")
 
-    ry = X.xy_sine_reference(1e-3, 1.0, fs)
+    ry = X.xy_sine_reference(pp.value("xy_sine_amplitude"), pp.value("xy_sine_frequency"), fs)
     exy = X.run_experiment(X.make_rig("xy", backend, 0, 1.0), X.xy_law(), ry, ITER_XY + 1)
     ey0, eyN = _rms(exy.first_error[:, 1]), _rms(exy.last_error[:, 1])
     # per-iteration Y RMS is not kept separately: recompute from the kept history
@@ -315,7 +324,7 @@ def produce(ctx) -> None:
         rms, ref, y, _ = X.circle_rms_radial_error(X.make_rig("xy", backend, 0, 1.0), d, f)
         fb[(d, f)] = (rms, ref, y)
         ctx.set(f"ch5.circle.fb_rms_nm.d{d * 1e3:g}mm_f{_fmt_f(f)}hz", rms * 1e9,
-                note=f"RMS of |p| - R over one period after one warm-up period, feedback only, on {where5}")
+                note=f"RMS of |p| - R over one period (after 2 s, or one period if shorter, of warm-up), feedback only, on {where5}")
     ilc = {}
     for d, f in CIRCLES_ILC:
         ref = W.circle(d, f, fs)
@@ -334,20 +343,21 @@ def produce(ctx) -> None:
         R0 = d / 2
         rad_fb = U_radial(yfb, R0)
         rad_il = U_radial(yil, R0)
-        mag = 0.25 * R0 / max(np.max(np.abs(rad_fb)), 1e-12)
+        mag_fb = 0.2 * R0 / max(np.max(np.abs(rad_fb - np.mean(rad_fb))), np.abs(np.mean(rad_fb)), 1e-15)
+        mag_il = 0.2 * R0 / max(np.max(np.abs(rad_il)), 1e-15)
         th = np.arctan2(ref[:, 1], ref[:, 0])
         ax.plot(R0 * np.cos(th) * 1e3, R0 * np.sin(th) * 1e3, "k", lw=0.8, label="command")
-        ax.plot((R0 + mag * rad_fb) * np.cos(th) * 1e3, (R0 + mag * rad_fb) * np.sin(th) * 1e3, lw=0.8,
-                label=f"feedback only ({rms_fb * 1e9:.0f} nm RMS)")
-        ax.plot((R0 + mag * rad_il) * np.cos(th) * 1e3, (R0 + mag * rad_il) * np.sin(th) * 1e3, lw=0.8,
-                label=f"+ ILC ({rms_i * 1e9:.1f} nm RMS)")
+        ax.plot((R0 + mag_fb * rad_fb) * np.cos(th) * 1e3, (R0 + mag_fb * rad_fb) * np.sin(th) * 1e3, lw=0.8,
+                label=f"feedback only, error x{mag_fb:.3g} ({rms_fb * 1e9:.0f} nm RMS)")
+        ax.plot((R0 + mag_il * rad_il) * np.cos(th) * 1e3, (R0 + mag_il * rad_il) * np.sin(th) * 1e3, lw=0.8,
+                label=f"+ ILC, error x{mag_il:.3g} ({rms_i * 1e9:.1f} nm RMS)")
         ax.set_aspect("equal")
         ax.set_xlabel("X [mm]")
         ax.set_ylabel("Y [mm]")
-        ax.set_title(f"{d * 1e3:g} mm, {f:g} Hz; radial error x{mag:.0f}", fontsize=9)
+        ax.set_title(f"{d * 1e3:g} mm, {f:g} Hz", fontsize=9)
         ax.legend(fontsize=6, loc="lower left")
     ctx.figure("ch5", "ilc_circles_fig5_13", fig,
-               "Fig. 5.13 analogue: circles with the radial (contour) error magnified (same factor for both traces), "
+               "Fig. 5.13 analogue: circles with the radial (contour) error magnified (factor in the legend), "
                f"feedback only and after {ITER_XY} ILC iterations, {backend}.")
 
 

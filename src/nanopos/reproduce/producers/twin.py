@@ -45,12 +45,22 @@ def _ch3(ctx) -> None:
     # attribution: jitter only (amplifier noise off)
     q = SingleAxisTwin(seed=SEED, fidelity="full", noise=False)
     yq = ex.Hold(duration=2.5, settle=0.5).run(q).record.y[5000:]
+    from nanopos.control import analysis as an
+    from nanopos.plant.linear import single_axis_controller, single_axis_plant
+
+    Ls = an.sampled_loop(single_axis_plant(), single_axis_controller(), fs)
+    fgrid = np.linspace(0.05, fs / 2 - 0.05, 100_000)
+    s_mag = np.abs(an.freqresp(an.sensitivity(Ls), fgrid))
+    s_rms = float(np.sqrt(np.mean(s_mag ** 2)))
     ctx.set("ch3.hold.noise_rms_nm", rms * 1e9,
             note=(f"full twin, 5 s hold after 0.5 s settling, measured (encoder) position RMS. Sources: 4 nm RMS "
                   f"encoder jitter + 5 nm quantization + amplifier noise (SNR 110 dB) + 16-bit DAC steps, all "
                   f"inside the loop; the true stage motion is {hold.metrics['true_noise_rms_m'] * 1e9:.2f} nm RMS. "
                   f"Without amplifier noise and jitter (DAC + encoder quantization only) {np.std(yq) * 1e9:.2f} nm. "
-                  "The measured noise exceeds the jitter because S(z) amplifies sensor noise near its peak."))
+                  f"The measured noise is the 4 nm reading noise shaped by the sampled loop's sensitivity: "
+                  f"sqrt(mean |S|^2) = {s_rms:.3f} (|S| peaks at {s_mag.max():.1f} near "
+                  f"{fgrid[np.argmax(s_mag)]:.0f} Hz) -> {4 * s_rms:.2f} nm; the thesis' 'reduced to the sensor "
+                  "noise' implies a smaller sensitivity peak than the printed P, C give."))
     ctx.set("ch3.hold.noise_pp_nm", pp * 1e9,
             note=("mean peak-to-peak of 1 s windows read at 1 kHz (§3.2: measurements at 1 kHz bandwidth); "
                   f"at the full 10 kHz rate the 1 s peak-to-peak is {_window_pp(y, fs, rate=fs) * 1e9:.1f} nm "
@@ -118,17 +128,18 @@ def _ch3(ctx) -> None:
     am, ap = fig.subplots(2, 1, sharex=True)
     am.semilogx(fz, 20 * np.log10(np.abs(Pr) * 1e6), "k--", label="Eq. (3.1)")
     ap.semilogx(fz, np.degrees(np.unwrap(np.angle(Pr))), "k--")
-    for b in physical.BOBBINS:
-        m = physical.single_axis_physical(b)
+    for eddy in (False, True):
+        m = physical.single_axis_physical(eddy)
         h = np.asarray(m.position_tf()(2j * np.pi * fz)).ravel()
-        am.semilogx(fz, 20 * np.log10(np.abs(h) * 1e6), label=f"twin, {b} bobbin")
+        am.semilogx(fz, 20 * np.log10(np.abs(h) * 1e6),
+                    label="twin (identified)" if not eddy else "twin + aluminium shell")
         ap.semilogx(fz, np.degrees(np.unwrap(np.angle(h))))
     am.set_ylabel("|P| [dB re 1 um/V]")
     ap.set_ylabel("phase [deg]")
     ap.set_xlabel("frequency [Hz]")
     am.legend()
     ctx.figure("ch3", "twin_plant_vs_eq31", fig, "Fig. 3.1/2.20 analog: the twin's physical plant in its linear limit "
-               "against Eq. (3.1); the plastic bobbin removes the eddy-current damping.")
+               "against Eq. (3.1), and with the explicit aluminium-bobbin shorted turn added (Fig. 2.20 analog).")
 
 
 def _ch5(ctx) -> None:

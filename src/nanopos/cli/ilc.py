@@ -1,0 +1,238 @@
+"""``nanopos ilc``: convergence analysis, ILC runs on the twin / linear rig, offline updates for real rigs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import typer
+
+from nanopos.cli.common import emit_json
+from nanopos.errors import NanoposError, require
+
+app = typer.Typer(no_args_is_help=True, help=__doc__,
+                  context_settings={"help_option_names": ["-h", "--help"]})
+
+SYSTEMS = ("single_axis", "xy")
+LEARNING = ("phase-lead", "zpetc", "zmetc", "nmp-ignore", "shaped")
+
+
+def _loop(system: str, k: float):
+    from nanopos.control.ilc import rig as R
+
+    require(system in SYSTEMS, f"--system must be one of {', '.join(SYSTEMS)}, got '{system}'")
+    return R.single_axis_loop(10_000.0, k)[0] if system == "single_axis" else R.xy_axis_loop(10_000.0, k)[0]
+
+
+def _filters(system: str, learning: str, gain: float, lead: int, q_order: int, q_cutoff_hz: float,
+             k: float, design_k: float | None = None):
+    from nanopos.control.ilc import filters as F
+
+    require(learning in LEARNING, f"--learning must be one of {', '.join(LEARNING)}, got '{learning}'")
+    if learning == "phase-lead":
+        L = F.phase_lead(gain, lead)
+    elif learning == "shaped":
+        L = F.shaped_gain(gain, gain / 4, 50.0, lead)
+    else:
+        inv = {"zpetc": F.zpetc, "zmetc": F.zmetc, "nmp-ignore": F.nmp_ignore}[learning]
+        L = inv(_loop(system, k if design_k is None else design_k), gain)
+    Q = None if q_cutoff_hz <= 0 else F.butterworth_q(q_order, q_cutoff_hz)
+    return L, Q
+
+
+@app.command("analyze")
+def analyze(
+    system: str = typer.Option("single_axis", help="single_axis (Eqs. 3.1-3.2) or xy (Eqs. 5.2-5.3, one axis)."),
+    learning: str = typer.Option("phase-lead", help="Learning filter: phase-lead (λz^γ), zpetc, zmetc, nmp-ignore, shaped."),
+    gain: float = typer.Option(0.5, help="Learning gain λ [-]."),
+    lead: int = typer.Option(6, help="Phase lead γ [samples at 10 kHz] (phase-lead, shaped)."),
+    q_order: int = typer.Option(7, help="Butterworth order of the zero-phase Q filter."),
+    q_cutoff_hz: float = typer.Option(400.0, help="Q cutoff [Hz]; 0 for Q = 1."),
+    loop_gain_factor: float = typer.Option(1.0, help="Scale the printed controller by this factor [-]."),
+    robustness: bool = typer.Option(False, "--robustness", help="Also find the plant-gain range keeping the criterion."),
+    plot: Path | None = typer.Option(None, help="Write the Nyquist plot of Q(1-LT) to this PNG file."),
+    json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+) -> None:
+    """Monotonic-convergence criterion max|Q(1-LT)| (Eq. 3.10) on the sampled loop at 10 kHz.
+
+    Example: nanopos ilc analyze --gain 0.5 --lead 6 --q-order 7 --q-cutoff-hz 400
+    """
+    from nanopos.control.ilc import analysis as A
+
+    T = _loop(system, loop_gain_factor)
+    L, Q = _filters(system, learning, gain, lead, q_order, q_cutoff_hz, loop_gain_factor)
+    c = A.convergence_criterion(T, L, Q)
+    out = {"system": system, "learning": L.name, "q": "1" if Q is None else Q.name,
+           "loop_gain_factor": loop_gain_factor, "max_criterion": c.max_value, "f_at_max_hz": c.f_at_max_hz,
+           "exceeds_one_from_hz": c.exit_hz, "monotonic": c.monotonic}
+    if robustness:
+        from nanopos.control.ilc import rig as R
+
+        set_name, p, cname = ("single_axis", "P", "C") if system == "single_axis" else ("xy", "Gyy", "Cyy")
+        loop = loop_gain_factor * (R.sampled(R.factored_ss(set_name, p), 1e4, "zoh")
+                                   * R.sampled(R.factored_ss(set_name, cname), 1e4, "tustin"))
+        rob = A.gain_robustness(loop, L, Q)
+        out.update({"gain_factor_min": rob.lower_factor, "gain_factor_max": rob.upper_factor,
+                    "symmetric_variation_pct": rob.symmetric_pct})
+    if plot is not None:
+        from matplotlib.figure import Figure
+
+        fig = Figure(figsize=(5, 5))
+        ax = fig.subplots()
+        th = np.linspace(0, 2 * np.pi, 400)
+        ax.plot(np.cos(th), np.sin(th), "k:", lw=1)
+        ax.plot(c.values.real, c.values.imag, lw=1.2)
+        ax.set_aspect("equal")
+        ax.set_xlabel("Re Q(1-LT) [-]")
+        ax.set_ylabel("Im Q(1-LT) [-]")
+        ax.set_title(f"max {c.max_value:.3f}", fontsize=9)
+        fig.savefig(plot, dpi=100, bbox_inches="tight")
+        out["plot"] = str(plot)
+    if json_out:
+        emit_json(out)
+        return
+    typer.echo(f"max |Q(1-LT)| = {c.max_value:.4f} at {c.f_at_max_hz:.1f} Hz "
+               f"({'monotonic convergence guaranteed' if c.monotonic else 'NOT monotonic'})")
+    if c.exit_hz is not None:
+        typer.echo(f"|Q(1-LT)| exceeds 1 from {c.exit_hz:.1f} Hz")
+    if robustness:
+        typer.echo(f"plant gain factors {out['gain_factor_min']:.3f}..{out['gain_factor_max']:.3f} keep it "
+                   f"(±{out['symmetric_variation_pct']:.1f} %)")
+
+
+@app.command("run")
+def run(
+    system: str = typer.Option("single_axis", help="single_axis or xy."),
+    backend: str = typer.Option("twin", help="twin (nanopos.sim, nonlinear + noise) or linear (sampled P, C, F)."),
+    waveform: str = typer.Option("sine", help="sine, triangle (band-limited, §3.5.2; single_axis) or circle (xy)."),
+    amplitude_mm: float = typer.Option(4.0, help="Sine/triangle amplitude [mm] (xy sine: Y axis)."),
+    frequency_hz: float = typer.Option(2.0, help="Command frequency [Hz]; one period is one iteration."),
+    diameter_mm: float = typer.Option(2.0, help="Circle diameter [mm]."),
+    iterations: int = typer.Option(40, help="Number of ILC iterations."),
+    law: str = typer.Option("classical", help="classical (Eq. 3.9), three-buffer (Eq. 3.13), norm-optimal, ccilc (xy)."),
+    learning: str = typer.Option("", help="Learning filter (default: phase-lead single_axis, zpetc xy)."),
+    gain: float = typer.Option(0.5, help="Learning gain λ [-]."),
+    lead: int = typer.Option(6, help="Phase lead γ [samples]."),
+    q_order: int = typer.Option(7, help="Q filter order."),
+    q_cutoff_hz: float = typer.Option(0.0, help="Q cutoff [Hz] (default: 400 single_axis, 200 xy)."),
+    loop_gain_factor: float = typer.Option(1.0, help="Scale the printed controller by this factor [-]."),
+    seed: int = typer.Option(0, help="Noise seed."),
+    log: Path | None = typer.Option(None, help="HDF5 log (flushed every iteration)."),
+    resume: bool = typer.Option(False, "--resume", help="Continue the run stored in --log."),
+    force: bool = typer.Option(False, "--force", help="Overwrite an existing --log."),
+    input_limit_mm: float = typer.Option(0.0, help="Stop if |u| would exceed this [mm]; 0 for no limit."),
+    diverge_after: int = typer.Option(3, help="Stop after this many consecutive RMS increases; 0 never."),
+    plot: Path | None = typer.Option(None, help="Write the convergence plot (RMS vs iteration) to this PNG."),
+    json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+) -> None:
+    """Run ILC on the digital twin (or the linear rig) and report the RMS error per iteration.
+
+    Example: nanopos ilc run --iterations 40 --loop-gain-factor 0.631 --log sine.h5
+    """
+    from nanopos.control.ilc import experiments as X
+    from nanopos.control.ilc import update as U
+    from nanopos.control.ilc import waveforms as W
+    from nanopos.control.ilc.runner import IlcRun
+
+    require(system in SYSTEMS, f"--system must be one of {', '.join(SYSTEMS)}")
+    require(amplitude_mm > 0 and frequency_hz > 0 and diameter_mm > 0, "amplitude, frequency and diameter must be > 0")
+    require(not (resume and log is None), "--resume needs --log")
+    fs = 10_000.0
+    if system == "single_axis":
+        require(waveform in ("sine", "triangle"), "single_axis waveforms: sine, triangle")
+        if waveform == "sine":
+            ref = X.sine_reference(amplitude_mm * 1e-3, frequency_hz, fs)
+        else:
+            ref = W.band_limited_triangle(frequency_hz, amplitude_mm * 0.5e-3, None, amplitude_mm * 1e-3, fs).x
+    else:
+        require(waveform in ("sine", "circle"), "xy waveforms: sine (Y axis), circle")
+        ref = (X.xy_sine_reference(amplitude_mm * 1e-3, frequency_hz, fs) if waveform == "sine"
+               else W.circle(diameter_mm * 1e-3, frequency_hz, fs))
+    learning = learning or ("phase-lead" if system == "single_axis" else "zpetc")
+    q_cut = q_cutoff_hz or (400.0 if system == "single_axis" else 200.0)
+    L, Q = _filters(system, learning, gain, lead, q_order, q_cut, loop_gain_factor, design_k=1.0)
+    from nanopos.control.ilc.filters import unity_q
+
+    Q = Q or unity_q()
+    if law == "classical":
+        base = U.ClassicalIlc(L, Q)
+    elif law == "three-buffer":
+        base = U.ThreeBufferIlc(L, Q)
+    elif law == "norm-optimal":
+        base = U.NormOptimalIlc(_loop(system, 1.0), fs, 0.0, 0.1)
+    elif law == "ccilc":
+        require(system == "xy", "ccilc is for the xy system")
+        base = None
+    else:
+        raise NanoposError(f"--law must be classical, three-buffer, norm-optimal or ccilc, got '{law}'")
+    if system == "xy":
+        ilc_law = (U.CrossCoupledIlc([U.ClassicalIlc(L, Q), U.ClassicalIlc(L, Q)], ref, 1.0) if law == "ccilc"
+                   else U.PerAxisIlc([base, base]))
+    else:
+        ilc_law = base
+    rig = X.make_rig(system, backend, seed, loop_gain_factor)
+    kw = dict(input_limit=input_limit_mm * 1e-3 if input_limit_mm > 0 else None,
+              diverge_after=diverge_after if diverge_after > 0 else None)
+    if resume:
+        runner = IlcRun.resume(rig, ilc_law, log, iterations, **kw)
+    else:
+        runner = IlcRun(rig, ilc_law, ref, iterations, log=log, overwrite=force, warmup_iterations=1, **kw)
+    res = runner.run()
+    rms_nm = (res.rms_error * 1e9).tolist()
+    out = {"system": system, "backend": backend, "waveform": waveform, "iterations": res.iterations,
+           "stop_reason": res.stop_reason, "message": res.message, "rms_error_nm": rms_nm,
+           "initial_rms_nm": rms_nm[0] if rms_nm else None, "final_rms_nm": rms_nm[-1] if rms_nm else None}
+    if waveform == "circle" and res.iterations:
+        rad = U.radial_error(np.zeros(2), res.last_output, diameter_mm * 0.5e-3)
+        out["final_rms_radial_error_nm"] = float(np.sqrt(np.mean(rad ** 2)) * 1e9)
+    if plot is not None:
+        from matplotlib.figure import Figure
+
+        fig = Figure(figsize=(6, 4))
+        ax = fig.subplots()
+        ax.semilogy(rms_nm, "o-", ms=3)
+        ax.set_xlabel("iteration [-]")
+        ax.set_ylabel("RMS tracking error [nm]")
+        fig.savefig(plot, dpi=100, bbox_inches="tight")
+        out["plot"] = str(plot)
+    if json_out:
+        emit_json(out)
+    else:
+        for j, v in enumerate(rms_nm):
+            typer.echo(f"iteration {j:3d}: RMS error {v:12.2f} nm")
+        if "final_rms_radial_error_nm" in out:
+            typer.echo(f"RMS radial (contour) error, last iteration: {out['final_rms_radial_error_nm']:.2f} nm")
+    if not res.completed and res.stop_reason != "interrupted":
+        typer.echo(f"nanopos: stopped: {res.message}", err=True)
+        raise typer.Exit(3)
+
+
+@app.command("update")
+def update(
+    log: Path = typer.Option(..., help="Recorded iteration: nanopos HDF5 log (last iteration), .mat or .csv."),
+    config: Path = typer.Option(..., help="ILC configuration TOML (see docs/ilc.md)."),
+    out: Path = typer.Option(..., help="Where to write the next ILC input (CSV: t_s, u_m)."),
+    force: bool = typer.Option(False, "--force", help="Overwrite --out if it exists."),
+    json_out: bool = typer.Option(False, "--json", help="Print a JSON summary."),
+) -> None:
+    """Offline ILC step for rigs with their own real-time loop: read one iteration, write u_next.
+
+    Refuses recordings of the wrong length, with NaNs, or at a sample rate other than the config's.
+    Example: nanopos ilc update --log trial.mat --config ilc.toml --out u_next.csv
+    """
+    from nanopos.control.ilc import io as IO
+
+    cfg = IO.load_config(config)
+    rec = IO.read_recorded_iteration(log, cfg)
+    u_next = IO.next_input(rec, cfg)
+    path = IO.write_input_csv(out, u_next, cfg.fs_hz, force)
+    summary = {"source": rec.source, "samples": int(u_next.size), "fs_hz": cfg.fs_hz,
+               "sample_rate_recorded": rec.fs_hz is not None,
+               "error_rms_m": float(np.sqrt(np.mean(rec.error ** 2))),
+               "u_next_rms_m": float(np.sqrt(np.mean(u_next ** 2))), "out": str(path)}
+    if json_out:
+        emit_json(summary)
+    else:
+        note = "" if rec.fs_hz is not None else " (no sample rate in the file: config's assumed)"
+        typer.echo(f"read {u_next.size} samples from {rec.source}{note}; error RMS {summary['error_rms_m'] * 1e9:.2f} nm")
+        typer.echo(f"wrote {path} (u_next RMS {summary['u_next_rms_m'] * 1e9:.2f} nm)")

@@ -1,0 +1,78 @@
+"""Experiments and metrics against hand calculations."""
+
+import numpy as np
+import pytest
+
+from nanopos.errors import NanoposError
+from nanopos.sim import SingleAxisTwin, XYTwin
+from nanopos.sim import experiments as ex
+from nanopos.sim import metrics as M
+
+
+def test_metrics_hand_values():
+    x = np.array([3.0, -4.0, 0.0, 1.0])
+    assert M.rms(x) == pytest.approx(np.sqrt(26 / 4))
+    assert M.peak(x) == 4.0 and M.peak_to_peak(x) == 7.0
+    t = np.linspace(0, 2 * np.pi, 1000, endpoint=False)
+    xy = np.column_stack([1.001 * np.cos(t), 1.001 * np.sin(t)])
+    assert np.allclose(M.contour_error(xy, radius=1.0), 0.001)
+    assert M.energy(np.full(100, 2.0), 100.0) == pytest.approx(2.0)
+    f, p = M.psd(np.random.default_rng(0).standard_normal(20000), 1000.0)
+    assert np.mean(p[5:-5]) == pytest.approx(2 / 1000.0, rel=0.1)  # one-sided white PSD 2 sigma^2/fs
+
+
+def test_band_limited_triangle_has_only_three_odd_harmonics():
+    tri = ex.BandLimitedTriangle(amplitude=4e-3, frequency=2.0, periods=4, fade_s=0.0)
+    r = tri.reference(10_000.0)
+    assert np.max(np.abs(r)) == pytest.approx(4e-3, rel=1e-3)
+    X = np.abs(np.fft.rfft(r)) / r.size
+    f = np.fft.rfftfreq(r.size, 1e-4)
+    lines = f[X > 1e-6 * X.max()]
+    assert set(np.round(lines).astype(int)) == {2, 6, 10}
+
+
+def test_sine_metrics_measured_over_last_period():
+    res = ex.Sine(amplitude=1e-3, frequency=2.0, periods=3).run(SingleAxisTwin(seed=0, fidelity="linear"))
+    w = res.window
+    assert w.stop - w.start == 5000
+    assert res.metrics["peak_error_m"] == pytest.approx(np.max(np.abs(res.record.error[w])))
+    assert "output_thd_db" not in res.metrics  # too few periods to separate the harmonics
+    full = ex.Sine(amplitude=4e-3, frequency=2.0, periods=12).run(SingleAxisTwin(seed=0))
+    lin = ex.Sine(amplitude=4e-3, frequency=2.0, periods=12).run(SingleAxisTwin(seed=0, fidelity="linear"))
+    # the nonlinear twin (K_t(x), reluctance force, driver THD) distorts more than the linear one
+    assert full.metrics["output_thd_db"] > lin.metrics["output_thd_db"] + 10
+
+
+def test_small_step_resolved_and_large_step_within_limits():
+    tw = SingleAxisTwin(seed=0)
+    big = ex.Step(size=2e-3, n_steps=1, dwell=0.3).run(tw)
+    assert big.metrics["settling_time_s"] < 0.2
+    tw.reset()
+    small = ex.Step(size=20e-9, n_steps=3, dwell=0.3).run(tw)
+    y = small.record.y
+    means = [np.mean(y[j * 3000 + 1500:(j + 1) * 3000]) for j in range(4)]
+    assert np.allclose(np.diff(means), 20e-9, atol=3e-9)  # 20 nm steps resolved (Fig. 3.6 inset)
+
+
+def test_raw_2mm_step_is_reported_not_clipped():
+    with pytest.raises(NanoposError, match="limits"):
+        ex.Step(size=2e-3, n_steps=1, rise_time=0.0, dwell=0.2).run(SingleAxisTwin(seed=0))
+
+
+def test_circle_on_xy_and_refused_on_single_axis():
+    res = ex.Circle(diameter=2e-3, frequency=1.0, periods=2).run(XYTwin(seed=0))
+    assert 0 < res.metrics["contour_rms_m"] < 50e-6
+    with pytest.raises(NanoposError, match="XY"):
+        ex.Circle().run(SingleAxisTwin(seed=0))
+
+
+def test_chirp_open_loop():
+    res = ex.Chirp(amplitude=0.002, duration=1.0).run(SingleAxisTwin(seed=0, fidelity="linear"))
+    assert 0 < res.metrics["peak_displacement_m"] < 10e-6  # §3.2.1: keep the chirp below 10 um
+
+
+def test_bad_experiment_parameters():
+    with pytest.raises(NanoposError):
+        ex.Sine(amplitude=-1.0).reference(1e4)
+    with pytest.raises(NanoposError):
+        ex.Hold(duration=1.0, settle=2.0).run(SingleAxisTwin(seed=0))
