@@ -103,6 +103,12 @@ def main(quick: bool = False) -> dict:
     rate1 = _rate(sa, n1, lambda n: (n,))
     xy = XYTwin(seed=0, fidelity="full", noise=False)
     rate2 = _rate(xy, n2, lambda n: (n, 2))
+    bt = SingleAxisTwin(seed=0, fidelity="full", noise=False)
+    nb = n1 // 8
+    bt.run_batch([np.zeros(1000)] * 2)
+    t0 = time.perf_counter()
+    bt.run_batch([np.zeros(nb)] * 8)
+    rate_b = 8 * nb / (time.perf_counter() - t0)
     k1 = _kernel_rate(SingleAxisTwin(seed=0, fidelity="full", noise=False), n1)
     k2 = _kernel_rate(XYTwin(seed=0, fidelity="full", noise=False), n2)
     # python-control baseline on the same loop, shorter horizon
@@ -118,13 +124,14 @@ def main(quick: bool = False) -> dict:
     rec = tw.run_closed_loop(r)
     agree = float(np.max(np.abs(rec.y_true - np.asarray(res.outputs).ravel())))
     out = {"single_axis_samples_per_s": rate1, "xy_samples_per_s": rate2,
-           "single_axis_kernel_samples_per_s": k1, "xy_kernel_samples_per_s": k2,
+           "single_axis_kernel_samples_per_s": k1, "single_axis_batch8_samples_per_s": rate_b, "xy_kernel_samples_per_s": k2,
            "python_control_samples_per_s": rate_pc, "speedup_vs_python_control": rate1 / rate_pc,
            "single_axis_real_time_factor": rate1 / 1e4, "xy_real_time_factor": rate2 / 1e4,
            "max_trajectory_difference_m": agree,
            "targets": {"single_axis_samples_per_s": 5e6, "xy_samples_per_s": 1e6, "speedup_vs_python_control": 1000}}
     print(f"single-axis full loop : {rate1:12.4g} samples/s ({rate1 / 1e4:.0f}x real time), end to end")
     print(f"XY full loop          : {rate2:12.4g} samples/s ({rate2 / 1e4:.0f}x real time), end to end")
+    print(f"batch of 8 (parallel) : {rate_b:12.4g} samples/s (single-axis, all cores)")
     print(f"kernel alone (warm)   : {k1:12.4g} / {k2:.4g} samples/s (single-axis / XY; excludes allocation,")
     print("                        noise generation and post-processing)")
     print(f"python-control loop   : {rate_pc:12.4g} samples/s  -> speed-up {rate1 / rate_pc:.0f}x")

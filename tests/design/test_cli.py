@@ -19,6 +19,7 @@ def test_mma_json(capsys):
     d = json.loads(out)
     assert 40 < d["resistance"] < 48 and 0.05 < d["nonuniformity"] < 0.1
     assert d["electrical_time_constant"] == pytest.approx(d["inductance"] / d["resistance"])
+    assert d["ironfree_force_constant_fe"] == pytest.approx(d["ironfree_force_constant_magpylib"], rel=3e-3)
 
 
 def test_mma_plot_and_no_overwrite(capsys, tmp_path):

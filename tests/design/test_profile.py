@@ -91,3 +91,16 @@ def test_fe_beta_map_matches_design_point(design):
     assert B.shape == (2, 1)
     assert B[1, 0] == pytest.approx(design.beta, rel=1e-6)
     assert B[0, 0] != pytest.approx(B[1, 0], rel=1e-3)
+
+
+def test_fe_optimiser_respects_constraints_and_improves(design):
+    from nanopos.actuator.profile import optimise_proportions_fe
+
+    o = optimise_proportions_fe()
+    g = MMAGeometry()
+    assert o.magnet_radius <= g.coil_length - 2 * 5e-3 + 1e-9                      # Eq. (2.11)
+    assert o.magnet_radius + o.coil_thickness + 0.5e-3 + 1e-3 + 7.6e-3 <= 36.8e-3 + 1e-9
+    assert o.beta_design == pytest.approx(design.beta, rel=1e-6)
+    assert o.beta >= o.beta_design
+    with pytest.raises(NanoposError, match="Eq. \\(2.11\\)"):
+        optimise_proportions_fe(MMAGeometry(coil_length=12e-3, back_iron_length=40e-3), radius_bounds=(4e-3, 25e-3))

@@ -1,6 +1,5 @@
 """Lumped thermal network with latent heat, against analytic solutions."""
 
-import math
 
 import numpy as np
 import pytest

@@ -20,7 +20,7 @@ def periodic_zero_phase_impulse(sos, n, length=20000):
     imp = np.zeros(length)
     imp[0] = 1.0
     h = sps.sosfilt(sos, imp)
-    ac = np.correlate(h, h, mode="full")          # lags -(L-1)..(L-1)
+    ac = sps.fftconvolve(h, h[::-1])              # autocorrelation, lags -(L-1)..(L-1)
     lags = np.arange(-(length - 1), length)
     out = np.zeros(n)
     np.add.at(out, lags % n, ac)

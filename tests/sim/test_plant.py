@@ -123,3 +123,18 @@ def test_xy_cross_axis_ratio():
     assert abs(H[0, 0] / H[0, 1]) == pytest.approx(100.0, rel=1e-6)
     with pytest.raises(NanoposError):
         physical.xy_plant(2.0)
+
+
+def test_actuator_engineer_profiles_plug_in():
+    from nanopos.sim import SingleAxisTwin
+
+    kp, fp, prov = physical.actuator_profile_coefficients("fe", 5e-3)
+    x = 5e-3
+    drop = -sum(c * x ** (k + 1) for k, c in enumerate(kp))
+    assert 0.03 < drop < 0.15  # FE non-uniformity near the thesis' 9 %
+    m = physical.single_axis_physical(mma="fe")
+    assert m.kt0[0] == pytest.approx(29.95) and "fe" in m.info["mma_profile"]
+    y = SingleAxisTwin(seed=0, mma="fe").run_iteration(np.zeros(2000), np.zeros(2000))
+    assert np.all(np.isfinite(y))
+    with pytest.raises(NanoposError):
+        physical.single_axis_physical(mma="maxwell")

@@ -147,10 +147,18 @@ def test_xy_twin_stable_hold_and_cross_coupling():
     assert np.all(np.std(rec.y[n // 2:], axis=0) < 20e-9)
 
 
-def test_batch_runs_are_independent():
-    tw = SingleAxisTwin(seed=0, fidelity="linear")
-    recs = tw.run_batch([np.zeros(2000), np.zeros(2000)])
-    assert len(recs) == 2 and not np.array_equal(recs[0].y, recs[1].y)
+def test_batch_runs_are_independent_and_match_single_runs():
+    tw = SingleAxisTwin(seed=5, fidelity="full", feedforward=True)
+    r = _sine(6000, amp=1e-3)
+    recs = tw.run_batch([r, 0.5 * r, np.zeros_like(r)])
+    assert len(recs) == 3 and not np.array_equal(recs[0].y, recs[1].y)
+    for j, amp in enumerate([1.0, 0.5, 0.0]):
+        single = SingleAxisTwin(seed=5 + j, fidelity="full", feedforward=True).run_closed_loop(amp * r)
+        assert np.array_equal(single.y, recs[j].y)
+        assert np.allclose(single.r_loop, recs[j].r_loop)
+    assert tw.time == 0.0  # the twin's own state is untouched
+    xy = XYTwin(seed=0).run_batch([np.zeros((3000, 2))] * 2)
+    assert xy[0].y.shape == (3000, 2)
 
 
 @pytest.mark.slow

@@ -69,14 +69,6 @@ def _axis_nodes(breaks, h: float, lo: float, hi: float, growth: float = 1.3) -> 
     return np.unique(np.array(left[::-1] + out))
 
 
-@dataclass(frozen=True)
-class _Problem:
-    geometry: MMAGeometry
-    mesh_size: float
-    magnet_center: float | None  # None: no magnet in this mesh
-    iron_mu_r: float
-
-
 def _build_mesh(g: MMAGeometry, h: float, magnet_centers=()):
     from skfem import MeshTri
 

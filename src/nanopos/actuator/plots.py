@@ -117,7 +117,9 @@ def fig_wire_tradeoff(diameter, current, voltage, voltage_limit=None, chosen=Non
         ax.axvline(chosen * 1e3, color="k", lw=0.6, ls=":")
     if gauges is not None:
         for di, gi in zip(d, gauges):
-            ax.annotate(f"{gi:g}", (di, 0), textcoords="offset points", xytext=(0, 2), fontsize=6, ha="center")
+            ax.annotate(f"{gi:g}", (di, 0.0), xycoords=("data", "axes fraction"), textcoords="offset points",
+                        xytext=(0, 3), fontsize=6, ha="center")
+        ax.text(0.01, 0.06, "AWG", transform=ax.transAxes, fontsize=6)
     ax.grid(alpha=0.3)
     h1, l1 = ax.get_legend_handles_labels()
     h2, l2 = ax2.get_legend_handles_labels()

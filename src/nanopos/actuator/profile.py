@@ -140,6 +140,7 @@ class MMADesign:
             "actuator_constant", "moving_mass", "beta", "beta_lumped", "max_current", "max_voltage_at_power",
             "force_at_max_current", "force_at_power_limit", "reluctance_force_at_stroke",
             "peak_iron_flux_density", "stroke", "power_limit", "voltage_limit")}
+        out["electrical_corner_frequency"] = 1.0 / (2 * math.pi * self.electrical_time_constant)
         out["warnings"] = list(self.warnings)
         return out
 
@@ -320,3 +321,76 @@ def beta_map_fe(magnet_radius, coil_thickness, geometry: MMAGeometry | None = No
             kt = float(_mag.coil_solve(g, N, x=[0.0], mesh=mesh).force_constant[0])
             out[i, j] = kt / math.sqrt(R * g.magnet_mass)
     return out
+
+
+@dataclass(frozen=True)
+class FEProportionOptimum:
+    """Result of :func:`optimise_proportions_fe` (lengths in metres, beta in sqrt(Hz))."""
+
+    magnet_radius: float
+    coil_thickness: float
+    beta: float
+    beta_design: float
+    evaluations: int
+    active: tuple[str, ...]
+
+
+def optimise_proportions_fe(geometry: MMAGeometry | None = None, stroke: float | None = None,
+                            max_outer_radius: float | None = 36.8e-3, radius_bounds=(4e-3, 25e-3),
+                            thickness_bounds=(3e-3, 25e-3), mesh: str | float = "coarse") -> FEProportionOptimum:
+    """Best (r_m, t_c) for the FE beta at fixed l_m and l_c (the thesis' Fig. 2.6 question).
+
+    Constraints: Eq. (2.11) l_c >= 2 Delta_0 + r_m (so r_m <= l_c - 2 Delta_0), Eq. (2.10) on the
+    magnet length (checked), and the radial size r_m + gap + bobbin + t_c + t_s <= ``max_outer_radius``.
+    Bounded Nelder-Mead on the FE beta (one coil solve per evaluation) with the radial size as
+    a penalty.
+    """
+    from dataclasses import replace
+
+    from scipy.optimize import minimize
+
+    ps = _params.load("mma")
+    g0 = geometry or MMAGeometry.from_params(ps)
+    s = ps.value("stroke") if stroke is None else float(stroke)
+    g0.check_stroke(s)
+    r_hi = min(radius_bounds[1], g0.coil_length - 2 * s)
+    if r_hi <= radius_bounds[0]:
+        raise NanoposError(f"coil length {g0.coil_length*1e3:.3g} mm leaves no magnet radius above "
+                           f"{radius_bounds[0]*1e3:.3g} mm under Eq. (2.11) l_c >= 2 Delta_0 + r_m")
+    fixed = g0.mechanical_gap + g0.bobbin_wall + g0.back_iron_thickness
+    n = [0]
+    cache: dict[tuple[float, float], float] = {}
+
+    def beta_at(r, t):
+        key = (round(r, 9), round(t, 9))
+        if key not in cache:
+            n[0] += 1
+            cache[key] = float(beta_map_fe([r], [t], g0, mesh=mesh)[0, 0])
+        return cache[key]
+
+    def obj(p):
+        r, t = p * 1e-3
+        pen = 0.0
+        if max_outer_radius is not None:
+            over = r + t + fixed - max_outer_radius
+            if over > 0:
+                pen = 1e4 * over
+                t = max(thickness_bounds[0], max_outer_radius - fixed - r)
+        return -beta_at(r, t) + pen
+
+    x0 = np.array([min(g0.magnet_radius, r_hi), g0.coil_thickness]) * 1e3
+    if max_outer_radius is not None and (x0[0] + x0[1]) * 1e-3 + fixed > max_outer_radius:
+        x0[1] = (max_outer_radius - fixed) * 1e3 - x0[0]
+    res = minimize(obj, x0, method="Nelder-Mead",
+                   bounds=[(radius_bounds[0] * 1e3, r_hi * 1e3), (thickness_bounds[0] * 1e3, thickness_bounds[1] * 1e3)],
+                   options={"xatol": 0.05, "fatol": 1e-3, "maxfev": 80})
+    r, t = res.x * 1e-3
+    if max_outer_radius is not None:
+        t = min(t, max_outer_radius - fixed - r)
+    active = []
+    if abs(r - r_hi) < 1e-4 and r_hi < radius_bounds[1]:
+        active.append("magnet radius (Eq. 2.11)")
+    if max_outer_radius is not None and abs(r + t + fixed - max_outer_radius) < 1e-4:
+        active.append("outer radius")
+    return FEProportionOptimum(float(r), float(t), beta_at(r, t), beta_at(g0.magnet_radius, g0.coil_thickness),
+                               n[0], tuple(active))

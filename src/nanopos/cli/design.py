@@ -98,6 +98,13 @@ def mma_cmd(
     d = mma_design(g, wire_diameter=wire_diameter, copper_fill=fill, stroke=stroke, power_limit=power,
                    voltage_limit=voltage, mesh=mesh)
     out = d.summary()
+    # built-in cross-check of the FE engine: iron-free FE vs magpylib's analytic magnet field at x = 0
+    from nanopos.actuator.ironfree import force_constant_ironfree
+    from nanopos.actuator.magnetics import coil_solve
+
+    out["ironfree_force_constant_fe"] = float(coil_solve(g, d.turns_per_coil, x=[0.0], mesh=mesh,
+                                                         iron=False).force_constant[0])
+    out["ironfree_force_constant_magpylib"] = float(force_constant_ironfree(g, d.turns_per_coil, [0.0])[0])
     if radial:
         from nanopos.actuator.radial import radial_stiffness
 
@@ -108,8 +115,11 @@ def mma_cmd(
     else:
         rows = [("turns per coil", f"{d.turns_per_coil:.0f}"), ("resistance", f"{d.resistance:.2f} ohm"),
                 ("inductance (FE)", f"{d.inductance*1e3:.1f} mH"),
-                ("electrical time constant", f"{d.electrical_time_constant*1e3:.2f} ms"),
+                ("electrical time constant", f"{d.electrical_time_constant*1e3:.2f} ms "
+                 f"({1/(2*math.pi*d.electrical_time_constant):.1f} Hz)"),
                 ("K_t at centre", f"{d.force_constant:.2f} N/A"),
+                ("K_t iron-free: FE / magpylib", f"{out['ironfree_force_constant_fe']:.2f} / "
+                 f"{out['ironfree_force_constant_magpylib']:.2f} N/A"),
                 ("force non-uniformity", f"{d.nonuniformity*100:.2f} % over +/-{d.stroke*1e3:g} mm"),
                 ("actuator constant K_t/sqrt(R)", f"{d.actuator_constant:.3f} N/sqrt(W)"),
                 ("moving mass (magnet)", f"{d.moving_mass*1e3:.1f} g"),
@@ -140,13 +150,40 @@ def proportions_cmd(
     coil_separation: float = typer.Option(10e-3, help="Coil separation l_g [m]."),
     magnet_length: Optional[float] = typer.Option(None, help="Fix l_m [m] (default: the Eq. 2.10 minimum)."),
     max_outer_radius: float = typer.Option(36.8e-3, help="Radial size limit [m] (0 for none)."),
+    engine: str = typer.Option("lumped", help="lumped: Eq. (2.6) over r_m, t_c and l_c; fe: FE beta over r_m and "
+                               "t_c at the thesis' l_m and l_c (a few seconds)."),
     json_out: bool = typer.Option(False, "--json", help="Print the optimum as JSON (SI units)."),
     plot: Optional[Path] = typer.Option(None, "--plot", metavar="FILE", help=_PLOT_HELP + " beta map (Fig. 2.6)."),
     force: bool = typer.Option(False, "--force", help=_FORCE_HELP),
 ) -> None:
-    """Best magnet radius / coil thickness / coil length for beta (lumped Eq. 2.6) under Eqs. (2.10)-(2.11)."""
+    """Best magnet radius / coil thickness (/ coil length) for beta under Eqs. (2.10)-(2.11) and a size limit."""
     _check_plot(plot, force)
     from nanopos.actuator import mma as lm
+
+    if engine not in ("lumped", "fe"):
+        raise NanoposError(f"unknown engine '{engine}'; choose lumped or fe")
+    if engine == "fe":
+        from nanopos.actuator.profile import beta_map_fe, optimise_proportions_fe
+
+        o = optimise_proportions_fe(stroke=stroke, max_outer_radius=max_outer_radius or None)
+        res = {"magnet_radius": o.magnet_radius, "coil_thickness": o.coil_thickness, "beta_fe": o.beta,
+               "beta_fe_thesis_design": o.beta_design, "evaluations": o.evaluations,
+               "active_constraints": list(o.active)}
+        if json_out:
+            emit_json(res)
+        else:
+            _print_table([("magnet radius", f"{o.magnet_radius*1e3:.2f} mm"),
+                          ("coil thickness", f"{o.coil_thickness*1e3:.2f} mm"),
+                          ("beta (FE)", f"{o.beta:.2f} sqrt(Hz) (thesis design {o.beta_design:.2f})"),
+                          ("active constraints", ", ".join(o.active) or "none")])
+        if plot is not None:
+            from nanopos.actuator.plots import fig_beta_map
+
+            r = np.linspace(6e-3, 20e-3, 6)
+            t = np.linspace(5e-3, 25e-3, 6)
+            _save_plot(fig_beta_map(r, t, beta_map_fe(r, t), optimum=(o.magnet_radius, o.coil_thickness)),
+                       plot, force)
+        return
 
     opt = lm.optimise_proportions(stroke=stroke, coil_separation=coil_separation, magnet_length=magnet_length,
                                   max_outer_radius=max_outer_radius or None)

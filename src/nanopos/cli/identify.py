@@ -117,7 +117,7 @@ def _print_summary(summ: dict, header: str) -> None:
         for r in summ[what]:
             t.add_row(what[:-1], r["kind"], f"{r['f_hz']:.2f}", f"{r['zeta']:.4f}")
     con.print(t)
-    q = Table("band [Hz]", "points", "median rel. err", "max rel. err", "RMS |.| err [dB]", "RMS phase err [deg]")
+    q = Table("band [Hz]", "points", "median rel. err", "max rel. err", "RMS |.| err (dB)", "RMS phase err (deg)")
     for b in summ["quality"]:
         q.add_row(f"{b['band_hz'][0]:g}-{b['band_hz'][1]:g}", str(b["points"]), f"{b['median_rel_error']:.3g}",
                   f"{b['max_rel_error']:.3g}", f"{b['rms_mag_error_db']:.3g}", f"{b['rms_phase_error_deg']:.3g}")
@@ -183,7 +183,7 @@ def identify(
                                    help="Fix a factor (s - a)/(s + a) in the model (Eq. 5.2 has a = 7500 rad/s; "
                                         "default for --on-twin xy)."),
     delay_us: str = typer.Option("estimate", "--delay-us", metavar="US|estimate",
-                                 help="Fixed pure delay [us] of the model, or 'estimate' to search 0..10 samples."),
+                                 help="Fixed pure delay (us) of the model, or 'estimate' to search 0..10 samples."),
     method: Method = typer.Option(Method.sk, "--method",
                                   help="sk: Levy + Sanathanan-Koerner (invfreqs-like); aaa: scipy AAA poles; "
                                        "best: both, keep the lower error."),
@@ -196,12 +196,12 @@ def identify(
                                    help="Average the FRF into N log-spaced bins per decade before fitting: faster, "
                                         "but biases poles by a few per cent (0: off, default)."),
     bound_um: float = typer.Option(10.0, "--bound-um", metavar="UM",
-                                   help="Twin: keep the stage within this displacement [um] (§3.2.1: 10)."),
+                                   help="Twin: keep the stage within this displacement (um) (§3.2.1: 10)."),
     u_max: float = typer.Option(None, "--u-max", metavar="V",
                                 help="Twin: largest input amplitude [V] (default 4 single-axis, 2 xy: within the "
                                      "drive's 25 V / 20 W limits)."),
     sweep: Sweep = typer.Option(Sweep.logarithmic, "--sweep", help="Twin: chirp sweep law."),
-    period_s: float = typer.Option(2.0, "--period-s", metavar="S", help="Twin: chirp period [s] (resolution 1/S Hz)."),
+    period_s: float = typer.Option(2.0, "--period-s", metavar="S", help="Twin: chirp period (s) (resolution 1/S Hz)."),
     periods: int = typer.Option(None, "--periods", metavar="N",
                                 help="Twin: averaged periods, plus one transient (default 4 chirp, 10 closed loop)."),
     seed: int = typer.Option(0, "--seed", help="Twin: noise seed."),
@@ -347,12 +347,12 @@ def identify(
 
 @app.command("excite")
 def excite(
-    out: Path = typer.Argument(..., metavar="FILE.csv", help="CSV file to write (columns t [s], u [V])."),
+    out: Path = typer.Argument(..., metavar="FILE.csv", help="CSV file to write (columns t (s), u [V])."),
     kind: str = typer.Option("chirp", "--kind", help="chirp or multisine."),
     f_min: float = typer.Option(1.0, "--f-min", metavar="HZ", help="Lowest frequency [Hz]."),
     f_max: float = typer.Option(1000.0, "--f-max", metavar="HZ", help="Highest frequency [Hz]."),
     fs: float = typer.Option(10_000.0, "--fs", metavar="HZ", help="Sample rate [Hz] (thesis: 10 kHz)."),
-    period_s: float = typer.Option(2.0, "--period-s", metavar="S", help="Length of one period [s]."),
+    period_s: float = typer.Option(2.0, "--period-s", metavar="S", help="Length of one period (s)."),
     periods: int = typer.Option(5, "--periods", metavar="N", help="Number of periods (first one is transient)."),
     sweep: Sweep = typer.Option(Sweep.logarithmic, "--sweep", help="Chirp sweep law."),
     bound_um: float = typer.Option(None, "--bound-um", metavar="UM",

@@ -135,6 +135,8 @@ def single_axis(
     dwell: float = _OPT["dwell"], seed: int = _OPT["seed"], fidelity: str = _OPT["fidelity"],
     feedforward: bool = typer.Option(False, "--feedforward", help="Apply F(s) of Eq. (3.4) to the reference."),
     eddy: bool = typer.Option(False, "--eddy", help="Add the explicit aluminium-bobbin eddy-current shell (Fig. 2.20)."),
+    mma: str = typer.Option("parametric", "--mma",
+                            help="K_t(x)/reluctance-force shape: parametric (twin.toml), thesis or fe (nanopos.actuator)."),
     thd: str = typer.Option("appendix_b", "--thd", help="Driver THD calibration: appendix_b (-87 dB) or ch3 (-90 dB)."),
     no_noise: bool = _OPT["no_noise"], delay: bool = _OPT["delay"], on_limit: str = _OPT["on_limit"],
     log: Path = _OPT["log"], no_log: bool = _OPT["no_log"], force: bool = _OPT["force"],
@@ -147,11 +149,11 @@ def single_axis(
     from nanopos.sim import SingleAxisTwin
 
     exp = _experiment(experiment, SINGLE, amplitude, frequency, periods, duration, size, steps, None, dwell)
-    twin = SingleAxisTwin(seed=seed, fidelity=fidelity, eddy=eddy, noise=not no_noise, feedforward=feedforward,
+    twin = SingleAxisTwin(seed=seed, fidelity=fidelity, eddy=eddy, mma=mma, noise=not no_noise, feedforward=feedforward,
                           delay=delay, thd=thd, on_limit=on_limit)
     result = exp.run(twin)
     attrs = {"twin": "single-axis", "fidelity": fidelity, "seed": seed, "feedforward": feedforward,
-             "eddy": eddy, "noise": not no_noise, "delay": delay}
+             "eddy": eddy, "mma": mma, "noise": not no_noise, "delay": delay}
     log = None if no_log else (log or Path(f"sim-single-axis-{experiment}.h5"))
     _finish(result, "single-axis", attrs, log, force, as_json, plot)
 

@@ -216,19 +216,30 @@ def twin_available() -> bool:
 
 
 def twin_rig(system: str, seed: int = 0):
-    """(rig callable u[V] -> y[m], fs [Hz]) for the twin; XY drives and reads the Y axis."""
+    """(rig callable u[V] -> y[m], fs [Hz]) for the twin; XY drives and reads the Y axis.
+
+    Each call resets the twin to rest first, so an experiment (and a rescaled rerun) is
+    independent of the previous one.
+    """
     if system not in TWIN_SYSTEMS:
         raise NanoposError(f"unknown twin '{system}'; choose from {', '.join(TWIN_SYSTEMS)}")
     try:
         from nanopos.sim import SingleAxisTwin, XYTwin
     except ImportError as e:
         raise NanoposError(f"the digital twin (nanopos.sim) is not available: {e}") from None
+    # each experiment starts from rest (the twin otherwise keeps its state between calls)
     if system == "single-axis":
         twin = SingleAxisTwin(seed=seed)
-        return (lambda u: np.asarray(twin.run_open_loop(u), dtype=float)), float(twin.fs)
+
+        def rig(u):
+            twin.reset()
+            return np.asarray(twin.run_open_loop(u), dtype=float)
+
+        return rig, float(twin.fs)
     twin = XYTwin(seed=seed)
 
     def rig(u):
+        twin.reset()
         U = np.column_stack([np.zeros_like(u), u])
         Y = np.asarray(twin.run_open_loop(U), dtype=float)
         return Y[:, 1]

@@ -357,8 +357,32 @@ def linear_match(model: "PlantModel", f_hz=None) -> dict:
             "phase_deg": np.degrees(np.angle(a / b))}
 
 
+MMA_PROFILES = ("parametric", "thesis", "fe")
+
+
+def actuator_profile_coefficients(source: str, stroke: float, kt_degree: int = 4,
+                                  f0_degree: int = 5) -> tuple[np.ndarray, np.ndarray, str]:
+    """Polynomial coefficients of K_t(x)/K_t(0) - 1 (x^1..) and of the nonlinear part of F0(x)
+    (x^0.., linear term removed: it belongs to the identified stiffness) from
+    :func:`nanopos.actuator.profile.mma_force_profile` (``source`` "thesis" or "fe"), fitted by
+    least squares over +-``stroke`` [m].  Returns (kt_poly, fr_poly, provenance).
+    """
+    from nanopos.actuator.profile import mma_force_profile
+
+    prof = mma_force_profile(source)
+    x = np.linspace(-stroke, stroke, 201)
+    d = np.asarray(prof.kt(x), float) / float(prof.kt(0.0)) - 1.0
+    V = np.column_stack([x ** k for k in range(1, kt_degree + 1)])
+    kt_poly = np.linalg.lstsq(V, d, rcond=None)[0]
+    f0 = np.asarray(prof.f0(x), float)
+    W = np.column_stack([x ** k for k in range(0, f0_degree + 1)])
+    fr = np.linalg.lstsq(W, f0, rcond=None)[0]
+    fr[1] = 0.0
+    return kt_poly, fr, f"nanopos.actuator mma_force_profile('{source}'): {prof.provenance.get('kt', '')}"
+
+
 def single_axis_physical(eddy: bool = False, identified: dict | None = None,
-                         back_emf: str = "physical") -> PlantModel:
+                         back_emf: str = "physical", mma: str = "parametric") -> PlantModel:
     """The physical single-axis plant (voltage-mode drive) as a :class:`PlantModel`.
 
     ``eddy=False`` (default) is the identified plant: its linear limit is Eq. (3.1) within the
@@ -367,7 +391,12 @@ def single_axis_physical(eddy: bool = False, identified: dict | None = None,
     ``eddy=True`` adds an explicit aluminium shorted turn (:func:`bobbin_shell`, geometry of
     §2.3.1) on top, i.e. what a first-principles shell model says the bobbin's eddy currents
     add (Fig. 2.20 comparison: extra first-mode damping and phase lag).
+    ``mma``: shape of K_t(x) and the reluctance force: "parametric" (twin.toml: 9 %/5.4 %
+    asymmetric drop, 0.8 N centring at 5 mm) or the actuator engineer's curves ("thesis" or
+    "fe", :func:`actuator_profile_coefficients`); K_t(0) stays the identified 29.95 N/A.
     """
+    if mma not in MMA_PROFILES:
+        raise NanoposError(f"mma profile must be one of {', '.join(MMA_PROFILES)}, got {mma!r}")
     p = dict(identified or identify_single_axis(back_emf))
     tw = params.load("twin")
     shell = bobbin_shell(tw)
@@ -379,14 +408,20 @@ def single_axis_physical(eddy: bool = False, identified: dict | None = None,
         p["M_b"] = shell["k_c"] * math.sqrt(p["L"] * p["L_b"])
     sys = _single_axis_ss(p)
     stroke = tw.value("stroke")
-    a1, a2 = force_constant_ratio_coefficients(tw.value("force_nonuniformity"), tw.value("force_asymmetry"), stroke)
-    fa = tw.value("reluctance_force_asymmetry")
+    if mma == "parametric":
+        a1, a2 = force_constant_ratio_coefficients(tw.value("force_nonuniformity"), tw.value("force_asymmetry"),
+                                                   stroke)
+        fa = tw.value("reluctance_force_asymmetry")
+        kt_poly, fr_poly, prov = np.array([[a1, a2]]), np.array([[0.0, 0.0, fa / stroke ** 2]]), "twin.toml"
+    else:
+        kp, fp, prov = actuator_profile_coefficients(mma, stroke)
+        kt_poly, fr_poly = kp[None, :], fp[None, :]
     return PlantModel(sys=sys, nch=1, drive="voltage", kt0=np.array([p["Kt"]]),
-                      kt_poly=np.array([[a1, a2]]), fr_poly=np.array([[0.0, 0.0, fa / stroke ** 2]]),
+                      kt_poly=kt_poly, fr_poly=fr_poly,
                       coil_resistance=np.array([p["R"]]), coil_inductance=np.array([p["L"]]),
                       back_emf=np.array([p["Ke"]]),
                       description=f"physical single-axis plant (eddy shell {'on' if eddy else 'off'}, back-EMF {p['back_emf']}), voltage drive",
-                      info={"eddy": bool(eddy), "back_emf": p["back_emf"], "fit": p["fit"], "shell": shell,
+                      info={"eddy": bool(eddy), "mma_profile": prov, "back_emf": p["back_emf"], "fit": p["fit"], "shell": shell,
                             "centring_stiffness_n_per_m": tw.value("reluctance_force_at_stroke") / stroke,
                             **{k: p[k] for k in ("M", "c", "k1", "k2", "m", "c_s", "k_total", "Kt", "Ke", "R", "L")}})
 

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import control
 import numpy as np
-from numba import njit
+from numba import njit, prange
 from scipy.linalg import expm
 
 from nanopos.errors import NanoposError
@@ -268,4 +268,32 @@ def loop_kernel(rf, u_ol, n_amp, n_s1, n_s2, d_out,
     out = np.zeros(2, dtype=np.int64)
     out[0] = n_dac
     out[1] = n_probe
+    return out
+
+
+@njit(cache=True, parallel=True)
+def batch_kernel(rf, u_ol, n_amp, n_s1, n_s2, d_out,
+                 Ac, Bc, Cc, Dc, xc,
+                 Ap, Bp, Cp, xp, n_sub, rlo, rhi,
+                 closed, delay, u_prev,
+                 dac_q, dac_lo, dac_hi,
+                 dist2, dist3,
+                 nl_on, kt0, kt_poly, fr_poly,
+                 q1, q2, kappa, probe_lo, probe_hi, scale,
+                 y_meas, y_true, u_out, aux):
+    """:func:`loop_kernel` over a batch of independent experiments (leading axis B), in parallel.
+
+    Every per-experiment array gets a leading batch axis (rf: (B, N, nch), xc: (B, nxc), ...);
+    the system matrices are shared.  Returns the counts as a (B, 2) array.
+    """
+    B = rf.shape[0]
+    out = np.zeros((B, 2), dtype=np.int64)
+    for b in prange(B):
+        c = loop_kernel(rf[b], u_ol[b], n_amp[b], n_s1[b], n_s2[b], d_out[b],
+                        Ac, Bc, Cc, Dc, xc[b], Ap, Bp, Cp, xp[b], n_sub, rlo, rhi,
+                        closed, delay, u_prev[b], dac_q, dac_lo, dac_hi, dist2, dist3,
+                        nl_on, kt0, kt_poly, fr_poly, q1, q2, kappa, probe_lo, probe_hi, scale,
+                        y_meas[b], y_true[b], u_out[b], aux[b])
+        out[b, 0] = c[0]
+        out[b, 1] = c[1]
     return out

@@ -30,8 +30,8 @@ from nanopos import params
 from nanopos.electronics.driver import ServoAmplifier
 from nanopos.errors import NanoposError
 from nanopos.plant import physical
-from nanopos.sim.engine import (block_diag_ss, discrete_controller, loop_kernel, modal_form, row_ranges,
-                                zoh_matrices)
+from nanopos.sim.engine import (batch_kernel, block_diag_ss, discrete_controller, loop_kernel, modal_form,
+                                row_ranges, zoh_matrices)
 
 FIDELITIES = ("linear", "full")
 ON_LIMIT = ("raise", "warn", "ignore")
@@ -155,7 +155,7 @@ class _Twin:
         return np.ascontiguousarray(a)
 
     def _shape_out(self, a: np.ndarray) -> np.ndarray:
-        return a[:, 0].copy() if self.nch == 1 else a
+        return np.ascontiguousarray(a[:, 0]) if self.nch == 1 else a
 
     def _prefilter(self, r: np.ndarray, use_ff: bool) -> np.ndarray:
         if self._F is None or not use_ff:
@@ -206,14 +206,7 @@ class _Twin:
                              y, yt, u, aux)
         t = (self._k + np.arange(n)) * self.dt
         self._k += n
-        cur = aux[:, nch:2 * nch]
-        vel = aux[:, 2 * nch:3 * nch]
-        if pl.drive == "voltage":
-            volt = aux[:, 3 * nch:4 * nch].copy()
-        else:  # current drive: the driver supplies R i + L di/dt + K_e v
-            didt = np.gradient(cur, self.dt, axis=0) if n > 1 else np.zeros_like(cur)
-            volt = cur * pl.coil_resistance + didt * pl.coil_inductance + vel * pl.back_emf
-        power = cur ** 2 * pl.coil_resistance
+        cur, vel, volt, power = self._electrical(aux, n)
         limits = self._limits(u, volt, power, int(counts[0]), int(counts[1]), cur)
         return t, y, yt, u, cur, volt, power, limits
 
@@ -281,17 +274,79 @@ class _Twin:
                              so(volt), so(power), self.fs, lim)
         return so(y)
 
-    def run_batch(self, references, ilc_inputs=None) -> list[SimRecord]:
-        """Run several independent closed-loop experiments (each from rest, seed offset by index)."""
+    def run_batch(self, references, ilc_inputs=None, seeds=None) -> list[SimRecord]:
+        """Run several independent closed-loop experiments from rest in one compiled, parallel call.
+
+        references: sequence of equally long references [m] (or an array with a leading batch
+        axis); ilc_inputs: same shape or None; seeds: one per experiment (default: seed + index).
+        The twin's own state is left untouched.  Limits are checked per experiment.
+        """
+        refs = [self._as2d(r, f"references[{j}]") for j, r in enumerate(references)]
+        if not refs:
+            raise NanoposError("run_batch needs at least one reference")
+        n = refs[0].shape[0]
+        if any(r.shape[0] != n for r in refs):
+            raise NanoposError("all batch references must have the same number of samples")
+        B, nch = len(refs), self.nch
+        if seeds is None:
+            seeds = [None if self.seed is None else int(self.seed) + j for j in range(B)]
+        if len(seeds) != B:
+            raise NanoposError(f"need one seed per experiment ({B}), got {len(seeds)}")
+        rf = np.empty((B, n, nch))
+        noises = [np.empty((B, n, nch)) for _ in range(4)]
+        saved_rng = self._rng
+        saved_zi = [z.copy() for z in self._Fzi] if self._F is not None else None
+        try:
+            for j, r in enumerate(refs):
+                if self._F is not None:
+                    self._Fzi = [z * 0.0 for z in self._Fzi]
+                x = self._prefilter(r, self.use_feedforward)
+                if ilc_inputs is not None:
+                    x = x + self._as2d(ilc_inputs[j], f"ilc_inputs[{j}]", n)
+                rf[j] = x
+                self._rng = np.random.default_rng(seeds[j])
+                for a, z in zip(noises, self._noises(n)):
+                    a[j] = z
+        finally:
+            self._rng = saved_rng
+            if saved_zi is not None:
+                self._Fzi = saved_zi
+        y, yt, u = np.empty((B, n, nch)), np.empty((B, n, nch)), np.empty((B, n, nch))
+        aux = np.empty((B, n, self._Cp.shape[0]))
+        pl = self.plant
+        kappa, q2, _, lo, hi = self._probe
+        nl = self.nonlinear and (pl.kt_poly.any() or pl.fr_poly.any())
+        scale = 1.0 / (1.0 + self.expansion * self.thermal_delta_t)
+        counts = batch_kernel(rf, np.zeros_like(rf), *noises,
+                              self._Ac, self._Bc, self._Cc, self._Dc, np.zeros((B, self._Ac.shape[0])),
+                              self._Ap, self._Bp, self._Cp, np.zeros((B, self._Ap.shape[0])), self.n_sub,
+                              self._rlo, self._rhi, True, self.delay, np.zeros((B, nch)),
+                              self.dac_step, self.dac_limits[0], self.dac_limits[1],
+                              np.full(nch, self.amp.c2), np.full(nch, self.amp.c3), bool(nl),
+                              pl.kt0.astype(float), np.ascontiguousarray(pl.kt_poly, float),
+                              np.ascontiguousarray(pl.fr_poly, float), self.encoder_step, q2, kappa, lo, hi, scale,
+                              y, yt, u, aux)
+        t = np.arange(n) * self.dt
+        so = self._shape_out
         out = []
-        seed0 = self.seed
-        for j, r in enumerate(references):
-            self.seed = None if seed0 is None else (seed0 + j if isinstance(seed0, int) else seed0)
-            self.reset()
-            out.append(self.run_closed_loop(r, None if ilc_inputs is None else ilc_inputs[j]))
-        self.seed = seed0
-        self.reset()
+        for j in range(B):
+            cur, vel, volt, power = self._electrical(aux[j], n)
+            lim = self._limits(u[j], volt, power, int(counts[j, 0]), int(counts[j, 1]), cur)
+            r = refs[j]
+            out.append(SimRecord(t.copy(), so(r), so(rf[j]), so(u[j]), so(y[j]), so(yt[j]), so(cur), so(volt),
+                                 so(power), self.fs, lim))
         return out
+
+    def _electrical(self, aux: np.ndarray, n: int):
+        nch, pl = self.nch, self.plant
+        cur = aux[:, nch:2 * nch]
+        vel = aux[:, 2 * nch:3 * nch]
+        if pl.drive == "voltage":
+            volt = aux[:, 3 * nch:4 * nch].copy()
+        else:  # current drive: the driver supplies R i + L di/dt + K_e v
+            didt = np.gradient(cur, self.dt, axis=0) if n > 1 else np.zeros_like(cur)
+            volt = cur * pl.coil_resistance + didt * pl.coil_inductance + vel * pl.back_emf
+        return cur, vel, volt, cur ** 2 * pl.coil_resistance
 
     def loop_tf(self):
         """Sampled loop gain L(z) = P_zoh(z) C(z) [-] for channel 0 (direct term)."""
@@ -309,19 +364,20 @@ class SingleAxisTwin(_Twin):
     eddy: add the explicit aluminium-bobbin shorted turn (Fig. 2.20; full only); noise: amplifier noise + encoder jitter;
     feedforward: apply F(s) of Eq. (3.4) to the reference; delay: one-sample computation
     delay; thd: amplifier THD calibration "appendix_b" (-87 dB at 19 V pp) or "ch3" (-90 dB at
-    15 V); floor_vibration_rms [m]; thermal_delta_t [K] (encoder scale expansion).
+    15 V); floor_vibration_rms [m]; thermal_delta_t [K] (encoder scale expansion); mma: K_t(x)
+    and reluctance-force shape, "parametric" (twin.toml) or "thesis"/"fe" (nanopos.actuator curves).
     """
 
     def __init__(self, seed: int | None = 0, fidelity: str = "full", *, eddy: bool = False,
                  noise: bool = True, feedforward: bool = False, delay: bool = False, n_sub: int = 1,
                  thd: str = "appendix_b", on_limit: str = "raise", floor_vibration_rms: float = 0.0,
-                 thermal_delta_t: float = 0.0, controller=None):
+                 thermal_delta_t: float = 0.0, controller=None, mma: str = "parametric"):
         from nanopos.plant.linear import single_axis_controller, single_axis_feedforward
 
         if fidelity not in FIDELITIES:
             raise NanoposError(f"fidelity must be one of {', '.join(FIDELITIES)}, got {fidelity!r}")
         sa = params.load("single_axis")
-        plant = physical.single_axis_linear() if fidelity == "linear" else physical.single_axis_physical(eddy)
+        plant = physical.single_axis_linear() if fidelity == "linear" else physical.single_axis_physical(eddy, mma=mma)
         amp = ServoAmplifier.from_params("voltage", thd, noise=noise, distortion=(fidelity == "full"))
         self.fidelity = fidelity
         self.use_feedforward = bool(feedforward)

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from nanopos.control.ilc.filters import IlcFilter, discrete_zpk, unity_q
+from nanopos.control.ilc.filters import IlcFilter, discrete_zpk
 from nanopos.errors import NanoposError, require
 
 

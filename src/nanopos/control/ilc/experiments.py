@@ -201,8 +201,6 @@ def kt_feedforward(reference, kt_ratio, P, C, fs: float = FS) -> np.ndarray:
     (T·Δr = -P·S·d).  Periodic: evaluated by FFT at the harmonics of one period.
     ``kt_ratio``: callable x [m] -> ρ [-]; ``P``, ``C``: continuous LTI (V/m, m→V... SI).
     """
-    from nanopos.control.ilc.analysis import response  # noqa: F401  (kept for symmetry)
-
     r = np.asarray(reference, float)
     n = r.size
     f = np.fft.rfftfreq(n, 1.0 / fs)

@@ -25,7 +25,6 @@ for ``diverge_after`` consecutive iterations, or when the next ILC input would e
 from __future__ import annotations
 
 import datetime as _dt
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
+import scipy.fft as sfft
 import scipy.signal as sps
 
 from nanopos.control.ilc.analysis import response
@@ -35,15 +36,24 @@ from nanopos.control.ilc.filters import BOUNDARIES, IlcFilter, shift, unity_q
 from nanopos.errors import NanoposError, require
 
 
+def _finite(a: np.ndarray) -> bool:
+    s = a.sum()                       # one pass; only a non-finite sum needs the exact check
+    return bool(np.isfinite(s)) or bool(np.all(np.isfinite(a)))
+
+
 def _check_history(us: Sequence, es: Sequence, need: int = 1) -> tuple[list, list]:
-    require(len(us) == len(es), f"history lengths differ: {len(us)} inputs, {len(es)} errors")
-    require(len(us) >= need, f"the update needs at least {need} recorded iteration(s), got {len(us)}")
+    if len(us) != len(es):
+        raise NanoposError(f"history lengths differ: {len(us)} inputs, {len(es)} errors")
+    if len(us) < need:
+        raise NanoposError(f"the update needs at least {need} recorded iteration(s), got {len(us)}")
     us = [np.asarray(u, dtype=float) for u in us]
     es = [np.asarray(e, dtype=float) for e in es]
     shape = us[-1].shape
     for a in us + es:
-        require(a.shape == shape, f"all recorded iterations must have shape {shape}, got {a.shape}")
-        require(bool(np.all(np.isfinite(a))), "recorded iteration contains NaN or infinite samples")
+        if a.shape != shape:
+            raise NanoposError(f"all recorded iterations must have shape {shape}, got {a.shape}")
+        if not _finite(a):
+            raise NanoposError("recorded iteration contains NaN or infinite samples")
     return us, es
 
 
@@ -92,7 +102,7 @@ class ClassicalIlc:
             hq, hql = self._responses(n)
             if u.ndim == 2:
                 hq, hql = hq[:, None], hql[:, None]
-            return np.fft.irfft(hq * np.fft.rfft(u, axis=0) + hql * np.fft.rfft(e, axis=0), n=n, axis=0)
+            return sfft.irfft(hq * sfft.rfft(u, axis=0) + hql * sfft.rfft(e, axis=0), n=n, axis=0)
         return self.Q.apply(u + self.L.apply(e, "pad"), "pad")
 
     def update(self, us: Sequence, es: Sequence) -> np.ndarray:

@@ -168,12 +168,12 @@ def band_limited_triangle(frequency_hz: float = 2.0, linear_range: float = 2e-3,
         def cost(v: float) -> float:
             x, frac = _design(v, linear_range, frequency_hz, fs, keep_harmonics, amplitude, weight_order)
             return frac if np.max(np.abs(x)) <= amplitude * (1 + 1e-9) else 1e6 + np.max(np.abs(x)) / amplitude
-        grid = np.linspace(v_min, 2 * np.pi * frequency_hz * amplitude * 1.5, 41)
+        grid = np.linspace(v_min, 2 * np.pi * frequency_hz * amplitude * 1.5, 17)
         costs = np.array([cost(v) for v in grid])
         require(bool(np.any(costs < 1e6)), "no band-limited triangle stays within the amplitude")
         i = int(np.argmin(costs))
         lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]
-        res = minimize_scalar(cost, bounds=(lo, hi), method="bounded", options={"xatol": 1e-7})
+        res = minimize_scalar(cost, bounds=(lo, hi), method="bounded", options={"xatol": 1e-6})
         speed = float(res.x) if np.isfinite(res.fun) and res.fun <= costs[i] else float(grid[i])
     require(speed >= v_min, f"speed must exceed {v_min:.4g} m/s for a linear region of ±{linear_range} m")
     x, frac = _design(speed, linear_range, frequency_hz, fs, keep_harmonics, amplitude, weight_order)

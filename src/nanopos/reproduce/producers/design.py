@@ -119,7 +119,9 @@ def _mma(ctx, ps):
                                   magnet_length=g.magnet_length)
     B = lm.beta_map(r, t, g.magnet_length, g.coil_length, g.remanence, ps.value("copper_resistivity"),
                     g.magnet_density)
-    from nanopos.actuator.profile import beta_map_fe
+    from nanopos.actuator.profile import beta_map_fe, optimise_proportions_fe
+
+    ofe = optimise_proportions_fe(g, stroke=ps.value("stroke"))
 
     rf = np.linspace(6e-3, 20e-3, 5)
     tf = np.linspace(5e-3, 25e-3, 5)
@@ -133,7 +135,9 @@ def _mma(ctx, ps):
                f"(r_m = {opt.magnet_radius*1e3:.1f} mm, t_c = {opt.coil_thickness*1e3:.1f} mm, l_c = "
                f"{opt.coil_length*1e3:.1f} mm, beta = {opt.beta:.1f}). The lumped model ignores leakage and "
                f"overestimates beta about 1.8x against the FE. Right: FE beta on a 5 x 5 grid (max {Bf.max():.1f} at "
-               f"r_m = {rf[jf[1]]*1e3:.1f} mm, t_c = {tf[jf[0]]*1e3:.1f} mm; thesis design {d.beta:.1f}).")
+               f"r_m = {rf[jf[1]]*1e3:.1f} mm, t_c = {tf[jf[0]]*1e3:.1f} mm; thesis design {d.beta:.1f}). FE optimum under Eq. (2.11) (r_m <= l_c - 2 Delta_0) and the radial "
+               f"size: r_m = {ofe.magnet_radius*1e3:.1f} mm, t_c = {ofe.coil_thickness*1e3:.1f} mm, beta = "
+               f"{ofe.beta:.1f} sqrt(Hz) ({(ofe.beta/ofe.beta_design - 1)*100:.0f} % above the thesis design).")
     # Fig. 2.7 analog: coil length sweep (back iron keeps its 1.5 mm overhang each end)
     lcs = np.array([16e-3, 20e-3, 23e-3, 26e-3, 29e-3, 32e-3])
     drops, acs = [], []

@@ -47,7 +47,7 @@ def _source(res) -> str:
 
 
 def produce(ctx) -> None:
-    from nanopos.identify.experiment import identify_on_twin
+    from nanopos.identify.experiment import ChirpDesign, LinearRig, chirp_identification, identify_on_twin
     from nanopos.identify.fit import first_resonance_hz, modal_table, real_poles_hz
     from nanopos.identify.plot import bode_data_vs_fit
     from nanopos.plant.linear import single_axis_plant, xy_plant
@@ -64,21 +64,27 @@ def produce(ctx) -> None:
         wd = wn * np.sqrt(1 - zeta**2)
         real = real_poles_hz(fit)
         tt = _twin_truth("single-axis") if "surrogate" not in _source(res) else None
-        twin_txt = (f" The twin's own plant has the pair at {tt['first_resonance_hz']:.2f} Hz and the coil pole at "
-                    f"{tt['real_poles_hz'][0]:.2f} Hz." if tt else "")
+        twin_txt = (f" The twin's own plant (what was measured) has the pair at {tt['first_resonance_hz']:.2f} Hz "
+                    f"and the coil pole at {tt['real_poles_hz'][0]:.2f} Hz." if tt else "")
         coil = float(real[np.argmin(np.abs(real - 53.0))]) if real.size else float("nan")
         src = _source(res)
+        # the same experiment on a ZOH-sampled Eq. (3.1) with 4 nm noise and 5 nm quantisation
+        sur = chirp_identification(
+            LinearRig(P, 10_000.0, 4e-9, 5e-9, seed=0), 10_000.0, 2, 5, ChirpDesign(u_max=4.0),
+            lambda f: np.abs(P(2j * np.pi * np.asarray(f))))
+        sur_wn = first_resonance_hz(sur.fit)
         common = (f"Identified on {src}: periodic log chirp 1-1000 Hz, peak displacement "
                   f"{res.peak_displacement_m * 1e6:.2f} um (bound 10 um), fit 2/5 ({fit.method}) with estimated "
                   f"delay {fit.delay_s * 1e6:.1f} us.")
         ctx.set("ch3.ident.first_resonance_hz", wn,
                 note=(f"{common} Natural frequency of the lowest identified pole pair: {wn:.2f} Hz (zeta {zeta:.3f}); "
                       f"Eq. (3.1) itself has this pair at {tr['first_resonance_hz']:.2f} Hz (s^2 + 150.50 s + 3.31e4, "
-                      f"zeta {tr['first_zeta']:.3f}), so identification recovers the thesis model.{twin_txt} The "
-                      "thesis' '25 Hz' is the experimental first mode of Fig. 3.2 (modal test), not the natural "
-                      "frequency of the heavily damped pair in its own Eq. (3.1): for the identified model the "
-                      f"undamped frequency is {wn:.1f} Hz, the damped frequency {wd:.1f} Hz and the magnitude peak "
-                      f"{peak:.1f} Hz; 25 Hz lies between these readings."),
+                      f"zeta {tr['first_zeta']:.3f}).{twin_txt} The thesis' '25 Hz' is the experimental first mode "
+                      "of Fig. 3.2, not the natural frequency of the heavily damped pair in its own Eq. (3.1) "
+                      f"(the same experiment on a ZOH-sampled Eq. (3.1) with encoder noise returns {sur_wn:.2f} Hz): "
+                      "for the "
+                      f"identified model the undamped frequency is {wn:.1f} Hz, the damped frequency {wd:.1f} Hz and "
+                      f"the magnitude peak {peak:.1f} Hz; 25 Hz lies between these readings."),
                 reconciled={"value": peak, "hypothesis": "the thesis' 25 Hz is read as the frequency of the "
                             "resonant magnitude peak of the identified response rather than the pole pair's "
                             "natural frequency"})

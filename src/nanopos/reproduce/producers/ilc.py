@@ -160,6 +160,18 @@ def produce(ctx) -> None:
                      f"{h_fb * 1e9:.0f} nm; ILC after {RUN_SA - 1} iterations: {h_ilc * 1e9:.1f} nm. ILC started from "
                      f"the feedforward: {exff.rms_error[ITER_SA] * 1e9:.1f} nm at {ITER_SA}")
         ctx.extra["ilc_kt_feedforward"] = base_note
+        fig = Figure(figsize=(7.5, 4.2))
+        ax = fig.subplots()
+        for e, lab in ((exk.first_error, "feedback + F"), (eb.first_error, "+ K_t(x) model feedforward"),
+                       (exk.last_error, f"ILC, iteration {RUN_SA - 1}")):
+            f_, p_ = _psd(np.tile(e, 4), fs)
+            ax.loglog(f_[1:], p_[1:] * 1e18, lw=0.8, label=lab)
+        ax.set_xlabel("frequency [Hz]")
+        ax.set_ylabel("error PSD [nm²/Hz]")
+        ax.legend(fontsize=7)
+        ctx.figure("ch3", "ilc_kt_feedforward_baseline", fig,
+                   f"§3.6 baseline: error spectra of the 4 mm 2 Hz sine with feedback + F, with a feedforward "
+                   f"inverting the twin's exact K_t(x), and with ILC (k = {kfc:.3f}, twin).")
 
     ctx.set("ch3.ilc.sine_final_rms_nm", e40_1 * 1e9,
             note=(f"RMS error at iteration {ITER_SA} with λ = 0.5, γ = 6, Q Appendix A (7th, 400 Hz), Eq. (3.9), on "
@@ -173,11 +185,36 @@ def produce(ctx) -> None:
                   f"the linear rig (no nonlinearity) {exL.rms_error[ITER_SA] * 1e9:.1f} nm"
                   + (f". Baseline (§3.6): {base_note}" if base_note else "")),
             reconciled={"value": e40_k * 1e9, "hypothesis": hyp})
+    # other laws on the same experiment (k = kfc): averaging (§3.6), shaped gain (§3.6), norm-optimal
+    from nanopos.control.ilc import update as U
+
+    QAk = F.butterworth_q(sa["q_order"], sa["q_cutoff_hz"], fs)
+    others = {
+        "input averaging (M = 4)": U.AveragingIlc(U.ClassicalIlc(L6, QAk), 4),
+        "shaped gain 1 -> 0.5 at 50 Hz, z^6": U.ClassicalIlc(F.shaped_gain(1.0, 0.5, 50.0, sa["lead_samples"], fs), QAk),
+        "norm-optimal (model T, rate weight 1)": U.NormOptimalIlc(Tk, fs, 0.0, 1.0),
+    }
+    runs = {"Eq. (3.9), λ = 0.5, γ = 6": exk, "Eq. (3.13) three-buffer": ex3}
+    for name, lw in others.items():
+        runs[name] = X.run_experiment(X.make_rig("single_axis", backend, 0, kfc), lw, r, RUN_SA)
+    cmp_txt = "; ".join(f"{n}: 20 nm at iteration {A.iterations_to_reach(e.rms_error, 20e-9)}, converged "
+                        f"{np.median(e.rms_error[-20:]) * 1e9:.1f} nm" for n, e in runs.items())
+    fig = Figure(figsize=(7.5, 4.4))
+    ax = fig.subplots()
+    for n, e in runs.items():
+        ax.semilogy(np.arange(RUN_SA), e.rms_error * 1e9, lw=1.1, label=n)
+    ax.set_xlabel("iteration [-]")
+    ax.set_ylabel("RMS tracking error [nm]")
+    ax.legend(fontsize=7)
+    ctx.figure("ch3", "ilc_law_comparison", fig,
+               f"Update laws on the same 4 mm 2 Hz experiment ({backend}, k = {kfc:.3f}): classical, three-buffer, "
+               f"input averaging, frequency-shaped gain and norm-optimal ILC.")
     ctx.set("ch3.ilc.sine_iterations_to_final", j1min,
             note=(f"printed loop: no convergence; the RMS is lowest at iteration {j1min} and grows after (value given "
                   f"is that iteration). With {hyp}: first iteration within 1.5x of the converged "
                   f"{level_k * 1e9:.1f} nm is {sk}; Eq. (3.13) literally (three interleaved sequences, "
-                  f"Appendix A buffering): {s3} iterations to within 1.5x of {level_3 * 1e9:.1f} nm"),
+                  f"Appendix A buffering): {s3} iterations to within 1.5x of {level_3 * 1e9:.1f} nm. Laws compared "
+                  f"(k = {kfc:.3f}): {cmp_txt}"),
             reconciled=None if sk is None else {"value": float(sk), "hypothesis": hyp})
     dr1 = ex1.command_rms / e40_1
     drk = exk.command_rms / e40_k

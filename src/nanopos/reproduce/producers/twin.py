@@ -87,7 +87,7 @@ def _ch3(ctx) -> None:
     ctx.set("ch3.track.ff_improvement_factor", e_fb / e_ff,
             note=f"ratio of the two twin peak errors ({e_fb:.1f} um / {e_ff:.2f} um); follows from the two deviations above.")
     # ---------------------------------------------------------------- figures
-    fig = Figure(figsize=(7, 3.2))
+    fig = Figure(figsize=(7, 3.2), layout="constrained")
     a1, a2 = fig.subplots(1, 2)
     t = np.arange(y.size) / fs
     a1.plot(t[:10000], y[:10000] * 1e9, lw=0.4)
@@ -99,7 +99,7 @@ def _ch3(ctx) -> None:
     fig.suptitle(f"Twin position hold: {rms * 1e9:.1f} nm RMS, {pp * 1e9:.0f} nm pp (1 kHz)")
     ctx.figure("ch3", "twin_hold_noise", fig, "Fig. 3.6/3.7 analog: closed-loop position hold of the full twin "
                "(measured = encoder reading, 5 nm steps).")
-    fig = Figure(figsize=(7, 5))
+    fig = Figure(figsize=(7, 5), layout="constrained")
     axs = fig.subplots(2, 1)
     w = fb.window
     tt = np.arange(w.stop - w.start) / fs
@@ -237,8 +237,12 @@ def _appb(ctx) -> None:
                "output voltage at the Appendix B test signal.")
 
 
+def _wants(ctx, chapter: str) -> bool:
+    wants = getattr(ctx, "wants", None)
+    return True if wants is None else bool(wants(chapter))
+
+
 def produce(ctx) -> None:
-    if "ch3" in ctx.chapters:
-        _ch3(ctx)
-    _ch5(ctx)
-    _appb(ctx)
+    for chapter, fn in (("ch3", _ch3), ("ch5", _ch5), ("appb", _appb)):
+        if _wants(ctx, chapter):
+            fn(ctx)
