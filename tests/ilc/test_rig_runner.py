@@ -89,3 +89,18 @@ def test_resume_refuses_other_sample_rate(tmp_path):
     other = R.LinearLoopRig.single_axis(fs=5000.0)
     with pytest.raises(NanoposError, match="Hz"):
         IlcRun.resume(other, law, p, 3)
+
+
+def test_three_buffer_law_converges_in_continuous_operation_three_times_slower_at_first():
+    r = 4e-3 * np.sin(2 * np.pi * 2.0 * np.arange(5000) / FS)
+    L, Q = F.phase_lead(0.5, 6, FS), F.butterworth_q(7, 400.0, FS)
+    out = {}
+    for name, law in (("classical", U.ClassicalIlc(L, Q)), ("three", U.ThreeBufferIlc(L, Q))):
+        rig = R.LinearLoopRig.single_axis(noise_rms=0.0, loop_gain_factor=0.63)
+        out[name] = IlcRun(rig, law, r, 41, warmup_iterations=1, diverge_after=None).run().rms_error
+    c, t = out["classical"], out["three"]
+    # Eq. (3.13): the error halves (1 - λ) only every third iteration at first
+    np.testing.assert_allclose(t[3] / t[0], 0.5, rtol=0.02)
+    np.testing.assert_allclose(t[1] / t[0], 1.0, rtol=0.02)
+    assert c[3] / c[0] < 0.2
+    assert t[40] < 1e-3 * t[0] and c[40] < 1e-3 * c[0]

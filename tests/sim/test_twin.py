@@ -131,6 +131,10 @@ def test_input_validation():
         tw.run_iteration(np.array([np.nan]), None)
     with pytest.raises(NanoposError):
         SingleAxisTwin(fidelity="medium")
+    for bad in (dict(seed="x"), dict(seed=-1), dict(floor_vibration_rms=-1e-9), dict(thermal_delta_t=float("nan")),
+                dict(on_limit="shrug"), dict(n_sub=0), dict(mma="maxwell"), dict(thd="none")):
+        with pytest.raises(NanoposError):
+            SingleAxisTwin(**bad)
     with pytest.raises(NanoposError):
         XYTwin().run_iteration(np.zeros(10), None)
 

@@ -150,7 +150,7 @@ def run(
                else W.circle(diameter_mm * 1e-3, frequency_hz, fs))
     learning = learning or ("phase-lead" if system == "single_axis" else "zpetc")
     q_cut = q_cutoff_hz or (400.0 if system == "single_axis" else 200.0)
-    L, Q = _filters(system, learning, gain, lead, q_order, q_cut, loop_gain_factor, design_k=1.0)
+    L, Q = _filters(system, learning, gain, lead, q_order, q_cut, loop_gain_factor)
     from nanopos.control.ilc.filters import unity_q
 
     Q = Q or unity_q()
@@ -159,7 +159,7 @@ def run(
     elif law == "three-buffer":
         base = U.ThreeBufferIlc(L, Q)
     elif law == "norm-optimal":
-        base = U.NormOptimalIlc(_loop(system, 1.0), fs, 0.0, 0.1)
+        base = U.NormOptimalIlc(_loop(system, loop_gain_factor), fs, 0.0, 1.0)   # model: the loop run
     elif law == "ccilc":
         require(system == "xy", "ccilc is for the xy system")
         base = None

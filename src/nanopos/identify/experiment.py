@@ -35,7 +35,8 @@ Progress = Callable[[str, float], None]
 class ChirpDesign:
     """Experiment design (SI): band [Hz], sweep law, period [s], number of averaged periods,
     transient periods skipped, displacement bound [m], actuator range [V], amplitude
-    margin on the prior model, and the fraction of the period tapered at each end."""
+    margin on the prior model, the fraction of the period tapered at each end, and how far
+    beyond f_max the sweep runs (so that the end taper lies outside the analysed band)."""
 
     f_min: float = 1.0
     f_max: float = 1000.0
@@ -47,6 +48,7 @@ class ChirpDesign:
     u_max: float = 10.0
     margin: float = 0.5
     taper_fraction: float = 0.02
+    overshoot: float = 1.15
 
 
 @dataclass
@@ -120,7 +122,8 @@ def chirp_excitation(design: ChirpDesign, fs: float, prior_gain: Callable[[np.nd
         amp = design.u_max
     else:
         amp = exc.amplitude_schedule(prior_gain, design.bound_m, design.u_max, design.margin)
-    _, u1 = exc.chirp_signal(design.f_min, design.f_max, design.period_s, fs, amp, design.method,
+    f_end = min(design.f_max * max(design.overshoot, 1.0), 0.45 * fs)
+    _, u1 = exc.chirp_signal(design.f_min, f_end, design.period_s, fs, amp, design.method,
                              taper_s=design.taper_fraction * design.period_s)
     return u1, exc.repeat_periods(u1, design.n_skip + design.n_periods)
 

@@ -81,6 +81,12 @@ class _Twin:
             raise NanoposError(f"n_sub must be an integer in 1..100, got {n_sub!r}")
         if not (fs > 0 and math.isfinite(fs)):
             raise NanoposError(f"loop rate must be positive [Hz], got {fs!r}")
+        if not (seed is None or (isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) and seed >= 0)):
+            raise NanoposError(f"seed must be a non-negative integer or None, got {seed!r}")
+        if not (math.isfinite(float(floor_rms)) and floor_rms >= 0):
+            raise NanoposError(f"floor_vibration_rms must be >= 0 [m], got {floor_rms!r}")
+        if not (math.isfinite(float(thermal_delta_t)) and abs(thermal_delta_t) < 1000):
+            raise NanoposError(f"thermal_delta_t must be a finite temperature change [K] below 1000, got {thermal_delta_t!r}")
         tw = params.load("twin")
         self.fs = float(fs)
         self.dt = 1.0 / self.fs

@@ -52,7 +52,15 @@ def _ch3(ctx) -> None:
     fgrid = np.linspace(0.05, fs / 2 - 0.05, 100_000)
     s_mag = np.abs(an.freqresp(an.sensitivity(Ls), fgrid))
     s_rms = float(np.sqrt(np.mean(s_mag ** 2)))
+    from scipy import signal as _sig
+
+    sos = _sig.butter(2, 1000.0, fs=fs, output="sos")
+    y_bw = _sig.sosfilt(sos, y)[1000:]
+    hyp = ("the thesis' hold records pass a 1 kHz measurement bandwidth (§3.2: 'all the measurements shown "
+           "in this chapter are taken at a bandwidth of 1 kHz'), modelled as a 2nd-order Butterworth low-pass "
+           "on the twin's encoder record, with the 4 nm reading noise defined at the 10 kHz loop rate")
     ctx.set("ch3.hold.noise_rms_nm", rms * 1e9,
+            reconciled={"value": float(np.std(y_bw)) * 1e9, "hypothesis": hyp},
             note=(f"full twin, 5 s hold after 0.5 s settling, measured (encoder) position RMS. Sources: 4 nm RMS "
                   f"encoder jitter + 5 nm quantization + amplifier noise (SNR 110 dB) + 16-bit DAC steps, all "
                   f"inside the loop; the true stage motion is {hold.metrics['true_noise_rms_m'] * 1e9:.2f} nm RMS. "
@@ -62,6 +70,7 @@ def _ch3(ctx) -> None:
                   f"{fgrid[np.argmax(s_mag)]:.0f} Hz) -> {4 * s_rms:.2f} nm; the thesis' 'reduced to the sensor "
                   "noise' implies a smaller sensitivity peak than the printed P, C give."))
     ctx.set("ch3.hold.noise_pp_nm", pp * 1e9,
+            reconciled={"value": _window_pp(y_bw, fs) * 1e9, "hypothesis": hyp},
             note=("mean peak-to-peak of 1 s windows read at 1 kHz (§3.2: measurements at 1 kHz bandwidth); "
                   f"at the full 10 kHz rate the 1 s peak-to-peak is {_window_pp(y, fs, rate=fs) * 1e9:.1f} nm "
                   "(Gaussian jitter: the peak-to-peak grows with the number of samples)."))
@@ -73,19 +82,37 @@ def _ch3(ctx) -> None:
     e_fb = fb.metrics["peak_error_m"] * 1e6
     e_ff = ff.metrics["peak_error_m"] * 1e6
     e_lin = lin.metrics["peak_error_m"] * 1e6
+    # reconciled: the same twin with the loop gain scaled so that the crossover is the reported 240 Hz
+    k = an.reconciling_gain(lambda g: an.loop_margins(g * single_axis_plant() * single_axis_controller())
+                            .gain_crossover_hz, 240.0)
+    rec_fb = rec_ff = None
+    if k is not None:
+        Ck = k * single_axis_controller()
+        rec_fb = sine.run(SingleAxisTwin(seed=SEED, fidelity="full", controller=Ck)).metrics["peak_error_m"] * 1e6
+        rec_ff = sine.run(SingleAxisTwin(seed=SEED, fidelity="full", feedforward=True,
+                                         controller=Ck)).metrics["peak_error_m"] * 1e6
+    hyp_k = (f"twin with C(s) scaled by k = {k:.3f}, the factor that puts the printed loop's crossover at the "
+             "reported 240 Hz (the lead's loop hypothesis: an unstated gain between the identified P and the "
+             "implemented C)") if k is not None else ""
+
+    def _rec(v):
+        return None if v is None else {"value": v, "hypothesis": hyp_k}
     common = ("full twin (identified physical plant, K_t(x) -9 %/-5.4 % at the stroke ends, reluctance force, "
               "amplifier THD -87 dB at 19 V pp, noise, 16-bit DAC, encoder), 4 mm 2 Hz sine, last of 4 periods")
     ctx.set("ch3.track.sim_fb_error_peak_um", e_fb,
             note=(f"{common}. The linear twin gives {e_lin:.1f} um, the same as 4 mm |S(j 4 pi)| of the printed loop "
                   "(ch3.track.fb_error_peak_um): the twin adds almost nothing at 2 Hz. The thesis' 46 um is the "
                   "measured error; the printed P and C predict a smaller 2 Hz phase error than the rig had "
-                  "(see ch3.track.fb_error_peak_um for the reconciling loop-gain factor)."))
+                  "(see ch3.track.fb_error_peak_um for the reconciling loop-gain factor)."),
+            reconciled=_rec(rec_fb))
     ctx.set("ch3.track.sim_fbff_error_peak_um", e_ff,
             note=(f"{common}, with F(s) of Eq. (3.4) (Tustin) on the reference. With the printed loop F over-corrects "
                   "the 2 Hz phase (the residual is the 2 Hz component itself, not harmonics); the thesis designed F "
-                  "against the measured closed loop."))
+                  "against the measured closed loop."),
+            reconciled=_rec(rec_ff))
     ctx.set("ch3.track.ff_improvement_factor", e_fb / e_ff,
-            note=f"ratio of the two twin peak errors ({e_fb:.1f} um / {e_ff:.2f} um); follows from the two deviations above.")
+            note=f"ratio of the two twin peak errors ({e_fb:.1f} um / {e_ff:.2f} um); follows from the two deviations above.",
+            reconciled=None if rec_fb is None else {"value": rec_fb / rec_ff, "hypothesis": hyp_k})
     # ---------------------------------------------------------------- figures
     fig = Figure(figsize=(7, 3.2), layout="constrained")
     a1, a2 = fig.subplots(1, 2)
