@@ -37,23 +37,10 @@ from nanopos.errors import NanoposError, require
 def factored_ss(set_name: str, tf_name: str, si: bool = True) -> control.StateSpace:
     """State-space model of a printed transfer function, built factor by factor.
 
-    Each denominator factor is paired with a numerator factor of no higher degree and the
-    sections are connected in series, which keeps the realisation well conditioned.
+    Thin wrapper of :meth:`nanopos.params.TransferFunctionSpec.as_ss` (a series connection
+    of the printed first/second-order factors, which keeps the realisation well conditioned).
     """
-    spec = params.load(set_name).tf(tf_name)
-    nums = sorted((np.asarray(f, float) for f in spec.num), key=len, reverse=True)
-    dens = sorted((np.asarray(f, float) for f in spec.den), key=len, reverse=True)
-    sections = []
-    while dens:
-        d = dens.pop(0)
-        idx = next((i for i, n in enumerate(nums) if len(n) <= len(d)), None)
-        n = nums.pop(idx) if idx is not None else np.array([1.0])
-        sections.append(control.ss(control.tf(n, d)))
-    require(not nums, f"{set_name}.{tf_name}: improper transfer function (more zeros than poles)")
-    sys = sections[0]
-    for s in sections[1:]:
-        sys = s * sys
-    return (spec.gain * (spec.to_si if si else 1.0)) * sys
+    return params.load(set_name).tf(tf_name).as_ss(si)
 
 
 def sampled(sys, fs: float, method: str) -> control.StateSpace:
