@@ -30,6 +30,7 @@ def main() -> dict:
     from nanopos.control.ilc import filters as F
     from nanopos.control.ilc import rig as R
     from nanopos.control.ilc import update as U
+    from nanopos.sim import ilc_experiments as SX
 
     fs, n = 10_000.0, 5000
     Ty, _ = R.xy_axis_loop(fs)
@@ -53,13 +54,13 @@ def main() -> dict:
     # the two agree away from the record ends (filtfilt pads, the FFT law is periodic)
     d = np.max(np.abs(scipy_update()[1000:-1000] - law.update([u], [e])[1000:-1000]))
 
-    # 40-iteration single-axis experiment on the twin (or the linear rig if the twin is absent)
-    backend = "twin" if X.twin_available() else "linear"
+    # 40-iteration single-axis experiment on the twin
+    backend = "twin"
     r = X.sine_reference(4e-3, 2.0, fs)
     kfc = X.reconciling_loop_gain_factor()
-    X.run_experiment(X.make_rig("single_axis", backend, 0, kfc), X.single_axis_law(), r, 2)   # JIT warm-up
+    X.run_experiment(SX.make_rig("single_axis", backend, 0, kfc), X.single_axis_law(), r, 2)   # JIT warm-up
     t0 = time.perf_counter()
-    ex = X.run_experiment(X.make_rig("single_axis", backend, 0, kfc), X.single_axis_law(), r, 40)
+    ex = X.run_experiment(SX.make_rig("single_axis", backend, 0, kfc), X.single_axis_law(), r, 40)
     t_exp = time.perf_counter() - t0
     print(f"ILC update, 5000 samples, ZPETC L ({L.zeros.size} zeros) + 7th-order zero-phase Q: "
           f"{t_fast * 1e3:.4f} ms (FFT law) vs {t_scipy * 1e3:.4f} ms (scipy sosfilt + filtfilt): "

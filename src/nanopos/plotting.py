@@ -2,8 +2,49 @@
 
 from __future__ import annotations
 
+import os
+import tempfile
+from pathlib import Path
+
 import numpy as np
 from matplotlib.figure import Figure
+
+from nanopos.errors import NanoposError
+
+FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
+
+
+def check_figure_path(path: str | Path, overwrite: bool = False) -> Path:
+    """Validate a figure target before any computation: known suffix, not a folder, no silent overwrite."""
+    p = Path(path)
+    if p.suffix.lower() not in FIGURE_SUFFIXES:
+        raise NanoposError(f"plot file {p}: unsupported extension '{p.suffix}'; use .png, .pdf or .svg")
+    if p.is_dir():
+        raise NanoposError(f"plot file {p} is a folder; give a file name")
+    if p.exists() and not overwrite:
+        raise NanoposError(f"plot file {p} exists; pass --force to overwrite it")
+    return p
+
+
+def save_figure(fig: Figure, path: str | Path, overwrite: bool = False, dpi: int = 120) -> Path:
+    """Save ``fig`` atomically (temp file in the same folder, then rename) in the suffix's format.
+
+    Refuses to replace an existing file unless ``overwrite``; the file gets the usual umask permissions.
+    """
+    p = check_figure_path(path, overwrite)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.stem}.", suffix=p.suffix)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=dpi, bbox_inches="tight")
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, p)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return p
 
 
 def bode_figure(title: str = "", figsize=(6.4, 5.0)) -> tuple[Figure, object, object]:

@@ -40,6 +40,17 @@ def test_mma_plot_and_no_overwrite(capsys, tmp_path):
     (("design", "tradeoff", "--power", "21"), "above the driver rating"),
     (("design", "thermal", "--power", "30"), "above the driver rating"),
     (("design", "wire", "--gauge-min", "30", "--gauge-max", "20"), "gauges must satisfy"),
+    (("design", "wire", "--voltage-limit", "inf"), "must be positive"),
+    (("design", "proportions", "--stroke", "-1e-3"), "stroke must be a non-negative length"),
+    (("design", "proportions", "--stroke", "nan"), "stroke must be a non-negative length"),
+    (("design", "proportions", "--stroke", "1"), "outside the search range"),
+    (("design", "proportions", "--coil-separation", "-1e-3"), "coil separation must be"),
+    (("design", "proportions", "--max-outer-radius", "-1"), "max outer radius must be"),
+    (("design", "proportions", "--max-outer-radius", "5e-3"), "below the smallest design considered"),
+    (("design", "tradeoff", "--natural-frequency", "-5"), "natural frequency must be a positive"),
+    (("design", "tradeoff", "--driver-rating", "0"), "driver rating must be"),
+    (("design", "tradeoff", "--stroke", "nan"), "stroke must be a positive length"),
+    (("design", "mma", "--plot", "kt.txt"), "unsupported extension"),
 ])
 def test_refusals_are_one_line(capsys, args, msg):
     code, out, err = run(capsys, *args)
@@ -67,6 +78,12 @@ def test_thermal_json(capsys):
     code, out, _ = run(capsys, "design", "thermal", "--no-tms", "--hours", "1", "--json")
     d = json.loads(out)
     assert code == 0 and d["final_rise"]["bobbin"] > d["final_rise"]["stage"] > 0
+    assert d["duration"] == 3600 and d["with_tms"] is False and "ice_melt_fraction_end" not in d
+    # the network is linear in the heat input (Fig. 2.18 model): half the power, half every rise
+    code, out, _ = run(capsys, "design", "thermal", "--no-tms", "--hours", "1", "--power", "10", "--json")
+    h = json.loads(out)
+    for node, rise in d["final_rise"].items():
+        assert h["final_rise"][node] == pytest.approx(rise / 2, rel=1e-9, abs=1e-12)
 
 
 def test_proportions_json(capsys):
@@ -76,12 +93,15 @@ def test_proportions_json(capsys):
 
 
 def test_bearing_wraps_flexure_model(capsys):
-    code, out, err = run(capsys, "design", "bearing", "--json")
-    if code == 1:
-        assert "not available yet" in err
-    else:
-        d = json.loads(out)
-        assert d["motion_stiffness"] > 0
+    from nanopos.flexure import bearing as fb
+
+    code, out, err = run(capsys, "design", "bearing", "--json", "--thickness", "0.6e-3")
+    assert code == 0, err
+    d = json.loads(out)
+    assert d == pytest.approx(fb.thesis_bearing(thickness=0.6e-3).as_dict())
+    # 2 DPFMs in parallel, each 12 E I / L^3 (§2.3.3, Eq. 4.7): the stiffness scales with T^3
+    code, out, _ = run(capsys, "design", "bearing", "--json", "--thickness", "1.2e-3")
+    assert json.loads(out)["motion_stiffness"] == pytest.approx(8 * d["motion_stiffness"], rel=1e-12)
 
 
 def test_help_texts(capsys):

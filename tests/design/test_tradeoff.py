@@ -36,6 +36,10 @@ def test_best_actuator_mass_maximises_eq_2_9():
     m = 0.042
     g = lambda ma: math.sqrt(ma) / (m + ma)  # noqa: E731
     best = float(tr.best_actuator_mass(14, m))
+    from scipy.optimize import minimize_scalar
+
+    num = minimize_scalar(lambda ma: -g(ma), bounds=(1e-4, 10.0), method="bounded", options={"xatol": 1e-9})
+    assert best == pytest.approx(num.x, rel=1e-4)          # d/dm_a [sqrt(m_a)/(m + m_a)] = 0 at m_a = m
     assert g(best) >= max(g(best * 0.9), g(best * 1.1))
 
 

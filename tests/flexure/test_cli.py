@@ -39,10 +39,77 @@ def test_modes_json_and_plot(capsys, tmp_path):
 
 
 def test_bode_json(capsys, tmp_path):
-    rc, out, _ = run(capsys, "bode", "mech1", "--y-op", "0", "--y-op", "5e-3", "--points", "50", "--json",
-                     "--plot", str(tmp_path / "b.svg"))
+    import numpy as np
+
+    from nanopos.flexure import analysis as A
+
+    f = tmp_path / "b.svg"
+    rc, out, _ = run(capsys, "bode", "mech1", "--y-op", "0", "--y-op", "5e-3", "--fmin", "0.01", "--points", "50",
+                     "--json", "--plot", str(f))
     d = json.loads(out)
-    assert rc == 0 and len(d["curves"]) == 2 and len(d["frequency_hz"]) == 50
+    assert rc == 0 and len(d["curves"]) == 2 and len(d["frequency_hz"]) == 50 and f.stat().st_size > 1000
+    assert [c["y_op_m"] for c in d["curves"]] == [0.0, 5e-3]
+    for cv in d["curves"]:
+        # far below the first mode |G| is the static compliance c K^-1 b, in phase with the force
+        fm = A.model("mech1", y_op=cv["y_op_m"])
+        b, c = fm.siso()
+        static = float(c[0] @ np.linalg.solve(fm.lin.K[0], b[0]))
+        assert cv["magnitude_m_per_n"][0] == pytest.approx(abs(static), rel=1e-3)
+        assert abs(cv["phase_deg"][0]) < 1.0
+    # an existing plot is not replaced without --force
+    rc, _, err = run(capsys, "bode", "mech1", "--points", "50", "--plot", str(f))
+    assert rc == 1 and "--force" in err and err.count("\n") == 1
+    rc, _, _ = run(capsys, "bode", "mech1", "--points", "50", "--plot", str(f), "--force")
+    assert rc == 0
+
+
+def test_modes_plot_not_overwritten_without_force(capsys, tmp_path):
+    f = tmp_path / "m.png"
+    f.write_bytes(b"user figure")
+    rc, _, err = run(capsys, "modes", "mech1", "--plot", str(f))
+    assert rc == 1 and "--force" in err and f.read_bytes() == b"user figure"
+    rc, _, err = run(capsys, "modes", "mech1", "--plot", str(f), "--force")
+    assert rc == 0 and f.read_bytes()[:4] == b"\x89PNG"
+
+
+_OK_TOML = ('name="x"\n[beam]\nlength=0.05\nthickness=0.6e-3\nheight=0.02\nyoungs_modulus=7e10\n'
+            '[[stage]]\nname="s"\nmass=0.2\n[[stage]]\nname="m"\nmass=0.02\n'
+            '[[dpfm]]\nname="D"\nends=["s","ground"]\nsecondary="m"\nbeam_axis_deg=0\n'
+            '[[input]]\nname="F"\nstage="s"\naxis_deg=90\n[[output]]\nname="Y"\nstage="s"\naxis_deg=90\n')
+
+
+@pytest.mark.parametrize("args, text, msg", [
+    (("modes", "mech1", "--y-op", "1"), None, "beyond the beam constraint model's 0.1 L"),
+    (("nmp-check", "mech2", "--y-max", "0.02"), None, "beyond the beam constraint model's 0.1 L"),
+    (("modes", "mech1", "--thickness", "0.5"), None, "must be well below length/10"),
+    (("bode", "xy", "--points", "100000000"), None, "--points <="),
+    (("nmp-check", "xy", "--points", "100000000"), None, "--points <="),
+    (("modes", "{f}"), b"\xff\xfe\x00", "not UTF-8"),
+    (("modes", "{f}"), 'name="x"\nbeam=3\n', "[beam] must be a table"),
+    (("modes", "{f}"), _OK_TOML + '[bcm]\na="x"\n', "'a' must be a number"),
+    (("modes", "{f}"), _OK_TOML + '[operating_point]\ninput="F"\noutput="Y"\nvalue="a"\n', "'value' must be a number"),
+    (("modes", "{f}"), _OK_TOML + '[operating_point]\ninput="Q"\noutput="Y"\n', "operating_point input 'Q'"),
+    (("montecarlo", "{f}", "--out", "{d}/r.h5", "--samples", "2", "--grid", "2", "--workers", "0"), _OK_TOML,
+     "needs an [operating_point]"),
+    (("montecarlo", "mech1", "--out", "{d}/r.h5", "--samples", "100000000", "--workers", "0"), None, "exceeds"),
+    (("montecarlo", "mech1", "--out", "{d}", "--force", "--samples", "2", "--workers", "0"), None, "is a folder"),
+])
+def test_bad_input_one_line(capsys, tmp_path, args, text, msg):
+    f = tmp_path / "m.toml"
+    if isinstance(text, bytes):
+        f.write_bytes(text)
+    elif text is not None:
+        f.write_text(text)
+    rc, _, err = run(capsys, *(a.format(f=f, d=tmp_path) for a in args))
+    assert rc == 1 and err.startswith("nanopos: error:") and msg in err and err.count("\n") == 1, err
+
+
+def test_user_toml_runs(capsys, tmp_path):
+    f = tmp_path / "m.toml"
+    f.write_text(_OK_TOML)
+    rc, out, _ = run(capsys, "modes", str(f), "--json")
+    d = json.loads(out)
+    assert rc == 0 and d["dof"] == 2 and d["modes_hz"][0] < d["modes_hz"][1]
 
 
 def test_nmp_check_exit_codes(capsys):

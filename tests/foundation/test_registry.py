@@ -55,6 +55,23 @@ def test_status_rules():
     assert w.status == "withheld"
 
 
+def test_bound_claims():
+    lo = Claim.from_spec(ClaimSpec("ch5.r", "ch5", "§5.2", "ratio", "-", 50.0, 0.0, "lower"))
+    lo.computed = 95.0
+    lo.evaluate()
+    assert lo.status == "reproduced" and lo.to_json()["bound"] == "lower"
+    lo.computed = 40.0
+    lo.note = "too small"
+    lo.evaluate()
+    assert lo.status == "deviates"
+    up = Claim.from_spec(ClaimSpec("ch2.t", "ch2", "§2", "rise", "degC", 0.5, 0.0, "upper"))
+    for v, st in ((0.3, "reproduced"), (-0.4, "reproduced"), (-1.6, "deviates"), (0.6, "deviates")):
+        up.computed, up.note = v, "x"
+        up.evaluate()
+        assert up.status == st, v
+    assert "bound" not in _claim().to_json()
+
+
 def test_context_validates(tmp_path):
     claims = {"ch3.x": _claim()}
     ctx = ProducerContext(claims, tmp_path, "t", ("ch3",))

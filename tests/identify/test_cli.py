@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from nanopos.cli.main import main
-from nanopos.identify.experiment import LinearRig, twin_available
+from nanopos.identify.experiment import LinearRig
 from nanopos.identify.io import read_model_toml, read_recording, write_signal_csv
 from nanopos.plant.linear import single_axis_plant
 
@@ -80,7 +80,6 @@ def test_help_texts(capsys):
     assert "--on-twin" in capsys.readouterr().out
 
 
-@pytest.mark.skipif(not twin_available(), reason="nanopos.sim (digital twin) not importable")
 def test_identify_on_twin_cli(tmp_path, capsys):
     model = tmp_path / "sa.toml"
     assert main(["identify", "--on-twin", "single-axis", "--periods", "2", "--per-decade", "50", "--out", str(model),

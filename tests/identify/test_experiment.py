@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from nanopos.identify.experiment import (ChirpDesign, LinearRig, chirp_identification, identify_on_twin,
-                                         twin_available, twin_setup)
+from nanopos.identify.experiment import ChirpDesign, LinearRig, chirp_identification, twin_setup
 from nanopos.identify.fit import first_resonance_hz, modal_table, real_poles_hz
 from nanopos.plant.linear import single_axis_plant, xy_plant
+from nanopos.sim.identification import identify_on_twin, identify_on_twin_closed_loop
 
 
 def test_linear_rig_is_the_exact_zoh_equivalent():
@@ -79,10 +79,6 @@ def test_twin_setup_is_the_thesis_structure():
     np.testing.assert_array_equal(xy["known"][0], [1.0, -7500.0])
 
 
-needs_twin = pytest.mark.skipif(not twin_available(), reason="nanopos.sim (digital twin) not importable")
-
-
-@needs_twin
 def test_twin_identification_single_axis():
     """§3.2.1 on the twin: 25 Hz-class resonance and 53 Hz coil pole within 5 % of the twin's own plant."""
     from nanopos.sim import SingleAxisTwin
@@ -102,17 +98,14 @@ def test_twin_identification_single_axis():
     assert poles[1]["f_hz"] == pytest.approx(98.65, rel=0.05)
 
 
-@needs_twin
 def test_twin_identification_xy():
     res = identify_on_twin("xy", seed=0)
     assert res.peak_displacement_m <= 10e-6
     assert first_resonance_hz(res.fit) == pytest.approx(17.17, rel=0.05)
 
 
-@needs_twin
 def test_twin_closed_loop_three_point_identification_single_axis():
     """Identification with the loop closed (Eq. 3.2 controller): three-point multisine method."""
-    from nanopos.identify.experiment import identify_on_twin_closed_loop
     from nanopos.sim import SingleAxisTwin
 
     res = identify_on_twin_closed_loop("single-axis", seed=0, n_periods=10)

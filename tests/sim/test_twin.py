@@ -210,3 +210,42 @@ def test_sub_steps_converge():
     a = SingleAxisTwin(seed=0, noise=False, n_sub=1).run_closed_loop(r)
     b = SingleAxisTwin(seed=0, noise=False, n_sub=4).run_closed_loop(r)
     assert np.max(np.abs(a.y_true - b.y_true)) < 1e-3 * np.max(np.abs(a.error[-5000:]))
+
+
+@pytest.mark.parametrize("cls", ["single", "xy"])
+def test_get_set_state_continues_bit_identically(cls):
+    """get_state/set_state carry everything (plant, controller, F(s), delay, RNG) as arrays."""
+    n = 1500
+    r = 1e-4 * np.sin(2 * np.pi * 7.0 * np.arange(n) / 10_000.0)
+    if cls == "single":
+        def make(seed):
+            return SingleAxisTwin(seed=seed, feedforward=True, delay=True, floor_vibration_rms=2e-9,
+                                  on_limit="ignore")
+    else:
+        r = np.column_stack([r, -0.5 * r])
+
+        def make(seed):
+            return XYTwin(seed=seed, delay=True, floor_vibration_rms=2e-9, on_limit="ignore")
+    a = make(3)
+    a.run_iteration(r, 0 * r)
+    st = a.get_state()
+    assert all(isinstance(v, np.ndarray) for v in st.values())
+    y1 = a.run_iteration(r, 0.1 * r)
+    b = make(11)                                      # another seed: the RNG comes from the state
+    b.set_state({k: v.copy() for k, v in st.items()})
+    y2 = b.run_iteration(r, 0.1 * r)
+    assert np.array_equal(y1, y2)
+    assert b.time == a.time
+    c = make(3)                                       # without the state: a different continuation
+    assert not np.array_equal(c.run_iteration(r, 0.1 * r), y1)
+
+
+def test_set_state_rejects_a_state_of_another_twin():
+    st = XYTwin(seed=0).get_state()
+    with pytest.raises(NanoposError, match="shape"):
+        SingleAxisTwin(seed=0).set_state(st)
+    st.pop("xp")
+    with pytest.raises(NanoposError, match="lacks xp"):
+        XYTwin(seed=0).set_state(st)
+    with pytest.raises(NanoposError, match="dict of arrays"):
+        XYTwin(seed=0).set_state('{"rng": {}, "zi": []}')     # a LinearLoopRig (JSON) state

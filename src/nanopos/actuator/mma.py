@@ -151,6 +151,27 @@ def optimise_proportions(stroke: float = 5e-3, coil_separation: float = 10e-3, m
     """
     from scipy.optimize import minimize
 
+    for name, v in (("stroke", stroke), ("coil separation", coil_separation)):
+        if not (math.isfinite(v) and v >= 0):
+            raise NanoposError(f"{name} must be a non-negative length in metres, got {v:g}")
+    if stroke == 0 and coil_separation == 0:
+        raise NanoposError("stroke and coil separation cannot both be zero (Eq. 2.10 then gives l_m = 0)")
+    if magnet_length is not None and not (math.isfinite(magnet_length) and magnet_length > 0):
+        raise NanoposError(f"magnet length must be a positive length in metres, got {magnet_length:g}")
+    if max_outer_radius is not None:
+        if not (math.isfinite(max_outer_radius) and max_outer_radius > 0):
+            raise NanoposError(f"max outer radius must be a positive length in metres (or none), "
+                               f"got {max_outer_radius:g}")
+        smallest = radius_bounds[0] + thickness_bounds[0] + non_coil_radial
+        if max_outer_radius < smallest:
+            raise NanoposError(
+                f"max outer radius {max_outer_radius*1e3:.4g} mm is below the smallest design considered: "
+                f"r_m + t_c + gap/bobbin/back iron >= {smallest*1e3:.4g} mm "
+                f"(short by {(smallest-max_outer_radius)*1e3:.4g} mm)")
+    if 2 * stroke + radius_bounds[0] > 0.2:
+        raise NanoposError(f"stroke +/-{stroke*1e3:.4g} mm needs a coil longer than 200 mm (Eq. 2.11: "
+                           f"l_c >= 2*Delta_0 + r_m), outside the search range")
+
     lm_min = min_magnet_length(stroke, coil_separation)
     if magnet_length is None:
         magnet_length = lm_min

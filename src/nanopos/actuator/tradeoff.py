@@ -26,20 +26,31 @@ def _check(beta, actuator_mass, stage_mass, power=None, stroke=None, scan_freque
     for name, v in (("beta", beta), ("actuator mass", actuator_mass)):
         if np.any(~np.isfinite(np.asarray(v, float))) or np.any(np.asarray(v, float) <= 0):
             raise NanoposError(f"{name} must be positive")
-    if np.any(np.asarray(stage_mass, float) < 0):
+    if np.any(~np.isfinite(np.asarray(stage_mass, float))) or np.any(np.asarray(stage_mass, float) < 0):
         raise NanoposError("stage mass must be >= 0 kg")
+    if not (math.isfinite(driver_rating) and driver_rating > 0):
+        raise NanoposError(f"driver rating must be a positive number of watts, got {driver_rating:g}")
     if power is not None:
         p = np.asarray(power, float)
-        if np.any(p <= 0):
+        if np.any(~np.isfinite(p)) or np.any(p <= 0):
             raise NanoposError("power must be positive (W)")
         if np.any(p > driver_rating * (1 + 1e-12)):
             over = float(np.max(p) - driver_rating)
             raise NanoposError(f"power {float(np.max(p)):g} W is above the driver rating of {driver_rating:g} W "
                                f"(by {over:g} W)")
-    if stroke is not None and np.any(np.asarray(stroke, float) <= 0):
+    if stroke is not None and (np.any(~np.isfinite(np.asarray(stroke, float)))
+                               or np.any(np.asarray(stroke, float) <= 0)):
         raise NanoposError("stroke must be a positive length in metres")
-    if scan_frequency is not None and np.any(np.asarray(scan_frequency, float) < 0):
+    if scan_frequency is not None and (np.any(~np.isfinite(np.asarray(scan_frequency, float)))
+                                       or np.any(np.asarray(scan_frequency, float) < 0)):
         raise NanoposError("scan frequency must be >= 0 Hz")
+
+
+def _check_natural_frequency(natural_frequency_hz):
+    f = np.asarray(natural_frequency_hz, float)
+    if np.any(~np.isfinite(f)) or np.any(f <= 0):
+        raise NanoposError(f"natural frequency must be a positive number of hertz, got {f.ravel()[0]:g}"
+                           if f.size == 1 else "natural frequencies must be positive numbers of hertz")
 
 
 def actuation_force(total_mass, natural_frequency_hz, scan_frequency_hz, stroke):
@@ -64,6 +75,7 @@ def max_natural_frequency(beta, actuator_mass, stage_mass, power, stroke, scan_f
 def power_needed(beta, actuator_mass, stage_mass, natural_frequency_hz, stroke, scan_frequency_hz):
     """Power [W] needed for the scan, Eq. (2.9) solved for P (not limited by the driver)."""
     _check(beta, actuator_mass, stage_mass, None, stroke, scan_frequency_hz)
+    _check_natural_frequency(natural_frequency_hz)
     F = actuation_force(np.asarray(stage_mass) + actuator_mass, natural_frequency_hz, scan_frequency_hz, stroke)
     return (F / (np.asarray(beta) * np.sqrt(actuator_mass))) ** 2
 
@@ -72,6 +84,7 @@ def range_reachable(beta, actuator_mass, stage_mass, natural_frequency_hz, power
                     driver_rating=DRIVER_RATING):
     """Largest scan amplitude Delta_0 [m] reachable, Eq. (2.9) solved for Delta_0 (inf at resonance)."""
     _check(beta, actuator_mass, stage_mass, power, None, scan_frequency_hz, driver_rating)
+    _check_natural_frequency(natural_frequency_hz)
     wn, w = 2 * math.pi * np.asarray(natural_frequency_hz, float), 2 * math.pi * np.asarray(scan_frequency_hz, float)
     with np.errstate(divide="ignore"):
         return np.asarray(beta) * np.sqrt(actuator_mass) * np.sqrt(power) / (

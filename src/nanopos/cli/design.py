@@ -6,8 +6,6 @@ Lengths in metres, powers in watts, frequencies in hertz.  Defaults are the thes
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from pathlib import Path
 from typing import Optional
 
@@ -16,6 +14,7 @@ import typer
 
 from nanopos.cli.common import emit_json
 from nanopos.errors import NanoposError
+from nanopos.plotting import check_figure_path, save_figure
 
 app = typer.Typer(no_args_is_help=True, help="Chapter II design tools: MMA, trade-off, bearing, wire, thermal.")
 
@@ -25,33 +24,14 @@ _FORCE_HELP = "Overwrite an existing --plot file."
 
 def _check_plot(path: Path | None, force: bool) -> None:
     """Validate a --plot target before any computation."""
-    if path is None:
-        return
-    if path.suffix.lower() not in (".png", ".pdf", ".svg"):
-        raise NanoposError(f"--plot {path}: unsupported extension '{path.suffix}'; use .png, .pdf or .svg")
-    if path.exists() and not force:
-        raise NanoposError(f"--plot {path} exists; pass --force to overwrite it")
-    if path.exists() and path.is_dir():
-        raise NanoposError(f"--plot {path} is a folder; give a file name")
+    if path is not None:
+        check_figure_path(path, force)
 
 
 def _save_plot(fig, path: Path | None, force: bool) -> None:
     if path is None:
         return
-    _check_plot(path, force)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=120, bbox_inches="tight")
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    save_figure(fig, path, overwrite=force, dpi=120)
     typer.echo(f"wrote {path}", err=True)
 
 
@@ -278,8 +258,9 @@ def wire_cmd(
 
     if gauge_min > gauge_max or gauge_min < 0 or gauge_max > 46:
         raise NanoposError(f"gauges must satisfy 0 <= gauge-min <= gauge-max <= 46, got {gauge_min}..{gauge_max}")
-    if not (power > 0 and voltage_limit > 0):
-        raise NanoposError("power and voltage limit must be positive")
+    if not (0 < power < math.inf and 0 < voltage_limit < math.inf):
+        raise NanoposError(f"power and voltage limit must be positive and finite, got {power:g} W, "
+                           f"{voltage_limit:g} V")
     ps = params.load("mma")
     g = MMAGeometry.from_params(ps)
     f = ps.value("copper_fill") if fill is None else fill

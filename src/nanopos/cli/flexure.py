@@ -14,6 +14,10 @@ import typer
 
 from nanopos.cli.common import emit_json, parse_assignments
 from nanopos.errors import NanoposError
+from nanopos.plotting import check_figure_path
+
+MAX_POINTS = 20_000  # Bode frequencies (batched solve; memory ~ 16 B x points x DoF^2)
+MAX_OPERATING_POINTS = 10_000  # nmp-check: one eigen-problem per operating point
 
 app = typer.Typer(
     help="Chapter IV flexure mechanism dynamics: modes, zeros, Bode, Monte Carlo, NMP check.\n\n"
@@ -79,10 +83,14 @@ def modes(
     model: Optional[str] = typer.Option(None, "--model", metavar="simplified|full", help=MODEL_HELP),
     no_geometric: bool = typer.Option(False, "--no-geometric", help="Drop the geometric-stiffness terms of the axial loads."),
     plot: Optional[Path] = typer.Option(None, "--plot", metavar="FILE", help="Draw the mode shapes (stages moving) to FILE (png/pdf/svg)."),
+    force: bool = typer.Option(False, "--force", help="Overwrite an existing --plot file."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON."),
 ) -> None:
     """Natural frequencies \\[Hz] and mode shapes of the linearised mechanism (Figs. 4.8, 4.10)."""
     from nanopos.flexure import analysis as A
+
+    if plot is not None:
+        check_figure_path(plot, force)
 
     fm = _model(mechanism, y_op, mass_dev, stiffness_dev, thickness, not no_geometric, model)
     f, phi = A.modes(fm.lin)
@@ -90,7 +98,8 @@ def modes(
     names = fm.mech.coord_names()
     if plot is not None:
         from nanopos.flexure import plots
-        plots.save(plots.mode_shapes_figure(fm), plot)
+        plots.save(plots.mode_shapes_figure(fm), plot, overwrite=force)
+        typer.echo(f"wrote {plot}", err=True)
     if as_json:
         out = _common_json(fm, y_op)
         out["modes_hz"] = f[0].tolist()
@@ -180,13 +189,16 @@ def bode(
     thickness: Optional[float] = typer.Option(None, "--thickness", metavar="METRES", help="Override the beam thickness T \\[m]."),
     model: Optional[str] = typer.Option(None, "--model", metavar="simplified|full", help=MODEL_HELP),
     plot: Optional[Path] = typer.Option(None, "--plot", metavar="FILE", help="Write the Bode plot to FILE."),
+    force: bool = typer.Option(False, "--force", help="Overwrite an existing --plot file."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON (frequency, magnitude \\[m/N], phase \\[deg])."),
 ) -> None:
     """Frequency response of G(s) \\[m/N] over operating points (Figs. 4.7, 4.11, 4.15, 4.16)."""
     from nanopos.flexure import analysis as A
 
-    if not (0 < fmin < fmax) or points < 2:
-        raise NanoposError("need 0 < --fmin < --fmax and --points >= 2")
+    if not (0 < fmin < fmax < math.inf) or not (2 <= points <= MAX_POINTS):
+        raise NanoposError(f"need 0 < --fmin < --fmax (finite) and 2 <= --points <= {MAX_POINTS}")
+    if plot is not None:
+        check_figure_path(plot, force)
     if not (0 <= zeta < 1):
         raise NanoposError("--zeta must be in [0, 1)")
     ys = list(y_op) if y_op else [None]
@@ -202,7 +214,8 @@ def bode(
                        "phase_deg": ph.tolist()})
     if plot is not None:
         from nanopos.flexure import plots
-        plots.save(plots.bode_figure(f, curves, title=f"{fm.mech.name}"), plot)
+        plots.save(plots.bode_figure(f, curves, title=f"{fm.mech.name}"), plot, overwrite=force)
+        typer.echo(f"wrote {plot}", err=True)
     if as_json:
         emit_json({"mechanism": fm.mech.name, "frequency_hz": f.tolist(), "curves": curves})
         return
@@ -210,8 +223,6 @@ def bode(
         mag = np.array(cv["magnitude_m_per_n"])
         typer.echo(f"{fm.mech.name} at {cv['y_op_m'] * 1e3:g} mm: |G| at {f[0]:g} Hz = {mag[0]:.3g} m/N, "
                    f"phase at {f[-1]:g} Hz = {cv['phase_deg'][-1]:.1f} deg")
-    if plot is not None:
-        typer.echo(f"wrote {plot}")
 
 
 @app.command("nmp-check")
@@ -236,8 +247,8 @@ def nmp_check(
     from nanopos.flexure import mechanism as Mm
     from nanopos.flexure import library as L
 
-    if not (math.isfinite(y_max) and y_max > 0) or points < 2:
-        raise NanoposError("--y-max must be a positive length [m] and --points >= 2")
+    if not (math.isfinite(y_max) and y_max > 0) or not (2 <= points <= MAX_OPERATING_POINTS):
+        raise NanoposError(f"--y-max must be a positive length [m] and 2 <= --points <= {MAX_OPERATING_POINTS}")
     lo_hi = _band(band)
     mech = Mm.build(_description(mechanism, thickness, model))
     cm = Mm.compile_mechanism(mech)

@@ -245,6 +245,8 @@ def identify(
             prog.update(task, description=msg[:48], completed=frac)
 
         if on_twin is not None:
+            from nanopos.sim import identification as twin_ident
+
             system = on_twin.value
             setup = ex.twin_setup(system)
             nb, na = orders_t or (setup["nb"], setup["na"])
@@ -257,16 +259,14 @@ def identify(
                                     u_max=setup["u_max"] if u_max is None else u_max)
             if period_s <= 0 or periods < 1:
                 raise NanoposError("--period-s must be positive and --periods at least 1")
-            if not ex.twin_available():
-                raise NanoposError("the digital twin (nanopos.sim) is not available in this installation")
             prior = setup["prior"]
             if closed_loop:
-                res = ex.identify_on_twin_closed_loop(system, seed, n_periods=periods, progress=say, f_min=f_min,
+                res = twin_ident.identify_on_twin_closed_loop(system, seed, n_periods=periods, progress=say, f_min=f_min,
                                                       f_max=f_max, period_s=period_s, bound_m=0.7 * bound_um * 1e-6,
                                                       u_max=design.u_max, delay_s=delay, method=method.value)
                 what = "closed-loop multisine"
             else:
-                rig, rate = ex.twin_rig(system, seed)
+                rig, rate = twin_ident.twin_rig(system, seed)
                 say("designing the chirp", 0.05)
                 res = ex.chirp_identification(rig, rate, nb, na, design,
                                               lambda f: np.abs(prior(2j * np.pi * np.asarray(f))), known, delay,

@@ -133,6 +133,7 @@ def run(
     from nanopos.control.ilc import update as U
     from nanopos.control.ilc import waveforms as W
     from nanopos.control.ilc.runner import IlcRun
+    from nanopos.sim.ilc_experiments import make_rig
 
     require(system in SYSTEMS, f"--system must be one of {', '.join(SYSTEMS)}")
     require(amplitude_mm > 0 and frequency_hz > 0 and diameter_mm > 0, "amplitude, frequency and diameter must be > 0")
@@ -170,7 +171,7 @@ def run(
                    else U.PerAxisIlc([base, base]))
     else:
         ilc_law = base
-    rig = X.make_rig(system, backend, seed, loop_gain_factor)
+    rig = make_rig(system, backend, seed, loop_gain_factor)
     kw = dict(input_limit=input_limit_mm * 1e-3 if input_limit_mm > 0 else None,
               diverge_after=diverge_after if diverge_after > 0 else None)
     if resume:

@@ -58,7 +58,7 @@ def _finish(result, twin_name: str, attrs: dict, log: Path | None, force: bool, 
         typer.echo(f"  {k:<22} {_fmt(k, v)}")
     lim = result.record.limits
     typer.echo(f"  {'peak command':<22} {lim['peak_command_v']:.3f} V   peak drive {lim['peak_voltage_v']:.2f} V   "
-               f"mean power {lim['mean_power_w']:.3f} W")
+               f"whole-run mean power {lim['mean_power_w']:.3f} W")
     for p in lim.get("exceeded", []):
         typer.echo(f"  LIMIT: {p}")
     if saved:

@@ -1,7 +1,7 @@
 """Electronics of the rigs: DAQ (DAC/ADC), servo amplifier, sensors, distortion metrics.
 
 Each model is a small set of array-in/array-out functions or a frozen dataclass built from
-the thesis parameters (``driver.toml``, ``twin.toml``); the digital twin (:mod:`nanopos.sim`)
+the thesis parameters (``driver.toml``, ``twin.toml``); the digital twin (the sim layer)
 uses the same parameters inside its compiled loop.
 """
 

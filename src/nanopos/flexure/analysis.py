@@ -22,6 +22,7 @@ import numpy as np
 from nanopos.errors import NanoposError
 from nanopos.flexure import library as _lib
 from nanopos.flexure import mechanism as _m
+from nanopos.flexure import pfm as _pfm
 
 TWO_PI = 2.0 * np.pi
 #: |Re z|/|z| below which a zero is taken to lie on the imaginary axis (numerical noise of
@@ -92,6 +93,7 @@ def linear_models(cm: _m.Compiled, y_op=None, m_factor=None, k_factor=None, *, g
         eq = _m.equilibrium(cm, F, target=(rows, y), k_factor=kf)
     lin = _m.linearize(cm, eq, m_factor=mf, k_factor=kf, geometric=geometric)
     if check:
+        check_deflection_range(cm, eq)
         _m.check_stable(cm, lin)
     return FlexureModel(mech, cm, eq, lin, y[:, 0] if k == 1 else y, mf, kf)
 
@@ -109,6 +111,24 @@ def model(mechanism="mech2", y_op=None, mass_dev: Mapping[str, float] | None = N
     mf = _m.mass_factors(mech, mass_dev)[None]
     kf = (_m.stiffness_factors(mech, stiffness_dev) / np.array([e.stiffness_factor for e in mech.pfms]))[None]
     return linear_models(cm, y_op, mf, kf, geometric=geometric)
+
+
+def check_deflection_range(cm: _m.Compiled, eq: _m.Equilibrium) -> None:
+    """Refuse operating points whose PFM beam deflections leave the BCM's range of validity.
+
+    The transverse deflection of each PFM, y_e = W_e q [m], must stay within
+    ``BCM_MAX_DEFLECTION_RATIO`` x L (§4.4.1); beyond that Eqs. (4.2)-(4.4) are extrapolated.
+    """
+    if cm.n_pfm == 0:
+        return
+    ratio = np.abs(eq.q @ cm.W.T) / cm.length
+    worst = float(np.max(ratio))
+    if worst > _pfm.BCM_MAX_DEFLECTION_RATIO:
+        e = int(np.argmax(np.max(ratio, axis=0)))
+        raise NanoposError(
+            f"mechanism '{cm.mech.name}': operating point deflects PFM '{cm.mech.pfms[e].name}' by "
+            f"{worst * cm.length[e] * 1e3:.3g} mm = {worst:.3g} L, beyond the beam constraint model's "
+            f"{_pfm.BCM_MAX_DEFLECTION_RATIO:g} L ({_pfm.BCM_MAX_DEFLECTION_RATIO * cm.length[e] * 1e3:.3g} mm)")
 
 
 # ------------------------------------------------------------------------------------------ modes

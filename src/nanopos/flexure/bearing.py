@@ -165,7 +165,7 @@ def dp_bearing(thickness: float, width: float, length: float, spacing: float, *,
         raise NanoposError(f"spacing ({B:g} m) must exceed the beam thickness ({T:g} m)")
     if T >= L / 10:
         raise NanoposError(f"thickness ({T:g} m) must be well below length/10 ({L / 10:g} m) for the beam model")
-    if d / 2.0 > 0.1 * L:
+    if d / 2.0 > _pfm.BCM_MAX_DEFLECTION_RATIO * L:
         raise NanoposError(f"stroke {d:g} m deflects each beam by {d / 2:g} m, beyond the beam constraint "
                            f"model's 10 % of L ({0.1 * L:g} m)")
     k = float(dp_motion_stiffness(E, W, T, L))

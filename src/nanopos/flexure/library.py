@@ -154,7 +154,14 @@ def description(name_or_path: str | Path, thickness: float | None = None) -> dic
             data = tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
         raise NanoposError(f"{s}: not valid TOML ({exc})") from None
+    except UnicodeDecodeError:
+        raise NanoposError(f"{s}: not valid TOML (the file is not UTF-8 text)") from None
+    except OSError as exc:
+        raise NanoposError(f"{s}: cannot read the mechanism file ({exc.strerror})") from None
     data.setdefault("name", path.stem)
     if thickness is not None:
-        data.setdefault("beam", {})["thickness"] = float(thickness)
+        beam = data.setdefault("beam", {})
+        if not isinstance(beam, dict):
+            raise NanoposError(f"{s}: [beam] must be a table of beam properties")
+        beam["thickness"] = float(thickness)
     return data

@@ -193,6 +193,10 @@ def build(description: Mapping[str, Any]) -> Mechanism:
     model = description.get("model", "simplified")
     if model not in ("simplified", "full"):
         raise NanoposError(f"mechanism '{name}': model must be 'simplified' (Eq. 4.4) or 'full' (Eq. 4.2), got {model!r}")
+    for section in ("beam", "bcm", "operating_point"):
+        if not isinstance(description.get(section, {}), Mapping):
+            raise NanoposError(f"mechanism '{name}': [{section}] must be a table of keys, "
+                               f"got {description[section]!r}")
     beam = dict(description.get("beam", {}))
     bad = set(beam) - _BEAM_KEYS
     if bad:
@@ -246,6 +250,10 @@ def build(description: Mapping[str, Any]) -> Mechanism:
                 vals[key] = _num(f"mechanism '{name}' beam", key, beam[key], positive=True)
             else:
                 raise NanoposError(f"{where}: beam '{key}' not given (set it on the element or in [beam])")
+        if vals["thickness"] >= vals["length"] / 10:
+            # same slender-beam condition as the DP bearing model (nanopos.flexure.bearing)
+            raise NanoposError(f"{where}: beam thickness ({vals['thickness']:g} m) must be well below "
+                               f"length/10 ({vals['length'] / 10:g} m) for the beam constraint model")
         return vals
 
     pfms: list[PFMElement] = []
@@ -375,9 +383,24 @@ def build(description: Mapping[str, Any]) -> Mechanism:
     if bad:
         raise NanoposError(f"mechanism '{name}': unknown bcm coefficient(s) {', '.join(sorted(bad))}; allowed: a, r, i")
 
-    mech = Mechanism(name, tuple(stages), tuple(pfms), tuple(springs), tuple(rollers), ports("input"),
-                     ports("output"), model, dict(description.get("operating_point", {})),
-                     {k: float(v) for k, v in bcm.items()}, str(description.get("description", "")), positions,
+    op = dict(description.get("operating_point", {}))
+    bad = set(op) - {"input", "output", "value"}
+    if bad:
+        raise NanoposError(f"mechanism '{name}': unknown operating_point key(s) {', '.join(sorted(bad))}; "
+                           "allowed: input, output, value")
+    if ("input" in op) != ("output" in op):
+        raise NanoposError(f"mechanism '{name}': operating_point needs both 'input' (the load) and 'output' "
+                           "(the coordinate it sets)")
+    if "value" in op:
+        op["value"] = _num(f"mechanism '{name}' operating_point", "value", op["value"])
+    ins, outs = ports("input"), ports("output")
+    for key, have in (("input", ins), ("output", outs)):
+        if key in op and str(op[key]) not in [n for n, _, _ in have]:
+            raise NanoposError(f"mechanism '{name}': operating_point {key} '{op[key]}' is not one of the "
+                               f"{key}s: {', '.join(n for n, _, _ in have) or 'none'}")
+    mech = Mechanism(name, tuple(stages), tuple(pfms), tuple(springs), tuple(rollers), ins,
+                     outs, model, op,
+                     {k: _num(f"mechanism '{name}' bcm", k, v) for k, v in bcm.items()}, str(description.get("description", "")), positions,
                      rotation, tuple(inertias), tuple(roller_rot))
     _check_connectivity(mech)
     return mech

@@ -60,6 +60,10 @@ class MonteCarloSpec:
                 raise NanoposError(f"Monte Carlo '{name}' must be in [0, 100) percent, got {v}")
 
 
+#: Largest number of models (operating points x samples) one run holds in memory.
+MAX_MODELS = 5_000_000
+
+
 def _description(spec: MonteCarloSpec) -> dict:
     return dict(spec.mechanism) if isinstance(spec.mechanism, Mapping) else L.description(spec.mechanism)
 
@@ -72,6 +76,9 @@ def _ops(mech: Mm.Mechanism, spec: MonteCarloSpec) -> tuple[list[str], list[str]
     if {"Fx", "Fy"} <= set(ins) and {"X1", "Y1"} <= set(outs):
         return ["Fx", "Fy"], ["X1", "Y1"]
     op = mech.operating_point
+    if "input" not in op or "output" not in op:
+        raise NanoposError(f"mechanism '{mech.name}': the Monte Carlo needs an [operating_point] with 'input' and "
+                           "'output' (the load that moves the stage over the workspace and the coordinate it sets)")
     return [op["input"]], [op["output"]]
 
 
@@ -160,6 +167,8 @@ def run(spec: MonteCarloSpec, out: str | Path | None = None, *, workers: int = 2
     spec.validate()
     if out is not None:
         out = Path(out)
+        if out.is_dir():
+            raise NanoposError(f"{out} is a folder; give a results file name ending in .h5")
         if out.exists() and not overwrite:
             raise NanoposError(f"{out} exists; pass --force (overwrite=True) to replace it")
         if out.suffix not in (".h5", ".hdf5"):
@@ -168,6 +177,10 @@ def run(spec: MonteCarloSpec, out: str | Path | None = None, *, workers: int = 2
     mech = Mm.build(desc)
     ins, outs = _ops(mech, spec)
     gx, gy, ops = _grid(spec, len(ins))
+    if len(ops) * spec.samples > MAX_MODELS:
+        raise NanoposError(f"Monte Carlo of {len(ops)} operating points x {spec.samples} samples = "
+                           f"{len(ops) * spec.samples} models exceeds {MAX_MODELS}; the draws and results are held "
+                           "in memory (about 0.1 kB per model): use fewer --samples or a coarser --grid")
     op_idx, mf, kf = draw(spec, mech, len(ops))
     y = ops[op_idx]
     chunks = [slice(a, min(a + spec.chunk, len(op_idx))) for a in range(0, len(op_idx), spec.chunk)]

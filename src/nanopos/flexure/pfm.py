@@ -20,6 +20,9 @@ BCM_R = 1.0 / 700.0
 BCM_I = -0.6
 BCM_C = -6.0
 BCM_H = -0.1
+#: Largest transverse end deflection / beam length for which the BCM (and so Eqs. 4.2-4.4) is
+#: stated accurate (§4.4.1, ref. [96]: deflections within about 0.1 L).
+BCM_MAX_DEFLECTION_RATIO = 0.1
 
 
 def _positive(name: str, value) -> np.ndarray:

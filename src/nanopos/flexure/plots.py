@@ -5,31 +5,17 @@ Built with :class:`matplotlib.figure.Figure` (no pyplot state); axes labelled wi
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
 
-from nanopos.errors import NanoposError
+from nanopos.plotting import save_figure
 
 
-def save(fig: Figure, path: str | Path) -> Path:
-    """Save atomically (temp file + rename) in the format given by the suffix."""
-    p = Path(path)
-    if p.suffix.lower() not in (".png", ".pdf", ".svg"):
-        raise NanoposError(f"plot file must end in .png, .pdf or .svg, got '{p.name}'")
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=p.parent, suffix=p.suffix)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight")
-        os.replace(tmp, p)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return p
+def save(fig: Figure, path: str | Path, overwrite: bool = False) -> Path:
+    """Save atomically (temp file + rename) in the format given by the suffix; no silent overwrite."""
+    return save_figure(fig, path, overwrite=overwrite, dpi=110)
 
 
 def _layout(mech) -> dict[str, np.ndarray]:

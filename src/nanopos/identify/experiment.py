@@ -1,19 +1,20 @@
 """Identification experiments: excite a rig, estimate the FRF, fit a model (§3.2.1, §5.2).
 
 A *rig* is any callable mapping an input record u [V] to an output record y [m] at a
-sample rate fs [Hz] - the digital twin (``nanopos.sim.SingleAxisTwin.run_open_loop``), a
+sample rate fs [Hz] - the digital twin (``twin_rig`` of the sim layer's ``identification`` module), a
 wrapper around recorded hardware, or :class:`LinearRig` (a thesis transfer function with
-encoder noise and quantisation, used only to test this module without the twin).
+encoder noise and quantisation, for tests and for the comparison experiment of the report).
 
 :func:`chirp_identification` reproduces the thesis workflow: a periodic chirp from
 f_min to f_max whose amplitude is scheduled from a prior model so that the stage stays
 within a displacement bound (10 um in §3.2.1), a pilot-based rescale if the measured
 peak exceeds the bound, the periodic FRF estimator with noise variance, log-binning and
-an invfreqs-equivalent fit of chosen orders.
+an invfreqs-equivalent fit of chosen orders.  :func:`closed_loop_identification` is the
+three-point variant with the loop closed.
 
-:func:`identify_on_twin` runs it on ``nanopos.sim`` (single-axis or the Y axis of the XY
-twin) with the thesis' model structure (Eq. 3.1: 2/5; Eq. 5.2: 9/11 with the fixed
-(s - 7500)/(s + 7500) pair).
+:func:`twin_setup` holds the thesis' model structure (Eq. 3.1: 2/5; Eq. 5.2: 9/11 with the
+fixed (s - 7500)/(s + 7500) pair); the sim layer's ``identification`` module runs these
+experiments on the twin (``identify_on_twin``, ``identify_on_twin_closed_loop``).
 """
 
 from __future__ import annotations
@@ -71,7 +72,7 @@ class LinearRig:
     """A transfer function G(s) [m/V] sampled with ZOH at fs, plus white position noise
     (``noise_rms`` [m]) and encoder quantisation (``quantum`` [m]).
 
-    Test stand-in for the twin; simulation is vectorised (scipy ``sosfilt``).
+    A linear stand-in for a rig (tests, comparison experiments); vectorised (scipy ``sosfilt``).
     """
 
     def __init__(self, G, fs: float = 10_000.0, noise_rms: float = 0.0, quantum: float = 0.0, seed: int = 0):
@@ -183,7 +184,7 @@ def chirp_identification(rig: Callable[[np.ndarray], np.ndarray], fs: float, nb:
     return IdentificationResult(frf, frf_fit, fit, rep, fs, u, y, peak, design, notes)
 
 
-# --------------------------------------------------------------------------- on the twin
+# --------------------------------------------------------------------------- thesis model structure
 
 TWIN_SYSTEMS = ("single-axis", "xy")
 
@@ -207,81 +208,6 @@ def twin_setup(system: str) -> dict:
         return {"nb": 9, "na": 11, "known": nmp_pair(7500.0), "prior": linear.xy_plant(),
                 "equation": "Eq. (5.2)", "u_max": 2.0}
     raise NanoposError(f"unknown twin '{system}'; choose from {', '.join(TWIN_SYSTEMS)}")
-
-
-def twin_available() -> bool:
-    """Whether the digital twin (``nanopos.sim``) can be imported."""
-    try:
-        from nanopos.sim import SingleAxisTwin, XYTwin  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
-def twin_rig(system: str, seed: int = 0):
-    """(rig callable u[V] -> y[m], fs [Hz]) for the twin; XY drives and reads the Y axis.
-
-    Each call resets the twin to rest first, so an experiment (and a rescaled rerun) is
-    independent of the previous one.
-    """
-    if system not in TWIN_SYSTEMS:
-        raise NanoposError(f"unknown twin '{system}'; choose from {', '.join(TWIN_SYSTEMS)}")
-    try:
-        from nanopos.sim import SingleAxisTwin, XYTwin
-    except ImportError as e:
-        raise NanoposError(f"the digital twin (nanopos.sim) is not available: {e}") from None
-    # each experiment starts from rest (the twin otherwise keeps its state between calls)
-    if system == "single-axis":
-        twin = SingleAxisTwin(seed=seed)
-
-        def rig(u):
-            twin.reset()
-            return np.asarray(twin.run_open_loop(u), dtype=float)
-
-        return rig, float(twin.fs)
-    twin = XYTwin(seed=seed)
-
-    def rig(u):
-        twin.reset()
-        U = np.column_stack([np.zeros_like(u), u])
-        Y = np.asarray(twin.run_open_loop(U), dtype=float)
-        return Y[:, 1]
-
-    return rig, float(twin.fs)
-
-
-def identify_on_twin(system: str = "single-axis", seed: int = 0, design: ChirpDesign | None = None,
-                     method: str = "sk", nb: int | None = None, na: int | None = None,
-                     progress: Progress | None = None, allow_surrogate: bool = False,
-                     delay_s: float | str = "estimate") -> IdentificationResult:
-    """Chirp identification of the twin with the thesis' model structure (see :func:`twin_setup`).
-
-    The default design is :class:`ChirpDesign` with the system's actuator range ``u_max``.
-
-    With ``allow_surrogate`` and no ``nanopos.sim``, a :class:`LinearRig` of the thesis
-    model with 4 nm RMS noise and 5 nm quantisation (§3.2, §3.3) stands in; the result's
-    ``notes`` say so.
-    """
-    setup = twin_setup(system)
-    design = design or ChirpDesign(u_max=setup["u_max"])
-    notes = []
-    if twin_available():
-        rig, fs = twin_rig(system, seed)
-    elif allow_surrogate:
-        rig, fs = LinearRig(setup["prior"], 10_000.0, 4e-9, 5e-9, seed), 10_000.0
-        notes.append(f"a linear surrogate of {setup['equation']} with 4 nm RMS noise and 5 nm quantisation "
-                     "(nanopos.sim not available)")
-    else:
-        raise NanoposError("the digital twin (nanopos.sim) is not available")
-    prior = setup["prior"]
-
-    def prior_gain(f_hz):
-        return np.abs(prior(2j * np.pi * np.asarray(f_hz)))
-
-    res = chirp_identification(rig, fs, nb if nb is not None else setup["nb"], na if na is not None else setup["na"],
-                               design, prior_gain, setup["known"], delay_s, method, progress=progress)
-    res.notes = notes + res.notes
-    return res
 
 
 # --------------------------------------------------------------------------- closed loop
@@ -334,32 +260,3 @@ def closed_loop_identification(run_closed: Callable[[np.ndarray], tuple[np.ndarr
     return IdentificationResult(frf, frf, fit, fit_report(frf, fit), fs, u, y, _peak(y), None,
                                 [f"closed loop, three-point method, {n_periods} periods of {n} samples"])
 
-
-def identify_on_twin_closed_loop(system: str = "single-axis", seed: int = 0, n_periods: int = 10,
-                                 progress: Progress | None = None, **kw) -> IdentificationResult:
-    """:func:`closed_loop_identification` on the twin under its thesis controller (Eq. 3.2 / 5.3)."""
-    from nanopos.plant import linear
-
-    setup = twin_setup(system)
-    try:
-        from nanopos.sim import SingleAxisTwin, XYTwin
-    except ImportError as e:
-        raise NanoposError(f"the digital twin (nanopos.sim) is not available: {e}") from None
-    if system == "single-axis":
-        twin = SingleAxisTwin(seed=seed)
-        C = linear.single_axis_controller()
-
-        def run(r):
-            rec = twin.run_closed_loop(r)
-            return rec.u, rec.y
-    else:
-        twin = XYTwin(seed=seed)
-        C = linear.xy_controller()
-
-        def run(r):
-            rec = twin.run_closed_loop(np.column_stack([np.zeros_like(r), r]))
-            return np.asarray(rec.u)[:, 1], np.asarray(rec.y)[:, 1]
-
-    kw.setdefault("u_max", setup["u_max"])
-    return closed_loop_identification(run, float(twin.fs), setup["nb"], setup["na"], setup["prior"], C,
-                                      n_periods=n_periods, known=setup["known"], progress=progress, **kw)

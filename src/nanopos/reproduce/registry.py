@@ -5,7 +5,9 @@ Status rules (applied in :meth:`Claim.evaluate`):
 * ``not-implemented`` - no computed value yet;
 * ``withheld`` - the thesis keeps the value back (thesis is null); the computed value is
   reported for independent comparison;
-* ``reproduced`` - |computed - thesis| <= tolerance (absolute, in the claim's unit);
+* ``reproduced`` - |computed - thesis| <= tolerance (absolute, in the claim's unit); for a
+  claim the thesis states as a bound, ``bound = "lower"`` ("more than"): computed >=
+  thesis - tolerance, ``bound = "upper"`` ("within"): |computed| <= thesis + tolerance;
 * ``deviates`` - outside the tolerance; a written reason (``note``) is mandatory.
 
 A claim may also carry a ``reconciled`` value: a second, clearly labelled number obtained
@@ -17,9 +19,7 @@ from __future__ import annotations
 import importlib
 import json
 import math
-import os
 import pkgutil
-import tempfile
 import time
 import tomllib
 import traceback
@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterable
 
 from nanopos.errors import NanoposError
+from nanopos.fileio import save_figure_atomic, write_text_atomic
 
 STATUSES = ("reproduced", "deviates", "withheld", "not-implemented")
 CHAPTER_TITLES = {
@@ -52,6 +53,7 @@ class ClaimSpec:
     unit: str
     thesis: float | None
     tolerance: float | None
+    bound: str | None = None
 
 
 @dataclass
@@ -69,11 +71,21 @@ class Claim:
     status: str
     note: str
     reconciled: dict[str, Any] | None = None
+    bound: str | None = None
 
     @classmethod
     def from_spec(cls, spec: ClaimSpec) -> "Claim":
         return cls(spec.id, spec.chapter, spec.source, spec.quantity, spec.unit, spec.thesis,
-                   None, spec.tolerance, "not-implemented", "")
+                   None, spec.tolerance, "not-implemented", "", bound=spec.bound)
+
+    def within_tolerance(self) -> bool:
+        """Whether ``computed`` agrees with ``thesis`` under the tolerance (and bound) rule."""
+        tol = (self.tolerance or 0.0) * (1 + 1e-12)
+        if self.bound == "lower":
+            return self.computed >= self.thesis - tol
+        if self.bound == "upper":
+            return abs(self.computed) <= self.thesis + tol
+        return self.tolerance is not None and abs(self.computed - self.thesis) <= tol
 
     def evaluate(self) -> None:
         """Set ``status`` from ``computed``, ``thesis`` and ``tolerance``."""
@@ -81,7 +93,7 @@ class Claim:
             self.status = "not-implemented"
         elif self.thesis is None:
             self.status = "withheld"
-        elif self.tolerance is not None and abs(self.computed - self.thesis) <= self.tolerance * (1 + 1e-12):
+        elif self.within_tolerance():
             self.status = "reproduced"
         else:
             self.status = "deviates"
@@ -90,6 +102,8 @@ class Claim:
 
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
+        if d["bound"] is None:  # only claims stated as bounds carry the key
+            del d["bound"]
         return d
 
 
@@ -104,7 +118,10 @@ def load_catalog() -> dict[str, ClaimSpec]:
             thesis = None
         spec = ClaimSpec(entry["id"], entry["chapter"], entry["source"], entry["quantity"],
                          entry["unit"], None if thesis is None else float(thesis),
-                         None if "tolerance" not in entry else float(entry["tolerance"]))
+                         None if "tolerance" not in entry else float(entry["tolerance"]),
+                         entry.get("bound"))
+        if spec.bound not in (None, "lower", "upper"):
+            raise RuntimeError(f"claim {spec.id}: bound must be 'lower' or 'upper', got {spec.bound!r}")
         if spec.id in out:
             raise RuntimeError(f"duplicate claim id in catalog: {spec.id}")
         out[spec.id] = spec
@@ -177,7 +194,7 @@ class ProducerContext:
         if not self.wants(chapter):
             return path
         self.figures_dir.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=100, bbox_inches="tight")
+        save_figure_atomic(fig, path, dpi=100, bbox_inches="tight")
         self.figures.append(Figure(chapter, name, f"figures/{name}.png", caption))
         return path
 
@@ -235,17 +252,8 @@ def parse_chapters(only: str | Iterable[str] | None) -> set[str] | None:
 
 
 def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically (temp file in the same folder, then rename)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """Write ``text`` to ``path`` atomically (see :mod:`nanopos.fileio`)."""
+    write_text_atomic(path, text)
 
 
 def run_reproduction(out_dir: str | Path = "nanopos-report", only: str | Iterable[str] | None = None,

@@ -83,6 +83,8 @@ def render_html(result: "ReproductionResult") -> str:
                     hypotheses.append(hyp)
                 rec = f"{_fmt(c.reconciled['value'])} <sup>[{hypotheses.index(hyp) + 1}]</sup>"
             thesis = "withheld" if c.thesis is None and c.status != "not-implemented" else _fmt(c.thesis)
+            if c.bound and c.thesis is not None:
+                thesis = ("&ge; " if c.bound == "lower" else "&le; ") + thesis
             parts.append(
                 f"<tr class='{c.status}'><td><code>{html.escape(c.id)}</code></td>"
                 f"<td>{html.escape(c.quantity)}</td><td>{html.escape(c.source)}</td>"

@@ -10,7 +10,9 @@ quantization (5 nm) and jitter (4 nm RMS).
 (5.3) per axis, current-mode driver (1 A/V), encoder + capacitance probe sum (§4.1.2).
 
 Both keep their state between calls (continuous periodic operation as on the rig, what
-the ILC runner needs); :meth:`reset` returns to rest.  Deterministic for a given seed.
+the ILC runner needs); :meth:`reset` returns to rest, :meth:`get_state` / :meth:`set_state`
+save and restore everything (as arrays) so that a resumed run continues bit-identically.
+Deterministic for a given seed.
 Actuator limits (DAC range, 25 V, 20 W) are checked after each call; by default a
 violation raises :class:`~nanopos.errors.NanoposError` (``on_limit="raise"``), or is
 reported in the record with a warning (``"warn"``).
@@ -137,6 +139,53 @@ class _Twin:
         if self._F is not None:
             zi = signal.lfilter_zi(*self._F)
             self._Fzi = [zi * 0.0 for _ in range(self.nch)]
+
+    def get_state(self) -> dict[str, np.ndarray]:
+        """Everything needed to continue identically, as plain arrays (no pickle).
+
+        Controller state ``xc``, plant state ``xp`` (modal coordinates), the delayed command
+        ``u_prev``, the sample counter ``k``, the pre-filter states ``f_zi`` (channels x order,
+        empty without F(s)) and the noise generator (PCG64: ``rng_words`` = state and increment
+        as four 64-bit words, ``rng_extra`` = has_uint32, uinteger).  Restore with :meth:`set_state`.
+        """
+        st = self._rng.bit_generator.state
+        if st.get("bit_generator") != "PCG64":  # pragma: no cover - default_rng is PCG64
+            raise NanoposError(f"cannot save a {st.get('bit_generator')} noise generator (PCG64 expected)")
+        mask = (1 << 64) - 1
+        s, inc = int(st["state"]["state"]), int(st["state"]["inc"])
+        words = np.array([s >> 64, s & mask, inc >> 64, inc & mask], dtype=np.uint64)
+        f_zi = np.array(self._Fzi, float) if self._F is not None else np.zeros((0, 0))
+        return {"xc": self._xc.copy(), "xp": self._xp.copy(), "u_prev": self._uprev.copy(),
+                "k": np.array([self._k], dtype=np.int64), "f_zi": f_zi, "rng_words": words,
+                "rng_extra": np.array([int(st["has_uint32"]), int(st["uinteger"])], dtype=np.uint64)}
+
+    def set_state(self, state: dict) -> None:
+        """Restore a state from :meth:`get_state` (of a twin built with the same settings)."""
+        if not isinstance(state, dict):
+            raise NanoposError(f"twin state must be the dict of arrays from get_state(), got {type(state).__name__}")
+        keys = ("xc", "xp", "u_prev", "k", "f_zi", "rng_words", "rng_extra")
+        missing = [k for k in keys if k not in state]
+        if missing:
+            raise NanoposError(f"twin state lacks {', '.join(missing)}")
+        arr = {k: np.asarray(state[k]) for k in keys}
+        f_shape = np.array(self._Fzi, float).shape if self._F is not None else (0, 0)
+        for name, want in (("xc", self._xc.shape), ("xp", self._xp.shape), ("u_prev", self._uprev.shape),
+                           ("k", (1,)), ("f_zi", f_shape), ("rng_words", (4,)), ("rng_extra", (2,))):
+            if arr[name].shape != want:
+                raise NanoposError(f"twin state '{name}' has shape {arr[name].shape}, this twin needs {want} "
+                                   "(saved from a twin with other settings?)")
+        w = [int(x) for x in arr["rng_words"].astype(np.uint64)]
+        rng = np.random.default_rng()
+        rng.bit_generator.state = {"bit_generator": "PCG64",
+                                   "state": {"state": (w[0] << 64) | w[1], "inc": (w[2] << 64) | w[3]},
+                                   "has_uint32": int(arr["rng_extra"][0]), "uinteger": int(arr["rng_extra"][1])}
+        self._xc = np.array(arr["xc"], dtype=float)
+        self._xp = np.array(arr["xp"], dtype=float)
+        self._uprev = np.array(arr["u_prev"], dtype=float)
+        self._k = int(arr["k"][0])
+        self._rng = rng
+        if self._F is not None:
+            self._Fzi = [np.array(z, dtype=float) for z in arr["f_zi"]]
 
     @property
     def time(self) -> float:

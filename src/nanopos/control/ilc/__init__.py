@@ -4,7 +4,8 @@ Submodules: :mod:`.filters` (L and Q designs), :mod:`.update` (update laws),
 :mod:`.analysis` (convergence criterion, converged error, robustness), :mod:`.rig`
 (linear stand-in rig), :mod:`.runner` (IlcRun with HDF5 log and resume), :mod:`.io`
 (offline update), :mod:`.waveforms` (sine, circle, band-limited triangle),
-:mod:`.experiments` (the thesis experiments).  See docs/ilc.md.
+:mod:`.experiments` (the thesis experiments on any rig; the twin rigs are built in the sim
+layer, ``sim.ilc_experiments``).  See docs/ilc.md.
 """
 
 from nanopos.control.ilc.analysis import convergence_criterion, converged_error, gain_robustness

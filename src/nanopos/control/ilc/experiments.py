@@ -1,12 +1,14 @@
-"""The thesis' ILC experiments (§3.5, §5.3-5.4), runnable on the digital twin or the linear rig.
+"""The thesis' ILC experiments (§3.5, §5.3-5.4): laws, references and the experiment runner.
 
-Every experiment returns plain arrays in SI units.  The rig is built by :func:`make_rig`:
-``"twin"`` (:class:`nanopos.sim.SingleAxisTwin` / :class:`nanopos.sim.XYTwin`, with
-nonlinearities and noise) or ``"linear"`` (:class:`~nanopos.control.ilc.rig.LinearLoopRig`,
-the sampled P, C, F loop with encoder jitter).  ``loop_gain_factor`` scales the feedback
-controller (1 = the printed Eqs. (3.2)/(5.3)); it exists to test the hypothesis, recorded
-in docs/notes/ilc.md, that the printed single-axis loop gain is higher than the one the
-thesis' margins describe.
+Everything here works on any rig (an object with ``run_iteration`` and ``fs``, see
+:mod:`nanopos.control.ilc.runner`) and returns plain arrays in SI units.  The rigs are
+built elsewhere: :func:`linear_rig` here (:class:`~nanopos.control.ilc.rig.LinearLoopRig`,
+the sampled P, C, F loop with encoder jitter), the digital twin by
+``make_rig`` of the sim layer's ``ilc_experiments`` module (``backend`` twin | linear),
+which also holds the twin-specific ``twin_kt_ratio``.  ``loop_gain_factor``
+scales the feedback controller (1 = the printed Eqs. (3.2)/(5.3)); it exists to test the
+hypothesis, recorded in docs/notes/ilc.md, that the printed single-axis loop gain is higher
+than the one the thesis' margins describe.
 """
 
 from __future__ import annotations
@@ -42,23 +44,6 @@ def design_parameters() -> dict:
     }
 
 
-def twin_status() -> str:
-    """"" if the digital twin (:mod:`nanopos.sim`) imports and runs a few samples, else the reason."""
-    try:
-        from nanopos.sim import SingleAxisTwin, XYTwin
-
-        SingleAxisTwin(seed=0).run_iteration(np.zeros(8), np.zeros(8))
-        XYTwin(seed=0).run_iteration(np.zeros((8, 2)), np.zeros((8, 2)))
-    except Exception as exc:  # the twin is developed in parallel: fall back, say why
-        return f"{type(exc).__name__}: {str(exc).splitlines()[0][:160]}"
-    return ""
-
-
-def twin_available() -> bool:
-    """True when the digital twin can be built and run."""
-    return twin_status() == ""
-
-
 @functools.lru_cache(maxsize=None)
 def reconciling_loop_gain_factor(quantity: str = "crossover", target: float = 240.0) -> float:
     """Loop-gain factor k for which k·P(s)C(s) (Eqs. 3.1-3.2) has the thesis' crossover [Hz] or PM [deg].
@@ -80,24 +65,9 @@ def reconciling_loop_gain_factor(quantity: str = "crossover", target: float = 24
     return float(k)
 
 
-def make_rig(system: str = "single_axis", backend: str = "twin", seed: int = 0, loop_gain_factor: float = 1.0):
-    """A rig for :class:`IlcRun`: ``system`` single_axis | xy, ``backend`` twin | linear."""
+def linear_rig(system: str = "single_axis", seed: int = 0, loop_gain_factor: float = 1.0):
+    """The linear rig for :class:`IlcRun`: ``system`` single_axis (P, C, F) | xy (two G_yy, C_yy axes), 4 nm noise."""
     require(system in ("single_axis", "xy"), f"system must be single_axis or xy, got '{system}'")
-    require(backend in ("twin", "linear"), f"backend must be twin or linear, got '{backend}'")
-    if backend == "twin":
-        try:
-            from nanopos.sim import SingleAxisTwin, XYTwin
-        except ImportError as exc:
-            raise NanoposError(f"the digital twin (nanopos.sim) is not available ({exc}); use backend 'linear'") from None
-
-        if system == "single_axis":
-            from nanopos.plant.linear import single_axis_controller
-
-            return SingleAxisTwin(seed=seed, feedforward=True, on_limit="ignore",
-                                  controller=loop_gain_factor * single_axis_controller())
-        from nanopos.plant.linear import xy_controller
-
-        return XYTwin(seed=seed, on_limit="ignore", controller=loop_gain_factor * xy_controller())
     if system == "single_axis":
         return R.LinearLoopRig.single_axis(noise_rms=4e-9, seed=seed, loop_gain_factor=loop_gain_factor)
     return R.MultiAxisRig([R.LinearLoopRig.xy_axis(noise_rms=4e-9, seed=seed + k, loop_gain_factor=loop_gain_factor)
@@ -217,19 +187,3 @@ def kt_feedforward(reference, kt_ratio, P, C, fs: float = FS) -> np.ndarray:
     Xf = np.zeros_like(Df)
     Xf[1:] = -Df[1:] / Cj
     return np.fft.irfft(Xf, n=n)
-
-
-def twin_kt_ratio(rig):
-    """ρ(x) = K_t(x)/K_t0 of the twin's physical plant (channel 0)."""
-    pl = rig.plant
-    coeffs = np.asarray(pl.kt_poly[0], float)
-
-    def rho(x):
-        x = np.asarray(x, float)
-        out = np.ones_like(x)
-        xn = np.ones_like(x)
-        for c in coeffs:
-            xn = xn * x
-            out = out + c * xn
-        return out
-    return rho

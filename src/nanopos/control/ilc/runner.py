@@ -3,18 +3,22 @@
 A *rig* is any object with ``run_iteration(reference, ilc_input) -> measured`` (arrays
 [m] of one iteration, (N,) or (N, k)) and ``fs`` [Hz].  The digital twin and
 :class:`~nanopos.control.ilc.rig.LinearLoopRig` are rigs; so is a thin wrapper around a
-real-time target.  If the rig also has ``get_state() -> str`` and ``set_state(str)``, its
-state is logged with every iteration so that a resumed simulation continues *exactly*
-as the uninterrupted one would; a rig without them (a real rig, or the twin today) is
-brought back to periodic operation by ``max(1, warmup_iterations)`` unlogged iterations
-with the next input applied, and learning continues from the logged history.
+real-time target.  If the rig also has ``get_state()`` and ``set_state(state)`` - the state
+being a ``dict[str, numpy.ndarray]`` (the twin) or a JSON string
+(:class:`~nanopos.control.ilc.rig.LinearLoopRig`) - its state is logged with every
+iteration so that a resumed simulation continues *exactly* as the uninterrupted one
+would; a rig without them (a real rig) is brought back to periodic operation by
+``max(1, warmup_iterations)`` unlogged iterations with the next input applied, and
+learning continues from the logged history.
 
 Log layout (``format = "nanopos-ilc-log/1"``)::
 
     /reference        (N[,k])      y_d [m]
     /u, /e, /y        (J, N[,k])   ILC input applied, error y_d - y, measured output [m]
     /rms_error        (J,)         RMS of e [m] (all axes together)
-    /rig_state        (J,)         JSON strings (empty when the rig has no state API)
+    /rig_state        (J,)         JSON strings (empty when the rig has no string state)
+    /rig_states/<j>   group        the rig's array state after iteration j (one dataset per key;
+                                   only for rigs whose get_state returns a dict of arrays)
     attrs: fs_hz, n_samples, n_axes, law, warmup_iterations, created, format
 
 Stopping rules: the run stops (``IlcResult.stop_reason``) when the RMS error has grown
@@ -98,8 +102,20 @@ class _H5Log:
     def iterations(self) -> int:
         return int(self.f["e"].shape[0])
 
-    def append(self, u, e, y, rms, state: str) -> None:
+    def append(self, u, e, y, rms, state) -> None:
         j = self.iterations
+        if isinstance(state, dict):     # array state: its own group, written before the row
+            grp = self.f.require_group("rig_states")
+            if str(j) in grp:           # left over from an append interrupted before the row
+                del grp[str(j)]
+            g = grp.create_group(str(j))
+            for key, value in state.items():
+                g.create_dataset(key, data=np.asarray(value))
+            state = ""
+        elif state is None:
+            state = ""
+        elif not isinstance(state, str):
+            raise NanoposError(f"rig.get_state() must return a str or a dict of arrays, got {type(state).__name__}")
         for name, data in (("u", u), ("e", e), ("y", y)):
             ds = self.f[name]
             ds.resize(j + 1, axis=0)
@@ -189,6 +205,9 @@ class IlcRun:
         state = log.f["rig_state"][j - 1] if j else ""
         if isinstance(state, bytes):
             state = state.decode()
+        grp = log.f.get("rig_states")
+        if j and grp is not None and str(j - 1) in grp:
+            state = {key: ds[()] for key, ds in grp[str(j - 1)].items()}
         return us, es, rms, state
 
     # ------------------------------------------------------------------ main loop
@@ -211,7 +230,7 @@ class IlcRun:
                 start = len(rms)
                 if start:
                     u = self.law.update(us, es)
-                    if state and hasattr(self.rig, "set_state"):
+                    if len(state) and hasattr(self.rig, "set_state"):
                         self.rig.set_state(state)          # exact continuation
                     else:
                         # a rig without a state API restarts from rest: bring it back to periodic

@@ -55,7 +55,7 @@ def _mma(ctx, ps):
     ctx.set("ch2.mma.actuator_constant_n_per_sqrt_w", d.actuator_constant, note=common + why)
     ctx.set("ch2.mma.beta_sqrt_hz", d.beta,
             note=common + f"beta = K_t/sqrt(R m_a) with m_a = {d.moving_mass*1e3:.1f} g (magnet only). " + why,
-            reconciled={"value": d.actuator_constant * 0 + th["thesis_actuator_constant"] / math.sqrt(
+            reconciled={"value": th["thesis_actuator_constant"] / math.sqrt(
                 th["thesis_moving_mass"]), "hypothesis": "thesis' own K_t/sqrt(R) = 4.5 N/sqrt(W) and m_a = 106 g "
                 "(Eq. 2.7 applied to the Table 2.1 numbers: internally consistent)"})
     ctx.set("ch2.mma.moving_mass_g", d.moving_mass * 1e3,

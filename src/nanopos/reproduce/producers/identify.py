@@ -31,30 +31,26 @@ def _peak_hz(response, f_lo: float, f_hi: float) -> float:
     return float(f[np.argmax(np.abs(response(f)))])
 
 
-def _twin_truth(system: str) -> dict | None:
-    """Modal data of the twin's own plant model (None when the twin is absent)."""
-    try:
-        from nanopos.sim import SingleAxisTwin, XYTwin
+def _twin_truth(system: str) -> dict:
+    """Modal data of the twin's own plant model."""
+    from nanopos.sim.identification import twin_plant_tf
 
-        twin = SingleAxisTwin(seed=0) if system == "single-axis" else XYTwin(seed=0)
-        return _truth(twin.plant.position_tf(channel=0 if system == "single-axis" else 1))
-    except Exception:  # twin not built in this installation
-        return None
+    return _truth(twin_plant_tf(system))
 
 
-def _source(res) -> str:
-    return res.notes[0] if res.notes and "surrogate" in res.notes[0] else "the digital twin (nanopos.sim)"
+SOURCE = "the digital twin (nanopos.sim)"
 
 
 def produce(ctx) -> None:
-    from nanopos.identify.experiment import ChirpDesign, LinearRig, chirp_identification, identify_on_twin
+    from nanopos.identify.experiment import ChirpDesign, LinearRig, chirp_identification
     from nanopos.identify.fit import first_resonance_hz, modal_table, real_poles_hz
     from nanopos.identify.plot import bode_data_vs_fit
     from nanopos.plant.linear import single_axis_plant, xy_plant
+    from nanopos.sim.identification import identify_on_twin
 
     # ---------------------------------------------------------------- Chapter III
     if "ch3" in ctx.chapters:
-        res = identify_on_twin("single-axis", seed=0, allow_surrogate=True)
+        res = identify_on_twin("single-axis", seed=0)
         fit = res.fit
         P = single_axis_plant()
         tr = _truth(P)
@@ -63,11 +59,11 @@ def produce(ctx) -> None:
         peak = _peak_hz(lambda f: fit.response(f), 2.0, 60.0)
         wd = wn * np.sqrt(1 - zeta**2)
         real = real_poles_hz(fit)
-        tt = _twin_truth("single-axis") if "surrogate" not in _source(res) else None
+        tt = _twin_truth("single-axis")
         twin_txt = (f" The twin's own plant (what was measured) has the pair at {tt['first_resonance_hz']:.2f} Hz "
-                    f"and the coil pole at {tt['real_poles_hz'][0]:.2f} Hz." if tt else "")
+                    f"and the coil pole at {tt['real_poles_hz'][0]:.2f} Hz.")
         coil = float(real[np.argmin(np.abs(real - 53.0))]) if real.size else float("nan")
-        src = _source(res)
+        src = SOURCE
         # the same experiment on a ZOH-sampled Eq. (3.1) with 4 nm noise and 5 nm quantisation
         sur = chirp_identification(
             LinearRig(P, 10_000.0, 4e-9, 5e-9, seed=0), 10_000.0, 2, 5, ChirpDesign(u_max=4.0),
@@ -104,14 +100,14 @@ def produce(ctx) -> None:
 
     # ---------------------------------------------------------------- Chapter V
     if "ch5" in ctx.chapters:
-        res = identify_on_twin("xy", seed=0, allow_surrogate=True)
+        res = identify_on_twin("xy", seed=0)
         fit = res.fit
         G = xy_plant()
         tr = _truth(G)
         wn = first_resonance_hz(fit)
-        src = _source(res)
-        tt = _twin_truth("xy") if "surrogate" not in src else None
-        twin_txt = f" The twin's own plant has it at {tt['first_resonance_hz']:.2f} Hz." if tt else ""
+        src = SOURCE
+        tt = _twin_truth("xy")
+        twin_txt = f" The twin's own plant has it at {tt['first_resonance_hz']:.2f} Hz."
         ctx.set("ch5.ident.first_resonance_hz", wn,
                 note=(f"Identified on {src} (Y axis, X input held at 0): periodic log chirp 1-1000 Hz, peak "
                       f"displacement {res.peak_displacement_m * 1e6:.2f} um, fit 9/11 ({fit.method}) with the fixed "

@@ -42,6 +42,7 @@ def produce(ctx) -> None:
     from nanopos.control.ilc import filters as F
     from nanopos.control.ilc import rig as R
     from nanopos.control.ilc import waveforms as W
+    from nanopos.sim import ilc_experiments as SX
 
     fs = X.FS
     from nanopos import params
@@ -49,8 +50,7 @@ def produce(ctx) -> None:
     dp = X.design_parameters()
     pp = params.load("ilc")
     ITER_SA, ITER_XY = int(pp.value("sa_iterations")), int(pp.value("xy_iterations"))
-    why = X.twin_status()
-    backend = "linear" if why else "twin"
+    backend = "twin"          # the experiments run on the digital twin; exL is the linear-rig comparison
     kfc = X.reconciling_loop_gain_factor("crossover", 240.0)
     hyp = (f"single-axis loop gain scaled by k = {kfc:.3f} (the factor that puts the crossover of Eqs. (3.1)-(3.2) "
            f"at the thesis' 240 Hz, as the loop-analysis claims do)")
@@ -119,13 +119,12 @@ def produce(ctx) -> None:
     # ------------------------------------------------------------------ ch3 experiments
     r = X.sine_reference(pp.value("sa_sine_amplitude"), pp.value("sa_sine_frequency"), fs)
     law = X.single_axis_law("classical", **sa)
-    ex1 = X.run_experiment(X.make_rig("single_axis", backend, 0, 1.0), law, r, RUN_SA)
-    exk = X.run_experiment(X.make_rig("single_axis", backend, 0, kfc), law, r, RUN_SA)
-    ex3 = X.run_experiment(X.make_rig("single_axis", backend, 0, kfc), X.single_axis_law("three-buffer"), r, RUN_SA)
-    exT = X.run_experiment(X.make_rig("single_axis", backend, 0, kfc), X.single_axis_law("classical", **dp["text_q"]), r, RUN_SA)
-    exL = X.run_experiment(X.make_rig("single_axis", "linear", 0, kfc), law, r, RUN_SA)
-    where = ("the digital twin (SingleAxisTwin, full fidelity, F(s) on, seed 0)" if backend == "twin"
-             else f"the linear rig (sampled P, C, F, 4 nm sensor noise) - the twin failed ({why})")
+    ex1 = X.run_experiment(SX.make_rig("single_axis", backend, 0, 1.0), law, r, RUN_SA)
+    exk = X.run_experiment(SX.make_rig("single_axis", backend, 0, kfc), law, r, RUN_SA)
+    ex3 = X.run_experiment(SX.make_rig("single_axis", backend, 0, kfc), X.single_axis_law("three-buffer"), r, RUN_SA)
+    exT = X.run_experiment(SX.make_rig("single_axis", backend, 0, kfc), X.single_axis_law("classical", **dp["text_q"]), r, RUN_SA)
+    exL = X.run_experiment(SX.make_rig("single_axis", "linear", 0, kfc), law, r, RUN_SA)
+    where = "the digital twin (SingleAxisTwin, full fidelity, F(s) on, seed 0)"
     j1min = int(np.argmin(ex1.rms_error[: ITER_SA + 1]))
     e40_1, e40_k = ex1.rms_error[ITER_SA], exk.rms_error[ITER_SA]
     sk, level_k = _settle(exk.rms_error)
@@ -145,33 +144,31 @@ def produce(ctx) -> None:
                   f"loop)"),
             reconciled={"value": exk.rms_error[0] * 1e9, "hypothesis": hyp})
     # baseline: model-based K_t(x) feedforward (§3.6)
-    base_note = ""
-    if backend == "twin":
-        rig = X.make_rig("single_axis", "twin", 0, kfc)
-        du = X.kt_feedforward(r, X.twin_kt_ratio(rig), single_axis_plant(), kfc * single_axis_controller(), fs)
-        frozen = X.single_axis_law("classical", gain=1e-12, lead_samples=0)
-        eb = X.run_experiment(rig, frozen, r, 2, u0=du)
-        h_fb = _harmonic_rms(exk.first_error, fs, 2.0)
-        h_ff = _harmonic_rms(eb.first_error, fs, 2.0)
-        h_ilc = _harmonic_rms(exk.last_error, fs, 2.0)
-        exff = X.run_experiment(X.make_rig("single_axis", "twin", 0, kfc), law, r, ITER_SA + 1, u0=du)
-        base_note = (f"K_t(x) feedforward (exact twin K_t model) with k = {kfc:.3f}: RMS {eb.rms_error[0] * 1e9:.0f} nm vs "
-                     f"{exk.rms_error[0] * 1e9:.0f} nm feedback + F; RMS of harmonics >= 2: {h_ff * 1e9:.0f} nm vs "
-                     f"{h_fb * 1e9:.0f} nm; ILC after {RUN_SA - 1} iterations: {h_ilc * 1e9:.1f} nm. ILC started from "
-                     f"the feedforward: {exff.rms_error[ITER_SA] * 1e9:.1f} nm at {ITER_SA}")
-        ctx.extra["ilc_kt_feedforward"] = base_note
-        fig = Figure(figsize=(7.5, 4.2))
-        ax = fig.subplots()
-        for e, lab in ((exk.first_error, "feedback + F"), (eb.first_error, "+ K_t(x) model feedforward"),
-                       (exk.last_error, f"ILC, iteration {RUN_SA - 1}")):
-            f_, p_ = _psd(np.tile(e, 4), fs)
-            ax.loglog(f_[1:], p_[1:] * 1e18, lw=0.8, label=lab)
-        ax.set_xlabel("frequency [Hz]")
-        ax.set_ylabel("error PSD [nm²/Hz]")
-        ax.legend(fontsize=7)
-        ctx.figure("ch3", "ilc_kt_feedforward_baseline", fig,
-                   f"§3.6 baseline: error spectra of the 4 mm 2 Hz sine with feedback + F, with a feedforward "
-                   f"inverting the twin's exact K_t(x), and with ILC (k = {kfc:.3f}, twin).")
+    rig = SX.make_rig("single_axis", "twin", 0, kfc)
+    du = X.kt_feedforward(r, SX.twin_kt_ratio(rig), single_axis_plant(), kfc * single_axis_controller(), fs)
+    frozen = X.single_axis_law("classical", gain=1e-12, lead_samples=0)
+    eb = X.run_experiment(rig, frozen, r, 2, u0=du)
+    h_fb = _harmonic_rms(exk.first_error, fs, 2.0)
+    h_ff = _harmonic_rms(eb.first_error, fs, 2.0)
+    h_ilc = _harmonic_rms(exk.last_error, fs, 2.0)
+    exff = X.run_experiment(SX.make_rig("single_axis", "twin", 0, kfc), law, r, ITER_SA + 1, u0=du)
+    base_note = (f"K_t(x) feedforward (exact twin K_t model) with k = {kfc:.3f}: RMS {eb.rms_error[0] * 1e9:.0f} nm vs "
+                 f"{exk.rms_error[0] * 1e9:.0f} nm feedback + F; RMS of harmonics >= 2: {h_ff * 1e9:.0f} nm vs "
+                 f"{h_fb * 1e9:.0f} nm; ILC after {RUN_SA - 1} iterations: {h_ilc * 1e9:.1f} nm. ILC started from "
+                 f"the feedforward: {exff.rms_error[ITER_SA] * 1e9:.1f} nm at {ITER_SA}")
+    ctx.extra["ilc_kt_feedforward"] = base_note
+    fig = Figure(figsize=(7.5, 4.2))
+    ax = fig.subplots()
+    for e, lab in ((exk.first_error, "feedback + F"), (eb.first_error, "+ K_t(x) model feedforward"),
+                   (exk.last_error, f"ILC, iteration {RUN_SA - 1}")):
+        f_, p_ = _psd(np.tile(e, 4), fs)
+        ax.loglog(f_[1:], p_[1:] * 1e18, lw=0.8, label=lab)
+    ax.set_xlabel("frequency [Hz]")
+    ax.set_ylabel("error PSD [nm²/Hz]")
+    ax.legend(fontsize=7)
+    ctx.figure("ch3", "ilc_kt_feedforward_baseline", fig,
+               f"§3.6 baseline: error spectra of the 4 mm 2 Hz sine with feedback + F, with a feedforward "
+               f"inverting the twin's exact K_t(x), and with ILC (k = {kfc:.3f}, twin).")
 
     ctx.set("ch3.ilc.sine_final_rms_nm", e40_1 * 1e9,
             note=(f"RMS error at iteration {ITER_SA} with λ = 0.5, γ = 6, Q Appendix A (7th, 400 Hz), Eq. (3.9), on "
@@ -183,7 +180,7 @@ def produce(ctx) -> None:
                   f"{exT.rms_error[ITER_SA] * 1e9:.1f} nm at {ITER_SA} and {exT.rms_error[-1] * 1e9:.1f} nm at "
                   f"{RUN_SA - 1} (criterion {ckT.max_value:.2f} > 1: slow growth at ~{ckT.f_at_max_hz:.0f} Hz); "
                   f"the linear rig (no nonlinearity) {exL.rms_error[ITER_SA] * 1e9:.1f} nm"
-                  + (f". Baseline (§3.6): {base_note}" if base_note else "")),
+                  f". Baseline (§3.6): {base_note}"),
             reconciled={"value": e40_k * 1e9, "hypothesis": hyp})
     # other laws on the same experiment (k = kfc): averaging (§3.6), shaped gain (§3.6), norm-optimal
     from nanopos.control.ilc import update as U
@@ -196,7 +193,7 @@ def produce(ctx) -> None:
     }
     runs = {"Eq. (3.9), λ = 0.5, γ = 6": exk, "Eq. (3.13) three-buffer": ex3}
     for name, lw in others.items():
-        runs[name] = X.run_experiment(X.make_rig("single_axis", backend, 0, kfc), lw, r, RUN_SA)
+        runs[name] = X.run_experiment(SX.make_rig("single_axis", backend, 0, kfc), lw, r, RUN_SA)
     cmp_txt = "; ".join(f"{n}: 20 nm at iteration {A.iterations_to_reach(e.rms_error, 20e-9)}, converged "
                         f"{np.median(e.rms_error[-20:]) * 1e9:.1f} nm" for n, e in runs.items())
     fig = Figure(figsize=(7.5, 4.4))
@@ -239,8 +236,8 @@ def produce(ctx) -> None:
                   f"{tri32A.high_harmonic_fraction:.1e} (~{tri32A.high_harmonic_fraction / tri.high_harmonic_fraction:.0f}x "
                   f"more) if the peak is held at 4 mm. 32 mm/s = 4·A·f is the slope of the ideal (sharp) 4 mm, 2 Hz "
                   f"triangle"))
-    et1 = X.run_experiment(X.make_rig("single_axis", backend, 0, 1.0), law, tri.x, ITER_SA + 1)
-    etk = X.run_experiment(X.make_rig("single_axis", backend, 0, kfc), law, tri.x, ITER_SA + 1)
+    et1 = X.run_experiment(SX.make_rig("single_axis", backend, 0, 1.0), law, tri.x, ITER_SA + 1)
+    etk = X.run_experiment(SX.make_rig("single_axis", backend, 0, kfc), law, tri.x, ITER_SA + 1)
     ctx.set("ch3.ilc.triangle_final_rms_nm", et1.rms_error[ITER_SA] * 1e9,
             note=(f"designed band-limited triangle (peak 4 mm, {v * 1e3:.1f} mm/s), same ILC, iteration {ITER_SA}, "
                   f"{where}: printed loop {et1.rms_error[ITER_SA] * 1e9:.0f} nm (diverging; from "
@@ -322,11 +319,11 @@ def produce(ctx) -> None:
                "Fig. 5.11 analogue: Nyquist plot of Q(1 - λ L_ZPETC T_yy), λ = 0.5, Q = 1 and Q 7th-order 200 Hz.")
 
     ry = X.xy_sine_reference(pp.value("xy_sine_amplitude"), pp.value("xy_sine_frequency"), fs)
-    exy = X.run_experiment(X.make_rig("xy", backend, 0, 1.0), X.xy_law(), ry, ITER_XY + 1)
+    exy = X.run_experiment(SX.make_rig("xy", backend, 0, 1.0), X.xy_law(), ry, ITER_XY + 1)
     ey0, eyN = _rms(exy.first_error[:, 1]), _rms(exy.last_error[:, 1])
     # per-iteration Y RMS is not kept separately: recompute from the kept history
     sy, levy = _settle(exy.rms_error, 1.5, 20)
-    where5 = "the XY twin (XYTwin, full fidelity, seed 0)" if backend == "twin" else "two linear axis rigs"
+    where5 = "the XY twin (XYTwin, full fidelity, seed 0)"
     ctx.set("ch5.ilc.y_sine_initial_rms_nm", ey0 * 1e9,
             note=f"Y axis, 1 mm 1 Hz sine, feedback only (iteration 0 after one warm-up period) on {where5}")
     ctx.set("ch5.ilc.y_sine_final_rms_nm", eyN * 1e9,
@@ -358,15 +355,15 @@ def produce(ctx) -> None:
     # circles
     fb = {}
     for d, f in CIRCLES_FB:
-        rms, ref, y, _ = X.circle_rms_radial_error(X.make_rig("xy", backend, 0, 1.0), d, f)
+        rms, ref, y, _ = X.circle_rms_radial_error(SX.make_rig("xy", backend, 0, 1.0), d, f)
         fb[(d, f)] = (rms, ref, y)
         ctx.set(f"ch5.circle.fb_rms_nm.d{d * 1e3:g}mm_f{_fmt_f(f)}hz", rms * 1e9,
                 note=f"RMS of |p| - R over one period (after 2 s, or one period if shorter, of warm-up), feedback only, on {where5}")
     ilc = {}
     for d, f in CIRCLES_ILC:
         ref = W.circle(d, f, fs)
-        rms, ref, y, hist = X.circle_rms_radial_error(X.make_rig("xy", backend, 0, 1.0), d, f, X.xy_law(), ITER_XY + 1)
-        rms_cc, _, y_cc, _ = X.circle_rms_radial_error(X.make_rig("xy", backend, 0, 1.0), d, f,
+        rms, ref, y, hist = X.circle_rms_radial_error(SX.make_rig("xy", backend, 0, 1.0), d, f, X.xy_law(), ITER_XY + 1)
+        rms_cc, _, y_cc, _ = X.circle_rms_radial_error(SX.make_rig("xy", backend, 0, 1.0), d, f,
                                                        X.xy_law(contour_gain=1.0, reference=ref), ITER_XY + 1)
         ilc[(d, f)] = (rms, ref, y, rms_cc)
         ctx.set(f"ch5.circle.ilc_rms_nm.d{d * 1e3:g}mm_f{_fmt_f(f)}hz", rms * 1e9,
