@@ -26,6 +26,13 @@ def check_writable(path: str | Path, overwrite: bool, flag: str = "--force") -> 
     return p
 
 
+def default_permissions(path: str | Path) -> None:
+    """Give ``path`` the permissions a plain ``open()`` would (0666 less the umask), not mkstemp's 0600."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(path, 0o666 & ~umask)
+
+
 @contextmanager
 def atomic_path(path: str | Path, overwrite: bool = True, flag: str = "--force") -> Iterator[Path]:
     """Yield a temporary path beside ``path``; rename it over ``path`` if the block succeeds.

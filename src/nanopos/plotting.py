@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
 
 from nanopos.errors import NanoposError
+from nanopos.fileio import atomic_path, default_permissions
 
 FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
 
@@ -27,23 +26,15 @@ def check_figure_path(path: str | Path, overwrite: bool = False) -> Path:
 
 
 def save_figure(fig: Figure, path: str | Path, overwrite: bool = False, dpi: int = 120) -> Path:
-    """Save ``fig`` atomically (temp file in the same folder, then rename) in the suffix's format.
+    """Save ``fig`` atomically (:func:`nanopos.fileio.atomic_path`) in the suffix's format.
 
-    Refuses to replace an existing file unless ``overwrite``; the file gets the usual umask permissions.
+    Refuses to replace an existing file unless ``overwrite``; the file gets the usual umask
+    permissions (not the 0600 of the temporary file).
     """
     p = check_figure_path(path, overwrite)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.stem}.", suffix=p.suffix)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=dpi, bbox_inches="tight")
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, p)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    with atomic_path(p, overwrite) as tmp:
+        fig.savefig(tmp, dpi=dpi, bbox_inches="tight", format=p.suffix.lstrip(".").lower())
+        default_permissions(tmp)
     return p
 
 

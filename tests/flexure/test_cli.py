@@ -93,6 +93,8 @@ _OK_TOML = ('name="x"\n[beam]\nlength=0.05\nthickness=0.6e-3\nheight=0.02\nyoung
      "needs an [operating_point]"),
     (("montecarlo", "mech1", "--out", "{d}/r.h5", "--samples", "100000000", "--workers", "0"), None, "exceeds"),
     (("montecarlo", "mech1", "--out", "{d}", "--force", "--samples", "2", "--workers", "0"), None, "is a folder"),
+    (("montecarlo", "xy", "--out", "{d}/r.h5", "--range", "0.01", "--samples", "2", "--grid", "3", "--workers", "0"),
+     None, "beyond the beam constraint model's 0.1 L"),
 ])
 def test_bad_input_one_line(capsys, tmp_path, args, text, msg):
     f = tmp_path / "m.toml"

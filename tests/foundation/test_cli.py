@@ -43,3 +43,24 @@ def test_reproduce_refuses_foreign_folder(tmp_path):
     r = run("reproduce", "--only", "ch5", "--out", str(tmp_path))
     assert r.returncode == 1 and "--force" in r.stderr
     assert (tmp_path / "thesis.docx").read_text() == "precious"
+
+
+@pytest.mark.slow
+def test_reproduce_ch3_ch5_end_to_end(tmp_path):
+    """`nanopos reproduce --only ch3,ch5` computes every ch3/ch5 claim and writes the report."""
+    import json
+
+    from nanopos.reproduce.registry import load_catalog
+
+    out = tmp_path / "rep"
+    r = run("reproduce", "--only", "ch3,ch5", "--out", str(out))
+    assert r.returncode == 0, r.stderr[-3000:]
+    data = json.loads((out / "results.json").read_text())
+    ids = {c["id"]: c for c in data["claims"]}
+    expected = {cid for cid, s in load_catalog().items() if s.chapter in ("ch3", "ch5")}
+    assert set(ids) == expected
+    missing = [cid for cid, c in ids.items() if c["computed"] is None]
+    assert not missing, missing
+    html = (out / "report.html").read_text()
+    for png in (out / "figures").glob("*.png"):
+        assert f"figures/{png.name}" in html

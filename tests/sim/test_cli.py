@@ -3,7 +3,6 @@
 import json
 
 import h5py
-import numpy as np
 
 from nanopos.cli.main import main
 

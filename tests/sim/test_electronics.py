@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from nanopos.electronics import ADC, DAC, CapacitanceProbe, Encoder, ServoAmplifier, floor_vibration, quantize
+from nanopos.electronics import DAC, CapacitanceProbe, Encoder, ServoAmplifier, floor_vibration, quantize
 from nanopos.electronics.distortion import harmonic_amplitudes, snr_db, thd_db
 from nanopos.electronics.driver import distortion_coefficients
 from nanopos.electronics.driver import test_noise_rms as noise_rms_from_snr

@@ -126,6 +126,19 @@ def min_coil_length(stroke: float, magnet_radius) -> float:
     return 2 * stroke + np.asarray(magnet_radius)
 
 
+def check_outer_radius(max_outer_radius: float | None, smallest: float) -> None:
+    """Refuse a radial size limit [m] that is not positive or below ``smallest`` (r_m + t_c + rest, m)."""
+    if max_outer_radius is None:
+        return
+    if not (math.isfinite(max_outer_radius) and max_outer_radius > 0):
+        raise NanoposError(f"max outer radius must be a positive length in metres (or none), got {max_outer_radius:g}")
+    if max_outer_radius < smallest:
+        raise NanoposError(
+            f"max outer radius {max_outer_radius*1e3:.4g} mm is below the smallest design considered: "
+            f"r_m + t_c + gap + bobbin + back iron >= {smallest*1e3:.4g} mm "
+            f"(short by {(smallest-max_outer_radius)*1e3:.4g} mm)")
+
+
 @dataclass(frozen=True)
 class ProportionOptimum:
     """Result of :func:`optimise_proportions` (lengths in metres)."""
@@ -158,16 +171,7 @@ def optimise_proportions(stroke: float = 5e-3, coil_separation: float = 10e-3, m
         raise NanoposError("stroke and coil separation cannot both be zero (Eq. 2.10 then gives l_m = 0)")
     if magnet_length is not None and not (math.isfinite(magnet_length) and magnet_length > 0):
         raise NanoposError(f"magnet length must be a positive length in metres, got {magnet_length:g}")
-    if max_outer_radius is not None:
-        if not (math.isfinite(max_outer_radius) and max_outer_radius > 0):
-            raise NanoposError(f"max outer radius must be a positive length in metres (or none), "
-                               f"got {max_outer_radius:g}")
-        smallest = radius_bounds[0] + thickness_bounds[0] + non_coil_radial
-        if max_outer_radius < smallest:
-            raise NanoposError(
-                f"max outer radius {max_outer_radius*1e3:.4g} mm is below the smallest design considered: "
-                f"r_m + t_c + gap/bobbin/back iron >= {smallest*1e3:.4g} mm "
-                f"(short by {(smallest-max_outer_radius)*1e3:.4g} mm)")
+    check_outer_radius(max_outer_radius, radius_bounds[0] + thickness_bounds[0] + non_coil_radial)
     if 2 * stroke + radius_bounds[0] > 0.2:
         raise NanoposError(f"stroke +/-{stroke*1e3:.4g} mm needs a coil longer than 200 mm (Eq. 2.11: "
                            f"l_c >= 2*Delta_0 + r_m), outside the search range")

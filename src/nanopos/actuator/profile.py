@@ -345,8 +345,6 @@ def optimise_proportions_fe(geometry: MMAGeometry | None = None, stroke: float |
     Bounded Nelder-Mead on the FE beta (one coil solve per evaluation) with the radial size as
     a penalty.
     """
-    from dataclasses import replace
-
     from scipy.optimize import minimize
 
     ps = _params.load("mma")
@@ -358,16 +356,7 @@ def optimise_proportions_fe(geometry: MMAGeometry | None = None, stroke: float |
         raise NanoposError(f"coil length {g0.coil_length*1e3:.3g} mm leaves no magnet radius above "
                            f"{radius_bounds[0]*1e3:.3g} mm under Eq. (2.11) l_c >= 2 Delta_0 + r_m")
     fixed = g0.mechanical_gap + g0.bobbin_wall + g0.back_iron_thickness
-    if max_outer_radius is not None:
-        if not (math.isfinite(max_outer_radius) and max_outer_radius > 0):
-            raise NanoposError(f"max outer radius must be a positive length in metres (or none), "
-                               f"got {max_outer_radius:g}")
-        smallest = radius_bounds[0] + thickness_bounds[0] + fixed
-        if max_outer_radius < smallest:
-            raise NanoposError(
-                f"max outer radius {max_outer_radius*1e3:.4g} mm is below the smallest design considered: "
-                f"r_m + t_c + gap + bobbin + back iron >= {smallest*1e3:.4g} mm "
-                f"(short by {(smallest-max_outer_radius)*1e3:.4g} mm)")
+    _lumped.check_outer_radius(max_outer_radius, radius_bounds[0] + thickness_bounds[0] + fixed)
     n = [0]
     cache: dict[tuple[float, float], float] = {}
 

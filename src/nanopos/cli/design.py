@@ -308,12 +308,8 @@ def bearing_cmd(
     json_out: bool = typer.Option(False, "--json", help="Print the results as JSON (SI units)."),
 ) -> None:
     """Double-parallelogram flexure bearing (wraps nanopos.flexure.bearing): stiffness, stroke, f_n, off-axis."""
-    try:
-        from nanopos.flexure import bearing as fb
-    except ModuleNotFoundError as exc:
-        if exc.name and exc.name.startswith("nanopos.flexure"):
-            raise NanoposError("the DP bearing model (nanopos.flexure.bearing) is not available yet") from None
-        raise
+    from nanopos.flexure import bearing as fb
+
     kw = {k: v for k, v in dict(thickness=thickness, width=width, length=length, spacing=spacing, stroke=stroke,
                                 stage_mass=stage_mass, moving_mass=moving_mass,
                                 negative_stiffness=negative_stiffness).items() if v is not None}
@@ -350,8 +346,11 @@ def thermal_cmd(
 
     if not (math.isfinite(hours) and 0 < hours <= 48):
         raise NanoposError(f"--hours must be in (0, 48], got {hours:g}")
-    if power > 20.0:
-        raise NanoposError(f"power {power:g} W is above the driver rating of 20 W (by {power - 20:g} W)")
+    from nanopos.actuator.tradeoff import DRIVER_RATING
+
+    if power > DRIVER_RATING:
+        raise NanoposError(f"power {power:g} W is above the driver rating of {DRIVER_RATING:g} W "
+                           f"(by {power - DRIVER_RATING:g} W)")
     r = tms_run(tms, duration=hours * 3600, power=power, design_target=design_target)
     names = r["names"]
     ps = params.load("thermal")

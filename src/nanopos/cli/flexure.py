@@ -245,7 +245,6 @@ def nmp_check(
     """
     from nanopos.flexure import analysis as A
     from nanopos.flexure import mechanism as Mm
-    from nanopos.flexure import library as L
 
     if not (math.isfinite(y_max) and y_max > 0) or not (2 <= points <= MAX_OPERATING_POINTS):
         raise NanoposError(f"--y-max must be a positive length [m] and 2 <= --points <= {MAX_OPERATING_POINTS}")

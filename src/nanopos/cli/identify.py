@@ -18,6 +18,7 @@ import numpy as np
 import typer
 
 from nanopos.cli.common import emit_json
+from nanopos.fileio import save_figure_atomic
 from nanopos.errors import NanoposError
 
 app = typer.Typer(no_args_is_help=False, invoke_without_command=True,
@@ -139,18 +140,7 @@ def _check_outputs(out: Path | None, plot: Path | None, force: bool) -> None:
 
 
 def _save_plot(fig, plot: Path, force: bool) -> None:
-    import os
-    import tempfile
-
-    plot.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=plot.parent, prefix=f".{plot.name}.", suffix=plot.suffix)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight")
-        os.replace(tmp, plot)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    save_figure_atomic(fig, plot, overwrite=True, dpi=110, bbox_inches="tight")
 
 
 @app.callback(invoke_without_command=True)

@@ -13,8 +13,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -23,6 +21,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from nanopos.errors import NanoposError
+from nanopos.fileio import atomic_path, default_permissions
 from nanopos.flexure import analysis as A
 from nanopos.flexure import library as L
 from nanopos.flexure import mechanism as Mm
@@ -181,6 +180,10 @@ def run(spec: MonteCarloSpec, out: str | Path | None = None, *, workers: int = 2
         raise NanoposError(f"Monte Carlo of {len(ops)} operating points x {spec.samples} samples = "
                            f"{len(ops) * spec.samples} models exceeds {MAX_MODELS}; the draws and results are held "
                            "in memory (about 0.1 kB per model): use fewer --samples or a coarser --grid")
+    # the nominal mechanism over the workspace must stay inside the BCM's range (|y| <= 0.1 L, §4.4.1)
+    cm = Mm.compile_mechanism(mech)
+    nominal = A.linear_models(cm, ops, op_inputs=ins, op_outputs=outs, check=False)
+    A.check_deflection_range(cm, nominal.equilibrium)
     op_idx, mf, kf = draw(spec, mech, len(ops))
     y = ops[op_idx]
     chunks = [slice(a, min(a + spec.chunk, len(op_idx))) for a in range(0, len(op_idx), spec.chunk)]
@@ -256,10 +259,7 @@ def save(res: MonteCarloResult, path: str | Path, description: Mapping | None = 
     import h5py
 
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".h5.tmp")
-    os.close(fd)
-    try:
+    with atomic_path(path, overwrite=True) as tmp:   # run() has already refused an unwanted overwrite
         with h5py.File(tmp, "w") as h:
             h.attrs["format"] = FORMAT
             h.attrs["spec"] = json.dumps(res.spec, default=str)
@@ -272,10 +272,7 @@ def save(res: MonteCarloResult, path: str | Path, description: Mapping | None = 
             for k, v in res.data.items():
                 g.create_dataset(k, data=v, compression="gzip")
             h.create_dataset("probability_map", data=res.probability_map())
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        default_permissions(tmp)
     return path
 
 

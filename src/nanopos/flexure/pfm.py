@@ -21,7 +21,7 @@ BCM_I = -0.6
 BCM_C = -6.0
 BCM_H = -0.1
 #: Largest transverse end deflection / beam length for which the BCM (and so Eqs. 4.2-4.4) is
-#: stated accurate (§4.4.1, ref. [96]: deflections within about 0.1 L).
+#: stated accurate (§4.4.1: "accurate over a beam deformation within 10% of the beam length" [96]).
 BCM_MAX_DEFLECTION_RATIO = 0.1
 
 

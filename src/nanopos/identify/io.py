@@ -21,14 +21,13 @@ from __future__ import annotations
 
 import csv
 import io as _io
-import os
 import re
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from nanopos.fileio import write_bytes_atomic
 from nanopos.errors import NanoposError
 
 FS_NAMES = ("fs", "sample_rate", "Fs", "samplerate")
@@ -222,20 +221,7 @@ def _sample_rate(fs, cols, meta, time, p, n) -> float:
 
 
 def _write_atomic_bytes(path: Path, data: bytes, overwrite: bool) -> None:
-    if path.exists() and not overwrite:
-        raise NanoposError(f"{path} exists; pass --force (overwrite=True) to replace it")
-    if path.exists() and path.is_dir():
-        raise NanoposError(f"{path} is a folder")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    write_bytes_atomic(path, data, overwrite=overwrite, flag="--force (overwrite=True)")
 
 
 def real_factors(roots: np.ndarray, tol: float = 1e-9) -> list[list[float]]:

@@ -446,7 +446,6 @@ def single_axis_linear() -> PlantModel:
     The position output is exactly Eq. (3.1); the auxiliary current i = V_a/(R + L s) and
     drive voltage V_a = 5 u (10 kHz) ignore back-EMF (used only for the limit checks).
     """
-    from nanopos.plant.linear import single_axis_plant
 
     sa = params.load("single_axis")
     dr = params.load("driver")
@@ -484,7 +483,6 @@ def xy_plant(coupling: float | None = None) -> PlantModel:
     direct ones at every frequency (Fig. 5.2: > 50x under 100 Hz).  Auxiliary states: the
     current-mode driver (1 A/V, 1 kHz) gives the coil current for the power checks.
     """
-    from nanopos.plant.linear import xy_plant as gyy
 
     tw = params.load("twin")
     xy = params.load("xy")

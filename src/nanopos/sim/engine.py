@@ -18,7 +18,6 @@ state is returned so that the next call continues from it (periodic operation).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 
 import control
 import numpy as np
@@ -78,7 +77,6 @@ def modal_form(A: np.ndarray, B: np.ndarray, C: np.ndarray, max_cond: float = 1e
     J = np.zeros((n, n))
     j = 0
     used = np.zeros(n, bool)
-    cols = []
     for k in range(n):
         if used[k]:
             continue

@@ -40,8 +40,6 @@ from __future__ import annotations
 import csv
 import io as _io
 import math
-import os
-import tempfile
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -50,6 +48,7 @@ import numpy as np
 
 from nanopos.control.ilc import filters as F
 from nanopos.control.ilc import update as U
+from nanopos.fileio import write_text_atomic
 from nanopos.errors import NanoposError, require
 
 LAWS = ("classical", "excess-zero", "norm-optimal")
@@ -313,14 +312,4 @@ def write_input_csv(path: str | Path, u: np.ndarray, fs_hz: float, force: bool =
     buf = _io.StringIO()
     buf.write(f"# fs_hz = {fs_hz:.10g}\n# nanopos ILC input for the next iteration [m]\nt_s,u_m\n")
     np.savetxt(buf, np.column_stack([t, u]), delimiter=",", fmt="%.12g")
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(buf.getvalue())
-        os.replace(tmp, p)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return p
+    return write_text_atomic(p, buf.getvalue(), overwrite=force)

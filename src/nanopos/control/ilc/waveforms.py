@@ -186,7 +186,6 @@ def linear_region_speed(x: np.ndarray, fs: float, linear_range: float) -> float:
     v = np.gradient(x) * fs
     sel = (np.abs(x) <= linear_range) & (v > 0)
     require(sel.sum() >= 3, "no rising linear region found")
-    t = np.arange(x.size)[sel] / fs
     # the rising region around t = 0 may wrap: use the contiguous block containing index 0
     idx = np.nonzero(sel)[0]
     block = idx[idx < x.size // 2]
