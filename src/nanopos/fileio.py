@@ -46,6 +46,7 @@ def atomic_path(path: str | Path, overwrite: bool = True, flag: str = "--force")
     os.close(fd)
     try:
         yield Path(tmp)
+        default_permissions(tmp)
         os.replace(tmp, p)
     except BaseException:
         if os.path.exists(tmp):

@@ -25,3 +25,15 @@ def test_refuses_overwrite_without_flag(tmp_path):
     assert p.read_text() == "precious"
     with pytest.raises(NanoposError, match="folder"):
         check_writable(tmp_path, overwrite=True)
+
+
+def test_written_files_get_normal_permissions(tmp_path):
+    import os
+    import stat
+
+    umask = os.umask(0o022)
+    try:
+        p = write_text_atomic(tmp_path / "model.toml", "x = 1\n")
+        assert stat.S_IMODE(p.stat().st_mode) == 0o644
+    finally:
+        os.umask(umask)

@@ -8,6 +8,7 @@ Verb groups live in their own modules (``nanopos.cli.<verb>``), each exposing a
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 
 import typer
@@ -85,6 +86,16 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         typer.echo("nanopos: interrupted", err=True)
         return 130
+    except OSError as exc:  # missing file, permission denied, disk full ...
+        name = f" {exc.filename}" if getattr(exc, "filename", None) else ""
+        typer.echo(f"nanopos: error:{name}: {exc.strerror or exc}", err=True)
+        return 1
+    except Exception as exc:  # a bug: one line by default, the traceback on request
+        if os.environ.get("NANOPOS_DEBUG"):
+            raise
+        typer.echo(f"nanopos: internal error: {type(exc).__name__}: {exc} "
+                   "(set NANOPOS_DEBUG=1 for the traceback and please report it)", err=True)
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover
