@@ -27,7 +27,7 @@ import numpy as np
 from nanopos.actuator.geometry import MMAGeometry
 from nanopos.errors import NanoposError
 
-# iron cells (circumferential, radial, axial) used by default (see docs/notes/design.md for the mesh study)
+# iron cells (circumferential, radial, axial) used by default (see docs/thesis-notes.md (Chapter II section) for the mesh study)
 DEFAULT_CELLS = (24, 2, 10)
 
 

@@ -23,7 +23,7 @@ the thesis.  The mechanical parameters (M, c, k, the secondary-stage zero/pole, 
 effective inductance are *identified* by least squares against the measured P(s), Eq.
 (3.1), because the design values (m + m_a = 148 g, 3.43 N/mm) together with a back-EMF
 constant K_e = K_t = 30 V s/m do not reproduce Eq. (3.1)'s high-frequency gain (see
-docs/notes/twin.md).  The identified values are reported beside the design values.
+docs/thesis-notes.md (The digital twin section)).  The identified values are reported beside the design values.
 """
 
 from __future__ import annotations

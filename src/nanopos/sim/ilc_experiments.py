@@ -5,7 +5,7 @@ the K_t(x) feedforward) live in :mod:`nanopos.control.ilc.experiments`; this mod
 rigs: ``"twin"`` (:class:`~nanopos.sim.SingleAxisTwin` / :class:`~nanopos.sim.XYTwin`, with
 nonlinearities and noise) or ``"linear"`` (:func:`nanopos.control.ilc.experiments.linear_rig`,
 the sampled P, C, F loop with encoder jitter).  ``loop_gain_factor`` scales the feedback
-controller (1 = the printed Eqs. (3.2)/(5.3)); see docs/notes/ilc.md.
+controller (1 = the printed Eqs. (3.2)/(5.3)); see docs/thesis-notes.md (Iterative learning control section).
 """
 
 from __future__ import annotations

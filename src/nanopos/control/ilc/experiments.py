@@ -7,7 +7,7 @@ the sampled P, C, F loop with encoder jitter), the digital twin by
 ``make_rig`` of the sim layer's ``ilc_experiments`` module (``backend`` twin | linear),
 which also holds the twin-specific ``twin_kt_ratio``.  ``loop_gain_factor``
 scales the feedback controller (1 = the printed Eqs. (3.2)/(5.3)); it exists to test the
-hypothesis, recorded in docs/notes/ilc.md, that the printed single-axis loop gain is higher
+hypothesis, recorded in docs/thesis-notes.md (Iterative learning control section), that the printed single-axis loop gain is higher
 than the one the thesis' margins describe.
 """
 

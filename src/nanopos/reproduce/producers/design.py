@@ -45,7 +45,7 @@ def _mma(ctx, ps):
               "and L = 133 mH (FE: %.1f mH at %.0f turns). K_t/sqrt(R) depends only on geometry and copper fill; "
               "4.5 N/sqrt(W) would need a fill of about %.2f, contradicting R. Most likely the thesis' Maxwell "
               "model used fewer turns or a different coil placement than stated (it notes a turns discrepancy "
-              "itself, §2.4.1). See docs/notes/design.md.")
+              "itself, §2.4.1). See docs/thesis-notes.md (Chapter II section).")
     nfe_r = float(coil.turns_from_resistance(th["thesis_resistance"], d.wire_diameter, g.coil_inner_radius,
                                              g.coil_thickness, 2, ps.value("copper_resistivity")))
     kt_if = float(force_constant_ironfree(g, d.turns_per_coil, [0.0])[0])
@@ -181,7 +181,7 @@ def _radial(ctx, g, d):
                   f"`nanopos design mma --radial --radial-engine mmr`). The thesis' 1.3 N/mm (Maxwell) is "
                   f"{(1 - 1.3e3/abs(k))*100:.0f} % lower, the same direction and similar size as its K_t being "
                   f"{(1 - 4.5*math.sqrt(44.3)/d.force_constant)*100:.0f} % below ours: its FEA model evidently "
-                  f"differed from the stated geometry (docs/notes/design.md)."))
+                  f"differed from the stated geometry (docs/thesis-notes.md (Chapter II section))."))
 
 
 def _system(ctx, d, ps):
