@@ -370,28 +370,29 @@ def produce(ctx) -> None:
                 note=(f"per-axis ZPETC ILC (λ = 0.5, Q 7th 200 Hz), RMS radial error at iteration {ITER_XY} on "
                       f"{where5}; feedback only {fb[(d, f)][0] * 1e9:.0f} nm; cross-coupled ILC (contour gain 1) "
                       f"{rms_cc * 1e9:.1f} nm"))
-    fig = Figure(figsize=(12, 4.2))
-    for ax, (d, f) in zip(fig.subplots(1, 3), CIRCLES_ILC):
+    fig = Figure(figsize=(12, 8.0))
+    axes = fig.subplots(2, 3)
+    for col, (d, f) in enumerate(CIRCLES_ILC):
         rms_fb, ref, yfb = fb[(d, f)]
         rms_i, _, yil, _ = ilc[(d, f)]
         R0 = d / 2
-        rad_fb = U_radial(yfb, R0)
-        rad_il = U_radial(yil, R0)
-        mag_fb = 0.2 * R0 / max(np.max(np.abs(rad_fb - np.mean(rad_fb))), np.abs(np.mean(rad_fb)), 1e-15)
-        mag_il = 0.2 * R0 / max(np.max(np.abs(rad_il)), 1e-15)
         th = np.arctan2(ref[:, 1], ref[:, 0])
-        ax.plot(R0 * np.cos(th) * 1e3, R0 * np.sin(th) * 1e3, "k", lw=0.8, label="command")
-        ax.plot((R0 + mag_fb * rad_fb) * np.cos(th) * 1e3, (R0 + mag_fb * rad_fb) * np.sin(th) * 1e3, lw=0.8,
-                label=f"feedback only, error x{mag_fb:.3g} ({rms_fb * 1e9:.0f} nm RMS)")
-        ax.plot((R0 + mag_il * rad_il) * np.cos(th) * 1e3, (R0 + mag_il * rad_il) * np.sin(th) * 1e3, lw=0.8,
-                label=f"+ ILC, error x{mag_il:.3g} ({rms_i * 1e9:.1f} nm RMS)")
-        ax.set_aspect("equal")
-        ax.set_xlabel("X [mm]")
-        ax.set_ylabel("Y [mm]")
-        ax.set_title(f"{d * 1e3:g} mm, {f:g} Hz", fontsize=9)
-        ax.legend(fontsize=6, loc="lower left")
+        for row, (y_, rms_, what) in enumerate(((yfb, rms_fb, "feedback only"), (yil, rms_i, f"+ ILC, iteration {ITER_XY}"))):
+            ax = axes[row, col]
+            rad = U_radial(y_, R0)
+            mag = 0.25 * R0 / max(np.max(np.abs(rad)), 1e-15)
+            ax.plot((R0 + mag * rad) * np.cos(th) * 1e3, (R0 + mag * rad) * np.sin(th) * 1e3, lw=0.7,
+                    color="C0" if row == 0 else "C1", label="measured path")
+            ax.plot(R0 * np.cos(th) * 1e3, R0 * np.sin(th) * 1e3, "k--", lw=0.8, label="command")
+            ax.set_aspect("equal")
+            ax.set_xlabel("X [mm]")
+            ax.set_ylabel("Y [mm]")
+            ax.set_title(f"{d * 1e3:g} mm, {f:g} Hz, {what}\nradial error x{mag:.3g}: {rms_ * 1e9:.1f} nm RMS",
+                         fontsize=9)
+            ax.legend(fontsize=7, loc="lower left")
+    fig.tight_layout()
     ctx.figure("ch5", "ilc_circles_fig5_13", fig,
-               "Fig. 5.13 analogue: circles with the radial (contour) error magnified (factor in the legend), "
+               "Fig. 5.13 analogue: circles with the radial (contour) error magnified (factor in each title), "
                f"feedback only and after {ITER_XY} ILC iterations, {backend}.")
 
 
