@@ -14,13 +14,14 @@ if TYPE_CHECKING:
 _CSS = """
 body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:2rem auto;max-width:1600px;padding:0 1rem;color:#222}
 h1{font-size:1.6rem} h2{margin-top:2.5rem;border-bottom:2px solid #ddd;padding-bottom:.3rem}
-table{border-collapse:collapse;width:100%;font-size:.85rem;margin:.5rem 0 1rem}
+table{border-collapse:collapse;width:100%;font-size:.85rem;margin:.5rem 0 1rem;table-layout:fixed}
+td{overflow-wrap:anywhere}
 th,td{border:1px solid #ddd;padding:.3rem .45rem;vertical-align:top;text-align:left}
 th{background:#f4f4f4} td.num{text-align:right;font-variant-numeric:tabular-nums;white-space:nowrap}
 .reproduced{background:#e6f6e6} .deviates{background:#fff1db} .withheld{background:#e8eefc}
 .not-implemented{background:#eee;color:#777}
-.status{font-weight:600;white-space:nowrap} .note{color:#444;min-width:24rem;font-size:.8rem}
-td code{font-size:.75rem;overflow-wrap:anywhere} td:first-child{min-width:15rem} td:nth-child(2){min-width:10rem} .fn{font-size:.8rem;color:#444}
+.status{font-weight:600;white-space:nowrap} .note{color:#444;font-size:.78rem}
+td code{font-size:.75rem;overflow-wrap:anywhere} .fn{font-size:.8rem;color:#444}
 figure{display:inline-block;margin:.5rem;max-width:560px;vertical-align:top}
 figure img{max-width:100%;border:1px solid #eee} figcaption{font-size:.8rem;color:#555}
 .summary span{margin-right:1.2rem} pre.err{background:#fee;padding:.5rem;white-space:pre-wrap;font-size:.75rem}
@@ -35,6 +36,11 @@ window.addEventListener('load', function () {
   document.body.setAttribute('data-images-loaded', String(ok));
 });
 """
+
+
+_COLGROUP = ("<colgroup><col style='width:15%'><col style='width:12%'><col style='width:7%'>"
+             "<col style='width:4.5%'><col style='width:6%'><col style='width:6.5%'><col style='width:5%'>"
+             "<col style='width:7.5%'><col style='width:6.5%'><col style='width:30%'></colgroup>")
 
 
 def _fmt(v) -> str:
@@ -71,7 +77,7 @@ def render_html(result: "ReproductionResult") -> str:
     chapters = [c for c in CHAPTER_ORDER if any(cl.chapter == c for cl in result.claims)]
     for ch in chapters:
         parts.append(f"<section id='{ch}' class='chapter'><h2>{html.escape(CHAPTER_TITLES.get(ch, ch))}</h2>")
-        parts.append("<table class='claims'><thead><tr><th>id</th><th>quantity</th><th>source</th>"
+        parts.append("<table class='claims'>" + _COLGROUP + "<thead><tr><th>id</th><th>quantity</th><th>source</th>"
                      "<th>unit</th><th>thesis</th><th>computed</th><th>tol.</th><th>status</th>"
                      "<th>reconciled</th><th>note</th></tr></thead><tbody>")
         hypotheses: list[str] = []
