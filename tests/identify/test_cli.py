@@ -89,3 +89,45 @@ def test_identify_on_twin_cli(tmp_path, capsys):
     assert f[0] == pytest.approx(29.5, rel=0.05)  # the twin's plant: 29.52 Hz
     tf, _, info = read_model_toml(model)
     assert info["twin"] == "single-axis" and info["peak_displacement_m"] <= 10e-6
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--orders", "0/200"], "above"),                                   # was a LinAlgError
+    (["--orders", "2/5", "--period-samples", "100", "--skip-periods", "-1"], "non-negative"),
+    (["--orders", "2/5", "--delay-us", "1e300"], "not shorter than the record"),
+])
+def test_data_bad_options_are_one_line(recording, capsys, args, needle):
+    assert main(["identify", "--data", str(recording), "--output", "y_um", *args]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("nanopos: error:") and needle in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("args", [["--on-twin", "single-axis", "--period-s", "1e9"],
+                                  ["--on-twin", "xy", "--closed-loop", "--periods", "1000000"],
+                                  ["excite", "x.csv", "--period-s", "1e9"], ["excite", "x.csv", "--fs", "nan"]])
+def test_huge_or_nan_sizes_refused(args, capsys):
+    assert main(["identify", *args]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("nanopos: error:") and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("edit, needle", [
+    (("delay_s = 0.0", "delay_s = -5.0"), "delay_s"),
+    (("delay_s = 0.0", 'delay_s = "x"'), "delay_s"),
+    (("iterations = ", 'iterations = "x"\n_old_iterations = '), "iterations"),
+])
+def test_show_refuses_malformed_models(tmp_path, capsys, edit, needle):
+    import control
+
+    from nanopos.identify.fit import FitResult
+    from nanopos.identify.io import write_model_toml
+
+    good = tmp_path / "good.toml"
+    write_model_toml(good, FitResult(control.tf([1.0], [1.0, 2.0]), 0.0, "sk", (0, 1), 3, True), "fit")
+    text = good.read_text()
+    assert edit[0] in text
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace(edit[0], edit[1], 1))
+    assert main(["identify", "show", str(bad)]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("nanopos: error:") and needle in err and err.count("\n") == 1

@@ -62,6 +62,12 @@ def test_raw_2mm_step_is_reported_not_clipped():
 def test_circle_on_xy_and_refused_on_single_axis():
     res = ex.Circle(diameter=2e-3, frequency=1.0, periods=2).run(XYTwin(seed=0))
     assert 0 < res.metrics["contour_rms_m"] < 50e-6
+    # the metric is the radial deviation of the measured path over the last period, by hand
+    y = res.record.y[res.window]
+    radial = np.hypot(y[:, 0], y[:, 1]) - 1e-3
+    assert res.metrics["contour_rms_m"] == pytest.approx(np.sqrt(np.mean(radial ** 2)), rel=1e-12)
+    # the contour error is far below the per-axis errors (the lag lies along the path, §5.4)
+    assert res.metrics["contour_rms_m"] < 0.5 * min(res.metrics["rms_error_x_m"], res.metrics["rms_error_y_m"])
     with pytest.raises(NanoposError, match="XY"):
         ex.Circle().run(SingleAxisTwin(seed=0))
 
@@ -76,3 +82,24 @@ def test_bad_experiment_parameters():
         ex.Sine(amplitude=-1.0).reference(1e4)
     with pytest.raises(NanoposError):
         ex.Hold(duration=1.0, settle=2.0).run(SingleAxisTwin(seed=0))
+
+
+def test_runs_too_long_for_memory_are_refused_before_allocating():
+    from nanopos.sim.twin import MAX_SAMPLES
+
+    tw = SingleAxisTwin(seed=0, fidelity="linear")
+    for exp in (ex.Hold(duration=1e9), ex.Sine(frequency=1e-9), ex.Step(n_steps=10**9),
+                ex.Chirp(duration=1e12), ex.Sine(frequency=6000.0)):
+        with pytest.raises(NanoposError, match="at most|Nyquist"):
+            exp.run(tw)
+    with pytest.raises(NanoposError, match="at most"):
+        tw.run_batch([np.zeros(MAX_SAMPLES // 4 + 1)] * 5)
+    with pytest.raises(NanoposError, match="finite"):
+        ex.Step(size=float("nan")).run(tw)
+
+
+def test_physical_options_refused_on_the_linear_twin():
+    with pytest.raises(NanoposError, match="fidelity='full'"):
+        SingleAxisTwin(fidelity="linear", eddy=True)
+    with pytest.raises(NanoposError, match="fidelity='full'"):
+        SingleAxisTwin(fidelity="linear", mma="thesis")

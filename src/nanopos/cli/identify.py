@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import typer
 
-from nanopos.cli.common import emit_json
+from nanopos.cli.common import emit_json, is_tty
 from nanopos.fileio import save_figure_atomic
 from nanopos.errors import NanoposError
 
@@ -90,7 +90,7 @@ def _progress():
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     return Progress(TextColumn("[bold]{task.description:<48}"), BarColumn(), TimeElapsedColumn(),
-                    console=Console(stderr=True), transient=True)
+                    console=Console(stderr=True), transient=True, disable=not is_tty())
 
 
 def _summary(fit, report) -> dict:
@@ -244,11 +244,20 @@ def identify(
                 periods = 10 if closed_loop else 4
             if nmp_pair is None:
                 known = setup["known"]
+            if not (np.isfinite(period_s) and period_s > 0) or periods < 1:
+                raise NanoposError("--period-s must be positive and finite and --periods at least 1")
+            if delay != "estimate" and delay >= period_s:
+                raise NanoposError(f"--delay-us {delay_us} is not shorter than the chirp period ({period_s:g} s)")
+            from nanopos import params
+            from nanopos.sim.twin import check_samples
+
+            rate = params.load("single_axis" if system == "single-axis" else "xy").value("loop_rate")
+            if f_max >= rate / 2:
+                raise NanoposError(f"--f-max {f_max:g} Hz must be below the twin's Nyquist frequency {rate / 2:g} Hz")
+            check_samples((periods + 1) * period_s * rate, f"{periods + 1} periods of {period_s:g} s", rate)
             design = ex.ChirpDesign(f_min=f_min, f_max=f_max, method="logarithmic" if sweep == Sweep.logarithmic
                                     else "linear", period_s=period_s, n_periods=periods, bound_m=bound_um * 1e-6,
                                     u_max=setup["u_max"] if u_max is None else u_max)
-            if period_s <= 0 or periods < 1:
-                raise NanoposError("--period-s must be positive and --periods at least 1")
             prior = setup["prior"]
             if closed_loop:
                 res = twin_ident.identify_on_twin_closed_loop(system, seed, n_periods=periods, progress=say, f_min=f_min,
@@ -279,6 +288,8 @@ def identify(
 
             say(f"reading {data.name}", 0.05)
             rec = read_recording(data, input, output, reference, fs)
+            if delay != "estimate" and delay >= rec.n / rec.fs:
+                raise NanoposError(f"--delay-us {delay_us} is not shorter than the record ({rec.n / rec.fs:g} s)")
             if not np.isfinite(output_scale) or output_scale == 0:
                 raise NanoposError(f"--output-scale must be a finite non-zero number, got {output_scale}")
             y = rec.y * output_scale
@@ -360,8 +371,13 @@ def excite(
 
     if out.suffix.lower() != ".csv":
         raise NanoposError(f"excite writes CSV; FILE must end in .csv, got '{out.name}'")
-    if period_s <= 0 or periods < 1:
-        raise NanoposError("--period-s must be positive and --periods at least 1")
+    if not (np.isfinite(fs) and fs > 0):
+        raise NanoposError(f"--fs must be a positive sample rate [Hz], got {fs}")
+    if not (np.isfinite(period_s) and period_s > 0) or periods < 1:
+        raise NanoposError("--period-s must be positive and finite and --periods at least 1")
+    from nanopos.sim.twin import check_samples
+
+    check_samples(periods * period_s * fs, f"{periods} periods of {period_s:g} s", fs)
     n = int(round(period_s * fs))
     if kind == "chirp":
         amp = u_max
@@ -413,4 +429,9 @@ def show(
     if as_json:
         emit_json(summ)
         return
+    keys = ("band_hz", "points", "median_rel_error", "max_rel_error", "rms_mag_error_db", "rms_phase_error_deg")
+    for band in summ["quality"]:
+        missing = [k for k in keys if k not in band]
+        if missing:
+            raise NanoposError(f"{model}: [identify] quality band lacks {', '.join(missing)}")
     _print_summary(summ, f"{model} [{name}]")

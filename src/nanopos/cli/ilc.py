@@ -36,8 +36,30 @@ def _filters(system: str, learning: str, gain: float, lead: int, q_order: int, q
     else:
         inv = {"zpetc": F.zpetc, "zmetc": F.zmetc, "nmp-ignore": F.nmp_ignore}[learning]
         L = inv(_loop(system, k if design_k is None else design_k), gain)
-    Q = None if q_cutoff_hz <= 0 else F.butterworth_q(q_order, q_cutoff_hz)
+    require(q_cutoff_hz >= 0, f"--q-cutoff-hz must be >= 0 (0 for Q = 1), got {q_cutoff_hz}")
+    Q = None if q_cutoff_hz == 0 else F.butterworth_q(q_order, q_cutoff_hz)
     return L, Q
+
+
+_PLOT_FORMATS = ("png", "pdf", "svg", "svgz", "eps", "ps", "jpg", "jpeg", "tif", "tiff", "webp")
+
+
+def _check_plot(plot: Path | None, force: bool) -> None:
+    """Refuse a --plot path that is a folder, exists without --force, or has an unknown format."""
+    if plot is None:
+        return
+    from nanopos.fileio import check_writable
+
+    check_writable(plot, force)
+    ext = plot.suffix.lstrip(".").lower()
+    require(ext in _PLOT_FORMATS, f"--plot {plot}: unknown image format '{ext or '(none)'}'; "
+                                  f"use one of {', '.join(_PLOT_FORMATS)}")
+
+
+def _save_plot(fig, plot: Path) -> None:
+    from nanopos.fileio import save_figure_atomic
+
+    save_figure_atomic(fig, plot, overwrite=True, dpi=100, bbox_inches="tight")
 
 
 @app.command("analyze")
@@ -45,12 +67,13 @@ def analyze(
     system: str = typer.Option("single_axis", help="single_axis (Eqs. 3.1-3.2) or xy (Eqs. 5.2-5.3, one axis)."),
     learning: str = typer.Option("phase-lead", help="Learning filter: phase-lead (λz^γ), zpetc, zmetc, nmp-ignore, shaped."),
     gain: float = typer.Option(0.5, help="Learning gain λ [-]."),
-    lead: int = typer.Option(6, help="Phase lead γ [samples at 10 kHz] (phase-lead, shaped)."),
+    lead: int = typer.Option(6, help="Phase lead γ \\[samples at 10 kHz] (phase-lead, shaped)."),
     q_order: int = typer.Option(7, help="Butterworth order of the zero-phase Q filter."),
     q_cutoff_hz: float = typer.Option(400.0, help="Q cutoff [Hz]; 0 for Q = 1."),
     loop_gain_factor: float = typer.Option(1.0, help="Scale the printed controller by this factor [-]."),
     robustness: bool = typer.Option(False, "--robustness", help="Also find the plant-gain range keeping the criterion."),
     plot: Path | None = typer.Option(None, help="Write the Nyquist plot of Q(1-LT) to this PNG file."),
+    force: bool = typer.Option(False, "--force", help="Overwrite an existing --plot file."),
     json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
 ) -> None:
     """Monotonic-convergence criterion max|Q(1-LT)| (Eq. 3.10) on the sampled loop at 10 kHz.
@@ -59,6 +82,7 @@ def analyze(
     """
     from nanopos.control.ilc import analysis as A
 
+    _check_plot(plot, force)
     T = _loop(system, loop_gain_factor)
     L, Q = _filters(system, learning, gain, lead, q_order, q_cutoff_hz, loop_gain_factor)
     c = A.convergence_criterion(T, L, Q)
@@ -86,7 +110,7 @@ def analyze(
         ax.set_xlabel("Re Q(1-LT) [-]")
         ax.set_ylabel("Im Q(1-LT) [-]")
         ax.set_title(f"max {c.max_value:.3f}", fontsize=9)
-        fig.savefig(plot, dpi=100, bbox_inches="tight")
+        _save_plot(fig, plot)
         out["plot"] = str(plot)
     if json_out:
         emit_json(out)
@@ -105,22 +129,22 @@ def run(
     system: str = typer.Option("single_axis", help="single_axis or xy."),
     backend: str = typer.Option("twin", help="twin (nanopos.sim, nonlinear + noise) or linear (sampled P, C, F)."),
     waveform: str = typer.Option("sine", help="sine, triangle (band-limited, §3.5.2; single_axis) or circle (xy)."),
-    amplitude_mm: float = typer.Option(4.0, help="Sine/triangle amplitude [mm] (xy sine: Y axis)."),
+    amplitude_mm: float = typer.Option(4.0, help="Sine/triangle amplitude \\[mm] (xy sine: Y axis)."),
     frequency_hz: float = typer.Option(2.0, help="Command frequency [Hz]; one period is one iteration."),
-    diameter_mm: float = typer.Option(2.0, help="Circle diameter [mm]."),
+    diameter_mm: float = typer.Option(2.0, help="Circle diameter \\[mm]."),
     iterations: int = typer.Option(40, help="Number of ILC iterations."),
     law: str = typer.Option("classical", help="classical (Eq. 3.9), three-buffer (Eq. 3.13), norm-optimal, ccilc (xy)."),
     learning: str = typer.Option("", help="Learning filter (default: phase-lead single_axis, zpetc xy)."),
     gain: float = typer.Option(0.5, help="Learning gain λ [-]."),
-    lead: int = typer.Option(6, help="Phase lead γ [samples]."),
+    lead: int = typer.Option(6, help="Phase lead γ \\[samples]."),
     q_order: int = typer.Option(7, help="Q filter order."),
     q_cutoff_hz: float = typer.Option(0.0, help="Q cutoff [Hz] (default: 400 single_axis, 200 xy)."),
     loop_gain_factor: float = typer.Option(1.0, help="Scale the printed controller by this factor [-]."),
     seed: int = typer.Option(0, help="Noise seed."),
     log: Path | None = typer.Option(None, help="HDF5 log (flushed every iteration)."),
     resume: bool = typer.Option(False, "--resume", help="Continue the run stored in --log."),
-    force: bool = typer.Option(False, "--force", help="Overwrite an existing --log."),
-    input_limit_mm: float = typer.Option(0.0, help="Stop if |u| would exceed this [mm]; 0 for no limit."),
+    force: bool = typer.Option(False, "--force", help="Overwrite an existing --log / --plot."),
+    input_limit_mm: float = typer.Option(0.0, help="Stop if |u| would exceed this \\[mm]; 0 for no limit."),
     diverge_after: int = typer.Option(3, help="Stop after this many consecutive RMS increases; 0 never."),
     plot: Path | None = typer.Option(None, help="Write the convergence plot (RMS vs iteration) to this PNG."),
     json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
@@ -136,8 +160,19 @@ def run(
     from nanopos.sim.ilc_experiments import make_rig
 
     require(system in SYSTEMS, f"--system must be one of {', '.join(SYSTEMS)}")
-    require(amplitude_mm > 0 and frequency_hz > 0 and diameter_mm > 0, "amplitude, frequency and diameter must be > 0")
+    import math
+
+    for name, v in (("--amplitude-mm", amplitude_mm), ("--frequency-hz", frequency_hz), ("--diameter-mm", diameter_mm)):
+        require(math.isfinite(v) and v > 0, f"{name} must be a positive finite number, got {v}")
+    require(math.isfinite(input_limit_mm) and input_limit_mm >= 0,
+            f"--input-limit-mm must be >= 0 [mm] (0 for no limit), got {input_limit_mm}")
+    require(diverge_after >= 0, f"--diverge-after must be >= 0 (0 for never), got {diverge_after}")
+    require(seed >= 0, f"--seed must be a non-negative integer, got {seed}")
     require(not (resume and log is None), "--resume needs --log")
+    from nanopos.sim.twin import check_samples
+
+    check_samples(10_000.0 / frequency_hz, f"one period at {frequency_hz:g} Hz", 10_000.0)
+    _check_plot(plot, force)
     fs = 10_000.0
     if system == "single_axis":
         require(waveform in ("sine", "triangle"), "single_axis waveforms: sine, triangle")
@@ -194,7 +229,7 @@ def run(
         ax.semilogy(rms_nm, "o-", ms=3)
         ax.set_xlabel("iteration [-]")
         ax.set_ylabel("RMS tracking error [nm]")
-        fig.savefig(plot, dpi=100, bbox_inches="tight")
+        _save_plot(fig, plot)
         out["plot"] = str(plot)
     if json_out:
         emit_json(out)
@@ -223,6 +258,7 @@ def update(
     """
     from nanopos.control.ilc import io as IO
 
+    require(out.suffix.lower() == ".csv", f"--out writes CSV (t_s, u_m); give a name ending in .csv, got '{out.name}'")
     cfg = IO.load_config(config)
     rec = IO.read_recorded_iteration(log, cfg)
     u_next = IO.next_input(rec, cfg)

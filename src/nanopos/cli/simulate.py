@@ -26,7 +26,7 @@ def _experiment(name: str, allowed, amplitude, frequency, periods, duration, siz
     if name not in allowed:
         raise NanoposError(f"unknown experiment '{name}'; choose from {', '.join(allowed)}")
     if name == "hold":
-        return ex.Hold(duration=duration or 2.0)
+        return ex.Hold(duration=2.0 if duration is None else duration)
     if name == "step":
         return ex.Step(size=size, n_steps=steps, dwell=dwell)
     if name == "sine":
@@ -35,14 +35,27 @@ def _experiment(name: str, allowed, amplitude, frequency, periods, duration, siz
         return ex.BandLimitedTriangle(amplitude=amplitude, frequency=frequency, periods=periods)
     if name == "circle":
         return ex.Circle(diameter=diameter, frequency=frequency, periods=periods)
-    return ex.Chirp(amplitude=amplitude if amplitude < 1 else 0.005, duration=duration or 4.0)
+    # --amplitude is the chirp's command amplitude [V] here; the experiment and the twin's
+    # limit check refuse what the DAC/driver cannot do (no silent substitution)
+    return ex.Chirp(amplitude=amplitude, duration=4.0 if duration is None else duration)
+
+
+def _run(exp, twin):
+    """Run ``exp`` on ``twin``; limit warnings (--on-limit warn) become one ``nanopos: warning:`` line each."""
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RuntimeWarning)
+        result = exp.run(twin)
+    for w in caught:
+        typer.echo(f"nanopos: warning: {str(w.message).splitlines()[0]}", err=True)
+    return result
 
 
 def _finish(result, twin_name: str, attrs: dict, log: Path | None, force: bool, as_json: bool, plot: Path | None):
     from nanopos.sim.log import save_hdf5
 
-    if plot is not None and plot.exists() and not force:
-        raise NanoposError(f"{plot} exists; choose another --plot file or pass --force")
+    _check_outputs(log, plot, force)
     saved = None
     if log is not None:
         saved = save_hdf5(log, result, attrs, force=force)
@@ -63,6 +76,25 @@ def _finish(result, twin_name: str, attrs: dict, log: Path | None, force: bool, 
         typer.echo(f"  LIMIT: {p}")
     if saved:
         typer.echo(f"log: {saved}")
+
+
+_PLOT_FORMATS = ("png", "pdf", "svg", "svgz", "eps", "ps", "jpg", "jpeg", "tif", "tiff", "webp")
+
+
+def _check_outputs(log: Path | None, plot: Path | None, force: bool) -> None:
+    """Refuse unusable --log/--plot paths before the (possibly long) run, not after it."""
+    from nanopos.fileio import check_writable
+
+    if log is not None:
+        check_writable(log, force)
+    if plot is not None:
+        check_writable(plot, force)
+        ext = plot.suffix.lstrip(".").lower()
+        if ext not in _PLOT_FORMATS:
+            raise NanoposError(f"--plot {plot}: unknown image format '{ext or '(none)'}'; "
+                               f"use one of {', '.join(_PLOT_FORMATS)}")
+    if log is not None and plot is not None and log.resolve() == plot.resolve():
+        raise NanoposError("--log and --plot name the same file")
 
 
 def _fmt(k: str, v: float) -> str:
@@ -88,6 +120,8 @@ def _plot(result, path: Path) -> None:
     import numpy as np
     from matplotlib.figure import Figure
 
+    from nanopos.fileio import save_figure_atomic
+
     rec = result.record
     fig = Figure(figsize=(7, 5))
     a1, a2 = fig.subplots(2, 1, sharex=True)
@@ -102,8 +136,7 @@ def _plot(result, path: Path) -> None:
     a2.set_xlabel("time [s]")
     a1.legend()
     a1.set_title(f"{result.name}")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100, bbox_inches="tight")
+    save_figure_atomic(fig, path, overwrite=True, dpi=100, bbox_inches="tight")
 
 
 _OPT = dict(
@@ -149,12 +182,13 @@ def single_axis(
     from nanopos.sim import SingleAxisTwin
 
     exp = _experiment(experiment, SINGLE, amplitude, frequency, periods, duration, size, steps, None, dwell)
+    log = None if no_log else (log or Path(f"sim-single-axis-{experiment}.h5"))
+    _check_outputs(log, plot, force)
     twin = SingleAxisTwin(seed=seed, fidelity=fidelity, eddy=eddy, mma=mma, noise=not no_noise, feedforward=feedforward,
                           delay=delay, thd=thd, on_limit=on_limit)
-    result = exp.run(twin)
+    result = _run(exp, twin)
     attrs = {"twin": "single-axis", "fidelity": fidelity, "seed": seed, "feedforward": feedforward,
              "eddy": eddy, "mma": mma, "noise": not no_noise, "delay": delay}
-    log = None if no_log else (log or Path(f"sim-single-axis-{experiment}.h5"))
     _finish(result, "single-axis", attrs, log, force, as_json, plot)
 
 
@@ -180,9 +214,10 @@ def xy(
     from nanopos.sim import XYTwin
 
     exp = _experiment(experiment, XY, amplitude, frequency, periods, duration, size, steps, diameter, dwell)
+    log = None if no_log else (log or Path(f"sim-xy-{experiment}.h5"))
+    _check_outputs(log, plot, force)
     twin = XYTwin(seed=seed, fidelity=fidelity, noise=not no_noise, delay=delay, coupling=coupling, on_limit=on_limit)
-    result = exp.run(twin)
+    result = _run(exp, twin)
     attrs = {"twin": "xy", "fidelity": fidelity, "seed": seed, "noise": not no_noise, "delay": delay,
              "coupling": twin.plant.info["coupling"]}
-    log = None if no_log else (log or Path(f"sim-xy-{experiment}.h5"))
     _finish(result, "xy", attrs, log, force, as_json, plot)

@@ -151,6 +151,11 @@ def zoh_droop(f_hz: np.ndarray, hold_fs: float | None) -> np.ndarray:
     return np.sinc(f / hold_fs)
 
 
+# Highest model order accepted: beyond it the powers of s overflow / the least-squares
+# problems lose all precision (double precision, even with frequency scaling).
+MAX_ORDER = 30
+
+
 def _prepare(frf: FRF, nb: int, na: int, known, delay_s: float, hold_fs: float | None = None):
     if not isinstance(frf, FRF):
         raise NanoposError("fit needs an FRF (see nanopos.identify.frf)")
@@ -159,6 +164,9 @@ def _prepare(frf: FRF, nb: int, na: int, known, delay_s: float, hold_fs: float |
             raise NanoposError(f"{name} must be a non-negative integer, got {v!r}")
     kn, kd = (np.array([1.0]), np.array([1.0])) if known is None else (
         np.atleast_1d(np.asarray(known[0], dtype=float)), np.atleast_1d(np.asarray(known[1], dtype=float)))
+    if int(na) > MAX_ORDER:
+        raise NanoposError(f"denominator order {na} is above {MAX_ORDER}: polynomials in s of such degree are "
+                           "numerically meaningless; split the band or lower the order (Eq. 5.2 has 11)")
     nb_free, na_free = int(nb) - (kn.size - 1), int(na) - (kd.size - 1)
     if nb_free < 0 or na_free < 1:
         raise NanoposError(f"orders ({nb}/{na}) leave nothing to fit after the known factor "
@@ -375,6 +383,14 @@ def fit_tf(frf: FRF, nb: int, na: int, method: str = "sk", **kw) -> FitResult:
     'best' runs both and keeps the one with the lower weighted output error, recording the
     other's cost in ``info['other_cost']``.
     """
+    try:
+        return _fit_tf(frf, nb, na, method, **kw)
+    except np.linalg.LinAlgError as exc:
+        raise NanoposError(f"the {nb}/{na} fit failed numerically ({exc}); lower the orders or narrow "
+                           "the frequency band") from None
+
+
+def _fit_tf(frf: FRF, nb: int, na: int, method: str, **kw) -> FitResult:
     if method == "sk":
         return fit_sk(frf, nb, na, **kw)
     if method == "aaa":

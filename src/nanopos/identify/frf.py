@@ -132,6 +132,8 @@ def period_spectra(x: np.ndarray, n_period: int, n_skip: int = 1) -> np.ndarray:
     Trailing samples that do not fill a period are ignored.
     """
     x = np.asarray(x, dtype=float)
+    if int(n_skip) != n_skip or n_skip < 0:
+        raise NanoposError(f"periods to skip must be a non-negative integer, got {n_skip!r}")
     p = x.size // n_period - n_skip
     if p < 1:
         raise NanoposError(f"record of {x.size} samples holds {x.size // n_period} periods of {n_period}; "

@@ -99,6 +99,14 @@ def _read_csv(path: Path) -> tuple[dict[str, np.ndarray], dict[str, float]]:
     return {h: data[:, j] for j, h in enumerate(header)}, meta
 
 
+def _attr_rate(path: Path, key: str, v) -> float:
+    """An HDF5 sample-rate attribute [Hz] as a float, or a one-line error naming it."""
+    a = np.asarray(v)
+    if a.dtype.kind not in "fiu":
+        raise NanoposError(f"{path}: attribute '{key}' must be a sample rate in Hz, got {v!r}")
+    return float(a.ravel()[0])
+
+
 def _read_hdf5(path: Path) -> tuple[dict[str, np.ndarray], dict[str, float]]:
     import h5py
 
@@ -117,10 +125,10 @@ def _read_hdf5(path: Path) -> tuple[dict[str, np.ndarray], dict[str, float]]:
                 cols.setdefault(base, arr)
             for k, v in obj.attrs.items():
                 if k in FS_NAMES and np.size(v) == 1:
-                    meta.setdefault(k, float(np.asarray(v).ravel()[0]))
+                    meta.setdefault(k, _attr_rate(path, k, v))
         for k, v in fh.attrs.items():
             if k in FS_NAMES and np.size(v) == 1:
-                meta[k] = float(np.asarray(v).ravel()[0])
+                meta[k] = _attr_rate(path, k, v)
         fh.visititems(visit)
     return cols, meta
 
@@ -313,8 +321,45 @@ def read_model_toml(path: str | Path, name: str = "fit"):
         if isinstance(exc, NanoposError):
             raise
         raise NanoposError(f"{p}: malformed model ({type(exc).__name__}: {exc})") from None
-    info = ps.raw.get("identify", {})
-    return spec.as_tf(True), float(info.get("delay_s", 0.0)), info
+    try:
+        tf = spec.as_tf(True)
+    except (ValueError, TypeError, ZeroDivisionError) as exc:
+        raise NanoposError(f"{p}: malformed model [tf.{name}] ({exc})") from None
+    for what, poly in (("numerator", tf.num[0][0]), ("denominator", tf.den[0][0])):
+        poly = np.asarray(poly, dtype=float)
+        if not np.all(np.isfinite(poly)):
+            raise NanoposError(f"{p}: [tf.{name}] {what} holds NaN or infinite coefficients")
+    if not np.any(np.asarray(tf.den[0][0], dtype=float) != 0):
+        raise NanoposError(f"{p}: [tf.{name}] has a zero denominator")
+    return tf, *_identify_info(p, ps.raw.get("identify", {}))
+
+
+def _identify_info(p: Path, info) -> tuple[float, dict]:
+    """Check the ``[identify]`` table of a model file: (delay [s], table) or a one-line error."""
+    if not isinstance(info, dict):
+        raise NanoposError(f"{p}: [identify] must be a table")
+
+    def bad(key, want):
+        raise NanoposError(f"{p}: [identify] {key} must be {want}, got {info[key]!r}")
+
+    delay = info.get("delay_s", 0.0)
+    if isinstance(delay, bool) or not isinstance(delay, (int, float)) or not (np.isfinite(delay) and delay >= 0):
+        bad("delay_s", "a non-negative number of seconds")
+    if "orders" in info:
+        o = info["orders"]
+        if not (isinstance(o, list) and len(o) == 2 and all(isinstance(v, int) and v >= 0 for v in o)):
+            bad("orders", "two non-negative integers [NB, NA]")
+    if "iterations" in info and not (isinstance(info["iterations"], int) and info["iterations"] >= 0):
+        bad("iterations", "a non-negative integer")
+    if "converged" in info and not isinstance(info["converged"], bool):
+        bad("converged", "true or false")
+    if "method" in info and not isinstance(info["method"], str):
+        bad("method", "a string")
+    if "quality" in info:
+        q = info["quality"]
+        if not (isinstance(q, list) and all(isinstance(b, dict) for b in q)):
+            bad("quality", "a list of tables (one per frequency band)")
+    return float(delay), info
 
 
 def write_signal_csv(path: str | Path, columns: dict[str, np.ndarray], fs: float, overwrite: bool = False) -> Path:

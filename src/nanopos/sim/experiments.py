@@ -17,7 +17,7 @@ import numpy as np
 
 from nanopos.errors import NanoposError
 from nanopos.sim import metrics as M
-from nanopos.sim.twin import SimRecord
+from nanopos.sim.twin import SimRecord, check_samples
 
 
 @dataclass
@@ -42,6 +42,12 @@ def _check_pos(**kw):
     for k, v in kw.items():
         if not (v > 0 and math.isfinite(v)):
             raise NanoposError(f"{k} must be positive and finite, got {v!r}")
+
+
+def _n(seconds: float, fs: float, what: str) -> int:
+    """Samples [-] in ``seconds`` [s] at ``fs`` [Hz], refusing runs too long to hold in memory."""
+    n = float(seconds) * fs
+    return check_samples(round(n) if math.isfinite(n) else n, what, fs)
 
 
 def _axes(twin) -> int:
@@ -71,8 +77,12 @@ class Hold:
 
     def run(self, twin) -> ExperimentResult:
         _check_pos(duration=self.duration)
+        if not (self.settle >= 0 and math.isfinite(self.settle)):
+            raise NanoposError(f"settle must be >= 0 and finite [s], got {self.settle!r}")
+        if not math.isfinite(self.position):
+            raise NanoposError(f"position must be finite [m], got {self.position!r}")
         fs = twin.fs
-        n = int(round(self.duration * fs))
+        n = _n(self.duration, fs, "the hold")
         ns = int(round(self.settle * fs))
         if ns >= n:
             raise NanoposError("settle time must be shorter than the duration")
@@ -105,10 +115,15 @@ class Step:
 
     def run(self, twin) -> ExperimentResult:
         _check_pos(dwell=self.dwell)
-        if abs(self.size) == 0:
-            raise NanoposError("step size must be non-zero [m]")
+        if not (math.isfinite(self.size) and self.size != 0):
+            raise NanoposError(f"step size must be non-zero and finite [m], got {self.size!r}")
+        if not (isinstance(self.n_steps, (int, np.integer)) and self.n_steps >= 1):
+            raise NanoposError(f"n_steps must be an integer >= 1, got {self.n_steps!r}")
+        if not (math.isfinite(self.start) and math.isfinite(self.rise_time) and self.rise_time >= 0):
+            raise NanoposError("start [m] must be finite and rise_time [s] finite and >= 0")
         fs = twin.fs
-        nd = int(round(self.dwell * fs))
+        nd = _n(self.dwell, fs, "a step dwell")
+        _n((self.n_steps + 1) * self.dwell, fs, f"{self.n_steps} steps of {self.dwell:g} s")
         levels = self.start + self.size * np.arange(self.n_steps + 1)
         r1 = np.repeat(levels, nd)
         nr = int(round(self.rise_time * fs))
@@ -152,9 +167,13 @@ class _Periodic:
     def reference(self, fs: float) -> np.ndarray:
         """The reference samples [m] (with fade-in) at ``fs`` [Hz]."""
         _check_pos(amplitude=self.amplitude, frequency=self.frequency)
+        if not (isinstance(self.periods, (int, np.integer)) and self.periods >= 1):
+            raise NanoposError(f"periods must be an integer >= 1, got {self.periods!r}")
         if self.measure_periods > self.periods:
             raise NanoposError("measure_periods must not exceed periods")
-        n = int(round(self.periods * fs / self.frequency))
+        if self.frequency >= fs / 2:
+            raise NanoposError(f"frequency {self.frequency:g} Hz must be below the Nyquist frequency {fs / 2:g} Hz")
+        n = _n(self.periods / self.frequency, fs, f"{self.periods} periods at {self.frequency:g} Hz")
         t = np.arange(n) / fs
         return self.waveform(t) * _fade(n, int(round(self.fade_s * fs)))
 
@@ -215,9 +234,11 @@ class Chirp:
     def run(self, twin) -> ExperimentResult:
         from scipy import signal
 
-        _check_pos(amplitude=self.amplitude, duration=self.duration)
+        _check_pos(amplitude=self.amplitude, duration=self.duration, f_min=self.f_min, f_max=self.f_max)
         fs = twin.fs
-        t = np.arange(int(round(self.duration * fs))) / fs
+        if not self.f_min < self.f_max < fs / 2:
+            raise NanoposError(f"need f_min < f_max < {fs / 2:g} Hz (Nyquist), got {self.f_min:g} and {self.f_max:g} Hz")
+        t = np.arange(_n(self.duration, fs, "the chirp")) / fs
         u = self.amplitude * signal.chirp(t, self.f_min, self.duration, self.f_max)
         if _axes(twin) == 2:
             u = np.column_stack([u, np.zeros_like(u)])
@@ -240,8 +261,12 @@ class Circle:
         if _axes(twin) != 2:
             raise NanoposError("a circle needs the XY twin")
         _check_pos(diameter=self.diameter, frequency=self.frequency)
+        if not (isinstance(self.periods, (int, np.integer)) and self.periods >= self.measure_periods >= 1):
+            raise NanoposError(f"periods must be an integer >= measure_periods >= 1, got {self.periods!r}")
         fs = twin.fs
-        n = int(round(self.periods * fs / self.frequency))
+        if self.frequency >= fs / 2:
+            raise NanoposError(f"frequency {self.frequency:g} Hz must be below the Nyquist frequency {fs / 2:g} Hz")
+        n = _n(self.periods / self.frequency, fs, f"{self.periods} periods at {self.frequency:g} Hz")
         t = np.arange(n) / fs
         R = self.diameter / 2
         fade = _fade(n, int(round(self.fade_s * fs)))

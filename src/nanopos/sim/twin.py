@@ -37,6 +37,18 @@ from nanopos.sim.engine import (batch_kernel, block_diag_ss, discrete_controller
 
 FIDELITIES = ("linear", "full")
 ON_LIMIT = ("raise", "warn", "ignore")
+# Longest run accepted in one call [samples]: 2e7 samples = 2000 s at 10 kHz, about 3 GB of
+# working arrays (noise streams, states, record).  Longer experiments are refused with a
+# message instead of exhausting memory; run them as several consecutive calls.
+MAX_SAMPLES = 20_000_000
+
+
+def check_samples(n: float, what: str, fs: float) -> int:
+    """Return ``n`` as an int, refusing a run longer than :data:`MAX_SAMPLES` samples."""
+    if not math.isfinite(n) or n > MAX_SAMPLES:
+        raise NanoposError(f"{what} needs {n:.3g} samples at {fs:g} Hz; at most {MAX_SAMPLES:.0e} "
+                           f"({MAX_SAMPLES / fs:g} s) fit in one run")
+    return int(n)
 
 
 @dataclass
@@ -205,6 +217,7 @@ class _Twin:
             raise NanoposError(f"{name} must have {n} samples like the reference, got {a.shape[0]}")
         if a.shape[0] == 0:
             raise NanoposError(f"{name} is empty; give at least one sample at {self.fs:g} Hz")
+        check_samples(a.shape[0], name, self.fs)
         if not np.all(np.isfinite(a)):
             raise NanoposError(f"{name} contains NaN or infinite values")
         return np.ascontiguousarray(a)
@@ -343,6 +356,7 @@ class _Twin:
         if any(r.shape[0] != n for r in refs):
             raise NanoposError("all batch references must have the same number of samples")
         B, nch = len(refs), self.nch
+        check_samples(B * n, f"a batch of {B} runs of {n} samples", self.fs)
         if seeds is None:
             seeds = [None if self.seed is None else int(self.seed) + j for j in range(B)]
         if len(seeds) != B:
@@ -431,6 +445,9 @@ class SingleAxisTwin(_Twin):
 
         if fidelity not in FIDELITIES:
             raise NanoposError(f"fidelity must be one of {', '.join(FIDELITIES)}, got {fidelity!r}")
+        if fidelity == "linear" and (eddy or mma != "parametric"):
+            raise NanoposError("eddy and mma shape the physical plant: they need fidelity='full' "
+                               "(the linear twin is Eq. (3.1) as printed)")
         sa = params.load("single_axis")
         plant = physical.single_axis_linear() if fidelity == "linear" else physical.single_axis_physical(eddy, mma=mma)
         amp = ServoAmplifier.from_params("voltage", thd, noise=noise, distortion=(fidelity == "full"))

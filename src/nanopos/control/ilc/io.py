@@ -125,18 +125,66 @@ class IlcConfig:
         return U.ClassicalIlc(L, Q, self.boundary)
 
 
+# allowed keys of the config's tables and their kinds: "num" real number, "int" integer, "str" string
+_TABLE_KEYS = {
+    "learning": {"kind": "str", "gain": "num", "lead_samples": "int", "loop": "str", "loop_gain_factor": "num",
+                 "low_gain": "num", "high_gain": "num", "corner_hz": "num", "input_weight": "num",
+                 "rate_weight": "num"},
+    "robustness": {"kind": "str", "order": "int", "cutoff_hz": "num"},
+}
+# longest iteration accepted [samples] (as the twin's run limit: 2000 s at 10 kHz)
+MAX_SAMPLES = 20_000_000
+
+
+def _check_types(p: Path, data: dict) -> None:
+    """One-line errors for wrong TOML types, unknown keys and absurd sizes (before anything is built)."""
+    for key in ("fs_hz",):
+        v = data[key]
+        require(isinstance(v, (int, float)) and not isinstance(v, bool), f"{p}: {key} must be a number, got {v!r}")
+    for key in ("law", "boundary"):
+        if key in data:
+            require(isinstance(data[key], str), f"{p}: {key} must be a string, got {data[key]!r}")
+    n = data["n_samples"]
+    require(isinstance(n, int) and not isinstance(n, bool) and 8 <= n <= MAX_SAMPLES,
+            f"{p}: n_samples must be an integer in 8..{MAX_SAMPLES}, got {n!r}")
+    for table, keys in _TABLE_KEYS.items():
+        if table not in data:
+            continue
+        t = data[table]
+        require(isinstance(t, dict), f"{p}: [{table}] must be a table, got {t!r}")
+        extra = sorted(set(t) - set(keys))
+        require(not extra, f"{p}: unknown key(s) in [{table}]: {', '.join(extra)}; allowed: {', '.join(keys)}")
+        for k, v in t.items():
+            kind = keys[k]
+            ok = (isinstance(v, str) if kind == "str" else
+                  isinstance(v, int) and not isinstance(v, bool) if kind == "int" else
+                  isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v))
+            want = {"str": "a string", "int": "an integer", "num": "a finite number"}[kind]
+            require(ok, f"{p}: [{table}] {k} must be {want}, got {v!r}")
+    if "signals" in data:
+        sig = data["signals"]
+        require(isinstance(sig, dict), f"{p}: [signals] must be a table, got {sig!r}")
+        for k, v in sig.items():
+            require(isinstance(v, str) or (isinstance(v, list) and v and all(isinstance(x, str) for x in v)),
+                    f"{p}: [signals] {k} must be a name or a list of names, got {v!r}")
+
+
 def load_config(path: str | Path) -> IlcConfig:
     """Parse an ``ilc.toml`` (errors name the file and the bad key)."""
     p = Path(path)
     require(p.exists(), f"{p}: no such config file")
+    require(not p.is_dir(), f"{p} is a folder, not a config file")
     try:
         data = tomllib.loads(p.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise NanoposError(f"{p}: not valid TOML ({exc})") from None
+    except UnicodeDecodeError:
+        raise NanoposError(f"{p}: not a UTF-8 text file (binary?)") from None
     known = {"fs_hz", "n_samples", "law", "boundary", "learning", "robustness", "signals"}
     extra = sorted(set(data) - known)
     require(not extra, f"{p}: unknown key(s) {', '.join(extra)}; allowed: {', '.join(sorted(known))}")
     require("fs_hz" in data and "n_samples" in data, f"{p}: fs_hz and n_samples are required")
+    _check_types(p, data)
     signals = dict(DEFAULT_SIGNALS)
     for k, v in data.get("signals", {}).items():
         require(k in DEFAULT_SIGNALS, f"{p}: unknown signal role '{k}'; allowed: error, input, time")
@@ -181,7 +229,10 @@ def _fs_from_time(t: np.ndarray) -> float | None:
 
 
 def _read_csv(p: Path, signals: dict) -> RecordedIteration:
-    text = p.read_text(encoding="utf-8")
+    try:
+        text = p.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise NanoposError(f"{p}: not a text CSV file (binary or not UTF-8)") from None
     fs = None
     rows = []
     for line in text.splitlines():
@@ -221,15 +272,30 @@ def _read_mat(p: Path, signals: dict) -> RecordedIteration:
     # dSPACE ControlDesk export: one struct with X (time) and Y (named signals)
     for v in list(cols.values()):
         if hasattr(v, "X") and hasattr(v, "Y"):
-            ys = np.atleast_1d(v.Y)
-            flat = {str(getattr(y, "Name", f"y{i}")).split("/")[-1].strip('"'): np.asarray(y.Data, float)
-                    for i, y in enumerate(ys)}
-            flat["t"] = np.asarray(np.atleast_1d(v.X)[0].Data, float)
+            try:
+                ys = np.atleast_1d(v.Y)
+                flat = {str(getattr(y, "Name", f"y{i}")).split("/")[-1].strip('"'): np.asarray(y.Data)
+                        for i, y in enumerate(ys)}
+                flat["t"] = np.asarray(np.atleast_1d(v.X)[0].Data)
+            except (AttributeError, IndexError, TypeError) as exc:
+                raise NanoposError(f"{p}: malformed dSPACE-style struct (X.Data / Y(i).Name, Y(i).Data expected: "
+                                   f"{exc})") from None
             cols = flat
             break
     if "fs_hz" in cols or "fs" in cols:
-        fs = float(np.asarray(cols.get("fs_hz", cols.get("fs"))).ravel()[0])
+        fs = _scalar_fs(cols.get("fs_hz", cols.get("fs")), str(p))
     return _assemble({k: np.asarray(v) for k, v in cols.items()}, signals, fs, str(p))
+
+
+def _scalar_fs(v, source: str) -> float:
+    """A recorded sample rate [Hz] as a positive float, or a one-line error."""
+    try:
+        a = np.asarray(v, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise NanoposError(f"{source}: the sample rate fs must be a number of Hz, got {v!r}") from None
+    require(a.size == 1 and math.isfinite(a[0]) and a[0] > 0,
+            f"{source}: the sample rate fs must be one positive number of Hz, got {v!r}")
+    return float(a[0])
 
 
 def _read_h5(p: Path, signals: dict) -> RecordedIteration:
@@ -240,13 +306,29 @@ def _read_h5(p: Path, signals: dict) -> RecordedIteration:
     try:
         with h5py.File(p, "r") as f:
             if f.attrs.get("format") == LOG_FORMAT:
+                for k in ("e", "u"):
+                    require(k in f and isinstance(f[k], h5py.Dataset) and f[k].ndim >= 2,
+                            f"{p}: damaged ILC log (no '{k}' iterations dataset)")
+                require("fs_hz" in f.attrs, f"{p}: damaged ILC log (no fs_hz attribute)")
                 require(f["e"].shape[0] >= 1, f"{p}: the ILC log holds no iteration yet")
-                return RecordedIteration(f["e"][-1], f["u"][-1], float(f.attrs["fs_hz"]), f"{p} (iteration {f['e'].shape[0] - 1})")
+                src = f"{p} (iteration {f['e'].shape[0] - 1})"
+                return RecordedIteration(_signal(f["e"][-1], "error", src), _signal(f["u"][-1], "ILC input", src),
+                                         _scalar_fs(f.attrs["fs_hz"], str(p)), src)
             cols = {k: f[k][()] for k in f.keys() if isinstance(f[k], h5py.Dataset)}
-            fs = float(f.attrs["fs_hz"]) if "fs_hz" in f.attrs else None
+            fs = _scalar_fs(f.attrs["fs_hz"], str(p)) if "fs_hz" in f.attrs else None
     except OSError as exc:
         raise NanoposError(f"{p}: not a readable HDF5 file ({exc})") from None
     return _assemble(cols, signals, fs, str(p))
+
+
+def _signal(x, name: str, source: str) -> np.ndarray:
+    """A recorded signal as a 1-D float array [SI], or a one-line error naming what is wrong."""
+    a = np.asarray(x)
+    require(a.dtype.kind in "biuf", f"{source}: the {name} must be real numbers, got {a.dtype.kind!r} data "
+                                    f"({'complex' if a.dtype.kind == 'c' else a.dtype})")
+    a = np.squeeze(a.astype(float))
+    require(a.ndim == 1, f"{source}: the {name} must be one signal (a vector), got shape {np.shape(x)}")
+    return a
 
 
 def _assemble(cols: dict, signals: dict, fs: float | None, source: str) -> RecordedIteration:
@@ -256,12 +338,15 @@ def _assemble(cols: dict, signals: dict, fs: float | None, source: str) -> Recor
     u = _pick(cols, signals["input"])
     t = _pick(cols, signals["time"])
     if t is not None:
-        fs_t = _fs_from_time(t)
+        try:
+            fs_t = _fs_from_time(_signal(t, "time vector", source))
+        except NanoposError as exc:
+            raise NanoposError(f"{source}: {exc}" if not str(exc).startswith(source) else str(exc)) from None
         if fs is not None and fs_t is not None:
             require(abs(fs - fs_t) <= 1e-6 * fs, f"{source}: fs_hz {fs} disagrees with the time vector ({fs_t:.6g} Hz)")
         fs = fs_t if fs is None else fs
-    e = np.asarray(e, float).ravel()
-    u = np.zeros_like(e) if u is None else np.asarray(u, float).ravel()
+    e = _signal(e, "error", source)
+    u = np.zeros_like(e) if u is None else _signal(u, "ILC input", source)
     require(u.shape == e.shape, f"{source}: error and ILC input have different lengths ({e.size} vs {u.size})")
     return RecordedIteration(e, u, fs, source)
 
@@ -306,6 +391,7 @@ def next_input(rec: RecordedIteration, config: IlcConfig) -> np.ndarray:
 def write_input_csv(path: str | Path, u: np.ndarray, fs_hz: float, force: bool = False) -> Path:
     """Write ``t_s, u_m`` CSV atomically; refuse to overwrite unless ``force``."""
     p = Path(path)
+    require(not p.is_dir(), f"{p} is a folder; give --out a file name")
     require(not p.exists() or force, f"{p}: exists; pass --force to overwrite")
     require(bool(np.all(np.isfinite(u))), "refusing to write a non-finite ILC input")
     t = np.arange(len(u)) / fs_hz

@@ -29,6 +29,7 @@ for ``diverge_after`` consecutive iterations, or when the next ILC input would e
 from __future__ import annotations
 
 import datetime as _dt
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -184,11 +185,20 @@ class IlcRun:
 
         path = Path(log)
         require(path.exists(), f"{path}: no such ILC log to resume")
-        with h5py.File(path, "r") as f:
-            require(f.attrs.get("format") == LOG_FORMAT, f"{path}: not a nanopos ILC log")
-            reference = f["reference"][()]
-            fs = float(f.attrs["fs_hz"])
-            warm = int(f.attrs.get("warmup_iterations", 0))
+        require(not path.is_dir(), f"{path} is a folder, not an ILC log")
+        try:
+            with h5py.File(path, "r") as f:
+                require(f.attrs.get("format") == LOG_FORMAT, f"{path}: not a nanopos ILC log")
+                reference = np.asarray(f["reference"][()], dtype=float)
+                fs = float(f.attrs["fs_hz"])
+                warm = int(f.attrs.get("warmup_iterations", 0))
+        except OSError as exc:
+            raise NanoposError(f"{path}: not a readable HDF5 file ({exc})") from None
+        except (KeyError, TypeError, ValueError) as exc:
+            if isinstance(exc, NanoposError):
+                raise
+            raise NanoposError(f"{path}: damaged ILC log (lacks or mangles {exc})") from None
+        require(math.isfinite(fs) and fs > 0, f"{path}: logged sample rate {fs} Hz is not a positive number")
         rig_fs = float(getattr(rig, "fs", fs))
         require(abs(rig_fs - fs) <= 1e-9 * fs, f"{path}: logged at {fs} Hz but the rig runs at {rig_fs} Hz")
         run = cls(rig, law, reference, iterations, log=None, warmup_iterations=warm, **kwargs)
@@ -240,6 +250,8 @@ class IlcRun:
                     self._warm()
             else:
                 if self.log_path is not None:
+                    if self.log_path.is_dir():
+                        raise NanoposError(f"{self.log_path} is a folder; give the log a file name")
                     if self.log_path.exists() and not self.overwrite:
                         raise NanoposError(f"{self.log_path}: log exists; pass overwrite=True (--force) or resume it")
                     self.log_path.parent.mkdir(parents=True, exist_ok=True)
