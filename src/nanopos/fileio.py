@@ -41,8 +41,11 @@ def atomic_path(path: str | Path, overwrite: bool = True, flag: str = "--force")
     ...     with h5py.File(tmp, "w") as h: ...
     """
     p = check_writable(path, overwrite, flag)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.stem}.", suffix=p.suffix or ".tmp")
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.stem}.", suffix=p.suffix or ".tmp")
+    except OSError as exc:
+        raise NanoposError(f"cannot write {p}: {exc.strerror or exc}") from None
     os.close(fd)
     try:
         yield Path(tmp)

@@ -37,3 +37,11 @@ def test_written_files_get_normal_permissions(tmp_path):
         assert stat.S_IMODE(p.stat().st_mode) == 0o644
     finally:
         os.umask(umask)
+
+
+def test_unwritable_folder_names_the_target_not_a_temp_file(tmp_path):
+    target = tmp_path / "file.txt"
+    target.write_text("x")
+    with pytest.raises(NanoposError) as exc:
+        write_text_atomic(target / "sub" / "log.h5", "data")   # parent is a file
+    assert "log.h5" in str(exc.value) and ".tmp" not in str(exc.value)

@@ -16,7 +16,8 @@ from nanopos.cli.common import emit_json
 from nanopos.errors import NanoposError
 from nanopos.plotting import check_figure_path, save_figure
 
-app = typer.Typer(no_args_is_help=True, help="Chapter II design tools: MMA, trade-off, bearing, wire, thermal.")
+app = typer.Typer(no_args_is_help=True, rich_markup_mode=None,
+                  help="Chapter II design tools: MMA, trade-off, bearing, wire, thermal.")
 
 _PLOT_HELP = "Write a figure to FILE (.png, .pdf or .svg)."
 _FORCE_HELP = "Overwrite an existing --plot file."

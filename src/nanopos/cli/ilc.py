@@ -206,13 +206,14 @@ def run(
                    else U.PerAxisIlc([base, base]))
     else:
         ilc_law = base
-    rig = make_rig(system, backend, seed, loop_gain_factor)
+    rig = make_rig(system, backend, seed, loop_gain_factor, on_limit="raise")
     kw = dict(input_limit=input_limit_mm * 1e-3 if input_limit_mm > 0 else None,
               diverge_after=diverge_after if diverge_after > 0 else None)
     if resume:
         runner = IlcRun.resume(rig, ilc_law, log, iterations, **kw)
     else:
-        runner = IlcRun(rig, ilc_law, ref, iterations, log=log, overwrite=force, warmup_iterations=1, **kw)
+        runner = IlcRun(rig, ilc_law, ref, iterations, log=log, overwrite=force, warmup_iterations=1,
+                        fade_in=True, **kw)
     res = runner.run()
     rms_nm = (res.rms_error * 1e9).tolist()
     out = {"system": system, "backend": backend, "waveform": waveform, "iterations": res.iterations,
@@ -261,10 +262,13 @@ def update(
     require(out.suffix.lower() == ".csv", f"--out writes CSV (t_s, u_m); give a name ending in .csv, got '{out.name}'")
     cfg = IO.load_config(config)
     rec = IO.read_recorded_iteration(log, cfg)
+    if not rec.input_recorded:
+        typer.echo(f"nanopos: note: {rec.source} has no ILC input column; assuming u = 0 "
+                   "(right for the first iteration only)", err=True)
     u_next = IO.next_input(rec, cfg)
     path = IO.write_input_csv(out, u_next, cfg.fs_hz, force)
     summary = {"source": rec.source, "samples": int(u_next.size), "fs_hz": cfg.fs_hz,
-               "sample_rate_recorded": rec.fs_hz is not None,
+               "sample_rate_recorded": rec.fs_hz is not None, "input_recorded": rec.input_recorded,
                "error_rms_m": float(np.sqrt(np.mean(rec.error ** 2))),
                "u_next_rms_m": float(np.sqrt(np.mean(u_next ** 2))), "out": str(path)}
     if json_out:

@@ -19,25 +19,30 @@ from nanopos.sim.twin import SingleAxisTwin, XYTwin
 BACKENDS = ("twin", "linear")
 
 
-def twin_rig(system: str = "single_axis", seed: int = 0, loop_gain_factor: float = 1.0):
-    """The twin as an ILC rig: F(s) on (single axis), limits not enforced, controller x ``loop_gain_factor``."""
+def twin_rig(system: str = "single_axis", seed: int = 0, loop_gain_factor: float = 1.0, on_limit: str = "ignore"):
+    """The twin as an ILC rig: F(s) on (single axis), controller x ``loop_gain_factor``.
+
+    ``on_limit`` is passed to the twin: "ignore" (default, for the analysis runs of the report),
+    "raise" (stop at the first iteration that exceeds the actuator/driver/DAC limits) or "warn".
+    """
     require(system in ("single_axis", "xy"), f"system must be single_axis or xy, got '{system}'")
     if system == "single_axis":
         from nanopos.plant.linear import single_axis_controller
 
-        return SingleAxisTwin(seed=seed, feedforward=True, on_limit="ignore",
+        return SingleAxisTwin(seed=seed, feedforward=True, on_limit=on_limit,
                               controller=loop_gain_factor * single_axis_controller())
     from nanopos.plant.linear import xy_controller
 
-    return XYTwin(seed=seed, on_limit="ignore", controller=loop_gain_factor * xy_controller())
+    return XYTwin(seed=seed, on_limit=on_limit, controller=loop_gain_factor * xy_controller())
 
 
-def make_rig(system: str = "single_axis", backend: str = "twin", seed: int = 0, loop_gain_factor: float = 1.0):
+def make_rig(system: str = "single_axis", backend: str = "twin", seed: int = 0, loop_gain_factor: float = 1.0,
+             on_limit: str = "ignore"):
     """A rig for :class:`~nanopos.control.ilc.runner.IlcRun`: ``system`` single_axis | xy, ``backend`` twin | linear."""
     require(system in ("single_axis", "xy"), f"system must be single_axis or xy, got '{system}'")
     require(backend in BACKENDS, f"backend must be twin or linear, got '{backend}'")
     if backend == "twin":
-        return twin_rig(system, seed, loop_gain_factor)
+        return twin_rig(system, seed, loop_gain_factor, on_limit)
     return linear_rig(system, seed, loop_gain_factor)
 
 

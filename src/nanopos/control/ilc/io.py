@@ -207,6 +207,7 @@ class RecordedIteration:
     ilc_input: np.ndarray
     fs_hz: float | None
     source: str
+    input_recorded: bool = True  # False: no input column, u = 0 assumed (first iteration only)
 
 
 def _pick(names: dict, wanted: list[str]):
@@ -346,9 +347,10 @@ def _assemble(cols: dict, signals: dict, fs: float | None, source: str) -> Recor
             require(abs(fs - fs_t) <= 1e-6 * fs, f"{source}: fs_hz {fs} disagrees with the time vector ({fs_t:.6g} Hz)")
         fs = fs_t if fs is None else fs
     e = _signal(e, "error", source)
+    recorded = u is not None
     u = np.zeros_like(e) if u is None else _signal(u, "ILC input", source)
     require(u.shape == e.shape, f"{source}: error and ILC input have different lengths ({e.size} vs {u.size})")
-    return RecordedIteration(e, u, fs, source)
+    return RecordedIteration(e, u, fs, source, recorded)
 
 
 def read_recorded_iteration(path: str | Path, config: IlcConfig) -> RecordedIteration:

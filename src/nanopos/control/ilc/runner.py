@@ -142,11 +142,15 @@ class IlcRun:
     learning starts (not logged; lets a continuously running loop reach periodic steady
     state).  ``input_limit`` [m]: largest |u| allowed.  ``diverge_after``: stop after this
     many consecutive increases of the RMS error (None: never).  ``u0``: initial ILC input.
+    ``fade_in``: on a fresh start, run one extra (unlogged) period in which the reference
+    is faded in by a raised cosine, so that a rig starting from rest is not hit by a step
+    in the command (which would saturate a real driver); the faded period ends on the
+    reference's own value and slope.
     """
 
     def __init__(self, rig, law, reference, iterations: int, log: str | Path | None = None,
                  overwrite: bool = False, warmup_iterations: int = 0, input_limit: float | None = None,
-                 diverge_after: int | None = 3, u0=None, keep_history: bool = False):
+                 diverge_after: int | None = 3, u0=None, keep_history: bool = False, fade_in: bool = False):
         self.rig = rig
         self.law = law
         self.reference = np.asarray(reference, dtype=float)
@@ -169,6 +173,7 @@ class IlcRun:
         self.input_limit = input_limit
         self.diverge_after = None if diverge_after is None else int(diverge_after)
         self.keep_history = keep_history
+        self.fade_in = bool(fade_in)
         self.u0 = np.zeros_like(self.reference) if u0 is None else np.asarray(u0, float)
         require(self.u0.shape == self.reference.shape, "u0 must have the reference's shape")
         self._resume_from = None
@@ -257,6 +262,11 @@ class IlcRun:
                     self.log_path.parent.mkdir(parents=True, exist_ok=True)
                     log = _H5Log(self.log_path, "create", self.reference, self.fs,
                                  type(self.law).__name__, self.warmup)
+                if self.fade_in:
+                    n = self.reference.shape[0]
+                    w = 0.5 * (1 - np.cos(np.pi * np.arange(n) / n))
+                    ramp = self.reference * (w if self.reference.ndim == 1 else w[:, None])
+                    self.rig.run_iteration(ramp, np.zeros_like(self.reference))
                 self._warm()
             kept_e, kept_u = [], []
             y = e = None
