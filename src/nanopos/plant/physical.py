@@ -75,36 +75,11 @@ class PlantModel:
 def cascade_ss(spec) -> control.StateSpace:
     """Well-conditioned state space of a factored thesis TF (``TransferFunctionSpec``), SI units.
 
-    The factors are realised as a series of 1st/2nd-order sections (zeros paired with the
-    poles in printed order) instead of expanding the polynomials: the expanded 11th-order
-    G_yy(s) gives a realisation whose lightly damped 337/422 Hz closed-loop poles are
-    wrongly unstable under 10 kHz sampling; the cascade is accurate to rounding.
+    See :meth:`nanopos.params.TransferFunctionSpec.as_ss`: the expanded 11th-order G_yy(s)
+    gives a realisation whose lightly damped 337/422 Hz closed-loop poles are wrongly unstable
+    under 10 kHz sampling; the cascade of the printed factors is accurate to rounding.
     """
-    nq = [list(f) for f in spec.num if len(f) == 3]
-    nl = [list(f) for f in spec.num if len(f) == 2]
-    dq = [list(f) for f in spec.den if len(f) == 3]
-    dl = [list(f) for f in spec.den if len(f) == 2]
-    if any(len(f) > 3 for f in list(spec.num) + list(spec.den)):
-        raise NanoposError(f"{spec.name}: factors must be of order 1 or 2 for a cascade realisation")
-    blocks = []
-    # pair zeros with poles of the same order, leftover poles as pure sections first
-    num_q, den_q = nq, dq
-    extra = len(den_q) - len(num_q)
-    for d in den_q[:max(extra, 0)]:
-        blocks.append(control.tf([1.0], d))
-    for n, d in zip(num_q, den_q[max(extra, 0):]):
-        blocks.append(control.tf(n, d))
-    extra_l = len(dl) - len(nl)
-    for d in dl[:max(extra_l, 0)]:
-        blocks.append(control.tf([1.0], d))
-    for n, d in zip(nl, dl[max(extra_l, 0):]):
-        blocks.append(control.tf(n, d))
-    if len(num_q) > len(den_q) or len(nl) > len(dl):
-        raise NanoposError(f"{spec.name}: improper factor pairing for a cascade realisation")
-    sys = control.ss([], [], [], [[spec.gain * spec.to_si]])
-    for b in blocks:
-        sys = control.ss(b) * sys
-    return sys
+    return spec.as_ss(si=True)
 
 # ----------------------------------------------------------------------------- actuator profile
 def force_constant_ratio_coefficients(nonuniformity: float, asymmetry: float, stroke: float) -> tuple[float, float]:

@@ -19,7 +19,7 @@ from nanopos.plant import physical
 from nanopos.sim import SingleAxisTwin, XYTwin
 from nanopos.sim import experiments as ex
 
-CHAPTERS = ("ch3", "ch5", "appb")
+CHAPTERS = ("ch2", "ch3", "ch5", "appb")
 ORDER = 40
 SEED = 20260101
 
@@ -269,7 +269,20 @@ def _wants(ctx, chapter: str) -> bool:
     return True if wants is None else bool(wants(chapter))
 
 
+def _ch2(ctx) -> None:
+    ed = physical.eddy_effect(240.0)
+    al, pl = ed["aluminium"], ed["plastic"]
+    ctx.set("ch2.eddy.extra_phase_lag_at_240hz_deg", ed["extra_lag_deg"],
+            note=("shorted-turn model of the 1 mm aluminium bobbin added to the identified single-axis plant "
+                  "(nanopos.plant.physical.eddy_effect): phase at 240 Hz with the plastic bobbin "
+                  f"{-pl['phase_deg']:.1f}° lag, with aluminium {-al['phase_deg']:.1f}°. The estimated shell "
+                  "(R_b, coupling from the stated geometry) gives a quarter of the thesis' ≈ 20°; see "
+                  "docs/thesis-notes.md (The digital twin section, eddy currents)."))
+    ctx.set("ch2.eddy.first_mode_damping_increase", al["zeta_first"] - pl["zeta_first"],
+            note=f"first-mode damping ratio {pl['zeta_first']:.3f} (plastic) -> {al['zeta_first']:.3f} (aluminium)")
+
+
 def produce(ctx) -> None:
-    for chapter, fn in (("ch3", _ch3), ("ch5", _ch5), ("appb", _appb)):
+    for chapter, fn in (("ch2", _ch2), ("ch3", _ch3), ("ch5", _ch5), ("appb", _appb)):
         if _wants(ctx, chapter):
             fn(ctx)
