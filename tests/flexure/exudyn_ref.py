@@ -91,7 +91,7 @@ class GuidedBeams:
         self.mbs.SetLoadParameter(self.load, "loadVector", [axial_force, transverse_force, 0.0])
         self.mbs.Assemble()
         ss = exu.SimulationSettings()
-        ss.solutionSettings.writeSolutionToFile = False   # no ./solution/ output in the work tree
+        ss.solution.file.write = False   # no ./solution/ output in the work tree
         ss.staticSolver.numberOfLoadSteps = steps
         ss.staticSolver.newton.relativeTolerance = 1e-6
         ss.staticSolver.newton.absoluteTolerance = 1e-9
@@ -177,7 +177,7 @@ class PFMRigidStage:
         self.mbs.SetLoadParameter(self.torque, "load", float(moment))
         self.mbs.Assemble()
         ss = exu.SimulationSettings()
-        ss.solutionSettings.writeSolutionToFile = False
+        ss.solution.file.write = False
         ss.staticSolver.numberOfLoadSteps = 10
         ss.staticSolver.newton.relativeTolerance = 1e-5
         ss.staticSolver.newton.absoluteTolerance = 1e-12
