@@ -41,6 +41,13 @@ def _twin_truth(system: str) -> dict:
 SOURCE = "the digital twin (nanopos.sim)"
 
 
+def _modes(roots) -> list[dict]:
+    """Kind, natural frequency [Hz] and damping ratio of each root (pair), for ctx.extra."""
+    from nanopos.identify.fit import modal_table
+
+    return [dict(kind=m["kind"], f_hz=m["f_hz"], zeta=m["zeta"]) for m in modal_table(roots)]
+
+
 def produce(ctx) -> None:
     from nanopos.identify.experiment import ChirpDesign, LinearRig, chirp_identification
     from nanopos.identify.fit import first_resonance_hz, modal_table, real_poles_hz
@@ -49,7 +56,7 @@ def produce(ctx) -> None:
     from nanopos.sim.identification import identify_on_twin
 
     # ---------------------------------------------------------------- Chapter III
-    if "ch3" in ctx.chapters:
+    if ctx.wants("ch3"):
         res = identify_on_twin("single-axis", seed=0)
         fit = res.fit
         P = single_axis_plant()
@@ -87,10 +94,8 @@ def produce(ctx) -> None:
         ctx.set("ch3.ident.coil_pole_hz", coil,
                 note=(f"{common} Real pole of the identified model nearest 53 Hz: {coil:.2f} Hz "
                       f"(Eq. 3.1: {tr['real_poles_hz'][0]:.2f} Hz = R/L = 44.3/0.133 ohm/H / 2 pi = 53.0 Hz).{twin_txt}"))
-        ctx.extra["identify_ch3"] = {"poles": [dict(kind=m["kind"], f_hz=m["f_hz"], zeta=m["zeta"])
-                                               for m in modal_table(fit.poles())],
-                                     "zeros": [dict(kind=m["kind"], f_hz=m["f_hz"], zeta=m["zeta"])
-                                               for m in modal_table(fit.zeros())],
+        ctx.extra["identify_ch3"] = {"poles": _modes(fit.poles()),
+                                     "zeros": _modes(fit.zeros()),
                                      "quality": res.report, "delay_s": fit.delay_s, "source": src}
         fig = bode_data_vs_fit(res.frf, fit, "Single-axis open loop: amplifier command to position",
                                reference=P, reference_label="thesis Eq. (3.1)")
@@ -99,7 +104,7 @@ def produce(ctx) -> None:
                    f"5th-order model (line, poles at {wn:.1f} Hz and {coil:.1f} Hz) and the thesis' Eq. (3.1) (dashed).")
 
     # ---------------------------------------------------------------- Chapter V
-    if "ch5" in ctx.chapters:
+    if ctx.wants("ch5"):
         res = identify_on_twin("xy", seed=0)
         fit = res.fit
         G = xy_plant()
@@ -114,8 +119,7 @@ def produce(ctx) -> None:
                       f"(s-7500)/(s+7500) pair of Eq. (5.2) and estimated delay {fit.delay_s * 1e6:.1f} us. Lowest "
                       f"pole pair {wn:.2f} Hz; Eq. (5.2) has it at {tr['first_resonance_hz']:.2f} Hz "
                       f"(s^2 + 5.77 s + 1.164e4); the thesis text says 'about 18 Hz' (Fig. 4.2).{twin_txt}"))
-        ctx.extra["identify_ch5"] = {"poles": [dict(kind=m["kind"], f_hz=m["f_hz"], zeta=m["zeta"])
-                                               for m in modal_table(fit.poles())],
+        ctx.extra["identify_ch5"] = {"poles": _modes(fit.poles()),
                                      "quality": res.report, "delay_s": fit.delay_s, "source": src}
         fig = bode_data_vs_fit(res.frf, fit, "XY stage, Y axis at (0,0) mm: driver command to Y position",
                                reference=G, reference_label="thesis Eq. (5.2)")
