@@ -17,7 +17,7 @@ FS = 10_000.0
 def test_factored_models_match_printed_tfs_and_xy_loop_is_stable():
     from nanopos.plant.linear import xy_plant
 
-    G = R.factored_ss("xy", "Gyy")
+    G = __import__("nanopos").params.load("xy").tf("Gyy").as_ss(True)
     s = 2j * np.pi * np.array([1.0, 30.0, 200.0, 1500.0])
     np.testing.assert_allclose(G(s), xy_plant()(s), rtol=1e-9)
     T, S = R.xy_axis_loop(FS)                    # expanded-polynomial version comes out unstable

@@ -21,7 +21,7 @@ def test_linear_plant_is_eq_3_1_exactly():
 
 
 def test_cascade_realisation_of_gyy_matches_the_tf():
-    G = physical.cascade_ss(__import__("nanopos").params.load("xy").tf("Gyy"))
+    G = __import__("nanopos").params.load("xy").tf("Gyy").as_ss(True)
     f = np.logspace(0, 3.3, 300)
     s = 2j * np.pi * f
     a = np.asarray(G(s)).ravel()

@@ -123,8 +123,22 @@ class MMAGeometry:
 
     @classmethod
     def from_params(cls, ps: "params.ParameterSet | None" = None, **overrides: float) -> "MMAGeometry":
-        """The geometry in parameter set ``mma`` (or ``ps``), with keyword overrides [SI]."""
-        ps = ps or params.load("mma")
+        """The geometry of an MMA parameter set, with keyword overrides [SI].
+
+        Parameters
+        ----------
+        ps : ParameterSet, optional
+            A parameter set with the ``mma`` keys (lengths [m], ``remanence`` [T],
+            ``iron_relative_permeability`` [-], ``magnet_density`` [kg/m^3]); default: the
+            bundled thesis set ``mma``.
+        **overrides : float
+            Geometry fields to replace [SI].
+
+        Returns
+        -------
+        MMAGeometry
+        """
+        ps = params.resolve(ps, "mma")
         fields = {k: ps.value(k) for k in _LENGTHS}
         for k in ("remanence", "iron_relative_permeability", "magnet_density"):
             fields[k] = ps.value(k)

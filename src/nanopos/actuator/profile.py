@@ -7,7 +7,8 @@ JSON (never pickle) under ``$NANOPOS_CACHE_DIR`` (default ``$XDG_CACHE_HOME/nano
 ``~/.cache/nanopos``) keyed by a hash of the geometry, turns and mesh, and in memory.
 
 :func:`mma_force_profile` is what the digital twin uses: it returns K_t(x), F0(x), R and L
-from the source named in the parameter set ``mma`` ([twin] source = "thesis" | "fe").
+from the source named in the MMA parameter set ([twin] source = "thesis" | "fe"; default:
+the bundled ``mma``).
 """
 
 from __future__ import annotations
@@ -28,9 +29,9 @@ from nanopos.actuator import coil as _coil
 from nanopos.actuator import magnetics as _mag
 from nanopos.actuator import mma as _lumped
 from nanopos.actuator.geometry import MMAGeometry
+from nanopos.actuator.tradeoff import resolve_driver_rating
 from nanopos.errors import NanoposError
 
-DRIVER_RATING = 20.0  # W, §2.3 (servo amplifier rated for 20 W)
 SOURCES = ("fe", "thesis")
 _MEMORY: dict[str, dict[str, Any]] = {}
 _CACHE_VERSION = 1
@@ -148,28 +149,59 @@ class MMADesign:
 def mma_design(geometry: MMAGeometry | None = None, wire_diameter: float | None = None,
                copper_fill: float | None = None, stroke: float | None = None, power_limit: float | None = None,
                voltage_limit: float | None = None, resistivity: float | None = None,
-               driver_rating: float = DRIVER_RATING, mesh: str | float = "coarse",
-               use_cache: bool = True) -> MMADesign:
+               driver_rating: float | None = None, mesh: str | float = "coarse",
+               use_cache: bool = True, ps: "_params.ParameterSet | None" = None,
+               driver_ps: "_params.ParameterSet | None" = None) -> MMADesign:
     """Evaluate an MMA: coil (turns, R, L, tau_e), K_t(x) and F0(x) by FE, K_t/sqrt(R), beta,
-    current/voltage/force at the drive limits.  Defaults: parameter set ``mma`` (thesis design).
+    current/voltage/force at the drive limits.
 
-    Refuses (NanoposError): negative sizes, coils that do not fit the back iron, a wire that
-    does not fit the winding window, a stroke beyond Eq. (2.10), a power above the driver rating.
+    Parameters
+    ----------
+    geometry : MMAGeometry, optional
+        Default: the geometry of ``ps``.
+    wire_diameter, copper_fill, stroke, resistivity : float, optional
+        Bare wire diameter [m], copper fill [-], design stroke [m] (one side), copper
+        resistivity [ohm m]; default: the values of ``ps``.
+    power_limit, voltage_limit : float, optional
+        Drive limits [W], [V]; default: ``power_rating`` and ``supply_voltage_limit`` of
+        ``driver_ps``.
+    driver_rating : float, optional
+        Power above which the design is refused [W]; default: ``power_rating`` of ``driver_ps``.
+    mesh : str or float
+        FE mesh preset or element size.
+    use_cache : bool
+        Use the curve cache.
+    ps : ParameterSet, optional
+        MMA parameter set (default: the bundled thesis set ``mma``).
+    driver_ps : ParameterSet, optional
+        Driver parameter set (default: the bundled thesis set ``driver``).
+
+    Returns
+    -------
+    MMADesign
+
+    Raises
+    ------
+    NanoposError
+        Negative sizes, coils that do not fit the back iron, a wire that does not fit the
+        winding window, a stroke beyond Eq. (2.10), a power above the driver rating.
     """
-    ps = _params.load("mma")
+    ps = _params.resolve(ps, "mma")
+    dr = _params.resolve(driver_ps, "driver")
+    driver_rating = resolve_driver_rating(driver_rating, dr)
     g = geometry or MMAGeometry.from_params(ps)
     d = ps.value("wire_diameter") if wire_diameter is None else float(wire_diameter)
     f = ps.value("copper_fill") if copper_fill is None else float(copper_fill)
     s = ps.value("stroke") if stroke is None else float(stroke)
-    P = ps.value("power_limit") if power_limit is None else float(power_limit)
-    V = ps.value("voltage_limit") if voltage_limit is None else voltage_limit
+    P = dr.value("power_rating") if power_limit is None else float(power_limit)
+    V = dr.value("supply_voltage_limit") if voltage_limit is None else voltage_limit
     rho = ps.value("copper_resistivity") if resistivity is None else float(resistivity)
     n_coils = int(ps.value("n_coils"))
     if not (math.isfinite(P) and P > 0):
         raise NanoposError(f"power limit must be a positive number of watts, got {P!r}")
     if P > driver_rating * (1 + 1e-12):
         raise NanoposError(f"power {P:g} W is above the driver rating of {driver_rating:g} W "
-                           f"(by {P - driver_rating:g} W); §2.3 limits the MMA to 20 W")
+                           f"(by {P - driver_rating:g} W); §2.3 limits the MMA to the driver rating")
     if V is not None and not (math.isfinite(V) and V > 0):
         raise NanoposError(f"voltage limit must be a positive number of volts, got {V!r}")
     if not (math.isfinite(rho) and rho > 0):
@@ -254,10 +286,14 @@ class MMAForceProfile:
 
 
 def mma_force_profile(source: str | None = None, geometry: MMAGeometry | None = None,
-                      mesh: str | float = "coarse", use_cache: bool = True) -> MMAForceProfile:
+                      mesh: str | float = "coarse", use_cache: bool = True,
+                      ps: "_params.ParameterSet | None" = None,
+                      driver_ps: "_params.ParameterSet | None" = None) -> MMAForceProfile:
     """The MMA constants the twin uses, from ``source`` = "fe" or "thesis".
 
-    ``source=None`` takes it from the parameter set ``mma`` ([twin] source).
+    ``ps`` is the MMA parameter set and ``driver_ps`` the driver set (drive limits of the FE
+    design); both default to the bundled thesis sets.  ``source=None`` takes the source from
+    ``ps`` ([twin] source).
     * "fe": K_t(x) and F0(x) from the FE solve of ``geometry`` (default: thesis design with
       the assumed copper fill), R from the coil model, L from the FE.
     * "thesis": K_t(0) = (K_t/sqrt(R)) sqrt(R) from Table 2.1 (4.5 N/sqrt(W), 44.3 ohm),
@@ -265,12 +301,12 @@ def mma_force_profile(source: str | None = None, geometry: MMAGeometry | None = 
       parabolic shape is an assumption; Fig. 2.7 itself is not available), R and L of
       Table 2.1, m_a = 106 g; F0(x) is the FE curve, since the thesis gives no number for it.
     """
-    ps = _params.load("mma")
+    ps = _params.resolve(ps, "mma")
     if source is None:
         source = str(ps.section("twin").get("source", "thesis"))
     if source not in SOURCES:
         raise NanoposError(f"unknown MMA constants source '{source}'; choose from {', '.join(SOURCES)}")
-    des = mma_design(geometry, mesh=mesh, use_cache=use_cache)
+    des = mma_design(geometry, mesh=mesh, use_cache=use_cache, ps=ps, driver_ps=driver_ps)
     c = des.curves
     x_range = (float(c["x_kt"][0]), float(c["x_kt"][-1]))
     f0 = CubicSpline(c["x_f0"], c["f0"])
@@ -296,16 +332,18 @@ def mma_force_profile(source: str | None = None, geometry: MMAGeometry | None = 
 
 
 def beta_map_fe(magnet_radius, coil_thickness, geometry: MMAGeometry | None = None, copper_fill: float | None = None,
-                resistivity: float | None = None, mesh: str | float = "coarse"):
+                resistivity: float | None = None, mesh: str | float = "coarse",
+                ps: "_params.ParameterSet | None" = None):
     """FE beta [sqrt(Hz)] on a grid of magnet radius x coil thickness [m] (Fig. 2.6 analog).
 
-    Everything else as ``geometry`` (default: thesis design).  K_t(0) from one coil solve per
+    Everything else as ``geometry`` (default: the geometry of ``ps``, the MMA parameter set,
+    itself defaulting to the bundled thesis set ``mma``).  K_t(0) from one coil solve per
     point; R from the coil model; m_a the magnet mass.  beta does not depend on the wire
     diameter (K_t ~ N, R ~ N), so a nominal wire is used.  Shape (len(thickness), len(radius)).
     """
     from dataclasses import replace
 
-    ps = _params.load("mma")
+    ps = _params.resolve(ps, "mma")
     g0 = geometry or MMAGeometry.from_params(ps)
     f = ps.value("copper_fill") if copper_fill is None else float(copper_fill)
     rho = ps.value("copper_resistivity") if resistivity is None else float(resistivity)
@@ -337,17 +375,19 @@ class FEProportionOptimum:
 
 def optimise_proportions_fe(geometry: MMAGeometry | None = None, stroke: float | None = None,
                             max_outer_radius: float | None = 36.8e-3, radius_bounds=(4e-3, 25e-3),
-                            thickness_bounds=(3e-3, 25e-3), mesh: str | float = "coarse") -> FEProportionOptimum:
+                            thickness_bounds=(3e-3, 25e-3), mesh: str | float = "coarse",
+                            ps: "_params.ParameterSet | None" = None) -> FEProportionOptimum:
     """Best (r_m, t_c) for the FE beta at fixed l_m and l_c (the thesis' Fig. 2.6 question).
 
     Constraints: Eq. (2.11) l_c >= 2 Delta_0 + r_m (so r_m <= l_c - 2 Delta_0), Eq. (2.10) on the
     magnet length (checked), and the radial size r_m + gap + bobbin + t_c + t_s <= ``max_outer_radius``.
     Bounded Nelder-Mead on the FE beta (one coil solve per evaluation) with the radial size as
-    a penalty.
+    a penalty.  ``ps`` is the MMA parameter set (geometry, stroke, coil data; default: the
+    bundled thesis set ``mma``).
     """
     from scipy.optimize import minimize
 
-    ps = _params.load("mma")
+    ps = _params.resolve(ps, "mma")
     g0 = geometry or MMAGeometry.from_params(ps)
     s = ps.value("stroke") if stroke is None else float(stroke)
     g0.check_stroke(s)
@@ -364,7 +404,7 @@ def optimise_proportions_fe(geometry: MMAGeometry | None = None, stroke: float |
         key = (round(r, 9), round(t, 9))
         if key not in cache:
             n[0] += 1
-            cache[key] = float(beta_map_fe([r], [t], g0, mesh=mesh)[0, 0])
+            cache[key] = float(beta_map_fe([r], [t], g0, mesh=mesh, ps=ps)[0, 0])
         return cache[key]
 
     def obj(p):

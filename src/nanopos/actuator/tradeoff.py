@@ -7,7 +7,9 @@ F = (m + m_a) |omega_n^2 - omega^2| Delta_0 (Eq. 2.8); with F = beta sqrt(m_a) s
     beta sqrt(m_a) / (m + m_a) >= Delta_0 |omega_n^2 - omega^2| / sqrt(P).
 
 Functions take frequencies in Hz at the boundary and return Hz; masses in kg, stroke in m,
-power in W, beta in sqrt(Hz) (= N / (sqrt(W) sqrt(kg))).
+power in W, beta in sqrt(Hz) (= N / (sqrt(W) sqrt(kg))).  A power is refused above the
+driver rating ``driver_rating`` [W]; left out, it is the ``power_rating`` of the driver
+parameter set ``driver_ps`` (default: the bundled thesis set ``driver``, 20 W, §2.3).
 """
 
 from __future__ import annotations
@@ -16,20 +18,42 @@ import math
 
 import numpy as np
 
+from nanopos import params
 from nanopos.errors import NanoposError
 
-DRIVER_RATING = 20.0  # W, §2.3
+
+def resolve_driver_rating(driver_rating: float | None = None,
+                          driver_ps: "params.ParameterSet | None" = None) -> float:
+    """The driver power rating [W]: ``driver_rating`` if given, else ``power_rating`` of a driver set.
+
+    Parameters
+    ----------
+    driver_rating : float, optional
+        Rating [W] to use as given.
+    driver_ps : ParameterSet, optional
+        Driver parameter set read when ``driver_rating`` is None (default: the bundled ``driver``).
+
+    Returns
+    -------
+    float
+        The rating [W].
+    """
+    if driver_rating is not None:
+        return float(driver_rating)
+    return params.resolve(driver_ps, "driver").value("power_rating")
 
 
 def _check(beta, actuator_mass, stage_mass, power=None, stroke=None, scan_frequency=None,
-           driver_rating=DRIVER_RATING):
+           driver_rating=None, driver_ps=None):
     for name, v in (("beta", beta), ("actuator mass", actuator_mass)):
         if np.any(~np.isfinite(np.asarray(v, float))) or np.any(np.asarray(v, float) <= 0):
             raise NanoposError(f"{name} must be positive")
     if np.any(~np.isfinite(np.asarray(stage_mass, float))) or np.any(np.asarray(stage_mass, float) < 0):
         raise NanoposError("stage mass must be >= 0 kg")
-    if not (math.isfinite(driver_rating) and driver_rating > 0):
-        raise NanoposError(f"driver rating must be a positive number of watts, got {driver_rating:g}")
+    if power is not None or driver_rating is not None:
+        driver_rating = resolve_driver_rating(driver_rating, driver_ps)
+        if not (math.isfinite(driver_rating) and driver_rating > 0):
+            raise NanoposError(f"driver rating must be a positive number of watts, got {driver_rating:g}")
     if power is not None:
         p = np.asarray(power, float)
         if np.any(~np.isfinite(p)) or np.any(p <= 0):
@@ -60,12 +84,15 @@ def actuation_force(total_mass, natural_frequency_hz, scan_frequency_hz, stroke)
 
 
 def max_natural_frequency(beta, actuator_mass, stage_mass, power, stroke, scan_frequency_hz,
-                          driver_rating=DRIVER_RATING):
+                          driver_rating=None, driver_ps=None):
     """Largest natural frequency [Hz] (above the scan frequency) that Eq. (2.9) allows.
 
     omega_n^2 = omega^2 + beta sqrt(m_a) sqrt(P) / ((m + m_a) Delta_0).
+
+    ``power`` [W] is refused above ``driver_rating`` [W] (default: ``power_rating`` of
+    ``driver_ps``, the bundled driver set when None).
     """
-    _check(beta, actuator_mass, stage_mass, power, stroke, scan_frequency_hz, driver_rating)
+    _check(beta, actuator_mass, stage_mass, power, stroke, scan_frequency_hz, driver_rating, driver_ps)
     w = 2 * math.pi * np.asarray(scan_frequency_hz, float)
     wn2 = w ** 2 + np.asarray(beta) * np.sqrt(actuator_mass) * np.sqrt(power) / (
         (np.asarray(stage_mass) + actuator_mass) * np.asarray(stroke))
@@ -81,9 +108,13 @@ def power_needed(beta, actuator_mass, stage_mass, natural_frequency_hz, stroke, 
 
 
 def range_reachable(beta, actuator_mass, stage_mass, natural_frequency_hz, power, scan_frequency_hz,
-                    driver_rating=DRIVER_RATING):
-    """Largest scan amplitude Delta_0 [m] reachable, Eq. (2.9) solved for Delta_0 (inf at resonance)."""
-    _check(beta, actuator_mass, stage_mass, power, None, scan_frequency_hz, driver_rating)
+                    driver_rating=None, driver_ps=None):
+    """Largest scan amplitude Delta_0 [m] reachable, Eq. (2.9) solved for Delta_0 (inf at resonance).
+
+    ``power`` [W] is refused above ``driver_rating`` [W] (default: ``power_rating`` of
+    ``driver_ps``, the bundled driver set when None).
+    """
+    _check(beta, actuator_mass, stage_mass, power, None, scan_frequency_hz, driver_rating, driver_ps)
     _check_natural_frequency(natural_frequency_hz)
     wn, w = 2 * math.pi * np.asarray(natural_frequency_hz, float), 2 * math.pi * np.asarray(scan_frequency_hz, float)
     with np.errstate(divide="ignore"):

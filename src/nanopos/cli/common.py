@@ -53,3 +53,22 @@ def parse_assignments(items: list[str] | None, what: str = "KEY=VALUE") -> dict[
 
 def is_tty() -> bool:
     return sys.stderr.isatty()
+
+
+SYSTEM_HELP = "System description TOML (from `nanopos init`) or a bundled name: single-axis, xy."
+SET_HELP = "What-if: KEY=VALUE in SI units, e.g. axis.x.flexure.stiffness=4e3 (repeatable)."
+
+
+def load_cli_system(system: str | None, sets: list[str] | None, default: str):
+    """The system named on the command line (``--system``) with ``--set`` overrides applied."""
+    from nanopos.system import load_system
+
+    overrides = parse_assignments(sets, "KEY=VALUE (e.g. axis.x.flexure.stiffness=4e3)")
+    return load_system(system if system else default, overrides)
+
+
+def is_bundled(system: str | None) -> bool:
+    """True for no ``--system`` or a bundled thesis name (those run on the thesis twins)."""
+    from nanopos.system import BUNDLED
+
+    return system is None or str(system).replace("_", "-") in BUNDLED

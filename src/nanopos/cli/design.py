@@ -36,6 +36,62 @@ def _save_plot(fig, path: Path | None, force: bool) -> None:
     typer.echo(f"wrote {path}", err=True)
 
 
+MAX_LENGTH = 1.0          # m: largest dimension accepted (MMA, bearing, stroke)
+MAX_MASS = 1e3            # kg
+MAX_FE_CELLS = 12_000     # FE elements in the device region (about a minute of solving at most)
+_MESH_HELP = (f"FE mesh preset: coarse, medium or fine (the device region may need at most {MAX_FE_CELLS} "
+              "elements: outer radius x length over the element size).")
+
+
+def _drive_limits() -> tuple[float, float, str]:
+    """Driver rating [W] and supply limit [V] of the bundled driver set, and where they come from."""
+    from nanopos import params
+
+    dr = params.load("driver")
+    return dr.value("power_rating"), dr.value("supply_voltage_limit"), "parameter set 'driver'"
+
+
+def _check_drive(power: float | None, voltage: float | None, power_opt: str = "--power",
+                 voltage_opt: str = "--voltage-limit") -> None:
+    """Refuse a power above the driver rating or a voltage above the supply (both positive, finite)."""
+    rating, supply, where = _drive_limits()
+    for opt, v, unit in ((power_opt, power, "W"), (voltage_opt, voltage, "V")):
+        if v is not None and not (math.isfinite(v) and v > 0):
+            raise NanoposError(f"{opt} must be positive and finite [{unit}], got {v:g}")
+    if power is not None and power > rating:
+        raise NanoposError(f"{power_opt} {power:g} W is above the driver rating of {rating:g} W (by "
+                           f"{power - rating:g} W); the rating is {where}, key power_rating (§2.3)")
+    if voltage is not None and voltage > supply:
+        raise NanoposError(f"{voltage_opt} {voltage:g} V is above the {supply:g} V supply limit (by "
+                           f"{voltage - supply:g} V); the limit is {where}, key supply_voltage_limit (§2.3.1)")
+
+
+def _check_values(**checks) -> None:
+    """``option=(value, hi, unit)``: a given value must be finite in (0, hi]; ``(value, hi, unit, True)``: [0, hi]."""
+    from nanopos import validate as V
+
+    nouns = {"m": "a length", "kg": "a mass", "Hz": "a frequency", "W": "a power", "N/m": "a stiffness",
+             "": "a fraction"}
+    for name, (value, hi, unit, *zero_ok) in checks.items():
+        if value is not None:
+            V.in_range("--" + name.replace("_", "-"), value, 0.0, hi, unit, what=nouns.get(unit, "a value"),
+                       lo_open=not (zero_ok and zero_ok[0]))
+
+
+def _check_fe_size(g, mesh: str, stroke: float | None) -> None:
+    """Refuse an MMA whose FE mesh would exceed :data:`MAX_FE_CELLS` elements in the device region."""
+    from nanopos.actuator.magnetics import mesh_size
+
+    h = mesh_size(g, mesh)
+    length = max(g.back_iron_length, 2 * g.coil_length + g.coil_separation, g.magnet_length + 2 * (stroke or 0.0))
+    cells = math.ceil(g.outer_radius / h) * math.ceil(length / h)
+    if cells > MAX_FE_CELLS:
+        raise NanoposError(f"the FE mesh would need about {cells} elements in the device region (at most "
+                           f"{MAX_FE_CELLS}): outer radius {g.outer_radius * 1e3:.4g} mm x length {length * 1e3:.4g} mm "
+                           f"over {h * 1e3:.3g} mm elements (--mesh {mesh}); reduce --coil-thickness or the other "
+                           "dimensions relative to --magnet-radius, or use a coarser --mesh")
+
+
 def _print_table(rows: list[tuple[str, str]]) -> None:
     w = max(len(k) for k, _ in rows)
     for k, v in rows:
@@ -57,7 +113,7 @@ def mma_cmd(
     stroke: Optional[float] = typer.Option(None, help="Design stroke Delta_0 (one side) [m] (thesis 5e-3)."),
     power: Optional[float] = typer.Option(None, help="Power limit [W] (thesis 20; refused above the driver rating)."),
     voltage: Optional[float] = typer.Option(None, help="Supply voltage limit [V] (thesis 25)."),
-    mesh: str = typer.Option("coarse", help="FE mesh preset: coarse, medium or fine."),
+    mesh: str = typer.Option("coarse", help=_MESH_HELP),
     radial: bool = typer.Option(False, "--radial", help="Also compute the negative radial stiffness "
                                 "(see --radial-engine)."),
     radial_engine: str = typer.Option("fe", help="Radial stiffness engine: fe (m = 1 Fourier-mode FE, about a "
@@ -68,6 +124,9 @@ def mma_cmd(
 ) -> None:
     """Evaluate a moving magnet actuator: FE force-stroke profile, K_t/sqrt(R), beta, coil, limits."""
     _check_plot(plot, force)
+    _check_drive(power, voltage, "--power", "--voltage")
+    _check_values(stroke=(stroke, MAX_LENGTH, "m"), wire_diameter=(wire_diameter, 0.1, "m"),
+                  fill=(fill, 1.0, ""))
     from nanopos.actuator import MMAGeometry, mma_design
 
     over = {k: v for k, v in dict(magnet_radius=magnet_radius, magnet_length=magnet_length,
@@ -76,6 +135,7 @@ def mma_cmd(
                                   back_iron_length=back_iron_length, iron_relative_permeability=iron_mu_r).items()
             if v is not None}
     g = MMAGeometry.from_params(**over)
+    _check_fe_size(g, mesh, stroke)
     d = mma_design(g, wire_diameter=wire_diameter, copper_fill=fill, stroke=stroke, power_limit=power,
                    voltage_limit=voltage, mesh=mesh)
     out = d.summary()
@@ -139,6 +199,9 @@ def proportions_cmd(
 ) -> None:
     """Best magnet radius / coil thickness (/ coil length) for beta under Eqs. (2.10)-(2.11) and a size limit."""
     _check_plot(plot, force)
+    if stroke == 0:   # negative, non-finite and too long strokes: refused by the optimiser itself
+        raise NanoposError("--stroke must be a positive length [m]: a zero stroke makes Eq. (2.10) degenerate "
+                           "(the magnet only needs to span the coil gap)")
     from nanopos.actuator import mma as lm
 
     if engine not in ("lumped", "fe"):
@@ -199,15 +262,20 @@ def tradeoff_cmd(
     scan_frequency: float = typer.Option(10.0, help="Scan frequency [Hz] (thesis 10)."),
     natural_frequency: Optional[float] = typer.Option(None, help="If given [Hz]: also the power needed and the "
                                                       "range reachable at this natural frequency."),
-    driver_rating: float = typer.Option(20.0, help="Driver power rating [W]."),
+    driver_rating: Optional[float] = typer.Option(None, help="Driver power rating [W] (default: driver.toml "
+                                                  "power_rating, 20)."),
     json_out: bool = typer.Option(False, "--json", help="Print the results as JSON (SI units, Hz)."),
     plot: Optional[Path] = typer.Option(None, "--plot", metavar="FILE", help=_PLOT_HELP + " f_n,max vs power."),
     force: bool = typer.Option(False, "--force", help=_FORCE_HELP),
 ) -> None:
     """Eq. (2.9): the highest natural frequency an MMA stage can have, and the inverse questions."""
     _check_plot(plot, force)
+    _check_values(scan_frequency=(scan_frequency, 1e5, "Hz"))   # the rest: checked by Eq. (2.9)'s model
+    from nanopos import params
     from nanopos.actuator import tradeoff as tr
 
+    if driver_rating is None:
+        driver_rating = params.bundled("driver").value("power_rating")
     fn = float(tr.max_natural_frequency(beta, actuator_mass, stage_mass, power, stroke, scan_frequency,
                                         driver_rating))
     res = {"max_natural_frequency": fn, "beta": beta, "actuator_mass": actuator_mass, "stage_mass": stage_mass,
@@ -259,9 +327,8 @@ def wire_cmd(
 
     if gauge_min > gauge_max or gauge_min < 0 or gauge_max > 46:
         raise NanoposError(f"gauges must satisfy 0 <= gauge-min <= gauge-max <= 46, got {gauge_min}..{gauge_max}")
-    if not (0 < power < math.inf and 0 < voltage_limit < math.inf):
-        raise NanoposError(f"power and voltage limit must be positive and finite, got {power:g} W, "
-                           f"{voltage_limit:g} V")
+    _check_drive(power, voltage_limit)
+    _check_values(fill=(fill, 1.0, ""))
     ps = params.load("mma")
     g = MMAGeometry.from_params(ps)
     f = ps.value("copper_fill") if fill is None else fill
@@ -309,6 +376,11 @@ def bearing_cmd(
     json_out: bool = typer.Option(False, "--json", help="Print the results as JSON (SI units)."),
 ) -> None:
     """Double-parallelogram flexure bearing (wraps nanopos.flexure.bearing): stiffness, stroke, f_n, off-axis."""
+    _check_values(thickness=(thickness, MAX_LENGTH, "m"), width=(width, MAX_LENGTH, "m"),
+                  length=(length, MAX_LENGTH, "m"), spacing=(spacing, MAX_LENGTH, "m"),
+                  stroke=(stroke, MAX_LENGTH, "m"), stage_mass=(stage_mass, MAX_MASS, "kg"),
+                  moving_mass=(moving_mass, MAX_MASS, "kg", True),
+                  negative_stiffness=(negative_stiffness, 1e9, "N/m", True))
     from nanopos.flexure import bearing as fb
 
     kw = {k: v for k, v in dict(thickness=thickness, width=width, length=length, spacing=spacing, stroke=stroke,
@@ -347,11 +419,12 @@ def thermal_cmd(
 
     if not (math.isfinite(hours) and 0 < hours <= 48):
         raise NanoposError(f"--hours must be in (0, 48], got {hours:g}")
-    from nanopos.actuator.tradeoff import DRIVER_RATING
+    _check_drive(power, None)
+    from nanopos.thermal.network import NODES
 
-    if power > DRIVER_RATING:
-        raise NanoposError(f"power {power:g} W is above the driver rating of {DRIVER_RATING:g} W "
-                           f"(by {power - DRIVER_RATING:g} W)")
+    targets = [n for n in NODES if n != "ice"]
+    if design_target not in targets:
+        raise NanoposError(f"--design-target must be one of {', '.join(targets)}, got '{design_target}'")
     r = tms_run(tms, duration=hours * 3600, power=power, design_target=design_target)
     names = r["names"]
     ps = params.load("thermal")

@@ -49,11 +49,18 @@ MODEL_HELP = ("PFM axial relation: 'simplified' (rigid, Eq. 4.4, the thesis' cho
 
 
 def _description(mech: str, thickness, model):
+    from nanopos import validate as V
     from nanopos.flexure import library as L
 
     if thickness is not None and not (math.isfinite(thickness) and thickness > 0):
         raise NanoposError(f"--thickness must be a positive length in metres, got {thickness}")
-    desc = L.description(mech, thickness)
+    if mech.endswith(".toml"):   # a user's file: a regular file of bounded size, parseable without recursion limits
+        V.regular_file(mech, "mechanism file", V.MAX_FILE_BYTES["toml"])
+    try:
+        desc = L.description(mech, thickness)
+    except RecursionError:
+        raise NanoposError(f"{mech}: tables/arrays nested too deeply to parse; a mechanism file needs only a "
+                           f"few levels (at most {V.MAX_NESTING})") from None
     if model is not None:
         if model not in ("simplified", "full"):
             raise NanoposError(f"--model must be 'simplified' or 'full', got '{model}'")
@@ -283,26 +290,30 @@ def nmp_check(
 def montecarlo(
     mechanism: str = typer.Argument(..., help=MECH_HELP),
     out: Path = typer.Option(..., "--out", metavar="FILE.h5", help="HDF5 results file (reopen with nanopos.flexure.montecarlo.load)."),
-    samples: int = typer.Option(200, "--samples", help="Random asymmetry draws per operating point."),
-    grid: int = typer.Option(5, "--grid", help="Operating points per axis over the workspace (grid x grid for xy)."),
-    y_max: float = typer.Option(5e-3, "--range", metavar="METRES", help="Half range of the workspace \\[m]."),
+    samples: int = typer.Option(200, "--samples", help="Random asymmetry draws per operating point "
+                                "(operating points x samples <= 5000000)."),
+    grid: int = typer.Option(5, "--grid", help="Operating points per axis over the workspace (grid x grid for xy), "
+                             "1..1000."),
+    y_max: float = typer.Option(5e-3, "--range", metavar="METRES", help="Half range of the workspace \\[m], "
+                                "in (0, 0.01]."),
     mass_tol: float = typer.Option(5.0, "--mass-tol", metavar="PERCENT", help="Mass tolerance: uniform +-PERCENT per stage."),
     stiffness_tol: float = typer.Option(2.0, "--stiffness-tol", metavar="PERCENT", help="Stiffness tolerance: uniform +-PERCENT per PFM."),
     mass_dev: Optional[List[str]] = typer.Option(None, "--mass-dev", metavar="STAGE=PERCENT", help="Intentional mass offsets added to every draw."),
     band: str = typer.Option("100,200", "--band", metavar="LO,HI", help=BAND_HELP),
-    seed: int = typer.Option(0, "--seed", help="Random seed."),
-    workers: int = typer.Option(2, "--workers", help="Workers of the local dask cluster (0: run in this process, no dask)."),
+    seed: int = typer.Option(0, "--seed", help="Random seed, 0..2^63-1."),
+    workers: int = typer.Option(2, "--workers", help="Workers of the local dask cluster, 0..64 (0: run in this "
+                                "process, no dask)."),
     model: Optional[str] = typer.Option(None, "--model", metavar="simplified|full", help=MODEL_HELP),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", metavar="ADDRESS", help="Use an existing dask scheduler (tcp://host:port)."),
-    chunk: int = typer.Option(500, "--chunk", help="Models per task (one batched eigen-problem each)."),
+    chunk: int = typer.Option(500, "--chunk", help="Models per task (one batched eigen-problem each), "
+                              "1..5000000."),
     force: bool = typer.Option(False, "--force", help="Overwrite FILE if it exists."),
     as_json: bool = typer.Option(False, "--json", help="Print the NMP probability map as JSON."),
 ) -> None:
     """Random asymmetry x operating points -> probability of NMP zeros over the workspace (dask)."""
     from nanopos.flexure import montecarlo as mc
 
-    if workers < 0:
-        raise NanoposError("--workers must be >= 0")
+    _check_montecarlo(samples, grid, y_max, seed, workers, chunk)
     spec = mc.MonteCarloSpec(mechanism=_description(mechanism, None, model), samples=samples, grid=grid, half_range=y_max,
                              mass_tol_pct=mass_tol, stiffness_tol_pct=stiffness_tol,
                              mass_offset_pct=parse_assignments(mass_dev, "STAGE=PERCENT"),
@@ -317,3 +328,16 @@ def montecarlo(
                f"{s['screened_out_fraction']:.1%}; wrote {out}")
     for row in s["map"]:
         typer.echo("  " + " ".join(f"{p:5.2f}" for p in row))
+
+
+def _check_montecarlo(samples: int, grid: int, y_max: float, seed: int, workers: int, chunk: int) -> None:
+    """Bounds of the Monte Carlo options (named as the user typed them), before any model is built."""
+    from nanopos import validate as V
+    from nanopos.flexure import montecarlo as mc
+
+    V.integer("--samples", samples, 1, 2**63, "a number of draws")   # x operating points: <= MAX_MODELS in run()
+    V.integer("--grid", grid, 1, mc.MAX_GRID, "a number of operating points per axis")
+    V.integer("--chunk", chunk, 1, mc.MAX_MODELS, "a number of models per task")
+    V.integer("--seed", seed, 0, mc.MAX_SEED, "a non-negative integer seed")
+    V.integer("--workers", workers, 0, mc.MAX_WORKERS, "a number of workers (0: no dask)")
+    V.in_range("--range", y_max, 0.0, mc.MAX_HALF_RANGE, "m", what="a half range", lo_open=True)

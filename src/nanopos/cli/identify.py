@@ -26,11 +26,6 @@ app = typer.Typer(no_args_is_help=False, invoke_without_command=True,
                   help="System identification: excitation, FRF estimation, transfer-function fitting.")
 
 
-class Twin(str, Enum):
-    single_axis = "single-axis"
-    xy = "xy"
-
-
 class Estimator(str, Enum):
     auto = "auto"
     h1 = "h1"
@@ -143,14 +138,58 @@ def _save_plot(fig, plot: Path, force: bool) -> None:
     save_figure_atomic(fig, plot, overwrite=True, dpi=110, bbox_inches="tight")
 
 
+MAX_PER_DECADE = 1000          # log bins per decade (the FRF has at most a few 1e5 lines)
+MAX_SEGMENT = 20_000_000       # samples: Welch segment / period (the twin's longest run)
+MAX_SKIP = 10_000              # transient periods
+SCALE_RANGE = (1e-15, 1e6)     # |--output-scale|: column unit to metres
+
+
+def _check_numbers(f_min, f_max, per_decade, nperseg, period_samples, skip_periods, fs, output_scale,
+                   bound_um, u_max, seed, nmp_pair) -> None:
+    """Refuse non-finite, degenerate or unbounded options of ``nanopos identify`` (one line each)."""
+    from nanopos import validate as V
+
+    V.positive("--f-min", f_min, "Hz", what="a frequency")
+    V.positive("--f-max", f_max, "Hz", what="a frequency")
+    if not f_min < f_max:
+        raise NanoposError(f"need 0 < --f-min < --f-max, got {f_min:g} and {f_max:g} Hz")
+    V.integer("--per-decade", per_decade, 0, MAX_PER_DECADE, "a number of bins per decade (0: off)")
+    if nperseg is not None:
+        V.integer("--nperseg", nperseg, 8, MAX_SEGMENT, "a Welch segment length in samples")
+    if period_samples is not None:
+        V.integer("--period-samples", period_samples, 2, MAX_SEGMENT, "a number of samples per period")
+    V.integer("--skip-periods", skip_periods, 0, MAX_SKIP, "a non-negative number of periods")
+    V.integer("--seed", seed, 0, 2**63 - 1, "a non-negative integer seed")
+    if fs is not None:
+        V.positive("--fs", fs, "Hz", 1e9, "a sample rate")
+    k = V.finite("--output-scale", output_scale)
+    if not SCALE_RANGE[0] <= abs(k) <= SCALE_RANGE[1]:
+        raise NanoposError(f"--output-scale must be a non-zero factor with {SCALE_RANGE[0]:g} <= |K| <= "
+                           f"{SCALE_RANGE[1]:g} (column unit to metres), got {k:g}")
+    V.positive("--bound-um", bound_um, "um", 1e4, "a displacement bound")
+    if u_max is not None:
+        V.positive("--u-max", u_max, "V", what="an input amplitude")
+    if nmp_pair is not None:
+        V.positive("--nmp-pair", nmp_pair, "rad/s", what="a zero location")
+
+
+def _dac_limit() -> tuple[float, str]:
+    """The +-DAC range [V] of the bundled parameter set ``twin`` and where it comes from."""
+    from nanopos import params
+
+    p = params.load("twin")["dac_range"]
+    return p.value, f"+-{p.value:g} V DAC range (parameter set 'twin', key dac_range: {p.source})"
+
+
 @app.callback(invoke_without_command=True)
 def identify(
     ctx: typer.Context,
     data: Path = typer.Option(None, "--data", metavar="FILE",
                               help="Recorded data: .csv (header row; '# fs = ...' line or a time column), "
                                    ".h5/.hdf5 or .mat, with input and output columns."),
-    on_twin: Twin = typer.Option(None, "--on-twin", help="Run a chirp experiment (§3.2.1) on the digital twin "
-                                                          "instead of reading data: single-axis or xy (Y axis)."),
+    on_twin: str = typer.Option(None, "--on-twin", metavar="single-axis|xy|SYSTEM.toml",
+                                help="Run a chirp experiment (§3.2.1) on the digital twin instead of reading data: "
+                                     "single-axis, xy (Y axis) or a system file (its last axis)."),
     input: str = typer.Option("u", "--input", metavar="NAME", help="Input column/dataset/variable (plant input, V)."),
     output: str = typer.Option("y", "--output", metavar="NAME", help="Output column (plant output, m; see --output-scale)."),
     reference: str = typer.Option(None, "--reference", metavar="NAME",
@@ -158,14 +197,16 @@ def identify(
                                        "three-point method P = H_ry/H_ru."),
     fs: float = typer.Option(None, "--fs", metavar="HZ", help="Sample rate [Hz] (overrides the file's)."),
     output_scale: float = typer.Option(1.0, "--output-scale", metavar="K",
-                                       help="Multiply the output column by K to get metres (1e-6 if it is in um)."),
+                                       help="Multiply the output column by K to get metres (1e-6 if it is in um); "
+                                            f"{SCALE_RANGE[0]:g} <= |K| <= {SCALE_RANGE[1]:g}."),
     estimator: Estimator = typer.Option(Estimator.auto, "--estimator",
                                         help="FRF estimator for --data: h1/h2 (Welch), periodic (needs "
                                              "--period-samples), three-point (needs --reference); auto picks."),
     period_samples: int = typer.Option(None, "--period-samples", metavar="N",
                                        help="Samples per period of a periodic excitation (periodic estimator)."),
     skip_periods: int = typer.Option(1, "--skip-periods", metavar="N", help="Transient periods to discard."),
-    nperseg: int = typer.Option(None, "--nperseg", metavar="N", help="Welch segment length (H1/H2)."),
+    nperseg: int = typer.Option(None, "--nperseg", metavar="N",
+                                help=f"Welch segment length (H1/H2), 8..{MAX_SEGMENT} samples."),
     orders: str = typer.Option(None, "--orders", metavar="NB/NA",
                                help="Numerator/denominator degree, e.g. 2/5 (twin default: 2/5 single-axis as "
                                     "Eq. 3.1, 9/11 xy as Eq. 5.2)."),
@@ -184,7 +225,7 @@ def identify(
     f_max: float = typer.Option(1000.0, "--f-max", metavar="HZ", help="Highest frequency used [Hz]."),
     per_decade: int = typer.Option(0, "--per-decade", metavar="N",
                                    help="Average the FRF into N log-spaced bins per decade before fitting: faster, "
-                                        "but biases poles by a few per cent (0: off, default)."),
+                                        f"but biases poles by a few per cent (0: off, default; at most {MAX_PER_DECADE})."),
     bound_um: float = typer.Option(10.0, "--bound-um", metavar="UM",
                                    help="Twin: keep the stage within this displacement (um) (§3.2.1: 10)."),
     u_max: float = typer.Option(None, "--u-max", metavar="V",
@@ -217,10 +258,8 @@ def identify(
     orders_t = parse_orders(orders)
     delay = parse_delay(delay_us)
     _check_outputs(out, plot, force)
-    if not (0 < f_min < f_max):
-        raise NanoposError(f"need 0 < --f-min < --f-max, got {f_min} and {f_max}")
-    if per_decade < 0:
-        raise NanoposError(f"--per-decade must be >= 0, got {per_decade}")
+    _check_numbers(f_min, f_max, per_decade, nperseg, period_samples, skip_periods, fs, output_scale,
+                   bound_um, u_max, seed, nmp_pair)
 
     from nanopos.identify import experiment as ex
     from nanopos.identify.fit import fit_report, fit_tf, fit_with_delay_search, nmp_pair as _nmp
@@ -237,8 +276,16 @@ def identify(
         if on_twin is not None:
             from nanopos.sim import identification as twin_ident
 
-            system = on_twin.value
-            setup = ex.twin_setup(system)
+            from nanopos.system import load_system
+
+            system = on_twin.replace("_", "-") if on_twin.replace("_", "-") in ex.TWIN_SYSTEMS else on_twin
+            thesis = system in ex.TWIN_SYSTEMS
+            if not thesis and not system.endswith(".toml"):
+                raise NanoposError(f"--on-twin must be single-axis, xy or a system .toml file, got '{on_twin}'")
+            setup = ex.twin_setup(system) if thesis else twin_ident.system_setup(system)
+            if closed_loop and not thesis:
+                raise NanoposError("--closed-loop on the twin is available for the thesis stages only; "
+                                   "identify a system file open loop")
             nb, na = orders_t or (setup["nb"], setup["na"])
             if periods is None:
                 periods = 10 if closed_loop else 4
@@ -248,10 +295,9 @@ def identify(
                 raise NanoposError("--period-s must be positive and finite and --periods at least 1")
             if delay != "estimate" and delay >= period_s:
                 raise NanoposError(f"--delay-us {delay_us} is not shorter than the chirp period ({period_s:g} s)")
-            from nanopos import params
             from nanopos.sim.twin import check_samples
 
-            rate = params.load("single_axis" if system == "single-axis" else "xy").value("loop_rate")
+            rate = load_system(system).rate_hz
             if f_max >= rate / 2:
                 raise NanoposError(f"--f-max {f_max:g} Hz must be below the twin's Nyquist frequency {rate / 2:g} Hz")
             check_samples((periods + 1) * period_s * rate, f"{periods + 1} periods of {period_s:g} s", rate)
@@ -265,7 +311,7 @@ def identify(
                                                       u_max=design.u_max, delay_s=delay, method=method.value)
                 what = "closed-loop multisine"
             else:
-                rig, rate = twin_ident.twin_rig(system, seed)
+                rig, rate = twin_ident.open_loop_rig(system, seed)
                 say("designing the chirp", 0.05)
                 res = ex.chirp_identification(rig, rate, nb, na, design,
                                               lambda f: np.abs(prior(2j * np.pi * np.asarray(f))), known, delay,
@@ -290,8 +336,6 @@ def identify(
             rec = read_recording(data, input, output, reference, fs)
             if delay != "estimate" and delay >= rec.n / rec.fs:
                 raise NanoposError(f"--delay-us {delay_us} is not shorter than the record ({rec.n / rec.fs:g} s)")
-            if not np.isfinite(output_scale) or output_scale == 0:
-                raise NanoposError(f"--output-scale must be a finite non-zero number, got {output_scale}")
             y = rec.y * output_scale
             est = estimator.value
             if est == "auto":
@@ -361,7 +405,8 @@ def excite(
                                         "UM micrometres (needs --prior)."),
     prior: str = typer.Option(None, "--prior", metavar="single-axis|xy|FILE.toml",
                               help="Prior model for amplitude scheduling: a thesis plant or a model TOML."),
-    u_max: float = typer.Option(1.0, "--u-max", metavar="V", help="Largest amplitude [V] (multisine: RMS)."),
+    u_max: float = typer.Option(1.0, "--u-max", metavar="V", help="Largest amplitude [V] (multisine: RMS); the "
+                                "peak must stay within the +-10 V DAC range (parameter set 'twin', dac_range)."),
     force: bool = typer.Option(False, "--force", help="Overwrite FILE."),
 ) -> None:
     """Write an excitation signal for a real rig: a periodic (optionally amplitude-scheduled) chirp or a
@@ -371,6 +416,14 @@ def excite(
 
     if out.suffix.lower() != ".csv":
         raise NanoposError(f"excite writes CSV; FILE must end in .csv, got '{out.name}'")
+    from nanopos import validate as V
+
+    dac, dac_note = _dac_limit()
+    V.positive("--u-max", u_max, "V", what="an amplitude")
+    if u_max > dac:
+        raise NanoposError(f"--u-max {u_max:g} V is above the {dac_note}")
+    if bound_um is not None:
+        V.positive("--bound-um", bound_um, "um", 1e4, "a displacement bound")
     if not (np.isfinite(fs) and fs > 0):
         raise NanoposError(f"--fs must be a positive sample rate [Hz], got {fs}")
     if not (np.isfinite(period_s) and period_s > 0) or periods < 1:
@@ -394,6 +447,10 @@ def excite(
     else:
         raise NanoposError(f"--kind must be chirp or multisine, got '{kind}'")
     u = exc.repeat_periods(u1, periods)
+    if float(np.max(np.abs(u))) > dac:
+        raise NanoposError(f"the {kind} peaks at {float(np.max(np.abs(u))):.4g} V (crest factor "
+                           f"{float(np.max(np.abs(u)) / u_max):.3g} times --u-max {u_max:g} V RMS), above the "
+                           f"{dac_note}; lower --u-max")
     write_signal_csv(out, {"t": np.arange(u.size) / fs, "u": u}, fs, overwrite=force)
     typer.echo(f"wrote {out}: {u.size} samples, {periods} periods of {n} (use --period-samples {n}), "
                f"peak {np.max(np.abs(u)):.4g} V")
@@ -426,12 +483,12 @@ def show(
     fit = FitResult(tf, delay, info.get("method", ""), tuple(info.get("orders", (0, 0))),
                     int(info.get("iterations", 0)), bool(info.get("converged", True)))
     summ = _summary(fit, info.get("quality", []))
-    if as_json:
-        emit_json(summ)
-        return
     keys = ("band_hz", "points", "median_rel_error", "max_rel_error", "rms_mag_error_db", "rms_phase_error_deg")
-    for band in summ["quality"]:
+    for band in summ["quality"]:     # checked in both modes: --json accepts what the text mode accepts
         missing = [k for k in keys if k not in band]
         if missing:
             raise NanoposError(f"{model}: [identify] quality band lacks {', '.join(missing)}")
+    if as_json:
+        emit_json(summ)
+        return
     _print_summary(summ, f"{model} [{name}]")

@@ -7,37 +7,47 @@ from pathlib import Path
 import numpy as np
 import typer
 
-from nanopos.cli.common import emit_json
+from nanopos.cli.common import SET_HELP, SYSTEM_HELP, emit_json, is_bundled, load_cli_system
 from nanopos.errors import NanoposError, require
 
 app = typer.Typer(no_args_is_help=True, help=__doc__,
                   context_settings={"help_option_names": ["-h", "--help"]})
 
-SYSTEMS = ("single_axis", "xy")
 LEARNING = ("phase-lead", "zpetc", "zmetc", "nmp-ignore", "shaped")
 
 
-def _loop(system: str, k: float):
+def _system(system: str | None, sets: list[str] | None):
+    """The system of ``--system`` (bundled name or file; default single-axis) with ``--set`` what-ifs."""
+    return load_cli_system(system, sets, "single-axis")
+
+
+def _loop(sysd, k: float):
+    """T(z) of the system's first axis at its loop rate, controller x ``k``."""
+    import math
+
     from nanopos.control.ilc import rig as R
 
-    require(system in SYSTEMS, f"--system must be one of {', '.join(SYSTEMS)}, got '{system}'")
-    return R.single_axis_loop(10_000.0, k)[0] if system == "single_axis" else R.xy_axis_loop(10_000.0, k)[0]
+    require(math.isfinite(k) and 0 < k <= 1e3, f"--loop-gain-factor must be a finite number in (0, 1000], got {k}")
+
+    return R.system_loop(sysd, 0, k)[0]
 
 
-def _filters(system: str, learning: str, gain: float, lead: int, q_order: int, q_cutoff_hz: float,
+def _filters(sysd, learning: str, gain: float, lead: int, q_order: int, q_cutoff_hz: float,
              k: float, design_k: float | None = None):
     from nanopos.control.ilc import filters as F
 
     require(learning in LEARNING, f"--learning must be one of {', '.join(LEARNING)}, got '{learning}'")
+    fs = sysd.rate_hz
     if learning == "phase-lead":
-        L = F.phase_lead(gain, lead)
+        L = F.phase_lead(gain, lead, fs)
     elif learning == "shaped":
-        L = F.shaped_gain(gain, gain / 4, 50.0, lead)
+        L = F.shaped_gain(gain, gain / 4, 50.0, lead, fs)
     else:
         inv = {"zpetc": F.zpetc, "zmetc": F.zmetc, "nmp-ignore": F.nmp_ignore}[learning]
-        L = inv(_loop(system, k if design_k is None else design_k), gain)
+        L = inv(_loop(sysd, k if design_k is None else design_k), gain)
     require(q_cutoff_hz >= 0, f"--q-cutoff-hz must be >= 0 (0 for Q = 1), got {q_cutoff_hz}")
-    Q = None if q_cutoff_hz == 0 else F.butterworth_q(q_order, q_cutoff_hz)
+    require(q_cutoff_hz < fs / 2, f"--q-cutoff-hz must be below the Nyquist frequency {fs / 2:g} Hz, got {q_cutoff_hz}")
+    Q = None if q_cutoff_hz == 0 else F.butterworth_q(q_order, q_cutoff_hz, fs)
     return L, Q
 
 
@@ -64,10 +74,11 @@ def _save_plot(fig, plot: Path) -> None:
 
 @app.command("analyze")
 def analyze(
-    system: str = typer.Option("single_axis", help="single_axis (Eqs. 3.1-3.2) or xy (Eqs. 5.2-5.3, one axis)."),
+    system: str = typer.Option("single-axis", help=SYSTEM_HELP + " single-axis: Eqs. 3.1-3.2; xy: Eqs. 5.2-5.3 (one axis)."),
+    sets: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE", help=SET_HELP),
     learning: str = typer.Option("phase-lead", help="Learning filter: phase-lead (λz^γ), zpetc, zmetc, nmp-ignore, shaped."),
     gain: float = typer.Option(0.5, help="Learning gain λ [-]."),
-    lead: int = typer.Option(6, help="Phase lead γ \\[samples at 10 kHz] (phase-lead, shaped)."),
+    lead: int = typer.Option(6, help="Phase lead γ \\[samples at the loop rate] (phase-lead, shaped)."),
     q_order: int = typer.Option(7, help="Butterworth order of the zero-phase Q filter."),
     q_cutoff_hz: float = typer.Option(400.0, help="Q cutoff [Hz]; 0 for Q = 1."),
     loop_gain_factor: float = typer.Option(1.0, help="Scale the printed controller by this factor [-]."),
@@ -76,26 +87,24 @@ def analyze(
     force: bool = typer.Option(False, "--force", help="Overwrite an existing --plot file."),
     json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
 ) -> None:
-    """Monotonic-convergence criterion max|Q(1-LT)| (Eq. 3.10) on the sampled loop at 10 kHz.
+    """Monotonic-convergence criterion max|Q(1-LT)| (Eq. 3.10) on the sampled loop at the system's rate.
 
     Example: nanopos ilc analyze --gain 0.5 --lead 6 --q-order 7 --q-cutoff-hz 400
     """
     from nanopos.control.ilc import analysis as A
 
     _check_plot(plot, force)
-    T = _loop(system, loop_gain_factor)
-    L, Q = _filters(system, learning, gain, lead, q_order, q_cutoff_hz, loop_gain_factor)
+    sysd = _system(system, sets)
+    T = _loop(sysd, loop_gain_factor)
+    L, Q = _filters(sysd, learning, gain, lead, q_order, q_cutoff_hz, loop_gain_factor)
     c = A.convergence_criterion(T, L, Q)
-    out = {"system": system, "learning": L.name, "q": "1" if Q is None else Q.name,
+    out = {"system": sysd.name, "loop_rate_hz": sysd.rate_hz, "learning": L.name, "q": "1" if Q is None else Q.name,
            "loop_gain_factor": loop_gain_factor, "max_criterion": c.max_value, "f_at_max_hz": c.f_at_max_hz,
            "exceeds_one_from_hz": c.exit_hz, "monotonic": c.monotonic}
     if robustness:
         from nanopos.control.ilc import rig as R
 
-        set_name, p, cname = ("single_axis", "P", "C") if system == "single_axis" else ("xy", "Gyy", "Cyy")
-        loop = loop_gain_factor * (R.sampled(R.factored_ss(set_name, p), 1e4, "zoh")
-                                   * R.sampled(R.factored_ss(set_name, cname), 1e4, "tustin"))
-        rob = A.gain_robustness(loop, L, Q)
+        rob = A.gain_robustness(R.sampled_loop_gain(sysd, 0, loop_gain_factor), L, Q)
         out.update({"gain_factor_min": rob.lower_factor, "gain_factor_max": rob.upper_factor,
                     "symmetric_variation_pct": rob.symmetric_pct})
     if plot is not None:
@@ -126,7 +135,8 @@ def analyze(
 
 @app.command("run")
 def run(
-    system: str = typer.Option("single_axis", help="single_axis or xy."),
+    system: str = typer.Option("single-axis", help=SYSTEM_HELP),
+    sets: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE", help=SET_HELP),
     backend: str = typer.Option("twin", help="twin (nanopos.sim, nonlinear + noise) or linear (sampled P, C, F)."),
     waveform: str = typer.Option("sine", help="sine, triangle (band-limited, §3.5.2; single_axis) or circle (xy)."),
     amplitude_mm: float = typer.Option(4.0, help="Sine/triangle amplitude \\[mm] (xy sine: Y axis)."),
@@ -159,54 +169,63 @@ def run(
     from nanopos.control.ilc.runner import IlcRun
     from nanopos.sim.ilc_experiments import make_rig
 
-    require(system in SYSTEMS, f"--system must be one of {', '.join(SYSTEMS)}")
     import math
 
     for name, v in (("--amplitude-mm", amplitude_mm), ("--frequency-hz", frequency_hz), ("--diameter-mm", diameter_mm)):
         require(math.isfinite(v) and v > 0, f"{name} must be a positive finite number, got {v}")
     require(math.isfinite(input_limit_mm) and input_limit_mm >= 0,
             f"--input-limit-mm must be >= 0 [mm] (0 for no limit), got {input_limit_mm}")
+    require(math.isfinite(loop_gain_factor) and 0 < loop_gain_factor <= 1e3,
+            f"--loop-gain-factor must be a finite number in (0, 1000], got {loop_gain_factor}")
     require(diverge_after >= 0, f"--diverge-after must be >= 0 (0 for never), got {diverge_after}")
     require(seed >= 0, f"--seed must be a non-negative integer, got {seed}")
     require(not (resume and log is None), "--resume needs --log")
     from nanopos.sim.twin import check_samples
 
-    check_samples(10_000.0 / frequency_hz, f"one period at {frequency_hz:g} Hz", 10_000.0)
+    sysd = _system(system, sets)
+    fs = sysd.rate_hz
+    check_samples(fs / frequency_hz, f"one period at {frequency_hz:g} Hz", fs)
     _check_plot(plot, force)
-    fs = 10_000.0
-    if system == "single_axis":
-        require(waveform in ("sine", "triangle"), "single_axis waveforms: sine, triangle")
-        if waveform == "sine":
-            ref = X.sine_reference(amplitude_mm * 1e-3, frequency_hz, fs)
-        else:
-            ref = W.band_limited_triangle(frequency_hz, amplitude_mm * 0.5e-3, None, amplitude_mm * 1e-3, fs).x
+    if log is not None and plot is not None and log.resolve() == plot.resolve():
+        raise NanoposError("--log and --plot name the same file; give two different paths")
+    thesis_sa = is_bundled(system) and sysd.name == "single-axis"
+    two = sysd.n_axes == 2
+    if not two:
+        require(waveform in ("sine", "triangle"), f"waveforms for a one-axis system: sine, triangle; got '{waveform}'")
+        ref = (X.sine_reference(amplitude_mm * 1e-3, frequency_hz, fs) if waveform == "sine"
+               else W.band_limited_triangle(frequency_hz, amplitude_mm * 0.5e-3, None, amplitude_mm * 1e-3, fs).x)
     else:
-        require(waveform in ("sine", "circle"), "xy waveforms: sine (Y axis), circle")
+        require(waveform in ("sine", "circle"), f"waveforms for a two-axis system: sine (Y axis), circle; got '{waveform}'")
         ref = (X.xy_sine_reference(amplitude_mm * 1e-3, frequency_hz, fs) if waveform == "sine"
                else W.circle(diameter_mm * 1e-3, frequency_hz, fs))
-    learning = learning or ("phase-lead" if system == "single_axis" else "zpetc")
-    q_cut = q_cutoff_hz or (400.0 if system == "single_axis" else 200.0)
-    L, Q = _filters(system, learning, gain, lead, q_order, q_cut, loop_gain_factor)
+    learning = learning or ("phase-lead" if thesis_sa else "zpetc")
+    q_cut = q_cutoff_hz or (400.0 if thesis_sa else 200.0)
+    L, Q = _filters(sysd, learning, gain, lead, q_order, q_cut, loop_gain_factor)
     from nanopos.control.ilc.filters import unity_q
 
-    Q = Q or unity_q()
+    Q = Q or unity_q(fs)
     if law == "classical":
         base = U.ClassicalIlc(L, Q)
     elif law == "three-buffer":
         base = U.ThreeBufferIlc(L, Q)
     elif law == "norm-optimal":
-        base = U.NormOptimalIlc(_loop(system, loop_gain_factor), fs, 0.0, 1.0)   # model: the loop run
+        base = U.NormOptimalIlc(_loop(sysd, loop_gain_factor), fs, 0.0, 1.0)   # model: the loop run
     elif law == "ccilc":
-        require(system == "xy", "ccilc is for the xy system")
+        require(two, "ccilc is for two-axis systems (xy)")
         base = None
     else:
         raise NanoposError(f"--law must be classical, three-buffer, norm-optimal or ccilc, got '{law}'")
-    if system == "xy":
+    if two:
         ilc_law = (U.CrossCoupledIlc([U.ClassicalIlc(L, Q), U.ClassicalIlc(L, Q)], ref, 1.0) if law == "ccilc"
                    else U.PerAxisIlc([base, base]))
     else:
         ilc_law = base
-    rig = make_rig(system, backend, seed, loop_gain_factor, on_limit="raise")
+    if is_bundled(system) and not sets:
+        rig = make_rig(sysd.name, backend, seed, loop_gain_factor, on_limit="raise")
+    else:
+        from nanopos.sim.ilc_experiments import system_rig
+
+        rig = system_rig(sysd, backend, seed, loop_gain_factor, on_limit="raise")
     kw = dict(input_limit=input_limit_mm * 1e-3 if input_limit_mm > 0 else None,
               diverge_after=diverge_after if diverge_after > 0 else None)
     if resume:
@@ -216,7 +235,8 @@ def run(
                         fade_in=True, **kw)
     res = runner.run()
     rms_nm = (res.rms_error * 1e9).tolist()
-    out = {"system": system, "backend": backend, "waveform": waveform, "iterations": res.iterations,
+    out = {"system": sysd.name, "loop_rate_hz": fs, "backend": backend, "waveform": waveform,
+           "amplitude_mm": amplitude_mm, "frequency_hz": frequency_hz, "iterations": res.iterations,
            "stop_reason": res.stop_reason, "message": res.message, "rms_error_nm": rms_nm,
            "initial_rms_nm": rms_nm[0] if rms_nm else None, "final_rms_nm": rms_nm[-1] if rms_nm else None}
     if waveform == "circle" and res.iterations:
@@ -277,3 +297,31 @@ def update(
         note = "" if rec.fs_hz is not None else " (no sample rate in the file: config's assumed)"
         typer.echo(f"read {u_next.size} samples from {rec.source}{note}; error RMS {summary['error_rms_m'] * 1e9:.2f} nm")
         typer.echo(f"wrote {path} (u_next RMS {summary['u_next_rms_m'] * 1e9:.2f} nm)")
+
+
+@app.command("config")
+def config(
+    template: bool = typer.Option(False, "--template", help="Write an annotated configuration to start from."),
+    out: Path = typer.Option(Path("ilc.toml"), "--out", help="Where to write it (.toml)."),
+    system: str = typer.Option("single-axis", help=SYSTEM_HELP + " Sets fs_hz and learning.loop."),
+    frequency_hz: float = typer.Option(2.0, help="Reference frequency [Hz]: one period is one iteration."),
+    force: bool = typer.Option(False, "--force", help="Overwrite an existing --out."),
+) -> None:
+    """Write an ILC configuration template for `nanopos ilc update` (edit it for your rig).
+
+    Example: nanopos ilc config --template --out ilc.toml --system my_stage.toml
+    """
+    import math
+
+    from nanopos.control.ilc.io import config_template
+    from nanopos.fileio import write_text_atomic
+
+    require(template, "nothing to do: pass --template to write a configuration template")
+    require(out.suffix == ".toml", f"--out must name a .toml file, got '{out}'")
+    require(math.isfinite(frequency_hz) and frequency_hz > 0, f"--frequency-hz must be positive [Hz], got {frequency_hz}")
+    sysd = _system(system, None)
+    n = int(round(sysd.rate_hz / frequency_hz))
+    require(8 <= n <= 20_000_000, f"one period at {frequency_hz:g} Hz is {n} samples; allowed 8..2e7")
+    loop = sysd.name if is_bundled(system) else str(Path(system).resolve())
+    path = write_text_atomic(out, config_template(loop, sysd.rate_hz, n), overwrite=force)
+    typer.echo(f"wrote {path} ({sysd.name}: fs_hz = {sysd.rate_hz:g}, n_samples = {n})")

@@ -31,8 +31,8 @@ _GROUPS = {
     "design": "Chapter II design tools: MMA, trade-off, bearing, wire, thermal.",
     "flexure": "Chapter IV flexure mechanism dynamics: modes, zeros, Bode, Monte Carlo, NMP check.",
     "identify": "System identification: excitation, FRF estimation, transfer-function fitting.",
-    "simulate": "Run experiments on the digital twin (single-axis, XY).",
-    "ilc": "Iterative learning control: analysis, runs, offline updates for real rigs.",
+    "simulate": "Run experiments on the digital twin (single-axis, xy, or --system FILE).",
+    "ilc": "Iterative learning control: analysis, runs, offline updates for real rigs, config templates.",
 }
 
 
@@ -51,6 +51,10 @@ def _root(version: bool = typer.Option(False, "--version", callback=_version, is
 from nanopos.cli import reproduce as _reproduce  # noqa: E402
 
 app.command("reproduce")(_reproduce.reproduce)
+
+from nanopos.cli import init as _init  # noqa: E402
+
+app.command("init")(_init.init)
 
 for _name, _help in _GROUPS.items():
     try:

@@ -10,11 +10,24 @@ from pathlib import Path
 
 import typer
 
-from nanopos.cli.common import emit_json
+from nanopos.cli.common import SET_HELP, SYSTEM_HELP, emit_json, is_bundled, load_cli_system
 from nanopos.errors import NanoposError
 
 app = typer.Typer(no_args_is_help=True, context_settings={"help_option_names": ["-h", "--help"]},
-                  help="Run experiments on the digital twin (10 kHz sampled loop, thesis parameters).")
+                  help="Run experiments on the digital twin: `simulate single-axis|xy EXP` (thesis stages) or "
+                       "`simulate --system FILE EXP` (any stage).")
+
+
+@app.callback()
+def _group(ctx: typer.Context,
+           system: str = typer.Option(None, "--system", metavar="FILE|NAME", help=SYSTEM_HELP),
+           sets: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE", help=SET_HELP)) -> None:
+    """Run experiments on the digital twin of a thesis stage or of a system file."""
+    ctx.obj = {"system": system, "sets": sets or []}
+
+
+def _opts(ctx: typer.Context) -> dict:
+    return ctx.obj if isinstance(ctx.obj, dict) else {"system": None, "sets": []}
 
 SINGLE = ("hold", "step", "sine", "triangle", "chirp")
 XY = ("hold", "step", "sine", "circle", "chirp")
@@ -162,6 +175,7 @@ _OPT = dict(
 
 @app.command("single-axis")
 def single_axis(
+    ctx: typer.Context,
     experiment: str = typer.Argument(..., help=f"One of: {', '.join(SINGLE)}."),
     amplitude: float = _OPT["amplitude"], frequency: float = _OPT["frequency"], periods: int = _OPT["periods"],
     duration: float = _OPT["duration"], size: float = _OPT["size"], steps: int = _OPT["steps"],
@@ -184,8 +198,13 @@ def single_axis(
     exp = _experiment(experiment, SINGLE, amplitude, frequency, periods, duration, size, steps, None, dwell)
     log = None if no_log else (log or Path(f"sim-single-axis-{experiment}.h5"))
     _check_outputs(log, plot, force)
+    o = _opts(ctx)
+    if not is_bundled(o["system"]):
+        raise NanoposError("`simulate single-axis` runs the thesis stage; for a system file use "
+                           "`nanopos simulate --system FILE EXPERIMENT`")
     twin = SingleAxisTwin(seed=seed, fidelity=fidelity, eddy=eddy, mma=mma, noise=not no_noise, feedforward=feedforward,
-                          delay=delay, thd=thd, on_limit=on_limit)
+                          delay=delay, thd=thd, on_limit=on_limit,
+                          system=load_cli_system(None, o["sets"], "single-axis"))
     result = _run(exp, twin)
     attrs = {"twin": "single-axis", "fidelity": fidelity, "seed": seed, "feedforward": feedforward,
              "eddy": eddy, "mma": mma, "noise": not no_noise, "delay": delay}
@@ -194,6 +213,7 @@ def single_axis(
 
 @app.command("xy")
 def xy(
+    ctx: typer.Context,
     experiment: str = typer.Argument(..., help=f"One of: {', '.join(XY)}."),
     amplitude: float = typer.Option(1e-3, "--amplitude", help="Amplitude \\[m] of a Y sine or chirp amplitude \\[V]."),
     frequency: float = typer.Option(1.0, "--frequency", help="Frequency \\[Hz] of sine/circle."),
@@ -216,8 +236,66 @@ def xy(
     exp = _experiment(experiment, XY, amplitude, frequency, periods, duration, size, steps, diameter, dwell)
     log = None if no_log else (log or Path(f"sim-xy-{experiment}.h5"))
     _check_outputs(log, plot, force)
-    twin = XYTwin(seed=seed, fidelity=fidelity, noise=not no_noise, delay=delay, coupling=coupling, on_limit=on_limit)
+    o = _opts(ctx)
+    if not is_bundled(o["system"]):
+        raise NanoposError("`simulate xy` runs the thesis stage; for a system file use "
+                           "`nanopos simulate --system FILE EXPERIMENT`")
+    twin = XYTwin(seed=seed, fidelity=fidelity, noise=not no_noise, delay=delay, coupling=coupling, on_limit=on_limit,
+                  system=load_cli_system(None, o["sets"], "xy"))
     result = _run(exp, twin)
     attrs = {"twin": "xy", "fidelity": fidelity, "seed": seed, "noise": not no_noise, "delay": delay,
              "coupling": twin.plant.info["coupling"]}
     _finish(result, "xy", attrs, log, force, as_json, plot)
+
+
+_GENERIC = ("hold", "step", "sine", "triangle", "circle", "chirp")
+
+
+def _system_experiment(ctx: typer.Context, name: str, amplitude: float, frequency: float, periods: int,
+                       duration: float | None, size: float, steps: int, dwell: float, diameter: float, seed: int,
+                       plant: str, no_noise: bool, on_limit: str, log: Path | None, no_log: bool, force: bool,
+                       as_json: bool, plot: Path | None) -> None:
+    """Run experiment ``name`` on the twin of the ``--system`` file (any stage)."""
+    from nanopos.sim.twin import StageTwin
+
+    o = _opts(ctx)
+    if o["system"] is None:
+        raise NanoposError(f"`simulate {name}` needs --system FILE before it (or use `simulate single-axis|xy {name}`)")
+    sysd = load_cli_system(o["system"], o["sets"], "single-axis")
+    allowed = XY if sysd.n_axes == 2 else SINGLE
+    exp = _experiment(name, allowed, amplitude, frequency, periods, duration, size, steps, diameter, dwell)
+    log = None if no_log else (log or Path(f"sim-{sysd.name}-{name}.h5"))
+    _check_outputs(log, plot, force)
+    twin = StageTwin(sysd, seed=seed, plant=plant, noise=not no_noise, on_limit=on_limit)
+    result = _run(exp, twin)
+    attrs = {"twin": "system", "system": sysd.name, "system_file": sysd.path, "plant": plant, "seed": seed,
+             "noise": not no_noise, "overrides": ";".join(o["sets"])}
+    _finish(result, sysd.name, attrs, log, force, as_json, plot)
+
+
+def _make_generic(name: str):
+    def command(
+        ctx: typer.Context,
+        amplitude: float = typer.Option(1e-3, "--amplitude", help="Amplitude \\[m] (sine/triangle) or chirp amplitude \\[V]."),
+        frequency: float = typer.Option(1.0, "--frequency", help="Frequency \\[Hz] of sine/triangle/circle."),
+        periods: int = _OPT["periods"], duration: float = _OPT["duration"],
+        size: float = typer.Option(1e-4, "--size", help="Step size \\[m]."),
+        steps: int = _OPT["steps"], dwell: float = _OPT["dwell"],
+        diameter: float = typer.Option(1e-3, "--diameter", help="Circle diameter \\[m] (two-axis systems)."),
+        seed: int = _OPT["seed"],
+        plant: str = typer.Option("auto", "--plant", help="auto (identified model where the system gives one, "
+                                                          "else physics), physics or identified."),
+        no_noise: bool = _OPT["no_noise"], on_limit: str = _OPT["on_limit"], log: Path = _OPT["log"],
+        no_log: bool = _OPT["no_log"], force: bool = _OPT["force"], as_json: bool = _OPT["as_json"],
+        plot: Path = _OPT["plot"],
+    ) -> None:
+        _system_experiment(ctx, name, amplitude, frequency, periods, duration, size, steps, dwell, diameter, seed,
+                           plant, no_noise, on_limit, log, no_log, force, as_json, plot)
+
+    command.__doc__ = (f"'{name}' on the twin of the --system file.\n\n"
+                       f"Example: nanopos simulate --system my_stage.toml {name} --json")
+    return command
+
+
+for _name in _GENERIC:
+    app.command(_name)(_make_generic(_name))

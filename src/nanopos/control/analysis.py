@@ -1,28 +1,45 @@
 """Loop analysis of SISO feedback loops (Chapter III §3.3, Chapter V §5.2).
 
-All functions take python-control LTI objects (continuous or discrete) and return plain
-numbers or arrays; frequencies are in hertz at this API's edge because that is how the
-thesis quotes them (names end in ``_hz``), angles in degrees (``_deg``), gains in dB
-(``_db``).  Crossing frequencies are found on a dense logarithmic grid and refined with
-Brent's method, so lightly damped pole/zero pairs (which produce several crossings) are
-all found; functions that return "the" crossing say which one they pick.
+All functions take python-control LTI objects (continuous, discrete or frequency
+response data) and return plain numbers or arrays; frequencies are in hertz at this API's
+edge because that is how the thesis quotes them (names end in ``_hz``), angles in degrees
+(``_deg``), gains in dB (``_db``).
+
+Margins are defined as python-control's ``stability_margins`` and MATLAB's ``allmargin``
+define them: every gain and phase crossover is listed, the reported gain margin is the one
+nearest to instability (smallest magnitude in dB) and the upper (gain increase) and lower (gain
+reduction) margins are given separately; the real-axis points ω = 0 and ω → ∞ (the
+Nyquist frequency for discrete loops) are checked exactly; a margin without a crossing
+is inf.  Crossings are found on a logarithmic grid that adapts to the loop's poles and
+zeros (:func:`default_grid`) and refined with Brent's method, so lightly damped
+pole/zero pairs (which produce several crossings) are all found.
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import control
 import numpy as np
-from scipy.optimize import brentq
+import scipy.linalg
+from scipy.optimize import brentq, minimize_scalar
 
 from nanopos.errors import NanoposError
 
-DEFAULT_F_MIN_HZ = 1e-2
+DEFAULT_F_MIN_HZ = 1e-2  # grid span for systems with no nonzero pole or zero to place it by
 DEFAULT_F_MAX_HZ = 5e3
+POINTS_PER_DECADE = 5000
+MIN_GRID_POINTS = 4000
+MAX_GRID_POINTS = 200_000
+_INF_GAIN = 1e12  # |L(0)| above this is read as a pole at the origin (240 dB)
 
 
 # --------------------------------------------------------------------------- basics
+def _is_frd(sys) -> bool:
+    return isinstance(sys, control.FrequencyResponseData)
+
+
 def _check_siso(sys, name: str = "system") -> None:
     if not isinstance(sys, control.LTI):
         raise NanoposError(f"{name} must be a python-control LTI system, got {type(sys).__name__}")
@@ -30,38 +47,207 @@ def _check_siso(sys, name: str = "system") -> None:
         raise NanoposError(f"{name} must be SISO, got {sys.noutputs}x{sys.ninputs}")
 
 
-def freqresp(sys, f_hz) -> np.ndarray:
-    """Complex frequency response of a SISO LTI system at ``f_hz`` [Hz].
+def nyquist_hz(sys) -> float | None:
+    """Nyquist frequency 1/(2·dt) [Hz] of a discrete system, None for a continuous one."""
+    if not _is_frd(sys) and control.isdtime(sys, strict=True):
+        return 0.5 / float(sys.dt)
+    return None
 
-    Continuous systems are evaluated at s = j2πf, discrete ones at z = exp(j2πf·dt).
+
+def _ss_response(sys, x: np.ndarray) -> np.ndarray:
+    """C(xI - A)^-1 B + D at the points ``x`` (batched LAPACK solves, in chunks)."""
+    A, B = np.asarray(sys.A, float), np.asarray(sys.B, float)
+    C, D = np.asarray(sys.C, float), float(np.asarray(sys.D)[0, 0])
+    n = A.shape[0]
+    out = np.empty(x.size, complex)
+    chunk = max(1, 2**21 // (n * n))
+    for i in range(0, x.size, chunk):
+        xs = x[i:i + chunk]
+        try:
+            sol = np.linalg.solve(xs[:, None, None] * np.eye(n) - A, np.broadcast_to(B, (xs.size, n, 1)))
+            out[i:i + chunk] = (C @ sol)[:, 0, 0] + D
+        except np.linalg.LinAlgError:  # a point on a pole: let python-control return inf there
+            with np.errstate(all="ignore"):
+                out[i:i + chunk] = np.asarray(sys(xs, warn_infinite=False), complex).reshape(-1)
+    return out
+
+
+def freqresp(sys, f_hz) -> np.ndarray:
+    """Complex frequency response of a SISO system at ``f_hz`` [Hz].
+
+    Parameters
+    ----------
+    sys : control.LTI
+        Continuous (evaluated at s = j2πf), discrete (z = exp(j2πf·dt)) or frequency
+        response data (interpolated if it was made with ``smooth=True``).
+    f_hz : float or array_like
+        Frequencies [Hz].
+
+    Returns
+    -------
+    numpy.ndarray
+        Complex response, same shape as ``f_hz``; inf at a pole.
     """
     f = np.asarray(f_hz, dtype=float)
-    w = 2 * np.pi * f
+    w = (2 * np.pi * f).reshape(-1)
+    if _is_frd(sys):
+        return np.asarray(sys(1j * w), dtype=complex).reshape(f.shape)
+    x = np.exp(1j * w * sys.dt) if control.isdtime(sys, strict=True) else 1j * w
+    if isinstance(sys, control.StateSpace) and sys.nstates > 1:
+        return _ss_response(sys, x).reshape(f.shape)
+    with np.errstate(all="ignore"):
+        return np.asarray(sys(x, warn_infinite=False), dtype=complex).reshape(f.shape)
+
+
+def _dc_value(sys) -> complex:
+    """sys at ω = 0 (s = 0 or z = 1); complex inf for a pole at the origin."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        v = complex(freqresp(sys, 0.0))
+    return v if np.isfinite(v) and abs(v) < _INF_GAIN else complex(np.inf)
+
+
+def _high_frequency_value(sys) -> complex:
+    """lim sys(s) for s → ∞ of a continuous system (D of a state space)."""
+    if isinstance(sys, control.StateSpace):
+        return complex(np.asarray(sys.D)[0, 0])
+    num = np.trim_zeros(np.atleast_1d(np.asarray(sys.num[0][0], float)), "f")
+    den = np.trim_zeros(np.atleast_1d(np.asarray(sys.den[0][0], float)), "f")
+    if num.size == 0 or num.size < den.size:
+        return 0j
+    return complex(num[0] / den[0]) if num.size == den.size else complex(np.inf)
+
+
+# --------------------------------------------------------------------------- frequency grid
+def _pz_frequencies_hz(sys) -> np.ndarray:
+    """Nonzero |pole| and |zero| frequencies [Hz]; discrete ones of s = ln(z)/dt."""
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore")
+        roots = np.concatenate([np.atleast_1d(sys.poles()), np.atleast_1d(sys.zeros())]).astype(complex)
+    roots = roots[np.isfinite(roots)]
     if control.isdtime(sys, strict=True):
-        x = np.exp(1j * w * sys.dt)
+        roots = np.log(roots[np.abs(roots) > 1e-12]) / sys.dt
+    mag = np.abs(roots) / (2 * np.pi)
+    return mag[mag > 1e-9 * mag.max()] if mag.size else mag
+
+
+def _extend_to_crossover(sys, f_end: float, direction: int) -> float:
+    """Move a grid end outwards (direction -1: down, +1: up) past an asymptotic 0 dB crossing.
+
+    Beyond the last pole/zero |L| follows f^k; if it reaches 0 dB further out, the end is
+    moved to a decade beyond that crossing.
+    """
+    f_far = f_end * 10.0**direction
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore")
+        m_end, m_far = np.abs(freqresp(sys, np.array([f_end, f_far])))
+    if not (np.isfinite(m_end) and np.isfinite(m_far) and m_end > 0 and m_far > 0):
+        return f_end
+    slope = (np.log10(m_far) - np.log10(m_end)) * direction  # |L| ∝ f^slope
+    if abs(slope) < 0.5:
+        return f_end
+    log_fx = np.log10(f_far) - np.log10(m_far) / slope
+    if direction * (log_fx - np.log10(f_end)) <= 0:
+        return f_end
+    return float(10.0 ** (log_fx + direction))
+
+
+def frequency_span_hz(sys) -> tuple[float, float]:
+    """Span (f_lo, f_hi) [Hz] of :func:`default_grid` for ``sys``.
+
+    From a decade below the smallest nonzero |pole| or |zero| to a decade above the
+    largest (discrete systems: of s = ln(z)/dt, and up to the Nyquist frequency), widened
+    where the asymptotes of |sys| reach 0 dB outside it (integrators, high gain).  Systems
+    without a nonzero pole or zero start from DEFAULT_F_MIN_HZ..DEFAULT_F_MAX_HZ; frequency
+    response data use their own frequencies.
+    """
+    if _is_frd(sys):
+        w = np.asarray(sys.omega, float)
+        return float(w.min() / (2 * np.pi)), float(w.max() / (2 * np.pi))
+    feats = _pz_frequencies_hz(sys)
+    lo, hi = (feats.min() / 10, feats.max() * 10) if feats.size else (DEFAULT_F_MIN_HZ, DEFAULT_F_MAX_HZ)
+    nyq = nyquist_hz(sys)
+    if nyq is not None:
+        hi = nyq
+        lo = min(lo, nyq / 1e3)
     else:
-        x = 1j * w
-    return np.asarray(sys(x), dtype=complex).reshape(f.shape)
+        hi = _extend_to_crossover(sys, hi, +1)
+    lo = _extend_to_crossover(sys, lo, -1)
+    return float(lo), float(hi)
 
 
-def default_grid(sys=None, n: int = 40000, f_min_hz: float = DEFAULT_F_MIN_HZ,
-                 f_max_hz: float = DEFAULT_F_MAX_HZ) -> np.ndarray:
-    """Logarithmic frequency grid [Hz]; capped below Nyquist for discrete systems."""
-    if sys is not None and control.isdtime(sys, strict=True):
-        f_max_hz = min(f_max_hz, 0.4999 / sys.dt)
-    return np.logspace(np.log10(f_min_hz), np.log10(f_max_hz), n)
+def default_grid(sys=None, n: int | None = None, f_min_hz: float | None = None,
+                 f_max_hz: float | None = None) -> np.ndarray:
+    """Logarithmic frequency grid [Hz] for ``sys``.
+
+    Parameters
+    ----------
+    sys : control.LTI, optional
+        System the grid adapts to (see :func:`frequency_span_hz`); None gives
+        DEFAULT_F_MIN_HZ..DEFAULT_F_MAX_HZ.  For discrete systems the grid stops just
+        below the Nyquist frequency (which the margin functions evaluate exactly).
+    n : int, optional
+        Number of points; default POINTS_PER_DECADE per decade (MIN_GRID_POINTS to
+        MAX_GRID_POINTS).
+    f_min_hz, f_max_hz : float, optional
+        Override the span's ends.
+
+    Returns
+    -------
+    numpy.ndarray
+        Increasing frequencies [Hz]; for frequency response data without overrides,
+        the data's own frequencies.
+    """
+    if sys is not None and _is_frd(sys) and f_min_hz is None and f_max_hz is None and n is None:
+        return np.sort(np.asarray(sys.omega, float)) / (2 * np.pi)
+    lo, hi = (DEFAULT_F_MIN_HZ, DEFAULT_F_MAX_HZ) if sys is None else frequency_span_hz(sys)
+    lo = lo if f_min_hz is None else float(f_min_hz)
+    hi = hi if f_max_hz is None else float(f_max_hz)
+    nyq = None if sys is None else nyquist_hz(sys)
+    if nyq is not None:
+        hi = min(hi, nyq * (1 - 1e-6))
+    if not (0 < lo < hi):
+        raise NanoposError(f"need 0 < f_min < f_max for a frequency grid, got {lo} Hz, {hi} Hz")
+    if n is None:
+        n = int(np.clip(POINTS_PER_DECADE * np.log10(hi / lo), MIN_GRID_POINTS, MAX_GRID_POINTS))
+    return np.logspace(np.log10(lo), np.log10(hi), int(n))
 
 
-def _refine(fun, f_grid: np.ndarray, idx: np.ndarray) -> np.ndarray:
-    """Refine sign changes of ``fun`` between f_grid[i] and f_grid[i+1] (Brent, in log f)."""
+def _grid(sys, f_hz) -> np.ndarray:
+    return default_grid(sys) if f_hz is None else np.asarray(f_hz, float)
+
+
+def _refine(fun, f_grid: np.ndarray, brackets) -> np.ndarray:
+    """Refine the sign change of ``fun`` in each bracket (f_grid[a], f_grid[b]) (Brent, in log f)."""
     out = []
-    for i in idx:
-        a, b = np.log(f_grid[i]), np.log(f_grid[i + 1])
+    for a, b in brackets:
+        la, lb = np.log(f_grid[a]), np.log(f_grid[b])
         try:
-            out.append(np.exp(brentq(lambda lf: fun(np.exp(lf)), a, b, xtol=1e-12)))
+            out.append(np.exp(brentq(lambda lf: fun(np.exp(lf)), la, lb, xtol=1e-12)))
         except ValueError:
-            out.append(np.sqrt(f_grid[i] * f_grid[i + 1]))
-    return np.array(out)
+            out.append(np.sqrt(f_grid[a] * f_grid[b]))
+    return np.array(out, dtype=float)
+
+
+def _sign_changes(v: np.ndarray, direction: str = "both") -> list[tuple[int, int]]:
+    """Brackets (a, b) of grid indices across which ``v`` changes sign.
+
+    "both": between consecutive nonzero values of opposite sign (exact zeros, e.g. a
+    response that stays on the real axis, are skipped); "up" / "down": from < 0 to >= 0 /
+    from > 0 to <= 0 between neighbours.
+    """
+    s = np.sign(v)
+    if direction == "both":
+        nz = np.flatnonzero(s)
+        k = np.where(s[nz[:-1]] * s[nz[1:]] < 0)[0]
+        return list(zip(nz[k].tolist(), nz[k + 1].tolist()))
+    if direction == "up":
+        idx = np.where((s[:-1] < 0) & (s[1:] >= 0))[0]
+    elif direction == "down":
+        idx = np.where((s[:-1] > 0) & (s[1:] <= 0))[0]
+    else:
+        raise NanoposError(f"direction must be 'up', 'down' or 'both', got {direction!r}")
+    return [(int(i), int(i) + 1) for i in idx]
 
 
 def level_crossings_hz(sys, level_db: float, f_hz: np.ndarray | None = None,
@@ -71,30 +257,70 @@ def level_crossings_hz(sys, level_db: float, f_hz: np.ndarray | None = None,
     ``direction``: "up" (from below), "down" (from above) or "both".
     """
     _check_siso(sys)
-    f = default_grid(sys) if f_hz is None else np.asarray(f_hz, float)
-    mag = 20 * np.log10(np.abs(freqresp(sys, f))) - level_db
-    s = np.sign(mag)
-    if direction == "up":
-        idx = np.where((s[:-1] < 0) & (s[1:] >= 0))[0]
-    elif direction == "down":
-        idx = np.where((s[:-1] > 0) & (s[1:] <= 0))[0]
-    elif direction == "both":
-        idx = np.where(s[:-1] * s[1:] < 0)[0]
-    else:
-        raise NanoposError(f"direction must be 'up', 'down' or 'both', got {direction!r}")
+    f = _grid(sys, f_hz)
+    with np.errstate(divide="ignore"):
+        v = 20 * np.log10(np.abs(freqresp(sys, f))) - level_db
+    idx = _sign_changes(np.where(np.abs(v) < 1e-9, 0.0, v), direction)  # |sys| on the level to rounding
     return _refine(lambda x: 20 * np.log10(abs(freqresp(sys, x))) - level_db, f, idx)
+
+
+def real_axis_crossings(L, f_hz: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Frequencies [Hz] where L(jω) is real, and the real values there.
+
+    Like python-control's ``phase_crossover_frequencies``: the grid crossings of the real
+    axis (phase 0° or -180°) followed by ω = 0 (value inf for a pole at the origin).
+    Passages through a pole on the imaginary axis are not crossings and are dropped.
+    """
+    _check_siso(L, "L")
+    f = _grid(L, f_hz)
+    h = freqresp(L, f)
+    im = np.where(np.abs(np.imag(h)) <= 1e-12 * np.abs(h), 0.0, np.imag(h))  # on the axis to rounding
+    fx = _refine(lambda x: np.imag(freqresp(L, x)), f, _sign_changes(im))
+    vals = freqresp(L, fx)
+    keep = np.isfinite(vals) & (np.abs(np.imag(vals)) <= 1e-6 * np.abs(vals))
+    fx, re = fx[keep], np.real(vals[keep])
+    if not _is_frd(L):
+        dc = _dc_value(L)
+        fx, re = np.append(fx, 0.0), np.append(re, np.real(dc) if np.isfinite(dc) else np.inf)
+    return fx, re
 
 
 # --------------------------------------------------------------------------- margins
 @dataclass(frozen=True)
 class LoopMargins:
-    """Classical stability margins of a loop transfer function L.
+    """Classical stability margins of a loop transfer function L (unity negative feedback).
 
-    ``phase_margin_deg`` is the signed margin 180° + ∠L (wrapped to ±180°) of smallest
-    magnitude over all gain crossovers (python-control's convention), and
-    ``gain_crossover_hz`` the crossover where it occurs;
-    ``gain_margin_db`` is the smallest -20·log10|L| over all phase crossovers (∠L = -180°
-    mod 360°), at ``phase_crossover_hz``.  All crossings are listed as well.
+    Attributes
+    ----------
+    gain_margin_db : float
+        The gain margin nearest to instability, -20·log10|L| of smallest magnitude over all
+        phase crossovers (python-control's ``stability_margins``); inf if there is none.
+        Negative when the loop goes unstable if its gain is *reduced* by that much.
+    phase_crossover_hz : float
+        Where ``gain_margin_db`` occurs [Hz] (0 for ω = 0, inf for ω → ∞); nan if none.
+    phase_margin_deg : float
+        Signed margin 180° + ∠L (wrapped to ±180°) of smallest magnitude over all gain
+        crossovers (python-control's convention); inf if |L| never crosses 0 dB.
+    gain_crossover_hz : float
+        Where ``phase_margin_deg`` occurs [Hz]; nan if none.
+    gain_crossovers_hz, phase_margins_deg : tuple of float
+        All gain crossovers and the phase margin at each.
+    phase_crossovers_hz, gain_margins_db : tuple of float
+        All phase crossovers (∠L = -180° mod 360°, ω = 0 and ω → ∞ / Nyquist included)
+        and the gain margin at each, in increasing frequency.
+    upper_gain_margin_db, upper_phase_crossover_hz : float
+        Smallest positive gain margin (gain increase to instability) and where; inf, nan
+        if none.
+    lower_gain_margin_db, lower_phase_crossover_hz : float
+        Negative gain margin nearest to 0 dB (gain reduction to instability) and where;
+        -inf, nan if none.
+    stability_margin, stability_margin_hz : float
+        Smallest local minimum of |1 + L| over 0 < ω < ∞ and where (python-control's
+        ``sm``; inf, nan if |1 + L| has no interior minimum; see :func:`peak_sensitivity`
+        for max |S| over the grid).
+    closed_loop_stable : bool or None
+        From the closed-loop poles (:func:`is_closed_loop_stable`); None for
+        frequency response data.
     """
 
     gain_margin_db: float
@@ -105,6 +331,13 @@ class LoopMargins:
     phase_margins_deg: tuple[float, ...] = field(default=())
     phase_crossovers_hz: tuple[float, ...] = field(default=())
     gain_margins_db: tuple[float, ...] = field(default=())
+    upper_gain_margin_db: float = float("inf")
+    upper_phase_crossover_hz: float = float("nan")
+    lower_gain_margin_db: float = float("-inf")
+    lower_phase_crossover_hz: float = float("nan")
+    stability_margin: float = float("inf")
+    stability_margin_hz: float = float("nan")
+    closed_loop_stable: bool | None = None
 
 
 def _phase_margin_at(h: complex) -> float:
@@ -118,44 +351,245 @@ def gain_crossovers_hz(L, f_hz: np.ndarray | None = None) -> np.ndarray:
     return level_crossings_hz(L, 0.0, f_hz)
 
 
+def _negative_real(v: complex) -> bool:
+    return bool(np.isfinite(v) and v != 0 and np.real(v) < 0 and abs(np.imag(v)) <= 1e-9 * abs(v))
+
+
 def phase_crossovers_hz(L, f_hz: np.ndarray | None = None) -> np.ndarray:
-    """All frequencies [Hz] where ∠L = -180° (mod 360°), i.e. L is real and negative."""
-    _check_siso(L)
-    f = default_grid(L) if f_hz is None else np.asarray(f_hz, float)
-    h = freqresp(L, f)
-    im = np.imag(h)
-    idx = np.where((np.sign(im[:-1]) * np.sign(im[1:]) < 0) & (np.real(h[:-1] + h[1:]) < 0))[0]
-    return _refine(lambda x: np.imag(freqresp(L, x)), f, idx)
+    """All frequencies [Hz] where ∠L = -180° (mod 360°), i.e. L is real and negative.
+
+    In increasing frequency, including ω = 0 (a negative DC gain) and ω → ∞ (inf; a
+    negative high-frequency gain of a biproper loop) or, for a discrete loop, the Nyquist
+    frequency, where L is real by symmetry.
+    """
+    fx, re = real_axis_crossings(L, f_hz)
+    keep = fx > 0
+    fx = list(fx[keep][re[keep] < 0])
+    if not _is_frd(L):
+        if _negative_real(_dc_value(L)):
+            fx.insert(0, 0.0)
+        nyq = nyquist_hz(L)
+        end = _high_frequency_value(L) if nyq is None else complex(freqresp(L, nyq))
+        if _negative_real(end):
+            fx.append(np.inf if nyq is None else nyq)
+    return np.array(fx, dtype=float)
+
+
+def _gain_margins_db(L, fp: np.ndarray) -> np.ndarray:
+    """-20·log10|L| at the phase crossovers ``fp`` (ω = inf: the high-frequency gain)."""
+    out = []
+    for x in fp:
+        h = _high_frequency_value(L) if np.isinf(x) else (_dc_value(L) if x == 0 else complex(freqresp(L, x)))
+        with np.errstate(divide="ignore"):
+            out.append(float(-20 * np.log10(abs(h))) + 0.0)  # + 0.0: no -0 dB
+    return np.array(out, dtype=float)
+
+
+def _pick_gain_margins(gms: np.ndarray, fp: np.ndarray) -> tuple[tuple[float, float], ...]:
+    """(nearest, upper, lower) gain margins [dB] with their phase crossovers [Hz]."""
+    nan, inf = float("nan"), float("inf")
+    finite = np.isfinite(gms)
+    nearest = (inf, nan)
+    if finite.any():
+        i = int(np.argmin(np.where(finite, np.abs(gms), inf)))
+        nearest = (float(gms[i]), float(fp[i]))
+    pos, neg = finite & (gms >= 0), finite & (gms < 0)
+    upper = (float(gms[pos].min()), float(fp[pos][np.argmin(gms[pos])])) if pos.any() else (inf, nan)
+    lower = (float(gms[neg].max()), float(fp[neg][np.argmax(gms[neg])])) if neg.any() else (-inf, nan)
+    return nearest, upper, lower
+
+
+def _stability_margin(L, f: np.ndarray) -> tuple[float, float]:
+    """Smallest interior local minimum of |1 + L| and its frequency [Hz] (inf, nan if none)."""
+    d = np.abs(1 + freqresp(L, f))
+    dq = np.round(d / np.max(d[np.isfinite(d)], initial=1.0), 12)  # rounding noise is no minimum
+    idx = np.where((dq[1:-1] < dq[:-2]) & (dq[1:-1] <= dq[2:]))[0] + 1
+    cands = []
+    for i in idx:
+        r = minimize_scalar(lambda lf: abs(1 + complex(freqresp(L, np.exp(lf)))),
+                            bounds=(np.log(f[i - 1]), np.log(f[i + 1])), method="bounded",
+                            options={"xatol": 1e-10})
+        cands.append((float(r.fun), float(np.exp(r.x))))
+    nyq = nyquist_hz(L)
+    if nyq is not None and len(d) > 1 and d[-1] < d[-2]:  # |1 + L| is symmetric about Nyquist
+        cands.append((float(abs(1 + complex(freqresp(L, nyq)))), nyq))
+    return min(cands) if cands else (float("inf"), float("nan"))
 
 
 def loop_margins(L, f_hz: np.ndarray | None = None) -> LoopMargins:
-    """Gain and phase margins with their crossover frequencies (see :class:`LoopMargins`)."""
-    wc = gain_crossovers_hz(L, f_hz)
-    pms = np.array([_phase_margin_at(freqresp(L, x)) for x in wc])
-    wp = phase_crossovers_hz(L, f_hz)
-    gms = np.array([-20 * np.log10(abs(freqresp(L, x))) for x in wp])
+    """Gain, phase and stability margins of a loop, as python-control and MATLAB define them.
+
+    Parameters
+    ----------
+    L : control.LTI
+        SISO loop transfer function: continuous, discrete or frequency response data
+        (the latter interpolated as python-control does, ``smooth=True``).
+    f_hz : array_like, optional
+        Search grid [Hz]; default :func:`default_grid`.  ω = 0 and ω → ∞ (Nyquist) are
+        always checked exactly.
+
+    Returns
+    -------
+    LoopMargins
+        All crossings and the margins picked from them (see :class:`LoopMargins`).
+    """
+    _check_siso(L, "L")
+    if _is_frd(L) and getattr(L, "ifunc", None) is None:
+        L = control.FrequencyResponseData(L, smooth=True)
+    f = _grid(L, f_hz)
+    wc = gain_crossovers_hz(L, f)
+    pms = np.array([_phase_margin_at(complex(freqresp(L, x))) for x in wc])
     if len(pms):
         i = int(np.argmin(np.abs(pms)))
         pm, fc = float(pms[i]), float(wc[i])
     else:
         pm, fc = float("inf"), float("nan")
-    if len(gms):
-        j = int(np.argmin(gms))
-        gm, fp = float(gms[j]), float(wp[j])
-    else:
-        gm, fp = float("inf"), float("nan")
-    return LoopMargins(gm, fp, pm, fc, tuple(wc), tuple(pms), tuple(wp), tuple(gms))
+    wp = phase_crossovers_hz(L, f)
+    gms = _gain_margins_db(L, wp)
+    (gm, fp), (gmu, fpu), (gml, fpl) = _pick_gain_margins(gms, wp)
+    sm, fsm = _stability_margin(L, f)
+    stable = None if _is_frd(L) else is_closed_loop_stable(L)
+    return LoopMargins(gm, fp, pm, fc, tuple(float(x) for x in wc), tuple(float(x) for x in pms),
+                       tuple(float(x) for x in wp), tuple(float(x) for x in gms), gmu, fpu, gml, fpl,
+                       sm, fsm, stable)
 
 
 def disk_margin(L, f_hz: np.ndarray | None = None, skew: float = 0.0) -> dict[str, float]:
-    """Disk margin α and its gain [dB] / phase [deg] margins (python-control's disk_margins).
+    """Disk margin α and its disk-based gain [dB] and phase [deg] margins.
 
-    Balanced (skew 0): α = 1/max_ω |S - T|/2.
+    Parameters
+    ----------
+    L : control.LTI
+        SISO loop transfer function.
+    f_hz : array_like, optional
+        Frequencies [Hz] searched for the worst case; default a 20000-point
+        :func:`default_grid`.
+    skew : float
+        Disk skew σ: α = 1/max_ω |S + (σ - 1)/2|, so σ = 0 (balanced) gives
+        α = 2/max_ω |S - T| and σ = 1 gives 1/max_ω |S|.
+
+    Returns
+    -------
+    dict
+        ``alpha`` (python-control's ``disk_margins`` DM), ``gain_margin_db`` (its DGM,
+        which python-control already returns in dB: the smaller of the gain increase and
+        decrease the disk guarantees), ``phase_margin_deg`` (DPM) and ``gain_range_db``,
+        the (decrease, increase) pair of gain changes in dB that the disk tolerates.
     """
+    _check_siso(L, "L")
     f = default_grid(L, 20000) if f_hz is None else np.asarray(f_hz, float)
     dm, dgm, dpm = control.disk_margins(L, 2 * np.pi * f, skew=skew)
-    return {"alpha": float(dm), "gain_margin_db": float(20 * np.log10(dgm)) if np.isfinite(dgm) else float("inf"),
-            "phase_margin_deg": float(dpm)}
+    a = float(dm)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        g_min = (1 - 0.5 * a * (1 - skew)) / (1 + 0.5 * a * (1 + skew))
+        g_max = (1 + 0.5 * a * (1 - skew)) / (1 - 0.5 * a * (1 + skew))
+        lo = float(20 * np.log10(g_min)) if g_min > 0 else float("-inf")
+        hi = float(20 * np.log10(g_max)) if g_max > 0 else float("inf")
+    return {"alpha": a, "gain_margin_db": float(dgm), "phase_margin_deg": float(dpm), "gain_range_db": (lo, hi)}
+
+
+# --------------------------------------------------------------------------- realisation
+def _split_roots(roots: np.ndarray) -> tuple[list[complex], list[float]]:
+    """(one root of each complex-conjugate pair, the real roots) of a real polynomial."""
+    tol = 1e-9 * np.maximum(np.abs(roots), 1e-300)
+    cplx = [complex(r) for r, t in zip(roots, tol) if r.imag > t]
+    real = [float(r.real) for r, t in zip(roots, tol) if abs(r.imag) <= t]
+    return cplx, real
+
+
+def _poly(roots) -> np.ndarray:
+    """Real monic polynomial with ``roots`` (a complex entry stands for its conjugate pair too)."""
+    out = np.array([1.0])
+    for r in roots:
+        fac = [1.0, -2 * r.real, abs(r) ** 2] if isinstance(r, complex) else [1.0, -r]
+        out = np.polymul(out, fac)
+    return out
+
+
+def _order(section: dict) -> int:
+    return sum(2 if isinstance(p, complex) else 1 for p in section["p"])
+
+
+def _log_distance(section: dict, root) -> float:
+    return abs(np.log(abs(section["p"][0]) + 1e-300) - np.log(abs(root) + 1e-300))
+
+
+def _sections(zeros: np.ndarray, poles: np.ndarray) -> list[dict]:
+    """Group poles into first/second-order sections and give each the zeros nearest it.
+
+    Complex zero pairs go to an empty second-order section (two real first-order
+    sections are merged if none is left), real zeros to any section with room; a proper
+    system always has room.
+    """
+    pc, pr = _split_roots(poles)
+    zc, zr = _split_roots(zeros)
+    secs = [{"p": [p], "z": [], "nz": 0} for p in pc + sorted(pr)]
+    for z in zc:
+        free = [s for s in secs if _order(s) == 2 and s["nz"] == 0]
+        if not free:
+            singles = sorted((s for s in secs if _order(s) == 1 and s["nz"] == 0),
+                             key=lambda s: _log_distance(s, z))
+            a, b = singles[0], singles[1]
+            secs.remove(b)
+            a["p"].append(b["p"][0])
+            free = [a]
+        s = min(free, key=lambda s: _log_distance(s, z))
+        s["z"].append(z)
+        s["nz"] += 2
+    for z in zr:
+        s = min((s for s in secs if _order(s) - s["nz"] >= 1), key=lambda s: _log_distance(s, z))
+        s["z"].append(z)
+        s["nz"] += 1
+    return secs
+
+
+def _balance(sys):
+    """Diagonal similarity scaling of [A B; C D] (powers of 2, LAPACK gebal): same response."""
+    n = sys.nstates
+    if n == 0:
+        return sys
+    A, B, C, D = (np.asarray(m, float) for m in (sys.A, sys.B, sys.C, sys.D))
+    M = np.block([[A, B], [C, np.zeros_like(D)]])
+    _, (scale, _) = scipy.linalg.matrix_balance(M, permute=False, separate=True)
+    t = scale[:n] / scale[n]
+    return control.ss(A * (1 / t)[:, None] * t[None, :], B / t[:, None], C * t[None, :], D, sys.dt)
+
+
+def conditioned_ss(sys):
+    """Well-conditioned state-space realisation of a SISO system, for sampling and poles.
+
+    A TransferFunction is factored into its poles and zeros and realised as a cascade of
+    first- and second-order sections (each pole pair with its nearest zeros), instead of
+    the companion form of the multiplied-out polynomials; the result, or a given state
+    space, is then diagonally balanced.  The frequency response is unchanged.
+
+    Parameters
+    ----------
+    sys : control.TransferFunction or control.StateSpace
+        Proper SISO system, continuous or discrete.
+
+    Returns
+    -------
+    control.StateSpace
+    """
+    _check_siso(sys)
+    if not isinstance(sys, control.TransferFunction):
+        return _balance(control.ss(sys))
+    dt = sys.dt
+    num = np.trim_zeros(np.atleast_1d(np.asarray(sys.num[0][0], float)), "f")
+    den = np.trim_zeros(np.atleast_1d(np.asarray(sys.den[0][0], float)), "f")
+    if num.size > den.size:
+        raise NanoposError(f"cannot realise an improper transfer function (numerator order {num.size - 1} > "
+                           f"denominator order {den.size - 1})")
+    k = float(num[0] / den[0]) if num.size else 0.0
+    if den.size == 1 or k == 0.0:
+        return control.ss(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[k]], dt)
+    out = None
+    for s in sorted(_sections(np.roots(num), np.roots(den)), key=lambda s: abs(s["p"][0])):
+        sec = control.ss(control.tf(_poly(s["z"]), _poly(s["p"]), dt))
+        out = sec if out is None else out * sec
+    out = control.ss(out.A, out.B, k * out.C, k * out.D, dt)
+    return _balance(out)
 
 
 # --------------------------------------------------------------------------- closed loop
@@ -181,9 +615,27 @@ def output_disturbance_tf(G, C):
     return control.feedback(1, G * C)
 
 
+def closed_loop_poles(L) -> np.ndarray:
+    """Poles of the unity negative-feedback loop around L (of :func:`conditioned_ss` of L)."""
+    _check_siso(L, "L")
+    if _is_frd(L):
+        raise NanoposError("closed-loop poles need a model of L, not frequency response data")
+    Ls = conditioned_ss(L)
+    if abs(1 + float(np.asarray(Ls.D)[0, 0])) < 1e-12:
+        raise NanoposError("the loop is not well posed: 1 + L(∞) = 0 (no closed-loop system)")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return np.asarray(control.feedback(Ls, 1).poles(), complex)
+
+
 def is_closed_loop_stable(L) -> bool:
-    """True if the unity-feedback loop around L is internally stable (poles of T)."""
-    poles = complementary_sensitivity(L).poles()
+    """True if the unity-feedback loop around L is well posed and internally stable (closed-loop poles)."""
+    try:
+        poles = closed_loop_poles(L)
+    except NanoposError:
+        if _is_frd(L):
+            raise
+        return False
     if control.isdtime(L, strict=True):
         return bool(np.all(np.abs(poles) < 1))
     return bool(np.all(np.real(poles) < 0))
@@ -200,9 +652,9 @@ def phase_at_deg(sys, f_hz: float) -> float:
 
 
 def peak_sensitivity(L, f_hz: np.ndarray | None = None) -> tuple[float, float]:
-    """(max |S| in dB, frequency [Hz] where it occurs)."""
-    f = default_grid(L) if f_hz is None else np.asarray(f_hz, float)
-    s = np.abs(freqresp(sensitivity(L), f))
+    """(max |S| in dB, frequency [Hz] where it occurs) over the grid."""
+    f = _grid(L, f_hz)
+    s = np.abs(1 / (1 + freqresp(L, f)))
     i = int(np.argmax(s))
     return float(20 * np.log10(s[i])), float(f[i])
 
@@ -212,6 +664,50 @@ def open_loop_bandwidth_hz(G, drop_db: float = -3.0) -> float:
     """First frequency [Hz] where |G| falls ``drop_db`` below its DC gain (§3.2.1)."""
     _check_siso(G)
     return float(control.bandwidth(G, drop_db)) / (2 * np.pi)
+
+
+def bandwidth_hz(sys, drop_db: float = -3.0, f_hz: np.ndarray | None = None) -> float:
+    """First frequency [Hz] where |sys| falls ``drop_db`` below its DC gain.
+
+    python-control's ``bandwidth`` in hertz, searched on the adaptive grid.
+
+    Parameters
+    ----------
+    sys : control.LTI
+        SISO system, continuous or discrete.
+    drop_db : float
+        Negative drop [dB] that defines the bandwidth.
+    f_hz : array_like, optional
+        Search grid [Hz]; default :func:`default_grid`.
+
+    Returns
+    -------
+    float
+        nan for an infinite DC gain, inf if |sys| never drops that far.
+    """
+    _check_siso(sys)
+    if not (np.isscalar(drop_db) and drop_db < 0):
+        raise NanoposError(f"drop_db must be a negative number of dB, got {drop_db!r}")
+    dc = _dc_value(sys)
+    if not np.isfinite(dc):
+        return float("nan")
+    if dc == 0:
+        return float("inf")
+    target = 20 * np.log10(abs(dc)) + drop_db
+    fun = lambda x: 20 * np.log10(abs(freqresp(sys, x)) + 1e-300) - target  # noqa: E731
+    f = _grid(sys, f_hz)
+    below = np.nonzero(fun(f) < 0)[0]
+    if not below.size:
+        return float("inf")
+    i = int(below[0])
+    if i == 0:
+        return float(brentq(fun, 0.0, f[0], xtol=1e-14 * f[0]))
+    return float(_refine(fun, f, [(i - 1, i)])[0])
+
+
+def closed_loop_bandwidth_hz(L, drop_db: float = -3.0, f_hz: np.ndarray | None = None) -> float:
+    """Closed-loop bandwidth [Hz]: first frequency where |T| = |L/(1+L)| falls ``drop_db`` below |T(0)|."""
+    return bandwidth_hz(complementary_sensitivity(L), drop_db, f_hz)
 
 
 def sensitivity_bandwidth_hz(L, level_db: float = -3.0, f_hz: np.ndarray | None = None) -> float:
@@ -243,20 +739,21 @@ def zoh_phase_loss_deg(f_hz, loop_rate_hz: float, delay_samples: float = 0.0):
 def sampled_loop(P, C, loop_rate_hz: float, controller_method: str = "tustin", delay_samples: int = 0):
     """Discrete loop L(z) = P_zoh(z)·C_d(z)·z^-d at ``loop_rate_hz`` (P by ZOH, C by ``controller_method``).
 
-    Returned in state-space form: high-order polynomials in z with poles clustered near
-    z = 1 lose all accuracy at a 10 kHz rate, state space does not.  Pass P and C as
-    well-conditioned state spaces (``nanopos.plant.linear.xy_plant(form="ss")``); a
-    high-order TransferFunction is converted with ``control.ss``, which for Eq. (5.2) is
-    not accurate enough.
+    P and C are realised with :func:`conditioned_ss` (a balanced cascade of first- and
+    second-order sections for a TransferFunction) before sampling: the companion form of
+    multiplied-out polynomials with poles clustered near z = 1 is so ill-conditioned at a
+    10 kHz rate that the Tustin transform's linear solves lose all accuracy (scipy
+    ``LinAlgWarning``).  Returned as a balanced state space.
     """
+    if loop_rate_hz <= 0:
+        raise NanoposError(f"loop rate must be positive, got {loop_rate_hz} Hz")
     dt = 1.0 / loop_rate_hz
-    Pd = control.sample_system(control.ss(P), dt, "zoh")
-    Cd = control.sample_system(control.ss(C), dt, controller_method)
+    Pd = control.sample_system(conditioned_ss(P), dt, "zoh")
+    Cd = control.sample_system(conditioned_ss(C), dt, controller_method)
     L = Pd * Cd
     if delay_samples:
         L = L * control.ss(control.tf([1], [1] + [0] * int(delay_samples), dt))
-    return L
-
+    return _balance(L)
 
 # --------------------------------------------------------------------------- tracking
 def sine_tracking_error_amplitude(T, f_hz: float, amplitude: float, F=None) -> float:

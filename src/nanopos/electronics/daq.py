@@ -76,7 +76,7 @@ class DAC(_Converter):
 
     @classmethod
     def from_params(cls, ps=None) -> "DAC":
-        ps = ps or params.load("twin")
+        ps = params.resolve(ps, "twin")
         return cls(int(ps.value("dac_bits")), ps.value("dac_range"))
 
 
@@ -85,5 +85,5 @@ class ADC(_Converter):
 
     @classmethod
     def from_params(cls, ps=None) -> "ADC":
-        ps = ps or params.load("twin")
+        ps = params.resolve(ps, "twin")
         return cls(int(ps.value("dac_bits")), ps.value("adc_range"))

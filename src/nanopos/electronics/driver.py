@@ -42,7 +42,8 @@ class ServoAmplifier:
 
     mode: "voltage" (output V) or "current" (output A); gain [V/V or A/V]; bandwidth [Hz];
     noise_rms: output noise RMS [V or A]; c2 [1/V], c3 [1/V^2]: input-referred distortion
-    polynomial; power_rating [W]; voltage_limit [V].
+    polynomial; power_rating [W]; voltage_limit [V].  Left as None, the two ratings are the
+    ``power_rating`` and ``supply_voltage_limit`` of the bundled driver set (20 W, 25 V).
     """
 
     mode: str
@@ -51,16 +52,24 @@ class ServoAmplifier:
     noise_rms: float
     c2: float
     c3: float
-    power_rating: float = 20.0
-    voltage_limit: float = 25.0
+    power_rating: float | None = None
+    voltage_limit: float | None = None
 
     def __post_init__(self):
+        if self.power_rating is None or self.voltage_limit is None:
+            dr = params.bundled("driver")
+            if self.power_rating is None:
+                object.__setattr__(self, "power_rating", dr.value("power_rating"))
+            if self.voltage_limit is None:
+                object.__setattr__(self, "voltage_limit", dr.value("supply_voltage_limit"))
         if self.mode not in MODES:
             raise NanoposError(f"amplifier mode must be one of {', '.join(MODES)}, got {self.mode!r}")
         for name in ("gain", "bandwidth", "power_rating", "voltage_limit"):
             v = getattr(self, name)
-            if not (v > 0 and math.isfinite(v)):
-                raise NanoposError(f"amplifier {name} must be positive and finite, got {v!r}")
+            unrated = name in ("power_rating", "voltage_limit") and v == math.inf   # inf: no rating
+            if not (v > 0 and (math.isfinite(v) or unrated)):
+                raise NanoposError(f"amplifier {name} must be positive and finite (ratings may be inf: "
+                                   f"none), got {v!r}")
         if not (self.noise_rms >= 0 and math.isfinite(self.noise_rms)):
             raise NanoposError(f"amplifier noise_rms must be >= 0, got {self.noise_rms!r}")
 
@@ -68,8 +77,9 @@ class ServoAmplifier:
     @classmethod
     def from_params(cls, mode: str = "voltage", calibration: str = "appendix_b",
                     noise: bool = True, distortion: bool = True, ps=None) -> "ServoAmplifier":
-        """The Appendix B amplifier in ``mode`` with parameters from ``driver.toml``.
+        """The Appendix B amplifier in ``mode`` with the parameters of the driver set ``ps``.
 
+        ``ps`` defaults to the bundled thesis set ``driver``.
         ``calibration="appendix_b"`` sets the THD at the Appendix B test signal (-87/-76 dB);
         ``"ch3"`` sets -90 dB at the 15 V amplitude of §3.3 (voltage mode only).
         """
@@ -77,7 +87,7 @@ class ServoAmplifier:
             raise NanoposError(f"amplifier mode must be one of {', '.join(MODES)}, got {mode!r}")
         if calibration not in CALIBRATIONS:
             raise NanoposError(f"THD calibration must be one of {', '.join(CALIBRATIONS)}, got {calibration!r}")
-        ps = ps or params.load("driver")
+        ps = params.resolve(ps, "driver")
         gain = ps.value(f"{mode}_mode_gain")
         bw = ps.value(f"{mode}_mode_bandwidth")
         v_test_amp = ps.value("test_signal_pp") / 2.0

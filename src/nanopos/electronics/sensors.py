@@ -52,7 +52,7 @@ class Encoder:
     @classmethod
     def from_params(cls, ps=None) -> "Encoder":
         """The Renishaw encoder: 5 nm step, jitter such that a clamped stage reads 4 nm RMS (Fig. 3.7)."""
-        ps = ps or params.load("twin")
+        ps = params.resolve(ps, "twin")
         q = ps.value("encoder_quantization")
         return cls(q, jitter_for_reading_noise(ps.value("encoder_reading_noise_rms"), q),
                    ps.value("encoder_scale_expansion"))
@@ -83,7 +83,7 @@ class CapacitanceProbe:
 
     @classmethod
     def from_params(cls, ps=None) -> "CapacitanceProbe":
-        ps = ps or params.load("twin")
+        ps = params.resolve(ps, "twin")
         return cls(ps.value("capacitance_probe_range"), ps.value("capacitance_probe_resolution"),
                    int(ps.value("dac_bits")))
 

@@ -20,6 +20,11 @@ width W out-of-plane, length L, spacing B).  Models:
   the beam constraint model (which is planar) and is an engineering estimate;
 * snap-in check: the smallest off-axis stiffness over the stroke against the actuator's
   negative (destabilising) stiffness, passed in as a number.
+
+Parameters flow explicitly: material, design safety factor, secondary-stage mass and the
+actuator's negative stiffness come from the bearing parameter set ``ps``; the design stroke,
+the stage mass and the actuator moving mass have their one home in the MMA set ``mma_ps``
+(``stroke``, ``stage_mass``, ``thesis_moving_mass``).  Both default to the bundled thesis sets.
 """
 
 from __future__ import annotations
@@ -29,6 +34,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from nanopos import params
 from nanopos.errors import NanoposError
 from nanopos.flexure import pfm as _pfm
 
@@ -126,8 +132,17 @@ class DPBearing:
         return asdict(self)
 
 
-def offaxis_stiffness_curve(displacement, thickness, width, length, youngs_modulus=68.9e9, shear_modulus=26e9):
-    """(k_x, k_z) of the whole bearing [N/m] at stage displacement(s) [m]."""
+def offaxis_stiffness_curve(displacement, thickness, width, length, youngs_modulus=None, shear_modulus=None,
+                            ps: "params.ParameterSet | None" = None):
+    """(k_x, k_z) of the whole bearing [N/m] at stage displacement(s) [m].
+
+    Beam thickness, width and length in metres; ``youngs_modulus`` and ``shear_modulus`` [Pa]
+    default to those of the bearing set ``ps`` (default: the bundled ``bearing``, Al 6061-T6).
+    """
+    if youngs_modulus is None or shear_modulus is None:
+        p = params.resolve(ps, "bearing")
+        youngs_modulus = p.value("youngs_modulus") if youngs_modulus is None else youngs_modulus
+        shear_modulus = p.value("shear_modulus") if shear_modulus is None else shear_modulus
     d = np.asarray(displacement, dtype=float)
     kx = 2.0 * dpfm_bearing_x_stiffness(youngs_modulus, width, thickness, length, d)
     kz_beam = beam_z_stiffness(youngs_modulus, shear_modulus, width, thickness, length, np.abs(d) / 2.0)
@@ -136,18 +151,63 @@ def offaxis_stiffness_curve(displacement, thickness, width, length, youngs_modul
     return kx, kz
 
 
+_FROM_BEARING = {"youngs_modulus": "youngs_modulus", "shear_modulus": "shear_modulus",
+                 "yield_strength": "yield_strength", "design_safety": "safety_factor_design",
+                 "secondary_mass": "secondary_stage_mass", "negative_stiffness": "mma_negative_stiffness"}
+_FROM_MMA = {"stroke": "stroke", "stage_mass": "stage_mass", "moving_mass": "thesis_moving_mass"}
+
+
 def dp_bearing(thickness: float, width: float, length: float, spacing: float, *,
-               youngs_modulus: float = 68.9e9, shear_modulus: float = 26.0e9,
-               yield_strength: float = 276e6, stroke: float = 5e-3, design_safety: float = 4.0,
-               stage_mass: float = 0.042, moving_mass: float = 0.106, secondary_mass: float = 0.0,
-               negative_stiffness: float = 1.3e3) -> DPBearing:
+               youngs_modulus: float | None = None, shear_modulus: float | None = None,
+               yield_strength: float | None = None, stroke: float | None = None,
+               design_safety: float | None = None, stage_mass: float | None = None,
+               moving_mass: float | None = None, secondary_mass: float | None = None,
+               negative_stiffness: float | None = None, ps: "params.ParameterSet | None" = None,
+               mma_ps: "params.ParameterSet | None" = None) -> DPBearing:
     """Design figures of a symmetric DP flexure bearing (§2.3.3), all SI.
 
-    ``spacing`` [m] is the beam spacing B of each parallelogram; it must exceed the beam
-    thickness (it sets the rotational stiffness, Eq. (4.3), not the figures returned here).
-    ``negative_stiffness`` [N/m] is the actuator's destabilising off-axis stiffness (a
-    positive number), e.g. 1.3e3 from §2.3.3 or an MMA model's value.
+    Parameters
+    ----------
+    thickness, width, length, spacing : float
+        Beam thickness T, out-of-plane width W, length L and the beam spacing B of each
+        parallelogram [m]; B must exceed T (it sets the rotational stiffness, Eq. (4.3), not
+        the figures returned here).
+    youngs_modulus, shear_modulus, yield_strength : float, optional
+        Material [Pa]; default: the bearing set ``ps``.
+    design_safety : float, optional
+        Safety factor against yield for the allowed stroke [-]; default: ``ps``.
+    secondary_mass : float, optional
+        Mass of each DPFM's secondary stage [kg]; default: ``ps``.
+    negative_stiffness : float, optional
+        The actuator's destabilising off-axis stiffness [N/m] (a positive number), e.g. 1.3e3
+        from §2.3.3 or an MMA model's value; default: ``ps``.
+    stroke, stage_mass, moving_mass : float, optional
+        Design stroke (one side) [m], motion-stage mass [kg] and actuator moving mass [kg];
+        default: the MMA set ``mma_ps`` (``stroke``, ``stage_mass``, ``thesis_moving_mass``).
+    ps : ParameterSet, optional
+        Bearing parameter set (default: the bundled thesis set ``bearing``).
+    mma_ps : ParameterSet, optional
+        MMA parameter set (default: the bundled thesis set ``mma``).
+
+    Returns
+    -------
+    DPBearing
     """
+    given = dict(youngs_modulus=youngs_modulus, shear_modulus=shear_modulus, yield_strength=yield_strength,
+                 design_safety=design_safety, secondary_mass=secondary_mass,
+                 negative_stiffness=negative_stiffness, stroke=stroke, stage_mass=stage_mass,
+                 moving_mass=moving_mass)
+    if any(given[k] is None for k in _FROM_BEARING):
+        bp = params.resolve(ps, "bearing")
+        given.update({k: bp.value(key) for k, key in _FROM_BEARING.items() if given[k] is None})
+    if any(given[k] is None for k in _FROM_MMA):
+        mp = params.resolve(mma_ps, "mma")
+        given.update({k: mp.value(key) for k, key in _FROM_MMA.items() if given[k] is None})
+    youngs_modulus, shear_modulus, yield_strength = (given["youngs_modulus"], given["shear_modulus"],
+                                                     given["yield_strength"])
+    design_safety, secondary_mass, negative_stiffness = (given["design_safety"], given["secondary_mass"],
+                                                         given["negative_stiffness"])
+    stroke, stage_mass, moving_mass = given["stroke"], given["stage_mass"], given["moving_mass"]
     T = _pos("thickness", thickness)
     W = _pos("width", width)
     L = _pos("length", length)
@@ -180,16 +240,27 @@ def dp_bearing(thickness: float, width: float, length: float, spacing: float, *,
                      kneg, float(margin), bool(margin > 1.0))
 
 
-def thesis_bearing(**overrides) -> DPBearing:
-    """:func:`dp_bearing` with the parameter set ``bearing`` (§2.3.3); keyword overrides allowed."""
-    from nanopos import params
+def thesis_bearing(ps: "params.ParameterSet | None" = None, mma_ps: "params.ParameterSet | None" = None,
+                   **overrides) -> DPBearing:
+    """:func:`dp_bearing` of a bearing parameter set (§2.3.3); keyword overrides allowed.
 
-    p = params.load("bearing")
+    Parameters
+    ----------
+    ps : ParameterSet, optional
+        Bearing set: beam geometry [m], material [Pa], design safety factor, secondary-stage
+        mass [kg], actuator negative stiffness [N/m] (default: the bundled thesis ``bearing``).
+    mma_ps : ParameterSet, optional
+        MMA set: design stroke [m], stage mass [kg], actuator moving mass [kg] (default: the
+        bundled thesis ``mma``).
+    **overrides
+        Any :func:`dp_bearing` keyword, SI.
+
+    Returns
+    -------
+    DPBearing
+    """
+    p = params.resolve(ps, "bearing")
     kw = dict(thickness=p.value("beam_thickness"), width=p.value("beam_width"), length=p.value("beam_length"),
-              spacing=p.value("beam_spacing"), youngs_modulus=p.value("youngs_modulus"),
-              shear_modulus=p.value("shear_modulus"), yield_strength=p.value("yield_strength"),
-              stroke=p.value("stroke"), design_safety=p.value("safety_factor_design"),
-              stage_mass=p.value("stage_mass"), moving_mass=p.value("actuator_moving_mass"),
-              secondary_mass=p.value("secondary_stage_mass"), negative_stiffness=p.value("mma_negative_stiffness"))
+              spacing=p.value("beam_spacing"))
     kw.update(overrides)
-    return dp_bearing(**kw)
+    return dp_bearing(**kw, ps=p, mma_ps=mma_ps)

@@ -1,7 +1,8 @@
 """The thesis' mechanisms as builder descriptions: Mechanism I (Fig. 4.5), II (Fig. 4.9), XY (Fig. 4.14).
 
 Each function returns a plain description dict (the same schema as a user's TOML file), built
-from the parameter set ``xy_mechanism`` (Table 4.1, §4.1.1).  Nothing here writes matrices:
+from a mechanism parameter set ``ps`` (default: the bundled thesis set ``xy_mechanism``,
+Table 4.1, §4.1.1).  Nothing here writes matrices:
 the equations of motion are derived by :mod:`nanopos.flexure.mechanism`.
 """
 
@@ -18,8 +19,9 @@ from nanopos.flexure.pfm import BCM_A, bending_stiffness_scale
 NAMES = ("mech1", "mech2", "xy")
 
 
-def _p(thickness: float | None = None) -> dict[str, float]:
-    ps = params.load("xy_mechanism")
+def _p(thickness: float | None = None, ps: "params.ParameterSet | None" = None) -> dict[str, float]:
+    """Beam [m, Pa], masses [kg] and operating point [m] of the mechanism set ``ps``."""
+    ps = params.resolve(ps, "xy_mechanism")
     return {
         "L": ps.value("beam_length"),
         "T": ps.value("beam_thickness") if thickness is None else float(thickness),
@@ -42,13 +44,13 @@ def dpfm_stiffness(p: dict[str, float]) -> float:
     return BCM_A * float(bending_stiffness_scale(p["E"], p["H"], p["T"], p["L"]))
 
 
-def mech1(thickness: float | None = None) -> dict[str, Any]:
+def mech1(thickness: float | None = None, ps: "params.ParameterSet | None" = None) -> dict[str, Any]:
     """Mechanism I (Fig. 4.5): motion stage 1 - DPFM (secondary 2) - moving frame 3 on a roller.
 
     Frame 3 moves only in X, is held by the spring k_A = a EI/L^3 (Eq. 4.7) and carries the
     X force P; the operating point is set by a Y force on stage 1; output X of stage 1.
     """
-    p = _p(thickness)
+    p = _p(thickness, ps)
     return {
         "name": "mech1",
         "description": "Mechanism I, Fig. 4.5 / Eq. (4.11)",
@@ -64,13 +66,13 @@ def mech1(thickness: float | None = None) -> dict[str, Any]:
     }
 
 
-def mech2(thickness: float | None = None) -> dict[str, Any]:
+def mech2(thickness: float | None = None, ps: "params.ParameterSet | None" = None) -> dict[str, Any]:
     """Mechanism II (Fig. 4.9): Mechanism I extended symmetrically; the second DPFM is mirrored.
 
     Stage 1 sits between DPFM (secondary 2) to frame 3 and a mirrored DPFM (secondary 4)
     to frame 5; frames 3 and 5 ride on rollers along X, held by k_A and k_A'.
     """
-    p = _p(thickness)
+    p = _p(thickness, ps)
     kA = dpfm_stiffness(p)
     return {
         "name": "mech2",
@@ -91,7 +93,7 @@ def mech2(thickness: float | None = None) -> dict[str, Any]:
     }
 
 
-def xy(thickness: float | None = None) -> dict[str, Any]:
+def xy(thickness: float | None = None, ps: "params.ParameterSet | None" = None) -> dict[str, Any]:
     """The XY mechanism (Fig. 4.14): 13 stages, 8 DPFMs (16 PFMs), 10 DoF.
 
     Stage numbering follows the thesis: 1 motion stage; chains
@@ -100,7 +102,7 @@ def xy(thickness: float | None = None) -> dict[str, Any]:
     actuator moving mass).  Layout: chain C mirrors chain A about the Y axis, chains B and D
     are chain A and C turned by 90 degrees (four-fold symmetric layout of Fig. 4.1).
     """
-    p = _p(thickness)
+    p = _p(thickness, ps)
     st = [{"name": "1", "mass": p["m1"]}]
     for j in range(2, 14):
         if j in (3, 6):
@@ -139,11 +141,17 @@ def xy(thickness: float | None = None) -> dict[str, Any]:
     }
 
 
-def description(name_or_path: str | Path, thickness: float | None = None) -> dict[str, Any]:
-    """A bundled description (``mech1``, ``mech2``, ``xy``) or a user's TOML file."""
+def description(name_or_path: str | Path, thickness: float | None = None,
+                ps: "params.ParameterSet | None" = None) -> dict[str, Any]:
+    """A bundled description (``mech1``, ``mech2``, ``xy``) or a user's TOML file.
+
+    ``thickness`` [m] replaces the beam thickness; ``ps`` is the mechanism parameter set the
+    bundled descriptions are built from (default: the bundled ``xy_mechanism``; ignored for a
+    TOML file, which carries its own values).
+    """
     s = str(name_or_path)
     if s in NAMES:
-        return {"mech1": mech1, "mech2": mech2, "xy": xy}[s](thickness)
+        return {"mech1": mech1, "mech2": mech2, "xy": xy}[s](thickness, ps)
     path = Path(s)
     if path.suffix != ".toml":
         raise NanoposError(f"unknown mechanism '{s}'; choose mech1, mech2, xy or a .toml file")

@@ -37,6 +37,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from nanopos import validate as _V
 from nanopos.errors import NanoposError
 from nanopos.flexure import pfm as _pfm
 
@@ -56,6 +57,21 @@ _ALLOWED = {
 }
 _TOP = {"name", "description", "model", "rotation", "beam", "stage", "pfm", "dpfm", "spring", "roller", "input",
         "output", "operating_point", "bcm"}
+# physical range of each number (|value| for signed ones; 0 allowed where the key allows it), SI units.
+# Checked at build, before any matrix exists: 1e300 kg or a 1 km beam are typing errors, not designs.
+_RANGES = {
+    "mass": (1e-9, 1e4, "kg"), "inertia": (1e-18, 1e3, "kg m^2"),
+    "length": (1e-6, 10.0, "m"), "thickness": (1e-8, 1.0, "m"), "height": (1e-7, 1.0, "m"),
+    "youngs_modulus": (1e3, 1e13, "Pa"), "stiffness_factor": (1e-6, 1e6, ""), "half_spacing": (1e-8, 10.0, "m"),
+    "stiffness": (1e-6, 1e12, "N/m"), "position": (0.0, 100.0, "m"), "attach_base": (0.0, 100.0, "m"),
+    "attach_end": (0.0, 100.0, "m"), "attach_ends": (0.0, 100.0, "m"), "attach_secondary": (0.0, 100.0, "m"),
+    "beam_axis_deg": (0.0, 3600.0, "deg"), "axis_deg": (0.0, 3600.0, "deg"), "free_axis_deg": (0.0, 3600.0, "deg"),
+    "value": (0.0, 1.0, "m"), "a": (0.0, 1e3, ""), "r": (0.0, 1e3, ""), "i": (0.0, 1e3, ""),
+}
+#: Most entries per section ([[stage]], [[pfm]], ...): the batched eigen-problems grow as DoF^3.
+MAX_ENTRIES = 500
+#: Largest ratio of stage masses (beyond it the mass matrix is numerically singular).
+MAX_MASS_RATIO = 1e9
 
 
 def _unit(angle_deg: float) -> np.ndarray:
@@ -162,7 +178,32 @@ def _num(where: str, key: str, value, positive: bool = False, allow_zero: bool =
         raise NanoposError(f"{where}: '{key}' must be finite, got {value!r}")
     if positive and (x < 0 or (x == 0 and not allow_zero)):
         raise NanoposError(f"{where}: '{key}' must be {'>= 0' if allow_zero else '> 0'} (SI units), got {x:g}")
+    if key in _RANGES and x != 0:
+        lo, hi, unit = _RANGES[key]
+        if not lo <= abs(x) <= hi:
+            span = f"{lo:g}..{hi:g}" if positive else f"|{key}| <= {hi:g}"
+            raise NanoposError(f"{where}: '{key}' = {x:g} {unit} is outside the physical range {span} {unit} "
+                               "(SI units)".replace("  ", " "))
     return x
+
+
+def _check_shape(name: str, description: Mapping[str, Any]) -> None:
+    """Bounded nesting and section sizes, checked before anything else is read."""
+    _V.nesting(description, f"mechanism '{name}'")
+    for section in ("stage", "pfm", "dpfm", "spring", "roller", "input", "output"):
+        entries = description.get(section, [])
+        if not isinstance(entries, (list, tuple)):
+            raise NanoposError(f"mechanism '{name}': [[{section}]] must be an array of tables, got "
+                               f"{type(entries).__name__}")
+        if len(entries) > MAX_ENTRIES:
+            raise NanoposError(f"mechanism '{name}': {len(entries)} [[{section}]] entries; at most {MAX_ENTRIES}")
+
+
+def _check_mass_ratio(name: str, stages: list[tuple[str, float]]) -> None:
+    masses = [m for _, m in stages]
+    if max(masses) > MAX_MASS_RATIO * min(masses):
+        raise NanoposError(f"mechanism '{name}': stage masses span {min(masses):g}..{max(masses):g} kg, a ratio above "
+                           f"{MAX_MASS_RATIO:g}; the mass matrix would be numerically singular")
 
 
 def _check_keys(kind: str, where: str, entry: Mapping[str, Any]) -> None:
@@ -185,7 +226,8 @@ def build(description: Mapping[str, Any]) -> Mechanism:
     """
     if not isinstance(description, Mapping):
         raise NanoposError("a mechanism description must be a table (dict)")
-    name = str(description.get("name", "user"))
+    name = str(description.get("name", "user"))[:80]
+    _check_shape(name, description)
     extra = set(description) - _TOP
     if extra:
         raise NanoposError(f"mechanism '{name}': unknown section(s) {', '.join(sorted(extra))}; "
@@ -232,6 +274,7 @@ def build(description: Mapping[str, Any]) -> Mechanism:
             positions[sname] = (_num(where, "position", pp[0]), _num(where, "position", pp[1]))
     if not stages:
         raise NanoposError(f"mechanism '{name}': no stages defined")
+    _check_mass_ratio(name, stages)
     known = {s for s, _ in stages} | {GROUND}
 
     def ref(where: str, key: str, s) -> str:

@@ -20,6 +20,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from nanopos import validate as V
 from nanopos.errors import NanoposError
 from nanopos.fileio import atomic_path, default_permissions
 from nanopos.flexure import analysis as A
@@ -47,12 +48,13 @@ class MonteCarloSpec:
     op_outputs: tuple[str, ...] | None = None
 
     def validate(self) -> None:
-        for name in ("samples", "grid", "chunk"):
-            v = getattr(self, name)
-            if not isinstance(v, (int, np.integer)) or v < 1:
-                raise NanoposError(f"Monte Carlo '{name}' must be a positive integer, got {v!r}")
-        if not (math.isfinite(self.half_range) and 0 <= self.half_range <= 10e-3):
-            raise NanoposError(f"workspace half range must be in [0, 0.01] m, got {self.half_range}")
+        """Refuse sizes, seeds and ranges outside their bounds (one line naming the field)."""
+        # samples x operating points is bounded by MAX_MODELS in run(), once the grid is known
+        for name, hi in (("samples", 2**63), ("grid", MAX_GRID), ("chunk", MAX_MODELS)):
+            V.integer(f"Monte Carlo '{name}'", getattr(self, name), 1, hi, "a positive integer")
+        V.integer("Monte Carlo 'seed'", self.seed, 0, MAX_SEED, "a non-negative integer seed")
+        V.in_range("workspace half range", self.half_range, 0.0, MAX_HALF_RANGE, "m", what="a length",
+                   lo_open=True)
         for name in ("mass_tol_pct", "stiffness_tol_pct"):
             v = getattr(self, name)
             if not (math.isfinite(v) and 0 <= v < 100):
@@ -61,6 +63,14 @@ class MonteCarloSpec:
 
 #: Largest number of models (operating points x samples) one run holds in memory.
 MAX_MODELS = 5_000_000
+#: Most operating points per axis (a 1-D grid of 1000, or 1000 x 1000 = 1e6 points in 2-D).
+MAX_GRID = 1000
+#: Most workers of a local dask cluster (each a process of a few hundred MB).
+MAX_WORKERS = 64
+#: Largest random seed (numpy's SeedSequence accepts any non-negative integer; 63 bits suffice).
+MAX_SEED = 2**63 - 1
+#: Largest workspace half range [m] (the thesis stage: +-5 mm; the BCM holds to |y| <= 0.1 L).
+MAX_HALF_RANGE = 10e-3
 
 
 def _description(spec: MonteCarloSpec) -> dict:
@@ -164,6 +174,7 @@ def run(spec: MonteCarloSpec, out: str | Path | None = None, *, workers: int = 2
         connect_timeout: str = "10s") -> MonteCarloResult:
     """Run the Monte Carlo; ``workers=0`` runs in this process (no dask). Writes HDF5 to ``out``."""
     spec.validate()
+    V.integer("workers", workers, 0, MAX_WORKERS, "a number of workers (0: no dask)")
     if out is not None:
         out = Path(out)
         if out.is_dir():

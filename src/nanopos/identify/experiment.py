@@ -1,7 +1,7 @@
 """Identification experiments: excite a rig, estimate the FRF, fit a model (§3.2.1, §5.2).
 
 A *rig* is any callable mapping an input record u [V] to an output record y [m] at a
-sample rate fs [Hz] - the digital twin (``twin_rig`` of the sim layer's ``identification`` module), a
+sample rate fs [Hz] - the digital twin (``open_loop_rig`` of the sim layer's ``identification`` module), a
 wrapper around recorded hardware, or :class:`LinearRig` (a thesis transfer function with
 encoder noise and quantisation, for tests and for the comparison experiment of the report).
 

@@ -27,10 +27,14 @@ from pathlib import Path
 
 import numpy as np
 
-from nanopos.fileio import write_bytes_atomic
+from nanopos.fileio import read_hdf5_numeric, write_bytes_atomic
 from nanopos.errors import NanoposError
+from nanopos.validate import MAX_FILE_BYTES, load_toml, regular_file
 
 FS_NAMES = ("fs", "sample_rate", "Fs", "samplerate")
+#: Largest magnitude of a recorded sample accepted (the spectra square and sum them).
+MAX_ABS_SAMPLE = 1e100
+_FORMAT = {".csv": "csv", ".txt": "csv", ".h5": "hdf5", ".hdf5": "hdf5", ".hdf": "hdf5", ".mat": "mat"}
 
 
 @dataclass(frozen=True)
@@ -108,29 +112,9 @@ def _attr_rate(path: Path, key: str, v) -> float:
 
 
 def _read_hdf5(path: Path) -> tuple[dict[str, np.ndarray], dict[str, float]]:
-    import h5py
-
-    cols: dict[str, np.ndarray] = {}
-    meta: dict[str, float] = {}
-    try:
-        fh = h5py.File(path, "r")
-    except OSError as exc:
-        raise NanoposError(f"{path}: not a readable HDF5 file ({str(exc).splitlines()[0]})") from None
-    with fh:
-        def visit(name, obj):
-            if isinstance(obj, h5py.Dataset) and obj.dtype.kind in "fiu":
-                arr = np.asarray(obj[()], dtype=float)
-                cols[name] = arr
-                base = name.rsplit("/", 1)[-1]
-                cols.setdefault(base, arr)
-            for k, v in obj.attrs.items():
-                if k in FS_NAMES and np.size(v) == 1:
-                    meta.setdefault(k, _attr_rate(path, k, v))
-        for k, v in fh.attrs.items():
-            if k in FS_NAMES and np.size(v) == 1:
-                meta[k] = _attr_rate(path, k, v)
-        fh.visititems(visit)
-    return cols, meta
+    """Numeric datasets and sample-rate attributes of an HDF5 (or MATLAB v7.3) file."""
+    cols, raw = read_hdf5_numeric(path, FS_NAMES)
+    return cols, {k: _attr_rate(path, k, v) for k, v in raw.items()}
 
 
 def _read_mat(path: Path) -> tuple[dict[str, np.ndarray], dict[str, float]]:
@@ -162,6 +146,9 @@ def _column(cols: dict[str, np.ndarray], name: str, path: Path, what: str) -> np
     if not np.all(np.isfinite(a)):
         bad = int(np.argmax(~np.isfinite(a)))
         raise NanoposError(f"{path}: {what} '{name}' holds NaN/inf (first at sample {bad})")
+    if a.size and float(np.max(np.abs(a))) > MAX_ABS_SAMPLE:
+        raise NanoposError(f"{path}: {what} '{name}' holds values up to {float(np.max(np.abs(a))):.3g}; at most "
+                           f"{MAX_ABS_SAMPLE:g} in magnitude can be processed (rescale the column)")
     return a
 
 
@@ -174,11 +161,10 @@ def read_recording(path: str | Path, input: str = "u", output: str = "y", refere
     from a uniformly sampled time column ``time`` [s].
     """
     p = Path(path)
-    if not p.exists():
-        raise NanoposError(f"{p}: no such file")
-    if p.is_dir():
-        raise NanoposError(f"{p}: is a folder, expected a CSV, HDF5 or MAT file")
     suffix = p.suffix.lower()
+    if suffix not in _FORMAT:
+        raise NanoposError(f"{p}: unknown file type '{suffix}'; use .csv, .h5/.hdf5 or .mat")
+    regular_file(p, "CSV, HDF5 or MAT recording", MAX_FILE_BYTES[_FORMAT[suffix]])
     if suffix in (".csv", ".txt"):
         cols, meta = _read_csv(p)
     elif suffix in (".h5", ".hdf5", ".hdf"):
@@ -304,20 +290,38 @@ def _toml_safe(obj):
 def read_model_toml(path: str | Path, name: str = "fit"):
     """Read a model TOML written by :func:`write_model_toml`.
 
-    Returns ``(tf, delay_s, info)``: a ``control.TransferFunction`` (SI), the delay [s]
-    and the ``[identify]`` table.
+    Parameters
+    ----------
+    path : str or Path
+        The model file (a regular ``.toml`` file of at most 8 MiB).
+    name : str
+        The transfer function ``[tf.<name>]`` to read.
+
+    Returns
+    -------
+    tf : control.TransferFunction
+        The model (SI).
+    delay_s : float
+        Its pure delay [s].
+    info : dict
+        The ``[identify]`` table.
+
+    Raises
+    ------
+    NanoposError
+        A malformed file (one line naming the table or key): tables that are not tables,
+        a zero or non-finite gain or unit factor ``to_si``, more zeros than poles.
     """
     from nanopos import params
 
     p = Path(path)
-    if not p.exists():
-        raise NanoposError(f"{p}: no such file")
     if p.suffix != ".toml":
         raise NanoposError(f"{p}: a model file must end in .toml")
+    _check_model_doc(p, load_toml(p, "model file"), name)
     try:
         ps = params.load(p)
         spec = ps.tf(name)
-    except (KeyError, TypeError, ValueError) as exc:
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
         if isinstance(exc, NanoposError):
             raise
         raise NanoposError(f"{p}: malformed model ({type(exc).__name__}: {exc})") from None
@@ -329,9 +333,53 @@ def read_model_toml(path: str | Path, name: str = "fit"):
         poly = np.asarray(poly, dtype=float)
         if not np.all(np.isfinite(poly)):
             raise NanoposError(f"{p}: [tf.{name}] {what} holds NaN or infinite coefficients")
-    if not np.any(np.asarray(tf.den[0][0], dtype=float) != 0):
+    num = np.trim_zeros(np.asarray(tf.num[0][0], dtype=float), "f")
+    den = np.trim_zeros(np.asarray(tf.den[0][0], dtype=float), "f")
+    if den.size == 0:
         raise NanoposError(f"{p}: [tf.{name}] has a zero denominator")
+    if num.size == 0:
+        raise NanoposError(f"{p}: [tf.{name}] has a zero numerator (gain times factors is 0)")
+    if num.size > den.size:
+        raise NanoposError(f"{p}: [tf.{name}] has {num.size - 1} zeros but only {den.size - 1} poles; a plant "
+                           "model must be proper (no more zeros than poles)")
     return tf, *_identify_info(p, ps.raw.get("identify", {}))
+
+
+def _check_model_doc(p: Path, data: dict, name: str) -> None:
+    """Refuse a model document whose tables are not tables or whose [tf.<name>] is unusable."""
+    for key in ("meta", "param", "tf", "identify"):
+        if key in data and not isinstance(data[key], dict):
+            raise NanoposError(f"{p}: malformed model: [{key}] must be a table, got {type(data[key]).__name__} {_short(data[key])}")
+    tfs = data.get("tf", {})
+    for key, entry in tfs.items():
+        if not isinstance(entry, dict):
+            raise NanoposError(f"{p}: malformed model: [tf.{key}] must be a table (gain, num, den, ...), got "
+                               f"{type(entry).__name__} {_short(entry)}")
+    if name not in tfs:
+        known = ", ".join(sorted(tfs)) or "(none)"
+        raise NanoposError(f"{p}: no transfer function [tf.{name}]; known: {known} (see --name)")
+    spec = tfs[name]
+    for key in ("source", "gain"):
+        if key not in spec:
+            raise NanoposError(f"{p}: malformed model: [tf.{name}] lacks '{key}'")
+    for key, default in (("gain", None), ("to_si", 1.0)):
+        v = spec.get(key, default)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v == 0:
+            what = "gain" if key == "gain" else "unit factor to_si"
+            raise NanoposError(f"{p}: malformed model: [tf.{name}] {key} must be a finite, non-zero number (the {what}), got {v!r}")
+    for key in ("num", "den"):
+        fs = spec.get(key, [])
+        ok = isinstance(fs, list) and all(
+            isinstance(f, list) and f and all(isinstance(c, (int, float)) and not isinstance(c, bool)
+                                              and np.isfinite(c) for c in f) for f in fs)
+        if not ok:
+            raise NanoposError(f"{p}: malformed model: [tf.{name}] {key} must be a list of factors, each a list of finite "
+                               f"coefficients (e.g. [[1.0, 200.0]]), got {_short(fs)}")
+
+
+def _short(v) -> str:
+    r = repr(v)
+    return r if len(r) <= 60 else r[:57] + "..."
 
 
 def _identify_info(p: Path, info) -> tuple[float, dict]:

@@ -11,6 +11,7 @@ units) together with the factors that convert them to SI.
 44.3
 """
 
-from nanopos.params.core import Parameter, ParameterSet, TransferFunctionSpec, available, load
+from nanopos.params.bundled import bundled, resolve
+from nanopos.params.core import Parameter, ParameterSet, TransferFunctionSpec, available, load, load_model_tf
 
-__all__ = ["Parameter", "ParameterSet", "TransferFunctionSpec", "available", "load"]
+__all__ = ["Parameter", "ParameterSet", "TransferFunctionSpec", "available", "bundled", "load", "load_model_tf", "resolve"]

@@ -220,3 +220,27 @@ def load(name_or_path: str | Path) -> ParameterSet:
         )
     with res.open("rb") as fh:
         return _parse(name, tomllib.load(fh))
+
+
+def load_model_tf(path: str | Path, name: str = "fit"):
+    """The SI transfer function ``[tf.NAME]`` of a model TOML file (as written by ``nanopos identify``).
+
+    Refuses a missing or non-regular file, invalid TOML, a missing table and non-finite or
+    improper models with a one-line :class:`NanoposError`.
+    """
+    p = Path(path)
+    if p.suffix != ".toml" or not p.is_file():
+        raise NanoposError(f"{p}: model file must be an existing .toml file (as written by nanopos identify)")
+    try:
+        spec = load(p).tf(name)
+        tf = spec.as_tf(True)
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        if isinstance(exc, NanoposError):
+            raise
+        raise NanoposError(f"{p}: malformed model [tf.{name}] ({type(exc).__name__}: {exc})") from None
+    num, den = (np.asarray(v[0][0], float) for v in (tf.num, tf.den))
+    if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den)) and np.any(den != 0)):
+        raise NanoposError(f"{p}: [tf.{name}] needs finite coefficients and a non-zero denominator")
+    if np.trim_zeros(num, "f").size > np.trim_zeros(den, "f").size:
+        raise NanoposError(f"{p}: [tf.{name}] has more zeros than poles (improper)")
+    return tf

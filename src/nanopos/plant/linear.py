@@ -15,22 +15,37 @@ from __future__ import annotations
 
 import control
 
-from nanopos import params
+from nanopos.plant.compose import tf_spec
+from nanopos.system import load_system
 
 
-def single_axis_plant(si: bool = True, form: str = "tf"):
-    """P(s), Eq. (3.1): servo amplifier command [V] -> stage position [m] (printed: [um])."""
-    return _build(params.load("single_axis").tf("P"), si, form)
+def _spec(system, default: str, part: str, axis: int = 0):
+    s = load_system(default if system is None else system)
+    a = s.axis(axis)
+    entry = getattr(a, part)
+    if entry is None:
+        from nanopos.errors import NanoposError
+
+        raise NanoposError(f"system '{s.name}' axis {a.name} has no {part}")
+    return tf_spec(entry, f"axis.{a.name}.{part}")
 
 
-def single_axis_controller(si: bool = True, form: str = "tf"):
+def single_axis_plant(si: bool = True, form: str = "tf", system=None):
+    """P(s), Eq. (3.1): servo amplifier command [V] -> stage position [m] (printed: [um]).
+
+    ``system``: another single-axis system (default: the bundled thesis stage).
+    """
+    return _build(_spec(system, "single-axis", "plant"), si, form)
+
+
+def single_axis_controller(si: bool = True, form: str = "tf", system=None):
     """C(s), Eq. (3.2): position error [m] -> amplifier command [V] (printed: per um)."""
-    return _build(params.load("single_axis").tf("C"), si, form)
+    return _build(_spec(system, "single-axis", "controller"), si, form)
 
 
-def single_axis_feedforward() -> control.TransferFunction:
+def single_axis_feedforward(system=None) -> control.TransferFunction:
     """F(s), Eq. (3.4): dimensionless lead-lag command pre-filter."""
-    return params.load("single_axis").tf("F").as_tf(True)
+    return _spec(system, "single-axis", "feedforward").as_tf(True)
 
 
 def _build(spec, si: bool, form: str):
@@ -43,11 +58,11 @@ def _build(spec, si: bool, form: str):
     raise NanoposError(f"form must be 'tf' or 'ss', got {form!r}")
 
 
-def xy_plant(si: bool = True, form: str = "tf"):
+def xy_plant(si: bool = True, form: str = "tf", system=None):
     """G_yy(s), Eq. (5.2): current-driver command [V] -> Y position [m] (printed: [um])."""
-    return _build(params.load("xy").tf("Gyy"), si, form)
+    return _build(_spec(system, "xy", "plant"), si, form)
 
 
-def xy_controller(si: bool = True, form: str = "tf"):
+def xy_controller(si: bool = True, form: str = "tf", system=None):
     """C_yy(s), Eq. (5.3): Y position error [m] -> driver command [V] (printed: per um)."""
-    return _build(params.load("xy").tf("Cyy"), si, form)
+    return _build(_spec(system, "xy", "controller"), si, form)

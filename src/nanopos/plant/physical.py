@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from functools import lru_cache
 
 import control
 import numpy as np
@@ -72,15 +71,6 @@ class PlantModel:
 
 
 
-def cascade_ss(spec) -> control.StateSpace:
-    """Well-conditioned state space of a factored thesis TF (``TransferFunctionSpec``), SI units.
-
-    See :meth:`nanopos.params.TransferFunctionSpec.as_ss`: the expanded 11th-order G_yy(s)
-    gives a realisation whose lightly damped 337/422 Hz closed-loop poles are wrongly unstable
-    under 10 kHz sampling; the cascade of the printed factors is accurate to rounding.
-    """
-    return spec.as_ss(si=True)
-
 # ----------------------------------------------------------------------------- actuator profile
 def force_constant_ratio_coefficients(nonuniformity: float, asymmetry: float, stroke: float) -> tuple[float, float]:
     """(a1 [1/m], a2 [1/m^2]) of K_t(x)/K_t0 = 1 + a1 x + a2 x^2.
@@ -109,21 +99,20 @@ def reluctance_force(x, centring_force: float, asymmetry_force: float, stroke: f
 
 
 # ----------------------------------------------------------------------------- bobbin
-def bobbin_shell(ps=None) -> dict:
+def bobbin_shell(ps=None, single_axis=None) -> dict:
     """Equivalent shorted turn of the aluminium bobbin (two shells under the two coils, in series).
 
     R_b = 2 rho 2 pi r_b / (t_b l_c) [ohm]; K_b = 2 B 2 pi r_b [N/A] (Lorentz force per ampere
     of azimuthal shell current in the radial gap field B); the shell is treated as a winding
     with the turns ratio K_b/K_t, so L_b = L (K_b/K_t)^2 and M_b = k_c sqrt(L L_b).
     """
-    ps = ps or params.load("twin")
+    ps = params.resolve(ps, "twin")
     rho = ps.value("aluminium_resistivity")
     rb = ps.value("bobbin_radius")
     tb = ps.value("bobbin_wall_thickness")
     lc = ps.value("coil_length")
     B = ps.value("air_gap_flux_density")
-    sa = params.load("single_axis")
-    L = sa.value("coil_inductance")
+    L = params.resolve(single_axis, "single_axis").value("coil_inductance")
     kt = ps.value("force_constant")
     Rb = 2 * rho * 2 * math.pi * rb / (tb * lc)
     Kb = 2 * B * 2 * math.pi * rb
@@ -228,8 +217,7 @@ def _frf(sys: control.StateSpace, s: np.ndarray, out: int = 0, inp: int = 0) -> 
 BACK_EMF = ("physical", "none")
 
 
-@lru_cache(maxsize=4)
-def identify_single_axis(back_emf: str = "physical") -> dict:
+def identify_single_axis(back_emf: str = "physical", twin=None, single_axis=None, driver=None) -> dict:
     """Physical parameters of the single-axis stage identified from Eq. (3.1).
 
     Fixed by the thesis: R = 44.3 ohm, K_t = 4.5 N/sqrt(W) x sqrt(R) = 29.95 N/A (Table 2.1),
@@ -248,20 +236,36 @@ def identify_single_axis(back_emf: str = "physical") -> dict:
     real pole at exactly R/L; solved in closed form (M = G_a K_t/(1.28e4 L), the DP springs
     from the denominator's s^2 and s^0 terms), dampers refined by least squares.  This needs
     M = 88 g and no back-EMF coupling, which the 30 V s/m of the MMA contradicts.
+    Parameter sets ``twin``, ``single_axis``, ``driver`` default to the bundled thesis sets;
+    results are cached per set of values.
     """
-    from scipy.optimize import least_squares
-
-    from nanopos.plant.linear import single_axis_plant
-
     if back_emf not in BACK_EMF:
         raise NanoposError(f"back_emf must be one of {', '.join(BACK_EMF)}, got {back_emf!r}")
-    tw = params.load("twin")
-    sa = params.load("single_axis")
-    dr = params.load("driver")
+    tw, sa, dr = (params.resolve(ps, n) for ps, n in ((twin, "twin"), (single_axis, "single_axis"), (driver, "driver")))
+    key = (back_emf, _values_key(tw), _values_key(sa), _values_key(dr))
+    if key not in _IDENTIFIED:
+        _IDENTIFIED[key] = _identify_single_axis(back_emf, tw, sa, dr)
+    return dict(_IDENTIFIED[key])
+
+
+_IDENTIFIED: dict = {}
+
+
+def _values_key(ps) -> tuple:
+    """A hashable key of a parameter set's values and transfer functions (cache key)."""
+    return (tuple(sorted((k, p.value) for k, p in ps.params.items())),
+            tuple(sorted((k, t.gain, t.num, t.den, t.to_si) for k, t in ps.tfs.items())))
+
+
+def _identify_single_axis(back_emf: str, tw, sa, dr) -> dict:
+    """The least-squares identification behind :func:`identify_single_axis` (uncached)."""
+    from scipy.optimize import least_squares
+
     spec = sa.tf("P")
     R, L0 = sa.value("coil_resistance"), sa.value("coil_inductance")
     Ga, Kt = dr.value("voltage_mode_gain"), tw.value("force_constant")
-    design = {"M": tw.value("stage_mass") + tw.value("mover_mass"), "k_total": tw.value("bearing_stiffness"),
+    mma = params.bundled("mma")    # one home of the stage and magnet masses (§2.3.1, §2.3.3)
+    design = {"M": mma.value("stage_mass") + mma.value("thesis_moving_mass"), "k_total": tw.value("bearing_stiffness"),
               "L": L0, "f_zero": tw.value("secondary_mode_low"), "f_pole": tw.value("secondary_mode_high")}
     base = {"R": R, "L": L0, "Kt": Kt, "Ke": Kt if back_emf == "physical" else 0.0, "amp_gain": Ga,
             "amp_bw": dr.value("voltage_mode_bandwidth"), "f_twist": tw.value("twist_mode"),
@@ -269,7 +273,7 @@ def identify_single_axis(back_emf: str = "physical") -> dict:
             "eps": tw.value("out_of_plane_coupling"), "back_emf": back_emf, "design": design}
     f = np.logspace(0, math.log10(400.0), 300)
     sv = 2j * math.pi * f
-    Pr = np.asarray(single_axis_plant()(sv), complex).ravel()
+    Pr = np.asarray(spec.as_tf(True)(sv), complex).ravel()
 
     def lumped(q):
         d = dp_lumped_parameters(q["M"], q["k_total"], q["f_zero"], q["f_pole"])
@@ -357,7 +361,7 @@ def actuator_profile_coefficients(source: str, stroke: float, kt_degree: int = 4
 
 
 def single_axis_physical(eddy: bool = False, identified: dict | None = None,
-                         back_emf: str = "physical", mma: str = "parametric") -> PlantModel:
+                         back_emf: str = "physical", mma: str = "parametric", twin=None) -> PlantModel:
     """The physical single-axis plant (voltage-mode drive) as a :class:`PlantModel`.
 
     ``eddy=False`` (default) is the identified plant: its linear limit is Eq. (3.1) within the
@@ -372,8 +376,8 @@ def single_axis_physical(eddy: bool = False, identified: dict | None = None,
     """
     if mma not in MMA_PROFILES:
         raise NanoposError(f"mma profile must be one of {', '.join(MMA_PROFILES)}, got {mma!r}")
-    p = dict(identified or identify_single_axis(back_emf))
-    tw = params.load("twin")
+    tw = params.resolve(twin, "twin")
+    p = dict(identified or identify_single_axis(back_emf, tw))
     shell = bobbin_shell(tw)
     if eddy:
         p.update(eddy=True, R_b=shell["R_b"], K_b=shell["K_b"], L_b=shell["L_b"],
@@ -382,7 +386,7 @@ def single_axis_physical(eddy: bool = False, identified: dict | None = None,
         p["L_b"] = p["L"] * (shell["K_b"] / p["Kt"]) ** 2
         p["M_b"] = shell["k_c"] * math.sqrt(p["L"] * p["L_b"])
     sys = _single_axis_ss(p)
-    stroke = tw.value("stroke")
+    stroke = params.bundled("mma").value("stroke")
     if mma == "parametric":
         a1, a2 = force_constant_ratio_coefficients(tw.value("force_nonuniformity"), tw.value("force_asymmetry"),
                                                    stroke)
@@ -415,16 +419,15 @@ def eddy_effect(f_hz: float = 240.0) -> dict:
     return out
 
 
-def single_axis_linear() -> PlantModel:
+def single_axis_linear(single_axis=None, driver=None, twin=None) -> PlantModel:
     """P(s) of Eq. (3.1) [V -> m] plus auxiliary amplifier/coil states for power reporting.
 
     The position output is exactly Eq. (3.1); the auxiliary current i = V_a/(R + L s) and
     drive voltage V_a = 5 u (10 kHz) ignore back-EMF (used only for the limit checks).
     """
 
-    sa = params.load("single_axis")
-    dr = params.load("driver")
-    P = cascade_ss(sa.tf("P"))
+    sa, dr = params.resolve(single_axis, "single_axis"), params.resolve(driver, "driver")
+    P = sa.tf("P").as_ss(True)
     n = P.nstates
     R, L = sa.value("coil_resistance"), sa.value("coil_inductance")
     wa = 2 * math.pi * dr.value("voltage_mode_bandwidth")
@@ -443,14 +446,14 @@ def single_axis_linear() -> PlantModel:
     C[2, :n] = P.C[0] @ P.A  # velocity (relative degree 3: C B = 0)
     C[3, n] = 1.0
     sys = control.ss(A, B, C, np.zeros((4, 3)))
-    tw = params.load("twin")
+    tw = params.resolve(twin, "twin")
     return PlantModel(sys=sys, nch=1, drive="voltage", kt0=np.array([tw.value("force_constant")]),
                       kt_poly=np.zeros((1, 1)), fr_poly=np.zeros((1, 1)), coil_resistance=np.array([R]),
                       coil_inductance=np.array([L]), back_emf=np.array([tw.value("force_constant")]),
                       description="identified P(s), Eq. (3.1)")
 
 
-def xy_plant(coupling: float | None = None) -> PlantModel:
+def xy_plant(coupling: float | None = None, twin=None, xy=None, driver=None) -> PlantModel:
     """XY plant: G_yy(s) of Eq. (5.2) on both axes with a cross-axis coupling [V -> m].
 
     The commands are mixed by [[1, e], [e, 1]] before the per-axis plants (an actuator or
@@ -459,13 +462,12 @@ def xy_plant(coupling: float | None = None) -> PlantModel:
     current-mode driver (1 A/V, 1 kHz) gives the coil current for the power checks.
     """
 
-    tw = params.load("twin")
-    xy = params.load("xy")
-    dr = params.load("driver")
+    tw, dr = params.resolve(twin, "twin"), params.resolve(driver, "driver")
+    xy = params.resolve(xy, "xy")
     e = tw.value("cross_axis_coupling") if coupling is None else float(coupling)
     if not (math.isfinite(e) and abs(e) < 1):
         raise NanoposError(f"cross-axis coupling must be finite with |e| < 1, got {coupling!r}")
-    G = cascade_ss(xy.tf("Gyy"))
+    G = xy.tf("Gyy").as_ss(True)
     n = G.nstates
     wa = 2 * math.pi * dr.value("current_mode_bandwidth")
     gi = dr.value("current_mode_gain")

@@ -18,31 +18,52 @@ from nanopos.identify.experiment import (TWIN_SYSTEMS, ChirpDesign, Identificati
 from nanopos.sim.twin import SingleAxisTwin, XYTwin
 
 
-def twin_rig(system: str, seed: int = 0):
-    """(rig callable u[V] -> y[m], fs [Hz]) for the twin; XY drives and reads the Y axis.
+def open_loop_rig(system="single-axis", seed: int = 0, axis: int = -1):
+    """(rig callable u[V] -> y[m], fs [Hz]): the twin driven open loop on one axis.
 
-    Each call resets the twin to rest first, so an experiment (and a rescaled rerun) is
-    independent of the previous one.
+    ``system``: "single-axis" / "xy" (the thesis twins; XY drives and reads the Y axis) or any
+    :class:`~nanopos.system.System` / system file (its :class:`~nanopos.sim.twin.StageTwin`;
+    ``axis`` -1 = the last axis).  Each call resets the twin to rest first, so an experiment
+    (and a rescaled rerun) is independent of the previous one.
     """
-    if system not in TWIN_SYSTEMS:
-        raise NanoposError(f"unknown twin '{system}'; choose from {', '.join(TWIN_SYSTEMS)}")
-    if system == "single-axis":
-        twin = SingleAxisTwin(seed=seed)
+    from nanopos.sim.twin import StageTwin
 
-        def rig(u):
-            twin.reset()
-            return np.asarray(twin.run_open_loop(u), dtype=float)
-
-        return rig, float(twin.fs)
-    twin = XYTwin(seed=seed)
+    if isinstance(system, str) and system in TWIN_SYSTEMS:
+        twin = SingleAxisTwin(seed=seed) if system == "single-axis" else XYTwin(seed=seed)
+    elif isinstance(system, str) and not system.endswith(".toml"):
+        raise NanoposError(f"unknown twin '{system}'; choose from {', '.join(TWIN_SYSTEMS)} or a system file")
+    else:
+        twin = StageTwin(system, seed)
+    nch, j = twin.nch, (twin.nch - 1 if axis < 0 else axis)
+    if not 0 <= j < nch:
+        raise NanoposError(f"axis {axis} out of range: the twin has {nch} axes")
 
     def rig(u):
         twin.reset()
-        U = np.column_stack([np.zeros_like(u), u])
-        Y = np.asarray(twin.run_open_loop(U), dtype=float)
-        return Y[:, 1]
+        if nch == 1:
+            return np.asarray(twin.run_open_loop(u), dtype=float)
+        U = np.zeros((np.asarray(u).size, nch))
+        U[:, j] = u
+        return np.asarray(twin.run_open_loop(U), dtype=float)[:, j]
 
     return rig, float(twin.fs)
+
+
+def system_setup(system, axis: int = -1) -> dict:
+    """Model structure for identifying a user system: orders of its composed plant, its prior and
+    an input amplitude of 40 % of the DAC range [V]."""
+    import control
+
+    from nanopos.plant import compose
+    from nanopos.system import load_system
+
+    s = load_system(system)
+    j = s.n_axes - 1 if axis < 0 else axis
+    P = control.tf(compose.axis_plant(s, j))
+    nb = int(np.trim_zeros(np.asarray(P.num[0][0], float), "f").size - 1)
+    na = int(np.asarray(P.den[0][0], float).size - 1)
+    return {"nb": nb, "na": na, "known": None, "prior": P, "equation": f"{s.name} axis {s.axes[j].name} plant",
+            "u_max": 0.4 * s.electronics["dac_range"]}
 
 
 def identify_on_twin(system: str = "single-axis", seed: int = 0, design: ChirpDesign | None = None,
@@ -54,7 +75,7 @@ def identify_on_twin(system: str = "single-axis", seed: int = 0, design: ChirpDe
     """
     setup = twin_setup(system)
     design = design or ChirpDesign(u_max=setup["u_max"])
-    rig, fs = twin_rig(system, seed)
+    rig, fs = open_loop_rig(system, seed)
     prior = setup["prior"]
 
     def prior_gain(f_hz):

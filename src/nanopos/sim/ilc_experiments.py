@@ -19,13 +19,20 @@ from nanopos.sim.twin import SingleAxisTwin, XYTwin
 BACKENDS = ("twin", "linear")
 
 
-def twin_rig(system: str = "single_axis", seed: int = 0, loop_gain_factor: float = 1.0, on_limit: str = "ignore"):
+def _thesis_name(system: str) -> str:
+    """'single_axis' for 'single-axis'/'single_axis', 'xy' for 'xy' (the thesis stages)."""
+    name = str(system).replace("-", "_")
+    require(name in ("single_axis", "xy"), f"system must be single-axis or xy, got '{system}'")
+    return name
+
+
+def twin_rig(system: str = "single-axis", seed: int = 0, loop_gain_factor: float = 1.0, on_limit: str = "ignore"):
     """The twin as an ILC rig: F(s) on (single axis), controller x ``loop_gain_factor``.
 
     ``on_limit`` is passed to the twin: "ignore" (default, for the analysis runs of the report),
     "raise" (stop at the first iteration that exceeds the actuator/driver/DAC limits) or "warn".
     """
-    require(system in ("single_axis", "xy"), f"system must be single_axis or xy, got '{system}'")
+    system = _thesis_name(system)
     if system == "single_axis":
         from nanopos.plant.linear import single_axis_controller
 
@@ -36,10 +43,33 @@ def twin_rig(system: str = "single_axis", seed: int = 0, loop_gain_factor: float
     return XYTwin(seed=seed, on_limit=on_limit, controller=loop_gain_factor * xy_controller())
 
 
-def make_rig(system: str = "single_axis", backend: str = "twin", seed: int = 0, loop_gain_factor: float = 1.0,
+def system_rig(system, backend: str = "twin", seed: int = 0, loop_gain_factor: float = 1.0,
+               on_limit: str = "ignore", plant: str = "auto"):
+    """A rig for any :class:`~nanopos.system.System`: its :class:`~nanopos.sim.twin.StageTwin`
+    (``backend="twin"``) or the sampled linear loops of its axes (``"linear"``, sensor noise of the
+    system), feedback controllers scaled by ``loop_gain_factor``."""
+    from nanopos.control.ilc import rig as R
+    from nanopos.plant import compose
+    from nanopos.sim.twin import StageTwin
+    from nanopos.system import load_system
+
+    require(backend in BACKENDS, f"backend must be twin or linear, got '{backend}'")
+    s = load_system(system)
+    if backend == "twin":
+        ctrls = [loop_gain_factor * compose.controller(s, j) for j in range(s.n_axes)]
+        return StageTwin(s, seed, plant=plant, on_limit=on_limit, controller=ctrls)
+    noise = s.electronics["sensor_noise_rms"]
+    rigs = []
+    for j in range(s.n_axes):
+        T, S, F = R.system_loop(s, j, loop_gain_factor, plant=plant)
+        rigs.append(R.LinearLoopRig(T, S, F, noise, s.electronics["sensor_quantization"], seed + j, s.rate_hz))
+    return rigs[0] if len(rigs) == 1 else R.MultiAxisRig(rigs)
+
+
+def make_rig(system: str = "single-axis", backend: str = "twin", seed: int = 0, loop_gain_factor: float = 1.0,
              on_limit: str = "ignore"):
-    """A rig for :class:`~nanopos.control.ilc.runner.IlcRun`: ``system`` single_axis | xy, ``backend`` twin | linear."""
-    require(system in ("single_axis", "xy"), f"system must be single_axis or xy, got '{system}'")
+    """A rig for :class:`~nanopos.control.ilc.runner.IlcRun`: ``system`` single-axis | xy, ``backend`` twin | linear."""
+    system = _thesis_name(system)
     require(backend in BACKENDS, f"backend must be twin or linear, got '{backend}'")
     if backend == "twin":
         return twin_rig(system, seed, loop_gain_factor, on_limit)

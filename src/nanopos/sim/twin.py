@@ -31,7 +31,8 @@ from scipy import signal
 from nanopos import params
 from nanopos.electronics.driver import ServoAmplifier
 from nanopos.errors import NanoposError
-from nanopos.plant import physical
+from nanopos.system import System, load_system
+from nanopos.plant import compose, physical
 from nanopos.sim.engine import (batch_kernel, block_diag_ss, discrete_controller, loop_kernel, modal_form,
                                 row_ranges, zoh_matrices)
 
@@ -88,7 +89,8 @@ class _Twin:
 
     def __init__(self, plant: physical.PlantModel, controller, amp: ServoAmplifier, fs: float,
                  prefilter, seed, noise: bool, delay: bool, n_sub: int, on_limit: str,
-                 floor_rms: float, thermal_delta_t: float, nonlinear: bool):
+                 floor_rms: float, thermal_delta_t: float, nonlinear: bool, system: System,
+                 expansion: float = 0.0):
         if on_limit not in ON_LIMIT:
             raise NanoposError(f"on_limit must be one of {', '.join(ON_LIMIT)}, got {on_limit!r}")
         if not (isinstance(n_sub, (int, np.integer)) and 1 <= n_sub <= 100):
@@ -101,7 +103,7 @@ class _Twin:
             raise NanoposError(f"floor_vibration_rms must be >= 0 [m], got {floor_rms!r}")
         if not (math.isfinite(float(thermal_delta_t)) and abs(thermal_delta_t) < 1000):
             raise NanoposError(f"thermal_delta_t must be a finite temperature change [K] below 1000, got {thermal_delta_t!r}")
-        tw = params.load("twin")
+        self.system = system
         self.fs = float(fs)
         self.dt = 1.0 / self.fs
         self.plant = plant
@@ -120,23 +122,27 @@ class _Twin:
         Ap, Bp, Cp, _ = zoh_matrices(plant.sys, self.dt / self.n_sub)
         self._Ap, self._Bp, self._Cp, _ = modal_form(Ap, Bp, Cp)
         self._rlo, self._rhi = row_ranges(self._Ap)
-        mats = [discrete_controller(controller, self.dt) for _ in range(self.nch)]
+        ctrls = list(controller) if isinstance(controller, (list, tuple)) else [controller] * self.nch
+        if len(ctrls) != self.nch:
+            raise NanoposError(f"need one controller per axis ({self.nch}), got {len(ctrls)}")
+        mats = [discrete_controller(c, self.dt) for c in ctrls]
         self._Ac, self._Bc, self._Cc, self._Dc = block_diag_ss(mats) if self.nch > 1 else mats[0]
         if prefilter is not None:
             Fd = control.sample_system(prefilter, self.dt, method="tustin")
             self._F = (np.asarray(Fd.num[0][0], float), np.asarray(Fd.den[0][0], float))
         else:
             self._F = None
-        bits = int(tw.value("dac_bits"))
-        fsr = tw.value("dac_range")
+        el = system.electronics
+        bits = int(el["dac_bits"])
+        fsr = el["dac_range"]
         self.dac_step = 2 * fsr / 2 ** bits
         self.dac_limits = (-fsr, fsr - self.dac_step)
-        self.encoder_step = tw.value("encoder_quantization")
+        self.encoder_step = el["sensor_quantization"]
         from nanopos.electronics.sensors import jitter_for_reading_noise
 
-        self.jitter_rms = (jitter_for_reading_noise(tw.value("encoder_reading_noise_rms"), self.encoder_step)
+        self.jitter_rms = (jitter_for_reading_noise(el["sensor_noise_rms"], self.encoder_step)
                            if self.noise else 0.0)
-        self.expansion = tw.value("encoder_scale_expansion")
+        self.expansion = float(expansion)
         self._probe = (0.0, 1.0, 0.0, -1.0, 1.0)  # kappa, q2, noise rms, lo, hi
         self.reset()
 
@@ -285,9 +291,11 @@ class _Twin:
     def _limits(self, u, volt, power, n_dac, n_probe, cur=None) -> dict:
         lim = {"dac_saturated_samples": n_dac, "dac_range_v": self.dac_limits[1] + self.dac_step,
                "peak_command_v": float(np.max(np.abs(u))),
-               "peak_voltage_v": float(np.max(np.abs(volt))), "voltage_limit_v": self.amp.voltage_limit,
+               "peak_voltage_v": float(np.max(np.abs(volt))),
+               "voltage_limit_v": self.amp.voltage_limit if self.check_voltage else None,
                "peak_power_w": float(np.max(power)), "mean_power_w": float(np.max(np.mean(power, axis=0))),
-               "power_rating_w": self.amp.power_rating, "probe_out_of_range_samples": n_probe}
+               "power_rating_w": self.power_rating, "current_limit_a": self.current_limit,
+               "probe_out_of_range_samples": n_probe, "checks_off": self.system.checks_off()}
         problems = []
         if n_dac:
             problems.append(f"DAC saturated on {n_dac} samples (range +-{lim['dac_range_v']:g} V)")
@@ -299,7 +307,7 @@ class _Twin:
             problems.append(f"coil current peaked at {peak_i:.3g} A > {self.current_limit:g} A "
                             "(actuator peak force rating)")
         if self.power_rating is not None and lim["mean_power_w"] > self.power_rating:
-            problems.append(f"mean coil power {lim['mean_power_w']:.3g} W > {self.amp.power_rating:g} W "
+            problems.append(f"mean coil power {lim['mean_power_w']:.3g} W > {self.power_rating:g} W "
                             "continuous rating of the driver")
         if n_probe:
             problems.append(f"capacitance probe out of its range on {n_probe} samples")
@@ -440,23 +448,25 @@ class SingleAxisTwin(_Twin):
     def __init__(self, seed: int | None = 0, fidelity: str = "full", *, eddy: bool = False,
                  noise: bool = True, feedforward: bool = False, delay: bool = False, n_sub: int = 1,
                  thd: str = "appendix_b", on_limit: str = "raise", floor_vibration_rms: float = 0.0,
-                 thermal_delta_t: float = 0.0, controller=None, mma: str = "parametric"):
-        from nanopos.plant.linear import single_axis_controller, single_axis_feedforward
-
+                 thermal_delta_t: float = 0.0, controller=None, mma: str = "parametric", system=None,
+                 ps=None):
         if fidelity not in FIDELITIES:
             raise NanoposError(f"fidelity must be one of {', '.join(FIDELITIES)}, got {fidelity!r}")
         if fidelity == "linear" and (eddy or mma != "parametric"):
             raise NanoposError("eddy and mma shape the physical plant: they need fidelity='full' "
                                "(the linear twin is Eq. (3.1) as printed)")
-        sa = params.load("single_axis")
-        plant = physical.single_axis_linear() if fidelity == "linear" else physical.single_axis_physical(eddy, mma=mma)
+        s = load_system("single-axis" if system is None else system)
+        tw = params.resolve(ps, "twin")
+        plant = (physical.single_axis_linear() if fidelity == "linear"
+                 else physical.single_axis_physical(eddy, mma=mma))
         amp = ServoAmplifier.from_params("voltage", thd, noise=noise, distortion=(fidelity == "full"))
         self.fidelity = fidelity
         self.use_feedforward = bool(feedforward)
-        self.power_rating = amp.power_rating
-        super().__init__(plant, controller if controller is not None else single_axis_controller(), amp,
-                         sa.value("loop_rate"), single_axis_feedforward(), seed, noise, delay, n_sub, on_limit,
-                         floor_vibration_rms, thermal_delta_t, nonlinear=(fidelity == "full"))
+        _apply_system_limits(self, s)
+        super().__init__(plant, controller if controller is not None else compose.controller(s), amp,
+                         s.rate_hz, compose.feedforward(s), seed, noise, delay, n_sub, on_limit,
+                         floor_vibration_rms, thermal_delta_t, nonlinear=(fidelity == "full"), system=s,
+                         expansion=tw.value("encoder_scale_expansion"))
 
 
 class XYTwin(_Twin):
@@ -471,13 +481,11 @@ class XYTwin(_Twin):
 
     def __init__(self, seed: int | None = 0, fidelity: str = "full", *, noise: bool = True, delay: bool = False,
                  coupling: float | None = None, on_limit: str = "raise", floor_vibration_rms: float = 0.0,
-                 thermal_delta_t: float = 0.0, controller=None):
-        from nanopos.plant.linear import xy_controller
-
+                 thermal_delta_t: float = 0.0, controller=None, system=None, ps=None):
         if fidelity not in FIDELITIES:
             raise NanoposError(f"fidelity must be one of {', '.join(FIDELITIES)}, got {fidelity!r}")
-        xy = params.load("xy")
-        tw = params.load("twin")
+        s = load_system("xy" if system is None else system)
+        tw = params.resolve(ps, "twin")
         plant = physical.xy_plant(coupling)
         amp = ServoAmplifier.from_params("current", noise=noise, distortion=(fidelity == "full"))
         self.fidelity = fidelity
@@ -485,13 +493,59 @@ class XYTwin(_Twin):
         # the thesis states no power or voltage rating for the XY drives (its own 1.5 mm steps
         # over 9 mm need ~8 A, i.e. far above 20 W in the 2.2 ohm coil): check the voice coil's
         # peak force rating 111.2 N / 11.12 N/A = 10 A instead (§4.1.3)
-        self.current_limit = xy.value("voice_coil_peak_force") / xy.value("voice_coil_force_constant")
-        self.check_voltage = False
-        super().__init__(plant, controller if controller is not None else xy_controller(), amp,
-                         xy.value("loop_rate"), None, seed, noise, delay, 1, on_limit, floor_vibration_rms,
-                         thermal_delta_t, nonlinear=False)
+        _apply_system_limits(self, s)
+        super().__init__(plant, controller if controller is not None else compose.controller(s), amp,
+                         s.rate_hz, None, seed, noise, delay, 1, on_limit, floor_vibration_rms,
+                         thermal_delta_t, nonlinear=False, system=s, expansion=tw.value("encoder_scale_expansion"))
         if fidelity == "full":
             span = tw.value("capacitance_probe_range")
             q2 = span / 2 ** int(tw.value("dac_bits"))
             s2 = tw.value("capacitance_probe_resolution") if noise else 0.0
             self._probe = (tw.value("intermediate_stage_fraction"), q2, s2, -span / 2, span / 2 - q2)
+
+
+def _apply_system_limits(twin: _Twin, s: System) -> None:
+    """Set the twin's limit checks from ``s.limits`` and the actuators' peak force (0: off)."""
+    twin.power_rating = s.limits.get("power") or None
+    twin.check_voltage = bool(s.limits.get("voltage"))
+    cur = s.limits.get("current")
+    if not cur and all(a.actuator.values.get("peak_force") for a in s.axes):
+        cur = min(a.actuator["peak_force"] / a.actuator["force_constant"] for a in s.axes)
+    twin.current_limit = cur or None
+
+
+def _amplifier(s: System, noise: bool, distortion: bool) -> ServoAmplifier:
+    """The system's amplifier: SNR and THD referred to a full-scale sine (DAC range x gain)."""
+    from nanopos.electronics.driver import distortion_coefficients, test_noise_rms
+
+    el = s.electronics
+    g, fsr = el["amplifier_gain"], el["dac_range"]
+    sigma = test_noise_rms(g * fsr / math.sqrt(2), el["amplifier_snr"]) if noise else 0.0
+    c2, c3 = distortion_coefficients(el["amplifier_thd"], fsr) if distortion else (0.0, 0.0)
+    return ServoAmplifier(s.amplifier_mode, g, el["amplifier_bandwidth"], sigma, c2, c3,
+                          s.limits.get("power") or math.inf, s.limits.get("voltage") or math.inf)
+
+
+class StageTwin(_Twin):
+    """The twin of any stage described by a :class:`~nanopos.system.System`.
+
+    The plant is composed by :func:`nanopos.plant.compose.plant_model` (``plant="auto"``: the
+    system's identified model where it gives one, else the physics; ``"physics"``, ``"identified"``);
+    per-axis controllers and the pre-filter of axis 0 come from the system; DAC, sensor, loop
+    rate, delay, amplifier noise/distortion, disturbances and limits likewise.  Arrays are (N,)
+    for one axis, (N, k) for k axes.
+    """
+
+    def __init__(self, system, seed: int | None = 0, *, plant: str = "auto", noise: bool = True,
+                 distortion: bool = True, feedforward: bool = True, on_limit: str = "raise", controller=None):
+        s = load_system(system)
+        pm = compose.plant_model(s, plant)
+        self.nch = pm.nch
+        self.fidelity = plant
+        ff = compose.feedforward(s)
+        self.use_feedforward = bool(feedforward) and ff is not None
+        ctrls = controller if controller is not None else [compose.controller(s, j) for j in range(pm.nch)]
+        _apply_system_limits(self, s)
+        super().__init__(pm, ctrls, _amplifier(s, noise, distortion), s.rate_hz, ff, seed, noise,
+                         bool(s.loop["delay_samples"]), 1, on_limit, s.disturbances["floor_vibration_rms"],
+                         s.disturbances["thermal_delta_t"], nonlinear=False, system=s)

@@ -151,19 +151,49 @@ class ThermalNetwork:
 NODES = ("coil", "bobbin", "housing", "magnet", "frame", "stage", "ice")
 
 
+def rated_power(driver_ps: "_params.ParameterSet | None" = None) -> float:
+    """The driver's power rating [W] (``power_rating`` of ``driver_ps``, default the bundled ``driver``).
+
+    The thesis runs the MMA at its rated 20 W, all of it heat (§2.3.2, §2.4.2), and sizes the
+    TMS for it; the value has one home, the driver set.
+    """
+    return _params.resolve(driver_ps, "driver").value("power_rating")
+
+
 def mma_network(with_tms: bool, ps: "_params.ParameterSet | None" = None, power: float | None = None,
-                design_target: str | None = None) -> ThermalNetwork:
-    """The MMA + stage network of §2.3.2 with (``with_tms``) or without the TMS (thermal.toml).
+                design_target: str | None = None,
+                driver_ps: "_params.ParameterSet | None" = None) -> ThermalNetwork:
+    """The MMA + stage network of §2.3.2 with (``with_tms``) or without the TMS.
 
     Without the TMS the housing loses heat to the room; with it, heat pipes join the
     housing to the ice packs and the housing sits in an insulating acrylic box.  The
-    heat-pipe conductance is sized so that node ``design_target`` (default from thermal.toml
-    [tms]: "bobbin", the thesis' stated rule) sits at room temperature in steady state at the
-    rated power.
+    heat-pipe conductance is sized so that node ``design_target`` (default from the thermal
+    set's [tms]: "bobbin", the thesis' stated rule) sits at room temperature in steady state
+    at the rated power.
+
+    Parameters
+    ----------
+    with_tms : bool
+        With the thermal management system (heat pipes, ice packs, acrylic box).
+    ps : ParameterSet, optional
+        Thermal parameter set: capacities [J/K], conductances [W/K], areas [m^2] ... (default:
+        the bundled thesis set ``thermal``).
+    power : float, optional
+        Heat into the coil [W]; default: the driver rating.
+    design_target : str, optional
+        Node held at room temperature by the heat-pipe sizing.
+    driver_ps : ParameterSet, optional
+        Driver parameter set whose ``power_rating`` [W] is the rated (design) power
+        (default: the bundled thesis set ``driver``).
+
+    Returns
+    -------
+    ThermalNetwork
     """
-    ps = ps or _params.load("thermal")
+    ps = _params.resolve(ps, "thermal")
     v = ps.value
-    P = v("power") if power is None else float(power)
+    P_rated = rated_power(driver_ps)
+    P = P_rated if power is None else float(power)
     if not (math.isfinite(P) and P >= 0):
         raise NanoposError(f"power must be a non-negative number of watts, got {P!r}")
     names = list(NODES)
@@ -205,7 +235,7 @@ def mma_network(with_tms: bool, ps: "_params.ParameterSet | None" = None, power:
     if target not in names or target == "ice":
         raise NanoposError(f"TMS design target must be one of {', '.join(names[:-1])}, got '{target}'")
     rated = np.zeros(n)
-    rated[idx["coil"]] = v("power")  # the TMS is designed at the rated power, whatever P is run
+    rated[idx["coil"]] = P_rated  # the TMS is designed at the rated power, whatever P is run
     g_hp = v("g_heat_pipes_design_margin") * heat_pipe_design_conductance(
         ThermalNetwork(names, C, G.copy(), g_amb, rated, Ta, pc), "housing", "ice", target)
     link("housing", "ice", g_hp)
@@ -242,10 +272,16 @@ def heat_pipe_design_conductance(net: ThermalNetwork, hot: str, cold: str, targe
 
 def tms_run(with_tms: bool, duration: float | None = None, power: float | None = None,
             ps: "_params.ParameterSet | None" = None, n_out: int = 481,
-            design_target: str | None = None) -> dict[str, np.ndarray]:
-    """4 h at 20 W (defaults) from room temperature: returns t [s], rises [K] per node, melt fraction."""
-    ps = ps or _params.load("thermal")
-    net = mma_network(with_tms, ps, power, design_target)
+            design_target: str | None = None,
+            driver_ps: "_params.ParameterSet | None" = None) -> dict[str, np.ndarray]:
+    """A transient from room temperature: returns t [s], rises [K] per node, melt fraction.
+
+    Defaults: ``duration`` [s] from the thermal set ``ps`` (4 h), ``power`` [W] the rating of
+    the driver set ``driver_ps`` (20 W); both sets default to the bundled thesis ones.  See
+    :func:`mma_network` for the other arguments.
+    """
+    ps = _params.resolve(ps, "thermal")
+    net = mma_network(with_tms, ps, power, design_target, driver_ps)
     dur = ps.value("duration") if duration is None else float(duration)
     T0 = np.full(len(net.names), net.ambient_temperature)
     mf = {}
@@ -259,8 +295,22 @@ def tms_run(with_tms: bool, duration: float | None = None, power: float | None =
             "network": net}
 
 
-def encoder_expansion(temperature_rise, length: float = 10e-3, cte: float = 0.75e-6):
-    """Thermal expansion [m] of an encoder scale: dL = alpha L dT (§2.3.2)."""
+def encoder_expansion(temperature_rise, length: float | None = None, cte: float | None = None,
+                      ps: "_params.ParameterSet | None" = None):
+    """Thermal expansion [m] of an encoder scale: dL = alpha L dT (§2.3.2).
+
+    Parameters
+    ----------
+    temperature_rise : array_like
+        dT [K].
+    length, cte : float, optional
+        Scale length L [m] and expansion coefficient alpha [1/K]; default: ``encoder_length``
+        and ``encoder_cte`` of the thermal set ``ps`` (default: the bundled ``thermal``).
+    """
+    if length is None or cte is None:
+        ps = _params.resolve(ps, "thermal")
+        length = ps.value("encoder_length") if length is None else length
+        cte = ps.value("encoder_cte") if cte is None else cte
     if length <= 0:
         raise NanoposError("encoder length must be positive (m)")
     return cte * length * np.asarray(temperature_rise, dtype=float)

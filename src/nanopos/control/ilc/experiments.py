@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from nanopos import params
 from nanopos.control.ilc import filters as F
 from nanopos.control.ilc import rig as R
 from nanopos.control.ilc import update as U
@@ -29,11 +30,20 @@ from nanopos.errors import NanoposError, require
 FS = 10_000.0
 
 
-def design_parameters() -> dict:
-    """The thesis' ILC settings from ``params/data/ilc.toml`` (SI; Hz for cutoffs)."""
-    from nanopos import params
+def design_parameters(ps: "params.ParameterSet | None" = None) -> dict:
+    """The ILC settings of an ILC parameter set (SI; Hz for cutoffs).
 
-    p = params.load("ilc")
+    Parameters
+    ----------
+    ps : ParameterSet, optional
+        ILC parameter set (default: the bundled thesis set ``ilc``).
+
+    Returns
+    -------
+    dict
+        ``single_axis``, ``text_q`` and ``xy`` settings.
+    """
+    p = params.resolve(ps, "ilc")
     return {
         "single_axis": {"gain": p.value("sa_learning_gain"), "lead_samples": int(p.value("sa_phase_lead")),
                         "q_order": int(p.value("sa_q_order_appendix_a")),
@@ -44,18 +54,37 @@ def design_parameters() -> dict:
     }
 
 
-@functools.lru_cache(maxsize=None)
-def reconciling_loop_gain_factor(quantity: str = "crossover", target: float = 240.0) -> float:
+def reconciling_loop_gain_factor(quantity: str = "crossover", target: float = 240.0,
+                                 ps: "params.ParameterSet | None" = None) -> float:
     """Loop-gain factor k for which k·P(s)C(s) (Eqs. 3.1-3.2) has the thesis' crossover [Hz] or PM [deg].
 
-    ``quantity``: "crossover" (240 Hz, §3.3; the hypothesis the loop-analysis producer uses)
-    or "phase_margin" (43°).  Used only for clearly labelled reconciled values.
-    """
-    from nanopos.control.analysis import loop_margins, reconciling_gain
-    from nanopos.plant.linear import single_axis_controller, single_axis_plant
+    Parameters
+    ----------
+    quantity : str
+        "crossover" (240 Hz, §3.3; the hypothesis the loop-analysis producer uses) or
+        "phase_margin" (43°).
+    target : float
+        The crossover [Hz] or phase margin [deg] to reach.
+    ps : ParameterSet, optional
+        Single-axis parameter set holding ``P`` and ``C`` (default: the bundled thesis set
+        ``single_axis``).
 
+    Returns
+    -------
+    float
+        k.  Used only for clearly labelled reconciled values; cached on the loop's coefficients.
+    """
     require(quantity in ("crossover", "phase_margin"), "quantity must be crossover or phase_margin")
-    L = single_axis_plant() * single_axis_controller()
+    ps = params.resolve(ps, "single_axis")
+    return _reconciling_loop_gain_factor(quantity, float(target), ps.tf("P"), ps.tf("C"))
+
+
+@functools.lru_cache(maxsize=32)
+def _reconciling_loop_gain_factor(quantity: str, target: float, plant, controller) -> float:
+    # keyed on the (frozen, hashable) transfer-function specs, i.e. on the parameter values
+    from nanopos.control.analysis import loop_margins, reconciling_gain
+
+    L = plant.as_tf(True) * controller.as_tf(True)
     pick = (lambda m: m.gain_crossover_hz) if quantity == "crossover" else (lambda m: m.phase_margin_deg)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -67,7 +96,8 @@ def reconciling_loop_gain_factor(quantity: str = "crossover", target: float = 24
 
 def linear_rig(system: str = "single_axis", seed: int = 0, loop_gain_factor: float = 1.0):
     """The linear rig for :class:`IlcRun`: ``system`` single_axis (P, C, F) | xy (two G_yy, C_yy axes), 4 nm noise."""
-    require(system in ("single_axis", "xy"), f"system must be single_axis or xy, got '{system}'")
+    system = str(system).replace("-", "_")
+    require(system in ("single_axis", "xy"), f"system must be single-axis or xy, got '{system}'")
     if system == "single_axis":
         return R.LinearLoopRig.single_axis(noise_rms=4e-9, seed=seed, loop_gain_factor=loop_gain_factor)
     return R.MultiAxisRig([R.LinearLoopRig.xy_axis(noise_rms=4e-9, seed=seed + k, loop_gain_factor=loop_gain_factor)

@@ -31,8 +31,11 @@ Config (TOML, SI units)::
     time = ["t", "time", "t_s"]
 
 Recorded iterations: a nanopos HDF5 log (last iteration), a MAT file (flat variables, or a
-dSPACE ControlDesk-style struct with ``X.Data`` time and ``Y(i).Name/Data`` signals) or a
-CSV file with a header row (``t, e, u`` by default; ``# fs_hz = ...`` comment allowed).
+dSPACE ControlDesk-style struct with ``X.Data`` time and ``Y(i).Name/Data`` signals; MATLAB
+v7.3 files, which are HDF5, with flat variables) or a CSV file with a header row (``t, e, u``
+by default; ``# fs_hz = ...`` comment allowed; every column name once).  Only regular files
+are read (a FIFO, device or folder is refused at once), up to a size cap per format
+(:data:`nanopos.validate.MAX_FILE_BYTES`).
 """
 
 from __future__ import annotations
@@ -47,9 +50,11 @@ from pathlib import Path
 import numpy as np
 
 from nanopos.control.ilc import filters as F
+from nanopos.params import load_model_tf
 from nanopos.control.ilc import update as U
-from nanopos.fileio import write_text_atomic
+from nanopos.fileio import read_hdf5_numeric, write_text_atomic
 from nanopos.errors import NanoposError, require
+from nanopos.validate import MAX_FILE_BYTES, regular_file
 
 LAWS = ("classical", "excess-zero", "norm-optimal")
 LEARNING = ("phase-lead", "zpetc", "zmetc", "nmp-ignore", "shaped")
@@ -68,6 +73,7 @@ class IlcConfig:
     learning: dict = field(default_factory=lambda: {"kind": "phase-lead", "gain": 0.5, "lead_samples": 6})
     robustness: dict = field(default_factory=lambda: {"kind": "butterworth", "order": 7, "cutoff_hz": 400.0})
     signals: dict = field(default_factory=lambda: dict(DEFAULT_SIGNALS))
+    base: Path | None = None      # folder of the config file: relative learning.loop paths start here
 
     def __post_init__(self):
         require(isinstance(self.fs_hz, (int, float)) and math.isfinite(self.fs_hz) and self.fs_hz > 0,
@@ -83,13 +89,21 @@ class IlcConfig:
     def _loop(self):
         from nanopos.control.ilc import rig as R
 
-        name = self.learning.get("loop", "single_axis")
+        name = str(self.learning.get("loop", "single-axis"))
         k = float(self.learning.get("loop_gain_factor", 1.0))
-        if name == "single_axis":
-            return R.single_axis_loop(self.fs_hz, k)[0]
-        if name == "xy_axis":
-            return R.xy_axis_loop(self.fs_hz, k)[0]
-        raise NanoposError(f"config: learning.loop must be single_axis or xy_axis, got '{name}'")
+        require(math.isfinite(k) and 0 < k <= 1e3, f"config: learning.loop_gain_factor must be in (0, 1000], got {k}")
+        name = {"single_axis": "single-axis", "xy_axis": "xy"}.get(name, name)
+        if name.endswith(".toml"):
+            path = Path(name) if Path(name).is_absolute() or self.base is None else self.base / name
+            if _is_model_file(path):
+                import control
+
+                return control.sample_system(control.ss(load_model_tf(path)), 1.0 / self.fs_hz, "zoh")
+            name = str(path)
+        elif name not in ("single-axis", "xy"):
+            raise NanoposError(f"config: learning.loop must be single-axis, xy, a system file or a closed-loop "
+                               f"model file (.toml), got '{name}'")
+        return R.system_loop(name, 0, k, self.fs_hz)[0]
 
     def learning_filter(self) -> F.IlcFilter:
         """L(z) from ``[learning]``."""
@@ -171,15 +185,15 @@ def _check_types(p: Path, data: dict) -> None:
 
 def load_config(path: str | Path) -> IlcConfig:
     """Parse an ``ilc.toml`` (errors name the file and the bad key)."""
-    p = Path(path)
-    require(p.exists(), f"{p}: no such config file")
-    require(not p.is_dir(), f"{p} is a folder, not a config file")
+    p = regular_file(path, "ILC config file", MAX_FILE_BYTES["toml"])
     try:
         data = tomllib.loads(p.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise NanoposError(f"{p}: not valid TOML ({exc})") from None
     except UnicodeDecodeError:
         raise NanoposError(f"{p}: not a UTF-8 text file (binary?)") from None
+    except RecursionError:
+        raise NanoposError(f"{p}: tables/arrays nested too deeply; an ILC config needs two levels") from None
     known = {"fs_hz", "n_samples", "law", "boundary", "learning", "robustness", "signals"}
     extra = sorted(set(data) - known)
     require(not extra, f"{p}: unknown key(s) {', '.join(extra)}; allowed: {', '.join(sorted(known))}")
@@ -193,7 +207,7 @@ def load_config(path: str | Path) -> IlcConfig:
         return IlcConfig(float(data["fs_hz"]), data["n_samples"], data.get("law", "classical"),
                          data.get("boundary", "periodic"), dict(data.get("learning", {})),
                          dict(data.get("robustness", {"kind": "butterworth", "order": 7, "cutoff_hz": 400.0})),
-                         signals)
+                         signals, p.parent)
     except NanoposError as exc:
         raise NanoposError(f"{p}: {exc}") from None
 
@@ -210,11 +224,15 @@ class RecordedIteration:
     input_recorded: bool = True  # False: no input column, u = 0 assumed (first iteration only)
 
 
-def _pick(names: dict, wanted: list[str]):
-    low = {k.lower(): k for k in names}
+def _pick(names: dict, wanted: list[str], source: str = ""):
+    """The first signal named in ``wanted`` (case-insensitive); two names differing only in case are refused."""
     for w in wanted:
-        if w.lower() in low:
-            return names[low[w.lower()]]
+        hits = [k for k in names if k.lower() == w.lower()]
+        if len(hits) > 1:
+            raise NanoposError(f"{source}: signals {' and '.join(repr(h) for h in sorted(hits))} differ only in case; "
+                               f"rename one so that '{w}' is unambiguous")
+        if hits:
+            return names[hits[0]]
     return None
 
 
@@ -252,13 +270,27 @@ def _read_csv(p: Path, signals: dict) -> RecordedIteration:
     require(len(rows) >= 2, f"{p}: needs a header row and at least one data row")
     reader = csv.reader(_io.StringIO("\n".join(rows)))
     header = [h.strip() for h in next(reader)]
-    try:
-        data = np.array([[float(v) for v in r] for r in reader], dtype=float)
-    except ValueError as exc:
-        raise NanoposError(f"{p}: non-numeric value in the data rows ({exc})") from None
-    require(data.ndim == 2 and data.shape[1] == len(header), f"{p}: rows must have {len(header)} columns")
+    _check_header(p, header)
+    values = []
+    for k, r in enumerate(reader, start=1):
+        require(len(r) == len(header), f"{p}: data row {k} has {len(r)} fields, the header has {len(header)}")
+        try:
+            values.append([float(v) for v in r])
+        except ValueError as exc:
+            raise NanoposError(f"{p}: non-numeric value in data row {k} ({exc})") from None
+    data = np.array(values, dtype=float)
     cols = {h: data[:, i] for i, h in enumerate(header)}
     return _assemble(cols, signals, fs, str(p))
+
+
+def _check_header(p: Path, header: list[str]) -> None:
+    """Refuse empty and duplicate column names (``t,e,e``; ``e,E`` too: signals match case-insensitively)."""
+    require(all(header), f"{p}: the header row has an empty column name: {','.join(header)}")
+    seen: dict[str, str] = {}
+    for h in header:
+        require(h.lower() not in seen, f"{p}: column '{h}' appears twice in the header row "
+                                       f"({','.join(header)}); every column name must be unique")
+        seen[h.lower()] = h
 
 
 def _read_mat(p: Path, signals: dict) -> RecordedIteration:
@@ -266,6 +298,9 @@ def _read_mat(p: Path, signals: dict) -> RecordedIteration:
 
     try:
         m = scipy.io.loadmat(p, squeeze_me=True, struct_as_record=False)
+    except NotImplementedError:  # MATLAB v7.3 = HDF5 (the reader the identification data share)
+        m, _ = read_hdf5_numeric(p)
+        m = {k: v for k, v in m.items() if "/" not in k and not k.startswith("#")}
     except Exception as exc:
         raise NanoposError(f"{p}: not a readable MAT file ({exc})") from None
     cols = {k: v for k, v in m.items() if not k.startswith("__")}
@@ -333,11 +368,11 @@ def _signal(x, name: str, source: str) -> np.ndarray:
 
 
 def _assemble(cols: dict, signals: dict, fs: float | None, source: str) -> RecordedIteration:
-    e = _pick(cols, signals["error"])
+    e = _pick(cols, signals["error"], source)
     require(e is not None, f"{source}: no error signal named {' / '.join(signals['error'])} "
                            f"(found: {', '.join(sorted(cols)) or 'nothing'})")
-    u = _pick(cols, signals["input"])
-    t = _pick(cols, signals["time"])
+    u = _pick(cols, signals["input"], source)
+    t = _pick(cols, signals["time"], source)
     if t is not None:
         try:
             fs_t = _fs_from_time(_signal(t, "time vector", source))
@@ -356,8 +391,12 @@ def _assemble(cols: dict, signals: dict, fs: float | None, source: str) -> Recor
 def read_recorded_iteration(path: str | Path, config: IlcConfig) -> RecordedIteration:
     """Read and validate one recorded iteration against ``config`` (length, NaN, sample rate)."""
     p = Path(path)
-    require(p.exists(), f"{p}: no such file")
     ext = p.suffix.lower()
+    fmt = {".h5": "hdf5", ".hdf5": "hdf5", ".mat": "mat", ".csv": "csv"}.get(ext)
+    if fmt is None:
+        raise NanoposError(f"{p}: unsupported log type '{ext}'; use .h5, .mat or .csv")
+    # an ILC log holds every iteration and only the last is read: no size cap for .h5
+    regular_file(p, "recorded iteration", None if fmt == "hdf5" else MAX_FILE_BYTES[fmt])
     if ext in (".h5", ".hdf5"):
         rec = _read_h5(p, config.signals)
     elif ext == ".mat":
@@ -401,3 +440,42 @@ def write_input_csv(path: str | Path, u: np.ndarray, fs_hz: float, force: bool =
     buf.write(f"# fs_hz = {fs_hz:.10g}\n# nanopos ILC input for the next iteration [m]\nt_s,u_m\n")
     np.savetxt(buf, np.column_stack([t, u]), delimiter=",", fmt="%.12g")
     return write_text_atomic(p, buf.getvalue(), overwrite=force)
+
+
+def _is_model_file(path: Path) -> bool:
+    """True for a model TOML (a [tf] table, as ``nanopos identify`` writes), False for a system file."""
+    import tomllib
+
+    require(path.is_file(), f"config: learning.loop file {path} does not exist")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise NanoposError(f"config: learning.loop file {path} is not valid TOML ({exc})") from None
+    return "tf" in data and "axis" not in data
+
+
+def config_template(loop: str = "single-axis", fs_hz: float = 10_000.0, n_samples: int = 5000) -> str:
+    """An annotated offline-ILC configuration (``nanopos ilc config --template``), SI units."""
+    return f"""# nanopos offline ILC configuration: `nanopos ilc update --log TRIAL --config THIS --out u_next.csv`
+fs_hz = {float(fs_hz)!r}            # loop / sample rate of the recorded iteration [Hz]
+n_samples = {int(n_samples)}            # samples per iteration (one period of the reference)
+law = "classical"          # classical (Eq. 3.9) | excess-zero | norm-optimal
+boundary = "periodic"      # periodic (continuous operation, as the thesis ran it) | pad (finite trials)
+
+[learning]
+kind = "phase-lead"        # phase-lead | zpetc | zmetc | nmp-ignore | shaped
+gain = 0.5                 # learning gain lambda [-]
+lead_samples = 6           # phase lead gamma [samples] (phase-lead, shaped)
+loop = "{loop}"   # T(z) for zpetc/zmetc/nmp-ignore/norm-optimal: single-axis | xy | a system file | a closed-loop model .toml
+loop_gain_factor = 1.0     # scale of the feedback controller [-]
+
+[robustness]
+kind = "butterworth"       # butterworth (zero-phase Q) | none
+order = 7
+cutoff_hz = 400.0          # Q cutoff [Hz]
+
+[signals]                  # column / variable names accepted in the recording
+error = ["e", "error", "tracking_error"]
+input = ["u", "ilc_input", "u_ilc"]
+time = ["t", "time", "t_s"]
+"""

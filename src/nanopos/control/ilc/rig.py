@@ -15,7 +15,7 @@ first iterations contain the start-up transient; :meth:`reset` returns to rest.
 All filtering is done by ``scipy.signal.sosfilt`` over the whole iteration with the
 filter state carried between calls (no per-sample Python loop).
 
-The models are built as series connections of the printed factors (:func:`factored_ss`)
+The models are built as series connections of the printed factors (``TransferFunctionSpec.as_ss``)
 rather than by multiplying out the polynomials: the 14th-order XY loop has poles and
 zeros clustered near z = 1, and the expanded transfer function is numerically wrong (its
 discretised closed loop comes out unstable).
@@ -29,18 +29,8 @@ import control
 import numpy as np
 import scipy.signal as sps
 
-from nanopos import params
 from nanopos.control.ilc.filters import discrete_zpk
 from nanopos.errors import NanoposError, require
-
-
-def factored_ss(set_name: str, tf_name: str, si: bool = True) -> control.StateSpace:
-    """State-space model of a printed transfer function, built factor by factor.
-
-    Thin wrapper of :meth:`nanopos.params.TransferFunctionSpec.as_ss` (a series connection
-    of the printed first/second-order factors, which keeps the realisation well conditioned).
-    """
-    return params.load(set_name).tf(tf_name).as_ss(si)
 
 
 def sampled(sys, fs: float, method: str) -> control.StateSpace:
@@ -67,20 +57,46 @@ def closed_loop(P, C, fs: float = 10_000.0, controller_method: str = "tustin",
     return T, S
 
 
-def single_axis_loop(fs: float = 10_000.0, loop_gain_factor: float = 1.0):
+def system_loop(system=None, axis: int | str = 0, loop_gain_factor: float = 1.0, fs: float | None = None,
+                plant: str = "auto"):
+    """(T, S, F) of one axis of any system: plant by ZOH, controller and pre-filter by Tustin.
+
+    ``system``: a :class:`~nanopos.system.System`, a bundled name or a system file (default the
+    single-axis stage); ``plant``: "auto" (identified where the system gives one, else the
+    physics), "physics" or "identified"; ``fs`` defaults to the system's loop rate [Hz].
+    F is None when the system has no feedforward.
+    """
+    from nanopos.plant import compose
+    from nanopos.system import load_system
+
+    s = load_system("single-axis" if system is None else system)
+    rate = s.rate_hz if fs is None else float(fs)
+    P = compose.axis_plant(s, axis, plant)
+    C = compose.controller(s, axis, form="ss")
+    T, S = closed_loop(P, C, rate, "tustin", loop_gain_factor)
+    Fc = compose.feedforward(s, axis, form="ss")
+    return T, S, (None if Fc is None else sampled(Fc, rate, "tustin"))
+
+
+def single_axis_loop(fs: float = 10_000.0, loop_gain_factor: float = 1.0, system=None):
     """(T, S, F) of the single-axis system: Eq. (3.1)-(3.4) sampled at ``fs`` [Hz]."""
-    P = factored_ss("single_axis", "P")
-    C = factored_ss("single_axis", "C")
-    T, S = closed_loop(P, C, fs, "tustin", loop_gain_factor)
-    F = sampled(factored_ss("single_axis", "F"), fs, "tustin")
-    return T, S, F
+    return system_loop("single-axis" if system is None else system, 0, loop_gain_factor, fs)
 
 
-def xy_axis_loop(fs: float = 10_000.0, loop_gain_factor: float = 1.0):
+def xy_axis_loop(fs: float = 10_000.0, loop_gain_factor: float = 1.0, system=None):
     """(T, S) of one XY axis: G_yy, C_yy of Eq. (5.2)-(5.3) sampled at ``fs`` [Hz]."""
-    G = factored_ss("xy", "Gyy")
-    C = factored_ss("xy", "Cyy")
-    return closed_loop(G, C, fs, "tustin", loop_gain_factor)
+    return system_loop("xy" if system is None else system, 0, loop_gain_factor, fs)[:2]
+
+
+def sampled_loop_gain(system=None, axis: int | str = 0, loop_gain_factor: float = 1.0, fs: float | None = None):
+    """Sampled loop gain k P_zoh(z) C_tustin(z) of one axis (for robustness analyses)."""
+    from nanopos.plant import compose
+    from nanopos.system import load_system
+
+    s = load_system("single-axis" if system is None else system)
+    rate = s.rate_hz if fs is None else float(fs)
+    return loop_gain_factor * (sampled(compose.axis_plant(s, axis), rate, "zoh")
+                               * sampled(compose.controller(s, axis, form="ss"), rate, "tustin"))
 
 
 def to_sos(sys) -> np.ndarray:

@@ -13,8 +13,9 @@ def produce(ctx) -> None:
     from nanopos import params
     from nanopos.flexure import bearing as brg
 
-    p = params.load("bearing")
-    r = brg.thesis_bearing()
+    p = params.bundled("bearing")
+    m = params.bundled("mma")  # the one home of the stroke, stage mass and actuator moving mass
+    r = brg.thesis_bearing(p, m)
     T, W, L = p.value("beam_thickness"), p.value("beam_width"), p.value("beam_length")
     E = p.value("youngs_modulus")
     k = r.motion_stiffness
@@ -25,13 +26,13 @@ def produce(ctx) -> None:
                   f"E = 68.9 GPa: {k / 1e3:.3f} N/mm. 3.43 N/mm would need T = {t_need * 1e3:.3f} mm or "
                   f"L = {l_need * 1e3:.1f} mm, or {3.43 - k / 1e3:.2f} N/mm from elsewhere; the MMA's axial "
                   "centring stiffness (issue 7: ~0.8 N at 5 mm, ~0.16 N/mm) does not close the gap"))
-    fn_thesis_k = float(brg.dp_natural_frequency(3.43e3, p.value("stage_mass"), p.value("actuator_moving_mass")))
+    fn_thesis_k = float(brg.dp_natural_frequency(3.43e3, m.value("stage_mass"), m.value("thesis_moving_mass")))
     ctx.set("ch2.bearing.natural_frequency_hz", r.natural_frequency,
             note=(f"sqrt(k/(m + m_a))/2pi with m = 42 g, m_a = 106 g and the computed k; secondary-stage masses "
                   f"are not given (0 assumed; they would lower it). With the thesis' 3.43 N/mm it is "
                   f"{fn_thesis_k:.1f} Hz, so the 25 Hz follows from the printed stiffness, not from the geometry"),
             reconciled={"value": fn_thesis_k, "hypothesis": "thesis motion stiffness 3.43 N/mm"})
-    sf240 = float(brg.safety_factor(240e6, E, T, L, p.value("stroke")))
+    sf240 = float(brg.safety_factor(240e6, E, T, L, m.value("stroke")))
     ctx.set("ch2.bearing.safety_factor_at_5mm", r.safety_factor,
             note=(f"sigma = 3 E T (stroke/2) / L^2 = {r.max_beam_stress / 1e6:.1f} MPa at 5 mm; yield 276 MPa "
                   f"(6061-T6 typical) -> {r.safety_factor:.2f}; with the 240 MPa minimum yield of 6061-T651 plate "

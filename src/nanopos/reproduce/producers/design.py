@@ -18,7 +18,7 @@ def _lumped_kw(g, ps):
                 resistivity=ps.value("copper_resistivity"), magnet_density=g.magnet_density)
 
 
-def _mma(ctx, ps):
+def _mma(ctx, ps, dr):
     from dataclasses import replace
 
     from nanopos.actuator import coil, mma as lm
@@ -30,8 +30,9 @@ def _mma(ctx, ps):
     from nanopos.actuator.profile import mma_design
 
     g = MMAGeometry.from_params(ps)
-    d = mma_design(g)
+    d = mma_design(g, ps=ps, driver_ps=dr)
     c = d.curves
+    P_rated, V_supply = dr.value("power_rating"), dr.value("supply_voltage_limit")
     th = {k: ps.value(k) for k in ("thesis_beta", "thesis_actuator_constant", "thesis_moving_mass",
                                    "thesis_resistance", "thesis_inductance")}
     kt_thesis = th["thesis_actuator_constant"] * math.sqrt(th["thesis_resistance"])
@@ -68,9 +69,10 @@ def _mma(ctx, ps):
                   f"{(g.coil_inner_radius + g.coil_thickness/2)*1e3:.1f} mm, 0.455 mm copper at 1.72e-8 ohm m; "
                   f"depends on the assumed copper fill {d.copper_fill:g}."))
     ctx.set("ch2.mma.max_current_a", d.max_current,
-            note=(f"i_max = min(sqrt(20 W / R), 25 V / R) = min({math.sqrt(20/d.resistance):.3f}, "
-                  f"{25/d.resistance:.3f}) A: the 25 V supply, not the 20 W rating, limits the current "
-                  f"(at 20 W the coil would need {d.max_voltage_at_power:.1f} V)."))
+            note=(f"i_max = min(sqrt({P_rated:g} W / R), {V_supply:g} V / R) = "
+                  f"min({math.sqrt(P_rated/d.resistance):.3f}, "
+                  f"{V_supply/d.resistance:.3f}) A: the {V_supply:g} V supply, not the {P_rated:g} W rating, limits "
+                  f"the current (at {P_rated:g} W the coil would need {d.max_voltage_at_power:.1f} V)."))
     ctx.set("ch2.mma.electrical_time_constant_ms", d.electrical_time_constant * 1e3,
             note=(f"tau = L/R with L = {d.inductance*1e3:.1f} mH from the FE field energy at 1 A (no eddy currents "
                   f"in the aluminium bobbin) and R = {d.resistance:.2f} ohm."))
@@ -79,7 +81,7 @@ def _mma(ctx, ps):
                   f"{d.max_current**2*d.resistance:.1f} W); at a full 20 W it would be "
                   f"{d.force_at_power_limit:.1f} N. The thesis' 17 N is likewise K_t x 0.56 A (= 4.5 N/sqrt(W) x "
                   f"sqrt(13.9 W)), not 4.5 x sqrt(20 W) = 20.1 N. The gap is the K_t gap: " + why),
-            reconciled={"value": kt_thesis * 25.0 / th["thesis_resistance"],
+            reconciled={"value": kt_thesis * V_supply / th["thesis_resistance"],
                         "hypothesis": "thesis K_t = 4.5 x sqrt(44.3) N/A at the 25 V-limited current 25/44.3 A"})
     ctx.set("ch2.mma.force_nonuniformity_pct", d.nonuniformity * 100,
             note=(f"(K_t(0) - min K_t over +/-5 mm)/K_t(0) from the FE reciprocity curve "
@@ -121,11 +123,11 @@ def _mma(ctx, ps):
                     g.magnet_density)
     from nanopos.actuator.profile import beta_map_fe, optimise_proportions_fe
 
-    ofe = optimise_proportions_fe(g, stroke=ps.value("stroke"))
+    ofe = optimise_proportions_fe(g, stroke=ps.value("stroke"), ps=ps)
 
     rf = np.linspace(6e-3, 20e-3, 5)
     tf = np.linspace(5e-3, 25e-3, 5)
-    Bf = beta_map_fe(rf, tf, g)
+    Bf = beta_map_fe(rf, tf, g, ps=ps)
     jf = np.unravel_index(np.argmax(Bf), Bf.shape)
     ctx.figure("ch2", "fig2_6_beta_map",
                fig_beta_map(r, t, B, (g.magnet_radius, g.coil_thickness), (opt.magnet_radius, opt.coil_thickness),
@@ -160,9 +162,9 @@ def _mma(ctx, ps):
                f"{d.reluctance_force_at_stroke:.2f} N at +5 mm, towards the centre) and at 1 A.")
     gauges = np.arange(20, 31)
     dia = coil.awg_diameter(gauges)
-    tab = coil.wire_tradeoff(dia, g.coil_inner_radius, g.coil_thickness, g.coil_length, d.copper_fill, 20.0)
+    tab = coil.wire_tradeoff(dia, g.coil_inner_radius, g.coil_thickness, g.coil_length, d.copper_fill, P_rated)
     ctx.figure("ch2", "fig2_9_wire_tradeoff",
-               fig_wire_tradeoff(dia, tab["current"], tab["voltage"], 25.0, d.wire_diameter, gauges),
+               fig_wire_tradeoff(dia, tab["current"], tab["voltage"], V_supply, d.wire_diameter, gauges),
                "Fig. 2.9 analog: current and voltage needed for 20 W vs wire diameter (AWG labels) for the thesis "
                "winding window at fill 0.63. With 25 AWG the 25 V supply caps the current at 25 V / R.")
     return d, g
@@ -184,35 +186,36 @@ def _radial(ctx, g, d):
                   f"differed from the stated geometry (docs/thesis-notes.md (Chapter II section))."))
 
 
-def _system(ctx, d, ps):
+def _system(ctx, d, ps, dr):
     from nanopos.actuator import tradeoff as tr
     from nanopos.actuator.plots import fig_tradeoff
 
     m, s, f = ps.value("stage_mass"), ps.value("stroke"), ps.value("scan_frequency")
-    fn = float(tr.max_natural_frequency(d.beta, d.moving_mass, m, 20.0, s, f))
-    fn_th = float(tr.max_natural_frequency(ps.value("thesis_beta"), ps.value("thesis_moving_mass"), m, 20.0, s, f))
+    P_rated = dr.value("power_rating")
+    beta_th, ma_th = ps.value("thesis_beta"), ps.value("thesis_moving_mass")
+    fn = float(tr.max_natural_frequency(d.beta, d.moving_mass, m, P_rated, s, f, P_rated))
+    fn_th = float(tr.max_natural_frequency(beta_th, ma_th, m, P_rated, s, f, P_rated))
     ctx.set("ch2.system.max_natural_frequency_hz", fn,
             note=(f"Eq. (2.9) with the computed beta = {d.beta:.2f} sqrt(Hz) and m_a = {d.moving_mass*1e3:.1f} g, "
                   f"m = 42 g, 20 W, +/-5 mm, 10 Hz. With the thesis' beta = 14 and 106 g it gives {fn_th:.2f} Hz "
                   f"(thesis: 27 Hz; at the 25 V-limited 13.9 W it would be "
-                  f"{float(tr.max_natural_frequency(14, 0.106, m, 13.9, s, f)):.1f} Hz)."),
+                  f"{float(tr.max_natural_frequency(beta_th, ma_th, m, 13.9, s, f, P_rated)):.1f} Hz)."),
             reconciled={"value": fn_th, "hypothesis": "thesis beta = 14 sqrt(Hz) and m_a = 106 g"})
-    P = np.linspace(1.0, 20.0, 60)
-    bs = [ps.value("thesis_beta"), d.beta]
-    curves = [tr.max_natural_frequency(bs[0], 0.106, m, P, s, f), tr.max_natural_frequency(bs[1], d.moving_mass, m, P, s, f)]
-    ctx.figure("ch2", "eq2_9_tradeoff", fig_tradeoff(bs, P, curves, (20.0, fn_th)),
+    P = np.linspace(1.0, P_rated, 60)
+    bs = [beta_th, d.beta]
+    curves = [tr.max_natural_frequency(bs[0], ma_th, m, P, s, f, P_rated),
+              tr.max_natural_frequency(bs[1], d.moving_mass, m, P, s, f, P_rated)]
+    ctx.figure("ch2", "eq2_9_tradeoff", fig_tradeoff(bs, P, curves, (P_rated, fn_th)),
                "Eq. (2.9) trade-off: the highest natural frequency an MMA stage (42 g stage, +/-5 mm at 10 Hz) "
                "can have vs actuator power, for the thesis' beta (106 g) and the computed beta (96.5 g).")
 
 
-def _thermal(ctx):
-    from nanopos import params
+def _thermal(ctx, ps, dr):
     from nanopos.actuator.plots import fig_thermal
     from nanopos.thermal import encoder_expansion, tms_run
 
-    ps = params.load("thermal")
-    a = tms_run(True)
-    b = tms_run(False)
+    a = tms_run(True, ps=ps, driver_ps=dr)
+    b = tms_run(False, ps=ps, driver_ps=dr)
     names = a["names"]
     ks, kb = names.index("stage"), names.index("bobbin")
     stage_tms = float(np.max(np.abs(a["rise"][ks])))
@@ -221,7 +224,7 @@ def _thermal(ctx):
     basis = ("lumped 7-node network (coil, bobbin, housing+back iron, magnet, frame, stage, ice packs with latent "
              "heat), every conductance/capacity estimated from geometry and textbook values in "
              "params/thermal.toml (none fitted). ")
-    h = tms_run(True, design_target="housing")
+    h = tms_run(True, design_target="housing", ps=ps, driver_ps=dr)
     stage_h = float(np.max(np.abs(h["rise"][ks])))
     kh = names.index("housing")
     ctx.set("ch2.thermal.stage_rise_with_tms_c", stage_tms,
@@ -257,8 +260,9 @@ def _thermal(ctx):
 def produce(ctx) -> None:
     from nanopos import params
 
-    ps = params.load("mma")
-    d, g = _mma(ctx, ps)
-    _system(ctx, d, ps)
-    _thermal(ctx)
+    ps = params.bundled("mma")
+    dr = params.bundled("driver")
+    d, g = _mma(ctx, ps, dr)
+    _system(ctx, d, ps, dr)
+    _thermal(ctx, params.bundled("thermal"), dr)
     _radial(ctx, g, d)

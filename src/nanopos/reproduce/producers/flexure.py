@@ -20,7 +20,7 @@ def produce(ctx) -> None:
     from nanopos.flexure import pfm
     from nanopos.flexure import plots
 
-    ps = params.load("xy_mechanism")
+    ps = params.bundled("xy_mechanism")
     Lb = ps.value("beam_length")
     T = ps.value("beam_thickness")
     T_tab = ps.value("beam_thickness_table")
@@ -121,7 +121,7 @@ def produce(ctx) -> None:
     fx = A.modes(fmx.lin)[0][0]
     ctx.set("ch4.xy.mode1_hz", fx[0], note="first X mode of the 10-DoF builder model at (0,0) with Table 4.1 masses "
                                           "(actuator moving mass on stages 3 and 6), T = 0.63 mm")
-    mech = Mm.build(L.xy())
+    mech = Mm.build(L.xy(ps=ps))
     cmx = Mm.compile_mechanism(mech)
     ys = np.linspace(-5e-3, 5e-3, 41)
     mf30 = np.repeat(Mm.mass_factors(mech, {"2": 30.0})[None], len(ys), 0)

@@ -48,7 +48,7 @@ def produce(ctx) -> None:
     from nanopos import params
 
     dp = X.design_parameters()
-    pp = params.load("ilc")
+    pp = params.bundled("ilc")
     ITER_SA, ITER_XY = int(pp.value("sa_iterations")), int(pp.value("xy_iterations"))
     backend = "twin"          # the experiments run on the digital twin; exL is the linear-rig comparison
     kfc = X.reconciling_loop_gain_factor("crossover", 240.0)
@@ -83,9 +83,7 @@ def produce(ctx) -> None:
             note=(f"lowest frequency where |1 - 0.5 T| > 1 (γ = 0, Q = 1) on the printed sampled loop: "
                   f"{g1.exit_hz:.1f} Hz; with {hyp}: {gk.exit_hz:.1f} Hz"),
             reconciled={"value": gk.exit_hz, "hypothesis": hyp})
-    from nanopos.control.ilc.rig import factored_ss, sampled
-
-    loop_k = kfc * (sampled(factored_ss("single_axis", "P"), fs, "zoh") * sampled(factored_ss("single_axis", "C"), fs, "tustin"))
+    loop_k = R.sampled_loop_gain("single-axis", 0, kfc, fs)
     rob = A.gain_robustness(loop_k, L6, QA)
     ctx.set("ch3.ilc.gain_robustness_pct", 0.0,
             note=(f"on the printed loop the nominal design already violates Eq. (3.10) (max {c1A.max_value:.2f}), so no "

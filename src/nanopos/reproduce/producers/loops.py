@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from nanopos import params
+from nanopos.system import load_system
 from nanopos.control import analysis as an
 from nanopos.plant import linear
 from nanopos.plotting import bode_figure, magnitude_figure, plot_bode
@@ -25,7 +25,7 @@ def _single_axis_loop(k: float = 1.0):
 def _metric(key: str, k: float = 1.0) -> float:
     """One Chapter III loop number for the printed loop scaled by gain factor ``k``."""
     L = _single_axis_loop(k)
-    fs = params.load("single_axis").value("loop_rate")
+    fs = load_system("single-axis").rate_hz
     if key in ("pm", "gm", "fc", "fp", "zoh"):
         m = an.loop_margins(L)
         return {"pm": m.phase_margin_deg, "gm": m.gain_margin_db, "fc": m.gain_crossover_hz,
@@ -57,7 +57,7 @@ def produce(ctx) -> None:
     P, C, F = linear.single_axis_plant(), linear.single_axis_controller(), linear.single_axis_feedforward()
     P_um = linear.single_axis_plant(si=False)
     L = P * C
-    fs = params.load("single_axis").value("loop_rate")
+    fs = load_system("single-axis").rate_hz
     base = single_axis_metrics(1.0)
     k_fc = _k_for("fc", THESIS_CROSSOVER_HZ)
     rec = single_axis_metrics(k_fc)
@@ -74,7 +74,8 @@ def produce(ctx) -> None:
             note="first frequency where |P| is 3 dB below its DC gain (python-control bandwidth), printed P")
     real_poles = [p for p in P.poles() if abs(p.imag) < 1e-9]
     coil = min(abs(p.real) for p in real_poles) / (2 * np.pi)
-    R, Lc = params.load("single_axis").value("coil_resistance"), params.load("single_axis").value("coil_inductance")
+    act = load_system("single-axis").axis("x").actuator
+    R, Lc = act["resistance"], act["inductance"]
     ctx.set("ch3.plant.coil_pole_hz", coil,
             note=f"real pole of Eq. (3.1), 333.1 rad/s; R/(2πL) from Table 2.1 gives {R / Lc / (2 * np.pi):.2f} Hz")
 
@@ -119,7 +120,7 @@ def produce(ctx) -> None:
     G, Cy = linear.xy_plant(), linear.xy_controller()
     Ly = G * Cy
     my = an.loop_margins(Ly)
-    fs_xy = params.load("xy").value("loop_rate")
+    fs_xy = load_system("xy").rate_hz
     md = an.loop_margins(an.sampled_loop(linear.xy_plant(form="ss"), linear.xy_controller(form="ss"), fs_xy))
     md1 = an.loop_margins(an.sampled_loop(linear.xy_plant(form="ss"), linear.xy_controller(form="ss"), fs_xy,
                                           delay_samples=1))

@@ -1,0 +1,243 @@
+"""Plants, controllers and filters composed from a system description (SI units).
+
+From a :class:`nanopos.system.System`:
+
+* :func:`lti` turns a controller/feedforward/plant entry (s- or z-domain TF, ZPK, SS or a model
+  file written by ``nanopos identify``) into a python-control object;
+* :func:`physics_plant` composes the linear plant of one axis from the physics::
+
+      amplifier   voltage mode: dV_a/dt = w_a (G u - V_a);   current mode: di/dt = w_a (G u - i)
+      coil        L di/dt = V_a - R i - K_t v_act            (voltage mode; K_e = K_t)
+      mechanics   M q'' + D q' + K q = b K_t i               lumped:  M = m_stage + m_actuator,
+                                                                      K = k, D = 2 zeta sqrt(k M)
+                                                             mechanism: M, K of nanopos.flexure at the
+                                                                      operating point, D = beta K
+      sensor      y = c q                                    (quantization and noise: in the twin)
+
+* :func:`axis_plant` returns the identified plant where the system gives one, else the physics;
+* :func:`plant_model` builds the twin's :class:`~nanopos.plant.physical.PlantModel` (all axes).
+"""
+
+from __future__ import annotations
+
+import math
+
+import control
+import numpy as np
+
+from nanopos.errors import NanoposError
+from nanopos.params import TransferFunctionSpec
+from nanopos.plant.physical import PlantModel
+from nanopos.system import FilterSpec, System, load_system
+
+PLANT_SOURCES = ("auto", "physics", "identified")
+
+
+def _system(system) -> System:
+    return load_system("single-axis" if system is None else system)
+
+
+def tf_spec(spec: FilterSpec, name: str = "") -> TransferFunctionSpec:
+    """The factored :class:`~nanopos.params.TransferFunctionSpec` of a ``kind = "tf"`` entry."""
+    if spec.kind != "tf":
+        raise NanoposError(f"{name or 'filter'} is of kind '{spec.kind}', not a factored transfer function")
+    return TransferFunctionSpec(name=name, source=spec.source, gain=spec.gain, num=spec.num, den=spec.den,
+                                to_si=spec.to_si, si_unit=spec.unit, note=spec.note)
+
+
+def _model_file(spec: FilterSpec):
+    from nanopos.params import load_model_tf
+
+    return load_model_tf(spec.file, spec.name)
+
+
+def lti(spec: FilterSpec, dt: float, form: str = "ss", name: str = ""):
+    """python-control object of a system entry: continuous (domain "s") or sampled at ``dt`` [s] ("z").
+
+    ``form="ss"`` (default) gives a well-conditioned state space (s-domain factored TFs as a
+    cascade of their factors); ``"tf"`` a transfer function.
+    """
+    if form not in ("ss", "tf"):
+        raise NanoposError(f"form must be 'ss' or 'tf', got {form!r}")
+    ts = dt if spec.domain == "z" else 0
+    if spec.kind == "tf" and spec.domain == "s":
+        s = tf_spec(spec, name)
+        return s.as_ss(True) if form == "ss" else s.as_tf(True)
+    if spec.kind == "tf":
+        num, den = tf_spec(spec, name).polynomials()
+        sys = control.tf(num * spec.to_si, den, ts)
+    elif spec.kind == "zpk":
+        sys = control.zpk(list(spec.zeros), list(spec.poles), spec.gain * spec.to_si, dt=ts)
+    elif spec.kind == "ss":
+        try:
+            sys = control.ss(np.array(spec.A, float).reshape(len(spec.A), -1) if spec.A else np.zeros((0, 0)),
+                             np.array(spec.B, float), np.array(spec.C, float), np.array(spec.D, float) * 1.0, ts)
+        except (ValueError, control.ControlDimension) as exc:
+            raise NanoposError(f"{name or 'state space'}: inconsistent A, B, C, D ({exc})") from None
+        sys = sys * spec.to_si if spec.to_si != 1.0 else sys
+    else:
+        sys = _model_file(spec)
+        if spec.domain == "z":
+            sys = control.tf(sys.num, sys.den, dt)
+    if sys.ninputs != 1 or sys.noutputs != 1:
+        raise NanoposError(f"{name or 'filter'} must be SISO, got {sys.noutputs}x{sys.ninputs}")
+    return control.ss(sys) if form == "ss" else control.tf(sys)
+
+
+def controller(system=None, axis: int | str = 0, form: str = "tf"):
+    """The feedback controller of one axis [V/m] (``form="tf"`` as the thesis twins used it)."""
+    s = _system(system)
+    a = s.axis(axis)
+    return lti(a.controller, s.dt, form, f"axis.{a.name}.controller")
+
+
+def feedforward(system=None, axis: int | str = 0, form: str = "tf"):
+    """The command pre-filter of one axis [-], or None when the system has none."""
+    s = _system(system)
+    a = s.axis(axis)
+    return None if a.feedforward is None else lti(a.feedforward, s.dt, form, f"axis.{a.name}.feedforward")
+
+
+def identified_plant(system=None, axis: int | str = 0, form: str = "ss"):
+    """The identified plant of one axis [m/V] (e.g. Eq. 3.1), or None when the system gives none."""
+    s = _system(system)
+    a = s.axis(axis)
+    return None if a.plant is None else lti(a.plant, s.dt, form, f"axis.{a.name}.plant")
+
+
+# ----------------------------------------------------------------------------- physics
+def mechanics(system=None, axis: int | str = 0, y_op: float | None = None):
+    """(M, D, K, b, c) of one axis' suspension: force at the actuator [N] -> sensed position [m]."""
+    s = _system(system)
+    a = s.axis(axis)
+    fl = a.flexure
+    if fl.kind == "lumped":
+        M = fl["mass"] + a.actuator.values.get("moving_mass", 0.0)
+        k = fl["stiffness"]
+        c = 2 * fl["damping_ratio"] * math.sqrt(k * M)
+        one = np.ones((1, 1))
+        return M * one, c * one, k * one, np.ones(1), np.ones(1)
+    from nanopos.flexure import analysis as FA
+
+    yo = fl["operating_point"] if y_op is None else float(y_op)
+    fm = FA.model(fl.mechanism, yo, thickness=fl.thickness)
+    b, c = (v[0] for v in fm.siso(fl.input or None, fl.output or None))
+    M, K = fm.lin.M[0], fm.lin.K[0]
+    return M, fl["damping_beta"] * K, K, np.asarray(b, float), np.asarray(c, float)
+
+
+def _axis_physics(s: System, a, mech) -> control.StateSpace:
+    """State space of one axis, inputs [u V, dF N, dV V], outputs [x m, i A, v m/s, V_a V]."""
+    M, D, K, b, c = mech
+    n = M.shape[0]
+    Mi = np.linalg.inv(M)
+    kt, R, L = a.actuator["force_constant"], a.actuator["resistance"], a.actuator["inductance"]
+    G, wa = s.electronics["amplifier_gain"], 2 * math.pi * s.electronics["amplifier_bandwidth"]
+    voltage = s.amplifier_mode == "voltage"
+    ne = 2 if voltage else 1                      # [Va, i] or [i]
+    N = ne + 2 * n
+    A = np.zeros((N, N))
+    B = np.zeros((N, 3))
+    C = np.zeros((4, N))
+    ii, q, qd = ne - 1, slice(ne, ne + n), slice(ne + n, ne + 2 * n)
+    if voltage:
+        A[0, 0], B[0, 0] = -wa, wa * G
+        A[1, 0], A[1, 1], B[1, 2] = 1 / L, -R / L, 1 / L
+        A[1, qd] = -kt * b / L                    # back-EMF K_e v_act, v_act = b^T q'
+        C[3, 0] = 1.0
+    else:
+        A[0, 0], B[0, 0] = -wa, wa * G
+    A[q, qd] = np.eye(n)
+    A[qd, q] = -Mi @ K
+    A[qd, qd] = -Mi @ D
+    A[qd, ii] = Mi @ b * kt
+    B[qd, 1] = Mi @ b
+    C[0, q] = c
+    C[1, ii] = 1.0
+    C[2, qd] = b
+    return control.ss(A, B, C, np.zeros((4, 3)))
+
+
+def physics_plant(system=None, axis: int | str = 0, y_op: float | None = None) -> control.StateSpace:
+    """Linear plant of one axis composed from the physics: command [V] -> position [m]."""
+    s = _system(system)
+    a = s.axis(axis)
+    full = _axis_physics(s, a, mechanics(s, axis, y_op))
+    return control.ss(full.A, full.B[:, [0]], full.C[[0], :], np.zeros((1, 1)))
+
+
+def axis_plant(system=None, axis: int | str = 0, source: str = "auto"):
+    """The plant of one axis [m/V]: ``"identified"`` (the system's model), ``"physics"`` or
+    ``"auto"`` (identified where given, else physics)."""
+    if source not in PLANT_SOURCES:
+        raise NanoposError(f"plant source must be one of {', '.join(PLANT_SOURCES)}, got {source!r}")
+    s = _system(system)
+    ident = identified_plant(s, axis) if source != "physics" else None
+    if source == "identified" and ident is None:
+        raise NanoposError(f"system '{s.name}' axis {s.axis(axis).name} gives no identified plant "
+                           "([axis.NAME.plant]); use source='physics'")
+    return ident if ident is not None else physics_plant(s, axis)
+
+
+def _with_auxiliary(s: System, a, P) -> control.StateSpace:
+    """An identified plant P [V -> m] with the amplifier/coil states for the power checks.
+
+    Voltage mode: V_a = G w_a/(s + w_a) u and i = V_a/(R + L s) (back-EMF ignored: used only
+    for the limit checks); current mode: i = G w_a/(s + w_a) u.
+    """
+    P = control.ss(P)
+    n = P.nstates
+    R, L = a.actuator["resistance"], a.actuator["inductance"]
+    G, wa = s.electronics["amplifier_gain"], 2 * math.pi * s.electronics["amplifier_bandwidth"]
+    ne = 2 if s.amplifier_mode == "voltage" else 1
+    A = np.zeros((n + ne, n + ne))
+    B = np.zeros((n + ne, 3))
+    C = np.zeros((4, n + ne))
+    A[:n, :n], B[:n, 0], C[0, :n] = P.A, P.B[:, 0], P.C[0]
+    A[n, n], B[n, 0] = -wa, wa * G
+    if ne == 2:
+        A[n + 1, n], A[n + 1, n + 1] = 1 / L, -R / L
+        C[3, n] = 1.0
+    C[1, n + ne - 1] = 1.0
+    C[2, :n] = P.C[0] @ P.A
+    return control.ss(A, B, C, np.zeros((4, 3)))
+
+
+def plant_model(system=None, source: str = "auto") -> PlantModel:
+    """The twin's plant for every axis of ``system`` (no cross-axis coupling between axes)."""
+    s = _system(system)
+    blocks, how = [], []
+    for j, a in enumerate(s.axes):
+        P = axis_plant(s, j, source)
+        physics = source == "physics" or (source == "auto" and a.plant is None)
+        blocks.append(_axis_physics(s, a, mechanics(s, j)) if physics else _with_auxiliary(s, a, P))
+        how.append("physics" if physics else "identified")
+    sys = _stack(blocks)
+    kt = np.array([a.actuator["force_constant"] for a in s.axes])
+    nch = len(s.axes)
+    return PlantModel(sys=sys, nch=nch, drive=s.amplifier_mode, kt0=kt, kt_poly=np.zeros((nch, 1)),
+                      fr_poly=np.zeros((nch, 1)),
+                      coil_resistance=np.array([a.actuator["resistance"] for a in s.axes]),
+                      coil_inductance=np.array([a.actuator["inductance"] for a in s.axes]), back_emf=kt,
+                      description=f"{s.name}: " + ", ".join(f"{a.name} {h}" for a, h in zip(s.axes, how)),
+                      info={"system": s.name, "plants": how})
+
+
+def _stack(blocks) -> control.StateSpace:
+    """Block-diagonal union with inputs grouped [u.., dF.., dV..] and outputs [x.., i.., v.., V_a..]."""
+    k = len(blocks)
+    ns = [b.nstates for b in blocks]
+    N = sum(ns)
+    A = np.zeros((N, N))
+    B = np.zeros((N, 3 * k))
+    C = np.zeros((4 * k, N))
+    o = 0
+    for j, blk in enumerate(blocks):
+        sl = slice(o, o + ns[j])
+        A[sl, sl] = blk.A
+        for g in range(3):
+            B[sl, g * k + j] = blk.B[:, g]
+        for g in range(4):
+            C[g * k + j, sl] = blk.C[g]
+        o += ns[j]
+    return control.ss(A, B, C, np.zeros((4 * k, 3 * k)))

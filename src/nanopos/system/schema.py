@@ -1,0 +1,292 @@
+"""The system description: one stage as a tree of frozen dataclasses (SI units).
+
+A *system* is what a precision-motion engineer writes down about a stage::
+
+    System
+    ├── meta            name, description
+    ├── loop            rate [Hz], computation delay [samples]
+    ├── electronics     amplifier mode/gain/bandwidth/SNR/THD, DAC bits/range, sensor step/noise
+    ├── limits          mean and peak coil power [W], supply voltage [V], current [A], stroke [m]
+    ├── disturbances    floor vibration [m RMS], temperature change [K]
+    └── axes            one Axis per motion axis ("x", "y", ...)
+        ├── actuator    voice coil (K_t, R, L, moving mass, peak force) or an MMA
+        ├── flexure     lumped (mass, stiffness, damping) or a mechanism file of the builder
+        ├── plant       "physics" (composed from the above) or an identified model
+        ├── controller  s- or z-domain transfer function / zpk / state space, or a model file
+        └── feedforward optional command pre-filter (same forms)
+
+Every scalar is a :class:`Quantity` (value, unit, source).  The schema below fixes the one
+canonical key and unit of each physical quantity; :mod:`nanopos.system.loader` reads TOML into
+this tree and refuses anything else with a one-line message naming the key.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+from typing import Any
+
+from nanopos.errors import NanoposError
+
+
+@dataclass(frozen=True)
+class Quantity:
+    """One scalar: SI ``value``, its ``unit`` and where it comes from (``source``)."""
+
+    value: float
+    unit: str
+    source: str = "user"
+    note: str = ""
+
+    def __float__(self) -> float:
+        return float(self.value)
+
+
+@dataclass(frozen=True)
+class Spec:
+    """Schema entry of one scalar key: canonical unit, allowed range, default, meaning."""
+
+    unit: str
+    lo: float
+    hi: float
+    help: str
+    default: float | None = None      # None: required (unless the section is optional)
+    lo_open: bool = False             # True: value must be > lo (not >=)
+    integer: bool = False
+
+    def allowed(self) -> str:
+        lo = f"> {self.lo:g}" if self.lo_open else f">= {self.lo:g}"
+        rng = f"{lo} and <= {self.hi:g}" if math.isfinite(self.hi) else lo
+        kind = "an integer" if self.integer else "a number"
+        return f"{kind} {rng} [{self.unit}]"
+
+    def check(self, key: str, value: Any) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise NanoposError(f"{key} must be {self.allowed()}, got {value!r}")
+        v = float(value)
+        ok = math.isfinite(v) and (v > self.lo if self.lo_open else v >= self.lo) and v <= self.hi
+        if not ok or (self.integer and v != int(v)):
+            raise NanoposError(f"{key} must be {self.allowed()}, got {value!r}")
+        return v
+
+
+INF = math.inf
+
+#: canonical keys per section (one key per physical quantity; these names are used everywhere)
+SCHEMA: dict[str, dict[str, Spec]] = {
+    "loop": {
+        "rate": Spec("Hz", 1.0, 1e7, "feedback loop (sample) rate", lo_open=True),
+        "delay_samples": Spec("samples", 0, 1, "computation delay of the controller (0 or 1 sample)", 0.0,
+                              integer=True),
+    },
+    "electronics": {
+        "amplifier_gain": Spec("V/V|A/V", 0.0, 1e4, "amplifier gain (V/V voltage mode, A/V current mode)",
+                               lo_open=True),
+        "amplifier_bandwidth": Spec("Hz", 0.0, 1e8, "amplifier -3 dB bandwidth (first order)", lo_open=True),
+        "amplifier_snr": Spec("dB", 0.0, 300.0, "amplifier signal-to-noise ratio at full output", 300.0),
+        "amplifier_thd": Spec("dB", -300.0, 0.0, "amplifier total harmonic distortion (-300: none)", -300.0),
+        "dac_bits": Spec("bit", 1, 32, "DAC resolution", 16.0, integer=True),
+        "dac_range": Spec("V", 0.0, 1e3, "DAC output range (+-)", 10.0, lo_open=True),
+        "sensor_quantization": Spec("m", 0.0, 1e-3, "position sensor quantization step (0: none)", 0.0),
+        "sensor_noise_rms": Spec("m", 0.0, 1e-3, "position sensor reading noise RMS", 0.0),
+    },
+    "limits": {
+        "power": Spec("W", 0.0, 1e6, "continuous (mean) coil power rating per axis (0: not checked)", 0.0),
+        "peak_power": Spec("W", 0.0, 1e7, "peak coil power (0: not checked)", 0.0),
+        "voltage": Spec("V", 0.0, 1e4, "amplifier supply voltage limit, the drive saturates here (0: none)", 0.0),
+        "current": Spec("A", 0.0, 1e4, "peak coil current (0: from the actuator's peak force)", 0.0),
+        "stroke": Spec("m", 0.0, 1.0, "travel from the centre (+-)", lo_open=True),
+    },
+    "disturbances": {
+        "floor_vibration_rms": Spec("m", 0.0, 1e-3, "output disturbance from floor vibration, RMS", 0.0),
+        "thermal_delta_t": Spec("K", -100.0, 100.0, "temperature change of the encoder scale", 0.0),
+    },
+    "actuator": {
+        "force_constant": Spec("N/A", 0.0, 1e4, "force constant K_t (= back-EMF constant)", lo_open=True),
+        "resistance": Spec("ohm", 0.0, 1e5, "coil resistance R", lo_open=True),
+        "inductance": Spec("H", 0.0, 10.0, "coil inductance L", lo_open=True),
+        "moving_mass": Spec("kg", 0.0, 1e3, "actuator moving mass (magnet or coil) carried by the stage", 0.0),
+        "peak_force": Spec("N", 0.0, 1e6, "peak force rating (0: not checked)", 0.0),
+    },
+    "flexure": {
+        "mass": Spec("kg", 0.0, 1e3, "moving stage mass (without the actuator's moving mass)", lo_open=True),
+        "stiffness": Spec("N/m", 0.0, 1e9, "bearing stiffness in the motion direction", lo_open=True),
+        "damping_ratio": Spec("-", 0.0, 10.0, "damping ratio of the suspension mode", 0.01),
+    },
+    "mechanism": {
+        "damping_beta": Spec("s", 0.0, 1.0, "stiffness-proportional damping D = beta K", 2e-5),
+        "operating_point": Spec("m", -1.0, 1.0, "operating point (motion-direction position)", 0.0),
+    },
+}
+
+ACTUATOR_KINDS = ("voice_coil", "mma")
+FLEXURE_KINDS = ("lumped", "mechanism")
+PLANT_KINDS = ("physics", "tf", "model")
+FILTER_KINDS = ("tf", "zpk", "ss", "model")
+DOMAINS = ("s", "z")
+AMPLIFIER_MODES = ("voltage", "current")
+
+
+def _q(section: str, key: str, value: float, source: str = "schema default") -> Quantity:
+    return Quantity(float(value), SCHEMA[section][key].unit, source)
+
+
+@dataclass(frozen=True)
+class Section:
+    """A section of scalar quantities (keys of :data:`SCHEMA` [section])."""
+
+    values: dict[str, Quantity]
+    section: str
+
+    def __getitem__(self, key: str) -> float:
+        try:
+            return self.values[key].value
+        except KeyError:
+            raise NanoposError(f"[{self.section}] has no key '{key}'; known: {', '.join(sorted(self.values))}") from None
+
+    def quantity(self, key: str) -> Quantity:
+        self[key]
+        return self.values[key]
+
+    def get(self, key: str, default: float | None = None) -> float | None:
+        q = self.values.get(key)
+        return default if q is None else q.value
+
+
+@dataclass(frozen=True)
+class FilterSpec:
+    """A controller, feedforward or identified plant: one of several LTI forms (SI units).
+
+    kind "tf": factored ``gain``, ``num``/``den`` factor lists (highest power first) and
+    ``to_si`` (as the thesis prints them); "zpk": ``zeros``/``poles`` [rad/s or z] and
+    ``gain``; "ss": ``A``, ``B``, ``C``, ``D``; "model": ``file`` written by ``nanopos identify``
+    (``name`` of its [tf] table).  ``domain`` "s" or "z" (z: sampled at the loop rate).
+    """
+
+    kind: str
+    domain: str = "s"
+    gain: float = 1.0
+    num: tuple = ()
+    den: tuple = ()
+    zeros: tuple = ()
+    poles: tuple = ()
+    A: tuple = ()
+    B: tuple = ()
+    C: tuple = ()
+    D: tuple = ()
+    to_si: float = 1.0
+    file: str = ""
+    name: str = "fit"
+    unit: str = ""
+    source: str = "user"
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class Actuator:
+    """kind "voice_coil" or "mma"; scalars of SCHEMA["actuator"]; ``design``: MMA parameter-set name."""
+
+    kind: str
+    values: Section
+    design: str = ""
+
+    def __getitem__(self, key: str) -> float:
+        return self.values[key]
+
+
+@dataclass(frozen=True)
+class Flexure:
+    """kind "lumped" (mass, stiffness, damping ratio) or "mechanism" (builder file/name, ports)."""
+
+    kind: str
+    values: Section
+    mechanism: str = ""
+    input: str = ""
+    output: str = ""
+    thickness: float | None = None
+
+    def __getitem__(self, key: str) -> float:
+        return self.values[key]
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One motion axis: actuator, flexure, plant choice, controller, feedforward."""
+
+    name: str
+    actuator: Actuator
+    flexure: Flexure
+    controller: FilterSpec
+    plant: FilterSpec | None = None          # None or kind "physics": composed from the physics
+    feedforward: FilterSpec | None = None
+
+
+@dataclass(frozen=True)
+class System:
+    """A whole stage; see the module docstring.  Build with :func:`nanopos.system.load_system`."""
+
+    name: str
+    description: str
+    amplifier_mode: str
+    loop: Section
+    electronics: Section
+    limits: Section
+    disturbances: Section
+    axes: tuple[Axis, ...]
+    path: str = ""
+    raw: dict = field(default_factory=dict, compare=False, repr=False)
+
+    # -- convenience -------------------------------------------------------------------
+    @property
+    def rate_hz(self) -> float:
+        """Loop (sample) rate [Hz]."""
+        return self.loop["rate"]
+
+    @property
+    def dt(self) -> float:
+        """Sample period [s]."""
+        return 1.0 / self.rate_hz
+
+    @property
+    def n_axes(self) -> int:
+        return len(self.axes)
+
+    def axis(self, name: str | int = 0) -> Axis:
+        """The axis called ``name`` (or by index)."""
+        if isinstance(name, int):
+            if not 0 <= name < len(self.axes):
+                raise NanoposError(f"system '{self.name}' has {len(self.axes)} axes; index {name} is out of range")
+            return self.axes[name]
+        for a in self.axes:
+            if a.name == name:
+                return a
+        raise NanoposError(f"system '{self.name}' has no axis '{name}'; axes: {', '.join(a.name for a in self.axes)}")
+
+    def checks_off(self) -> list[str]:
+        """The limit checks this system switches off (a rating of 0 or not given)."""
+        off = [f"limits.{k}" for k in ("power", "peak_power", "voltage") if not self.limits.get(k)]
+        if not self.limits.get("current") and not all(a.actuator.values.get("peak_force") for a in self.axes):
+            off.append("limits.current")
+        return off
+
+    def with_values(self, overrides: dict[str, float] | None = None, **kw: float) -> "System":
+        """A copy with scalar values replaced by dotted key (``"axis.x.flexure.stiffness"``).
+
+        Keyword form uses ``__`` for dots: ``with_values(loop__rate=5e3)``.  Each value is
+        validated against the schema; the source becomes "user override".
+        """
+        from nanopos.system.loader import apply_overrides
+
+        items = dict(overrides or {})
+        items.update({k.replace("__", "."): v for k, v in kw.items()})
+        return apply_overrides(self, items)
+
+
+def section_replace(sec: Section, key: str, q: Quantity) -> Section:
+    vals = dict(sec.values)
+    vals[key] = q
+    return replace(sec, values=vals)
+
+
+def dataclass_keys(cls) -> list[str]:
+    return [f.name for f in fields(cls)]

@@ -1,0 +1,184 @@
+"""System descriptions: loading, validation, what-ifs, and that every layer follows them."""
+
+import math
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import control
+import numpy as np
+import pytest
+
+import nanopos
+from nanopos.errors import NanoposError
+from nanopos.plant import compose
+from nanopos.system import load_system
+from nanopos.system.writer import to_toml
+
+SRC = Path(nanopos.__file__).parent
+
+
+def _cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "nanopos.cli.main", *args], capture_output=True, text=True,
+                          cwd=cwd, timeout=300)
+
+
+def test_bundled_systems_carry_units_and_sources():
+    sa, xy = load_system("single-axis"), load_system("xy")
+    assert sa.rate_hz == 10_000.0 and sa.n_axes == 1 and xy.n_axes == 2
+    q = sa.limits.quantity("power")
+    assert (q.value, q.unit) == (20.0, "W") and "§2.3" in q.source and "driver.power_rating" in q.source
+    assert load_system("single_axis") == sa          # the old spelling is accepted
+    assert xy.axis("y").actuator["peak_force"] == pytest.approx(111.2)
+    assert "limits.power" in xy.checks_off() and "limits.power" not in sa.checks_off()
+
+
+def test_thesis_models_come_from_the_system():
+    from nanopos.plant import single_axis_controller, single_axis_plant, xy_plant
+
+    f = np.array([1.0, 99.0, 400.0])
+    P = single_axis_plant()
+    Pp = nanopos.params.load("single_axis").tf("P").as_tf(True)
+    np.testing.assert_allclose(P(2j * np.pi * f), Pp(2j * np.pi * f), rtol=1e-12)
+    assert control.dcgain(xy_plant()) == pytest.approx(control.dcgain(compose.identified_plant("xy")), rel=1e-9)
+    np.testing.assert_allclose(compose.controller("single-axis")(2j * np.pi * f),
+                               single_axis_controller()(2j * np.pi * f), rtol=1e-12)
+
+
+def test_roundtrip_through_annotated_toml(tmp_path):
+    for name in ("single-axis", "xy"):
+        s = load_system(name)
+        p = tmp_path / f"{name}.toml"
+        p.write_text(to_toml(s), encoding="utf-8")
+        s2 = load_system(p)
+        assert (s2.loop, s2.electronics, s2.limits, s2.disturbances) == (s.loop, s.electronics, s.limits,
+                                                                          s.disturbances)
+        assert [a.controller.num for a in s2.axes] == [a.controller.num for a in s.axes]
+        assert [a.actuator.values for a in s2.axes] == [a.actuator.values for a in s.axes]
+
+
+def test_what_if_changes_the_physics_plant_and_the_twin():
+    from nanopos.sim.twin import StageTwin
+
+    s = load_system("single-axis")
+    stiff = s.with_values({"axis.x.flexure.stiffness": 4 * 3430.0})
+    assert stiff.axis("x").flexure.values.quantity("stiffness").source == "user override"
+    g0 = control.dcgain(compose.physics_plant(s))
+    g1 = control.dcgain(compose.physics_plant(stiff))
+    assert g1 == pytest.approx(g0 / 4, rel=1e-9)    # DC gain G_a K_t / k
+
+    def f_n(sysd):
+        M, _, K, _, _ = compose.mechanics(sysd)
+        return math.sqrt(K[0, 0] / M[0, 0]) / (2 * math.pi)
+    assert f_n(stiff) == pytest.approx(2 * f_n(s), rel=1e-12)
+    assert f_n(s) == pytest.approx(math.sqrt(3430.0 / 0.148) / (2 * math.pi), rel=1e-9)
+    # the twin built from the modified description follows it (plant from physics)
+    t0 = StageTwin(s, plant="physics", noise=False)
+    t1 = StageTwin(stiff, plant="physics", noise=False)
+    u = np.full(3000, 0.1)
+    assert t1.run_open_loop(u)[-1] == pytest.approx(t0.run_open_loop(u)[-1] / 4, rel=0.05)
+    fast = s.with_values(loop__rate=5000.0)
+    assert StageTwin(fast, plant="physics").fs == 5000.0
+
+
+def test_thesis_twins_follow_a_modified_system():
+    from nanopos.sim import SingleAxisTwin, XYTwin
+
+    s = load_system("single-axis").with_values({"electronics.dac_bits": 12, "limits.power": 5.0})
+    t = SingleAxisTwin(system=s, noise=False)
+    assert t.dac_step == pytest.approx(20.0 / 2 ** 12) and t.power_rating == 5.0
+    xy = XYTwin(system=load_system("xy").with_values({"axis.*.actuator.peak_force": 55.6}), noise=False)
+    assert xy.current_limit == pytest.approx(5.0)
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("[loop]\nrate = -1\n", "loop.rate must be a number > 1"),
+    ("[loop]\nrate = { value = 5, unit = \"kHz\" }\n", "loop.rate must be given in Hz"),
+    ("[loop]\nrate = nan\n", "loop.rate"),
+    ("[loop]\nrat = 5000\n", "unknown key(s) rat"),
+    ("", "[loop] is missing rate"),
+])
+def test_bad_values_name_the_key(tmp_path, text, needle):
+    good = to_toml(load_system("single-axis"))
+    body = re.sub(r"\[loop\]\n(#[^\n]*\n|rate[^\n]*\n|delay_samples[^\n]*\n)*", text, good, count=1)
+    p = tmp_path / "bad.toml"
+    p.write_text(body, encoding="utf-8")
+    with pytest.raises(NanoposError) as exc:
+        load_system(p)
+    assert needle in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_overrides_are_validated():
+    s = load_system("single-axis")
+    with pytest.raises(NanoposError, match="stiffness must be a number > 0"):
+        s.with_values({"axis.x.flexure.stiffness": 0.0})
+    with pytest.raises(NanoposError, match="has no key 'stifness'"):
+        s.with_values({"axis.x.flexure.stifness": 1.0})
+    with pytest.raises(NanoposError, match="has no axis 'z'"):
+        s.with_values({"axis.z.flexure.stiffness": 1.0})
+
+
+def test_system_loop_for_a_user_system_is_stable():
+    from nanopos.control.ilc import rig as R
+
+    s = load_system("single-axis").with_values(loop__rate=5000.0)
+    T, S, F = R.system_loop(s, plant="physics")
+    assert T.dt == pytest.approx(1 / 5000) and np.max(np.abs(T.poles())) < 1 and F is not None
+
+
+def test_no_hidden_parameter_reads_in_models():
+    """params.load( only at the edges: the params package itself, the CLI and the user-file readers."""
+    allowed = {"params", "cli"}
+    bad = []
+    for path in SRC.rglob("*.py"):
+        rel = path.relative_to(SRC)
+        if rel.parts[0] in allowed or rel.as_posix() == "identify/io.py":
+            continue
+        for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+            if re.search(r"\bparams\.load\(", line) and not line.lstrip().startswith(("#", "``")):
+                bad.append(f"{rel}:{n}: {line.strip()}")
+    assert not bad, "\n".join(bad)
+
+
+def test_cli_init_simulate_and_ilc_config_update(tmp_path):
+    r = _cli("init", "xy", "--out", "s.toml", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    r = _cli("simulate", "--system", "s.toml", "circle", "--json", "--no-log", "--periods", "1", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    import json
+
+    out = json.loads(r.stdout)
+    assert out["metrics"]["contour_rms_m"] > 0 and "limits.power" in out["limits"]["checks_off"]
+    r = _cli("init", "xy", "--out", "s.toml", cwd=tmp_path)
+    assert r.returncode != 0 and "nanopos: error:" in r.stderr            # no silent overwrite
+    r = _cli("ilc", "run", "--iterations", "2", "--log", "run.h5", "--json", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    r = _cli("ilc", "config", "--template", "--out", "ilc.toml", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    r = _cli("ilc", "update", "--log", "run.h5", "--config", "ilc.toml", "--out", "u.csv", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    rows = [r for r in (tmp_path / "u.csv").read_text().splitlines() if not r.startswith("#")]
+    assert rows[0] == "t_s,u_m"
+    u = np.array([[float(v) for v in r.split(",")] for r in rows[1:]])
+    assert u.shape == (5000, 2) and np.all(np.isfinite(u)) and np.max(np.abs(u[:, 1])) > 0
+
+
+def test_cli_bad_system_value_is_one_line(tmp_path):
+    text = to_toml(load_system("single-axis")).replace('amplifier_mode = "voltage"', 'amplifier_mode = "torque"')
+    (tmp_path / "s.toml").write_text(text, encoding="utf-8")
+    r = _cli("simulate", "--system", "s.toml", "sine", "--no-log", cwd=tmp_path)
+    assert r.returncode == 1
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "meta.amplifier_mode must be one of voltage, current" in lines[0]
+    r = _cli("ilc", "analyze", "--set", "axis.x.flexure.stiffness=-3", cwd=tmp_path)
+    assert r.returncode == 1 and "axis.x.flexure.stiffness must be a number > 0" in r.stderr
+
+
+def test_physics_plant_of_a_mechanism_flexure():
+    """XY axis composed from the Chapter IV mechanism: DC gain K_t G / k_x is finite and positive."""
+    P = compose.physics_plant("xy", "x")
+    g = control.dcgain(P)
+    assert math.isfinite(g) and g > 0
+    Py = compose.physics_plant("xy", "y")
+    assert control.dcgain(Py) == pytest.approx(g, rel=0.05)        # the mechanism is symmetric
