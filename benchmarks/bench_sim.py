@@ -50,7 +50,7 @@ def _kernel_rate(twin, n: int) -> float:
         return loop_kernel(z, z, z, z, z, z, twin._Ac, twin._Bc, twin._Cc, twin._Dc, twin._xc.copy(),
                            twin._Ap, twin._Bp, twin._Cp, twin._xp.copy(), 1, twin._rlo, twin._rhi, True, False,
                            np.zeros(nch), twin.dac_step, twin.dac_limits[0], twin.dac_limits[1],
-                           np.full(nch, twin.amp.c2), np.full(nch, twin.amp.c3), bool(pl.kt_poly.any()),
+                           np.full(nch, twin.amp.c2), np.full(nch, twin.amp.c3), twin._rail(), bool(pl.kt_poly.any()),
                            pl.kt0.astype(float), np.ascontiguousarray(pl.kt_poly, float),
                            np.ascontiguousarray(pl.fr_poly, float), twin.encoder_step, q2, kappa, lo, hi, 1.0,
                            y, yt, u, aux)

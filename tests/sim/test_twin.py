@@ -36,7 +36,8 @@ def test_kernel_matches_python_control_sampled_loop():
     y = np.empty((n, 1)); yt = np.empty((n, 1)); u = np.empty((n, 1)); aux = np.empty((n, 4))
     loop_kernel(r, z, z, z, z, z, Ac, Bc, Cc, Dc, np.zeros(Ac.shape[0]), Ap, Bp3, Cp4, np.zeros(Ap.shape[0]), 1,
                 np.zeros(Ap.shape[0], np.int64), np.full(Ap.shape[0], Ap.shape[0], np.int64),
-                True, False, np.zeros(1), 1e-15, -1e9, 1e9, np.zeros(1), np.zeros(1), False, np.ones(1),
+                True, False, np.zeros(1), 1e-15, -1e9, 1e9, np.zeros(1), np.zeros(1), np.full(1, np.inf), False,
+                np.ones(1),
                 np.zeros((1, 1)), np.zeros((1, 1)), 1e-18, 1.0, 0.0, -1.0, 1.0, 1.0, y, yt, u, aux)
     Pd = control.ss(Ap, Bp, Cp, 0, 1 / FS)
     Cd = control.ss(Ac, Bc, Cc, Dc, 1 / FS)

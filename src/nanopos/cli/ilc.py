@@ -133,6 +133,18 @@ def analyze(
                    f"(±{out['symmetric_variation_pct']:.1f} %)")
 
 
+def _run_identity(sysd, ref, options: dict) -> dict:
+    """What an `ilc run` log is identified by (checked on --resume): system, options, reference."""
+    import hashlib
+
+    from nanopos.control.ilc.log import array_sha256
+    from nanopos.system.writer import to_toml
+
+    desc = hashlib.sha256(to_toml(sysd, annotate=False).encode()).hexdigest()
+    return {"--system": sysd.name, "the system description (--system, --set; sha256)": desc, **options,
+            "the reference (sha256)": array_sha256(ref)}
+
+
 @app.command("run")
 def run(
     system: str = typer.Option("single-axis", help=SYSTEM_HELP),
@@ -228,6 +240,15 @@ def run(
         rig = system_rig(sysd, backend, seed, loop_gain_factor, on_limit="raise")
     kw = dict(input_limit=input_limit_mm * 1e-3 if input_limit_mm > 0 else None,
               diverge_after=diverge_after if diverge_after > 0 else None)
+    opts = {"--backend": backend, "--waveform": waveform}
+    opts.update({"--diameter-mm": diameter_mm} if waveform == "circle" else {"--amplitude-mm": amplitude_mm})
+    opts.update({"--frequency-hz": frequency_hz, "--law": law, "--loop-gain-factor": loop_gain_factor, "--seed": seed})
+    if law != "norm-optimal":
+        opts.update({"--learning": learning, "--gain": gain, "--q-order": q_order, "--q-cutoff-hz": q_cut})
+        if learning in ("phase-lead", "shaped"):
+            opts["--lead"] = lead
+    kw.update(identity=_run_identity(sysd, ref, opts),
+              on_note=lambda m: typer.echo(f"nanopos: warning: {m}", err=True))
     if resume:
         runner = IlcRun.resume(rig, ilc_law, log, iterations, **kw)
     else:
@@ -270,6 +291,8 @@ def update(
     config: Path = typer.Option(..., help="ILC configuration TOML (see docs/ilc.md)."),
     out: Path = typer.Option(..., help="Where to write the next ILC input (CSV: t_s, u_m)."),
     force: bool = typer.Option(False, "--force", help="Overwrite --out if it exists."),
+    max_input_mm: float = typer.Option(10.0, "--max-input-mm",
+                                       help="Refuse to write an ILC input larger than this \\[mm] (0 < value <= 1000)."),
     json_out: bool = typer.Option(False, "--json", help="Print a JSON summary."),
 ) -> None:
     """Offline ILC step for rigs with their own real-time loop: read one iteration, write u_next.
@@ -285,7 +308,15 @@ def update(
     if not rec.input_recorded:
         typer.echo(f"nanopos: note: {rec.source} has no ILC input column; assuming u = 0 "
                    "(right for the first iteration only)", err=True)
+    import math
+
+    require(math.isfinite(max_input_mm) and 0 < max_input_mm <= 1000,
+            f"--max-input-mm must be in (0, 1000] mm, got {max_input_mm}")
     u_next = IO.next_input(rec, cfg)
+    peak = float(np.max(np.abs(u_next))) if np.all(np.isfinite(u_next)) else math.inf
+    require(peak <= max_input_mm * 1e-3,
+            f"the next ILC input would reach {peak * 1e3:.4g} mm, beyond --max-input-mm {max_input_mm:g} mm; "
+            "nothing written (check the learning gain in the config)")
     path = IO.write_input_csv(out, u_next, cfg.fs_hz, force)
     summary = {"source": rec.source, "samples": int(u_next.size), "fs_hz": cfg.fs_hz,
                "sample_rate_recorded": rec.fs_hz is not None, "input_recorded": rec.input_recorded,

@@ -87,6 +87,8 @@ def _finish(result, twin_name: str, attrs: dict, log: Path | None, force: bool, 
                f"whole-run mean power {lim['mean_power_w']:.3f} W")
     for p in lim.get("exceeded", []):
         typer.echo(f"  LIMIT: {p}")
+    if lim.get("checks_off"):
+        typer.echo(f"  not checked (no rating in the system; --set KEY=VALUE to add one): {', '.join(lim['checks_off'])}")
     if saved:
         typer.echo(f"log: {saved}")
 

@@ -32,7 +32,7 @@ DEFAULT_F_MAX_HZ = 5e3
 POINTS_PER_DECADE = 5000
 MIN_GRID_POINTS = 4000
 MAX_GRID_POINTS = 200_000
-_INF_GAIN = 1e12  # |L(0)| above this is read as a pole at the origin (240 dB)
+_POLE_AT_DC = 1e6  # |L(0)| this far above |L| at 1e-4 of the slowest pole/zero: a pole at the origin
 
 
 # --------------------------------------------------------------------------- basics
@@ -100,11 +100,19 @@ def freqresp(sys, f_hz) -> np.ndarray:
 
 
 def _dc_value(sys) -> complex:
-    """sys at ω = 0 (s = 0 or z = 1); complex inf for a pole at the origin."""
-    with warnings.catch_warnings():
+    """sys at ω = 0 (s = 0 or z = 1); complex inf for a pole at the origin.
+
+    A realisation of an integrator may leave a pole at 1e-15 instead of 0: a DC value far
+    above the response well below the slowest pole or zero is read as such a pole.
+    """
+    feats = _pz_frequencies_hz(sys)
+    f_low = feats.min() * 1e-4 if feats.size else 1e-9
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore")
-        v = complex(freqresp(sys, 0.0))
-    return v if np.isfinite(v) and abs(v) < _INF_GAIN else complex(np.inf)
+        v, ref = (complex(x) for x in freqresp(sys, np.array([0.0, f_low])))
+    if not np.isfinite(v) or (np.isfinite(ref) and abs(v) > _POLE_AT_DC * abs(ref)):
+        return complex(np.inf)
+    return v
 
 
 def _high_frequency_value(sys) -> complex:
@@ -131,23 +139,42 @@ def _pz_frequencies_hz(sys) -> np.ndarray:
     return mag[mag > 1e-9 * mag.max()] if mag.size else mag
 
 
+def _flat_crossing_log_f(sys, f_end: float, direction: int, m_end: float, m_far: float) -> float | None:
+    """log10 f of a 0 dB crossing beyond f_end where |sys| levels off to a limit near 0 dB.
+
+    The limit is |sys(0)| (direction -1) or |sys(∞)| (+1); the log-deviation from it
+    decays like a power of f, estimated from f_end and a decade further out.
+    """
+    lim = abs(_dc_value(sys) if direction < 0 else _high_frequency_value(sys))
+    if not (np.isfinite(lim) and lim > 0 and lim != 1.0):
+        return None
+    d_end, d_far, d_x = np.log10(m_end / lim), np.log10(m_far / lim), -np.log10(lim)
+    if not (d_end * d_far > 0 and d_end * d_x > 0 and abs(d_far) < abs(d_end) and abs(d_x) < abs(d_end)):
+        return None
+    decades = np.log10(abs(d_end) / abs(d_x)) / np.log10(abs(d_end) / abs(d_far))
+    return float(np.log10(f_end) + direction * decades)
+
+
 def _extend_to_crossover(sys, f_end: float, direction: int) -> float:
     """Move a grid end outwards (direction -1: down, +1: up) past an asymptotic 0 dB crossing.
 
-    Beyond the last pole/zero |L| follows f^k; if it reaches 0 dB further out, the end is
-    moved to a decade beyond that crossing.
+    Beyond the last pole/zero |L| follows f^k (or levels off to its DC / high-frequency
+    gain); if it reaches 0 dB further out, the end is moved to a decade beyond that crossing.
     """
     f_far = f_end * 10.0**direction
     with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore")
         m_end, m_far = np.abs(freqresp(sys, np.array([f_end, f_far])))
-    if not (np.isfinite(m_end) and np.isfinite(m_far) and m_end > 0 and m_far > 0):
-        return f_end
-    slope = (np.log10(m_far) - np.log10(m_end)) * direction  # |L| ∝ f^slope
-    if abs(slope) < 0.5:
-        return f_end
-    log_fx = np.log10(f_far) - np.log10(m_far) / slope
-    if direction * (log_fx - np.log10(f_end)) <= 0:
+        if not (np.isfinite(m_end) and np.isfinite(m_far) and m_end > 0 and m_far > 0):
+            return f_end
+        slope = (np.log10(m_far) - np.log10(m_end)) * direction  # |L| ∝ f^slope
+        if abs(slope) >= 0.5:
+            log_fx = np.log10(f_far) - np.log10(m_far) / slope
+        elif direction < 0 or nyquist_hz(sys) is None:
+            log_fx = _flat_crossing_log_f(sys, f_end, direction, m_end, m_far)
+        else:
+            log_fx = None
+    if log_fx is None or direction * (log_fx - np.log10(f_end)) <= 0:
         return f_end
     return float(10.0 ** (log_fx + direction))
 

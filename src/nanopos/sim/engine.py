@@ -137,18 +137,21 @@ def loop_kernel(rf, u_ol, n_amp, n_s1, n_s2, d_out,
                 Ap, Bp, Cp, xp, n_sub, rlo, rhi,
                 closed, delay, u_prev,
                 dac_q, dac_lo, dac_hi,
-                dist2, dist3,
+                dist2, dist3, rail,
                 nl_on, kt0, kt_poly, fr_poly,
                 q1, q2, kappa, probe_lo, probe_hi, scale,
                 y_meas, y_true, u_out, aux):
     """Run the sampled loop over len(rf) samples (see module doc).  Mutates xc, xp, u_prev.
 
+    rail (nch,): the amplifier's supply rail referred to its input [V] (supply voltage / gain;
+    inf for none): the amplifier command is clipped there, so a voltage-mode output that follows
+    it through its first-order bandwidth never exceeds the supply.
     rlo/rhi: nonzero column range of each row of Ap (see :func:`modal_form`, :func:`row_ranges`).
     Shapes (nch channels): rf, u_ol, n_amp, n_s1, n_s2, d_out: (N, nch); controller (Ac..Dc)
     acts on nch errors; plant inputs are [command (nch), force (nch), voltage (nch)], plant
     outputs [position, current, velocity, drive voltage] x nch.  kt_poly/fr_poly: (nch, P)
     polynomial coefficients (ascending, x^1.. for K_t(x)/K_t0 - 1; x^0.. for the reluctance
-    force [N]).  Returns counts [dac saturations, probe out-of-range].
+    force [N]).  Returns counts [dac saturations, probe out-of-range, supply-rail saturations].
     """
     N = rf.shape[0]
     nch = rf.shape[1]
@@ -164,6 +167,7 @@ def loop_kernel(rf, u_ol, n_amp, n_s1, n_s2, d_out,
     tmp_p = np.zeros(nxp)
     n_dac = 0
     n_probe = 0
+    n_rail = 0
     P1 = kt_poly.shape[1]
     P2 = fr_poly.shape[1]
     for k in range(N):
@@ -228,7 +232,14 @@ def loop_kernel(rf, u_ol, n_amp, n_s1, n_s2, d_out,
                 v = dac_hi
                 n_dac += 1
             u_out[k, c] = v
-            uin[c] = v + dist2[c] * v * v + dist3[c] * v * v * v + n_amp[k, c]
+            ui = v + dist2[c] * v * v + dist3[c] * v * v * v + n_amp[k, c]
+            if ui > rail[c]:
+                ui = rail[c]
+                n_rail += 1
+            elif ui < -rail[c]:
+                ui = -rail[c]
+                n_rail += 1
+            uin[c] = ui
         # plant over the sample, n_sub exact ZOH sub-steps
         for sub in range(n_sub):
             if sub > 0:
@@ -263,9 +274,10 @@ def loop_kernel(rf, u_ol, n_amp, n_s1, n_s2, d_out,
                 tmp_p[j] = s
             for j in range(nxp):
                 xp[j] = tmp_p[j]
-    out = np.zeros(2, dtype=np.int64)
+    out = np.zeros(3, dtype=np.int64)
     out[0] = n_dac
     out[1] = n_probe
+    out[2] = n_rail
     return out
 
 
@@ -275,23 +287,24 @@ def batch_kernel(rf, u_ol, n_amp, n_s1, n_s2, d_out,
                  Ap, Bp, Cp, xp, n_sub, rlo, rhi,
                  closed, delay, u_prev,
                  dac_q, dac_lo, dac_hi,
-                 dist2, dist3,
+                 dist2, dist3, rail,
                  nl_on, kt0, kt_poly, fr_poly,
                  q1, q2, kappa, probe_lo, probe_hi, scale,
                  y_meas, y_true, u_out, aux):
     """:func:`loop_kernel` over a batch of independent experiments (leading axis B), in parallel.
 
     Every per-experiment array gets a leading batch axis (rf: (B, N, nch), xc: (B, nxc), ...);
-    the system matrices are shared.  Returns the counts as a (B, 2) array.
+    the system matrices are shared.  Returns the counts as a (B, 3) array.
     """
     B = rf.shape[0]
-    out = np.zeros((B, 2), dtype=np.int64)
+    out = np.zeros((B, 3), dtype=np.int64)
     for b in prange(B):
         c = loop_kernel(rf[b], u_ol[b], n_amp[b], n_s1[b], n_s2[b], d_out[b],
                         Ac, Bc, Cc, Dc, xc[b], Ap, Bp, Cp, xp[b], n_sub, rlo, rhi,
-                        closed, delay, u_prev[b], dac_q, dac_lo, dac_hi, dist2, dist3,
+                        closed, delay, u_prev[b], dac_q, dac_lo, dac_hi, dist2, dist3, rail,
                         nl_on, kt0, kt_poly, fr_poly, q1, q2, kappa, probe_lo, probe_hi, scale,
                         y_meas[b], y_true[b], u_out[b], aux[b])
         out[b, 0] = c[0]
         out[b, 1] = c[1]
+        out[b, 2] = c[2]
     return out

@@ -62,7 +62,8 @@ def system_rig(system, backend: str = "twin", seed: int = 0, loop_gain_factor: f
     rigs = []
     for j in range(s.n_axes):
         T, S, F = R.system_loop(s, j, loop_gain_factor, plant=plant)
-        rigs.append(R.LinearLoopRig(T, S, F, noise, s.electronics["sensor_quantization"], seed + j, s.rate_hz))
+        rigs.append(R.LinearLoopRig(T, S, F, noise, s.electronics["sensor_quantization"], seed + j, s.rate_hz,
+                                    s.limits["stroke"]))
     return rigs[0] if len(rigs) == 1 else R.MultiAxisRig(rigs)
 
 
@@ -73,7 +74,7 @@ def make_rig(system: str = "single-axis", backend: str = "twin", seed: int = 0, 
     require(backend in BACKENDS, f"backend must be twin or linear, got '{backend}'")
     if backend == "twin":
         return twin_rig(system, seed, loop_gain_factor, on_limit)
-    return linear_rig(system, seed, loop_gain_factor)
+    return linear_rig(system, seed, loop_gain_factor, on_limit)
 
 
 def twin_kt_ratio(rig):

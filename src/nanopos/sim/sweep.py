@@ -52,7 +52,9 @@ PLANTS = ("physics", "auto", "identified")
 #: scalar results of :func:`what_if` stored as one dataset each
 SCALARS = ("final_rms_m", "initial_rms_m", "best_rms_m", "predicted_rms_m", "criterion_max",
            "phase_margin_deg", "gain_margin_db", "crossover_hz", "first_mode_hz", "dc_gain_m_per_v",
-           "peak_power_w", "mean_power_w", "peak_current_a", "iterations", "seconds")
+           "peak_power_w", "mean_power_w", "peak_current_a", "iterations", "seconds", "cpu_seconds")
+#: a run whose last RMS error exceeds this factor times its best is reported as diverged
+DIVERGED_FACTOR = 3.0
 
 
 # ----------------------------------------------------------------------------- the loop model
@@ -180,7 +182,9 @@ def what_if(system, overrides: Mapping[str, float] | None = None, *, axis: int |
         monotonic convergence below 1), ``rms_history_m``, ``phase_margin_deg``,
         ``gain_margin_db``, ``crossover_hz``, ``first_mode_hz``, ``dc_gain_m_per_v``,
         ``peak_power_w``, ``mean_power_w``, ``peak_current_a``, ``limits_exceeded`` (the twin's
-        actuator-limit reports; the run is not stopped by them), ``iterations``, ``seconds``.
+        actuator-limit reports; the run is not stopped by them), ``iterations``, ``seconds``
+        (wall) and ``cpu_seconds`` (this process).  "diverged": the last error is above
+        :data:`DIVERGED_FACTOR` times the best one (or not finite).
         Bad inputs (unknown key, value out of range) raise :class:`NanoposError`; a design
         whose loop is unstable returns status "unstable".
     """
@@ -195,7 +199,7 @@ def what_if(system, overrides: Mapping[str, float] | None = None, *, axis: int |
     from nanopos.sim.twin import StageTwin
     from nanopos.system import load_system
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     overrides = dict(overrides or {})
     s = load_system(system)
     s = s.with_values(overrides) if overrides else s
@@ -214,7 +218,7 @@ def what_if(system, overrides: Mapping[str, float] | None = None, *, axis: int |
         out["dc_gain_m_per_v"] = float(np.real(control.dcgain(compose.axis_plant(s, j_ax, plant))))
         if not CA.is_closed_loop_stable(Ld):
             out["status"], out["message"] = "unstable", "the sampled feedback loop is unstable with these values"
-            return _finish(out, t0)
+            return _finish(out, t0, c0)
         if margins:
             grid = np.logspace(-1, np.log10(0.499 * fs), 6000)
             m = CA.loop_margins(Ld, grid)
@@ -229,8 +233,9 @@ def what_if(system, overrides: Mapping[str, float] | None = None, *, axis: int |
         ref = r1 if s.n_axes == 1 else np.column_stack([r1 if k == j_ax else np.zeros(n) for k in range(s.n_axes)])
         twin = StageTwin(s, seed, plant=plant, noise=noise, on_limit="ignore")
         rig = _RecordingRig(twin, j_ax)
+        # no early stop on a few rising iterations: at the noise floor the RMS error wanders
         res = IlcRun(rig, U.ClassicalIlc(L, Q), ref, int(iterations), warmup_iterations=1, fade_in=True,
-                     diverge_after=3, keep_history=True).run()
+                     diverge_after=None, keep_history=True).run()
         hist = [float(np.sqrt(np.mean(np.square(e if e.ndim == 1 else e[:, j_ax])))) for e in res.errors]
         e0 = res.errors[0] if res.errors[0].ndim == 1 else res.errors[0][:, j_ax]
         out["predicted_rms_m"] = float(np.sqrt(np.mean(IA.converged_error(e0, T, L, Q) ** 2)))
@@ -239,13 +244,18 @@ def what_if(system, overrides: Mapping[str, float] | None = None, *, axis: int |
                    peak_current_a=rig.peak_current, limits_exceeded=list(rig.exceeded))
         if not res.completed:
             out["status"], out["message"] = res.stop_reason, res.message
+        elif not np.isfinite(hist[-1]) or hist[-1] > DIVERGED_FACTOR * min(hist):
+            out["status"] = "diverged"
+            out["message"] = (f"the RMS error rose from its best {min(hist):.3g} m to {hist[-1]:.3g} m; "
+                              f"max|Q(1-LT)| = {out['criterion_max']:.3g}")
     except NanoposError as exc:              # valid values the physics refuses (e.g. beyond the BCM range)
         out["status"], out["message"] = "error", str(exc)
-    return _finish(out, t0)
+    return _finish(out, t0, c0)
 
 
-def _finish(out: dict, t0: float) -> dict:
+def _finish(out: dict, t0: float, c0: float) -> dict:
     out["seconds"] = time.perf_counter() - t0
+    out["cpu_seconds"] = time.process_time() - c0
     return out
 
 

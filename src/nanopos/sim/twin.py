@@ -274,21 +274,33 @@ class _Twin:
                              self._Ap, self._Bp, self._Cp, self._xp, self.n_sub, self._rlo, self._rhi,
                              closed, self.delay, self._uprev,
                              self.dac_step, self.dac_limits[0], self.dac_limits[1],
-                             dist2, dist3, bool(nl), pl.kt0.astype(float), np.ascontiguousarray(pl.kt_poly, float),
+                             dist2, dist3, self._rail(), bool(nl), pl.kt0.astype(float),
+                             np.ascontiguousarray(pl.kt_poly, float),
                              np.ascontiguousarray(pl.fr_poly, float),
                              self.encoder_step, q2, kappa, lo, hi, scale,
                              y, yt, u, aux)
         t = (self._k + np.arange(n)) * self.dt
         self._k += n
         cur, vel, volt, power = self._electrical(aux, n)
-        limits = self._limits(u, volt, power, int(counts[0]), int(counts[1]), cur)
+        self._last_position = yt
+        limits = self._limits(u, volt, power, int(counts[0]), int(counts[1]), cur, int(counts[2]))
         return t, y, yt, u, cur, volt, power, limits
 
     power_rating: float | None = None
     current_limit: float | None = None
+    _last_position: np.ndarray | None = None
     check_voltage: bool = True
 
-    def _limits(self, u, volt, power, n_dac, n_probe, cur=None) -> dict:
+    def _rail(self) -> np.ndarray:
+        """Supply rail referred to the amplifier input [V] per channel (voltage mode; inf otherwise).
+
+        The amplifier output cannot leave its supply: the command is clipped at V_supply / G, so
+        the first-order voltage-mode output stays within +-V_supply (§2.3.1: 25 V)."""
+        vs = self.amp.voltage_limit
+        on = self.check_voltage and self.plant.drive == "voltage" and math.isfinite(vs)
+        return np.full(self.nch, vs / self.amp.gain if on else np.inf)
+
+    def _limits(self, u, volt, power, n_dac, n_probe, cur=None, n_rail: int = 0) -> dict:
         lim = {"dac_saturated_samples": n_dac, "dac_range_v": self.dac_limits[1] + self.dac_step,
                "peak_command_v": float(np.max(np.abs(u))),
                "peak_voltage_v": float(np.max(np.abs(volt))),
@@ -299,13 +311,26 @@ class _Twin:
         problems = []
         if n_dac:
             problems.append(f"DAC saturated on {n_dac} samples (range +-{lim['dac_range_v']:g} V)")
-        if self.check_voltage and lim["peak_voltage_v"] > self.amp.voltage_limit:
+        lim["supply_saturated_samples"] = n_rail
+        if n_rail:
+            problems.append(f"amplifier saturated at its {self.amp.voltage_limit:g} V supply on {n_rail} samples")
+        if self.check_voltage and lim["peak_voltage_v"] > self.amp.voltage_limit * (1 + 1e-9):
             problems.append(f"drive voltage peaked at {lim['peak_voltage_v']:.3g} V > {self.amp.voltage_limit:g} V limit")
         peak_i = float(np.max(np.abs(cur))) if cur is not None else 0.0
         lim["peak_current_a"] = peak_i
         if self.current_limit is not None and peak_i > self.current_limit:
             problems.append(f"coil current peaked at {peak_i:.3g} A > {self.current_limit:g} A "
                             "(actuator peak force rating)")
+        stroke = self.system.limits["stroke"]
+        lim["stroke_m"] = stroke
+        lim["peak_position_m"] = float(np.max(np.abs(self._last_position))) if self._last_position is not None else 0.0
+        if lim["peak_position_m"] > stroke:
+            problems.append(f"stage position reached {lim['peak_position_m'] * 1e3:.4g} mm, beyond the "
+                            f"+-{stroke * 1e3:g} mm stroke")
+        peak_rating = self.system.limits.get("peak_power") or None
+        lim["peak_power_rating_w"] = peak_rating
+        if peak_rating is not None and lim["peak_power_w"] > peak_rating:
+            problems.append(f"peak coil power {lim['peak_power_w']:.3g} W > {peak_rating:g} W peak rating")
         if self.power_rating is not None and lim["mean_power_w"] > self.power_rating:
             problems.append(f"mean coil power {lim['mean_power_w']:.3g} W > {self.power_rating:g} W "
                             "continuous rating of the driver")
@@ -399,7 +424,7 @@ class _Twin:
                               self._Ap, self._Bp, self._Cp, np.zeros((B, self._Ap.shape[0])), self.n_sub,
                               self._rlo, self._rhi, True, self.delay, np.zeros((B, nch)),
                               self.dac_step, self.dac_limits[0], self.dac_limits[1],
-                              np.full(nch, self.amp.c2), np.full(nch, self.amp.c3), bool(nl),
+                              np.full(nch, self.amp.c2), np.full(nch, self.amp.c3), self._rail(), bool(nl),
                               pl.kt0.astype(float), np.ascontiguousarray(pl.kt_poly, float),
                               np.ascontiguousarray(pl.fr_poly, float), self.encoder_step, q2, kappa, lo, hi, scale,
                               y, yt, u, aux)
@@ -408,7 +433,8 @@ class _Twin:
         out = []
         for j in range(B):
             cur, vel, volt, power = self._electrical(aux[j], n)
-            lim = self._limits(u[j], volt, power, int(counts[j, 0]), int(counts[j, 1]), cur)
+            self._last_position = yt[j]
+            lim = self._limits(u[j], volt, power, int(counts[j, 0]), int(counts[j, 1]), cur, int(counts[j, 2]))
             r = refs[j]
             out.append(SimRecord(t.copy(), so(r), so(rf[j]), so(u[j]), so(y[j]), so(yt[j]), so(cur), so(volt),
                                  so(power), self.fs, lim))

@@ -94,14 +94,22 @@ def _reconciling_loop_gain_factor(quantity: str, target: float, plant, controlle
     return float(k)
 
 
-def linear_rig(system: str = "single_axis", seed: int = 0, loop_gain_factor: float = 1.0):
-    """The linear rig for :class:`IlcRun`: ``system`` single_axis (P, C, F) | xy (two G_yy, C_yy axes), 4 nm noise."""
+def linear_rig(system: str = "single_axis", seed: int = 0, loop_gain_factor: float = 1.0,
+               on_limit: str = "ignore"):
+    """The linear rig for :class:`IlcRun`: ``system`` single_axis (P, C, F) | xy (two G_yy, C_yy axes), 4 nm noise.
+
+    ``on_limit="raise"`` stops a run whose stage would leave the system's stroke (as the twin does).
+    """
+    from nanopos.system import load_system
+
     system = str(system).replace("-", "_")
     require(system in ("single_axis", "xy"), f"system must be single-axis or xy, got '{system}'")
+    stroke = load_system(system).limits["stroke"] if on_limit == "raise" else None
     if system == "single_axis":
-        return R.LinearLoopRig.single_axis(noise_rms=4e-9, seed=seed, loop_gain_factor=loop_gain_factor)
-    return R.MultiAxisRig([R.LinearLoopRig.xy_axis(noise_rms=4e-9, seed=seed + k, loop_gain_factor=loop_gain_factor)
-                           for k in range(2)])
+        return R.LinearLoopRig.single_axis(noise_rms=4e-9, seed=seed, loop_gain_factor=loop_gain_factor,
+                                           stroke=stroke)
+    return R.MultiAxisRig([R.LinearLoopRig.xy_axis(noise_rms=4e-9, seed=seed + k, loop_gain_factor=loop_gain_factor,
+                                                   stroke=stroke) for k in range(2)])
 
 
 def single_axis_law(kind: str = "classical", gain: float = 0.5, lead_samples: int = 6, q_order: int = 7,

@@ -140,8 +140,10 @@ class LinearLoopRig:
     """
 
     def __init__(self, T, S=None, F=None, noise_rms: float = 0.0, quantization: float = 0.0,
-                 seed: int = 0, fs: float = 10_000.0):
+                 seed: int = 0, fs: float = 10_000.0, stroke: float | None = None):
         require(noise_rms >= 0 and quantization >= 0, "noise RMS and quantization must be >= 0 m")
+        require(stroke is None or stroke > 0, f"stroke must be positive [m] or None, got {stroke}")
+        self.stroke = stroke
         self.fs = float(fs)
         self.T = T
         self._t = _SosChannel(T)
@@ -154,17 +156,17 @@ class LinearLoopRig:
 
     @classmethod
     def single_axis(cls, noise_rms: float = 4e-9, quantization: float = 0.0, seed: int = 0,
-                    loop_gain_factor: float = 1.0, fs: float = 10_000.0) -> "LinearLoopRig":
+                    loop_gain_factor: float = 1.0, fs: float = 10_000.0, stroke: float | None = None) -> "LinearLoopRig":
         """The single-axis loop of Chapter III (P, C, F of Eqs. 3.1-3.4) at ``fs``."""
         T, S, F = single_axis_loop(fs, loop_gain_factor)
-        return cls(T, S, F, noise_rms, quantization, seed, fs)
+        return cls(T, S, F, noise_rms, quantization, seed, fs, stroke)
 
     @classmethod
     def xy_axis(cls, noise_rms: float = 4e-9, seed: int = 0, loop_gain_factor: float = 1.0,
-                fs: float = 10_000.0) -> "LinearLoopRig":
+                fs: float = 10_000.0, stroke: float | None = None) -> "LinearLoopRig":
         """One axis of the XY stage (G_yy, C_yy of Eqs. 5.2-5.3), no pre-filter."""
         T, S = xy_axis_loop(fs, loop_gain_factor)
-        return cls(T, S, None, noise_rms, 0.0, seed, fs)
+        return cls(T, S, None, noise_rms, 0.0, seed, fs, stroke)
 
     def reset(self) -> None:
         """Return to rest and restart the noise sequence."""
@@ -185,6 +187,10 @@ class LinearLoopRig:
             y = y + self._s(self._rng.normal(0.0, self.noise_rms, r.size))
         if self.quantization > 0:
             y = np.round(y / self.quantization) * self.quantization
+        if self.stroke is not None and not np.max(np.abs(y)) <= self.stroke:
+            raise NanoposError(f"the stage would reach {np.max(np.abs(y)) * 1e3:.4g} mm, beyond its "
+                               f"+-{self.stroke * 1e3:g} mm stroke (the linear rig stops here; lower the "
+                               "learning gain or the amplitude)")
         return y
 
     # ------------------------------------------------------------------ resume support

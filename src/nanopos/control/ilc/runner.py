@@ -11,15 +11,14 @@ would; a rig without them (a real rig) is brought back to periodic operation by
 ``max(1, warmup_iterations)`` unlogged iterations with the next input applied, and
 learning continues from the logged history.
 
-Log layout (``format = "nanopos-ilc-log/1"``)::
-
-    /reference        (N[,k])      y_d [m]
-    /u, /e, /y        (J, N[,k])   ILC input applied, error y_d - y, measured output [m]
-    /rms_error        (J,)         RMS of e [m] (all axes together)
-    /rig_state        (J,)         JSON strings (empty when the rig has no string state)
-    /rig_states/<j>   group        the rig's array state after iteration j (one dataset per key;
-                                   only for rigs whose get_state returns a dict of arrays)
-    attrs: fs_hz, n_samples, n_axes, law, warmup_iterations, created, format
+The log (``log=``) is an HDF5 file with an append-only journal beside it and a lock file;
+see :mod:`nanopos.control.ilc.log` for the layout.  It records the run's identity - the law
+(class and filter names, and a hash of its coefficients), the reference (hash), the sample
+rate, the rig's class and whatever the caller passes as ``identity`` (the CLI: system, backend,
+waveform, amplitude, frequency, law and filter options, seed) - and :meth:`IlcRun.resume`
+refuses to continue a log whose identity differs, naming the field.  Every iteration carries
+a checksum; resume keeps the intact iterations (from the HDF5 file or its journal) and says
+how many it kept; a log killed before its first iteration starts afresh.
 
 Stopping rules: the run stops (``IlcResult.stop_reason``) when the RMS error has grown
 for ``diverge_after`` consecutive iterations, or when the next ILC input would exceed
@@ -28,17 +27,21 @@ for ``diverge_after`` consecutive iterations, or when the next ILC input would e
 
 from __future__ import annotations
 
-import datetime as _dt
+import dataclasses
+import hashlib
+import json
 import math
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
+from nanopos.control.ilc.log import LOG_FORMAT, IlcLog, journal_path, read_header
 from nanopos.errors import NanoposError, require
 
-LOG_FORMAT = "nanopos-ilc-log/1"
+__all__ = ["IlcResult", "IlcRun", "LOG_FORMAT", "law_identity", "read_log"]
 
 
 @dataclass
@@ -55,6 +58,7 @@ class IlcResult:
     iterations: int = 0
     errors: list = field(default_factory=list)    # kept iterations of e (if keep_history)
     inputs: list = field(default_factory=list)    # kept iterations of u (if keep_history)
+    notes: list = field(default_factory=list)     # what resume found and repaired in the log
 
     @property
     def completed(self) -> bool:
@@ -65,92 +69,117 @@ def _rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(x))))
 
 
-class _H5Log:
-    """Append-only HDF5 log (one row per iteration, flushed each time)."""
-
-    def __init__(self, path: Path, mode: str, reference: np.ndarray | None = None, fs: float | None = None,
-                 law: str = "", warmup: int = 0):
-        import h5py
-
-        self.path = Path(path)
-        if mode == "create":
-            self.f = h5py.File(self.path, "w")
-            self.f.attrs["format"] = LOG_FORMAT
-            self.f.attrs["fs_hz"] = float(fs)
-            self.f.attrs["n_samples"] = int(reference.shape[0])
-            self.f.attrs["n_axes"] = 1 if reference.ndim == 1 else int(reference.shape[1])
-            self.f.attrs["law"] = law
-            self.f.attrs["warmup_iterations"] = int(warmup)
-            self.f.attrs["created"] = _dt.datetime.now(_dt.timezone.utc).isoformat()
-            self.f.create_dataset("reference", data=reference)
-            shape = (0,) + reference.shape
-            for name in ("u", "e", "y"):
-                self.f.create_dataset(name, shape=shape, maxshape=(None,) + reference.shape, dtype="f8",
-                                      chunks=(1,) + reference.shape)
-            self.f.create_dataset("rms_error", shape=(0,), maxshape=(None,), dtype="f8")
-            self.f.create_dataset("rig_state", shape=(0,), maxshape=(None,), dtype=h5py.string_dtype())
-            self.f.flush()
-        else:
-            try:
-                self.f = h5py.File(self.path, "r+")
-            except OSError as exc:
-                raise NanoposError(f"{self.path}: cannot open the ILC log ({exc})") from None
-            if self.f.attrs.get("format") != LOG_FORMAT:
-                self.f.close()
-                raise NanoposError(f"{self.path}: not a nanopos ILC log (format {LOG_FORMAT} expected)")
-
-    @property
-    def iterations(self) -> int:
-        return int(self.f["e"].shape[0])
-
-    def append(self, u, e, y, rms, state) -> None:
-        j = self.iterations
-        if isinstance(state, dict):     # array state: its own group, written before the row
-            grp = self.f.require_group("rig_states")
-            if str(j) in grp:           # left over from an append interrupted before the row
-                del grp[str(j)]
-            g = grp.create_group(str(j))
-            for key, value in state.items():
-                g.create_dataset(key, data=np.asarray(value))
-            state = ""
-        elif state is None:
-            state = ""
-        elif not isinstance(state, str):
-            raise NanoposError(f"rig.get_state() must return a str or a dict of arrays, got {type(state).__name__}")
-        for name, data in (("u", u), ("e", e), ("y", y)):
-            ds = self.f[name]
-            ds.resize(j + 1, axis=0)
-            ds[j] = data
-        for name, data in (("rms_error", rms), ("rig_state", state)):
-            ds = self.f[name]
-            ds.resize(j + 1, axis=0)
-            ds[j] = data
-        self.f.flush()
-
-    def close(self) -> None:
-        try:
-            self.f.close()
-        except Exception:  # pragma: no cover - best effort
-            pass
+# ============================================================================ run identity
+def _is_filter(obj) -> bool:
+    return all(hasattr(obj, a) for a in ("zeros", "poles", "gain", "lead", "zero_phase", "fs"))
 
 
+def _spec(obj, depth: int = 0):
+    """A JSON-able description of a law's coefficients (arrays by hash; exact floats)."""
+    if depth > 8:
+        return type(obj).__name__
+    if obj is None or isinstance(obj, (bool, int, str)):
+        return obj
+    if isinstance(obj, float):
+        return repr(obj)
+    if isinstance(obj, np.ndarray) or isinstance(obj, np.generic):
+        a = np.asarray(obj)
+        if a.dtype == object:
+            return [_spec(x, depth + 1) for x in a.ravel()]
+        a = np.ascontiguousarray(a)
+        return {"array": hashlib.sha256(f"{a.dtype.str}{a.shape}".encode() + a.tobytes()).hexdigest()}
+    if isinstance(obj, (list, tuple)):
+        return [_spec(x, depth + 1) for x in obj]
+    if _is_filter(obj):
+        return {"filter": [_spec(getattr(obj, a), depth + 1) for a in ("zeros", "poles", "gain", "lead", "zero_phase", "fs")]}
+    if dataclasses.is_dataclass(obj):
+        return {type(obj).__name__: {f.name: _spec(getattr(obj, f.name), depth + 1) for f in dataclasses.fields(obj)}}
+    for names in (("num", "den", "dt"), ("A", "B", "C", "D", "dt")):     # python-control TF / SS
+        if all(hasattr(obj, a) for a in names):
+            return {type(obj).__name__: [_spec(np.asarray(getattr(obj, a), dtype=object) if a in ("num", "den")
+                                               else getattr(obj, a), depth + 1) for a in names]}
+    return type(obj).__name__
+
+
+def _describe(obj, depth: int = 0) -> str:
+    """A short human description of a law: classes, filter names, scalars."""
+    if _is_filter(obj):
+        return getattr(obj, "name", "") or "IlcFilter"
+    if dataclasses.is_dataclass(obj) and depth < 4:
+        parts = [f"{f.name}={_describe(getattr(obj, f.name), depth + 1)}" for f in dataclasses.fields(obj)]
+        return f"{type(obj).__name__}({', '.join(parts)})"
+    if isinstance(obj, (list, tuple)):
+        return "[" + ", ".join(_describe(x, depth + 1) for x in obj) + "]"
+    if isinstance(obj, np.ndarray):
+        return f"array{obj.shape}"
+    if obj is None or isinstance(obj, (bool, int, float, str)):
+        return repr(obj)
+    return type(obj).__name__
+
+
+def law_identity(law) -> tuple[str, str]:
+    """(description, sha256 of the coefficients) of an ILC law, as logged in ``law``/``law_sha256``."""
+    if hasattr(law, "describe") and callable(law.describe):
+        desc = str(law.describe())
+    else:
+        desc = _describe(law)
+    spec = json.dumps(_spec(law), sort_keys=True, default=str)
+    return desc, hashlib.sha256(spec.encode()).hexdigest()
+
+
+def _checked_identity(identity) -> dict:
+    if identity is None:
+        return {}
+    require(isinstance(identity, dict), f"identity must be a dict of str -> str/int/float, got {type(identity).__name__}")
+    out = {}
+    for key, value in identity.items():
+        require(isinstance(key, str) and key, f"identity keys must be non-empty strings, got {key!r}")
+        if isinstance(value, (bool, np.bool_)):
+            value = int(value)
+        elif isinstance(value, (np.integer, np.floating)):
+            value = value.item()
+        require(isinstance(value, (str, int, float)) and not (isinstance(value, float) and not math.isfinite(value)),
+                f"identity '{key}' must be a string or a finite number, got {value!r}")
+        out[key] = value
+    return json.loads(json.dumps(out))
+
+
+def _show(key: str, value) -> str:
+    if value is None:
+        return "nothing"
+    if isinstance(value, str) and "sha256" in key and len(value) > 12:
+        return value[:12] + "..."
+    return repr(value) if isinstance(value, str) else f"{value!r}"
+
+
+def _mismatch(path, key: str, logged, new) -> NanoposError:
+    return NanoposError(f"{path}: cannot resume: {key} is {_show(key, logged)} in the log but {_show(key, new)} "
+                        f"in this run; resume with the logged value or start a new log")
+
+
+# ============================================================================ the run
 class IlcRun:
     """Drive ``rig`` with ILC ``law`` on ``reference`` for ``iterations`` iterations.
 
     ``log``: HDF5 path (None: no log); an existing file is refused unless ``overwrite``
-    (or use :meth:`resume`).  ``warmup_iterations``: iterations run with u = 0 before
+    (or use :meth:`resume`); while the run writes it, the log is locked against other
+    writers.  ``warmup_iterations``: iterations run with u = 0 before
     learning starts (not logged; lets a continuously running loop reach periodic steady
     state).  ``input_limit`` [m]: largest |u| allowed.  ``diverge_after``: stop after this
     many consecutive increases of the RMS error (None: never).  ``u0``: initial ILC input.
     ``fade_in``: on a fresh start, run one extra (unlogged) period in which the reference
     is faded in by a raised cosine, so that a rig starting from rest is not hit by a step
     in the command (which would saturate a real driver); the faded period ends on the
-    reference's own value and slope.
+    reference's own value and slope.  ``identity``: what the caller names the run by
+    (``{field: str | int | float}``, e.g. command-line options), logged and compared on
+    resume.  ``on_note(message)``: told what resume found and repaired in the log
+    (default: :func:`warnings.warn`).
     """
 
     def __init__(self, rig, law, reference, iterations: int, log: str | Path | None = None,
                  overwrite: bool = False, warmup_iterations: int = 0, input_limit: float | None = None,
-                 diverge_after: int | None = 3, u0=None, keep_history: bool = False, fade_in: bool = False):
+                 diverge_after: int | None = 3, u0=None, keep_history: bool = False, fade_in: bool = False,
+                 identity: dict | None = None, on_note: Callable[[str], None] | None = None):
         self.rig = rig
         self.law = law
         self.reference = np.asarray(reference, dtype=float)
@@ -176,149 +205,183 @@ class IlcRun:
         self.fade_in = bool(fade_in)
         self.u0 = np.zeros_like(self.reference) if u0 is None else np.asarray(u0, float)
         require(self.u0.shape == self.reference.shape, "u0 must have the reference's shape")
+        self.identity = _checked_identity(identity)
+        self.on_note = on_note
+        self.notes: list[str] = []
         self._resume_from = None
+
+    # ------------------------------------------------------------------ identity
+    def _header(self) -> dict:
+        """The attrs that identify this run in its log."""
+        desc, sha = law_identity(self.law)
+        return {"fs_hz": self.fs, "law": desc, "law_sha256": sha, "rig": type(self.rig).__name__,
+                "warmup_iterations": self.warmup, "fade_in": int(self.fade_in),
+                "identity": json.dumps(self.identity)}
+
+    @staticmethod
+    def _check_identity(path, logged: dict, identity: dict, law, rig) -> None:
+        """Refuse to resume ``logged`` (a log's attrs) with another identity, law or rig."""
+        try:
+            stored = json.loads(logged.get("identity", "{}"))
+            require(isinstance(stored, dict), "not an object")
+        except (TypeError, ValueError) as exc:
+            raise NanoposError(f"{path}: damaged ILC log (its identity attribute: {exc})") from None
+        for key, value in identity.items():
+            if key not in stored:
+                raise NanoposError(f"{path}: cannot resume: the log does not record {key} (written by another "
+                                   "program or version); start a new log")
+            if stored[key] != value:
+                raise _mismatch(path, key, stored[key], value)
+        desc, sha = law_identity(law)
+        for attr, label, value in (("law", "the law", desc), ("law_sha256", "the law's coefficients (sha256)", sha),
+                                   ("rig", "the rig", type(rig).__name__)):
+            if logged.get(attr) != value:
+                raise _mismatch(path, label, logged.get(attr), value)
+
+    def _note(self, message: str) -> None:
+        self.notes.append(message)
+        if self.on_note is not None:
+            self.on_note(message)
+        else:
+            warnings.warn(message, UserWarning, stacklevel=3)
 
     # ------------------------------------------------------------------ resume
     @classmethod
-    def resume(cls, rig, law, log: str | Path, iterations: int, **kwargs) -> "IlcRun":
+    def resume(cls, rig, law, log: str | Path, iterations: int, identity: dict | None = None, **kwargs) -> "IlcRun":
         """Continue an interrupted run from its log up to ``iterations`` in total.
 
-        The reference and sample rate come from the log; the rig's state is restored
-        from the last logged iteration when the rig supports ``set_state``.
+        The reference, sample rate, warm-up and fade-in come from the log; the rig's state is
+        restored from the last logged iteration when the rig supports ``set_state``.  The
+        logged identity (``identity``, the law and the rig's class) must match this run's.
         """
-        import h5py
-
         path = Path(log)
-        require(path.exists(), f"{path}: no such ILC log to resume")
+        require(path.exists() or journal_path(path).exists(), f"{path}: no such ILC log to resume")
         require(not path.is_dir(), f"{path} is a folder, not an ILC log")
+        header, reference = read_header(path)
+        identity = _checked_identity(identity)
+        cls._check_identity(path, header, identity, law, rig)
         try:
-            with h5py.File(path, "r") as f:
-                require(f.attrs.get("format") == LOG_FORMAT, f"{path}: not a nanopos ILC log")
-                reference = np.asarray(f["reference"][()], dtype=float)
-                fs = float(f.attrs["fs_hz"])
-                warm = int(f.attrs.get("warmup_iterations", 0))
-        except OSError as exc:
-            raise NanoposError(f"{path}: not a readable HDF5 file ({exc})") from None
+            fs = float(header["fs_hz"])
+            warm = int(header.get("warmup_iterations", 0))
+            kwargs.setdefault("fade_in", bool(int(header.get("fade_in", 0))))
         except (KeyError, TypeError, ValueError) as exc:
-            if isinstance(exc, NanoposError):
-                raise
             raise NanoposError(f"{path}: damaged ILC log (lacks or mangles {exc})") from None
         require(math.isfinite(fs) and fs > 0, f"{path}: logged sample rate {fs} Hz is not a positive number")
         rig_fs = float(getattr(rig, "fs", fs))
         require(abs(rig_fs - fs) <= 1e-9 * fs, f"{path}: logged at {fs} Hz but the rig runs at {rig_fs} Hz")
-        run = cls(rig, law, reference, iterations, log=None, warmup_iterations=warm, **kwargs)
+        run = cls(rig, law, reference, iterations, log=None, warmup_iterations=warm, identity=identity, **kwargs)
         run.log_path = path
         run._resume_from = path
         return run
 
-    def _load_history(self, log: _H5Log, memory: int):
-        j = log.iterations
-        k0 = max(0, j - memory)
-        us = [log.f["u"][i] for i in range(k0, j)]
-        es = [log.f["e"][i] for i in range(k0, j)]
-        rms = list(log.f["rms_error"][:j])
-        state = log.f["rig_state"][j - 1] if j else ""
-        if isinstance(state, bytes):
-            state = state.decode()
-        grp = log.f.get("rig_states")
-        if j and grp is not None and str(j - 1) in grp:
-            state = {key: ds[()] for key, ds in grp[str(j - 1)].items()}
-        return us, es, rms, state
+    def _open_resumed(self):
+        """Lock and repair the log; the history to continue from, or None to start afresh."""
+        path = self._resume_from
+        log = IlcLog.open(path, check=lambda h: self._check_identity(path, h, self.identity, self.law, self.rig))
+        try:
+            for note in log.notes:
+                self._note(note)
+            ref = log.reference
+            require(ref.shape == self.reference.shape and np.array_equal(ref, self.reference),
+                    f"{path}: the logged reference differs from this run's reference")
+        except BaseException:
+            log.close()
+            raise
+        return log
+
+    def _continue(self, log, memory: int):
+        """(us, es, rms, u, start) to continue a resumed log from; a log without rows starts afresh."""
+        us, es, rms, state = log.history(memory)
+        if not rms:
+            self._note(f"{self._resume_from}: the log holds no iteration yet; starting the run afresh")
+            self._start()
+            return [], [], [], self.u0.copy(), 0
+        u = self.law.update(us, es)
+        if len(state) and hasattr(self.rig, "set_state"):
+            self.rig.set_state(state)          # exact continuation
+        else:
+            # a rig without a state API restarts from rest: bring it back to periodic
+            # operation with the next input applied (not logged) before continuing
+            self._warm(u, max(1, self.warmup))
+        return us, es, rms, u, len(rms)
+
+    def _start(self) -> None:
+        """A fresh start: the faded-in period (if ``fade_in``) and the warm-up iterations."""
+        if self.fade_in:
+            n = self.reference.shape[0]
+            w = 0.5 * (1 - np.cos(np.pi * np.arange(n) / n))
+            ramp = self.reference * (w if self.reference.ndim == 1 else w[:, None])
+            self.rig.run_iteration(ramp, np.zeros_like(self.reference))
+        self._warm()
 
     # ------------------------------------------------------------------ main loop
     def run(self, callback: Callable[[int, float], bool | None] | None = None) -> IlcResult:
         """Run (or continue) the experiment; ``callback(j, rms)`` may return False to stop early."""
         memory = int(getattr(self.law, "memory", 1))
         log = None
-        us: list = []
-        es: list = []
-        rms: list = []
-        u = self.u0.copy()
-        start = 0
         try:
             if self._resume_from is not None:
-                log = _H5Log(self._resume_from, "r+")
-                ref = log.f["reference"][()]
-                require(ref.shape == self.reference.shape and np.array_equal(ref, self.reference),
-                        f"{self._resume_from}: the logged reference differs from this run's reference")
-                us, es, rms, state = self._load_history(log, memory)
-                start = len(rms)
-                if start:
-                    u = self.law.update(us, es)
-                    if len(state) and hasattr(self.rig, "set_state"):
-                        self.rig.set_state(state)          # exact continuation
-                    else:
-                        # a rig without a state API restarts from rest: bring it back to periodic
-                        # operation with the next input applied (not logged) before continuing
-                        self._warm(u, max(1, self.warmup))
-                else:
-                    self._warm()
+                log = self._open_resumed()
+                us, es, rms, u, start = self._continue(log, memory)
             else:
                 if self.log_path is not None:
-                    if self.log_path.is_dir():
-                        raise NanoposError(f"{self.log_path} is a folder; give the log a file name")
-                    if self.log_path.exists() and not self.overwrite:
-                        raise NanoposError(f"{self.log_path}: log exists; pass overwrite=True (--force) or resume it")
-                    self.log_path.parent.mkdir(parents=True, exist_ok=True)
-                    log = _H5Log(self.log_path, "create", self.reference, self.fs,
-                                 type(self.law).__name__, self.warmup)
-                if self.fade_in:
-                    n = self.reference.shape[0]
-                    w = 0.5 * (1 - np.cos(np.pi * np.arange(n) / n))
-                    ramp = self.reference * (w if self.reference.ndim == 1 else w[:, None])
-                    self.rig.run_iteration(ramp, np.zeros_like(self.reference))
-                self._warm()
-            kept_e, kept_u = [], []
-            y = e = None
-            stop, message = "completed", ""
-            grow = 0
-            for a, b in zip(rms[-2::-1], rms[::-1]):   # trailing growth of a resumed log
-                if b > a:
-                    grow += 1
-                else:
-                    break
-            for j in range(start, self.iterations):
-                if self.input_limit is not None and np.max(np.abs(u)) > self.input_limit:
-                    stop = "saturated"
-                    message = (f"iteration {j}: the ILC input would reach {np.max(np.abs(u)):.4g} m, beyond the "
-                               f"limit {self.input_limit:.4g} m; stopped without applying it")
-                    break
-                y = np.asarray(self.rig.run_iteration(self.reference, u), dtype=float)
-                require(y.shape == self.reference.shape,
-                        f"the rig returned shape {y.shape}, expected {self.reference.shape}")
-                e = self.reference - y
-                r = _rms(e)
-                if not np.isfinite(r):
-                    stop, message = "diverged", f"iteration {j}: the error is not finite"
-                    break
-                state = self.rig.get_state() if hasattr(self.rig, "get_state") else ""
-                if log is not None:
-                    log.append(u, e, y, r, state)
-                us.append(u)
-                es.append(e)
-                us, es = us[-memory:], es[-memory:]
-                if self.keep_history:
-                    kept_e.append(e)
-                    kept_u.append(u)
-                grow = grow + 1 if (rms and r > rms[-1]) else 0
-                rms.append(r)
-                u = self.law.update(us, es)
-                if callback is not None and callback(j, r) is False:
-                    stop, message = "interrupted", f"stopped by the caller after iteration {j}"
-                    break
-                if self.diverge_after is not None and grow >= self.diverge_after:
-                    stop = "diverged"
-                    message = (f"iteration {j}: the RMS error grew for {grow} consecutive iterations "
-                               f"({rms[-grow - 1]:.3g} m -> {r:.3g} m); learning stopped. Check "
-                               f"max|Q(1-LT)| < 1 (nanopos ilc analyze)")
-                    break
-            last_e = es[-1] if es else np.zeros_like(self.reference)
-            last_u = us[-1] if us else self.u0
-            return IlcResult(np.asarray(rms), last_e, last_u, y if y is not None else np.zeros_like(self.reference),
-                             u, stop, message, len(rms), kept_e, kept_u)
+                    log = IlcLog.create(self.log_path, self.reference, self._header(), self.overwrite)
+                self._start()
+                us, es, rms, u, start = [], [], [], self.u0.copy(), 0
+            return self._iterate(log, us, es, rms, u, start, memory, callback)
         finally:
             if log is not None:
                 log.close()
+
+    def _iterate(self, log, us, es, rms, u, start, memory, callback) -> IlcResult:
+        kept_e, kept_u = [], []
+        y = None
+        stop, message = "completed", ""
+        grow = 0
+        for a, b in zip(rms[-2::-1], rms[::-1]):   # trailing growth of a resumed log
+            if b > a:
+                grow += 1
+            else:
+                break
+        for j in range(start, self.iterations):
+            if self.input_limit is not None and np.max(np.abs(u)) > self.input_limit:
+                stop = "saturated"
+                message = (f"iteration {j}: the ILC input would reach {np.max(np.abs(u)):.4g} m, beyond the "
+                           f"limit {self.input_limit:.4g} m; stopped without applying it")
+                break
+            y = np.asarray(self.rig.run_iteration(self.reference, u), dtype=float)
+            require(y.shape == self.reference.shape,
+                    f"the rig returned shape {y.shape}, expected {self.reference.shape}")
+            e = self.reference - y
+            r = _rms(e)
+            if not np.isfinite(r):
+                stop, message = "diverged", f"iteration {j}: the error is not finite"
+                break
+            state = self.rig.get_state() if hasattr(self.rig, "get_state") else ""
+            if log is not None:
+                log.append(u, e, y, r, state)
+            us.append(u)
+            es.append(e)
+            us, es = us[-memory:], es[-memory:]
+            if self.keep_history:
+                kept_e.append(e)
+                kept_u.append(u)
+            grow = grow + 1 if (rms and r > rms[-1]) else 0
+            rms.append(r)
+            u = self.law.update(us, es)
+            if callback is not None and callback(j, r) is False:
+                stop, message = "interrupted", f"stopped by the caller after iteration {j}"
+                break
+            if self.diverge_after is not None and grow >= self.diverge_after:
+                stop = "diverged"
+                message = (f"iteration {j}: the RMS error grew for {grow} consecutive iterations "
+                           f"({rms[-grow - 1]:.3g} m -> {r:.3g} m); learning stopped. Check "
+                           f"max|Q(1-LT)| < 1 (nanopos ilc analyze)")
+                break
+        last_e = es[-1] if es else np.zeros_like(self.reference)
+        last_u = us[-1] if us else self.u0
+        return IlcResult(np.asarray(rms), last_e, last_u, y if y is not None else np.zeros_like(self.reference),
+                         u, stop, message, len(rms), kept_e, kept_u, list(self.notes))
 
     def _warm(self, u=None, count: int | None = None) -> None:
         u = np.zeros_like(self.reference) if u is None else u
@@ -336,6 +399,7 @@ def read_log(path: str | Path) -> dict:
         with h5py.File(p, "r") as f:
             require(f.attrs.get("format") == LOG_FORMAT, f"{p}: not a nanopos ILC log (format {LOG_FORMAT})")
             return {"reference": f["reference"][()], "u": f["u"][()], "e": f["e"][()], "y": f["y"][()],
-                    "rms_error": f["rms_error"][()], "attrs": dict(f.attrs)}
+                    "rms_error": f["rms_error"][()], "attrs": dict(f.attrs),
+                    "row_sha256": f["row_sha256"].asstr()[()] if "row_sha256" in f else None}
     except OSError as exc:
         raise NanoposError(f"{p}: not a readable HDF5 file ({exc})") from None

@@ -1,0 +1,841 @@
+"""The ILC log on disk: an HDF5 file, an append-only journal beside it and a lock file.
+
+For a log ``LOG`` (e.g. ``run.h5``) a run writes three files:
+
+``LOG`` - HDF5, ``format = "nanopos-ilc-log/1"``, flushed every iteration::
+
+    /reference        (N[,k])      y_d [m]
+    /u, /e, /y        (J, N[,k])   ILC input applied, error y_d - y, measured output [m]
+    /rms_error        (J,)         RMS of e [m] (all axes together)
+    /rig_state        (J,)         JSON strings (empty when the rig has no string state)
+    /rig_states/<j>   group        the rig's array state after iteration j (one dataset per key;
+                                   only for rigs whose get_state returns a dict of arrays)
+    /row_sha256       (J,)         sha256 (hex) of iteration j: u, e, y, rms_error and the rig
+                                   state (:meth:`Row.digest`); written last, so an iteration
+                                   counts only once its checksum is there
+    attrs: format, fs_hz, n_samples, n_axes, warmup_iterations, fade_in, created,
+           log_id (random; the journal carries the same), reference_sha256 (of the reference's
+           float64 bytes), law (the law's class and filter names), law_sha256 (of its
+           coefficients), rig (the rig's class), identity (JSON object: what the caller names
+           the run by - the CLI stores its options there)
+
+``LOG.journal`` - append-only, the same data as a sequence of self-delimiting records::
+
+    b"NPJ1" | payload length (uint64, little-endian) | sha256 of the payload (32 bytes) | payload
+
+    Each payload is an ``.npz`` archive written by ``numpy.savez`` and read with
+    ``allow_pickle=False`` (no pickle anywhere).  Record 0 is the header (``kind = "header"``,
+    ``header``: the attrs above as JSON, ``reference``); record j + 1 is iteration j
+    (``kind = "row"``, ``j``, ``u``, ``e``, ``y``, ``rms``, ``digest``, and the rig state as
+    ``state`` (a string) or ``state.<key>`` arrays with ``state_kind = "dict"``).  A record is
+    written and fsync'd *before* the iteration's HDF5 row.  Reading stops at the first record
+    that is short or fails its sha256, so a torn tail costs at most the record being written.
+
+``LOG.lock`` - an empty file on which the writer holds an exclusive ``flock`` (taken without
+waiting, before anything is created or truncated, released when the run ends; the file stays).
+A second writer of the same log - overwriting or resuming - fails at once with one line.
+
+Resume (:meth:`IlcLog.open`) verifies every HDF5 row against its checksum and keeps the intact
+prefix; rows the journal holds intact beyond it are restored from the journal; an HDF5 file that
+cannot be opened at all (e.g. its tail lost) is rebuilt from the journal (into ``LOG.rebuild``,
+then renamed over ``LOG``); a missing, foreign or shorter journal is rewritten from the HDF5
+file.  Each repair is reported as a note saying how many iterations were kept.
+
+Write failures (disk full, file-size limit) end the run with one :class:`NanoposError` line
+saying how many iterations are in the log; HDF5 is written through a file object that never
+hands an OS error to the HDF5 library (whose error state would otherwise crash the interpreter
+at exit), so the files stay resumable.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import errno
+import hashlib
+import io
+import json
+import os
+import uuid
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Iterable
+
+import numpy as np
+
+from nanopos.errors import NanoposError, require
+
+LOG_FORMAT = "nanopos-ilc-log/1"
+JOURNAL_FORMAT = "nanopos-ilc-journal/1"
+_MAGIC = b"NPJ1"
+_HEAD = len(_MAGIC) + 8 + 32
+_ROW_SETS = ("u", "e", "y", "rms_error", "rig_state")
+
+
+def journal_path(path: str | Path) -> Path:
+    """``LOG.journal`` beside ``LOG``."""
+    p = Path(path)
+    return p.with_name(p.name + ".journal")
+
+
+def lock_path(path: str | Path) -> Path:
+    """``LOG.lock`` beside ``LOG``."""
+    p = Path(path)
+    return p.with_name(p.name + ".lock")
+
+
+def array_sha256(a: np.ndarray) -> str:
+    """sha256 (hex) of an array's shape and float64 bytes."""
+    a = np.ascontiguousarray(a, dtype="<f8")
+    return hashlib.sha256(repr(a.shape).encode() + a.tobytes()).hexdigest()
+
+
+def _why(exc: BaseException) -> str:
+    if isinstance(exc, OSError) and exc.strerror:
+        return exc.strerror
+    return str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+
+
+def _fsync_dir(path: Path) -> None:
+    try:
+        fd = os.open(path.parent if str(path.parent) else ".", os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+@dataclass
+class Row:
+    """One logged iteration: u, e, y [m], RMS error [m] and the rig state (str or dict of arrays)."""
+
+    u: np.ndarray
+    e: np.ndarray
+    y: np.ndarray
+    rms: float
+    state: str | dict
+
+    def digest(self) -> str:
+        """sha256 (hex) over the row's bytes (the value stored in ``/row_sha256``)."""
+        h = hashlib.sha256()
+        for a in (self.u, self.e, self.y):
+            a = np.ascontiguousarray(a, dtype="<f8")
+            h.update(repr(a.shape).encode() + a.tobytes())
+        h.update(np.asarray(self.rms, dtype="<f8").tobytes())
+        if isinstance(self.state, dict):
+            h.update(b"D")
+            for key in sorted(self.state):
+                a = np.ascontiguousarray(self.state[key])
+                h.update(f"{key}\0{a.dtype.str}\0{a.shape}\0".encode() + a.tobytes())
+        else:
+            h.update(b"S" + self.state.encode())
+        return h.hexdigest()
+
+
+def make_row(u, e, y, rms, state) -> Row:
+    """A :class:`Row` from one iteration, with the rig state checked (str, dict of arrays or None)."""
+    if state is None:
+        state = ""
+    elif isinstance(state, dict):
+        arrays = {}
+        for key, value in state.items():
+            a = np.asarray(value)
+            if a.dtype.kind not in "biufc":
+                raise NanoposError(f"rig state '{key}' must be a numeric array, got {a.dtype} data")
+            arrays[str(key)] = a
+        state = arrays
+    elif not isinstance(state, str):
+        raise NanoposError(f"rig.get_state() must return a str or a dict of arrays, got {type(state).__name__}")
+    f8 = lambda a: np.asarray(a, dtype=float)  # noqa: E731
+    return Row(f8(u), f8(e), f8(y), float(rms), state)
+
+
+# ============================================================================ lock
+class _Lock:
+    """Exclusive, non-blocking ``flock`` on ``LOG.lock`` (one writer per log)."""
+
+    def __init__(self, log: Path):
+        self.log, self.path, self.fd = log, lock_path(log), None
+
+    def acquire(self) -> "_Lock":
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - no flock on this platform: not enforced
+            return self
+        try:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise NanoposError(f"{self.log}: cannot create the lock file {self.path.name} ({_why(exc)})") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            os.close(fd)
+            if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                raise NanoposError(f"{self.log}: another run is writing this log (it holds {self.path.name}); "
+                                   "wait for it to end or choose another log") from None
+            raise NanoposError(f"{self.log}: cannot lock {self.path.name} ({_why(exc)})") from None
+        self.fd = fd
+        return self
+
+    def release(self) -> None:
+        if self.fd is not None:
+            os.close(self.fd)     # closing the descriptor drops the flock
+            self.fd = None
+
+
+# ============================================================================ journal
+def _encode(arrays: dict) -> bytes:
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    return buf.getvalue()
+
+
+def _decode(payload: bytes) -> dict:
+    with np.load(io.BytesIO(payload), allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}
+
+
+def _record(payload: bytes) -> bytes:
+    return _MAGIC + len(payload).to_bytes(8, "little") + hashlib.sha256(payload).digest() + payload
+
+
+def _header_arrays(header: dict, reference: np.ndarray) -> dict:
+    return {"kind": np.array("header"), "format": np.array(JOURNAL_FORMAT),
+            "header": np.array(json.dumps(header)), "reference": np.asarray(reference, dtype=float)}
+
+
+def _row_arrays(row: Row, j: int) -> dict:
+    a = {"kind": np.array("row"), "j": np.array(j), "u": row.u, "e": row.e, "y": row.y,
+         "rms": np.array(row.rms), "digest": np.array(row.digest())}
+    if isinstance(row.state, dict):
+        a["state_kind"] = np.array("dict")
+        a.update({f"state.{k}": v for k, v in row.state.items()})
+    else:
+        a["state"] = np.array(row.state)
+    return a
+
+
+def _row_from(arrays: dict, j: int) -> Row | None:
+    """The row of a journal record, or None if it is not iteration ``j`` or fails its digest."""
+    try:
+        if str(arrays["kind"]) != "row" or int(arrays["j"]) != j:
+            return None
+        if "state_kind" in arrays:
+            state = {k[len("state."):]: v for k, v in arrays.items() if k.startswith("state.")}
+        else:
+            state = str(arrays["state"])
+        row = Row(arrays["u"], arrays["e"], arrays["y"], float(arrays["rms"]), state)
+        return row if row.digest() == str(arrays["digest"]) else None
+    except (KeyError, ValueError, TypeError):
+        return None
+
+
+def _write_all(fd: int, data: bytes, offset: int) -> None:
+    view = memoryview(data)
+    while len(view):
+        n = os.pwrite(fd, view, offset)
+        if n <= 0:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        view, offset = view[n:], offset + n
+
+
+@dataclass
+class _Scan:
+    """What an intact journal holds: its header, the reference and the extent of each record."""
+
+    path: Path
+    header: dict
+    reference: np.ndarray
+    records: list          # (offset of the payload, length) of each intact row record
+    end: int               # offset just after the last intact record
+
+    @property
+    def count(self) -> int:
+        return len(self.records)
+
+    def rows(self, start: int = 0, stop: int | None = None) -> Iterable[Row]:
+        with open(self.path, "rb") as fh:
+            for j in range(start, self.count if stop is None else stop):
+                off, n = self.records[j]
+                fh.seek(off)
+                row = _row_from(_decode(fh.read(n)), j)
+                if row is None:
+                    raise NanoposError(f"{self.path}: journal record of iteration {j} changed while reading it")
+                yield row
+
+
+def _scan(path: Path) -> _Scan | None:
+    """The intact prefix of a journal (None: no journal, or no intact header record)."""
+    if not path.is_file():
+        return None
+    recs, off = [], 0
+    with open(path, "rb") as fh:
+        size = os.fstat(fh.fileno()).st_size
+        while off + _HEAD <= size:
+            fh.seek(off)
+            head = fh.read(_HEAD)
+            n = int.from_bytes(head[4:12], "little")
+            if head[:4] != _MAGIC or n > size - off - _HEAD:
+                break
+            payload = fh.read(n)
+            if hashlib.sha256(payload).digest() != head[12:]:
+                break
+            if not recs:
+                try:
+                    first = _decode(payload)
+                    ok = str(first["kind"]) == "header" and str(first["format"]) == JOURNAL_FORMAT
+                    header, reference = json.loads(str(first["header"])), np.asarray(first["reference"], float)
+                except (KeyError, ValueError, TypeError, OSError):
+                    ok = False
+                if not ok:
+                    return None
+            recs.append((off + _HEAD, n))
+            off += _HEAD + n
+    if not recs:
+        return None
+    return _Scan(path, header, reference, recs[1:], off)
+
+
+class _Journal:
+    """The open journal, appended to with one fsync'd record per iteration."""
+
+    def __init__(self, path: Path, fd: int, end: int, count: int):
+        self.path, self.fd, self.end, self.count = path, fd, end, count
+
+    @classmethod
+    def create(cls, path: Path, header: dict, reference: np.ndarray, rows: Iterable[Row] = ()) -> "_Journal":
+        """A new journal (written to ``path`` directly; callers rename it where it must be atomic)."""
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        j = cls(path, fd, 0, -1)
+        try:
+            j._append(_header_arrays(header, reference))
+            for k, row in enumerate(rows):
+                j._append(_row_arrays(row, k))
+        except BaseException:
+            j.close()
+            raise
+        return j
+
+    @classmethod
+    def attach(cls, scan: _Scan) -> "_Journal":
+        """Append to an existing journal after its intact records (a torn tail is cut off)."""
+        fd = os.open(scan.path, os.O_WRONLY)
+        try:
+            if os.fstat(fd).st_size != scan.end:
+                os.ftruncate(fd, scan.end)
+                os.fsync(fd)
+        except BaseException:
+            os.close(fd)
+            raise
+        return cls(scan.path, fd, scan.end, scan.count)
+
+    def _append(self, arrays: dict) -> None:
+        rec = _record(_encode(arrays))
+        try:
+            _write_all(self.fd, rec, self.end)
+            os.fsync(self.fd)
+        except OSError:
+            try:
+                os.ftruncate(self.fd, self.end)     # leave no torn record behind
+            except OSError:
+                pass
+            raise
+        self.end += len(rec)
+        self.count += 1
+
+    def append(self, row: Row) -> None:
+        self._append(_row_arrays(row, self.count))
+
+    def close(self) -> None:
+        if self.fd is not None:
+            os.close(self.fd)
+            self.fd = None
+
+
+# ============================================================================ HDF5
+class _GuardedFile(io.RawIOBase):
+    """A file object for h5py's ``fileobj`` driver that never lets an OS error reach HDF5.
+
+    The first failing write (disk full, file-size limit) is kept in :attr:`error` and every
+    later write, truncate and seek is accepted without effect: the HDF5 library stays in a
+    consistent state and can close the file, and the caller checks :attr:`error` after each
+    flush.  (Given a failed write, HDF5 itself leaves its error state behind and the
+    interpreter crashes at exit.)
+    """
+
+    def __init__(self, path: Path, mode: str):
+        super().__init__()
+        self._f = open(path, mode, buffering=0)
+        self.error: OSError | None = None
+
+    def readable(self) -> bool:
+        return True
+
+    def writable(self) -> bool:
+        return True
+
+    def seekable(self) -> bool:
+        return True
+
+    def fileno(self) -> int:
+        return self._f.fileno()
+
+    def _fail(self, exc: OSError) -> None:
+        if self.error is None:
+            self.error = exc
+
+    def seek(self, offset: int, whence: int = 0) -> int:
+        try:
+            return self._f.seek(offset, whence)
+        except OSError as exc:
+            self._fail(exc)
+            return offset
+
+    def tell(self) -> int:
+        return self._f.tell()
+
+    def readinto(self, b) -> int:
+        return self._f.readinto(b)
+
+    def _write_all(self, view: memoryview) -> None:
+        while len(view):
+            n = self._f.write(view)
+            if not n:
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+            view = view[n:]
+
+    def write(self, b) -> int:
+        view = memoryview(b).cast("B")
+        if self.error is None:
+            try:
+                self._write_all(view)
+            except OSError as exc:
+                self._fail(exc)
+        return len(view)
+
+    def truncate(self, size: int | None = None) -> int:
+        if self.error is None:
+            try:
+                return self._f.truncate(size)
+            except OSError as exc:
+                self._fail(exc)
+        return self.tell() if size is None else size
+
+    def flush(self) -> None:
+        pass        # unbuffered
+
+    def sync(self) -> None:
+        if self.error is None:
+            try:
+                os.fsync(self._f.fileno())
+            except OSError as exc:
+                self._fail(exc)
+
+    def close(self) -> None:
+        try:
+            self._f.close()
+        except OSError:
+            pass
+        super().close()
+
+
+def _py(v):
+    """An HDF5 attribute as a plain Python value."""
+    if isinstance(v, bytes):
+        return v.decode()
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
+class _H5:
+    """The HDF5 side of a log, open for reading and appending."""
+
+    def __init__(self, path: Path, fh: _GuardedFile, f):
+        self.path, self.fh, self.f = path, fh, f
+
+    @classmethod
+    def create(cls, path: Path, reference: np.ndarray, header: dict) -> "_H5":
+        import h5py
+
+        fh = _GuardedFile(path, "w+b")
+        try:
+            f = h5py.File(fh, "w")
+        except BaseException:
+            fh.close()
+            raise
+        h = cls(path, fh, f)
+        try:
+            for key, value in header.items():
+                f.attrs[key] = value
+            f.create_dataset("reference", data=reference)
+            shape = (0,) + reference.shape
+            for name in ("u", "e", "y"):
+                f.create_dataset(name, shape=shape, maxshape=(None,) + reference.shape, dtype="f8",
+                                 chunks=(1,) + reference.shape)
+            f.create_dataset("rms_error", shape=(0,), maxshape=(None,), dtype="f8")
+            for name in ("rig_state", "row_sha256"):
+                f.create_dataset(name, shape=(0,), maxshape=(None,), dtype=h5py.string_dtype())
+            h.flush()
+        except BaseException:
+            h.close()
+            raise
+        return h
+
+    @classmethod
+    def open(cls, path: Path) -> tuple["_H5 | None", str]:
+        """The log open for appending, or (None, why) when HDF5 cannot read it (a journal may rebuild it).
+
+        A readable file that is not a nanopos ILC log, or one written without row checksums,
+        is refused outright (nothing would be rebuilt over it).
+        """
+        import h5py
+
+        if not path.is_file():
+            return None, "no such file"
+        try:
+            fh = _GuardedFile(path, "r+b")
+        except OSError as exc:
+            raise NanoposError(f"{path}: cannot open the ILC log ({_why(exc)})") from None
+        try:
+            f = h5py.File(fh, "r+")
+        except Exception as exc:  # noqa: BLE001 - any HDF5 failure: not readable
+            fh.close()
+            return None, f"not a readable HDF5 file: {_why(exc)}"
+        h = cls(path, fh, f)
+        try:
+            why = h._check_header()
+        except BaseException:
+            h.close()
+            raise
+        if why:
+            h.close()
+            return None, why
+        return h, ""
+
+    def _check_header(self) -> str:
+        f = self.f
+        try:
+            fmt, checksums = f.attrs.get("format"), "row_sha256" in f and "log_id" in f.attrs
+        except Exception as exc:  # noqa: BLE001 - metadata lost with the tail
+            return f"not a readable HDF5 file: {_why(exc)}"
+        if _py(fmt) != LOG_FORMAT:
+            raise NanoposError(f"{self.path}: not a nanopos ILC log (format {LOG_FORMAT} expected)")
+        if not checksums:
+            raise NanoposError(f"{self.path}: this ILC log has no row checksums (written by an older nanopos), "
+                               "so it cannot be verified for resuming; start a new log")
+        try:
+            missing = [k for k in ("reference",) + _ROW_SETS if k not in f]
+            if missing:
+                return f"damaged ILC log (no {', '.join(missing)})"
+            if array_sha256(f["reference"][()]) != _py(f.attrs.get("reference_sha256")):
+                return "damaged ILC log (the reference fails its checksum)"
+            self.header  # noqa: B018 - every attribute readable
+        except Exception as exc:  # noqa: BLE001
+            return f"damaged ILC log ({_why(exc)})"
+        return ""
+
+    @property
+    def header(self) -> dict:
+        return {k: _py(v) for k, v in self.f.attrs.items()}
+
+    @property
+    def reference(self) -> np.ndarray:
+        return np.asarray(self.f["reference"][()], dtype=float)
+
+    @property
+    def rows(self) -> int:
+        return int(self.f["row_sha256"].shape[0])
+
+    @property
+    def stored(self) -> int:
+        """Rows present in any dataset (more than :attr:`rows` after a kill inside an append)."""
+        return max(int(self.f[k].shape[0]) for k in _ROW_SETS + ("row_sha256",))
+
+    def read_row(self, j: int) -> Row:
+        f = self.f
+        state = f["rig_state"][j]
+        state = state.decode() if isinstance(state, bytes) else str(state)
+        grp = f.get("rig_states")
+        if grp is not None and str(j) in grp:
+            state = {key: np.asarray(ds[()]) for key, ds in grp[str(j)].items()}
+        return Row(f["u"][j], f["e"][j], f["y"][j], float(f["rms_error"][j]), state)
+
+    def verify(self) -> int:
+        """Number of leading rows whose data match their checksum."""
+        n = min(int(self.f[k].shape[0]) for k in _ROW_SETS + ("row_sha256",))
+        sums = self.f["row_sha256"]
+        for j in range(n):
+            try:
+                want = sums[j]
+                want = want.decode() if isinstance(want, bytes) else str(want)
+                if self.read_row(j).digest() != want:
+                    return j
+            except Exception:  # noqa: BLE001 - unreadable chunk: the row is damaged
+                return j
+        return n
+
+    def append(self, row: Row) -> None:
+        """Write one row (checksum last) and flush; raises the OSError of a failed write."""
+        f, j = self.f, self.rows
+        if isinstance(row.state, dict):     # array state: its own group, written before the row
+            grp = f.require_group("rig_states")
+            if str(j) in grp:               # left over from an append interrupted before the row
+                del grp[str(j)]
+            g = grp.create_group(str(j))
+            for key, value in row.state.items():
+                g.create_dataset(key, data=value)
+        for name, data in (("u", row.u), ("e", row.e), ("y", row.y), ("rms_error", row.rms),
+                           ("rig_state", "" if isinstance(row.state, dict) else row.state),
+                           ("row_sha256", row.digest())):
+            ds = f[name]
+            ds.resize(j + 1, axis=0)
+            ds[j] = data
+        self.flush()
+
+    def truncate(self, k: int) -> None:
+        """Keep the first ``k`` rows (the checksums go first, so a kill here loses nothing more)."""
+        for name in ("row_sha256",) + _ROW_SETS:
+            if self.f[name].shape[0] > k:
+                self.f[name].resize(k, axis=0)
+        grp = self.f.get("rig_states")
+        if grp is not None:
+            for name in [n for n in grp if not n.isdigit() or int(n) >= k]:
+                del grp[name]
+        self.flush()
+
+    def flush(self) -> None:
+        self.f.flush()
+        if self.fh.error is not None:
+            raise self.fh.error
+
+    def finish(self) -> None:
+        """Close and fsync; raises the OSError of any failed write (for files that must be complete)."""
+        self.f.close()
+        error = self.fh.error
+        self.fh.sync()
+        self.fh.close()
+        if error is not None or self.fh.error is not None:
+            raise error or self.fh.error
+
+    def close(self) -> None:
+        try:
+            self.f.close()
+        except Exception:  # noqa: BLE001 - best effort
+            pass
+        self.fh.close()
+
+
+# ============================================================================ the log
+def read_header(path: str | Path) -> tuple[dict, np.ndarray]:
+    """The logged attrs and reference (from the HDF5 file, or from the journal when it is unreadable)."""
+    p = Path(path)
+    h5, why = _H5.open(p)
+    if h5 is not None:
+        try:
+            return h5.header, h5.reference
+        finally:
+            h5.close()
+    scan = _scan(journal_path(p))
+    if scan is None:
+        raise NanoposError(f"{p}: {why}, and there is no intact journal {journal_path(p).name} to rebuild it from")
+    return scan.header, scan.reference
+
+
+class IlcLog:
+    """An ILC log open for writing (HDF5 + journal, lock held): create with :meth:`create`, resume with :meth:`open`."""
+
+    def __init__(self, path: Path, lock: _Lock, h5: _H5, journal: _Journal, notes: list[str]):
+        self.path, self._lock, self.h5, self.journal, self.notes = path, lock, h5, journal, notes
+
+    @property
+    def rows(self) -> int:
+        return self.h5.rows
+
+    @property
+    def header(self) -> dict:
+        return self.h5.header
+
+    @property
+    def reference(self) -> np.ndarray:
+        return self.h5.reference
+
+    @classmethod
+    def create(cls, path: str | Path, reference: np.ndarray, header: dict, overwrite: bool = False) -> "IlcLog":
+        """A new log for ``reference`` with the run's ``header`` attrs; an existing one only if ``overwrite``."""
+        path = Path(path)
+        require(not path.is_dir(), f"{path} is a folder; give the log a file name")
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise NanoposError(f"{path.parent}: cannot create the log's folder ({_why(exc)})") from None
+        lock = _Lock(path).acquire()
+        try:
+            jp = journal_path(path)
+            if not overwrite and path.exists():
+                raise NanoposError(f"{path}: log exists; pass overwrite=True (--force) or resume it")
+            if not overwrite and jp.exists():
+                raise NanoposError(f"{jp}: the journal of an earlier run exists; resume it or pass overwrite=True "
+                                   "(--force)")
+            ref = np.asarray(reference, dtype=float)
+            header = {"format": LOG_FORMAT, **header, "n_samples": int(ref.shape[0]),
+                      "n_axes": 1 if ref.ndim == 1 else int(ref.shape[1]), "reference_sha256": array_sha256(ref),
+                      "created": _dt.datetime.now(_dt.timezone.utc).isoformat(), "log_id": uuid.uuid4().hex}
+            try:
+                journal = _Journal.create(jp, header, ref)
+                h5 = _H5.create(path, ref, header)
+            except OSError as exc:
+                raise NanoposError(f"{path}: log write failed: {_why(exc)}; 0 iterations are in the log") from None
+            _fsync_dir(path)
+            return cls(path, lock, h5, journal, [])
+        except BaseException:
+            lock.release()
+            raise
+
+    @classmethod
+    def open(cls, path: str | Path, check: Callable[[dict], None] | None = None) -> "IlcLog":
+        """Lock an existing log, ``check`` its header (e.g. the run's identity), verify and repair it."""
+        path = Path(path)
+        lock = _Lock(path).acquire()
+        try:
+            h5, journal, notes = _reconcile(path, check)
+            return cls(path, lock, h5, journal, notes)
+        except BaseException:
+            lock.release()
+            raise
+
+    def history(self, memory: int) -> tuple[list, list, list, str | dict]:
+        """The last ``memory`` inputs and errors, every RMS value and the last rig state."""
+        j = self.rows
+        rows = [self.h5.read_row(i) for i in range(max(0, j - memory), j)]
+        rms = [float(v) for v in self.h5.f["rms_error"][:j]]
+        return [r.u for r in rows], [r.e for r in rows], rms, rows[-1].state if rows else ""
+
+    def append(self, u, e, y, rms, state) -> None:
+        """Log one iteration: journal record (fsync'd) first, then the HDF5 row."""
+        row = make_row(u, e, y, rms, state)
+        j = self.rows
+        try:
+            self.journal.append(row)
+        except OSError as exc:
+            raise NanoposError(f"{self.path}: log write failed: {_why(exc)}; {j} iterations are in the log "
+                               "(resume it once there is space)") from None
+        try:
+            self.h5.append(row)
+        except (OSError, RuntimeError) as exc:
+            raise NanoposError(f"{self.path}: log write failed: {_why(exc)}; {j + 1} iterations are in the log "
+                               f"(its journal {self.journal.path.name}; resume it once there is space)") from None
+
+    def close(self) -> None:
+        for close in (self.h5.close, self.journal.close, self._lock.release):
+            try:
+                close()
+            except Exception:  # noqa: BLE001 - best effort
+                pass
+
+
+# ============================================================================ resume: verify and repair
+def _rebuild(path: Path, scan: _Scan) -> _H5:
+    """A new HDF5 file from the journal, renamed over ``path``."""
+    tmp = path.with_name(path.name + ".rebuild")
+    try:
+        h5 = _H5.create(tmp, scan.reference, scan.header)
+        try:
+            for row in scan.rows():
+                h5.append(row)
+        except BaseException:
+            h5.close()
+            raise
+        h5.finish()
+        os.replace(tmp, path)
+        _fsync_dir(path)
+    except (OSError, RuntimeError) as exc:
+        tmp.unlink(missing_ok=True)
+        raise NanoposError(f"{path}: cannot rebuild the log from {scan.path.name} ({_why(exc)}); "
+                           "the journal is unchanged") from None
+    h5, why = _H5.open(path)
+    require(h5 is not None, f"{path}: the log rebuilt from {scan.path.name} is unreadable ({why})")
+    return h5
+
+
+def _rewrite_journal(path: Path, h5: _H5) -> _Journal:
+    """A journal rewritten from the (verified) HDF5 rows, renamed over ``LOG.journal``."""
+    jp = journal_path(path)
+    tmp = jp.with_name(jp.name + ".tmp")
+    try:
+        _Journal.create(tmp, h5.header, h5.reference, (h5.read_row(j) for j in range(h5.rows))).close()
+        os.replace(tmp, jp)
+        _fsync_dir(jp)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise NanoposError(f"{path}: cannot rewrite the journal {jp.name} ({_why(exc)})") from None
+    scan = _scan(jp)
+    require(scan is not None and scan.count == h5.rows, f"{jp}: the rewritten journal does not read back")
+    return _Journal.attach(scan)
+
+
+def _repair_rows(path: Path, h5: _H5, scan: _Scan | None) -> list[str]:
+    """Cut the HDF5 rows to their intact prefix and restore what the journal holds beyond it."""
+    stored, k = h5.stored, h5.verify()
+    kj = scan.count if scan is not None else 0
+    if k == stored and kj <= k:
+        return []
+    h5.truncate(k)
+    if kj <= k:
+        return [f"{path}: iteration {k} failed its checksum or was incomplete; kept the {k} intact "
+                f"iterations before it ({stored - k} dropped)"]
+    for row in scan.rows(k):
+        h5.append(row)
+    what = (f"iteration {k} failed its checksum or was incomplete" if k < stored
+            else f"{kj - k} iteration(s) had reached only the journal")
+    return [f"{path}: {what}; restored from {scan.path.name}: {kj} iterations kept"]
+
+
+def _sync_journal(path: Path, h5: _H5, scan: _Scan | None) -> _Journal:
+    """The journal open for appending, holding exactly the HDF5 file's rows."""
+    if scan is None:
+        return _rewrite_journal(path, h5)
+    journal = _Journal.attach(scan)
+    try:
+        for j in range(scan.count, h5.rows):       # rows the journal lost (damaged journal tail)
+            journal.append(h5.read_row(j))
+    except BaseException:
+        journal.close()
+        raise
+    return journal
+
+
+def _reconcile(path: Path, check: Callable[[dict], None] | None) -> tuple[_H5, _Journal, list[str]]:
+    jp = journal_path(path)
+    h5, why = _H5.open(path)
+    scan = _scan(jp)
+    notes: list[str] = []
+    try:
+        if h5 is None:
+            if scan is None:
+                raise NanoposError(f"{path}: {why}, and there is no intact journal {jp.name} to rebuild it from")
+            if check is not None:
+                check(scan.header)
+            h5 = _rebuild(path, scan)
+            notes.append(f"{path}: {why}; rebuilt from {jp.name}: {scan.count} iterations recovered")
+            return h5, _Journal.attach(scan), notes
+        if check is not None:
+            check(h5.header)
+        if scan is not None and scan.header.get("log_id") != h5.header.get("log_id"):
+            notes.append(f"{jp}: belongs to another log; rewritten from {path.name}")
+            scan = None
+        try:
+            notes += _repair_rows(path, h5, scan)
+        except (OSError, RuntimeError) as exc:
+            raise NanoposError(f"{path}: cannot repair the log ({_why(exc)})") from None
+        try:
+            return h5, _sync_journal(path, h5, scan), notes
+        except OSError as exc:
+            raise NanoposError(f"{path}: cannot bring the journal {jp.name} up to date ({_why(exc)})") from None
+    except BaseException:
+        if h5 is not None:
+            h5.close()
+        raise
