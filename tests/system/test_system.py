@@ -182,3 +182,41 @@ def test_physics_plant_of_a_mechanism_flexure():
     assert math.isfinite(g) and g > 0
     Py = compose.physics_plant("xy", "y")
     assert control.dcgain(Py) == pytest.approx(g, rel=0.05)        # the mechanism is symmetric
+
+
+def test_a_modified_system_file_changes_plant_twin_and_loop(tmp_path):
+    """Edit the file `nanopos init` wrote: the composed plant, the twin and the ILC loop follow it."""
+    from nanopos.control.ilc import rig as R
+    from nanopos.sim.twin import StageTwin
+
+    base = load_system("single-axis")
+    text = to_toml(base)
+    old = 'stiffness = { value = 3430.0, unit = "N/m"'
+    assert old in text
+    p = tmp_path / "stiff.toml"
+    p.write_text(text.replace(old, 'stiffness = { value = 6860.0, unit = "N/m"'), encoding="utf-8")
+    stiff = load_system(p)
+    assert control.dcgain(compose.physics_plant(stiff)) == pytest.approx(
+        control.dcgain(compose.physics_plant(base)) / 2, rel=1e-9)
+    u = np.full(4000, 0.2)
+    y0 = StageTwin(base, plant="physics", noise=False).run_open_loop(u)[-1]
+    y1 = StageTwin(stiff, plant="physics", noise=False).run_open_loop(u)[-1]
+    assert y1 == pytest.approx(y0 / 2, rel=0.02)
+    T0 = R.system_loop(base, plant="physics")[0]
+    T1 = R.system_loop(stiff, plant="physics")[0]
+    assert not np.allclose(np.sort_complex(T0.poles()), np.sort_complex(T1.poles()))
+
+
+def test_axes_sharing_a_mechanism_are_coupled_through_it():
+    """XY from the Chapter IV mechanism: decoupled at the centre by symmetry, coupled off-centre."""
+    s = load_system("xy")
+    f = 2j * np.pi * np.array([1.0, 10.0, 100.0])
+
+    def cross(sysd):
+        G = compose.plant_model(sysd, "physics").sys
+        return max(abs(G(x)[0, 1]) / abs(G(x)[0, 0]) for x in f)
+    assert cross(s) < 1e-12
+    off = cross(s.with_values({"axis.y.flexure.operating_point": 5e-3}))
+    assert 1e-4 < off < 0.1                          # geometric nonlinearity, Ch. IV
+    pm = compose.plant_model(s, "physics")
+    assert pm.nch == 2 and "shared mechanism" in pm.description

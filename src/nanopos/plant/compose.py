@@ -126,36 +126,69 @@ def mechanics(system=None, axis: int | str = 0, y_op: float | None = None):
     return M, fl["damping_beta"] * K, K, np.asarray(b, float), np.asarray(c, float)
 
 
-def _axis_physics(s: System, a, mech) -> control.StateSpace:
-    """State space of one axis, inputs [u V, dF N, dV V], outputs [x m, i A, v m/s, V_a V]."""
-    M, D, K, b, c = mech
-    n = M.shape[0]
+def _physics(s: System, axes, mech) -> control.StateSpace:
+    """State space of axes sharing one suspension ``mech`` = (M, D, K, Bm (n, k), Cm (k, n)).
+
+    Inputs [u V x k, dF N x k, dV V x k], outputs [x m x k, i A x k, v m/s x k, V_a V x k] (V_a
+    is 0 in current mode).  Each axis has its own amplifier and coil; the mechanics couple them.
+    """
+    M, D, K, Bm, Cm = mech
+    n, k = M.shape[0], len(axes)
     Mi = np.linalg.inv(M)
-    kt, R, L = a.actuator["force_constant"], a.actuator["resistance"], a.actuator["inductance"]
     G, wa = s.electronics["amplifier_gain"], 2 * math.pi * s.electronics["amplifier_bandwidth"]
-    voltage = s.amplifier_mode == "voltage"
-    ne = 2 if voltage else 1                      # [Va, i] or [i]
-    N = ne + 2 * n
-    A = np.zeros((N, N))
-    B = np.zeros((N, 3))
-    C = np.zeros((4, N))
-    ii, q, qd = ne - 1, slice(ne, ne + n), slice(ne + n, ne + 2 * n)
-    if voltage:
-        A[0, 0], B[0, 0] = -wa, wa * G
-        A[1, 0], A[1, 1], B[1, 2] = 1 / L, -R / L, 1 / L
-        A[1, qd] = -kt * b / L                    # back-EMF K_e v_act, v_act = b^T q'
-        C[3, 0] = 1.0
-    else:
-        A[0, 0], B[0, 0] = -wa, wa * G
+    ne = 2 if s.amplifier_mode == "voltage" else 1                # [Va, i] or [i] per axis
+    N = ne * k + 2 * n
+    A, B, C = np.zeros((N, N)), np.zeros((N, 3 * k)), np.zeros((4 * k, N))
+    q, qd = slice(ne * k, ne * k + n), slice(ne * k + n, N)
     A[q, qd] = np.eye(n)
     A[qd, q] = -Mi @ K
     A[qd, qd] = -Mi @ D
-    A[qd, ii] = Mi @ b * kt
-    B[qd, 1] = Mi @ b
-    C[0, q] = c
-    C[1, ii] = 1.0
-    C[2, qd] = b
-    return control.ss(A, B, C, np.zeros((4, 3)))
+    for j, a in enumerate(axes):
+        kt, R, L = a.actuator["force_constant"], a.actuator["resistance"], a.actuator["inductance"]
+        e0, ii = ne * j, ne * j + ne - 1
+        A[e0, e0], B[e0, j] = -wa, wa * G
+        if ne == 2:
+            A[ii, e0], A[ii, ii], B[ii, 2 * k + j] = 1 / L, -R / L, 1 / L
+            A[ii, qd] = -kt * Bm[:, j] / L          # back-EMF K_e v_act, v_act = b_j^T q'
+            C[3 * k + j, e0] = 1.0
+        A[qd, ii] = Mi @ Bm[:, j] * kt
+        B[qd, k + j] = Mi @ Bm[:, j]
+        C[j, q] = Cm[j]
+        C[k + j, ii] = 1.0
+        C[2 * k + j, qd] = Bm[:, j]
+    return control.ss(A, B, C, np.zeros((4 * k, 3 * k)))
+
+
+def _axis_physics(s: System, a, mech) -> control.StateSpace:
+    """State space of one axis, inputs [u V, dF N, dV V], outputs [x m, i A, v m/s, V_a V]."""
+    M, D, K, b, c = mech
+    return _physics(s, [a], (M, D, K, b[:, None], c[None, :]))
+
+
+def shared_mechanism(system=None, y_op=None) -> tuple | None:
+    """(M, D, K, Bm, Cm) of all axes when they share one mechanism file, else None.
+
+    Cross-axis coupling and parasitic motion then come from the mechanism: Bm (n, k) maps the
+    k actuator forces [N], Cm (k, n) gives the k sensed positions [m].  ``y_op`` (k,) [m]: the
+    operating point of each axis' output (default: each axis' ``operating_point``).
+    """
+    s = _system(system)
+    fls = [a.flexure for a in s.axes]
+    if len(fls) < 2 or any(f.kind != "mechanism" for f in fls) or len({(f.mechanism, f.thickness) for f in fls}) > 1:
+        return None
+    from nanopos.flexure import analysis as FA
+
+    ins, outs = [f.input for f in fls], [f.output for f in fls]
+    if not all(ins) or not all(outs):
+        raise NanoposError("axes sharing a mechanism must each name their input and output port")
+    yo = np.array([f["operating_point"] for f in fls]) if y_op is None else np.asarray(y_op, float)
+    cm = FA.compile_description(fls[0].mechanism if fls[0].thickness is None
+                                else FA._lib.description(fls[0].mechanism, fls[0].thickness))
+    fm = FA.linear_models(cm, yo[None, :], op_inputs=ins, op_outputs=outs)
+    Bm = np.column_stack([fm.siso(i, outs[0])[0][0] for i in ins])
+    Cm = np.vstack([fm.siso(ins[0], o)[1][0] for o in outs])
+    M, K = fm.lin.M[0], fm.lin.K[0]
+    return M, fls[0]["damping_beta"] * K, K, Bm, Cm
 
 
 def physics_plant(system=None, axis: int | str = 0, y_op: float | None = None) -> control.StateSpace:
@@ -206,13 +239,20 @@ def _with_auxiliary(s: System, a, P) -> control.StateSpace:
 def plant_model(system=None, source: str = "auto") -> PlantModel:
     """The twin's plant for every axis of ``system`` (no cross-axis coupling between axes)."""
     s = _system(system)
+    shared = shared_mechanism(s) if source == "physics" or (source == "auto" and all(
+        a.plant is None for a in s.axes)) else None
+    if shared is not None:
+        return _plant_model(s, _physics(s, s.axes, shared), ["physics (shared mechanism)"] * s.n_axes)
     blocks, how = [], []
     for j, a in enumerate(s.axes):
         P = axis_plant(s, j, source)
         physics = source == "physics" or (source == "auto" and a.plant is None)
         blocks.append(_axis_physics(s, a, mechanics(s, j)) if physics else _with_auxiliary(s, a, P))
         how.append("physics" if physics else "identified")
-    sys = _stack(blocks)
+    return _plant_model(s, _stack(blocks), how)
+
+
+def _plant_model(s: System, sys: control.StateSpace, how: list[str]) -> PlantModel:
     kt = np.array([a.actuator["force_constant"] for a in s.axes])
     nch = len(s.axes)
     return PlantModel(sys=sys, nch=nch, drive=s.amplifier_mode, kt0=kt, kt_poly=np.zeros((nch, 1)),

@@ -149,7 +149,7 @@ def _show(key: str, value) -> str:
         return "nothing"
     if isinstance(value, str) and "sha256" in key and len(value) > 12:
         return value[:12] + "..."
-    return repr(value) if isinstance(value, str) else f"{value!r}"
+    return f"'{value}'" if isinstance(value, str) else repr(value)
 
 
 def _mismatch(path, key: str, logged, new) -> NanoposError:
