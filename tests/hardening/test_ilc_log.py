@@ -46,11 +46,16 @@ def _run(path, iterations=FULL, stop_after=None, **kw):
     return IlcRun(rig, law, r, iterations, log=path, warmup_iterations=1, **kw).run(callback=cb)
 
 
-def _resume(path, iterations=FULL, **kw):
-    notes: list[str] = []
+def _resume(path, iterations=FULL, wrap=None, **kw):
+    """Resume ``path`` on a fresh rig; (result, the notes resume gave as warnings)."""
+    import warnings
+
     rig, law, _ = _setup()
-    res = IlcRun.resume(rig, law, path, iterations, on_note=notes.append, **kw).run()
-    return res, notes
+    rig = rig if wrap is None else wrap(rig)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        res = IlcRun.resume(rig, law, path, iterations, **kw).run()
+    return res, [str(w.message) for w in caught if issubclass(w.category, UserWarning)]
 
 
 @pytest.fixture(scope="module")
@@ -120,9 +125,7 @@ def test_log_records_the_run_identity(cli_log):
     ("--set", "axis.x.flexure.stiffness=4e3", None),
 ])
 def test_resume_refuses_another_identity_naming_the_field(cli_log, tmp_path, cli, option, value, logged):
-    p = tmp_path / "run.h5"
-    shutil.copy(cli_log, p)
-    shutil.copy(_journal(cli_log), _journal(p))
+    p = _copy_log(cli_log, tmp_path / "run.h5")
     before = _files_digest(p)
     args = {"--backend": "linear", "--frequency-hz": "5", option: value}
     code, out, err = cli("ilc", "run", *[x for kv in args.items() for x in kv], "--iterations", "4",
@@ -282,7 +285,7 @@ def test_a_second_writer_is_refused_while_the_first_runs(tmp_path, full):
 
 
 _WRITER = r"""
-import sys, time, pathlib
+import json, sys, time, pathlib
 import numpy as np
 from nanopos.control.ilc import filters as F, rig as R, update as U
 from nanopos.control.ilc.runner import IlcRun
@@ -305,10 +308,11 @@ r = 1e-3 * np.sin(2 * np.pi * 5.0 * np.arange(2000) / 1e4)
 while len(list(barrier.glob("ready*"))) < 3:
     time.sleep(0.005)
 try:
-    IlcRun(rig, law, r, 8, log=log, overwrite=overwrite, warmup_iterations=1, identity={"seed": seed}).run()
+    res = IlcRun(rig, law, r, 8, log=log, overwrite=overwrite, warmup_iterations=1).run()
 except NanoposError as exc:
     print(exc, file=sys.stderr)
     sys.exit(1)
+print(json.dumps(res.rms_error.tolist()))
 """
 
 
@@ -331,18 +335,18 @@ def test_three_concurrent_writers_of_one_log_exactly_one_wins(tmp_path, overwrit
     p = tmp_path / "same.h5"
     if overwrite:                                       # an earlier, complete log the losers must not empty
         rig, law, r = _setup(seed=99)
-        IlcRun(rig, law, r, 2, log=p, identity={"seed": 99}).run()
+        IlcRun(rig, law, r, 2, log=p).run()
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
     procs = [subprocess.Popen([sys.executable, "-c", _WRITER, str(p), str(seed), str(int(overwrite)), str(tmp_path)],
-                              stderr=subprocess.PIPE, text=True, env=env) for seed in (1, 2, 3)]
-    results = [(pr.wait(timeout=120), pr.stderr.read()) for pr in procs]
-    winners = [i for i, (rc, _) in enumerate(results) if rc == 0]
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env) for seed in (1, 2, 3)]
+    results = [(pr.wait(timeout=120),) + pr.communicate() for pr in procs]
+    winners = [i for i, (rc, _, _) in enumerate(results) if rc == 0]
     assert len(winners) == 1, results
-    for i, (rc, err) in enumerate(results):
+    for i, (rc, _, err) in enumerate(results):
         if i != winners[0]:
             assert rc == 1 and ("another run is writing this log" in err or "log exists" in err), err
-    assert _verified_rows(p) == 8
-    assert json.loads(read_log(p)["attrs"]["identity"]) == {"seed": winners[0] + 1}
+    assert _verified_rows(p) == 8                       # complete, every checksum holds
+    assert read_log(p)["rms_error"].tolist() == json.loads(results[winners[0]][1])     # the winner's data
 
 
 # ============================================================================ 5. killed before the first row
@@ -374,7 +378,7 @@ def test_run_killed_before_its_first_row_resumes_as_a_fresh_run(tmp_path):
     with pytest.raises(KeyboardInterrupt):      # fade-in period, warm-up, then the kill in iteration 0
         IlcRun(_Crash(rig, 3), law, r, 3, log=p, warmup_iterations=1, fade_in=True).run()
     assert read_log(p)["u"].shape[0] == 0
-    res, notes = _resume(p, 3)
+    res, notes = _resume(p, 3, wrap=lambda rig: _Crash(rig, 0))      # the same rig class, now not dying
     assert res.completed and "starting the run afresh" in notes[0]
     a, b = read_log(fresh), read_log(p)
     for key in ("u", "e", "y", "rms_error"):

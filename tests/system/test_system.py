@@ -220,3 +220,20 @@ def test_axes_sharing_a_mechanism_are_coupled_through_it():
     assert 1e-4 < off < 0.1                          # geometric nonlinearity, Ch. IV
     pm = compose.plant_model(s, "physics")
     assert pm.nch == 2 and "shared mechanism" in pm.description
+
+
+def test_cli_sweep_in_process(tmp_path):
+    import h5py
+
+    stage = Path(__file__).parents[2] / "examples" / "voice_coil_stage" / "stage.toml"
+    r = _cli("sweep", "--system", str(stage), "--grid", "axis.x.actuator.force_constant=4,6", "--workers", "0",
+             "--iterations", "3", "--out", "sw.h5", "--json", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    import json
+
+    out = json.loads(r.stdout)
+    assert [row["status"] for row in out["results"]] == ["ok", "ok"]
+    with h5py.File(tmp_path / "sw.h5", "r") as f:
+        assert len(f.keys()) > 0
+    r = _cli("sweep", "--system", str(stage), "--grid", "axis.x.actuator.force_constant=4,nan", cwd=tmp_path)
+    assert r.returncode != 0 and r.stderr.startswith("nanopos: error:")

@@ -56,6 +56,10 @@ from nanopos.cli import init as _init  # noqa: E402
 
 app.command("init")(_init.init)
 
+from nanopos.cli import sweep as _sweep  # noqa: E402
+
+app.command("sweep")(_sweep.sweep)
+
 for _name, _help in _GROUPS.items():
     try:
         _mod = importlib.import_module(f"nanopos.cli.{_name}")

@@ -105,7 +105,8 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "force_constant": Spec("N/A", 0.0, 1e4, "force constant K_t (= back-EMF constant)", lo_open=True),
         "resistance": Spec("ohm", 0.0, 1e5, "coil resistance R", lo_open=True),
         "inductance": Spec("H", 0.0, 10.0, "coil inductance L", lo_open=True),
-        "moving_mass": Spec("kg", 0.0, 1e3, "actuator moving mass (magnet or coil) carried by the stage", 0.0),
+        "moving_mass": Spec("kg", 0.0, 1e3, "actuator moving mass (magnet or coil) added to a lumped flexure's mass; with a "
+                                                  "mechanism flexure put it in the mechanism's stage mass", 0.0),
         "peak_force": Spec("N", 0.0, 1e6, "peak force rating (0: not checked)", 0.0),
     },
     "flexure": {

@@ -39,16 +39,20 @@ def sampled(sys, fs: float, method: str) -> control.StateSpace:
 
 
 def closed_loop(P, C, fs: float = 10_000.0, controller_method: str = "tustin",
-                loop_gain_factor: float = 1.0) -> tuple[control.StateSpace, control.StateSpace]:
+                loop_gain_factor: float = 1.0, delay_samples: int = 0) -> tuple[control.StateSpace, control.StateSpace]:
     """(T(z), S(z)) of the sampled loop: P by ZOH, C by ``controller_method``, loop gain × k.
 
     T = kPC/(1+kPC) from the loop command to the output, S = 1/(1+kPC) from sensor noise to
-    the measured output.  ``loop_gain_factor`` k = 1 is the thesis' printed models.
+    the measured output; ``delay_samples`` of computation delay z^-d sit in the loop (the twin's
+    ``delay``).  ``loop_gain_factor`` k = 1 is the thesis' printed models.
     """
     require(loop_gain_factor > 0, f"loop gain factor must be positive, got {loop_gain_factor}")
     Pd = sampled(P, fs, "zoh")
     Cd = sampled(C, fs, controller_method)
     Lz = loop_gain_factor * (Pd * Cd)
+    require(delay_samples in (0, 1, 2, 3), f"computation delay must be 0..3 samples, got {delay_samples}")
+    for _ in range(int(delay_samples)):          # one-sample computation delay z^-1 per sample
+        Lz = Lz * control.ss([[0.0]], [[1.0]], [[1.0]], [[0.0]], 1.0 / fs)
     T = control.feedback(Lz, 1)
     S = control.feedback(control.ss([], [], [], [[1.0]], 1.0 / fs), Lz)
     for name, sys in (("T", T), ("S", S)):
@@ -73,7 +77,7 @@ def system_loop(system=None, axis: int | str = 0, loop_gain_factor: float = 1.0,
     rate = s.rate_hz if fs is None else float(fs)
     P = compose.axis_plant(s, axis, plant)
     C = compose.controller(s, axis, form="ss")
-    T, S = closed_loop(P, C, rate, "tustin", loop_gain_factor)
+    T, S = closed_loop(P, C, rate, "tustin", loop_gain_factor, int(s.loop["delay_samples"]))
     Fc = compose.feedforward(s, axis, form="ss")
     return T, S, (None if Fc is None else sampled(Fc, rate, "tustin"))
 
@@ -95,8 +99,11 @@ def sampled_loop_gain(system=None, axis: int | str = 0, loop_gain_factor: float 
 
     s = load_system("single-axis" if system is None else system)
     rate = s.rate_hz if fs is None else float(fs)
-    return loop_gain_factor * (sampled(compose.axis_plant(s, axis), rate, "zoh")
-                               * sampled(compose.controller(s, axis, form="ss"), rate, "tustin"))
+    L = loop_gain_factor * (sampled(compose.axis_plant(s, axis), rate, "zoh")
+                            * sampled(compose.controller(s, axis, form="ss"), rate, "tustin"))
+    for _ in range(int(s.loop["delay_samples"])):
+        L = L * control.ss([[0.0]], [[1.0]], [[1.0]], [[0.0]], 1.0 / rate)
+    return L
 
 
 def to_sos(sys) -> np.ndarray:
