@@ -94,7 +94,7 @@ def _reconciling_loop_gain_factor(quantity: str, target: float, plant, controlle
     return float(k)
 
 
-def linear_rig(system: str = "single_axis", seed: int = 0, loop_gain_factor: float = 1.0,
+def linear_rig(system: str = "single-axis", seed: int = 0, loop_gain_factor: float = 1.0,
                on_limit: str = "ignore"):
     """The linear rig for :class:`IlcRun`: ``system`` single_axis (P, C, F) | xy (two G_yy, C_yy axes), 4 nm noise.
 

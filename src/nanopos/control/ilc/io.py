@@ -16,7 +16,7 @@ Config (TOML, SI units)::
     kind = "phase-lead"        # phase-lead | zpetc | zmetc | nmp-ignore | shaped
     gain = 0.5                 # λ
     lead_samples = 6           # γ (phase-lead, shaped)
-    loop = "single_axis"       # model for zpetc/zmetc/nmp-ignore/norm-optimal: single_axis | xy_axis
+    loop = "single-axis"       # T(z) for zpetc/zmetc/nmp-ignore/norm-optimal: single-axis | xy | a system file | a closed-loop model .toml
     loop_gain_factor = 1.0
     # shaped: low_gain, high_gain, corner_hz ; norm-optimal: input_weight, rate_weight
 

@@ -117,11 +117,11 @@ def produce(ctx) -> None:
     # ------------------------------------------------------------------ ch3 experiments
     r = X.sine_reference(pp.value("sa_sine_amplitude"), pp.value("sa_sine_frequency"), fs)
     law = X.single_axis_law("classical", **sa)
-    ex1 = X.run_experiment(SX.make_rig("single_axis", backend, 0, 1.0), law, r, RUN_SA)
-    exk = X.run_experiment(SX.make_rig("single_axis", backend, 0, kfc), law, r, RUN_SA)
-    ex3 = X.run_experiment(SX.make_rig("single_axis", backend, 0, kfc), X.single_axis_law("three-buffer"), r, RUN_SA)
-    exT = X.run_experiment(SX.make_rig("single_axis", backend, 0, kfc), X.single_axis_law("classical", **dp["text_q"]), r, RUN_SA)
-    exL = X.run_experiment(SX.make_rig("single_axis", "linear", 0, kfc), law, r, RUN_SA)
+    ex1 = X.run_experiment(SX.make_rig("single-axis", backend, 0, 1.0), law, r, RUN_SA)
+    exk = X.run_experiment(SX.make_rig("single-axis", backend, 0, kfc), law, r, RUN_SA)
+    ex3 = X.run_experiment(SX.make_rig("single-axis", backend, 0, kfc), X.single_axis_law("three-buffer"), r, RUN_SA)
+    exT = X.run_experiment(SX.make_rig("single-axis", backend, 0, kfc), X.single_axis_law("classical", **dp["text_q"]), r, RUN_SA)
+    exL = X.run_experiment(SX.make_rig("single-axis", "linear", 0, kfc), law, r, RUN_SA)
     where = "the digital twin (SingleAxisTwin, full fidelity, F(s) on, seed 0)"
     j1min = int(np.argmin(ex1.rms_error[: ITER_SA + 1]))
     e40_1, e40_k = ex1.rms_error[ITER_SA], exk.rms_error[ITER_SA]
@@ -142,14 +142,14 @@ def produce(ctx) -> None:
                   f"loop)"),
             reconciled={"value": exk.rms_error[0] * 1e9, "hypothesis": hyp})
     # baseline: model-based K_t(x) feedforward (§3.6)
-    rig = SX.make_rig("single_axis", "twin", 0, kfc)
+    rig = SX.make_rig("single-axis", "twin", 0, kfc)
     du = X.kt_feedforward(r, SX.twin_kt_ratio(rig), single_axis_plant(), kfc * single_axis_controller(), fs)
     frozen = X.single_axis_law("classical", gain=1e-12, lead_samples=0)
     eb = X.run_experiment(rig, frozen, r, 2, u0=du)
     h_fb = _harmonic_rms(exk.first_error, fs, 2.0)
     h_ff = _harmonic_rms(eb.first_error, fs, 2.0)
     h_ilc = _harmonic_rms(exk.last_error, fs, 2.0)
-    exff = X.run_experiment(SX.make_rig("single_axis", "twin", 0, kfc), law, r, ITER_SA + 1, u0=du)
+    exff = X.run_experiment(SX.make_rig("single-axis", "twin", 0, kfc), law, r, ITER_SA + 1, u0=du)
     base_note = (f"K_t(x) feedforward (exact twin K_t model) with k = {kfc:.3f}: RMS {eb.rms_error[0] * 1e9:.0f} nm vs "
                  f"{exk.rms_error[0] * 1e9:.0f} nm feedback + F; RMS of harmonics >= 2: {h_ff * 1e9:.0f} nm vs "
                  f"{h_fb * 1e9:.0f} nm; ILC after {RUN_SA - 1} iterations: {h_ilc * 1e9:.1f} nm. ILC started from "
@@ -191,7 +191,7 @@ def produce(ctx) -> None:
     }
     runs = {"Eq. (3.9), λ = 0.5, γ = 6": exk, "Eq. (3.13) three-buffer": ex3}
     for name, lw in others.items():
-        runs[name] = X.run_experiment(SX.make_rig("single_axis", backend, 0, kfc), lw, r, RUN_SA)
+        runs[name] = X.run_experiment(SX.make_rig("single-axis", backend, 0, kfc), lw, r, RUN_SA)
     cmp_txt = "; ".join(f"{n}: 20 nm at iteration {A.iterations_to_reach(e.rms_error, 20e-9)}, converged "
                         f"{np.median(e.rms_error[-20:]) * 1e9:.1f} nm" for n, e in runs.items())
     fig = Figure(figsize=(7.5, 4.4))
@@ -234,8 +234,8 @@ def produce(ctx) -> None:
                   f"{tri32A.high_harmonic_fraction:.1e} (~{tri32A.high_harmonic_fraction / tri.high_harmonic_fraction:.0f}x "
                   f"more) if the peak is held at 4 mm. 32 mm/s = 4·A·f is the slope of the ideal (sharp) 4 mm, 2 Hz "
                   f"triangle"))
-    et1 = X.run_experiment(SX.make_rig("single_axis", backend, 0, 1.0), law, tri.x, ITER_SA + 1)
-    etk = X.run_experiment(SX.make_rig("single_axis", backend, 0, kfc), law, tri.x, ITER_SA + 1)
+    et1 = X.run_experiment(SX.make_rig("single-axis", backend, 0, 1.0), law, tri.x, ITER_SA + 1)
+    etk = X.run_experiment(SX.make_rig("single-axis", backend, 0, kfc), law, tri.x, ITER_SA + 1)
     ctx.set("ch3.ilc.triangle_final_rms_nm", et1.rms_error[ITER_SA] * 1e9,
             note=(f"designed band-limited triangle (peak 4 mm, {v * 1e3:.1f} mm/s), same ILC, iteration {ITER_SA}, "
                   f"{where}: printed loop {et1.rms_error[ITER_SA] * 1e9:.0f} nm (diverging; from "
