@@ -65,6 +65,7 @@ _INFO_PREFIXES = ("nanopos: warning:", "nanopos: note:", "warning: ", "wrote ")
 _TERMINAL_PREFIXES = ("nanopos: error:", "nanopos: stopped:")
 _NONFINITE_TEXT = re.compile(r"(?<![A-Za-z0-9_.])[-+]?(nan|inf|infinity)(?![A-Za-z0-9_])", re.IGNORECASE)
 _WARNING_LINE = re.compile(r"^\s*\S+\.py:\d+: \w*Warning\b")
+_SIDECAR_SUFFIXES = (".lock",)          # lock files beside a log (empty by design)
 _TEMP_NAME = re.compile(r"^\..+\.[A-Za-z0-9_]{8}(\.[A-Za-z0-9]+)?$")   # atomic_path's mkstemp names
 
 
@@ -75,13 +76,15 @@ class Case:
 
     ``files`` maps a relative path to its bytes, :data:`FIFO` or :data:`DIR`.  ``nonfinite``
     names the options given NaN or an infinity (exit 0 with them is a silent accept).
-    ``note`` says how the input files were made (for the report).
+    ``note`` says how the input files were made (for the report).  ``fsize`` caps the size of
+    every file the run writes (``RLIMIT_FSIZE``), as a full disk or a quota would.
     """
 
     argv: tuple[str, ...]
     files: tuple[tuple[str, object], ...] = ()
     note: str = ""
     nonfinite: tuple[str, ...] = ()
+    fsize: int | None = None        # file-size limit [bytes] during the run (RLIMIT_FSIZE): a full disk
 
     @property
     def verb(self) -> str:
@@ -107,7 +110,7 @@ class Case:
                 files[name] = {"bytes": len(content), "sha256": hashlib.sha256(content).hexdigest()[:16]}
             else:
                 files[name] = content
-        return {"argv": list(self.argv), "note": self.note, "files": files}
+        return {"argv": list(self.argv), "note": self.note, "files": files, "fsize": self.fsize}
 
 
 @dataclasses.dataclass
@@ -123,6 +126,8 @@ class Outcome:
     seconds: float
     test: str = ""
     confirmed: bool | None = None       # DEFECT re-run in a fresh worker: same kind again?
+    collected: dict = dataclasses.field(default_factory=dict, repr=False)   # execute(collect=...)
+    folder: str | None = None           # where the case ran (kept for a DEFECT with keep_defects)
 
     @property
     def defect_kind(self) -> str | None:
@@ -141,7 +146,8 @@ class Outcome:
     def to_json(self) -> dict:
         return {"test": self.test, "kind": self.kind, "reasons": self.reasons, "rc": self.rc,
                 "seconds": round(self.seconds, 3), "case": self.case.to_json(),
-                "stderr_tail": self.err.strip().splitlines()[-5:], "confirmed": self.confirmed}
+                "stderr_tail": self.err.strip().splitlines()[-5:], "stdout_tail": self.out.strip().splitlines()[-3:],
+                "confirmed": self.confirmed, "folder": self.folder}
 
 
 # ============================================================================ worker (child process)
@@ -169,12 +175,14 @@ def _worker(conn, env: dict) -> None:  # pragma: no cover - runs in the child
             return
         if msg is None:
             return
-        cwd, argv = msg
-        conn.send(run_in_process(main, cwd, argv))
+        cwd, argv, fsize = msg
+        conn.send(run_in_process(main, cwd, argv, fsize))
 
 
-def run_in_process(main, cwd: str, argv) -> dict:
-    """``main(argv)`` in ``cwd`` with stdout/stderr (Python and file-descriptor level) captured."""
+def run_in_process(main, cwd: str, argv, fsize: int | None = None) -> dict:
+    """``main(argv)`` in ``cwd`` with stdout/stderr (Python and file-descriptor level) captured;
+    ``fsize``: a file-size limit [bytes] for the run (writes past it fail with EFBIG)."""
+    import resource
     import warnings
 
     sys.stdout.flush()
@@ -185,8 +193,11 @@ def run_in_process(main, cwd: str, argv) -> dict:
     old_streams = sys.stdout, sys.stderr
     old_cwd = os.getcwd()
     rc, exc_text, recorded = None, None, []
+    old_fsize = resource.getrlimit(resource.RLIMIT_FSIZE)
     t0 = time.perf_counter()
     try:
+        if fsize is not None:
+            resource.setrlimit(resource.RLIMIT_FSIZE, (int(fsize), old_fsize[1]))
         os.dup2(fd_files[0].fileno(), 1)
         os.dup2(fd_files[1].fileno(), 2)
         sys.stdout, sys.stderr = py_out, py_err
@@ -207,6 +218,8 @@ def run_in_process(main, cwd: str, argv) -> dict:
                          f"{w.filename}:{w.lineno}") for w in caught]
     finally:
         seconds = time.perf_counter() - t0
+        if fsize is not None:
+            resource.setrlimit(resource.RLIMIT_FSIZE, old_fsize)
         try:
             os.chdir(old_cwd)
         except OSError:
@@ -233,11 +246,12 @@ class Runner:
     ``recycle``: a fresh worker after this many cases (bounds state left by earlier cases).
     ``confirm``: re-run a DEFECT (not a hang) once in a fresh worker and record whether it
     reproduces.  Every outcome is appended to :attr:`outcomes`; ``report`` (a path) gets one
-    JSON line per DEFECT.
+    JSON line per DEFECT, ``log`` one per case.
     """
 
     def __init__(self, root: str | Path | None = None, timeout: float = 60.0, recycle: int = 150,
-                 confirm: bool = True, report: str | Path | None = None, keep_defects: bool = False):
+                 confirm: bool = True, report: str | Path | None = None, keep_defects: bool = False,
+                 log: str | Path | None = None):
         self.root = Path(root) if root else Path(tempfile.mkdtemp(prefix="nanopos-fuzz-"))
         self.root.mkdir(parents=True, exist_ok=True)
         self.timeout = float(timeout)
@@ -245,6 +259,7 @@ class Runner:
         self.confirm = confirm
         self.report = Path(report) if report else None
         self.keep_defects = keep_defects
+        self.log = Path(log) if log else None
         self.outcomes: list[Outcome] = []
         self._proc = None
         self._conn = None
@@ -300,12 +315,12 @@ class Runner:
         self.close()
 
     # -- one case
-    def _exchange(self, cwd: Path, argv) -> dict:
+    def _exchange(self, cwd: Path, argv, fsize: int | None = None) -> dict:
         if self._proc is None or not self._proc.is_alive() or self._served >= self.recycle:
             self._stop()
             self._start()
         self._served += 1
-        self._conn.send((str(cwd), tuple(argv)))
+        self._conn.send((str(cwd), tuple(argv), fsize))
         t0 = time.perf_counter()
         if self._conn.poll(self.timeout):
             try:
@@ -318,14 +333,14 @@ class Runner:
         self._stop(kill=True)
         return {"hang": f"no answer within {self.timeout:g} s", "seconds": time.perf_counter() - t0}
 
-    def execute(self, case: Case, test: str = "") -> Outcome:
-        """Run ``case`` and classify it (no assertion)."""
+    def execute(self, case: Case, test: str = "", collect: tuple[str, ...] = ()) -> Outcome:
+        """Run ``case`` and classify it (no assertion); ``collect``: files whose bytes to keep."""
         self._n += 1
         d = self.root / f"case-{self._n:05d}"
         d.mkdir()
         materialise(case, d)
         before = snapshot(d)
-        raw = self._exchange(d, case.argv)
+        raw = self._exchange(d, case.argv, case.fsize)
         after = snapshot(d)
         kind, reasons = classify(case, raw, before, after, d)
         o = Outcome(case, kind, reasons, raw.get("rc"), raw.get("out", ""), raw.get("err", ""),
@@ -336,15 +351,24 @@ class Runner:
             d2.mkdir()
             materialise(case, d2)
             b2 = snapshot(d2)
-            raw2 = self._exchange(d2, case.argv)
+            raw2 = self._exchange(d2, case.argv, case.fsize)
             k2, r2 = classify(case, raw2, b2, snapshot(d2), d2)
             o.confirmed = k2 == DEFECT and bool(r2) and r2[0][0] == o.defect_kind
             _rmtree(d2)
+        for name in collect:
+            p = d / name
+            if p.is_file():
+                o.collected[name] = p.read_bytes()
+        if kind == DEFECT and self.keep_defects:
+            o.folder = str(d)
         self.outcomes.append(o)
+        if self.log is not None:
+            with open(self.log, "a", encoding="utf-8") as fh:
+                fh.write(json.dumps(o.to_json()) + "\n")
         if kind == DEFECT and self.report is not None:
             with open(self.report, "a", encoding="utf-8") as fh:
                 fh.write(json.dumps(o.to_json()) + "\n")
-        if not (kind == DEFECT and self.keep_defects):
+        if o.folder is None:
             _rmtree(d)
         return o
 
@@ -549,7 +573,7 @@ def classify(case: Case, raw: dict, before: dict, after: dict, d: Path) -> tuple
             if after[p][0] == "file" and _TEMP_NAME.match(name):
                 reasons.append(("temp-left", f"{p}"))
                 continue
-            if after[p][0] != "file":
+            if after[p][0] != "file" or name.endswith(_SIDECAR_SUFFIXES):
                 continue
             bad = check_output_file(d / p)
             if bad:

@@ -151,6 +151,19 @@ def test_library_resume_refuses_another_law(tmp_path):
         IlcRun.resume(rig, _setup()[1], p, 4, identity={"seed": 3})
 
 
+def test_law_identity_names_the_filters_and_ignores_last_bit_differences():
+    from nanopos.control.ilc.filters import IlcFilter
+    from nanopos.control.ilc.runner import law_identity
+
+    Q = F.butterworth_q(7, 400.0, FS)
+    desc, sha = law_identity(U.ClassicalIlc(F.phase_lead(0.5, 6, FS), Q))
+    assert desc.startswith("ClassicalIlc(L=0.5·z^6, Q=Butterworth 7th 400 Hz (zero-phase)")
+    nudged = IlcFilter(Q.zeros, Q.poles * (1 + 1e-15), Q.gain, Q.lead, Q.zero_phase, Q.fs, Q.name)   # another BLAS
+    assert law_identity(U.ClassicalIlc(F.phase_lead(0.5, 6, FS), nudged))[1] == sha
+    moved = IlcFilter(Q.zeros, Q.poles * (1 + 1e-6), Q.gain, Q.lead, Q.zero_phase, Q.fs, Q.name)      # same name
+    assert law_identity(U.ClassicalIlc(F.phase_lead(0.5, 6, FS), moved))[1] != sha
+
+
 @pytest.fixture(scope="module")
 def twin_log(tmp_path_factory):
     """A 1-iteration `ilc run` log on the twin (thesis sine, default options)."""
@@ -296,7 +309,7 @@ class Slow:
     def __init__(self, rig):
         self.rig, self.fs = rig, rig.fs
     def run_iteration(self, r, u):
-        time.sleep(0.15)
+        time.sleep(0.3)
         return self.rig.run_iteration(r, u)
     def get_state(self):
         return self.rig.get_state()

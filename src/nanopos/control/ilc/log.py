@@ -486,8 +486,8 @@ class _H5:
         return h
 
     @classmethod
-    def open(cls, path: Path) -> tuple["_H5 | None", str]:
-        """The log open for appending, or (None, why) when HDF5 cannot read it (a journal may rebuild it).
+    def open(cls, path: Path, writable: bool = True) -> tuple["_H5 | None", str]:
+        """The log open for appending (or reading), or (None, why) when HDF5 cannot read it.
 
         A readable file that is not a nanopos ILC log, or one written without row checksums,
         is refused outright (nothing would be rebuilt over it).
@@ -497,11 +497,11 @@ class _H5:
         if not path.is_file():
             return None, "no such file"
         try:
-            fh = _GuardedFile(path, "r+b")
+            fh = _GuardedFile(path, "r+b" if writable else "rb")
         except OSError as exc:
             raise NanoposError(f"{path}: cannot open the ILC log ({_why(exc)})") from None
         try:
-            f = h5py.File(fh, "r+")
+            f = h5py.File(fh, "r+" if writable else "r")
         except Exception as exc:  # noqa: BLE001 - any HDF5 failure: not readable
             fh.close()
             return None, f"not a readable HDF5 file: {_why(exc)}"
@@ -633,7 +633,7 @@ class _H5:
 def read_header(path: str | Path) -> tuple[dict, np.ndarray]:
     """The logged attrs and reference (from the HDF5 file, or from the journal when it is unreadable)."""
     p = Path(path)
-    h5, why = _H5.open(p)
+    h5, why = _H5.open(p, writable=False)
     if h5 is not None:
         try:
             return h5.header, h5.reference

@@ -74,30 +74,49 @@ def _is_filter(obj) -> bool:
     return all(hasattr(obj, a) for a in ("zeros", "poles", "gain", "lead", "zero_phase", "fs"))
 
 
+def _quantised(a: np.ndarray) -> str:
+    """Hash of a numeric array to 10 significant digits of its largest entry.
+
+    Coefficients computed by eigen-solvers (loop inverses, Butterworth poles) may differ in
+    their last bits between machines; those differences must not refuse a resume.
+    """
+    if a.dtype.kind in "biu":
+        return hashlib.sha256(f"{a.dtype.str}{a.shape}".encode() + np.ascontiguousarray(a).tobytes()).hexdigest()
+    x = np.concatenate([np.ravel(a.real), np.ravel(a.imag)]) if np.iscomplexobj(a) else np.ravel(a).astype(float)
+    finite = np.isfinite(x)
+    scale = float(np.max(np.abs(x[finite]))) if finite.any() else 0.0
+    q = np.zeros(x.shape, dtype=np.int64)
+    if scale > 0:
+        q[finite] = np.round(x[finite] / scale * 1e10).astype(np.int64)
+    text = f"{a.shape}{np.iscomplexobj(a)}{scale:.10g}{np.flatnonzero(~finite).tolist()}"
+    return hashlib.sha256(text.encode() + q.tobytes()).hexdigest()
+
+
 def _spec(obj, depth: int = 0):
-    """A JSON-able description of a law's coefficients (arrays by hash; exact floats)."""
+    """A JSON-able description of a law's coefficients (numbers to 10 significant digits)."""
     if depth > 8:
         return type(obj).__name__
     if obj is None or isinstance(obj, (bool, int, str)):
         return obj
     if isinstance(obj, float):
-        return repr(obj)
+        return f"{obj + 0.0:.10g}"
     if isinstance(obj, np.ndarray) or isinstance(obj, np.generic):
         a = np.asarray(obj)
         if a.dtype == object:
             return [_spec(x, depth + 1) for x in a.ravel()]
-        a = np.ascontiguousarray(a)
-        return {"array": hashlib.sha256(f"{a.dtype.str}{a.shape}".encode() + a.tobytes()).hexdigest()}
+        if a.dtype.kind not in "biufc":
+            return str(a.dtype)
+        return {"array": _quantised(a)}
     if isinstance(obj, (list, tuple)):
         return [_spec(x, depth + 1) for x in obj]
     if _is_filter(obj):
-        return {"filter": [_spec(getattr(obj, a), depth + 1) for a in ("zeros", "poles", "gain", "lead", "zero_phase", "fs")]}
+        names = ("zeros", "poles", "gain", "lead", "zero_phase", "fs")
+        return {"filter": [_spec(getattr(obj, a), depth + 1) for a in names]}
     if dataclasses.is_dataclass(obj):
         return {type(obj).__name__: {f.name: _spec(getattr(obj, f.name), depth + 1) for f in dataclasses.fields(obj)}}
     for names in (("num", "den", "dt"), ("A", "B", "C", "D", "dt")):     # python-control TF / SS
         if all(hasattr(obj, a) for a in names):
-            return {type(obj).__name__: [_spec(np.asarray(getattr(obj, a), dtype=object) if a in ("num", "den")
-                                               else getattr(obj, a), depth + 1) for a in names]}
+            return {type(obj).__name__: [_spec(getattr(obj, a), depth + 1) for a in names]}
     return type(obj).__name__
 
 
@@ -130,7 +149,8 @@ def law_identity(law) -> tuple[str, str]:
 def _checked_identity(identity) -> dict:
     if identity is None:
         return {}
-    require(isinstance(identity, dict), f"identity must be a dict of str -> str/int/float, got {type(identity).__name__}")
+    require(isinstance(identity, dict),
+            f"identity must be a dict of str -> str/int/float, got {type(identity).__name__}")
     out = {}
     for key, value in identity.items():
         require(isinstance(key, str) and key, f"identity keys must be non-empty strings, got {key!r}")

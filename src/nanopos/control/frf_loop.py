@@ -1,0 +1,545 @@
+"""Loop analysis directly on a measured frequency response (issue 12, item 2).
+
+On a real rig the loop is checked on the measured plant FRF P(f) times the controller
+model C, without fitting a plant first: L = P·C·z^-d, S = 1/(1+L), T = L/(1+L), the margins,
+the Nyquist curve and the waterbed check, all at the measured frequencies.  A plant FRF
+measured on a sampled rig (DAC command to sensor sample, what ``nanopos identify``
+estimates) already contains the zero-order hold, so with a loop rate the controller is
+evaluated as its discrete implementation (Tustin by default, ``C_d(e^{j2πf/f_s})``) and the
+implementation delay ``d`` samples is a factor ``e^{-j2πf·d/f_s}``; without a loop rate the
+controller is evaluated at s = j2πf.
+
+Where the FRF carries a coherence γ² (Welch estimators) or the variance of the estimate
+(periodic estimator), the loop gets a confidence: the relative standard deviation of P,
+σ/|P| = sqrt(var)/|P| or sqrt((1 - γ²)/(n γ²)) for n averages (Bendat & Piersol, Random
+Data, §9.2.4), turned into a disk around every point of L that holds the true L with a
+given probability (circular complex Gaussian error), and from it intervals on the phase
+and gain margins and a robust distance of the Nyquist curve to -1.
+
+FRF files are CSV (see :func:`write_frf_csv`): ``#`` comment lines, ``# fs = 10000`` (the
+rate the FRF was measured at [Hz]), ``# averages = 4``, then a header row with ``f_hz``,
+``re``, ``im`` (or ``mag``, ``phase_deg``) and optionally ``coherence`` and ``variance``.
+"""
+
+from __future__ import annotations
+
+import io as _io
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import control
+import numpy as np
+
+from nanopos.control import analysis as an
+from nanopos.errors import NanoposError
+from nanopos.identify.frf import FRF
+
+#: columns of an FRF CSV (re/im may be replaced by mag/phase_deg; coherence, variance optional)
+FRF_COLUMNS = ("f_hz", "re", "im", "coherence", "variance")
+MIN_POINTS = 8
+MAX_POINTS = 2_000_000
+DEFAULT_CONFIDENCE = 0.95
+
+
+# --------------------------------------------------------------------------- FRF files
+@dataclass(frozen=True)
+class FrfData:
+    """A measured plant frequency response with what is known about how it was measured.
+
+    Attributes
+    ----------
+    frf : nanopos.identify.frf.FRF
+        Frequencies [Hz], complex response [unit], optional coherence and variance.
+    fs_hz : float or None
+        Sample rate of the measurement [Hz] (the loop rate of the rig); None if unknown.
+    averages : int or None
+        Number of averaged periods/segments behind the coherence (for its confidence).
+    unit : str
+        Unit of the response (``m/V``).
+    source : str
+        Where it came from (file name, estimator).
+    """
+
+    frf: FRF
+    fs_hz: float | None = None
+    averages: int | None = None
+    unit: str = "m/V"
+    source: str = ""
+
+
+def _check_frf(frf: FRF, where: str = "FRF") -> None:
+    f, h = np.asarray(frf.f_hz, float), np.asarray(frf.response, complex)
+    if f.ndim != 1 or h.shape != f.shape:
+        raise NanoposError(f"{where}: frequencies and response must be 1-D arrays of equal length")
+    if not MIN_POINTS <= f.size <= MAX_POINTS:
+        raise NanoposError(f"{where}: {f.size} frequency points; need {MIN_POINTS}..{MAX_POINTS}")
+    if not (np.all(np.isfinite(f)) and np.all(np.isfinite(h))):
+        raise NanoposError(f"{where}: frequencies and response must be finite (no NaN/inf)")
+    if f[0] <= 0 or np.any(np.diff(f) <= 0):
+        raise NanoposError(f"{where}: frequencies must be positive and strictly increasing [Hz]")
+    if np.any(h == 0):
+        raise NanoposError(f"{where}: the response is exactly zero at {f[h == 0][0]:g} Hz; drop that line")
+    if frf.coherence is not None:
+        c = np.asarray(frf.coherence, float)
+        if c.shape != f.shape or not np.all(np.isfinite(c)) or np.any((c < 0) | (c > 1)):
+            raise NanoposError(f"{where}: coherence must hold one value in [0, 1] per frequency")
+    if frf.variance is not None:
+        v = np.asarray(frf.variance, float)
+        if v.shape != f.shape or not np.all(np.isfinite(v)) or np.any(v < 0):
+            raise NanoposError(f"{where}: variance must hold one finite value >= 0 per frequency")
+
+
+def write_frf_csv(path: str | Path, frf: FRF, fs_hz: float | None = None, averages: int | None = None,
+                  unit: str = "m/V", overwrite: bool = False) -> Path:
+    """Write a plant FRF as CSV (``f_hz, re, im[, coherence][, variance]``), atomically.
+
+    Parameters
+    ----------
+    path : str or Path
+        Target file (``.csv``).
+    frf : nanopos.identify.frf.FRF
+        The estimate (e.g. ``IdentificationResult.frf``).
+    fs_hz : float, optional
+        Sample rate of the measurement [Hz], written as ``# fs = ...``.
+    averages : int, optional
+        Averages behind the coherence, written as ``# averages = ...``.
+    unit : str
+        Unit of the response, written as a comment.
+    overwrite : bool
+        Replace an existing file.
+
+    Returns
+    -------
+    Path
+    """
+    from nanopos.fileio import write_text_atomic
+
+    _check_frf(frf)
+    p = Path(path)
+    if p.suffix.lower() != ".csv":
+        raise NanoposError(f"FRF file must end in .csv, got '{p.name}'")
+    cols = {"f_hz": frf.f_hz, "re": np.real(frf.response), "im": np.imag(frf.response)}
+    if frf.coherence is not None:
+        cols["coherence"] = frf.coherence
+    if frf.variance is not None:
+        cols["variance"] = frf.variance
+    buf = _io.StringIO()
+    buf.write(f"# nanopos plant FRF [{unit}]" + (f", {frf.method}" if frf.method else "") + "\n")
+    if fs_hz is not None:
+        buf.write(f"# fs = {float(fs_hz):.17g}\n")
+    if averages is not None:
+        buf.write(f"# averages = {int(averages)}\n")
+    buf.write(",".join(cols) + "\n")
+    np.savetxt(buf, np.column_stack([np.asarray(v, float) for v in cols.values()]), delimiter=",", fmt="%.12g")
+    return write_text_atomic(p, buf.getvalue(), overwrite=overwrite)
+
+
+def _response_columns(cols: dict, p: Path) -> np.ndarray:
+    if "re" in cols and "im" in cols:
+        return cols["re"] + 1j * cols["im"]
+    if "mag" in cols and "phase_deg" in cols:
+        return cols["mag"] * np.exp(1j * np.radians(cols["phase_deg"]))
+    raise NanoposError(f"{p}: an FRF CSV needs columns f_hz and re, im (or mag, phase_deg); "
+                       f"got {', '.join(cols) or 'none'}")
+
+
+def read_frf_csv(path: str | Path, fs_hz: float | None = None) -> FrfData:
+    """Read a plant FRF CSV (see the module docstring and :func:`write_frf_csv`).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+    fs_hz : float, optional
+        Sample rate [Hz]; overrides the file's ``# fs`` line.
+
+    Returns
+    -------
+    FrfData
+    """
+    from nanopos.identify.io import _read_csv
+    from nanopos.validate import MAX_FILE_BYTES, regular_file
+
+    p = regular_file(path, "FRF CSV file", MAX_FILE_BYTES["csv"])
+    cols, meta = _read_csv(p)
+    if "f_hz" not in cols:
+        raise NanoposError(f"{p}: an FRF CSV needs a column f_hz (frequency [Hz]); got {', '.join(cols)}")
+    unknown = set(cols) - set(FRF_COLUMNS) - {"mag", "phase_deg"}
+    if unknown:
+        raise NanoposError(f"{p}: unknown FRF column(s) {', '.join(sorted(unknown))}; allowed: "
+                           f"{', '.join(FRF_COLUMNS)}, mag, phase_deg")
+    frf = FRF(cols["f_hz"], _response_columns(cols, p), cols.get("coherence"), cols.get("variance"), f"file {p.name}")
+    _check_frf(frf, str(p))
+    fs = fs_hz if fs_hz is not None else meta.get("fs")
+    if fs is not None and not (np.isfinite(fs) and fs > 2 * frf.f_hz[-1] * (1 - 1e-9)):
+        raise NanoposError(f"{p}: sample rate {fs:g} Hz must be finite and at least twice the highest "
+                           f"frequency {frf.f_hz[-1]:g} Hz")
+    avg = meta.get("averages")
+    if avg is not None and not (avg >= 1 and float(avg).is_integer()):
+        raise NanoposError(f"{p}: '# averages' must be a whole number >= 1, got {avg:g}")
+    return FrfData(frf, None if fs is None else float(fs), None if avg is None else int(avg), source=str(p))
+
+
+# --------------------------------------------------------------------------- the loop
+def tustin_frequency_hz(f_hz, fs_hz: float) -> np.ndarray:
+    """Continuous frequency [Hz] at which a Tustin-discretised filter is evaluated for ``f_hz``.
+
+    C_d(e^{j2πf/f_s}) = C(j·2f_s·tan(πf/f_s)), so a continuous design evaluated at
+    ``(f_s/π)·tan(πf/f_s)`` gives the discrete implementation's response exactly.
+    """
+    return fs_hz / np.pi * np.tan(np.pi * np.asarray(f_hz, float) / fs_hz)
+
+
+def controller_response(C, f_hz, fs_hz: float | None = None, method: str = "tustin") -> np.ndarray:
+    """Complex response of a controller at ``f_hz`` [Hz] as it is implemented.
+
+    Parameters
+    ----------
+    C : control.LTI
+        SISO controller, continuous (discretised at ``fs_hz`` by ``method``) or discrete.
+    f_hz : array_like
+        Frequencies [Hz] (below the Nyquist frequency when ``fs_hz`` is given).
+    fs_hz : float, optional
+        Loop rate [Hz]; None evaluates a continuous C at s = j2πf.
+    method : str
+        Discretisation of a continuous C: "tustin" (exact, by frequency warping) or any
+        other ``control.sample_system`` method.
+
+    Returns
+    -------
+    numpy.ndarray
+    """
+    an._check_siso(C, "controller")
+    f = np.asarray(f_hz, float)
+    if control.isdtime(C, strict=True):
+        if fs_hz is not None and abs(1.0 / C.dt - fs_hz) > 1e-9 * fs_hz:
+            raise NanoposError(f"controller is sampled at {1 / C.dt:g} Hz, the loop runs at {fs_hz:g} Hz")
+        return an.freqresp(C, f)
+    if fs_hz is None:
+        return an.freqresp(C, f)
+    if np.any(f >= fs_hz / 2):
+        raise NanoposError(f"frequencies reach {f.max():g} Hz, at or above the Nyquist frequency {fs_hz / 2:g} Hz")
+    if method == "tustin":
+        return an.freqresp(C, tustin_frequency_hz(f, fs_hz))
+    return an.freqresp(control.sample_system(an.conditioned_ss(C), 1.0 / fs_hz, method), f)
+
+
+@dataclass(frozen=True)
+class FrfLoop:
+    """A loop L = P·C·z^-d on the measured frequencies (see :func:`frf_loop`).
+
+    Attributes
+    ----------
+    f_hz : numpy.ndarray
+        Frequencies [Hz].
+    plant, controller, delay : numpy.ndarray
+        P(f) [m/V], C(f) as implemented [V/m], and the delay factor e^{-j2πf·d/f_s} [-].
+    coherence, variance : numpy.ndarray or None
+        Of the plant estimate.
+    fs_hz : float or None
+        Loop rate [Hz] (None: continuous controller).
+    delay_samples : float
+        Implementation delay [samples].
+    averages : int or None
+        Averages behind the coherence.
+    """
+
+    f_hz: np.ndarray
+    plant: np.ndarray
+    controller: np.ndarray
+    delay: np.ndarray
+    coherence: np.ndarray | None = None
+    variance: np.ndarray | None = None
+    fs_hz: float | None = None
+    delay_samples: float = 0.0
+    averages: int | None = None
+
+    @property
+    def L(self) -> np.ndarray:
+        """Open loop P·C·z^-d [-]."""
+        return self.plant * self.controller * self.delay
+
+    @property
+    def S(self) -> np.ndarray:
+        """Sensitivity 1/(1+L)."""
+        return 1.0 / (1.0 + self.L)
+
+    @property
+    def T(self) -> np.ndarray:
+        """Complementary sensitivity L/(1+L)."""
+        return self.L / (1.0 + self.L)
+
+    def frd(self) -> control.FrequencyResponseData:
+        """L as python-control frequency response data (omega in rad/s, spline-interpolated)."""
+        return control.FrequencyResponseData(self.L, 2 * np.pi * self.f_hz, smooth=True)
+
+
+def frf_loop(plant, C, fs_hz: float | None = None, delay_samples: float = 0.0, method: str = "tustin",
+             averages: int | None = None) -> FrfLoop:
+    """Close a controller model around a measured plant FRF.
+
+    Parameters
+    ----------
+    plant : FrfData or nanopos.identify.frf.FRF
+        Measured plant response [m/V] (sampled: DAC command to sensor sample).
+    C : control.LTI
+        Controller [V/m]: continuous (discretised at the loop rate by ``method``) or discrete.
+    fs_hz : float, optional
+        Loop rate [Hz]; default the FRF's own sample rate; None for both: continuous C.
+    delay_samples : float
+        Implementation delay [samples] (needs a loop rate).
+    method : str
+        Discretisation of a continuous C (default "tustin", as the twin runs it).
+    averages : int, optional
+        Averages behind the coherence (default the FRF file's).
+
+    Returns
+    -------
+    FrfLoop
+    """
+    data = plant if isinstance(plant, FrfData) else FrfData(plant)
+    frf = data.frf
+    _check_frf(frf)
+    fs = data.fs_hz if fs_hz is None else float(fs_hz)
+    if fs is not None and not (np.isfinite(fs) and fs > 0):
+        raise NanoposError(f"loop rate must be a positive number of Hz, got {fs!r}")
+    if not (np.isfinite(delay_samples) and delay_samples >= 0):
+        raise NanoposError(f"delay must be >= 0 samples, got {delay_samples!r}")
+    if delay_samples and fs is None:
+        raise NanoposError("a delay in samples needs the loop rate (fs)")
+    f = np.asarray(frf.f_hz, float)
+    Cf = controller_response(C, f, fs, method)
+    d = np.exp(-2j * np.pi * f * delay_samples / fs) if delay_samples else np.ones_like(f, dtype=complex)
+    return FrfLoop(f, np.asarray(frf.response, complex), Cf, d, frf.coherence, frf.variance, fs,
+                   float(delay_samples), data.averages if averages is None else averages)
+
+
+# --------------------------------------------------------------------------- margins and checks
+def frf_margins(loop: FrfLoop) -> an.LoopMargins:
+    """Margins of the loop on its data (:func:`nanopos.control.analysis.loop_margins` of its FRD).
+
+    Only crossings inside the measured band are found; ``closed_loop_stable`` is None
+    (see :func:`nyquist_crossings` for a stability check from the data).
+    """
+    return an.loop_margins(loop.frd())
+
+
+def frf_disk_margin(loop: FrfLoop, skew: float = 0.0) -> dict[str, float]:
+    """Disk margin of the loop over its measured frequencies (:func:`~nanopos.control.analysis.disk_margin`)."""
+    return an.disk_margin(loop.frd(), f_hz=loop.f_hz, skew=skew)
+
+
+def nyquist_crossings(loop: FrfLoop) -> tuple[int, np.ndarray]:
+    """Signed crossings of the real axis left of -1 by L over the measured band.
+
+    A crossing with Im L going from negative to positive as f increases counts +1 (it
+    encircles -1 clockwise, with its mirror image), the other way -1.  For a loop without
+    open-loop poles in the right half plane (outside the unit circle) and at most one
+    integrator, the closed loop has 2·net unstable poles, provided the data reach from
+    where |L| >> 1 to beyond the last gain crossover.
+
+    Returns
+    -------
+    (int, numpy.ndarray)
+        Net count, and the frequencies [Hz] of the crossings.
+    """
+    L = loop.L
+    im = np.imag(L)
+    idx = np.where(np.sign(im[:-1]) * np.sign(im[1:]) < 0)[0]
+    net, where = 0, []
+    for i in idx:
+        t = im[i] / (im[i] - im[i + 1])
+        re = np.real(L[i]) + t * (np.real(L[i + 1]) - np.real(L[i]))
+        if re < -1:
+            net += 1 if im[i] < 0 else -1
+            where.append(float(np.exp(np.log(loop.f_hz[i]) + t * np.log(loop.f_hz[i + 1] / loop.f_hz[i]))))
+    return net, np.array(where)
+
+
+def nyquist_stable(loop: FrfLoop) -> bool | None:
+    """Closed-loop stability judged from the data by :func:`nyquist_crossings` (None if undecidable).
+
+    Undecidable when |L| is still above 1 at the highest measured frequency or below 1 at
+    the lowest (a crossover may lie outside the data).
+    """
+    mag = np.abs(loop.L)
+    if mag[-1] >= 1 or mag[0] <= 1:
+        return None
+    return nyquist_crossings(loop)[0] == 0
+
+
+def frf_waterbed(loop: FrfLoop, f1_hz: float, fc_hz: float, k: float) -> an.WaterbedCheck:
+    """Waterbed bound of Eq. (3.6)-(3.8) on the data (:func:`~nanopos.control.analysis.waterbed_check`)."""
+    f = loop.f_hz
+    if not (f[0] <= f1_hz < fc_hz < f[-1]):
+        raise NanoposError(f"waterbed check needs {f[0]:g} Hz <= f1 < fc < {f[-1]:g} Hz (the data band), "
+                           f"got f1 = {f1_hz:g} Hz, fc = {fc_hz:g} Hz")
+    return an.waterbed_check(loop.frd(), f1_hz, fc_hz, k, f_hz=f)
+
+
+def _first_crossing(f: np.ndarray, v: np.ndarray, level: float, up: bool) -> float:
+    """First frequency where ``v`` crosses ``level`` (from below if ``up``), log-f interpolated; nan if none."""
+    d = v - level
+    idx = np.where((d[:-1] < 0) & (d[1:] >= 0))[0] if up else np.where((d[:-1] > 0) & (d[1:] <= 0))[0]
+    if not idx.size:
+        return float("nan")
+    i = int(idx[0])
+    t = d[i] / (d[i] - d[i + 1])
+    return float(np.exp(np.log(f[i]) + t * np.log(f[i + 1] / f[i])))
+
+
+def frf_bandwidths(loop: FrfLoop, drop_db: float = -3.0) -> dict[str, float]:
+    """Closed-loop and sensitivity bandwidths [Hz] on the data (nan where not in the band).
+
+    ``closed_loop_bandwidth_hz``: first frequency where |T| falls ``drop_db`` below its
+    value at the lowest measured frequency; ``sensitivity_bandwidth_hz``: first frequency
+    where |S| crosses ``drop_db`` from below (§3.3).
+    """
+    f = loop.f_hz
+    T, S = 20 * np.log10(np.abs(loop.T)), 20 * np.log10(np.abs(loop.S))
+    return {"closed_loop_bandwidth_hz": _first_crossing(f, T, T[0] + drop_db, up=False),
+            "sensitivity_bandwidth_hz": _first_crossing(f, S, drop_db, up=True)}
+
+
+# --------------------------------------------------------------------------- confidence
+def relative_uncertainty(loop: FrfLoop) -> np.ndarray | None:
+    """Relative standard deviation σ/|P| of the plant estimate per frequency, None if unknown.
+
+    From the variance of the estimate where given, else from the coherence with n
+    averages (``loop.averages``, 1 if unknown, which overstates the error):
+    σ²/|P|² = (1 - γ²)/(n·γ²).
+    """
+    if loop.variance is not None:
+        return np.sqrt(np.asarray(loop.variance, float)) / np.abs(loop.plant)
+    if loop.coherence is None:
+        return None
+    g = np.clip(np.asarray(loop.coherence, float), 1e-12, 1.0)
+    return np.sqrt((1.0 - g) / ((loop.averages or 1) * g))
+
+
+@dataclass(frozen=True)
+class FrfConfidence:
+    """What the plant's measurement error means for the loop, at probability ``level``.
+
+    Attributes
+    ----------
+    level : float
+        Probability that the true L lies in each disk.
+    radius : numpy.ndarray
+        Disk radius around each L(f) [-] (``k·σ/|P|·|L|`` with k = sqrt(-ln(1 - level))).
+    phase_margin_deg, gain_margin_db : tuple of float
+        (low, high) intervals of the nominal margins from the relative radius at their
+        crossovers (phase ±asin(r), gain ∓20·log10(1 ± r)); (nan, nan) where undefined.
+    robust_distance : float
+        min over f of |1 + L| - radius: > 0 means no L within the disks reaches -1.
+    min_coherence_near_crossover : float
+        Lowest coherence within ±20 % of the gain crossover (nan without coherence).
+    """
+
+    level: float
+    radius: np.ndarray
+    phase_margin_deg: tuple[float, float]
+    gain_margin_db: tuple[float, float]
+    robust_distance: float
+    min_coherence_near_crossover: float = float("nan")
+    notes: tuple[str, ...] = field(default=())
+
+
+def _interp_log(f: np.ndarray, v: np.ndarray, x: float) -> float:
+    return float(np.interp(np.log(x), np.log(f), v)) if np.isfinite(x) and f[0] <= x <= f[-1] else float("nan")
+
+
+def frf_confidence(loop: FrfLoop, margins: an.LoopMargins | None = None,
+                   level: float = DEFAULT_CONFIDENCE) -> FrfConfidence | None:
+    """Coherence/variance-weighted confidence of the loop's margins (None without either).
+
+    Parameters
+    ----------
+    loop : FrfLoop
+    margins : LoopMargins, optional
+        Of the loop (computed if not given).
+    level : float
+        Probability in (0, 1) for the disks.
+
+    Returns
+    -------
+    FrfConfidence or None
+    """
+    if not 0 < level < 1:
+        raise NanoposError(f"confidence level must be in (0, 1), got {level!r}")
+    rel = relative_uncertainty(loop)
+    if rel is None:
+        return None
+    m = margins or frf_margins(loop)
+    r = rel * np.sqrt(-np.log(1 - level))
+    radius = r * np.abs(loop.L)
+    f = loop.f_hz
+    rc, rp = _interp_log(f, r, m.gain_crossover_hz), _interp_log(f, r, m.phase_crossover_hz)
+    pm = (m.phase_margin_deg - np.degrees(np.arcsin(min(rc, 1.0))),
+          m.phase_margin_deg + np.degrees(np.arcsin(min(rc, 1.0)))) if np.isfinite(rc) else (np.nan, np.nan)
+    gm = (m.gain_margin_db + 20 * np.log10(max(1 - rp, 1e-12)) if np.isfinite(rp) else np.nan,
+          m.gain_margin_db + 20 * np.log10(1 + rp) if np.isfinite(rp) else np.nan)
+    coh = float("nan")
+    notes = []
+    if loop.coherence is not None and np.isfinite(m.gain_crossover_hz):
+        near = (f >= 0.8 * m.gain_crossover_hz) & (f <= 1.2 * m.gain_crossover_hz)
+        if near.any():
+            coh = float(np.min(loop.coherence[near]))
+            if coh < 0.8:
+                notes.append(f"coherence drops to {coh:.2f} near the gain crossover: the margins there are uncertain")
+    if loop.variance is None and loop.averages is None:
+        notes.append("number of averages unknown: the coherence is read as one average (conservative)")
+    dist = float(np.min(np.abs(1 + loop.L) - radius))
+    return FrfConfidence(level, radius, tuple(float(x) for x in pm), tuple(float(x) for x in gm), dist, coh,
+                         tuple(notes))
+
+
+# --------------------------------------------------------------------------- summary
+def band_notes(loop: FrfLoop, m: an.LoopMargins) -> list[str]:
+    """Warnings about what the measured band cannot show."""
+    notes = []
+    mag = np.abs(loop.L)
+    if mag[-1] >= 1:
+        notes.append(f"|L| = {20 * np.log10(mag[-1]):.1f} dB at the highest measured frequency "
+                     f"{loop.f_hz[-1]:g} Hz: a gain crossover may lie above the data")
+    if not np.isfinite(m.gain_margin_db):
+        notes.append(f"no phase crossover in {loop.f_hz[0]:g}-{loop.f_hz[-1]:g} Hz: the gain margin is "
+                     "unknown outside the data")
+    if loop.fs_hz is None:
+        notes.append("no loop rate: the controller was evaluated in continuous time (no discretisation)")
+    return notes
+
+
+def analyze_frf(loop: FrfLoop, level: float = DEFAULT_CONFIDENCE) -> dict:
+    """Margins, peaks, bandwidths, stability and confidence of a loop on FRF data (units in keys).
+
+    Returns
+    -------
+    dict
+        JSON-ready summary (see :func:`nanopos.control.shaping.loop_summary` for the keys).
+    """
+    from nanopos.control.shaping import margins_dict
+
+    m = frf_margins(loop)
+    S, T = np.abs(loop.S), np.abs(loop.T)
+    out = margins_dict(m)
+    out.update({"s_peak_db": float(20 * np.log10(S.max())), "s_peak_hz": float(loop.f_hz[np.argmax(S)]),
+                "t_peak_db": float(20 * np.log10(T.max())), "t_peak_hz": float(loop.f_hz[np.argmax(T)])})
+    out.update(frf_bandwidths(loop))
+    dm = frf_disk_margin(loop)
+    out.update({"disk_margin_alpha": dm["alpha"], "disk_gain_margin_db": dm["gain_margin_db"],
+                "disk_phase_margin_deg": dm["phase_margin_deg"]})
+    net, _ = nyquist_crossings(loop)
+    out.update({"closed_loop_stable": nyquist_stable(loop), "stability_from": "Nyquist crossings of the data "
+                "(open-loop stable plant assumed)", "nyquist_net_crossings": net,
+                "f_band_hz": [float(loop.f_hz[0]), float(loop.f_hz[-1])], "loop_rate_hz": loop.fs_hz,
+                "delay_samples": loop.delay_samples})
+    conf = frf_confidence(loop, m, level)
+    notes = band_notes(loop, m)
+    if conf is not None:
+        out["confidence"] = {"level": conf.level, "phase_margin_deg": list(conf.phase_margin_deg),
+                             "gain_margin_db": list(conf.gain_margin_db), "robust_distance": conf.robust_distance,
+                             "min_coherence_near_crossover": conf.min_coherence_near_crossover}
+        notes += list(conf.notes)
+    out["notes"] = notes
+    return out
