@@ -24,6 +24,13 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
+# fuzz and fault suite (tests/fuzz, docs/fuzz.md): FUZZ_EXAMPLES generated cases (CI runs a fixed subset
+# as part of `make test`); NANOPOS_FUZZ_SEED=N repeats a run, NANOPOS_FUZZ_REPORT=FILE writes the defects
+FUZZ_EXAMPLES ?= 2000
+.PHONY: fuzz
+fuzz: $(STAMP)
+	NANOPOS_FUZZ_EXAMPLES=$(FUZZ_EXAMPLES) $(BIN)/python -m pytest -q -p no:cacheprovider tests/fuzz
+
 bench: $(STAMP)
 	for b in benchmarks/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
 

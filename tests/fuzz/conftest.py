@@ -20,6 +20,8 @@ def pytest_configure(config):
     config.addinivalue_line(
         "markers", "fuzz: CLI fuzz/fault cases (tests/fuzz); a fixed subset by default, "
                    "NANOPOS_FUZZ_EXAMPLES=N (make fuzz) for a long run")
+    # seed files drawn by hypothesis make long reprs; they are never printed (cases are not shrunk)
+    config.addinivalue_line("filterwarnings", "ignore:Generating overly large repr:hypothesis.errors.HypothesisWarning")
 
 
 def pytest_collection_modifyitems(config, items):
@@ -70,6 +72,8 @@ def seeds(runner) -> dict[str, bytes]:
     s["iter_mat73"] = St.mat_bytes({"t": it["t"], "e": it["e"], "u": it["u"]}, v73=True)
     s["ilc_log"] = _produce(runner, ["ilc", "run", "--backend", "linear", "--iterations", "2", "--frequency-hz", "100",
                                      "--amplitude-mm", "0.1", "--log", "run.h5"], ["run.h5"])["run.h5"]
+    s["ilc_log_twin"] = _produce(runner, ["ilc", "run", "--iterations", "2", "--frequency-hz", "50",
+                                          "--amplitude-mm", "0.1", "--log", "twin.h5"], ["twin.h5"])["twin.h5"]
     return s
 
 

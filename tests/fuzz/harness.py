@@ -88,14 +88,19 @@ class Case:
 
     @property
     def verb(self) -> str:
-        words = []
-        for a in self.argv:
-            if a.startswith("-") or len(words) == 2:
-                break
-            words.append(a)
-        if words and words[0] == "simulate" and "--system" in self.argv:
-            return "simulate --system"
-        return " ".join(words[:2]) if words[:1] != ["init"] else "init"
+        """The verb for grouping: ``design mma``, ``simulate xy``, ``simulate --system``, ``identify --data`` ..."""
+        a = self.argv
+        if not a:
+            return ""
+        if a[0] == "simulate":
+            if "--system" in a:
+                return "simulate --system"
+            return next((f"simulate {w}" for w in a if w in ("single-axis", "xy")), "simulate")
+        if a[0] == "identify" and (len(a) < 2 or a[1] not in ("excite", "show")):
+            return "identify --data" if "--data" in a else "identify --on-twin" if "--on-twin" in a else "identify"
+        if a[0] in ("init", "reproduce") or len(a) < 2:
+            return a[0]
+        return f"{a[0]} {a[1]}"
 
     def command(self) -> str:
         return "nanopos " + " ".join(shlex.quote(a) for a in self.argv)
@@ -125,7 +130,7 @@ class Outcome:
     err: str
     seconds: float
     test: str = ""
-    confirmed: bool | None = None       # DEFECT re-run in a fresh worker: same kind again?
+    confirmed: bool | None = None       # DEFECT re-run in a fresh worker: a DEFECT again?
     collected: dict = dataclasses.field(default_factory=dict, repr=False)   # execute(collect=...)
     folder: str | None = None           # where the case ran (kept for a DEFECT with keep_defects)
 
@@ -353,7 +358,10 @@ class Runner:
             b2 = snapshot(d2)
             raw2 = self._exchange(d2, case.argv, case.fsize)
             k2, r2 = classify(case, raw2, b2, snapshot(d2), d2)
-            o.confirmed = k2 == DEFECT and bool(r2) and r2[0][0] == o.defect_kind
+            o.confirmed = k2 == DEFECT
+            for r in r2:     # what the fresh worker saw in addition (a crash where the warm one raised)
+                if r not in o.reasons:
+                    o.reasons.append((r[0], f"in a fresh worker: {r[1]}"))
             _rmtree(d2)
         for name in collect:
             p = d / name
@@ -599,6 +607,8 @@ def classify(case: Case, raw: dict, before: dict, after: dict, d: Path) -> tuple
                 break
     elif failed:
         lines = [ln for ln in err.splitlines() if ln.strip()]
+        if any(r[0] == "internal-error" for r in reasons):   # already the finding; its line is the message
+            lines = [ln for ln in lines if not ln.startswith("nanopos: internal error")] or ["nanopos: error: -"]
         terminal = [ln for ln in lines if ln.startswith(_TERMINAL_PREFIXES)]
         others = [ln for ln in lines if not ln.startswith(_TERMINAL_PREFIXES + _INFO_PREFIXES)]
         if rc in (130,) or any(ln.startswith(("nanopos: aborted", "nanopos: interrupted")) for ln in lines):

@@ -28,16 +28,17 @@ LOG = os.environ.get("NANOPOS_FUZZ_LOG") or None
 
 #: test name -> (examples in the CI subset, weight in a long run)
 BUDGET = {
-    "design mma": (8, 3), "design proportions": (8, 2), "design tradeoff": (10, 2), "design wire": (10, 2),
-    "design bearing": (10, 2), "design thermal": (8, 2),
-    "flexure modes": (8, 2), "flexure zeros": (8, 2), "flexure bode": (8, 2), "flexure nmp-check": (8, 2),
-    "flexure montecarlo": (8, 3),
-    "identify --data": (10, 4), "identify --on-twin": (8, 3), "identify excite": (10, 3), "identify show": (10, 3),
-    "simulate single-axis": (10, 4), "simulate xy": (8, 3), "simulate --system": (8, 3),
-    "ilc analyze": (10, 3), "ilc run": (10, 4), "ilc update": (10, 4), "ilc config": (8, 2), "init": (6, 1),
+    "design mma": (12, 3), "design proportions": (12, 2), "design tradeoff": (14, 2), "design wire": (14, 2),
+    "design bearing": (14, 2), "design thermal": (12, 2),
+    "flexure modes": (12, 2), "flexure zeros": (12, 2), "flexure bode": (12, 2), "flexure nmp-check": (12, 2),
+    "flexure montecarlo": (12, 3),
+    "identify --data": (16, 4), "identify --on-twin": (12, 3), "identify excite": (14, 3), "identify show": (12, 3),
+    "simulate single-axis": (16, 4), "simulate xy": (12, 3), "simulate --system": (12, 3),
+    "ilc analyze": (14, 3), "ilc run": (16, 4), "ilc update": (14, 4), "ilc config": (10, 2), "init": (8, 1),
     # file readers
-    "file system": (12, 5), "file mechanism": (10, 4), "file model": (10, 4), "file ilc-config": (10, 4),
-    "file recording": (12, 5), "file iteration": (12, 5), "file outputs": (10, 3),
+    "file system": (20, 5), "file mechanism": (16, 4), "file model": (16, 4), "file ilc-config": (14, 4),
+    "file recording": (20, 5), "file iteration": (20, 5), "file outputs": (16, 3),
+    "file ilc-log resume": (16, 5),
 }
 _WEIGHT = sum(w for _, w in BUDGET.values())
 

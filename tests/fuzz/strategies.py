@@ -489,12 +489,23 @@ def _ascii(data: bytes, rng: np.random.Generator, n: int) -> bytes:
     return bytes(b)
 
 
+def _zero(data: bytes, rng: np.random.Generator) -> bytes:
+    """A run of zero bytes (a stale or never-written block)."""
+    if not data:
+        return data
+    i = int(rng.integers(len(data)))
+    n = int(rng.integers(1, 4097))
+    return data[:i] + bytes(min(n, len(data) - i)) + data[i + n:]
+
+
 #: byte-level mutations (name -> function); value swaps listed thrice and ASCII edits twice in
 #: :data:`MUTATION_DRAWS`: they keep the file parseable more often and reach the schema checks
 MUTATIONS: dict[str, Callable[[bytes, np.random.Generator], bytes]] = {
     "truncated": lambda d, r: d[: int(r.integers(0, max(1, len(d))))],
     "bytes flipped": lambda d, r: _flip(d, r, int(r.integers(1, 8))),
     "ascii edited": lambda d, r: _ascii(d, r, int(r.integers(1, 6))),
+    "zeroed": lambda d, r: _zero(d, r),
+    "tail zeroed": lambda d, r: d[: len(d) - len(d) // 8] + bytes(len(d) // 8),
     "value swapped": _swap_value,
     "line duplicated": _dup_line,
     "line dropped": _drop_line,
@@ -504,7 +515,8 @@ MUTATIONS: dict[str, Callable[[bytes, np.random.Generator], bytes]] = {
 
 MUTATION_DRAWS = ("value swapped",) * 3 + ("ascii edited",) * 2 + (
     "truncated", "bytes flipped", "line duplicated", "line dropped", "spliced")
-BINARY_MUTATION_DRAWS = ("bytes flipped", "bytes flipped", "truncated", "spliced", "ascii edited")
+BINARY_MUTATION_DRAWS = ("bytes flipped", "bytes flipped", "truncated", "spliced", "ascii edited", "zeroed",
+                         "tail zeroed")
 
 
 def nested_toml(depth: int, style: str) -> bytes:

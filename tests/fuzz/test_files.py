@@ -111,6 +111,30 @@ def test_iteration_files(runner, seeds):
     fuzz(runner, _iteration_case(seeds), "file iteration")
 
 
+RESUME = ("ilc", "run", "--backend", "linear", "--iterations", "3", "--frequency-hz", "100", "--amplitude-mm", "0.1",
+          "--log", "run.h5", "--resume")
+RESUME_VARIANTS = ((), ("--json",), ("--law", "three-buffer"), ("--amplitude-mm", "0.2"), ("--seed", "4"),
+                   ("--iterations", "2"), ("--iterations", "1"), ("--backend", "other"), ("--q-cutoff-hz", "300"),
+                   ("--force",), ("--plot", "run.h5"))
+
+
+@st.composite
+def _resume_case(draw, seeds) -> Case:
+    """A damaged ILC log (torn tail, zeroed block, flipped bytes, splice, ...) resumed, maybe with other options."""
+    which = draw(st.sampled_from(("ilc_log", "ilc_log", "ilc_log_twin")))
+    data, note = draw(S.mutated(seeds[which], "run.h5", text=False))
+    extra = draw(st.sampled_from(RESUME_VARIANTS))
+    argv = RESUME + extra
+    if which == "ilc_log_twin":   # the twin log was run on the twin at 50 Hz
+        argv = tuple({"100": "50", "linear": "twin"}.get(a, a) for a in argv)
+    argv = tuple(("linear" if which == "ilc_log_twin" else "twin") if a == "other" else a for a in argv)
+    return Case(argv, (("run.h5", data),), note + (" (twin log)" if which == "ilc_log_twin" else ""))
+
+
+def test_ilc_log_resume(runner, seeds):
+    fuzz(runner, _resume_case(seeds), "file ilc-log resume")
+
+
 WRITERS = (
     ("init", "single-axis", "--out", "{f}.toml"),
     ("ilc", "config", "--template", "--out", "{f}.toml"),

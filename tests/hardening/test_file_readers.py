@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -38,10 +40,12 @@ def _fifo(path):
 
 
 # ------------------------------------------------------------------ FIFO / device / folder
-@pytest.mark.timeout(30)
 @pytest.mark.parametrize("what", ["ilc-log", "ilc-config", "identify-data", "model"])
-def test_fifo_is_refused_at_once(tmp_path, config, cli, what):
-    """A FIFO where a file is expected used to block forever (`ilc update --log`, `identify --data`)."""
+def test_fifo_is_refused_at_once(tmp_path, config, what):
+    """A FIFO where a file is expected used to block forever (`ilc update --log`, `identify --data`).
+
+    Run as a subprocess with a time limit, so that a regression fails instead of hanging the suite.
+    """
     if what == "ilc-log":
         args = ["ilc", "update", "--log", _fifo(tmp_path / "x.csv"), "--config", config, "--out", tmp_path / "u.csv"]
     elif what == "ilc-config":
@@ -51,17 +55,21 @@ def test_fifo_is_refused_at_once(tmp_path, config, cli, what):
         args = ["identify", "--data", _fifo(tmp_path / "x.csv"), "--orders", "2/5"]
     else:
         args = ["identify", "show", _fifo(tmp_path / "m.toml")]
-    code, _, err = cli(*args)
-    assert one_line_error(code, err) and "FIFO" in err, err
+    try:
+        r = subprocess.run([sys.executable, "-m", "nanopos.cli.main", *map(str, args)], capture_output=True,
+                           text=True, timeout=60)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"{what}: still blocked on the FIFO after 60 s")
+    assert one_line_error(r.returncode, r.stderr) and "FIFO" in r.stderr, r.stderr
 
 
 @pytest.mark.timeout(30)
 def test_device_and_folder_are_refused(tmp_path, config):
-    (tmp_path / "zero.csv").symlink_to("/dev/zero")
+    (tmp_path / "null.csv").symlink_to("/dev/null")      # /dev/null, not /dev/zero: a regression must not eat memory
     with pytest.raises(NanoposError, match="device"):
-        IO.read_recorded_iteration(tmp_path / "zero.csv", IO.load_config(config))
+        IO.read_recorded_iteration(tmp_path / "null.csv", IO.load_config(config))
     with pytest.raises(NanoposError, match="device"):
-        read_recording(tmp_path / "zero.csv")
+        read_recording(tmp_path / "null.csv")
     (tmp_path / "dir.mat").mkdir()
     with pytest.raises(NanoposError, match="folder"):
         IO.read_recorded_iteration(tmp_path / "dir.mat", IO.load_config(config))

@@ -9,6 +9,7 @@ import subprocess
 import sys
 import textwrap
 import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -29,6 +30,7 @@ def _slow_writer(path: str, i: int, barrier, overwrite: bool) -> str:
                 for _ in range(200):
                     fh.write(f"writer {i}\n")
                     fh.flush()
+            time.sleep(0.3)                      # every writer is inside its block at the same time
         return f"ok {i}"
     except NanoposError as exc:
         return f"refused {exc}"

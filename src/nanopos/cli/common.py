@@ -59,12 +59,17 @@ SYSTEM_HELP = "System description TOML (from `nanopos init`) or a bundled name: 
 SET_HELP = "What-if: KEY=VALUE in SI units, e.g. axis.x.flexure.stiffness=4e3 (repeatable)."
 
 
-def load_cli_system(system: str | None, sets: list[str] | None, default: str):
-    """The system named on the command line (``--system``) with ``--set`` overrides applied."""
-    from nanopos.system import load_system
+CONTROLLER_HELP = "Controller file (from `nanopos control shape`) replacing the system's feedback controller."
+
+
+def load_cli_system(system: str | None, sets: list[str] | None, default: str, controller=None):
+    """The system named on the command line (``--system``) with ``--set`` overrides applied and,
+    with ``--controller FILE``, its feedback controller (every axis) replaced."""
+    from nanopos.system import load_controller_file, load_system, with_controller
 
     overrides = parse_assignments(sets, "KEY=VALUE (e.g. axis.x.flexure.stiffness=4e3)")
-    return load_system(system if system else default, overrides)
+    s = load_system(system if system else default, overrides)
+    return s if controller is None else with_controller(s, load_controller_file(controller))
 
 
 def is_bundled(system: str | None) -> bool:

@@ -120,6 +120,19 @@ def _print_summary(summ: dict, header: str) -> None:
     con.print(q)
 
 
+def _check_frf_out(frf_out: Path | None, others, force: bool) -> None:
+    """Refuse an unusable --frf-out before the (possibly long) identification."""
+    if frf_out is None:
+        return
+    from nanopos.fileio import check_writable
+
+    if frf_out.suffix.lower() != ".csv":
+        raise NanoposError(f"--frf-out must end in .csv, got '{frf_out.name}'")
+    check_writable(frf_out, force)
+    if any(o is not None and o.resolve() == frf_out.resolve() for o in others):
+        raise NanoposError("--frf-out names the same file as --out or --plot")
+
+
 def _check_outputs(out: Path | None, plot: Path | None, force: bool) -> None:
     for p, what in ((out, "--out"), (plot, "--plot")):
         if p is None:
@@ -242,6 +255,9 @@ def identify(
     name: str = typer.Option("fit", "--name", help="Name of the transfer function in the model TOML."),
     out: Path = typer.Option(None, "--out", metavar="FILE.toml", help="Write the fitted model (nanopos TOML)."),
     plot: Path = typer.Option(None, "--plot", metavar="FILE.png", help="Write a Bode plot of data and fit."),
+    frf_out: Path = typer.Option(None, "--frf-out", metavar="FILE.csv",
+                                 help="Also write the measured FRF (f_hz, re, im[, coherence]) for "
+                                      "`nanopos control shape|analyze --frf`."),
     force: bool = typer.Option(False, "--force", help="Overwrite existing --out/--plot files."),
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
 ) -> None:
@@ -258,6 +274,7 @@ def identify(
     orders_t = parse_orders(orders)
     delay = parse_delay(delay_us)
     _check_outputs(out, plot, force)
+    _check_frf_out(frf_out, (out, plot), force)
     _check_numbers(f_min, f_max, per_decade, nperseg, period_samples, skip_periods, fs, output_scale,
                    bound_um, u_max, seed, nmp_pair)
 
@@ -368,6 +385,11 @@ def identify(
         say("writing results", 0.95)
     summ = _summary(fit, report)
     written = []
+    if frf_out is not None:
+        from nanopos.control.frf_loop import write_frf_csv
+
+        fs_meas = extra.get("fs_hz") or (rate if on_twin is not None else None)
+        written.append(str(write_frf_csv(frf_out, frf, fs_hz=fs_meas, overwrite=force)))
     if out is not None:
         from nanopos.identify.io import write_model_toml
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import typer
 
-from nanopos.cli.common import SET_HELP, SYSTEM_HELP, emit_json, is_bundled, load_cli_system
+from nanopos.cli.common import CONTROLLER_HELP, SET_HELP, SYSTEM_HELP, emit_json, is_bundled, load_cli_system
 from nanopos.errors import NanoposError, require
 
 app = typer.Typer(no_args_is_help=True, help=__doc__,
@@ -16,9 +16,10 @@ app = typer.Typer(no_args_is_help=True, help=__doc__,
 LEARNING = ("phase-lead", "zpetc", "zmetc", "nmp-ignore", "shaped")
 
 
-def _system(system: str | None, sets: list[str] | None):
-    """The system of ``--system`` (bundled name or file; default single-axis) with ``--set`` what-ifs."""
-    return load_cli_system(system, sets, "single-axis")
+def _system(system: str | None, sets: list[str] | None, controller: Path | None = None):
+    """The system of ``--system`` (bundled name or file; default single-axis) with ``--set`` what-ifs
+    and ``--controller`` replacing its feedback controller."""
+    return load_cli_system(system, sets, "single-axis", controller)
 
 
 def _loop(sysd, k: float):
@@ -76,6 +77,7 @@ def _save_plot(fig, plot: Path) -> None:
 def analyze(
     system: str = typer.Option("single-axis", help=SYSTEM_HELP + " single-axis: Eqs. 3.1-3.2; xy: Eqs. 5.2-5.3 (one axis)."),
     sets: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE", help=SET_HELP),
+    controller: Path = typer.Option(None, "--controller", metavar="FILE", help=CONTROLLER_HELP),
     learning: str = typer.Option("phase-lead", help="Learning filter: phase-lead (λz^γ), zpetc, zmetc, nmp-ignore, shaped."),
     gain: float = typer.Option(0.5, help="Learning gain λ [-]."),
     lead: int = typer.Option(6, help="Phase lead γ \\[samples at the loop rate] (phase-lead, shaped)."),
@@ -94,7 +96,7 @@ def analyze(
     from nanopos.control.ilc import analysis as A
 
     _check_plot(plot, force)
-    sysd = _system(system, sets)
+    sysd = _system(system, sets, controller)
     T = _loop(sysd, loop_gain_factor)
     L, Q = _filters(sysd, learning, gain, lead, q_order, q_cutoff_hz, loop_gain_factor)
     c = A.convergence_criterion(T, L, Q)
@@ -149,6 +151,7 @@ def _run_identity(sysd, ref, options: dict) -> dict:
 def run(
     system: str = typer.Option("single-axis", help=SYSTEM_HELP),
     sets: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE", help=SET_HELP),
+    controller: Path = typer.Option(None, "--controller", metavar="FILE", help=CONTROLLER_HELP),
     backend: str = typer.Option("twin", help="twin (nanopos.sim, nonlinear + noise) or linear (sampled P, C, F)."),
     waveform: str = typer.Option("sine", help="sine, triangle (band-limited, §3.5.2; single_axis) or circle (xy)."),
     amplitude_mm: float = typer.Option(4.0, help="Sine/triangle amplitude \\[mm] (xy sine: Y axis)."),
@@ -194,7 +197,7 @@ def run(
     require(not (resume and log is None), "--resume needs --log")
     from nanopos.sim.twin import check_samples
 
-    sysd = _system(system, sets)
+    sysd = _system(system, sets, controller)
     fs = sysd.rate_hz
     check_samples(fs / frequency_hz, f"one period at {frequency_hz:g} Hz", fs)
     _check_plot(plot, force)
@@ -232,7 +235,7 @@ def run(
                    else U.PerAxisIlc([base, base]))
     else:
         ilc_law = base
-    if is_bundled(system) and not sets:
+    if is_bundled(system) and not sets and controller is None:
         rig = make_rig(sysd.name, backend, seed, loop_gain_factor, on_limit="raise")
     else:
         from nanopos.sim.ilc_experiments import system_rig

@@ -33,6 +33,7 @@ _GROUPS = {
     "identify": "System identification: excitation, FRF estimation, transfer-function fitting.",
     "simulate": "Run experiments on the digital twin (single-axis, xy, or --system FILE).",
     "ilc": "Iterative learning control: analysis, runs, offline updates for real rigs, config templates.",
+    "control": "Controller design and loop analysis on measured FRFs.",
 }
 
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import typer
 
-from nanopos.cli.common import SET_HELP, SYSTEM_HELP, emit_json, is_bundled, load_cli_system
+from nanopos.cli.common import CONTROLLER_HELP, SET_HELP, SYSTEM_HELP, emit_json, is_bundled, load_cli_system
 from nanopos.errors import NanoposError
 
 app = typer.Typer(no_args_is_help=True, context_settings={"help_option_names": ["-h", "--help"]},
@@ -21,13 +21,14 @@ app = typer.Typer(no_args_is_help=True, context_settings={"help_option_names": [
 @app.callback()
 def _group(ctx: typer.Context,
            system: str = typer.Option(None, "--system", metavar="FILE|NAME", help=SYSTEM_HELP),
-           sets: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE", help=SET_HELP)) -> None:
+           sets: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE", help=SET_HELP),
+           controller: Path = typer.Option(None, "--controller", metavar="FILE", help=CONTROLLER_HELP)) -> None:
     """Run experiments on the digital twin of a thesis stage or of a system file."""
-    ctx.obj = {"system": system, "sets": sets or []}
+    ctx.obj = {"system": system, "sets": sets or [], "controller": controller}
 
 
 def _opts(ctx: typer.Context) -> dict:
-    return ctx.obj if isinstance(ctx.obj, dict) else {"system": None, "sets": []}
+    return ctx.obj if isinstance(ctx.obj, dict) else {"system": None, "sets": [], "controller": None}
 
 SINGLE = ("hold", "step", "sine", "triangle", "chirp")
 XY = ("hold", "step", "sine", "circle", "chirp")
@@ -206,7 +207,7 @@ def single_axis(
                            "`nanopos simulate --system FILE EXPERIMENT`")
     twin = SingleAxisTwin(seed=seed, fidelity=fidelity, eddy=eddy, mma=mma, noise=not no_noise, feedforward=feedforward,
                           delay=delay, thd=thd, on_limit=on_limit,
-                          system=load_cli_system(None, o["sets"], "single-axis"))
+                          system=load_cli_system(None, o["sets"], "single-axis", o["controller"]))
     result = _run(exp, twin)
     attrs = {"twin": "single-axis", "fidelity": fidelity, "seed": seed, "feedforward": feedforward,
              "eddy": eddy, "mma": mma, "noise": not no_noise, "delay": delay}
@@ -243,7 +244,7 @@ def xy(
         raise NanoposError("`simulate xy` runs the thesis stage; for a system file use "
                            "`nanopos simulate --system FILE EXPERIMENT`")
     twin = XYTwin(seed=seed, fidelity=fidelity, noise=not no_noise, delay=delay, coupling=coupling, on_limit=on_limit,
-                  system=load_cli_system(None, o["sets"], "xy"))
+                  system=load_cli_system(None, o["sets"], "xy", o["controller"]))
     result = _run(exp, twin)
     attrs = {"twin": "xy", "fidelity": fidelity, "seed": seed, "noise": not no_noise, "delay": delay,
              "coupling": twin.plant.info["coupling"]}
@@ -263,7 +264,7 @@ def _system_experiment(ctx: typer.Context, name: str, amplitude: float, frequenc
     o = _opts(ctx)
     if o["system"] is None:
         raise NanoposError(f"`simulate {name}` needs --system FILE before it (or use `simulate single-axis|xy {name}`)")
-    sysd = load_cli_system(o["system"], o["sets"], "single-axis")
+    sysd = load_cli_system(o["system"], o["sets"], "single-axis", o["controller"])
     allowed = XY if sysd.n_axes == 2 else SINGLE
     exp = _experiment(name, allowed, amplitude, frequency, periods, duration, size, steps, diameter, dwell)
     log = None if no_log else (log or Path(f"sim-{sysd.name}-{name}.h5"))
@@ -271,7 +272,8 @@ def _system_experiment(ctx: typer.Context, name: str, amplitude: float, frequenc
     twin = StageTwin(sysd, seed=seed, plant=plant, noise=not no_noise, on_limit=on_limit)
     result = _run(exp, twin)
     attrs = {"twin": "system", "system": sysd.name, "system_file": sysd.path, "plant": plant, "seed": seed,
-             "noise": not no_noise, "overrides": ";".join(o["sets"])}
+             "noise": not no_noise, "overrides": ";".join(o["sets"]),
+             "controller_file": str(o["controller"] or "")}
     _finish(result, sysd.name, attrs, log, force, as_json, plot)
 
 

@@ -172,7 +172,7 @@ def read_frf_csv(path: str | Path, fs_hz: float | None = None) -> FrfData:
     _check_frf(frf, str(p))
     fs = fs_hz if fs_hz is not None else meta.get("fs")
     if fs is not None and not (np.isfinite(fs) and fs > 2 * frf.f_hz[-1] * (1 - 1e-9)):
-        raise NanoposError(f"{p}: sample rate {fs:g} Hz must be finite and at least twice the highest "
+        raise NanoposError(f"{p}: sample rate (fs) {fs:g} Hz must be finite and at least twice the highest "
                            f"frequency {frf.f_hz[-1]:g} Hz")
     avg = meta.get("averages")
     if avg is not None and not (avg >= 1 and float(avg).is_integer()):
@@ -325,8 +325,31 @@ def frf_margins(loop: FrfLoop) -> an.LoopMargins:
 
 
 def frf_disk_margin(loop: FrfLoop, skew: float = 0.0) -> dict[str, float]:
-    """Disk margin of the loop over its measured frequencies (:func:`~nanopos.control.analysis.disk_margin`)."""
-    return an.disk_margin(loop.frd(), f_hz=loop.f_hz, skew=skew)
+    """Disk margin of the loop over its measured frequencies.
+
+    python-control's ``disk_margins`` (SISO) formulas on the data: α = 1/max |S + (σ - 1)/2|,
+    the disk's real-axis gains γ_min, γ_max, DGM = 20·log10 min(1/γ_min, γ_max) and
+    DPM = acos((1 + γ_min·γ_max)/(γ_min + γ_max)), worst case over frequency.  The keys are
+    those of :func:`nanopos.control.analysis.disk_margin`.
+    """
+    if not (np.isfinite(skew) and -1 <= skew <= 1):
+        raise NanoposError(f"disk skew must be in [-1, 1], got {skew!r}")
+    dm = 1.0 / np.abs(loop.S + 0.5 * (skew - 1))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        g_min = (1 - 0.5 * dm * (1 - skew)) / (1 + 0.5 * dm * (1 + skew))
+        g_max = (1 + 0.5 * dm * (1 - skew)) / (1 - 0.5 * dm * (1 + skew))
+        dgm = 20 * np.log10(np.minimum(1 / g_min, g_max))
+        dgm = np.where(np.isnan(dgm), np.inf, dgm)
+        c = (1 + g_min * g_max) / (g_min + g_max)
+        dpm = np.where(np.abs(c) >= 1, np.inf, np.degrees(np.arccos(np.clip(c, -1, 1))))
+        dpm = np.where(np.isinf(g_max), 90.0, dpm)
+    a = float(dm.min())
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lo_g = (1 - 0.5 * a * (1 - skew)) / (1 + 0.5 * a * (1 + skew))
+        hi_g = (1 + 0.5 * a * (1 - skew)) / (1 - 0.5 * a * (1 + skew))
+        rng = (float(20 * np.log10(lo_g)) if lo_g > 0 else float("-inf"),
+               float(20 * np.log10(hi_g)) if hi_g > 0 else float("inf"))
+    return {"alpha": a, "gain_margin_db": float(dgm.min()), "phase_margin_deg": float(dpm.min()), "gain_range_db": rng}
 
 
 def nyquist_crossings(loop: FrfLoop) -> tuple[int, np.ndarray]:
@@ -543,3 +566,99 @@ def analyze_frf(loop: FrfLoop, level: float = DEFAULT_CONFIDENCE) -> dict:
         notes += list(conf.notes)
     out["notes"] = notes
     return out
+
+
+# --------------------------------------------------------------------------- figure
+def loop_figure(f_hz: np.ndarray, L: np.ndarray, title: str = "", margins: an.LoopMargins | None = None,
+                radius: np.ndarray | None = None, plant: np.ndarray | None = None,
+                controller: np.ndarray | None = None):
+    """Bode of L (and P, C), Nyquist around -1 and |S|, |T| of a loop (a matplotlib Figure, no pyplot).
+
+    Parameters
+    ----------
+    f_hz, L : numpy.ndarray
+        Frequencies [Hz] and the loop's response.
+    title : str
+        Figure title.
+    margins : LoopMargins, optional
+        Marks the gain crossover / phase margin and phase crossover / gain margin.
+    radius : numpy.ndarray, optional
+        Confidence radius around each L (drawn as a band on the Nyquist plot).
+    plant, controller : numpy.ndarray, optional
+        P and C at ``f_hz``, drawn on the magnitude plot in dB of their own units.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(11.0, 7.5))
+    gs = fig.add_gridspec(2, 2)
+    am, ap = fig.add_subplot(gs[0, 0]), fig.add_subplot(gs[1, 0])
+    an_, ast = fig.add_subplot(gs[0, 1]), fig.add_subplot(gs[1, 1])
+    with np.errstate(divide="ignore"):
+        am.semilogx(f_hz, 20 * np.log10(np.abs(L)), label="L = P C")
+        if plant is not None:
+            am.semilogx(f_hz, 20 * np.log10(np.abs(plant)), lw=0.8, alpha=0.7, label="P [dB m/V]")
+        if controller is not None:
+            am.semilogx(f_hz, 20 * np.log10(np.abs(controller)), lw=0.8, alpha=0.7, label="C [dB V/m]")
+        ph = -np.mod(-np.degrees(np.angle(L)), 360.0)  # wrapped to (-360, 0], broken at the wraps
+        ph[1:][np.abs(np.diff(ph)) > 180] = np.nan
+        ap.semilogx(f_hz, ph, lw=1.0)
+        ast.semilogx(f_hz, 20 * np.log10(np.abs(1 / (1 + L))), label="|S|")
+        ast.semilogx(f_hz, 20 * np.log10(np.abs(L / (1 + L))), label="|T|")
+    am.axhline(0, color="k", lw=0.6)
+    if margins is not None:
+        _mark_margins(am, ap, f_hz, L, margins)
+    am.set_ylabel("magnitude [dB]")
+    ap.set_ylabel("phase of L [deg]")
+    ap.set_ylim(-360, 0)
+    ap.set_yticks(np.arange(-360, 1, 90))
+    ap.set_xlabel("frequency [Hz]")
+    am.legend(fontsize=8)
+    _nyquist_axes(an_, L, radius)
+    ast.set_xlabel("frequency [Hz]")
+    ast.set_ylabel("magnitude [dB]")
+    ast.legend(fontsize=8)
+    for ax in (am, ap, ast):
+        ax.grid(True, which="both", alpha=0.3)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def _mark_margins(am, ap, f_hz, L, m: an.LoopMargins) -> None:
+    if np.isfinite(m.gain_crossover_hz):
+        am.axvline(m.gain_crossover_hz, color="C2", lw=0.8, ls="--")
+        ap.axvline(m.gain_crossover_hz, color="C2", lw=0.8, ls="--",
+                   label=f"PM {m.phase_margin_deg:.1f} deg at {m.gain_crossover_hz:.1f} Hz")
+    if np.isfinite(m.phase_crossover_hz) and 0 < m.phase_crossover_hz <= f_hz[-1]:
+        am.axvline(m.phase_crossover_hz, color="C3", lw=0.8, ls=":",
+                   label=f"GM {m.gain_margin_db:.1f} dB at {m.phase_crossover_hz:.1f} Hz")
+        ap.axvline(m.phase_crossover_hz, color="C3", lw=0.8, ls=":")
+    ap.legend(fontsize=8)
+
+
+def _nyquist_axes(ax, L: np.ndarray, radius: np.ndarray | None) -> None:
+    t = np.linspace(0, 2 * np.pi, 200)
+    ax.plot(np.cos(t), np.sin(t), color="0.7", lw=0.6)
+    ax.plot(np.real(L), np.imag(L), lw=1.0, label="L(f), f > 0")
+    ax.plot(np.real(L), -np.imag(L), lw=0.6, ls="--", color="C0", alpha=0.5)
+    if radius is not None:
+        from matplotlib.patches import Circle
+
+        near = np.flatnonzero((np.abs(1 + L) < 2.5) & (radius < 1.0))
+        for i in near[:: max(1, near.size // 80)]:
+            ax.add_patch(Circle((np.real(L[i]), np.imag(L[i])), radius[i], color="C1", alpha=0.25, lw=0))
+        ax.plot([], [], "o", color="C1", alpha=0.4, label="confidence disks")
+    ax.plot([-1], [0], "r+", ms=10, mew=2)
+    ax.set_xlim(-3, 2)
+    ax.set_ylim(-2.5, 2.5)
+    ax.set_aspect("equal")
+    ax.set_xlabel("Re L")
+    ax.set_ylabel("Im L")
+    ax.set_title("Nyquist (near -1)", fontsize=9)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="upper right")

@@ -59,8 +59,14 @@ def _pos(name: str, v, unit: str = "Hz") -> float:
     return float(v)
 
 
+F_BLOCK_HZ = (1e-6, 1e9)          # block frequencies accepted [Hz]
+
+
 def _w(f_hz: float, name: str = "frequency") -> float:
-    return TWO_PI * _pos(name, f_hz)
+    f = _pos(name, f_hz)
+    if not F_BLOCK_HZ[0] <= f <= F_BLOCK_HZ[1]:
+        raise NanoposError(f"{name} must be in [{F_BLOCK_HZ[0]:g}, {F_BLOCK_HZ[1]:g}] Hz, got {f:g}")
+    return TWO_PI * f
 
 
 # --------------------------------------------------------------------------- building blocks
@@ -378,17 +384,9 @@ def read_controller_file(path: str | Path):
     a ``kind = "model"`` file is resolved relative to the controller file.  Turn it into a
     python-control object with ``nanopos.plant.compose.lti(spec, dt)``.
     """
-    from nanopos.system.loader import _filter
-    from nanopos.validate import load_toml
+    from nanopos.system.loader import load_controller_file
 
-    p = Path(path)
-    doc = load_toml(p, "controller file")
-    extra = set(doc) - {"controller", "design", "meta"}
-    if "controller" not in doc:
-        raise NanoposError(f"{p}: a controller file needs a [controller] table (kind, domain, gain, num, den, ...)")
-    if extra:
-        raise NanoposError(f"{p}: unknown table(s) {', '.join(sorted(extra))}; allowed: controller, design, meta")
-    return _filter(doc["controller"], p, "controller", base=p.parent)
+    return load_controller_file(path)
 
 
 def controller_lti(spec, fs_hz: float | None):
@@ -540,6 +538,8 @@ def _prepare_plant(plant, fs_hz, delay_samples, fc) -> _Plant:
     if not (isinstance(delay_samples, (int, float, np.integer, np.floating)) and math.isfinite(delay_samples)
             and delay_samples >= 0):
         raise NanoposError(f"delay must be >= 0 samples, got {delay_samples!r}")
+    if fs_hz is not None and fc >= 0.45 * fs_hz:
+        raise NanoposError(f"crossover {fc:g} Hz must be below 0.45 x the loop rate ({0.45 * fs_hz:g} Hz)")
     if isinstance(plant, (fl.FrfData, fl.FRF)):
         pl = _frf_plant(plant, fs_hz, float(delay_samples), fc)
     else:

@@ -10,8 +10,10 @@ Every layer takes a :class:`System` (plants, twins, ILC rigs, identification); t
 thesis stages are the defaults.  See :mod:`nanopos.system.schema` for the keys and units.
 """
 
-from nanopos.system.loader import BUNDLED, apply_overrides, bundled_text, load_system, normalise_name, parse_system
+from nanopos.system.loader import (BUNDLED, apply_overrides, bundled_text, load_controller_file, load_system,
+                                   normalise_name, parse_system, with_controller)
 from nanopos.system.schema import SCHEMA, Actuator, Axis, FilterSpec, Flexure, Quantity, Section, System
 
 __all__ = ["BUNDLED", "SCHEMA", "Actuator", "Axis", "FilterSpec", "Flexure", "Quantity", "Section", "System",
-           "apply_overrides", "bundled_text", "load_system", "normalise_name", "parse_system"]
+           "apply_overrides", "bundled_text", "load_controller_file", "load_system", "normalise_name",
+           "parse_system", "with_controller"]

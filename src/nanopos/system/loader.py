@@ -385,3 +385,29 @@ def apply_overrides(sysd: System, overrides: Mapping[str, float]) -> System:
             continue
         sysd = _override_one(sysd, key, value)
     return sysd
+
+
+def load_controller_file(path: str | Path) -> FilterSpec:
+    """The ``[controller]`` table of a controller file (``nanopos control shape --out``) as a FilterSpec.
+
+    Validated like ``[axis.NAME.controller]`` (same keys, kinds and messages); a ``kind = "model"``
+    entry is resolved relative to the file.  Other tables allowed: ``[design]``, ``[meta]``.
+    """
+    from nanopos.validate import load_toml
+
+    p = Path(path)
+    doc = load_toml(p, "controller file")
+    if "controller" not in doc:
+        raise NanoposError(f"{p}: a controller file needs a [controller] table (kind, domain, gain, num, den, ...)")
+    extra = set(doc) - {"controller", "design", "meta"}
+    if extra:
+        raise NanoposError(f"{p}: unknown table(s) {', '.join(sorted(extra))}; allowed: controller, design, meta")
+    return _filter(doc["controller"], p, "controller", base=p.parent)
+
+
+def with_controller(sysd: System, spec: FilterSpec, axis: str | None = None) -> System:
+    """``sysd`` with the feedback controller of ``axis`` (every axis when None) replaced by ``spec``."""
+    if axis is not None:
+        sysd.axis(axis)
+    axes = tuple(replace(a, controller=spec) if axis is None or a.name == axis else a for a in sysd.axes)
+    return replace(sysd, axes=axes)

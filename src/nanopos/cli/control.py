@@ -1,0 +1,404 @@
+"""``nanopos control``: loop-shaping design and loop analysis on measured FRFs or system plants.
+
+    nanopos control shape --frf plant.csv --crossover 240 --phase-margin 43 --gain-margin 9 \\
+        --out controller.toml --plot loop.png
+    nanopos control shape --system single-axis --crossover 240 --phase-margin 43 --notch 337,-30,0.4
+    nanopos control analyze --frf plant.csv --controller controller.toml --plot loop.png
+    nanopos control analyze --system xy --json
+
+Units at this edge: frequencies in Hz, angles in degrees, gains in dB; the FRF in m/V and
+controllers in V/m (SI).  FRF CSV: ``f_hz, re, im[, coherence][, variance]`` with a
+``# fs = ...`` line (see :mod:`nanopos.control.frf_loop`).
+"""
+
+from __future__ import annotations
+
+import math
+from enum import Enum
+from pathlib import Path
+
+import numpy as np
+import typer
+
+from nanopos.cli.common import SET_HELP, SYSTEM_HELP, emit_json
+from nanopos.errors import NanoposError
+
+app = typer.Typer(no_args_is_help=True, context_settings={"help_option_names": ["-h", "--help"]},
+                  help="Controller design and loop analysis on measured FRFs.")
+
+MAX_DELAY_SAMPLES = 100
+MAX_NOTCHES = 16
+
+
+class Domain(str, Enum):
+    s = "s"
+    z = "z"
+
+
+class PlantSource(str, Enum):
+    auto = "auto"
+    physics = "physics"
+    identified = "identified"
+
+
+# --------------------------------------------------------------------------- option parsing
+def parse_notch(text: str) -> dict:
+    """'337' / '337,-30' / '337,30,0.4' -> notch arguments (depth in dB, either sign = attenuation)."""
+    parts = [p.strip() for p in text.split(",")]
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        raise NanoposError(f"--notch must be HZ[,DEPTH_DB[,WIDTH]] (e.g. 337,-30,0.4), got '{text}'") from None
+    if not 1 <= len(vals) <= 3 or not all(math.isfinite(v) for v in vals):
+        raise NanoposError(f"--notch must be HZ[,DEPTH_DB[,WIDTH]] with finite numbers, got '{text}'")
+    if not 1e-3 <= vals[0] <= 1e7:
+        raise NanoposError(f"--notch frequency must be in [0.001, 1e+07] Hz, got {vals[0]:g}")
+    out = {"f_hz": vals[0]}
+    if len(vals) > 1:
+        if not 0 < abs(vals[1]) <= 120:
+            raise NanoposError(f"--notch depth must be an attenuation of 0 < |DEPTH| <= 120 dB, got {vals[1]:g}")
+        out["depth_db"] = -abs(vals[1])
+    if len(vals) > 2:
+        if not 0 < vals[2] <= 2:
+            raise NanoposError(f"--notch width must be a relative -3 dB width in (0, 2], got {vals[2]:g}")
+        out["width"] = vals[2]
+    return out
+
+
+def parse_auto_hz(text: str, option: str):
+    """'auto' -> "auto", 'none'/'0' -> None, a number -> Hz (> 0)."""
+    t = text.strip().lower()
+    if t == "auto":
+        return "auto"
+    if t in ("none", "0", "off"):
+        return None
+    try:
+        v = float(t)
+    except ValueError:
+        raise NanoposError(f"{option} must be a frequency in Hz, 'auto' or 'none', got '{text}'") from None
+    if not (math.isfinite(v) and 1e-3 <= v <= 1e7):
+        raise NanoposError(f"{option} must be a frequency in [0.001, 1e+07] Hz, 'auto' or 'none', got '{text}'")
+    return v
+
+
+def parse_waterbed(text: str | None):
+    """'F1,FC,K' -> (f1 [Hz], fc [Hz], k) or None."""
+    if text is None:
+        return None
+    try:
+        f1, fc, k = (float(p) for p in text.split(","))
+    except ValueError:
+        raise NanoposError(f"--waterbed must be F1_HZ,FC_HZ,K (e.g. 20,1000,1), got '{text}'") from None
+    if not (0 < f1 < fc and math.isfinite(fc) and math.isfinite(k) and k > 0):
+        raise NanoposError(f"--waterbed needs 0 < F1 < FC [Hz] and K > 0, got '{text}'")
+    return f1, fc, k
+
+
+def _check_numbers(fs, delay_samples, crossover=None, phase_margin=None, gain_margin=None, max_s_peak=None,
+                   max_hf_gain=None) -> None:
+    from nanopos import validate as V
+
+    if fs is not None:
+        V.in_range("--fs", fs, 1.0, 1e9, "Hz", what="a loop rate")
+    if delay_samples is not None:
+        V.integer("--delay-samples", delay_samples, 0, MAX_DELAY_SAMPLES, "a number of samples")
+    if crossover is not None:
+        V.positive("--crossover", crossover, "Hz", 1e7, "a crossover frequency")
+    if phase_margin is not None:
+        V.in_range("--phase-margin", phase_margin, 0.0, 90.0, "deg", what="a phase margin", lo_open=True,
+                   hi_open=True)
+    if gain_margin is not None:
+        V.positive("--gain-margin", gain_margin, "dB", 60.0, "a gain margin")
+    if max_s_peak is not None:
+        V.positive("--max-s-peak", max_s_peak, "dB", 40.0, "a |S| peak limit")
+    if max_hf_gain is not None:
+        V.in_range("--max-hf-gain", max_hf_gain, -40.0, 120.0, "dB", what="a high-frequency gain limit")
+
+
+def _check_outputs(out: Path | None, plot: Path | None, force: bool) -> None:
+    from nanopos.plotting import check_figure_path
+
+    if out is not None:
+        if out.suffix != ".toml":
+            raise NanoposError(f"--out must end in .toml, got '{out.name}'")
+        if out.is_dir():
+            raise NanoposError(f"--out {out} is a folder; give a file name")
+        if out.exists() and not force:
+            raise NanoposError(f"--out {out} exists; pass --force to overwrite it")
+    if plot is not None:
+        check_figure_path(plot, force)
+
+
+# --------------------------------------------------------------------------- plant and controller
+def _plant(frf: Path | None, system: str | None, sets, axis: str | None, source: PlantSource, fs, delay):
+    """(plant, loop rate [Hz] or None, delay [samples], description, System or None)."""
+    if (frf is None) == (system is None):
+        raise NanoposError("give the plant as either --frf FILE.csv or --system FILE|single-axis|xy")
+    if frf is not None:
+        if sets or axis is not None:
+            raise NanoposError("--set and --axis apply to --system, not to --frf")
+        from nanopos.control.frf_loop import read_frf_csv
+
+        data = read_frf_csv(frf, fs)
+        f = data.frf.f_hz
+        rate = data.fs_hz
+        if delay and rate is None:
+            raise NanoposError("--delay-samples needs the loop rate: give --fs HZ or a '# fs = HZ' line in the "
+                               "FRF file")
+        return (data, rate, 0 if delay is None else delay,
+                f"FRF {frf.name} ({f.size} points, {f[0]:g}-{f[-1]:g} Hz)", None)
+    from nanopos.cli.common import load_cli_system
+    from nanopos.plant import compose
+
+    s = load_cli_system(system, sets, "single-axis")
+    ax = s.axis(axis if axis is not None else 0)
+    j = [a.name for a in s.axes].index(ax.name)
+    P = compose.axis_plant(s, j, source.value)
+    rate = s.rate_hz if fs is None else fs
+    d = int(round(s.loop["delay_samples"])) if delay is None else delay
+    return P, rate, d, f"system {s.name} axis {ax.name} plant ({source.value})", s
+
+
+def _check_crossover(P, rate, crossover: float) -> None:
+    from nanopos.control.frf_loop import FrfData
+
+    if rate is not None and crossover >= 0.45 * rate:
+        raise NanoposError(f"--crossover must be below 0.45 x the loop rate ({0.45 * rate:g} Hz for {rate:g} Hz), "
+                           f"got {crossover:g} Hz")
+    if isinstance(P, FrfData) and not P.frf.f_hz[0] < crossover < P.frf.f_hz[-1]:
+        raise NanoposError(f"--crossover must lie inside the FRF's band {P.frf.f_hz[0]:g}-{P.frf.f_hz[-1]:g} Hz, "
+                           f"got {crossover:g} Hz")
+
+
+def _controller(path: Path | None, system, rate):
+    """(python-control controller, description) from --controller or the system's own."""
+    from nanopos.control import shaping as sh
+
+    if path is not None:
+        spec = sh.read_controller_file(path)
+        return sh.controller_lti(spec, rate), f"controller {path.name} ({spec.kind}, {spec.domain} domain)"
+    if system is None:
+        raise NanoposError("--controller FILE is required with --frf (a controller file from `nanopos control "
+                           "shape` or any [controller] table in the system filter format)")
+    from nanopos.plant import compose
+
+    s, j = system
+    a = s.axes[j]
+    return compose.lti(a.controller, s.dt, "ss", f"axis.{a.name}.controller"), f"system controller axis {a.name}"
+
+
+# --------------------------------------------------------------------------- output
+def _clean(v):
+    """JSON-safe copy: non-finite floats -> None, numpy -> Python."""
+    if isinstance(v, dict):
+        return {k: _clean(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple, np.ndarray)):
+        return [_clean(x) for x in v]
+    if isinstance(v, (float, np.floating)):
+        return float(v) if math.isfinite(v) else None
+    if isinstance(v, np.integer):
+        return int(v)
+    if isinstance(v, np.bool_):
+        return bool(v)
+    return v
+
+
+def _hz_list(xs, n: int = 6) -> str:
+    xs = list(xs)
+    txt = ", ".join(f"{x:.1f}" for x in xs[:n])
+    return txt + (f" ... ({len(xs)} in all)" if len(xs) > n else "")
+
+
+def summary_lines(a: dict) -> list[str]:
+    """Text lines of a loop summary (:func:`nanopos.control.shaping.loop_summary` / ``analyze_frf``)."""
+    def at(x):
+        return f" at {x:.1f} Hz" if math.isfinite(x) else ""
+
+    stable = {True: "yes", False: "NO", None: "undecided"}[a.get("closed_loop_stable")]
+    lines = [f"phase margin          {a['phase_margin_deg']:.1f} deg{at(a['gain_crossover_hz'])}"
+             f"   (gain crossovers: {_hz_list(a['gain_crossovers_hz']) or 'none'} Hz)",
+             f"gain margin           {a['gain_margin_db']:.1f} dB{at(a['phase_crossover_hz'])}"
+             f"   (upper {a['upper_gain_margin_db']:.1f} dB{at(a['upper_phase_crossover_hz'])}, "
+             f"lower {a['lower_gain_margin_db']:.1f} dB{at(a['lower_phase_crossover_hz'])})",
+             f"|S| peak              {a['s_peak_db']:.1f} dB{at(a['s_peak_hz'])}",
+             f"|T| peak              {a['t_peak_db']:.1f} dB{at(a['t_peak_hz'])}",
+             f"disk margin           alpha {a['disk_margin_alpha']:.3f}: +-{a['disk_gain_margin_db']:.1f} dB, "
+             f"+-{a['disk_phase_margin_deg']:.1f} deg",
+             f"closed-loop bandwidth {a['closed_loop_bandwidth_hz']:.1f} Hz (|T| -3 dB)",
+             f"sensitivity bandwidth {a['sensitivity_bandwidth_hz']:.1f} Hz (|S| = -3 dB)",
+             f"closed loop stable    {stable} ({a.get('stability_from', '')})"]
+    if "hf_gain_db" in a:
+        lines.append(f"high-frequency gain   {a['hf_gain_db']:.1f} dB above |C(f_c)|")
+    conf = a.get("confidence")
+    if conf:
+        lines.append(f"confidence ({conf['level'] * 100:.0f} %)      phase margin {conf['phase_margin_deg'][0]:.1f}.."
+                     f"{conf['phase_margin_deg'][1]:.1f} deg, gain margin {conf['gain_margin_db'][0]:.1f}.."
+                     f"{conf['gain_margin_db'][1]:.1f} dB, robust distance to -1 {conf['robust_distance']:.3f}")
+    lines += [f"note: {n}" for n in a.get("notes", [])]
+    return lines
+
+
+def _loop_of(plant, C, rate, delay):
+    """(loop object, summary dict) for an FRF or a model plant."""
+    from nanopos.control import frf_loop as fl
+    from nanopos.control import shaping as sh
+
+    if isinstance(plant, fl.FrfData):
+        loop = fl.frf_loop(plant, C, rate, delay)
+        return loop, fl.analyze_frf(loop)
+    loop = sh.sampled_or_continuous_loop(plant, C, rate, delay)
+    return loop, sh.loop_summary(loop)
+
+
+def _figure(loop, a: dict, title: str):
+    """Bode / Nyquist / S-T figure of an FRF loop or an LTI loop."""
+    from nanopos.control import analysis as an
+    from nanopos.control import frf_loop as fl
+
+    if isinstance(loop, fl.FrfLoop):
+        conf = fl.frf_confidence(loop)
+        return fl.loop_figure(loop.f_hz, loop.L, title, fl.frf_margins(loop), None if conf is None else conf.radius,
+                              loop.plant, loop.controller)
+    f = an.default_grid(loop, 4000)
+    return fl.loop_figure(f, an.freqresp(loop, f), title, an.loop_margins(loop))
+
+
+def _emit(a: dict, header: list[str], extra: dict, as_json: bool) -> None:
+    if as_json:
+        emit_json(_clean({**extra, "loop": a}))
+        return
+    for line in header + summary_lines(a):
+        typer.echo(line)
+
+
+_FRF_HELP = "Measured plant FRF CSV (f_hz, re, im[, coherence][, variance]; '# fs = HZ' line) (m/V)."
+_FS_HELP = "Loop rate (Hz) (default: the FRF file's fs or the system's loop rate)."
+_PLANT_HELP = "Plant of --system: identified, physics or auto."
+_DELAY_HELP = f"Implementation delay (samples), 0..{MAX_DELAY_SAMPLES} (default: the system's, 0 for --frf)."
+
+
+@app.command("shape")
+def shape(
+    frf: Path = typer.Option(None, "--frf", metavar="FILE.csv", help=_FRF_HELP),
+    system: str = typer.Option(None, "--system", metavar="FILE|NAME", help=SYSTEM_HELP + " Its plant is designed for."),
+    sets: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE", help=SET_HELP),
+    axis: str = typer.Option(None, "--axis", metavar="NAME", help="Axis of --system (default: the first)."),
+    plant: PlantSource = typer.Option(PlantSource.auto, "--plant", help=_PLANT_HELP),
+    crossover: float = typer.Option(..., "--crossover", metavar="HZ", help="Target gain crossover (Hz)."),
+    phase_margin: float = typer.Option(..., "--phase-margin", metavar="DEG", help="Target phase margin (deg), 0..90."),
+    gain_margin: float = typer.Option(None, "--gain-margin", metavar="DB",
+                                      help="Least gain margin (dB) (upper and lower)."),
+    max_s_peak: float = typer.Option(6.0, "--max-s-peak", metavar="DB", help="Largest |S| peak (dB)."),
+    max_hf_gain: float = typer.Option(None, "--max-hf-gain", metavar="DB",
+                                      help="Largest controller gain above the crossover, relative to |C(f_c)| (dB)."),
+    notch: list[str] = typer.Option(None, "--notch", metavar="HZ[,DEPTH_DB[,WIDTH]]",
+                                    help="Add a notch (repeatable): centre (Hz), depth (dB) (default 20), relative "
+                                         "width (default 0.5)."),
+    integrator: str = typer.Option("auto", "--integrator", metavar="HZ|auto|none",
+                                   help="Weak-integrator zero (Hz) (auto: crossover/5)."),
+    lowpass: str = typer.Option("auto", "--lowpass", metavar="HZ|auto|none",
+                                help="Second-order roll-off corner (Hz) (auto: tried at none, 3, 5, 8 x crossover)."),
+    fs: float = typer.Option(None, "--fs", metavar="HZ", help=_FS_HELP),
+    delay_samples: int = typer.Option(None, "--delay-samples", metavar="N", help=_DELAY_HELP),
+    domain: Domain = typer.Option(Domain.s, "--domain", help="Write the controller in s (the twin discretises it "
+                                                             "by Tustin) or as its Tustin z-domain form."),
+    out: Path = typer.Option(None, "--out", metavar="FILE.toml", help="Write the controller file."),
+    plot: Path = typer.Option(None, "--plot", metavar="FILE.png", help="Write Bode, Nyquist and S/T plots."),
+    force: bool = typer.Option(False, "--force", help="Overwrite existing --out/--plot files."),
+    as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+) -> None:
+    """Design a loop-shaping controller for a target crossover and phase margin, checked on the sampled loop."""
+    from nanopos.control import shaping as sh
+
+    _check_numbers(fs, delay_samples, crossover, phase_margin, gain_margin, max_s_peak, max_hf_gain)
+    if notch and len(notch) > MAX_NOTCHES:
+        raise NanoposError(f"--notch given {len(notch)} times; at most {MAX_NOTCHES}")
+    notches = [parse_notch(n) for n in notch or []]
+    integ, lp = parse_auto_hz(integrator, "--integrator"), parse_auto_hz(lowpass, "--lowpass")
+    _check_outputs(out, plot, force)
+    P, rate, delay, what, _ = _plant(frf, system, sets, axis, plant, fs, delay_samples)
+    _check_crossover(P, rate, crossover)
+    if domain == Domain.z and rate is None:
+        raise NanoposError("--domain z needs the loop rate: give --fs HZ")
+    res = sh.shape(P, crossover, phase_margin, fs_hz=rate, delay_samples=delay, notches=notches,
+                   integrator_hz=integ, lowpass_hz=lp, min_gain_margin_db=gain_margin, max_s_peak_db=max_s_peak,
+                   max_hf_gain_db=max_hf_gain)
+    written = _write_design(res, out, plot, domain, force, what)
+    rate_txt = f"{rate:g} Hz (Tustin), delay {delay} samples" if rate else "continuous (no loop rate)"
+    header = [f"plant: {what}; loop: {rate_txt}", f"controller: {res.controller.describe()}",
+              "targets met" if res.met else "targets missed: " + "; ".join(res.violations)]
+    extra = {"plant": what, "loop_rate_hz": rate, "delay_samples": delay, "met": res.met,
+             "violations": list(res.violations), "controller": res.controller.describe(),
+             "blocks": [b.as_dict() for b in res.controller.blocks], "gain_v_per_m": res.controller.k,
+             "written": written}
+    _emit(res.achieved, header, extra, as_json)
+    if not as_json:
+        for w in written:
+            typer.echo(f"wrote {w}")
+
+
+def _write_design(res, out, plot, domain, force, what) -> list[str]:
+    from nanopos.control import shaping as sh
+    from nanopos.fileio import save_figure_atomic
+
+    written = []
+    if out is not None:
+        spec = sh.controller_spec(res.controller, domain.value, res.fs_hz, note=f"designed on {what}")
+        sh.write_controller_file(out, spec, sh.design_table(res), overwrite=force)
+        written.append(str(out))
+    if plot is not None:
+        t = res.targets
+        fig = _figure(res.loop, res.achieved, f"{what}: target {t.crossover_hz:g} Hz, {t.phase_margin_deg:g} deg")
+        save_figure_atomic(fig, plot, overwrite=force, dpi=110, bbox_inches="tight")
+        written.append(str(plot))
+    return written
+
+
+@app.command("analyze")
+def analyze(
+    frf: Path = typer.Option(None, "--frf", metavar="FILE.csv", help=_FRF_HELP),
+    system: str = typer.Option(None, "--system", metavar="FILE|NAME", help=SYSTEM_HELP),
+    sets: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE", help=SET_HELP),
+    axis: str = typer.Option(None, "--axis", metavar="NAME", help="Axis of --system (default: the first)."),
+    plant: PlantSource = typer.Option(PlantSource.auto, "--plant", help=_PLANT_HELP),
+    controller: Path = typer.Option(None, "--controller", metavar="FILE.toml",
+                                    help="Controller file ([controller] table; default with --system: its own)."),
+    fs: float = typer.Option(None, "--fs", metavar="HZ", help=_FS_HELP),
+    delay_samples: int = typer.Option(None, "--delay-samples", metavar="N", help=_DELAY_HELP),
+    waterbed: str = typer.Option(None, "--waterbed", metavar="F1,FC,K",
+                                 help="Also check the waterbed bound Eq. (3.6)-(3.8) for |S| small below F1 (Hz) "
+                                      "and |T| rolling off as (FC/f)^(1+K) above FC (Hz)."),
+    plot: Path = typer.Option(None, "--plot", metavar="FILE.png", help="Write Bode, Nyquist and S/T plots."),
+    force: bool = typer.Option(False, "--force", help="Overwrite an existing --plot file."),
+    as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+) -> None:
+    """Margins, peaks, bandwidths and stability of a loop: measured FRF (or system plant) x controller."""
+    from nanopos.control import analysis as an
+    from nanopos.control import frf_loop as fl
+
+    _check_numbers(fs, delay_samples)
+    wb = parse_waterbed(waterbed)
+    _check_outputs(None, plot, force)
+    P, rate, delay, what, s = _plant(frf, system, sets, axis, plant, fs, delay_samples)
+    j = None if s is None else [a.name for a in s.axes].index(s.axis(axis if axis is not None else 0).name)
+    C, cwhat = _controller(controller, None if s is None else (s, j), rate)
+    loop, a = _loop_of(P, C, rate, delay)
+    if wb is not None:
+        w = (fl.frf_waterbed(loop, *wb) if isinstance(loop, fl.FrfLoop) else an.waterbed_check(loop, *wb))
+        a["waterbed"] = {"f1_hz": w.f1_hz, "fc_hz": w.fc_hz, "k": w.k, "alpha": w.alpha, "epsilon": w.epsilon,
+                         "bound_db": w.bound_db, "actual_peak_db": w.actual_peak_db}
+        a.setdefault("notes", []).append(f"waterbed: sup |S| on ({wb[0]:g}, {wb[1]:g}) Hz >= {w.bound_db:.2f} dB "
+                                         f"(Eq. 3.8); actual peak {w.actual_peak_db:.2f} dB")
+    rate_txt = f"{rate:g} Hz (Tustin), delay {delay} samples" if rate else "continuous (no loop rate)"
+    written = []
+    if plot is not None:
+        from nanopos.fileio import save_figure_atomic
+
+        save_figure_atomic(_figure(loop, a, f"{what} x {cwhat}"), plot, overwrite=force, dpi=110, bbox_inches="tight")
+        written.append(str(plot))
+    _emit(a, [f"plant: {what}", f"{cwhat}; loop: {rate_txt}"],
+          {"plant": what, "controller": cwhat, "loop_rate_hz": rate, "delay_samples": delay, "written": written},
+          as_json)
+    if not as_json:
+        for w in written:
+            typer.echo(f"wrote {w}")
