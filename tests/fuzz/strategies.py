@@ -282,6 +282,7 @@ def identify_common() -> tuple[Opt, ...]:
             C("--method", ("sk", "aaa", "best"), ("bogus",)),
             C("--weights", ("auto", "relative", "uniform", "variance", "coherence"), ("bogus",)),
             T("--name", ("fit", "plant", "bad name", "", "1x")), Opt("--out", "out", out_path("model", ".toml")),
+            Opt("--frf-out", "out", out_path("frf", ".csv", (".txt", "", ".toml"))),
             Opt("--plot", "out", plot_path()), B("--force"), JSON)
 
 

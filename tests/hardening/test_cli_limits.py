@@ -21,14 +21,18 @@ def recording(tmp_path_factory):
 
 
 DESIGN = [
-    (("design", "bearing", "--width", "1e308"), "--width must be a length in (0, 1] m"),
-    (("design", "bearing", "--length", "1e308"), "--length must be a length in (0, 1] m"),
+    (("design", "bearing", "--width", "1e308"), "--width must be a length in [1e-06, 1] m"),
+    (("design", "bearing", "--length", "1e308"), "--length must be a length in [1e-06, 1] m"),
     (("design", "bearing", "--stage-mass", "1e300"), "--stage-mass must be a mass"),
-    (("design", "mma", "--stroke", "0"), "--stroke must be a length in (0, 1] m"),
+    (("design", "mma", "--stroke", "0"), "--stroke must be a length in [1e-06, 1] m"),
     (("design", "mma", "--coil-thickness", "1"), "FE mesh would need about"),
+    (("design", "mma", "--magnet-radius", "1e-300"), "FE mesh would need about inf elements"),
+    (("design", "bearing", "--thickness", "1e-300"), "--thickness must be a length in [1e-06, 1] m"),
+    (("design", "tradeoff", "--beta", "1e308"), "--beta must be a dynamic actuator constant"),
+    (("design", "mma", "--wire-diameter", "1e-300"), "--wire-diameter must be a length"),
     (("design", "mma", "--voltage", "30"), "25 V supply limit"),
     (("design", "proportions", "--stroke", "0"), "--stroke must be a positive length [m]"),
-    (("design", "tradeoff", "--scan-frequency", "0"), "--scan-frequency must be a frequency in (0, 100000] Hz"),
+    (("design", "tradeoff", "--scan-frequency", "0"), "--scan-frequency must be a frequency in [0.001, 100000] Hz"),
     (("design", "thermal", "--design-target", ""), "--design-target must be one of coil, bobbin"),
     (("design", "thermal", "--power", "0"), "--power must be positive"),
     (("design", "wire", "--power", "100"), "--power 100 W is above the driver rating of 20 W"),

@@ -36,8 +36,8 @@ def _save_plot(fig, path: Path | None, force: bool) -> None:
     typer.echo(f"wrote {path}", err=True)
 
 
-MAX_LENGTH = 1.0          # m: largest dimension accepted (MMA, bearing, stroke)
-MAX_MASS = 1e3            # kg
+MIN_LENGTH, MAX_LENGTH = 1e-6, 1.0   # m: dimensions accepted (MMA wire and stroke, bearing)
+MIN_MASS, MAX_MASS = 1e-6, 1e3       # kg
 MAX_FE_CELLS = 12_000     # FE elements in the device region (about a minute of solving at most)
 _MESH_HELP = (f"FE mesh preset: coarse, medium or fine (the device region may need at most {MAX_FE_CELLS} "
               "elements: outer radius x length over the element size).")
@@ -67,29 +67,39 @@ def _check_drive(power: float | None, voltage: float | None, power_opt: str = "-
 
 
 def _check_values(**checks) -> None:
-    """``option=(value, hi, unit)``: a given value must be finite in (0, hi]; ``(value, hi, unit, True)``: [0, hi]."""
+    """``option=(value, lo, hi, unit)``: a given value must be finite in [lo, hi] (in unit)."""
     from nanopos import validate as V
 
     nouns = {"m": "a length", "kg": "a mass", "Hz": "a frequency", "W": "a power", "N/m": "a stiffness",
-             "": "a fraction"}
-    for name, (value, hi, unit, *zero_ok) in checks.items():
+             "": "a fraction", "sqrt(Hz)": "a dynamic actuator constant"}
+    for name, (value, lo, hi, unit) in checks.items():
         if value is not None:
-            V.in_range("--" + name.replace("_", "-"), value, 0.0, hi, unit, what=nouns.get(unit, "a value"),
-                       lo_open=not (zero_ok and zero_ok[0]))
+            V.in_range("--" + name.replace("_", "-"), value, lo, hi, unit, what=nouns.get(unit, "a value"))
 
 
-def _check_fe_size(g, mesh: str, stroke: float | None) -> None:
-    """Refuse an MMA whose FE mesh would exceed :data:`MAX_FE_CELLS` elements in the device region."""
+def _check_mma_numbers(power, voltage, stroke, wire_diameter, fill, plot, force) -> None:
+    """--plot target, drive limits and the ranges of ``design mma``'s own numbers (MMAGeometry checks the rest)."""
+    _check_plot(plot, force)
+    _check_drive(power, voltage, "--power", "--voltage")
+    _check_values(stroke=(stroke, MIN_LENGTH, MAX_LENGTH, "m"), wire_diameter=(wire_diameter, MIN_LENGTH, 0.1, "m"),
+                  fill=(fill, 1e-3, 1.0, ""))
+
+
+def _check_fe_size(g, mesh: str, stroke: float | None):
+    """``g``, or a refusal if its FE mesh would exceed :data:`MAX_FE_CELLS` elements in the device region."""
     from nanopos.actuator.magnetics import mesh_size
 
     h = mesh_size(g, mesh)
     length = max(g.back_iron_length, 2 * g.coil_length + g.coil_separation, g.magnet_length + 2 * (stroke or 0.0))
-    cells = math.ceil(g.outer_radius / h) * math.ceil(length / h)
+    n_r, n_z = g.outer_radius / h, length / h
+    cells = float(math.ceil(n_r)) * math.ceil(n_z) if math.isfinite(n_r * n_z) else math.inf
     if cells > MAX_FE_CELLS:
-        raise NanoposError(f"the FE mesh would need about {cells} elements in the device region (at most "
-                           f"{MAX_FE_CELLS}): outer radius {g.outer_radius * 1e3:.4g} mm x length {length * 1e3:.4g} mm "
+        raise NanoposError(f"the FE mesh would need about {cells:.3g} elements in the device region (at most "
+                           f"{MAX_FE_CELLS}): outer radius {g.outer_radius * 1e3:.4g} mm x length "
+                           f"{length * 1e3:.4g} mm "
                            f"over {h * 1e3:.3g} mm elements (--mesh {mesh}); reduce --coil-thickness or the other "
                            "dimensions relative to --magnet-radius, or use a coarser --mesh")
+    return g
 
 
 def _print_table(rows: list[tuple[str, str]]) -> None:
@@ -123,10 +133,7 @@ def mma_cmd(
     force: bool = typer.Option(False, "--force", help=_FORCE_HELP),
 ) -> None:
     """Evaluate a moving magnet actuator: FE force-stroke profile, K_t/sqrt(R), beta, coil, limits."""
-    _check_plot(plot, force)
-    _check_drive(power, voltage, "--power", "--voltage")
-    _check_values(stroke=(stroke, MAX_LENGTH, "m"), wire_diameter=(wire_diameter, 0.1, "m"),
-                  fill=(fill, 1.0, ""))
+    _check_mma_numbers(power, voltage, stroke, wire_diameter, fill, plot, force)
     from nanopos.actuator import MMAGeometry, mma_design
 
     over = {k: v for k, v in dict(magnet_radius=magnet_radius, magnet_length=magnet_length,
@@ -134,8 +141,7 @@ def mma_cmd(
                                   coil_separation=coil_separation, back_iron_thickness=back_iron_thickness,
                                   back_iron_length=back_iron_length, iron_relative_permeability=iron_mu_r).items()
             if v is not None}
-    g = MMAGeometry.from_params(**over)
-    _check_fe_size(g, mesh, stroke)
+    g = _check_fe_size(MMAGeometry.from_params(**over), mesh, stroke)
     d = mma_design(g, wire_diameter=wire_diameter, copper_fill=fill, stroke=stroke, power_limit=power,
                    voltage_limit=voltage, mesh=mesh)
     out = d.summary()
@@ -270,7 +276,7 @@ def tradeoff_cmd(
 ) -> None:
     """Eq. (2.9): the highest natural frequency an MMA stage can have, and the inverse questions."""
     _check_plot(plot, force)
-    _check_values(scan_frequency=(scan_frequency, 1e5, "Hz"))   # the rest: checked by Eq. (2.9)'s model
+    _check_values(scan_frequency=(scan_frequency, 1e-3, 1e5, "Hz"), beta=(beta, 1e-3, 1e4, "sqrt(Hz)"))
     from nanopos import params
     from nanopos.actuator import tradeoff as tr
 
@@ -328,7 +334,7 @@ def wire_cmd(
     if gauge_min > gauge_max or gauge_min < 0 or gauge_max > 46:
         raise NanoposError(f"gauges must satisfy 0 <= gauge-min <= gauge-max <= 46, got {gauge_min}..{gauge_max}")
     _check_drive(power, voltage_limit)
-    _check_values(fill=(fill, 1.0, ""))
+    _check_values(fill=(fill, 1e-3, 1.0, ""))
     ps = params.load("mma")
     g = MMAGeometry.from_params(ps)
     f = ps.value("copper_fill") if fill is None else fill
@@ -376,11 +382,11 @@ def bearing_cmd(
     json_out: bool = typer.Option(False, "--json", help="Print the results as JSON (SI units)."),
 ) -> None:
     """Double-parallelogram flexure bearing (wraps nanopos.flexure.bearing): stiffness, stroke, f_n, off-axis."""
-    _check_values(thickness=(thickness, MAX_LENGTH, "m"), width=(width, MAX_LENGTH, "m"),
-                  length=(length, MAX_LENGTH, "m"), spacing=(spacing, MAX_LENGTH, "m"),
-                  stroke=(stroke, MAX_LENGTH, "m"), stage_mass=(stage_mass, MAX_MASS, "kg"),
-                  moving_mass=(moving_mass, MAX_MASS, "kg", True),
-                  negative_stiffness=(negative_stiffness, 1e9, "N/m", True))
+    m, L = (MIN_LENGTH, MAX_LENGTH)
+    _check_values(thickness=(thickness, m, L, "m"), width=(width, m, L, "m"), length=(length, m, L, "m"),
+                  spacing=(spacing, m, L, "m"), stroke=(stroke, m, L, "m"),
+                  stage_mass=(stage_mass, MIN_MASS, MAX_MASS, "kg"), moving_mass=(moving_mass, 0.0, MAX_MASS, "kg"),
+                  negative_stiffness=(negative_stiffness, 0.0, 1e9, "N/m"))
     from nanopos.flexure import bearing as fb
 
     kw = {k: v for k, v in dict(thickness=thickness, width=width, length=length, spacing=spacing, stroke=stroke,

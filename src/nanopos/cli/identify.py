@@ -174,7 +174,7 @@ def _check_numbers(f_min, f_max, per_decade, nperseg, period_samples, skip_perio
     V.integer("--skip-periods", skip_periods, 0, MAX_SKIP, "a non-negative number of periods")
     V.integer("--seed", seed, 0, 2**63 - 1, "a non-negative integer seed")
     if fs is not None:
-        V.positive("--fs", fs, "Hz", 1e9, "a sample rate")
+        V.in_range("--fs", fs, 1e-3, 1e9, "Hz", what="a sample rate")
     k = V.finite("--output-scale", output_scale)
     if not SCALE_RANGE[0] <= abs(k) <= SCALE_RANGE[1]:
         raise NanoposError(f"--output-scale must be a non-zero factor with {SCALE_RANGE[0]:g} <= |K| <= "

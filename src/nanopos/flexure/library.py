@@ -9,11 +9,11 @@ the equations of motion are derived by :mod:`nanopos.flexure.mechanism`.
 from __future__ import annotations
 
 from pathlib import Path
-import tomllib
 from typing import Any
 
 from nanopos import params
 from nanopos.errors import NanoposError
+from nanopos.validate import load_toml
 from nanopos.flexure.pfm import BCM_A, bending_stiffness_scale
 
 NAMES = ("mech1", "mech2", "xy")
@@ -155,17 +155,9 @@ def description(name_or_path: str | Path, thickness: float | None = None,
     path = Path(s)
     if path.suffix != ".toml":
         raise NanoposError(f"unknown mechanism '{s}'; choose mech1, mech2, xy or a .toml file")
-    if not path.is_file():
+    if not path.exists():
         raise NanoposError(f"mechanism file '{s}' does not exist")
-    try:
-        with path.open("rb") as fh:
-            data = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise NanoposError(f"{s}: not valid TOML ({exc})") from None
-    except UnicodeDecodeError:
-        raise NanoposError(f"{s}: not valid TOML (the file is not UTF-8 text)") from None
-    except OSError as exc:
-        raise NanoposError(f"{s}: cannot read the mechanism file ({exc.strerror})") from None
+    data = load_toml(path, "mechanism file")
     data.setdefault("name", path.stem)
     if thickness is not None:
         beam = data.setdefault("beam", {})

@@ -22,6 +22,7 @@ import numpy as np
 
 from nanopos import validate as V
 from nanopos.errors import NanoposError
+from nanopos.progress import progress_bar
 from nanopos.fileio import atomic_path, default_permissions
 from nanopos.flexure import analysis as A
 from nanopos.flexure import library as L
@@ -201,26 +202,13 @@ def run(spec: MonteCarloSpec, out: str | Path | None = None, *, workers: int = 2
     args = [(desc, y[s], mf[s], kf[s], tuple(spec.band_hz), ins, outs) for s in chunks]
     t0 = time.perf_counter()
     results: list[dict | None] = [None] * len(chunks)
-    prog = None
-    if progress:
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
-
-        prog = Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
-                        TimeElapsedColumn(), transient=True)
-        prog.start()
-        task = prog.add_task("Monte Carlo chunks", total=len(chunks))
-    try:
+    with progress_bar("Monte Carlo chunks", len(chunks), progress) as advance:
         if workers == 0 and scheduler is None and client is None:
             for j, a in enumerate(args):
                 results[j] = evaluate_chunk(*a)
-                if prog:
-                    prog.advance(task)
+                advance()
         else:
-            results = _run_dask(args, workers, scheduler, processes, client, prog, task if prog else None,
-                                connect_timeout)
-    finally:
-        if prog:
-            prog.stop()
+            results = _run_dask(args, workers, scheduler, processes, client, advance, connect_timeout)
     wall = time.perf_counter() - t0
     data = {k: np.concatenate([r[k] for r in results]) for k in results[0]}
     spec_d = {k: (v if not isinstance(v, Mapping) else dict(v)) for k, v in asdict(spec).items()}
@@ -232,7 +220,7 @@ def run(spec: MonteCarloSpec, out: str | Path | None = None, *, workers: int = 2
     return res
 
 
-def _run_dask(args, workers, scheduler, processes, client, prog, task, connect_timeout="10s"):
+def _run_dask(args, workers, scheduler, processes, client, advance, connect_timeout="10s"):
     from dask.distributed import Client, LocalCluster, as_completed
 
     own_client = client is None
@@ -255,8 +243,7 @@ def _run_dask(args, workers, scheduler, processes, client, prog, task, connect_t
         results = [None] * len(futs)
         for f in as_completed(futs):
             results[index[f.key]] = f.result()
-            if prog:
-                prog.advance(task)
+            advance()
         return results
     finally:
         if own_client:

@@ -349,7 +349,8 @@ def _check_model_doc(p: Path, data: dict, name: str) -> None:
     """Refuse a model document whose tables are not tables or whose [tf.<name>] is unusable."""
     for key in ("meta", "param", "tf", "identify"):
         if key in data and not isinstance(data[key], dict):
-            raise NanoposError(f"{p}: malformed model: [{key}] must be a table, got {type(data[key]).__name__} {_short(data[key])}")
+            raise NanoposError(f"{p}: malformed model: [{key}] must be a table, got "
+                               f"{type(data[key]).__name__} {_short(data[key])}")
     tfs = data.get("tf", {})
     for key, entry in tfs.items():
         if not isinstance(entry, dict):
@@ -366,15 +367,16 @@ def _check_model_doc(p: Path, data: dict, name: str) -> None:
         v = spec.get(key, default)
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v == 0:
             what = "gain" if key == "gain" else "unit factor to_si"
-            raise NanoposError(f"{p}: malformed model: [tf.{name}] {key} must be a finite, non-zero number (the {what}), got {v!r}")
+            raise NanoposError(f"{p}: malformed model: [tf.{name}] {key} must be a finite, non-zero number "
+                               f"(the {what}), got {v!r}")
     for key in ("num", "den"):
         fs = spec.get(key, [])
         ok = isinstance(fs, list) and all(
             isinstance(f, list) and f and all(isinstance(c, (int, float)) and not isinstance(c, bool)
                                               and np.isfinite(c) for c in f) for f in fs)
         if not ok:
-            raise NanoposError(f"{p}: malformed model: [tf.{name}] {key} must be a list of factors, each a list of finite "
-                               f"coefficients (e.g. [[1.0, 200.0]]), got {_short(fs)}")
+            raise NanoposError(f"{p}: malformed model: [tf.{name}] {key} must be a list of factors, each a "
+                               f"list of finite coefficients (e.g. [[1.0, 200.0]]), got {_short(fs)}")
 
 
 def _short(v) -> str:

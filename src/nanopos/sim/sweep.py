@@ -37,6 +37,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from nanopos.errors import NanoposError, require
+from nanopos.progress import progress_bar
 from nanopos.fileio import atomic_path, default_permissions
 
 FORMAT = "nanopos-sweep/1"
@@ -364,28 +365,16 @@ def sweep(system, grid: Mapping[str, Sequence[float]], *, scheduler: str | None 
     require(what_if_kw.get("waveform", "sine") in WAVEFORMS,
             f"waveform must be one of {', '.join(WAVEFORMS)}, got {what_if_kw.get('waveform')!r}")
     t0 = time.perf_counter()
-    prog = task = None
-    if progress:
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
-
-        prog = Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
-                        TimeElapsedColumn(), transient=True)
-        prog.start()
-        task = prog.add_task("what-ifs", total=len(combos))
-    try:
+    with progress_bar("what-ifs", len(combos), progress) as advance:
         if workers == 0 and scheduler is None and client is None:
             results = []
             for c in combos:
                 results.append(_safe_what_if(s, c, what_if_kw))
-                if prog:
-                    prog.advance(task)
+                advance()
             n_workers = 0
         else:
-            results, n_workers = _run_dask(s, combos, what_if_kw, workers, scheduler, client, prog, task,
+            results, n_workers = _run_dask(s, combos, what_if_kw, workers, scheduler, client, advance,
                                            connect_timeout)
-    finally:
-        if prog:
-            prog.stop()
     res = SweepResult(keys, {k: v for k, v in zip(keys, lists)}, np.array([[c[k] for k in keys] for c in combos]),
                       results, s.name, {k: v for k, v in what_if_kw.items()}, time.perf_counter() - t0, n_workers,
                       out_h5)
@@ -406,7 +395,7 @@ def _safe_what_if(s, combo, kw) -> dict:
         return out
 
 
-def _run_dask(s, combos, kw, workers, scheduler, client, prog, task, connect_timeout):
+def _run_dask(s, combos, kw, workers, scheduler, client, advance, connect_timeout):
     from dask.distributed import Client, LocalCluster, as_completed
 
     own = client is None
@@ -436,8 +425,7 @@ def _run_dask(s, combos, kw, workers, scheduler, client, prog, task, connect_tim
                 results[j] = {"overrides": combos[j], "system": s.name, "status": "error",
                               "message": f"{type(exc).__name__}: {exc}", "limits_exceeded": [],
                               "rms_history_m": [], **{k: float("nan") for k in SCALARS}}
-            if prog:
-                prog.advance(task)
+            advance()
         return results, n_workers
     finally:
         if own:

@@ -496,38 +496,206 @@ class SingleAxisTwin(_Twin):
 
 
 class XYTwin(_Twin):
-    """The XY rig of Chapter V: Eq. (5.2) per axis + cross coupling, C_yy per axis, current drive.
+    """The XY rig of Chapter V: per-axis plants + cross coupling, C_yy per axis, current drive.
 
-    Arrays are (N, 2) with columns X, Y.  fidelity "full" adds the current-mode distortion
-    (-76 dB) and the encoder + capacitance-probe sensor sum; "linear" has a plain encoder.
-    coupling: cross-axis coupling e (default from twin.toml).
+    Arrays are (N, 2) with columns X, Y.  fidelity:
+
+    * ``"linear"``: G_yy(s) of Eq. (5.2) on both axes, cross-axis coupling ``coupling`` (an
+      assumed misalignment, twin.toml), plain encoder, no amplifier distortion;
+    * ``"full"`` (default): the same plant with the current-mode distortion (-76 dB) and the
+      encoder + capacitance-probe sensor sum (§4.1.2);
+    * ``"physics"``: the plant composed from the physics (:mod:`nanopos.plant.xy_physical`: the
+      13-stage XY mechanism of nanopos.flexure, the two voice coils, the current-mode amplifier),
+      with the sensors, distortion and noise of "full" and C_yy on each axis.  Cross-axis coupling
+      and its dependence on both axes' positions come from the mechanism (``coupling`` is refused).
+      The dynamics are linearised at a scheduling point: ``schedule="mean"`` (default) takes the
+      mean of each call's trajectory snapped to ``schedule_step`` [m] (state carried across a
+      change), a pair (X, Y) [m] fixes it; the static nonlinearity about it enters as an actuator
+      force along the call's trajectory (the loop reference; in open loop, a first pass).
+      ``run_batch`` linearises at (0, 0), where each of its runs starts.
     """
 
     nch = 2
+    FIDELITIES = ("linear", "full", "physics")
 
     def __init__(self, seed: int | None = 0, fidelity: str = "full", *, noise: bool = True, delay: bool = False,
                  coupling: float | None = None, on_limit: str = "raise", floor_vibration_rms: float = 0.0,
-                 thermal_delta_t: float = 0.0, controller=None, system=None, ps=None):
-        if fidelity not in FIDELITIES:
-            raise NanoposError(f"fidelity must be one of {', '.join(FIDELITIES)}, got {fidelity!r}")
+                 thermal_delta_t: float = 0.0, controller=None, system=None, ps=None,
+                 schedule="mean", schedule_step: float | None = None):
+        if fidelity not in self.FIDELITIES:
+            raise NanoposError(f"fidelity must be one of {', '.join(self.FIDELITIES)}, got {fidelity!r}")
         s = load_system("xy" if system is None else system)
         tw = params.resolve(ps, "twin")
-        plant = physical.xy_plant(coupling)
-        amp = ServoAmplifier.from_params("current", noise=noise, distortion=(fidelity == "full"))
+        self._xyp = None
+        if fidelity == "physics":
+            from nanopos.plant import xy_physical as XP
+
+            if coupling is not None:
+                raise NanoposError("coupling is the assumed misalignment of fidelity 'linear'/'full'; with "
+                                   "fidelity='physics' the cross-axis coupling comes from the mechanism")
+            step = XP.SCHEDULE_STEP if schedule_step is None else schedule_step
+            if not (isinstance(step, (int, float, np.floating)) and math.isfinite(step) and 0 <= step <= 5e-3):
+                raise NanoposError(f"schedule_step must be a grid step in 0..5e-3 m, got {schedule_step!r}")
+            if isinstance(schedule, str):
+                if schedule != "mean":
+                    raise NanoposError(f"schedule must be 'mean' or a point (X, Y) [m], got {schedule!r}")
+                start = (0.0, 0.0)
+            else:
+                try:
+                    start = XP.snap(schedule, 0.0)
+                except (TypeError, ValueError):
+                    raise NanoposError(f"schedule must be 'mean' or a point (X, Y) [m], got {schedule!r}") from None
+                if not all(math.isfinite(v) and abs(v) <= 1e-2 for v in start):
+                    raise NanoposError(f"schedule point must be finite and within +-10 mm, got {schedule!r}")
+            self._xyp = XP.XYPhysics(s)
+            self._schedule, self._schedule_step, self._start = schedule, float(step), start
+            self._disc: dict = {}
+            self._inject: list = []
+            self._cur_add: list = []
+            self._lin = self._xyp.linearise(start)
+            plant = self._lin.plant
+            ctrl = controller if controller is not None else [compose.controller(s, 0), compose.controller(s, 1)]
+        else:
+            if not (isinstance(schedule, str) and schedule == "mean") or schedule_step is not None:
+                raise NanoposError("schedule and schedule_step apply to fidelity='physics' only")
+            plant = physical.xy_plant(coupling)
+            ctrl = controller if controller is not None else compose.controller(s)
+        amp = ServoAmplifier.from_params("current", noise=noise, distortion=(fidelity != "linear"))
         self.fidelity = fidelity
         self.use_feedforward = False
         # the thesis states no power or voltage rating for the XY drives (its own 1.5 mm steps
         # over 9 mm need ~8 A, i.e. far above 20 W in the 2.2 ohm coil): check the voice coil's
         # peak force rating 111.2 N / 11.12 N/A = 10 A instead (§4.1.3)
         _apply_system_limits(self, s)
-        super().__init__(plant, controller if controller is not None else compose.controller(s), amp,
-                         s.rate_hz, None, seed, noise, delay, 1, on_limit, floor_vibration_rms,
+        super().__init__(plant, ctrl, amp, s.rate_hz, None, seed, noise, delay, 1, on_limit, floor_vibration_rms,
                          thermal_delta_t, nonlinear=False, system=s, expansion=tw.value("encoder_scale_expansion"))
-        if fidelity == "full":
+        if fidelity != "linear":
             span = tw.value("capacitance_probe_range")
             q2 = span / 2 ** int(tw.value("dac_bits"))
             s2 = tw.value("capacitance_probe_resolution") if noise else 0.0
             self._probe = (tw.value("intermediate_stage_fraction"), q2, s2, -span / 2, span / 2 - q2)
+        if self._xyp is not None:
+            self.reset()
+
+    # ------------------------------------------------------------------ physics: scheduling
+    def _use(self, lin) -> None:
+        """Switch the plant matrices to the linearisation ``lin`` (state untouched)."""
+        key = (float(lin.point[0]), float(lin.point[1]))
+        if key not in self._disc:
+            Ap, Bp, Cp, _ = zoh_matrices(lin.plant.sys, self.dt / self.n_sub)
+            J, Bm, Cm, T = modal_form(Ap, Bp, Cp)
+            self._disc[key] = (J, Bm, Cm, T, np.linalg.inv(T), *row_ranges(J))
+        self._Ap, self._Bp, self._Cp, self._T, self._Ti, self._rlo, self._rhi = self._disc[key]
+        self._lin = lin
+        self.plant = lin.plant
+
+    def _reschedule(self, point) -> None:
+        """Move the scheduling point, carrying the plant state over through absolute coordinates."""
+        if (float(self._lin.point[0]), float(self._lin.point[1])) == tuple(point):
+            return
+        old = self._lin
+        x = self._T @ self._xp
+        self._use(self._xyp.linearise(point))
+        self._xp = self._Ti @ self._xyp.map_state(x, old, self._lin)
+
+    def _offsets(self, traj: np.ndarray):
+        """(amplifier-input offset [V], output offset [m], coil-current offset [A]) per sample along ``traj``."""
+        amp, cur = self._xyp.drive_offsets(traj, self._lin)
+        return amp, np.broadcast_to(self._lin.point, traj.shape), cur
+
+    @property
+    def schedule_point(self) -> tuple[float, float] | None:
+        """The point (X, Y) [m] the plant is linearised at now (physics fidelity; None otherwise)."""
+        return None if self._xyp is None else (float(self._lin.point[0]), float(self._lin.point[1]))
+
+    def reset(self) -> None:
+        super().reset()
+        if getattr(self, "_xyp", None) is None or not hasattr(self, "_disc"):
+            return
+        self._use(self._xyp.linearise(self._start))
+        self._xp = self._Ti @ self._xyp.rest_state(self._lin)
+        self._inject, self._cur_add = [], []
+
+    def get_state(self) -> dict[str, np.ndarray]:
+        """As :meth:`_Twin.get_state`; the physics fidelity adds ``op_point``, the scheduling point [m]."""
+        st = super().get_state()
+        if self._xyp is not None:
+            st["op_point"] = np.array(self._lin.point, float)
+        return st
+
+    def set_state(self, state: dict) -> None:
+        if self._xyp is None:
+            return super().set_state(state)
+        if isinstance(state, dict) and "op_point" not in state:
+            raise NanoposError("twin state lacks op_point (saved from an XYTwin of another fidelity?)")
+        super().set_state(state)
+        op = np.asarray(state["op_point"], float)
+        if op.shape != (2,) or not np.all(np.isfinite(op)):
+            raise NanoposError(f"twin state 'op_point' must be a finite (X, Y) pair [m], got shape {op.shape}")
+        self._use(self._xyp.linearise((float(op[0]), float(op[1]))))
+
+    def _noises(self, n: int):
+        out = super()._noises(n)
+        if self._xyp is not None and self._inject:
+            a, d = self._inject.pop(0)
+            out = (np.ascontiguousarray(out[0] + a), out[1], out[2], np.ascontiguousarray(out[3] + d))
+        return out
+
+    def _electrical(self, aux: np.ndarray, n: int):
+        if self._xyp is not None and self._cur_add:
+            aux[:, self.nch:2 * self.nch] += self._cur_add.pop(0)     # aux is this run's own buffer
+        return super()._electrical(aux, n)
+
+    def _run(self, rf: np.ndarray, u_ol: np.ndarray, closed: bool):
+        if self._xyp is None:
+            return super()._run(rf, u_ol, closed)
+        traj = rf if closed else self._open_loop_trajectory(u_ol)
+        if isinstance(self._schedule, str):
+            from nanopos.plant.xy_physical import snap
+
+            self._reschedule(snap(np.mean(traj, axis=0), self._schedule_step))
+        a, d, c = self._offsets(traj)
+        self._inject, self._cur_add = [(a, d)], [c]
+        try:
+            return super()._run(rf, u_ol, closed)
+        finally:
+            self._inject, self._cur_add = [], []
+
+    def _open_loop_trajectory(self, u_ol: np.ndarray) -> np.ndarray:
+        """Open loop: the true position of a first pass without the static correction (state restored)."""
+        st = self.get_state()
+        saved = self.on_limit
+        self.on_limit = "ignore"
+        a, d, c = self._offsets(np.broadcast_to(self._lin.point, u_ol.shape))
+        self._inject, self._cur_add = [(a, d)], [c]
+        try:
+            yt = super()._run(np.zeros_like(u_ol), u_ol, False)[2]
+        finally:
+            self.on_limit = saved
+            self._inject, self._cur_add = [], []
+            self.set_state(st)
+        return yt
+
+    def run_batch(self, references, ilc_inputs=None, seeds=None) -> list[SimRecord]:
+        if self._xyp is None:
+            return super().run_batch(references, ilc_inputs, seeds)
+        if not isinstance(self._schedule, str) and self._start != (0.0, 0.0):
+            raise NanoposError("run_batch starts every run from rest at (0, 0); with a fixed schedule point "
+                               "elsewhere run the experiments one by one (run_closed_loop)")
+        references = list(references)
+        refs = [self._as2d(r, f"references[{j}]") for j, r in enumerate(references)]
+        if ilc_inputs is not None:
+            ilc_inputs = list(ilc_inputs)
+            refs = [r + self._as2d(ilc_inputs[j], f"ilc_inputs[{j}]", r.shape[0]) for j, r in enumerate(refs)]
+        saved = self._lin
+        self._use(self._xyp.linearise((0.0, 0.0)))
+        offs = [self._offsets(r) for r in refs]
+        self._inject, self._cur_add = [(a, d) for a, d, _ in offs], [c for _, _, c in offs]
+        try:
+            return super().run_batch(references, ilc_inputs, seeds)
+        finally:
+            self._inject, self._cur_add = [], []
+            self._use(saved)
 
 
 def _apply_system_limits(twin: _Twin, s: System) -> None:

@@ -49,7 +49,6 @@ from nanopos.system.schema import (ACTUATOR_KINDS, AMPLIFIER_MODES, DOMAINS, FIL
 _DATA = "nanopos.system.data"
 #: the bundled thesis stages (one spelling everywhere: hyphenated)
 BUNDLED = {"single-axis": "single-axis.toml", "xy": "xy.toml"}
-MAX_FILE_BYTES = 4 * 1024 * 1024
 MAX_AXES = 6
 
 
@@ -92,17 +91,21 @@ def _referenced(key: str, spec, raw: Mapping, where) -> Quantity:
     return Quantity(spec.check(f"{where}: {key}", p.value), p.unit, f"{p.source} [{set_name}.{pkey}]", p.note)
 
 
+def _check_table(raw: Any, allowed, where, path: str) -> None:
+    """``raw`` must be a table whose keys are all in ``allowed`` (one-line error otherwise)."""
+    if not isinstance(raw, Mapping):
+        raise NanoposError(f"{where}: [{path}] must be a table")
+    unknown = set(raw) - set(allowed)
+    if unknown:
+        raise NanoposError(f"{where}: [{path}] has unknown key(s) {', '.join(sorted(unknown))}; "
+                           f"allowed: {', '.join(sorted(allowed))}")
+
+
 def _section(name: str, raw: Any, where, path: str, schema: str | None = None, allow=()) -> Section:
     schema = schema or name
     specs = SCHEMA[schema]
-    if raw is None:
-        raw = {}
-    if not isinstance(raw, Mapping):
-        raise NanoposError(f"{where}: [{path}] must be a table")
-    unknown = set(raw) - set(specs) - set(allow)
-    if unknown:
-        raise NanoposError(f"{where}: [{path}] has unknown key(s) {', '.join(sorted(unknown))}; "
-                           f"allowed: {', '.join(sorted(list(specs) + list(allow)))}")
+    raw = {} if raw is None else raw
+    _check_table(raw, list(specs) + list(allow), where, path)
     vals = {}
     for key, spec in specs.items():
         if key in raw:
@@ -165,10 +168,7 @@ def _filter(raw: Any, where, path: str, kinds=FILTER_KINDS, base: Path | None = 
         raise NanoposError(f"{where}: [{path}] must be a table")
     if "from" in raw:
         raw = _filter_from(raw, where, path)
-    unknown = set(raw) - _FILTER_KEYS
-    if unknown:
-        raise NanoposError(f"{where}: [{path}] has unknown key(s) {', '.join(sorted(unknown))}; "
-                           f"allowed: {', '.join(sorted(_FILTER_KEYS))}")
+    _check_table(raw, _FILTER_KEYS, where, path)
     kind = _choice(raw, "kind", kinds, where, path)
     domain = _choice(raw, "domain", DOMAINS, where, path, "s")
     kw: dict[str, Any] = {"kind": kind, "domain": domain}
@@ -244,12 +244,7 @@ _AXIS_KEYS = {"actuator", "flexure", "plant", "controller", "feedforward"}
 
 def _axis(name: str, raw: Any, where, base: Path | None) -> Axis:
     path = f"axis.{name}"
-    if not isinstance(raw, Mapping):
-        raise NanoposError(f"{where}: [{path}] must be a table")
-    unknown = set(raw) - _AXIS_KEYS
-    if unknown:
-        raise NanoposError(f"{where}: [{path}] has unknown key(s) {', '.join(sorted(unknown))}; "
-                           f"allowed: {', '.join(sorted(_AXIS_KEYS))}")
+    _check_table(raw, _AXIS_KEYS, where, path)
     for k in ("actuator", "flexure", "controller"):
         if k not in raw:
             raise NanoposError(f"{where}: [{path}] needs a [{path}.{k}] table")
@@ -298,16 +293,11 @@ def parse_system(data: Mapping[str, Any], where: str = "system", base: Path | No
 
 
 def _read_toml(p: Path) -> dict:
+    from nanopos.validate import load_toml
+
     if not p.exists():
         raise NanoposError(f"{p}: no such system file")
-    if not p.is_file():
-        raise NanoposError(f"{p}: not a regular file (a system description is a .toml file)")
-    if p.stat().st_size > MAX_FILE_BYTES:
-        raise NanoposError(f"{p}: {p.stat().st_size} bytes is too large for a system file (at most {MAX_FILE_BYTES})")
-    try:
-        return tomllib.loads(p.read_bytes().decode("utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as exc:
-        raise NanoposError(f"{p}: not valid TOML ({str(exc).splitlines()[0][:200]})") from None
+    return load_toml(p, "system description")
 
 
 def bundled_text(name: str) -> str:

@@ -183,20 +183,26 @@ class FilterSpec:
     note: str = ""
 
 
-@dataclass(frozen=True)
-class Actuator:
-    """kind "voice_coil" or "mma"; scalars of SCHEMA["actuator"]; ``design``: MMA parameter-set name."""
+class _Component:
+    """A part with a ``kind`` and a :class:`Section` of scalars; ``part["key"]`` is the SI value."""
 
-    kind: str
     values: Section
-    design: str = ""
 
     def __getitem__(self, key: str) -> float:
         return self.values[key]
 
 
 @dataclass(frozen=True)
-class Flexure:
+class Actuator(_Component):
+    """kind "voice_coil" or "mma"; scalars of SCHEMA["actuator"]; ``design``: MMA parameter-set name."""
+
+    kind: str
+    values: Section
+    design: str = ""
+
+
+@dataclass(frozen=True)
+class Flexure(_Component):
     """kind "lumped" (mass, stiffness, damping ratio) or "mechanism" (builder file/name, ports)."""
 
     kind: str
@@ -205,9 +211,6 @@ class Flexure:
     input: str = ""
     output: str = ""
     thickness: float | None = None
-
-    def __getitem__(self, key: str) -> float:
-        return self.values[key]
 
 
 @dataclass(frozen=True)

@@ -43,7 +43,6 @@ from __future__ import annotations
 import csv
 import io as _io
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -185,15 +184,10 @@ def _check_types(p: Path, data: dict) -> None:
 
 def load_config(path: str | Path) -> IlcConfig:
     """Parse an ``ilc.toml`` (errors name the file and the bad key)."""
-    p = regular_file(path, "ILC config file", MAX_FILE_BYTES["toml"])
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise NanoposError(f"{p}: not valid TOML ({exc})") from None
-    except UnicodeDecodeError:
-        raise NanoposError(f"{p}: not a UTF-8 text file (binary?)") from None
-    except RecursionError:
-        raise NanoposError(f"{p}: tables/arrays nested too deeply; an ILC config needs two levels") from None
+    from nanopos.validate import load_toml
+
+    p = Path(path)
+    data = load_toml(p, "ILC config file")
     known = {"fs_hz", "n_samples", "law", "boundary", "learning", "robustness", "signals"}
     extra = sorted(set(data) - known)
     require(not extra, f"{p}: unknown key(s) {', '.join(extra)}; allowed: {', '.join(sorted(known))}")
@@ -444,13 +438,10 @@ def write_input_csv(path: str | Path, u: np.ndarray, fs_hz: float, force: bool =
 
 def _is_model_file(path: Path) -> bool:
     """True for a model TOML (a [tf] table, as ``nanopos identify`` writes), False for a system file."""
-    import tomllib
+    from nanopos.validate import load_toml
 
-    require(path.is_file(), f"config: learning.loop file {path} does not exist")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise NanoposError(f"config: learning.loop file {path} is not valid TOML ({exc})") from None
+    require(path.exists(), f"config: learning.loop file {path} does not exist")
+    data = load_toml(path, "learning.loop file")
     return "tf" in data and "axis" not in data
 
 
