@@ -75,6 +75,18 @@ def _mutate(key: str, how: str, rng_seed: int):
     return lambda seeds: St.MUTATIONS[how](seeds[key], np.random.default_rng(rng_seed))
 
 
+def _mutate_times(key: str, how: str, rng_seed: int, times: int):
+    """``how`` applied ``times`` times in a row with one fixed generator."""
+    import numpy as np
+
+    def make(seeds):
+        rng, data = np.random.default_rng(rng_seed), seeds[key]
+        for _ in range(times):
+            data = St.MUTATIONS[how](data, rng)
+        return data
+    return make
+
+
 def _truncate(key: str, keep: float):
     return lambda seeds: seeds[key][: int(len(seeds[key]) * keep)]
 
@@ -216,10 +228,39 @@ KNOWN_DEFECTS: list[tuple[Spec, str]] = [
     (spec("xy-step-diameter-minus-inf", "simulate xy step --dwell 0.1 --steps 1 --size 1e-5 --no-log "
           "--diameter -inf", CLEAN_ERROR),
      "silent accept: --diameter -inf (unused by the step experiment) exits 0"),
-    # found by the long run (NANOPOS_FUZZ_SEED=2, 2,072 cases) and a targeted resume run
+    # found by the long runs (NANOPOS_FUZZ_SEED=2 and 3) and targeted runs of one mutation over rng seeds
+    (spec("hdf5-zeroed-identify", "identify --data rec.h5 --orders 2/4 --f-max 400", ANY,
+          rec__h5=_mutate("rec_h5", "tail zeroed", 0)),
+     "identify --data on a damaged HDF5 file (tail zeroed): internal error KeyError (h5py 'unable to determine "
+     "object type'); RuntimeError / ValueError for other damage (bad object header, B-tree signature)"),
+    (spec("mat73-damaged-identify", "identify --data rec.mat --orders 2/4 --f-max 400", ANY,
+          rec__mat=_mutate("rec_mat73", "bytes flipped", 4)),
+     "identify --data on a damaged MAT v7.3 file: internal error ValueError (Insufficient precision ...)"),
+    (spec("hdf5-zeroed-ilc-update", "ilc update --log it.h5 --config ilc.toml --out next.csv", ANY,
+          it__h5=_mutate("iter_h5", "zeroed", 0), ilc__toml="ilc_cfg"),
+     "ilc update --log on a damaged HDF5 file: internal error KeyError; RuntimeError for other damage"),
+    (spec("mat73-damaged-ilc-update", "ilc update --log it.mat --config ilc.toml --out next.csv", ANY,
+          it__mat=_mutate("iter_mat73", "zeroed", 1), ilc__toml="ilc_cfg"),
+     "ilc update --log on a damaged MAT v7.3 file: internal error RuntimeError (bad object header version)"),
+    (spec("identify-fs-1e-300", "identify --data rec.csv --orders 2/4 --f-max 400 --fs 1e-300", CLEAN_ERROR,
+          rec__csv="rec_csv"),
+     "identify --data --fs 1e-300: numpy RuntimeWarnings (overflow, identify/frf.py:112) printed"),
+    (spec("twin-u-max-5e-324", "identify --on-twin single-axis --period-s 0.2 --periods 1 --f-min 10 --f-max 400 "
+          "--u-max 5e-324", CLEAN_ERROR),
+     "identify --on-twin --u-max 5e-324: numpy RuntimeWarnings (overflow/invalid in divide, identify/frf.py:170)"),
+    (spec("show-quality-inf-json", "identify show model.toml --json", ANY,
+          model__toml=_sub("model", r"^rms_phase_error_deg = \S+", "rms_phase_error_deg = inf")),
+     "identify show --json on a model whose quality holds inf: internal error ValueError (not JSON); the text "
+     "mode prints inf in the table"),
     (spec("resume-flipped-bytes", RESUME + " --json", ANY, run__h5=_mutate("ilc_log", "bytes flipped", 13)),
      "ilc run --resume on a log with flipped bytes: internal error TypeError (keys must be str ... not bytes), "
      "an empty run.h5.journal.tmp left behind"),
+    (spec("resume-zeroed-blocks-hang", RESUME, ANY, run__h5=_mutate_times("ilc_log", "zeroed", 1, 3)),
+     "HANG: ilc run --resume on a log with three zeroed blocks (up to 4 kB each) spins at 100 % CPU past 120 s "
+     "(same with --law three-buffer; rng seeds 1, 5, 40, 49, 73 of 80 tried)"),
+    (spec("resume-zeroed-blocks-repair", RESUME, ANY, run__h5=_mutate_times("ilc_log", "zeroed", 3, 3)),
+     "ilc run --resume on a log with zeroed blocks: 'cannot repair the log', but the failed repair changed the "
+     "log in place and left it unreadable as HDF5 (14 of 80 rng seeds)"),
     (spec("resume-spliced-log", RESUME + " --json", ANY, run__h5=_mutate("ilc_log", "spliced", 1)),
      "ilc run --resume on a spliced (damaged) log: 'cannot repair the log' but the log was changed by the "
      "failed run and is left unreadable as HDF5"),

@@ -70,10 +70,12 @@ def seeds(runner) -> dict[str, bytes]:
     s["iter_h5"] = St.h5_bytes({"e": it["e"], "u": it["u"]}, {"fs_hz": 10000.0})
     s["iter_mat"] = St.mat_bytes({"t": it["t"], "e": it["e"], "u": it["u"]})
     s["iter_mat73"] = St.mat_bytes({"t": it["t"], "e": it["e"], "u": it["u"]}, v73=True)
-    s["ilc_log"] = _produce(runner, ["ilc", "run", "--backend", "linear", "--iterations", "2", "--frequency-hz", "100",
-                                     "--amplitude-mm", "0.1", "--log", "run.h5"], ["run.h5"])["run.h5"]
-    s["ilc_log_twin"] = _produce(runner, ["ilc", "run", "--iterations", "2", "--frequency-hz", "50",
-                                          "--amplitude-mm", "0.1", "--log", "twin.h5"], ["twin.h5"])["twin.h5"]
+    log = _produce(runner, ["ilc", "run", "--backend", "linear", "--iterations", "2", "--frequency-hz", "100",
+                            "--amplitude-mm", "0.1", "--log", "run.h5"], ["run.h5", "run.h5.journal"])
+    s["ilc_log"], s["ilc_journal"] = log["run.h5"], log["run.h5.journal"]
+    log = _produce(runner, ["ilc", "run", "--iterations", "2", "--frequency-hz", "50", "--amplitude-mm", "0.1",
+                            "--log", "twin.h5"], ["twin.h5", "twin.h5.journal"])
+    s["ilc_log_twin"], s["ilc_journal_twin"] = log["twin.h5"], log["twin.h5.journal"]
     return s
 
 

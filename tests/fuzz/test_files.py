@@ -120,15 +120,29 @@ RESUME_VARIANTS = ((), ("--json",), ("--law", "three-buffer"), ("--amplitude-mm"
 
 @st.composite
 def _resume_case(draw, seeds) -> Case:
-    """A damaged ILC log (torn tail, zeroed block, flipped bytes, splice, ...) resumed, maybe with other options."""
+    """A damaged ILC log (torn tail, zeroed block, flipped bytes, splice, ...) and/or journal resumed,
+    maybe with other options.  The journal beside the log: intact, damaged, or missing."""
     which = draw(st.sampled_from(("ilc_log", "ilc_log", "ilc_log_twin")))
-    data, note = draw(S.mutated(seeds[which], "run.h5", text=False))
+    journal = seeds["ilc_journal" + ("_twin" if which == "ilc_log_twin" else "")]
+    damage = draw(st.sampled_from(("log", "log", "journal", "both")))
+    j_state = draw(st.sampled_from(("intact", "missing"))) if damage == "log" else "damaged"
+    data, note = (draw(S.mutated(seeds[which], "run.h5", text=False)) if damage in ("log", "both")
+                  else (seeds[which], "run.h5 intact"))
+    files = {"run.h5": data}
+    if j_state == "intact":
+        files["run.h5.journal"] = journal
+    elif j_state == "damaged":
+        jdata, jnote = draw(S.mutated(journal, "run.h5.journal", text=False))
+        files["run.h5.journal"] = jdata
+        note += f"; {jnote}"
+    if j_state != "damaged":
+        note += f"; journal {j_state}"
     extra = draw(st.sampled_from(RESUME_VARIANTS))
     argv = RESUME + extra
     if which == "ilc_log_twin":   # the twin log was run on the twin at 50 Hz
         argv = tuple({"100": "50", "linear": "twin"}.get(a, a) for a in argv)
     argv = tuple(("linear" if which == "ilc_log_twin" else "twin") if a == "other" else a for a in argv)
-    return Case(argv, (("run.h5", data),), note + (" (twin log)" if which == "ilc_log_twin" else ""))
+    return Case(argv, tuple(files.items()), note + (" (twin log)" if which == "ilc_log_twin" else ""))
 
 
 def test_ilc_log_resume(runner, seeds):

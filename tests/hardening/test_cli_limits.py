@@ -59,7 +59,7 @@ IDENTIFY = [
 
 EXCITE = [
     (("--u-max", "0"), "--u-max must be an amplitude"),
-    (("--u-max", "50"), "--u-max 50 V is above the +-10 V DAC range (parameter set 'twin', key dac_range"),
+    (("--u-max", "50"), "--u-max 50 V is above the +-10 V DAC range of system 'single-axis' (electronics.dac_range"),
     (("--u-max", "11"), "--u-max 11 V is above the +-10 V DAC range"),
     (("--kind", "multisine", "--u-max", "50"), "--u-max 50 V is above the +-10 V DAC range"),
     (("--kind", "multisine", "--u-max", "7"), "the multisine peaks at"),

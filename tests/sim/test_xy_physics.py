@@ -14,7 +14,6 @@ from nanopos.flexure import analysis as FA
 from nanopos.plant import xy_physical as XP
 from nanopos.sim import XYTwin
 from nanopos.sim import experiments as ex
-from nanopos.sim.engine import zoh_matrices
 
 POINTS = [(0.0, 0.0), (0.0, 5e-3), (5e-3, 0.0), (-5e-3, 5e-3), (3e-3, -4e-3)]
 KT, G_AMP, BETA = 11.12, 1.0, 2e-5          # xy system: K_t (§4.1.3), 1 A/V drive, default beta
@@ -189,3 +188,24 @@ def test_cli_simulate_xy_physics(capsys):
                  "--fidelity", "physics", "--no-log", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert 0 < out["metrics"]["contour_rms_m"] < 10e-6
+
+
+def test_eq52_comparison_numbers():
+    """The producer's numbers follow from the system description (no fit): DC gain G K_t / k, the mass
+    line G K_t / m, Eq. (5.2) read factor by factor."""
+    from nanopos.reproduce.producers import xy_physics as prod
+
+    cmp = prod.comparison(boundary=False)
+    p0, e = cmp["physics"]["(0, 0)"], cmp["eq52"]
+    assert p0["dc_gain_m_per_v"] == pytest.approx(G_AMP * KT / p0["stiffness_n_per_m"], rel=1e-9)
+    assert p0["dc_gain_m_per_v"] == pytest.approx(p0["dc_gain_formula_m_per_v"], rel=1e-9)
+    assert p0["first_mode"]["f_hz"] == pytest.approx(17.97, abs=0.01)           # Ch. IV: about 18 Hz
+    assert p0["first_mode"]["zeta"] == pytest.approx(BETA * 2 * math.pi * 17.974 / 2, rel=1e-3)
+    assert [round(z["f_hz"], 1) for z in p0["zeros_in_band"]] == [150.5]
+    assert [round(m["f_hz"], 1) for m in p0["modes_in_band"]] == [151.6]
+    assert e["poles"][0]["f_hz"] == pytest.approx(17.17, abs=0.01)
+    assert e["dc_gain_m_per_v"] == pytest.approx(537.4e-6, rel=1e-3)
+    assert e["mass_line_m_per_v"] == pytest.approx(8.38, rel=1e-9)
+    assert cmp["physics"]["(0, 5 mm)"]["dc_gain_m_per_v"] == pytest.approx(p0["dc_gain_m_per_v"], rel=1e-9)
+    assert cmp["sampled_loop_radius"]["(0, 0)"][0] < 1 < cmp["sampled_loop_radius"]["(0, 5 mm)"][0]
+    assert cmp["cross_axis_dc_at_5_5mm"] == pytest.approx(0.0233, abs=5e-4)

@@ -186,12 +186,13 @@ def _check_numbers(f_min, f_max, per_decade, nperseg, period_samples, skip_perio
         V.positive("--nmp-pair", nmp_pair, "rad/s", what="a zero location")
 
 
-def _dac_limit() -> tuple[float, str]:
-    """The +-DAC range [V] of the bundled parameter set ``twin`` and where it comes from."""
-    from nanopos import params
+def _dac_limit(system: str | None = None) -> tuple[float, str, float]:
+    """(+-DAC range [V], where it comes from, loop rate [Hz]) of the system (default: single-axis)."""
+    from nanopos.system import load_system
 
-    p = params.load("twin")["dac_range"]
-    return p.value, f"+-{p.value:g} V DAC range (parameter set 'twin', key dac_range: {p.source})"
+    s = load_system(system or "single-axis")
+    q = s.electronics.quantity("dac_range")
+    return q.value, f"+-{q.value:g} V DAC range of system '{s.name}' (electronics.dac_range: {q.source})", s.rate_hz
 
 
 @app.callback(invoke_without_command=True)
@@ -314,7 +315,12 @@ def identify(
                 raise NanoposError(f"--delay-us {delay_us} is not shorter than the chirp period ({period_s:g} s)")
             from nanopos.sim.twin import check_samples
 
-            rate = load_system(system).rate_hz
+            sysd = load_system(system)
+            rate = sysd.rate_hz
+            dac = sysd.electronics["dac_range"]
+            if u_max is not None and u_max > dac:
+                raise NanoposError(f"--u-max {u_max:g} V is above the +-{dac:g} V DAC range of system "
+                                   f"'{sysd.name}' (electronics.dac_range)")
             if f_max >= rate / 2:
                 raise NanoposError(f"--f-max {f_max:g} Hz must be below the twin's Nyquist frequency {rate / 2:g} Hz")
             check_samples((periods + 1) * period_s * rate, f"{periods + 1} periods of {period_s:g} s", rate)
@@ -418,7 +424,9 @@ def excite(
     kind: str = typer.Option("chirp", "--kind", help="chirp or multisine."),
     f_min: float = typer.Option(1.0, "--f-min", metavar="HZ", help="Lowest frequency [Hz]."),
     f_max: float = typer.Option(1000.0, "--f-max", metavar="HZ", help="Highest frequency [Hz]."),
-    fs: float = typer.Option(10_000.0, "--fs", metavar="HZ", help="Sample rate [Hz] (thesis: 10 kHz)."),
+    fs: float = typer.Option(None, "--fs", metavar="HZ", help="Sample rate [Hz] (default: the system's loop rate)."),
+    system: str = typer.Option(None, "--system", metavar="FILE|NAME",
+                               help="System whose DAC range and loop rate apply (default single-axis)."),
     period_s: float = typer.Option(2.0, "--period-s", metavar="S", help="Length of one period (s)."),
     periods: int = typer.Option(5, "--periods", metavar="N", help="Number of periods (first one is transient)."),
     sweep: Sweep = typer.Option(Sweep.logarithmic, "--sweep", help="Chirp sweep law."),
@@ -428,7 +436,7 @@ def excite(
     prior: str = typer.Option(None, "--prior", metavar="single-axis|xy|FILE.toml",
                               help="Prior model for amplitude scheduling: a thesis plant or a model TOML."),
     u_max: float = typer.Option(1.0, "--u-max", metavar="V", help="Largest amplitude [V] (multisine: RMS); the "
-                                "peak must stay within the +-10 V DAC range (parameter set 'twin', dac_range)."),
+                                "peak must stay within the system's DAC range (thesis: +-10 V)."),
     force: bool = typer.Option(False, "--force", help="Overwrite FILE."),
 ) -> None:
     """Write an excitation signal for a real rig: a periodic (optionally amplitude-scheduled) chirp or a
@@ -440,7 +448,8 @@ def excite(
         raise NanoposError(f"excite writes CSV; FILE must end in .csv, got '{out.name}'")
     from nanopos import validate as V
 
-    dac, dac_note = _dac_limit()
+    dac, dac_note, rate = _dac_limit(system)
+    fs = rate if fs is None else fs
     V.positive("--u-max", u_max, "V", what="an amplitude")
     if u_max > dac:
         raise NanoposError(f"--u-max {u_max:g} V is above the {dac_note}")

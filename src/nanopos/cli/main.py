@@ -74,6 +74,10 @@ for _name, _help in _GROUPS.items():
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; returns the exit code (0 ok, 1 failure, 2 bad usage)."""
     cmd = typer.main.get_command(app)
+    import signal
+
+    if hasattr(signal, "SIGXFSZ"):      # a file-size limit: let the write fail (one line), not kill us
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
     try:
         rv = cmd.main(args=argv if argv is not None else sys.argv[1:], prog_name="nanopos",
                       standalone_mode=False)

@@ -21,7 +21,7 @@ import numpy as np
 from nanopos.control import analysis as an
 from nanopos.plant import compose
 from nanopos.plant import xy_physical as XP
-from nanopos.plotting import bode_figure, plot_bode
+from nanopos.plotting import plot_bode
 from nanopos.system import load_system
 
 CHAPTERS = ("ch5",)
@@ -122,7 +122,8 @@ def comparison(system=None, boundary: bool = True) -> dict:
                        ("Gxx at (0, -5 mm)", (0, -5e-3), 0), ("Gyy at (-5 mm, 0)", (-5e-3, 0), 1),
                        ("Gxx at (+5 mm, 0)", (5e-3, 0), 0), ("Gyy at (0, +5 mm)", (0, 5e-3), 1)):
         pz = XP.pole_zero_structure(s, p, o, o)
-        asym[name] = {"first_mode_hz": pz["modes"][0]["f_hz"], "compliance_m_per_n": pz["compliance_m_per_n"],
+        dom = max(pz["modes"], key=lambda m: abs(m["residue"]))
+        asym[name] = {"first_mode_hz": dom["f_hz"], "compliance_m_per_n": pz["compliance_m_per_n"],
                       "modes_hz": [m["f_hz"] for m in pz["modes"]]}
     out["asymmetry"] = asym
     lin55 = ph.linearise((5e-3, 5e-3))
@@ -152,11 +153,13 @@ def _caption(cmp: dict) -> str:
         f"T = 0.63 mm, D = β K with β = {p0['damping_beta_s']:g} s (system default), K_t = 11.12 N/A, 1 A/V "
         f"{p0['amplifier_pole_hz']:g} Hz current drive), G_yy at (0, 0) and at (0, 5 mm), beside Eq. (5.2) as printed; "
         "computed, not fitted, and not a thesis claim (see docs/thesis-notes.md). "
-        f"DC gain: physics {p0['dc_gain_m_per_v'] * 1e6:.1f} µm/V (K_t/k, k = {p0['stiffness_n_per_m'] * 1e-3:.2f} N/mm) "
+        f"DC gain: physics {p0['dc_gain_m_per_v'] * 1e6:.1f} µm/V (G K_t/k, "
+        f"k = {p0['stiffness_n_per_m'] * 1e-3:.2f} N/mm) "
         f"vs {e['dc_gain_m_per_v'] * 1e6:.1f} µm/V; Eq. (5.2) without its {low['zero']['f_hz']:.2f}/"
         f"{low['pole']['f_hz']:.2f} Hz zero/pole pair (factor {low['dc_factor']:.3f} at DC) "
         f"{e['dc_gain_without_low_pair_m_per_v'] * 1e6:.1f} µm/V. Mass line ω²|G|: physics "
-        f"{p0['mass_line_m_per_v']:.2f} m/V (m = {p0['mass_line_mass_kg']:.3f} kg) vs {e['mass_line_m_per_v']:.2f} m/V. "
+        f"{p0['mass_line_m_per_v']:.2f} m/V (m = {p0['mass_line_mass_kg']:.3f} kg) vs "
+        f"{e['mass_line_m_per_v']:.2f} m/V. "
         f"First resonance: physics {f1['f_hz']:.2f} Hz ζ {f1['zeta']:.4f} vs Eq. (5.2) {fe['f_hz']:.2f} Hz ζ "
         f"{fe['zeta']:.4f}. 100-200 Hz at (0, 0): physics zero {zb} / pole {pb} Hz; Eq. (5.2): {ebt} Hz. "
         f"At (0, 5 mm) G_yy gains small pairs at {m5} Hz. |G_phys/G_5.2| at "
@@ -175,18 +178,38 @@ def produce(ctx) -> None:
     cmp = comparison(s)
     ctx.extra["xy_physics"] = cmp
     ph = XP.XYPhysics(s)
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(7.0, 7.6))
+    gs = fig.add_gridspec(3, 1, height_ratios=(1.0, 0.8, 0.8), hspace=0.35)
+    am = fig.add_subplot(gs[0])
+    ap = fig.add_subplot(gs[1], sharex=am)
+    az = fig.add_subplot(gs[2])
+    am.set_title("XY: physics-composed G_yy vs Eq. (5.2), command [V] to Y position")
+    for ax in (am, ap):
+        ax.set_xscale("log")
+        ax.grid(True, which="both", alpha=0.3)
+    ap.set_ylabel("phase [deg]")
+    ap.set_xlabel("frequency [Hz]")
     f = np.logspace(math.log10(F_MIN_HZ), math.log10(F_MAX_HZ), 12000)
-    fig, am, ap = bode_figure("XY: physics-composed G_yy vs Eq. (5.2), command [V] to Y position",
-                              figsize=(7.0, 5.6))
-    for (name, p), col in zip(POINTS.items(), ("C0", "C2")):
-        plot_bode(am, ap, an.freqresp(XP.siso(ph.linearise(p), 1, 1), f), f, label=f"physics at {name}", scale=1e6,
-                  color=col, lw=0.9)
+    fz = np.linspace(100.0, 220.0, 6000)
     Pi = compose.identified_plant(s, 1)
-    plot_bode(am, ap, an.freqresp(Pi, f), f, label="Eq. (5.2) as printed", scale=1e6, color="C1", ls="--", lw=1.1)
+    curves = [(XP.siso(ph.linearise(p), 1, 1), f"physics at {name}", col, "-", 0.9)
+              for (name, p), col in zip(POINTS.items(), ("C0", "C2"))]
+    curves.append((Pi, "Eq. (5.2) as printed", "C1", "--", 1.1))
+    for P, lab, col, ls, lw in curves:
+        plot_bode(am, ap, an.freqresp(P, f), f, label=lab, scale=1e6, color=col, ls=ls, lw=lw)
+        az.plot(fz, 20 * np.log10(np.abs(an.freqresp(P, fz)) * 1e6), color=col, ls=ls, lw=lw, label=lab)
+    az.set_xlabel("frequency [Hz] (linear, 100-220 Hz)")
+    az.set_ylabel("magnitude [dB re 1 µm/V]")
+    az.grid(True, alpha=0.3)
+    az.set_xlim(100.0, 220.0)
+    az.legend(fontsize=7, loc="upper right")
     am.set_ylabel("magnitude [dB re 1 µm/V]")
     p0, e = cmp["physics"]["(0, 0)"], cmp["eq52"]
-    for fx, col, ls, lab in ((p0["first_mode"]["f_hz"], "C0", ":", f"physics 1st mode {p0['first_mode']['f_hz']:.2f} Hz"),
-                             (e["poles"][0]["f_hz"], "C1", ":", f"Eq. (5.2) 1st pole {e['poles'][0]['f_hz']:.2f} Hz")):
+    f1, fe = p0["first_mode"]["f_hz"], e["poles"][0]["f_hz"]
+    for fx, col, ls, lab in ((f1, "C0", ":", f"physics 1st mode {f1:.2f} Hz"),
+                             (fe, "C1", ":", f"Eq. (5.2) 1st pole {fe:.2f} Hz")):
         for ax in (am, ap):
             ax.axvline(fx, color=col, ls=ls, lw=0.8, alpha=0.8, label=lab if ax is am else None)
     am.axvspan(*BAND_HZ, color="0.5", alpha=0.08, label="100-200 Hz")
