@@ -12,6 +12,7 @@ from nanopos.cli.main import main
 from nanopos.errors import NanoposError
 from nanopos.flexure import analysis as FA
 from nanopos.plant import xy_physical as XP
+from nanopos.sim import xy_physics as XS
 from nanopos.sim import XYTwin
 from nanopos.sim import experiments as ex
 
@@ -91,7 +92,7 @@ def test_modes_match_the_flexure_cli(capsys):
 def test_static_map_is_the_nonlinear_equilibrium(physics):
     """Linear model at (0, 0) + the fitted correction = the nonlinear equilibrium forces at +-5 mm;
     the model at (0, 0) alone is 0.93 N (58 um) off at the corners; the correction is the tangent at its point."""
-    err = XP.scheduling_errors()
+    err = XS.scheduling_errors()
     assert err["force_map_fit_residual_n"] < 1e-5
     corners = [p for p in err["points"] if abs(p["point_mm"][0]) == 5 and abs(p["point_mm"][1]) == 5]
     assert all(p["static_force_error_n"] < 1e-5 for p in err["points"])
@@ -127,7 +128,7 @@ def test_physics_twin_runs_a_circle_stably_under_cyy():
     assert np.all(np.isfinite(rec.y)) and rec.limits["exceeded"] == []
     assert np.max(np.abs(rec.y_true)) < 1.01e-3
     # the same loop, sampled, is stable at the centre (spectral radius < 1)
-    assert XP.closed_loop_radius(None, (0.0, 0.0))[0] < 1.0
+    assert XS.closed_loop_radius(None, (0.0, 0.0))[0] < 1.0
 
 
 def test_schedule_follows_the_call_and_carries_the_state():

@@ -224,13 +224,18 @@ def xy(
     size: float = typer.Option(1.5e-3, "--size", help="Y step size \\[m] (Fig. 5.8: 1.5e-3 and 20e-9)."),
     steps: int = _OPT["steps"], dwell: float = _OPT["dwell"],
     diameter: float = typer.Option(5e-3, "--diameter", help="Circle diameter \\[m] (§5.2: 5e-3)."),
-    coupling: float = typer.Option(None, "--coupling", help="Cross-axis coupling \\[rad] (default 0.01)."),
-    seed: int = _OPT["seed"], fidelity: str = _OPT["fidelity"], no_noise: bool = _OPT["no_noise"],
+    coupling: float = typer.Option(None, "--coupling", help="Cross-axis coupling \\[rad] of the linear/full "
+                                                            "twins (default 0.01; physics takes it from the mechanism)."),
+    seed: int = _OPT["seed"],
+    fidelity: str = typer.Option("full", "--fidelity", help="'full' (Eq. 5.2 + probe + distortion), 'linear' "
+                                                            "(Eq. 5.2) or 'physics' (the Ch. IV mechanism + voice coils, "
+                                                            "scheduled on the X-Y position; see docs/twin.md)."),
+    no_noise: bool = _OPT["no_noise"],
     delay: bool = _OPT["delay"], on_limit: str = _OPT["on_limit"], log: Path = _OPT["log"],
     no_log: bool = _OPT["no_log"], force: bool = _OPT["force"], as_json: bool = _OPT["as_json"],
     plot: Path = _OPT["plot"],
 ) -> None:
-    """XY rig of Chapter V: Eq. (5.2) per axis + coupling, C_yy per axis, current-mode drivers.
+    """XY rig of Chapter V: Eq. (5.2) per axis + coupling (or the mechanism, --fidelity physics), C_yy per axis.
 
     Example: nanopos simulate xy circle --diameter 5e-3 --frequency 1 --json
     """

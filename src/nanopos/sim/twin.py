@@ -7,7 +7,12 @@ F(s) of Eq. (3.4) as command pre-filter, 16-bit DAC, amplifier noise (SNR 110 dB
 quantization (5 nm) and jitter (4 nm RMS).
 
 ``XYTwin`` : G_yy(s) of Eq. (5.2) on both axes with cross-axis coupling, C_yy(s) of Eq.
-(5.3) per axis, current-mode driver (1 A/V), encoder + capacitance probe sum (§4.1.2).
+(5.3) per axis, current-mode driver (1 A/V), encoder + capacitance probe sum (§4.1.2);
+``fidelity="physics"``: the Chapter IV mechanism with the two voice coils, linearised at the
+X-Y operating point of each call (:mod:`nanopos.plant.xy_physical`).
+
+``StageTwin`` : any system description (:mod:`nanopos.system`), its plant composed by
+:mod:`nanopos.plant.compose`.
 
 Both keep their state between calls (continuous periodic operation as on the rig, what
 the ILC runner needs); :meth:`reset` returns to rest, :meth:`get_state` / :meth:`set_state`

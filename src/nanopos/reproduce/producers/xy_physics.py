@@ -21,6 +21,7 @@ import numpy as np
 from nanopos.control import analysis as an
 from nanopos.plant import compose
 from nanopos.plant import xy_physical as XP
+from nanopos.sim import xy_physics as XS
 from nanopos.plotting import plot_bode
 from nanopos.system import load_system
 
@@ -105,7 +106,7 @@ def comparison(system=None, boundary: bool = True) -> dict:
     lin0 = ph.linearise((0.0, 0.0))
     P0 = XP.siso(lin0, 1, 1)
     out["physics_margins"] = _margins(P0, C)
-    out["sampled_loop_radius"] = {k: XP.closed_loop_radius(s, p) for k, p in POINTS.items()}
+    out["sampled_loop_radius"] = {k: XS.closed_loop_radius(s, p) for k, p in POINTS.items()}
     Pi = compose.identified_plant(s, 1)
     if Pi is not None:
         f = np.array(RATIO_AT_HZ)
@@ -113,7 +114,7 @@ def comparison(system=None, boundary: bool = True) -> dict:
         out["magnitude_ratio_db"] = {f"{x:g}_hz": float(v) for x, v in
                                      zip(f, 20 * np.log10(np.abs(an.freqresp(P0, f) / an.freqresp(Pi, f))))}
     if boundary:
-        out["stability_boundary_m"] = {name: XP.stability_boundary(s, d) for name, d in
+        out["stability_boundary_m"] = {name: XS.stability_boundary(s, d) for name, d in
                                        (("+Y", (0, 1)), ("-Y", (0, -1)), ("+X", (1, 0)), ("-X", (-1, 0)),
                                         ("+X+Y", (1, 1)))}
     # X/Y asymmetry: each axis' own plant with the other axis at +-5 mm, and the static maps
