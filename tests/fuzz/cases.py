@@ -198,6 +198,11 @@ ISSUE_CASES = [
          model__toml=_sub("model", r"^num = \[.*?^\]\n", "num = [[1.0, 1.0], [1.0, 2.0, 3.0], [1.0, 5.0, 6.0]]\n")),
     spec("show-quality-band-incomplete-json", "identify show model.toml --json", CLEAN_ERROR,
          model__toml=_sub("model", r"^median_rel_error = \S+\n", "")),
+    # ---- found by the fuzz runs of this suite, fixed since
+    spec("identify-fs-1e-300", "identify --data rec.csv --orders 2/4 --f-max 400 --fs 1e-300", CLEAN_ERROR,
+         rec__csv="rec_csv"),
+    spec("wire-fill-5e-324", "design wire --fill 5e-324", CLEAN_ERROR),
+    spec("mma-wire-diameter-5e-324", "design mma --wire-diameter 5e-324", CLEAN_ERROR),
     # ---- MAT v7.3 in ilc update (identify reads it)
     spec("ilc-update-mat73", "ilc update --log it.mat --config ilc.toml --out next.csv", OK,
          it__mat="iter_mat73", ilc__toml="ilc_cfg"),
@@ -242,9 +247,6 @@ KNOWN_DEFECTS: list[tuple[Spec, str]] = [
     (spec("mat73-damaged-ilc-update", "ilc update --log it.mat --config ilc.toml --out next.csv", ANY,
           it__mat=_mutate("iter_mat73", "zeroed", 1), ilc__toml="ilc_cfg"),
      "ilc update --log on a damaged MAT v7.3 file: internal error RuntimeError (bad object header version)"),
-    (spec("identify-fs-1e-300", "identify --data rec.csv --orders 2/4 --f-max 400 --fs 1e-300", CLEAN_ERROR,
-          rec__csv="rec_csv"),
-     "identify --data --fs 1e-300: numpy RuntimeWarnings (overflow, identify/frf.py:112) printed"),
     (spec("twin-u-max-5e-324", "identify --on-twin single-axis --period-s 0.2 --periods 1 --f-min 10 --f-max 400 "
           "--u-max 5e-324", CLEAN_ERROR),
      "identify --on-twin --u-max 5e-324: numpy RuntimeWarnings (overflow/invalid in divide, identify/frf.py:170)"),
@@ -289,12 +291,6 @@ KNOWN_DEFECTS: list[tuple[Spec, str]] = [
     (spec("proportions-max-outer-radius-1e308", "design proportions --max-outer-radius 1e308", ANY),
      "design proportions --max-outer-radius 1e308: scipy RuntimeWarning (invalid value in subtract) printed "
      "with its source line, exit 0"),
-    (spec("wire-fill-5e-324", "design wire --fill 5e-324", CLEAN_ERROR),
-     "design wire --fill 5e-324: numpy RuntimeWarning (divide by zero, actuator/coil.py:96) printed before the "
-     "error line"),
-    (spec("mma-wire-diameter-5e-324", "design mma --wire-diameter 5e-324", CLEAN_ERROR),
-     "design mma --wire-diameter 5e-324: numpy RuntimeWarning (divide by zero, actuator/coil.py:48) printed "
-     "before the error line"),
     (spec("zeros-y-op-8e214", "flexure zeros mech1 --y-op 8.482558098100873e+214", CLEAN_ERROR),
      "flexure zeros --y-op 8.5e214: numpy RuntimeWarning (overflow, flexure/mechanism.py:669) printed before "
      "'static equilibrium diverged' (the operating point is not range-checked)"),
