@@ -18,7 +18,9 @@ identification and ILC readers share.
 from __future__ import annotations
 
 import errno
+import io
 import os
+import time
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
@@ -28,6 +30,10 @@ from nanopos.errors import NanoposError
 
 #: Most values (over all datasets) read from one HDF5/MAT file: 2e8 float64 = 1.6 GB.
 MAX_HDF5_VALUES = 200_000_000
+#: Most objects (groups, datasets) visited in one HDF5/MAT file, and the most seconds spent on one:
+#: a damaged file whose B-tree loops back on itself ends in one error line instead of a hang.
+MAX_HDF5_OBJECTS = 100_000
+HDF5_READ_SECONDS = 60.0
 
 
 def check_writable(path: str | Path, overwrite: bool, flag: str = "--force") -> Path:
@@ -166,7 +172,149 @@ def save_figure_atomic(fig, path: str | Path, overwrite: bool = True, flag: str 
     return p
 
 
+# ============================================================================ HDF5 writing
+class GuardedFile(io.RawIOBase):
+    """A file object for h5py's ``fileobj`` driver that never lets an OS error reach HDF5.
+
+    The first failing write (disk full, file-size limit) is kept in :attr:`error` and every
+    later write, truncate and seek is accepted without effect: the HDF5 library stays in a
+    consistent state and can close the file, and the caller checks :attr:`error` after each
+    flush.  (Given a failed write, HDF5 itself leaves its error state behind and the
+    interpreter crashes at exit.)
+    """
+
+    def __init__(self, path: str | Path, mode: str):
+        super().__init__()
+        self._f = open(path, mode, buffering=0)
+        self.error: OSError | None = None
+
+    def readable(self) -> bool:
+        return True
+
+    def writable(self) -> bool:
+        return True
+
+    def seekable(self) -> bool:
+        return True
+
+    def fileno(self) -> int:
+        return self._f.fileno()
+
+    def _fail(self, exc: OSError) -> None:
+        if self.error is None:
+            self.error = exc
+
+    def seek(self, offset: int, whence: int = 0) -> int:
+        try:
+            return self._f.seek(offset, whence)
+        except OSError as exc:
+            self._fail(exc)
+            return offset
+
+    def tell(self) -> int:
+        return self._f.tell()
+
+    def readinto(self, b) -> int:
+        return self._f.readinto(b)
+
+    def _write_all(self, view: memoryview) -> None:
+        while len(view):
+            n = self._f.write(view)
+            if not n:
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+            view = view[n:]
+
+    def write(self, b) -> int:
+        view = memoryview(b).cast("B")
+        if self.error is None:
+            try:
+                self._write_all(view)
+            except OSError as exc:
+                self._fail(exc)
+        return len(view)
+
+    def truncate(self, size: int | None = None) -> int:
+        if self.error is None:
+            try:
+                return self._f.truncate(size)
+            except OSError as exc:
+                self._fail(exc)
+        return self.tell() if size is None else size
+
+    def flush(self) -> None:
+        pass        # unbuffered
+
+    def sync(self) -> None:
+        if self.error is None:
+            try:
+                os.fsync(self._f.fileno())
+            except OSError as exc:
+                self._fail(exc)
+
+    def close(self) -> None:
+        try:
+            self._f.close()
+        except OSError:
+            pass
+        super().close()
+
+
+def write_hdf5_guarded(tmp: str | Path, fill) -> None:
+    """Create the HDF5 file ``tmp`` through a :class:`GuardedFile` and call ``fill(h5py.File)``.
+
+    The file is closed before this returns; the first OS error of any write (disk full,
+    file-size limit) is raised then as that ``OSError`` (``atomic_path`` turns it into one line
+    and removes the temporary file).  HDF5 never sees the failing write, so it cannot crash.
+    """
+    import h5py
+
+    gf = GuardedFile(tmp, "r+b")
+    try:
+        h = h5py.File(gf, "w")
+        try:
+            fill(h)
+        finally:
+            try:
+                h.close()
+            except Exception:
+                if gf.error is None:
+                    raise
+    except Exception:
+        if gf.error is None:
+            raise
+    finally:
+        gf.close()
+    if gf.error is not None:
+        raise gf.error
+
+
 # ============================================================================ reading
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip().strip("'\"").splitlines()
+    return text[0] if text else type(exc).__name__
+
+
+def hdf5_damaged(path: str | Path, exc: BaseException) -> NanoposError:
+    """One line for an h5py failure while reading ``path`` (a damaged HDF5 or MAT v7.3 file)."""
+    return NanoposError(f"{path}: damaged HDF5 file ({_first_line(exc)})")
+
+
+@contextmanager
+def reading_hdf5(path: str | Path) -> Iterator[None]:
+    """Turn any h5py failure (OSError, KeyError, ValueError, RuntimeError, ...) into one line.
+
+    HDF5 reports damage (a bad object header, a B-tree signature, an unknown object type,
+    "insufficient precision") as any of these; a :class:`NanoposError` passes unchanged.
+    """
+    try:
+        yield
+    except NanoposError:
+        raise
+    except (OSError, KeyError, ValueError, RuntimeError, TypeError, IndexError, AttributeError,
+            OverflowError, SystemError) as exc:
+        raise hdf5_damaged(path, exc) from None
+
+
 def read_hdf5_numeric(path: str | Path, attr_names=()) -> tuple[dict, dict]:
     """Every real numeric dataset of an HDF5 file (MATLAB v7.3 ``.mat`` files are HDF5).
 
@@ -187,7 +335,9 @@ def read_hdf5_numeric(path: str | Path, attr_names=()) -> tuple[dict, dict]:
     Raises
     ------
     NanoposError
-        Not a readable HDF5 file, or more than :data:`MAX_HDF5_VALUES` values in all.
+        Not a readable HDF5 file, a damaged one (any h5py error while reading: one line naming
+        the file), more than :data:`MAX_HDF5_VALUES` values in all, or more than
+        :data:`MAX_HDF5_OBJECTS` objects / :data:`HDF5_READ_SECONDS` seconds of reading.
     """
     import h5py
     import numpy as np
@@ -198,10 +348,18 @@ def read_hdf5_numeric(path: str | Path, attr_names=()) -> tuple[dict, dict]:
     try:
         fh = h5py.File(path, "r")
     except OSError as exc:
-        raise NanoposError(f"{path}: not a readable HDF5 file ({str(exc).splitlines()[0]})") from None
+        raise NanoposError(f"{path}: not a readable HDF5 file ({_first_line(exc)})") from None
+    except Exception as exc:
+        raise hdf5_damaged(path, exc) from None
     total = [0]
+    visited = [0]
+    deadline = time.monotonic() + HDF5_READ_SECONDS
 
     def visit(name, obj):
+        visited[0] += 1
+        if visited[0] > MAX_HDF5_OBJECTS or time.monotonic() > deadline:
+            raise NanoposError(f"{path}: damaged HDF5 file (more than {MAX_HDF5_OBJECTS} objects or "
+                               f"{HDF5_READ_SECONDS:g} s to read; its index may loop)")
         if isinstance(obj, h5py.Dataset) and obj.dtype.kind in "fiu" and _matlab_numeric(obj):
             total[0] += int(obj.size)
             if total[0] > MAX_HDF5_VALUES:
@@ -213,14 +371,12 @@ def read_hdf5_numeric(path: str | Path, attr_names=()) -> tuple[dict, dict]:
             if k in names and np.size(v) == 1:
                 attrs.setdefault(k, v)
 
-    with fh:
-        try:
+    with reading_hdf5(path):
+        with fh:
             for k, v in fh.attrs.items():
                 if k in names and np.size(v) == 1:
                     attrs[k] = v
             fh.visititems(visit)
-        except OSError as exc:
-            raise NanoposError(f"{path}: damaged HDF5 file ({str(exc).splitlines()[0]})") from None
     return cols, attrs
 
 

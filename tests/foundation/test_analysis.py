@@ -275,4 +275,6 @@ def test_random_loops_match_python_control(poles, zero, K, integrators):
     g1, p1, _, w1, w2, _ = control.stability_margins(L)
     assert 10 ** (m.gain_margin_db / 20) == pytest.approx(g1, rel=1e-5)
     assert m.phase_margin_deg == pytest.approx(p1, abs=1e-5) if np.isfinite(p1) else m.phase_margin_deg == p1
-    assert m.closed_loop_stable == bool(np.all(control.feedback(L, 1).poles().real < 0))
+    cl = control.feedback(L, 1).poles().real
+    if np.min(np.abs(cl)) > 1e-9:       # marginal loops (poles on the imaginary axis) have no answer
+        assert m.closed_loop_stable == bool(np.all(cl < 0))

@@ -234,6 +234,29 @@ KNOWN_DEFECTS: list[tuple[Spec, str]] = [
           "--diameter -inf", CLEAN_ERROR),
      "silent accept: --diameter -inf (unused by the step experiment) exits 0"),
     # found by the long runs (NANOPOS_FUZZ_SEED=2 and 3) and targeted runs of one mutation over rng seeds
+    (spec("thermal-hours-1e-300-hang", "design thermal --hours 1e-300", CLEAN_ERROR),
+     "HANG: design thermal --hours 1e-300 runs past 100 s at 100 % CPU (--hours 5e-324: internal ValueError)"),
+    (spec("system-missing-sensor-quantization", "simulate --system system.toml hold --duration 0.6 --no-log --json",
+          CLEAN_ERROR, system__toml=_sub("system_sa", r"^sensor_quantization = .*?\n", "")),
+     "a system file without electronics.sensor_quantization (single-axis or xy): internal error ZeroDivisionError "
+     "instead of a missing-key message or a documented default"),
+    (spec("resume-empty-log-intact-journal", RESUME, ANY,
+          run__h5=b"", run__h5__journal="ilc_journal"),
+     "ilc run --resume with an empty run.h5 and its intact journal: refused ('not a nanopos ILC log') instead of "
+     "resuming from the journal, and the failed resume rewrote the empty run.h5 (800 bytes)"),
+    (spec("show-quality-field-list", "identify show model.toml", CLEAN_ERROR,
+          model__toml=_sub("model", r"^median_rel_error = \S+", "median_rel_error = [1.0, 2.0]")),
+     "identify show on a model whose quality field is a list: internal error TypeError (unsupported format "
+     "string passed to list.__format__); a band_hz entry [] gives ValueError (Unknown format code 'g' for str)"),
+    (spec("identify-nmp-pair-5e-324-json", "identify --data rec.csv --orders 2/4 --f-max 400 --nmp-pair 5e-324 --json",
+          CLEAN_ERROR, rec__csv="rec_csv"),
+     "identify --nmp-pair 5e-324 --json: internal error ValueError (inf is not JSON)"),
+    (spec("proportions-magnet-length-1e308", "design proportions --magnet-length 1e308", CLEAN_ERROR),
+     "design proportions --magnet-length 1e308: numpy RuntimeWarnings (actuator/mma.py:85-87) and 'magnet length "
+     "inf mm', exit 0"),
+    (spec("nmp-check-y-max-2e170", "flexure nmp-check mech2 --points 5 --y-max 2.084357963209601e+170",
+          CLEAN_ERROR),
+     "flexure nmp-check --y-max 2e170: numpy RuntimeWarning (overflow, flexure/mechanism.py:669) printed"),
     (spec("hdf5-zeroed-identify", "identify --data rec.h5 --orders 2/4 --f-max 400", ANY,
           rec__h5=_mutate("rec_h5", "tail zeroed", 0)),
      "identify --data on a damaged HDF5 file (tail zeroed): internal error KeyError (h5py 'unable to determine "

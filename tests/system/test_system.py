@@ -93,7 +93,7 @@ def test_thesis_twins_follow_a_modified_system():
 
 
 @pytest.mark.parametrize("text, needle", [
-    ("[loop]\nrate = -1\n", "loop.rate must be a number > 1"),
+    ("[loop]\nrate = -1\n", "loop.rate must be a number >= 10"),
     ("[loop]\nrate = { value = 5, unit = \"kHz\" }\n", "loop.rate must be given in Hz"),
     ("[loop]\nrate = nan\n", "loop.rate"),
     ("[loop]\nrat = 5000\n", "unknown key(s) rat"),
@@ -111,7 +111,7 @@ def test_bad_values_name_the_key(tmp_path, text, needle):
 
 def test_overrides_are_validated():
     s = load_system("single-axis")
-    with pytest.raises(NanoposError, match="stiffness must be a number > 0"):
+    with pytest.raises(NanoposError, match="stiffness must be a number >= 0.001"):
         s.with_values({"axis.x.flexure.stiffness": 0.0})
     with pytest.raises(NanoposError, match="has no key 'stifness'"):
         s.with_values({"axis.x.flexure.stifness": 1.0})
@@ -172,7 +172,7 @@ def test_cli_bad_system_value_is_one_line(tmp_path):
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "meta.amplifier_mode must be one of voltage, current" in lines[0]
     r = _cli("ilc", "analyze", "--set", "axis.x.flexure.stiffness=-3", cwd=tmp_path)
-    assert r.returncode == 1 and "axis.x.flexure.stiffness must be a number > 0" in r.stderr
+    assert r.returncode == 1 and "axis.x.flexure.stiffness must be a number >= 0.001" in r.stderr
 
 
 def test_physics_plant_of_a_mechanism_flexure():

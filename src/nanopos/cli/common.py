@@ -23,9 +23,31 @@ def _default(o: Any):
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
+def _json_safe(o: Any) -> Any:
+    """``o`` with numpy values made plain and every non-finite float (nan, inf) made ``None``."""
+    if isinstance(o, dict):
+        return {k: _json_safe(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_json_safe(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return _json_safe(o.tolist())
+    if isinstance(o, (np.floating, np.integer, np.bool_)):
+        return _json_safe(o.item())
+    if isinstance(o, complex):
+        return {"re": _json_safe(o.real), "im": _json_safe(o.imag)}
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
+    return o
+
+
 def emit_json(obj: Any) -> None:
-    """Print ``obj`` as JSON on stdout (numpy scalars/arrays converted)."""
-    typer.echo(json.dumps(obj, indent=2, default=_default, allow_nan=False))
+    """Print ``obj`` as JSON on stdout (numpy scalars/arrays converted).
+
+    JSON has no NaN or infinity: a non-finite number (an infinite DC gain of a model with a
+    pole at s = 0, a snap-in margin with no negative stiffness, ...) is written as ``null``,
+    so the output is always valid JSON.
+    """
+    typer.echo(json.dumps(_json_safe(obj), indent=2, default=_default, allow_nan=False))
 
 
 def fail(message: str, code: int = 2) -> None:

@@ -423,8 +423,8 @@ def thermal_cmd(
     from nanopos import params
     from nanopos.thermal import encoder_expansion, tms_run
 
-    if not (math.isfinite(hours) and 0 < hours <= 48):
-        raise NanoposError(f"--hours must be in (0, 48], got {hours:g}")
+    if not (math.isfinite(hours) and 1 / 3600 <= hours <= 48):   # 1 s .. 48 h (1e-300 h made LSODA spin)
+        raise NanoposError(f"--hours must be a duration in [{1 / 3600:.6g}, 48] h (1 s to 48 h), got {hours:g}")
     _check_drive(power, None)
     from nanopos.thermal.network import NODES
 

@@ -354,8 +354,11 @@ def config(
     require(out.suffix == ".toml", f"--out must name a .toml file, got '{out}'")
     require(math.isfinite(frequency_hz) and frequency_hz > 0, f"--frequency-hz must be positive [Hz], got {frequency_hz}")
     sysd = _system(system, None)
-    n = int(round(sysd.rate_hz / frequency_hz))
-    require(8 <= n <= 20_000_000, f"one period at {frequency_hz:g} Hz is {n} samples; allowed 8..2e7")
+    n_float = sysd.rate_hz / frequency_hz
+    require(8 <= n_float <= 20_000_000, f"--frequency-hz {frequency_hz:g} gives {n_float:.3g} samples per period at "
+                                        f"{sysd.rate_hz:g} Hz; allowed 8..2e7 (frequency {sysd.rate_hz / 2e7:g}.."
+                                        f"{sysd.rate_hz / 8:g} Hz)")
+    n = int(round(n_float))
     loop = sysd.name if is_bundled(system) else str(Path(system).resolve())
     path = write_text_atomic(out, config_template(loop, sysd.rate_hz, n), overwrite=force)
     typer.echo(f"wrote {path} ({sysd.name}: fs_hz = {sysd.rate_hz:g}, n_samples = {n})")

@@ -39,6 +39,12 @@ def _experiment(name: str, allowed, amplitude, frequency, periods, duration, siz
 
     if name not in allowed:
         raise NanoposError(f"unknown experiment '{name}'; choose from {', '.join(allowed)}")
+    import math
+
+    for opt, v in (("--amplitude", amplitude), ("--frequency", frequency), ("--duration", duration),
+                   ("--size", size), ("--diameter", diameter), ("--dwell", dwell)):
+        if v is not None and not math.isfinite(v):        # refused even where this experiment ignores it
+            raise NanoposError(f"{opt} must be a finite number, got {v}")
     if name == "hold":
         return ex.Hold(duration=2.0 if duration is None else duration)
     if name == "step":

@@ -23,7 +23,7 @@ import numpy as np
 from nanopos import validate as V
 from nanopos.errors import NanoposError
 from nanopos.progress import progress_bar
-from nanopos.fileio import atomic_path, default_permissions
+from nanopos.fileio import atomic_path, default_permissions, write_hdf5_guarded
 from nanopos.flexure import analysis as A
 from nanopos.flexure import library as L
 from nanopos.flexure import mechanism as Mm
@@ -253,23 +253,28 @@ def _run_dask(args, workers, scheduler, processes, client, advance, connect_time
 
 
 def save(res: MonteCarloResult, path: str | Path, description: Mapping | None = None) -> Path:
-    """Write results to HDF5 atomically (temp file in the same folder, then rename)."""
-    import h5py
+    """Write results to HDF5 atomically (temp file in the same folder, then rename).
 
+    HDF5 writes through :class:`nanopos.fileio.GuardedFile`: a full disk or a file-size limit
+    ends in one error line, with the temporary file removed (never a crash inside HDF5).
+    """
     path = Path(path)
+
+    def fill(h) -> None:
+        h.attrs["format"] = FORMAT
+        h.attrs["spec"] = json.dumps(res.spec, default=str)
+        if description is not None:
+            h.attrs["description"] = json.dumps(description, default=float)
+        h.attrs["wall_s"] = res.wall_s
+        for name in ("grid_x", "grid_y", "op_index", "y_op", "m_factor", "k_factor"):
+            h.create_dataset(name, data=getattr(res, name), compression="gzip")
+        g = h.create_group("results")
+        for k, v in res.data.items():
+            g.create_dataset(k, data=v, compression="gzip")
+        h.create_dataset("probability_map", data=res.probability_map())
+
     with atomic_path(path, overwrite=True) as tmp:   # run() has already refused an unwanted overwrite
-        with h5py.File(tmp, "w") as h:
-            h.attrs["format"] = FORMAT
-            h.attrs["spec"] = json.dumps(res.spec, default=str)
-            if description is not None:
-                h.attrs["description"] = json.dumps(description, default=float)
-            h.attrs["wall_s"] = res.wall_s
-            for name in ("grid_x", "grid_y", "op_index", "y_op", "m_factor", "k_factor"):
-                h.create_dataset(name, data=getattr(res, name), compression="gzip")
-            g = h.create_group("results")
-            for k, v in res.data.items():
-                g.create_dataset(k, data=v, compression="gzip")
-            h.create_dataset("probability_map", data=res.probability_map())
+        write_hdf5_guarded(tmp, fill)
         default_permissions(tmp)
     return path
 

@@ -62,7 +62,12 @@ def lti(spec: FilterSpec, dt: float, form: str = "ss", name: str = ""):
     ts = dt if spec.domain == "z" else 0
     if spec.kind == "tf" and spec.domain == "s":
         s = tf_spec(spec, name)
-        return s.as_ss(True) if form == "ss" else s.as_tf(True)
+        with np.errstate(all="ignore"):
+            try:
+                out = s.as_ss(True) if form == "ss" else s.as_tf(True)
+            except (ValueError, ArithmeticError) as exc:
+                raise NanoposError(f"{name or 'filter'}: cannot be realised ({exc})") from None
+        return _finite(out, name)
     if spec.kind == "tf":
         num, den = tf_spec(spec, name).polynomials()
         sys = control.tf(num * spec.to_si, den, ts)
@@ -81,7 +86,22 @@ def lti(spec: FilterSpec, dt: float, form: str = "ss", name: str = ""):
             sys = control.tf(sys.num, sys.den, dt)
     if sys.ninputs != 1 or sys.noutputs != 1:
         raise NanoposError(f"{name or 'filter'} must be SISO, got {sys.noutputs}x{sys.ninputs}")
-    return control.ss(sys) if form == "ss" else control.tf(sys)
+    return _finite(control.ss(sys) if form == "ss" else control.tf(sys), name)
+
+
+def _finite(sys, name: str):
+    """``sys`` if its realisation is finite and its poles are finite, else a one-line error."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        ss = control.ss(sys) if isinstance(sys, control.TransferFunction) else sys
+        mats = [np.asarray(m, float) for m in (ss.A, ss.B, ss.C, ss.D)]
+        ok = all(np.all(np.isfinite(m)) for m in mats) and np.all(np.isfinite(ss.poles()))
+    if not ok:
+        raise NanoposError(f"{name or 'filter'}: its coefficients give non-finite values (a leading coefficient "
+                           "near zero, or badly scaled numbers); write each factor with a leading 1")
+    return sys
 
 
 def controller(system=None, axis: int | str = 0, form: str = "tf"):

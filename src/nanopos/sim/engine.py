@@ -128,6 +128,8 @@ def block_diag_ss(mats: list[tuple[np.ndarray, ...]]):
 # ----------------------------------------------------------------------------- kernel
 @njit(cache=True, fastmath=True)
 def _round_to(x, q):
+    if q <= 0.0:                 # no quantization
+        return x
     return q * np.round(x / q)
 
 

@@ -22,7 +22,7 @@ def save_hdf5(path: str | Path, result, attrs: dict | None = None, force: bool =
     rec = result.record
     units = {"t": "s", "r": "m", "r_loop": "m", "u": "V", "y": "m", "y_true": "m", "current": "A",
              "voltage": "V", "power": "W"}
-    from nanopos.control.ilc.log import _GuardedFile
+    from nanopos.fileio import GuardedFile as _GuardedFile
 
     p = Path(path)
     with atomic_path(p, overwrite=force, flag="--force") as tmp:

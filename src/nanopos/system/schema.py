@@ -75,18 +75,17 @@ INF = math.inf
 #: canonical keys per section (one key per physical quantity; these names are used everywhere)
 SCHEMA: dict[str, dict[str, Spec]] = {
     "loop": {
-        "rate": Spec("Hz", 1.0, 1e7, "feedback loop (sample) rate", lo_open=True),
+        "rate": Spec("Hz", 10.0, 1e7, "feedback loop (sample) rate"),
         "delay_samples": Spec("samples", 0, 1, "computation delay of the controller (0 or 1 sample)", 0.0,
                               integer=True),
     },
     "electronics": {
-        "amplifier_gain": Spec("V/V|A/V", 0.0, 1e4, "amplifier gain (V/V voltage mode, A/V current mode)",
-                               lo_open=True),
-        "amplifier_bandwidth": Spec("Hz", 0.0, 1e8, "amplifier -3 dB bandwidth (first order)", lo_open=True),
+        "amplifier_gain": Spec("V/V|A/V", 1e-6, 1e4, "amplifier gain (V/V voltage mode, A/V current mode)"),
+        "amplifier_bandwidth": Spec("Hz", 1e-3, 1e8, "amplifier -3 dB bandwidth (first order)"),
         "amplifier_snr": Spec("dB", 0.0, 300.0, "amplifier signal-to-noise ratio at full output", 300.0),
         "amplifier_thd": Spec("dB", -300.0, 0.0, "amplifier total harmonic distortion (-300: none)", -300.0),
         "dac_bits": Spec("bit", 1, 32, "DAC resolution", 16.0, integer=True),
-        "dac_range": Spec("V", 0.0, 1e3, "DAC output range (+-)", 10.0, lo_open=True),
+        "dac_range": Spec("V", 1e-3, 1e3, "DAC output range (+-)", 10.0),
         "sensor_quantization": Spec("m", 0.0, 1e-3, "position sensor quantization step (0: none)", 0.0),
         "sensor_noise_rms": Spec("m", 0.0, 1e-3, "position sensor reading noise RMS", 0.0),
     },
@@ -95,23 +94,23 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "peak_power": Spec("W", 0.0, 1e7, "peak coil power (0: not checked)", 0.0),
         "voltage": Spec("V", 0.0, 1e4, "amplifier supply voltage limit, the drive saturates here (0: none)", 0.0),
         "current": Spec("A", 0.0, 1e4, "peak coil current (0: from the actuator's peak force)", 0.0),
-        "stroke": Spec("m", 0.0, 1.0, "travel from the centre (+-)", lo_open=True),
+        "stroke": Spec("m", 1e-6, 1.0, "travel from the centre (+-)"),
     },
     "disturbances": {
         "floor_vibration_rms": Spec("m", 0.0, 1e-3, "output disturbance from floor vibration, RMS", 0.0),
         "thermal_delta_t": Spec("K", -100.0, 100.0, "temperature change of the encoder scale", 0.0),
     },
     "actuator": {
-        "force_constant": Spec("N/A", 0.0, 1e4, "force constant K_t (= back-EMF constant)", lo_open=True),
-        "resistance": Spec("ohm", 0.0, 1e5, "coil resistance R", lo_open=True),
-        "inductance": Spec("H", 0.0, 10.0, "coil inductance L", lo_open=True),
+        "force_constant": Spec("N/A", 1e-6, 1e4, "force constant K_t (= back-EMF constant)"),
+        "resistance": Spec("ohm", 1e-6, 1e5, "coil resistance R"),
+        "inductance": Spec("H", 1e-9, 10.0, "coil inductance L"),
         "moving_mass": Spec("kg", 0.0, 1e3, "actuator moving mass (magnet or coil) added to a lumped flexure's mass; with a "
                                                   "mechanism flexure put it in the mechanism's stage mass", 0.0),
         "peak_force": Spec("N", 0.0, 1e6, "peak force rating (0: not checked)", 0.0),
     },
     "flexure": {
-        "mass": Spec("kg", 0.0, 1e3, "moving stage mass (without the actuator's moving mass)", lo_open=True),
-        "stiffness": Spec("N/m", 0.0, 1e9, "bearing stiffness in the motion direction", lo_open=True),
+        "mass": Spec("kg", 1e-6, 1e3, "moving stage mass (without the actuator's moving mass)"),
+        "stiffness": Spec("N/m", 1e-3, 1e9, "bearing stiffness in the motion direction"),
         "damping_ratio": Spec("-", 0.0, 10.0, "damping ratio of the suspension mode", 0.01),
     },
     "mechanism": {

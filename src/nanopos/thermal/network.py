@@ -23,6 +23,11 @@ import numpy as np
 from nanopos import params as _params
 from nanopos.errors import NanoposError
 
+#: Shortest and longest transient [s]: below 1 s the LSODA step bound (duration/200) underflows
+#: and the solver spins; 30 days is far beyond any thermal time constant of the network.
+MIN_DURATION_S = 1.0
+MAX_DURATION_S = 30 * 86400.0
+
 
 @dataclass(frozen=True)
 class PhaseChange:
@@ -127,8 +132,9 @@ class ThermalNetwork:
         """
         from scipy.integrate import solve_ivp
 
-        if not (math.isfinite(duration) and duration > 0):
-            raise NanoposError(f"duration must be a positive number of seconds, got {duration!r}")
+        if not (math.isfinite(duration) and MIN_DURATION_S <= duration <= MAX_DURATION_S):
+            raise NanoposError(f"duration must be in [{MIN_DURATION_S:g}, {MAX_DURATION_S:g}] s "
+                               f"(1 s to 30 days), got {duration!r}")
         n = len(self.names)
         T0 = np.full(n, self.ambient_temperature) if T0 is None else np.asarray(T0, dtype=float)
         H0 = self.enthalpy(T0, melt_fraction)

@@ -51,7 +51,7 @@ import numpy as np
 from nanopos.control.ilc import filters as F
 from nanopos.params import load_model_tf
 from nanopos.control.ilc import update as U
-from nanopos.fileio import read_hdf5_numeric, write_text_atomic
+from nanopos.fileio import hdf5_damaged, read_hdf5_numeric, reading_hdf5, write_text_atomic
 from nanopos.errors import NanoposError, require
 from nanopos.validate import MAX_FILE_BYTES, regular_file
 
@@ -334,7 +334,13 @@ def _read_h5(p: Path, signals: dict) -> RecordedIteration:
     from nanopos.control.ilc.runner import LOG_FORMAT
 
     try:
-        with h5py.File(p, "r") as f:
+        fh = h5py.File(p, "r")
+    except OSError as exc:
+        raise NanoposError(f"{p}: not a readable HDF5 file ({exc})") from None
+    except Exception as exc:
+        raise hdf5_damaged(p, exc) from None
+    with reading_hdf5(p):   # any h5py error on a damaged file: one line naming it
+        with fh as f:
             if f.attrs.get("format") == LOG_FORMAT:
                 for k in ("e", "u"):
                     require(k in f and isinstance(f[k], h5py.Dataset) and f[k].ndim >= 2,
@@ -346,8 +352,6 @@ def _read_h5(p: Path, signals: dict) -> RecordedIteration:
                                          _scalar_fs(f.attrs["fs_hz"], str(p)), src)
             cols = {k: f[k][()] for k in f.keys() if isinstance(f[k], h5py.Dataset)}
             fs = _scalar_fs(f.attrs["fs_hz"], str(p)) if "fs_hz" in f.attrs else None
-    except OSError as exc:
-        raise NanoposError(f"{p}: not a readable HDF5 file ({exc})") from None
     return _assemble(cols, signals, fs, str(p))
 
 

@@ -55,6 +55,8 @@ import hashlib
 import io
 import json
 import os
+import subprocess
+import sys
 import uuid
 from dataclasses import dataclass
 from pathlib import Path
@@ -63,12 +65,14 @@ from typing import Callable, Iterable
 import numpy as np
 
 from nanopos.errors import NanoposError, require
+from nanopos.fileio import GuardedFile as _GuardedFile  # noqa: F401  (moved to fileio; the name is kept)
 
 LOG_FORMAT = "nanopos-ilc-log/1"
 JOURNAL_FORMAT = "nanopos-ilc-journal/1"
 _MAGIC = b"NPJ1"
 _HEAD = len(_MAGIC) + 8 + 32
 _ROW_SETS = ("u", "e", "y", "rms_error", "rig_state")
+_HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 
 
 def journal_path(path: str | Path) -> Path:
@@ -356,92 +360,6 @@ class _Journal:
 
 
 # ============================================================================ HDF5
-class _GuardedFile(io.RawIOBase):
-    """A file object for h5py's ``fileobj`` driver that never lets an OS error reach HDF5.
-
-    The first failing write (disk full, file-size limit) is kept in :attr:`error` and every
-    later write, truncate and seek is accepted without effect: the HDF5 library stays in a
-    consistent state and can close the file, and the caller checks :attr:`error` after each
-    flush.  (Given a failed write, HDF5 itself leaves its error state behind and the
-    interpreter crashes at exit.)
-    """
-
-    def __init__(self, path: Path, mode: str):
-        super().__init__()
-        self._f = open(path, mode, buffering=0)
-        self.error: OSError | None = None
-
-    def readable(self) -> bool:
-        return True
-
-    def writable(self) -> bool:
-        return True
-
-    def seekable(self) -> bool:
-        return True
-
-    def fileno(self) -> int:
-        return self._f.fileno()
-
-    def _fail(self, exc: OSError) -> None:
-        if self.error is None:
-            self.error = exc
-
-    def seek(self, offset: int, whence: int = 0) -> int:
-        try:
-            return self._f.seek(offset, whence)
-        except OSError as exc:
-            self._fail(exc)
-            return offset
-
-    def tell(self) -> int:
-        return self._f.tell()
-
-    def readinto(self, b) -> int:
-        return self._f.readinto(b)
-
-    def _write_all(self, view: memoryview) -> None:
-        while len(view):
-            n = self._f.write(view)
-            if not n:
-                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-            view = view[n:]
-
-    def write(self, b) -> int:
-        view = memoryview(b).cast("B")
-        if self.error is None:
-            try:
-                self._write_all(view)
-            except OSError as exc:
-                self._fail(exc)
-        return len(view)
-
-    def truncate(self, size: int | None = None) -> int:
-        if self.error is None:
-            try:
-                return self._f.truncate(size)
-            except OSError as exc:
-                self._fail(exc)
-        return self.tell() if size is None else size
-
-    def flush(self) -> None:
-        pass        # unbuffered
-
-    def sync(self) -> None:
-        if self.error is None:
-            try:
-                os.fsync(self._f.fileno())
-            except OSError as exc:
-                self._fail(exc)
-
-    def close(self) -> None:
-        try:
-            self._f.close()
-        except OSError:
-            pass
-        super().close()
-
-
 def _py(v):
     """An HDF5 attribute as a plain Python value."""
     if isinstance(v, bytes):
@@ -497,6 +415,15 @@ class _H5:
         if not path.is_file():
             return None, "no such file"
         try:
+            with open(path, "rb") as raw:
+                sig = raw.read(len(_HDF5_SIGNATURE))
+        except OSError as exc:
+            raise NanoposError(f"{path}: cannot open the ILC log ({_why(exc)})") from None
+        if not sig:
+            return None, "the file is empty"
+        if sig != _HDF5_SIGNATURE:
+            return None, "not a readable HDF5 file (no HDF5 signature)"
+        try:
             fh = _GuardedFile(path, "r+b" if writable else "rb")
         except OSError as exc:
             raise NanoposError(f"{path}: cannot open the ILC log ({_why(exc)})") from None
@@ -540,7 +467,14 @@ class _H5:
 
     @property
     def header(self) -> dict:
-        return {k: _py(v) for k, v in self.f.attrs.items()}
+        """The attrs as JSON-able values (raises ValueError for an attribute of another kind)."""
+        out = {}
+        for k, v in self.f.attrs.items():
+            v = _py(v)
+            if not isinstance(k, str) or not (v is None or isinstance(v, (str, int, float, bool))):
+                raise ValueError(f"attribute {k!r} is not a string or a number")
+            out[k] = v
+        return out
 
     @property
     def reference(self) -> np.ndarray:
