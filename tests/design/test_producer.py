@@ -21,8 +21,18 @@ def test_design_producer(tmp_path: Path):
         assert c.computed is not None, c.id
         if c.status == "deviates":
             assert c.note.strip() and "MISSING" not in c.note, c.id
-    assert claims["ch2.mma.beta_scaling_spread"].status == "reproduced"
-    assert claims["ch2.mma.resistance_ohm"].status == "reproduced"
+    # every status pinned (a change of value across the tolerance must show up here), and the
+    # values that follow from the geometry alone recomputed independently
+    reproduced = {"ch2.mma.beta_scaling_spread", "ch2.mma.force_nonuniformity_pct", "ch2.mma.resistance_ohm",
+                  "ch2.mma.max_current_a", "ch2.mma.electrical_time_constant_ms"}
+    for c in mine:
+        assert c.status == ("reproduced" if c.id in reproduced else "deviates"), c.id
+    from nanopos.actuator.geometry import MMAGeometry
+
+    g = MMAGeometry.from_params()
+    assert claims["ch2.mma.moving_mass_g"].computed == pytest.approx(g.magnet_mass * 1e3, rel=1e-12)
+    assert claims["ch2.mma.moving_mass_g"].computed == pytest.approx(96.53, abs=0.01)   # magnet only, vs 106 g
+    assert claims["ch2.mma.resistance_ohm"].computed == pytest.approx(43.59, abs=0.01)
     names = {f.name for f in ctx.figures}
     assert {"fig2_5_beta_scaling", "fig2_6_beta_map", "fig2_7_coil_length", "fig2_8_force_stroke",
             "fig2_9_wire_tradeoff", "fig2_18_thermal"} <= names

@@ -108,6 +108,24 @@ def test_loops_producer_writes_all_issue2_claims(tmp_path):
         assert c["status"] in ("reproduced", "deviates")
         if c["status"] == "deviates":
             assert c["note"] and not c["note"].startswith("MISSING")
+    # the loop claims equal what the analysis gives on the printed models, computed here independently,
+    # and their status follows from that value and the catalogue's tolerance
+    from nanopos.control import analysis as an
+    from nanopos.plant import single_axis_controller, single_axis_plant, xy_controller, xy_plant
+
+    cat = registry.load_catalog()
+    m3 = an.loop_margins(single_axis_plant() * single_axis_controller())
+    m5 = an.loop_margins(xy_plant(form="ss") * xy_controller(form="ss"))
+    for cid, want in (("ch3.loop.phase_margin_deg", m3.phase_margin_deg),
+                      ("ch3.loop.crossover_hz", m3.gain_crossover_hz),
+                      ("ch3.loop.gain_margin_db", m3.gain_margin_db),
+                      ("ch5.loop.phase_margin_deg", m5.phase_margin_deg),
+                      ("ch5.loop.crossover_hz", m5.gain_crossover_hz)):
+        assert by_id[cid]["computed"] == pytest.approx(want, rel=1e-6), cid
+        within = abs(want - cat[cid].thesis) <= cat[cid].tolerance
+        assert by_id[cid]["status"] == ("reproduced" if within else "deviates"), cid
+    assert by_id["ch3.loop.phase_margin_deg"]["status"] == "deviates"      # 21.9 deg printed vs 43 deg stated
+    assert by_id["ch5.loop.phase_margin_deg"]["status"] == "reproduced"    # 38.4 deg vs 37.2 deg
     # only the selected chapters appear
     assert {c["chapter"] for c in data["claims"]} == {"ch3", "ch5"}
     assert len(list((tmp_path / "figures").glob("*.png"))) >= 7

@@ -208,6 +208,10 @@ def proportions_cmd(
     if stroke == 0:   # negative, non-finite and too long strokes: refused by the optimiser itself
         raise NanoposError("--stroke must be a positive length [m]: a zero stroke makes Eq. (2.10) degenerate "
                            "(the magnet only needs to span the coil gap)")
+    _check_values(magnet_length=(magnet_length, MIN_LENGTH, MAX_LENGTH, "m"),
+                  coil_separation=(coil_separation, 0.0, MAX_LENGTH, "m"))
+    if max_outer_radius != 0:   # 0: no size limit; else a length (1e308 overflowed the optimiser)
+        _check_values(max_outer_radius=(max_outer_radius, MIN_LENGTH, MAX_LENGTH, "m"))
     from nanopos.actuator import mma as lm
 
     if engine not in ("lumped", "fe"):
@@ -402,7 +406,9 @@ def bearing_cmd(
                       ("natural frequency", f"{b.natural_frequency:.2f} Hz"),
                       ("off-axis X at stroke", f"{b.offaxis_x_stiffness/1e3:.1f} N/mm"),
                       ("off-axis Z at stroke", f"{b.offaxis_z_stiffness/1e3:.1f} N/mm"),
-                      ("snap-in margin", f"{b.snap_in_margin:.1f} ({'stable' if b.snap_in_stable else 'UNSTABLE'})")])
+                      ("snap-in margin", (f"{b.snap_in_margin:.1f}" if math.isfinite(b.snap_in_margin) else
+                                          "unbounded (no negative stiffness)")
+                       + f" ({'stable' if b.snap_in_stable else 'UNSTABLE'})")])
 
 
 @app.command("thermal")

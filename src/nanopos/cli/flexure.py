@@ -18,6 +18,8 @@ from nanopos.plotting import check_figure_path
 
 MAX_POINTS = 20_000  # Bode frequencies (batched solve; memory ~ 16 B x points x DoF^2)
 MAX_OPERATING_POINTS = 10_000  # nmp-check: one eigen-problem per operating point
+MAX_Y_OP = 1.0                  # m: --y-op / --y-max, as a mechanism file's operating point
+THICKNESS_RANGE = (1e-8, 1.0)   # m: --thickness, as a mechanism file's beam thickness
 
 app = typer.Typer(
     help="Chapter IV flexure mechanism dynamics: modes, zeros, Bode, Monte Carlo, NMP check.\n\n"
@@ -52,8 +54,8 @@ def _description(mech: str, thickness, model):
     from nanopos import validate as V
     from nanopos.flexure import library as L
 
-    if thickness is not None and not (math.isfinite(thickness) and thickness > 0):
-        raise NanoposError(f"--thickness must be a positive length in metres, got {thickness}")
+    if thickness is not None:   # the range a mechanism file's beam thickness is held to (1e308 overflowed)
+        V.in_range("--thickness", thickness, *THICKNESS_RANGE, "m", what="a beam thickness")
     if mech.endswith(".toml"):   # a user's file: a regular file of bounded size, parseable without recursion limits
         V.regular_file(mech, "mechanism file", V.MAX_FILE_BYTES["toml"])
     try:
@@ -68,8 +70,18 @@ def _description(mech: str, thickness, model):
     return desc
 
 
+def _check_y_op(y_op) -> None:
+    """An operating point within +-MAX_Y_OP m (a mechanism file's limit), before any numerics."""
+    from nanopos import validate as V
+
+    if y_op is not None:
+        V.in_range("--y-op", y_op, -MAX_Y_OP, MAX_Y_OP, "m", what="an operating point")
+
+
 def _model(mech: str, y_op, mass_dev, stiffness_dev, thickness, geometric, model=None):
     from nanopos.flexure import analysis as A
+
+    _check_y_op(y_op)
 
     return A.model(_description(mech, thickness, model), y_op=y_op, mass_dev=parse_assignments(mass_dev, "STAGE=PERCENT"),
                    stiffness_dev=parse_assignments(stiffness_dev, "NAME=PERCENT"), geometric=geometric)
@@ -253,8 +265,9 @@ def nmp_check(
     from nanopos.flexure import analysis as A
     from nanopos.flexure import mechanism as Mm
 
-    if not (math.isfinite(y_max) and y_max > 0) or not (2 <= points <= MAX_OPERATING_POINTS):
-        raise NanoposError(f"--y-max must be a positive length [m] and 2 <= --points <= {MAX_OPERATING_POINTS}")
+    if not (math.isfinite(y_max) and 0 < y_max <= MAX_Y_OP) or not (2 <= points <= MAX_OPERATING_POINTS):
+        raise NanoposError(f"--y-max must be a length in (0, {MAX_Y_OP:g}] m and 2 <= --points <= "
+                           f"{MAX_OPERATING_POINTS}, got --y-max {y_max:g}, --points {points}")
     lo_hi = _band(band)
     mech = Mm.build(_description(mechanism, thickness, model))
     cm = Mm.compile_mechanism(mech)

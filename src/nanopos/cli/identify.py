@@ -11,6 +11,7 @@ the library are SI (input V, output m unless --output-scale says otherwise).
 
 from __future__ import annotations
 
+import math
 from enum import Enum
 from pathlib import Path
 
@@ -20,6 +21,11 @@ import typer
 from nanopos.cli.common import emit_json, is_tty
 from nanopos.fileio import save_figure_atomic
 from nanopos.errors import NanoposError
+
+#: Smallest --u-max [V]: 1 uV, below any DAC's resolution.
+MIN_U_MAX = 1e-6
+#: Allowed --nmp-pair zero locations [rad/s].
+NMP_PAIR_RANGE = (1e-3, 1e9)
 
 app = typer.Typer(no_args_is_help=False, invoke_without_command=True,
                   context_settings={"help_option_names": ["-h", "--help"]},
@@ -104,14 +110,23 @@ def _print_summary(summ: dict, header: str) -> None:
     from rich.console import Console
     from rich.table import Table
 
+    def num(v, fmt: str, scale: float = 1.0) -> str:
+        """A number, or words for a non-finite one (a pole at s = 0 gives an infinite DC gain)."""
+        v = float(v)
+        if math.isfinite(v):
+            return format(v * scale, fmt)
+        return "undefined" if math.isnan(v) else ("infinite" if v > 0 else "-infinite")
+
     con = Console()
     con.print(f"[bold]{header}[/bold]")
+    dc = num(summ["dc_gain"], ".4g", 1e6)
+    dc = f"{dc} um/V" if math.isfinite(summ["dc_gain"]) else f"{dc} (a pole at s = 0)"
     con.print(f"fit: {summ['method']}, orders {summ['orders'][0]}/{summ['orders'][1]}, "
-              f"delay {summ['delay_s'] * 1e6:.1f} us, DC gain {summ['dc_gain'] * 1e6:.4g} um/V")
+              f"delay {summ['delay_s'] * 1e6:.1f} us, DC gain {dc}")
     t = Table("", "kind", "f [Hz]", "zeta [-]")
     for what in ("poles", "zeros"):
         for r in summ[what]:
-            t.add_row(what[:-1], r["kind"], f"{r['f_hz']:.2f}", f"{r['zeta']:.4f}")
+            t.add_row(what[:-1], r["kind"], num(r["f_hz"], ".2f"), num(r["zeta"], ".4f"))
     con.print(t)
     q = Table("band [Hz]", "points", "median rel. err", "max rel. err", "RMS |.| err (dB)", "RMS phase err (deg)")
     for b in summ["quality"]:
@@ -180,10 +195,10 @@ def _check_numbers(f_min, f_max, per_decade, nperseg, period_samples, skip_perio
         raise NanoposError(f"--output-scale must be a non-zero factor with {SCALE_RANGE[0]:g} <= |K| <= "
                            f"{SCALE_RANGE[1]:g} (column unit to metres), got {k:g}")
     V.positive("--bound-um", bound_um, "um", 1e4, "a displacement bound")
-    if u_max is not None:
-        V.positive("--u-max", u_max, "V", what="an input amplitude")
+    if u_max is not None:   # below 1 uV the excitation is below any DAC resolution (and 5e-324 overflows)
+        V.in_range("--u-max", u_max, MIN_U_MAX, np.inf, "V", what="an input amplitude")
     if nmp_pair is not None:
-        V.positive("--nmp-pair", nmp_pair, "rad/s", what="a zero location")
+        V.in_range("--nmp-pair", nmp_pair, *NMP_PAIR_RANGE, "rad/s", what="a zero location")
 
 
 def _dac_limit(system: str | None = None) -> tuple[float, str, float]:
@@ -450,7 +465,7 @@ def excite(
 
     dac, dac_note, rate = _dac_limit(system)
     fs = rate if fs is None else fs
-    V.positive("--u-max", u_max, "V", what="an amplitude")
+    V.in_range("--u-max", u_max, MIN_U_MAX, np.inf, "V", what="an amplitude")
     if u_max > dac:
         raise NanoposError(f"--u-max {u_max:g} V is above the {dac_note}")
     if bound_um is not None:
@@ -514,11 +529,8 @@ def show(
     fit = FitResult(tf, delay, info.get("method", ""), tuple(info.get("orders", (0, 0))),
                     int(info.get("iterations", 0)), bool(info.get("converged", True)))
     summ = _summary(fit, info.get("quality", []))
-    keys = ("band_hz", "points", "median_rel_error", "max_rel_error", "rms_mag_error_db", "rms_phase_error_deg")
-    for band in summ["quality"]:     # checked in both modes: --json accepts what the text mode accepts
-        missing = [k for k in keys if k not in band]
-        if missing:
-            raise NanoposError(f"{model}: [identify] quality band lacks {', '.join(missing)}")
+    # the quality bands are checked by read_model_toml (fields present, finite numbers), so --json
+    # and the text mode accept the same files; a non-finite DC gain (a pole at s = 0) is JSON null
     if as_json:
         emit_json(summ)
         return

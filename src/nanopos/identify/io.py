@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import csv
 import io as _io
+import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -365,18 +366,50 @@ def _check_model_doc(p: Path, data: dict, name: str) -> None:
             raise NanoposError(f"{p}: malformed model: [tf.{name}] lacks '{key}'")
     for key, default in (("gain", None), ("to_si", 1.0)):
         v = spec.get(key, default)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v == 0:
+        if not _finite_number(v) or v == 0:
             what = "gain" if key == "gain" else "unit factor to_si"
             raise NanoposError(f"{p}: malformed model: [tf.{name}] {key} must be a finite, non-zero number "
                                f"(the {what}), got {v!r}")
     for key in ("num", "den"):
         fs = spec.get(key, [])
         ok = isinstance(fs, list) and all(
-            isinstance(f, list) and f and all(isinstance(c, (int, float)) and not isinstance(c, bool)
-                                              and np.isfinite(c) for c in f) for f in fs)
+            isinstance(f, list) and f and all(_finite_number(c) for c in f) for f in fs)
         if not ok:
             raise NanoposError(f"{p}: malformed model: [tf.{name}] {key} must be a list of factors, each a "
                                f"list of finite coefficients (e.g. [[1.0, 200.0]]), got {_short(fs)}")
+
+
+def _finite_number(v) -> bool:
+    """True for an int or float (not a bool) that is finite as a float (a 20-digit integer is)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return False
+    try:
+        return math.isfinite(float(v))
+    except OverflowError:       # an integer beyond the float range
+        return False
+
+
+#: The fields of one ``[[identify.quality]]`` band written by :func:`write_model_toml`.
+QUALITY_KEYS = ("band_hz", "points", "median_rel_error", "max_rel_error", "rms_mag_error_db", "rms_phase_error_deg")
+
+
+def _check_quality(p: Path, q) -> None:
+    """Each quality band: band_hz two finite frequencies, points a count, the errors finite numbers."""
+    for i, b in enumerate(q):
+        where = f"{p}: [identify] quality band {i + 1}"
+        missing = [k for k in QUALITY_KEYS if k not in b]
+        if missing:
+            raise NanoposError(f"{p}: [identify] quality band lacks {', '.join(missing)}")
+        band = b["band_hz"]
+        if not (isinstance(band, list) and len(band) == 2 and all(_finite_number(f) and f >= 0 for f in band)):
+            raise NanoposError(f"{where}: band_hz must be two finite, non-negative frequencies [Hz] "
+                               f"[f_lo, f_hi], got {_short(band)}")
+        pts = b["points"]
+        if isinstance(pts, bool) or not isinstance(pts, int) or pts < 0:
+            raise NanoposError(f"{where}: points must be a non-negative integer, got {_short(pts)}")
+        for k in QUALITY_KEYS[2:]:
+            if not _finite_number(b[k]):
+                raise NanoposError(f"{where}: {k} must be a finite number, got {_short(b[k])}")
 
 
 def _short(v) -> str:
@@ -393,7 +426,7 @@ def _identify_info(p: Path, info) -> tuple[float, dict]:
         raise NanoposError(f"{p}: [identify] {key} must be {want}, got {info[key]!r}")
 
     delay = info.get("delay_s", 0.0)
-    if isinstance(delay, bool) or not isinstance(delay, (int, float)) or not (np.isfinite(delay) and delay >= 0):
+    if not (_finite_number(delay) and delay >= 0):
         bad("delay_s", "a non-negative number of seconds")
     if "orders" in info:
         o = info["orders"]
@@ -409,6 +442,7 @@ def _identify_info(p: Path, info) -> tuple[float, dict]:
         q = info["quality"]
         if not (isinstance(q, list) and all(isinstance(b, dict) for b in q)):
             bad("quality", "a list of tables (one per frequency band)")
+        _check_quality(p, q)
     return float(delay), info
 
 

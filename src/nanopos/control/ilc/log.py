@@ -53,6 +53,7 @@ import datetime as _dt
 import errno
 import hashlib
 import io
+import itertools
 import json
 import os
 import subprocess
@@ -564,18 +565,121 @@ class _H5:
 
 
 # ============================================================================ the log
+# ============================================================================ bounded reading
+# HDF5 may spin forever (or crash) on a damaged file, so a log is first read in a child process
+# with a time bound: it opens the file read-only, checks the header and verifies every row.  Only
+# a file the child read to the end is opened in this process (the same reads, known to end).
+_PROBE_TIMEOUT_S = 20.0          # plus 1 s per 20 MB; NANOPOS_ILC_LOG_TIMEOUT overrides the base
+_PROBE_CODE = ("import importlib.util, sys\n"
+               "sys.path.insert(0, sys.argv[1])\n"
+               "spec = importlib.util.spec_from_file_location('_nanopos_ilc_log_probe', sys.argv[2])\n"
+               "mod = importlib.util.module_from_spec(spec)\n"
+               "sys.modules[spec.name] = mod\n"
+               "spec.loader.exec_module(mod)\n"
+               "mod._probe_main(sys.argv[3])\n")
+_probe_cache: dict = {}
+
+
+@dataclass
+class _Probe:
+    """What the bounded read found: ``status`` "ok" (with the header, rows stored and verified),
+    "unreadable" (``why``) or "refuse" (``why`` is the whole error message)."""
+
+    status: str
+    why: str = ""
+    header: dict | None = None
+    stored: int = 0
+    verified: int = 0
+
+
+def _probe_main(path: str) -> None:
+    """The child's side of :func:`_probe`: one JSON line on stdout."""
+    try:
+        h5, why = _H5.open(Path(path), writable=False)
+        if h5 is None:
+            out = {"status": "unreadable", "why": why}
+        else:
+            try:
+                out = {"status": "ok", "header": h5.header, "stored": h5.stored, "verified": h5.verify()}
+                json.dumps(out)
+            finally:
+                h5.close()
+    except NanoposError as exc:
+        out = {"status": "refuse", "why": str(exc)}
+    except Exception as exc:  # noqa: BLE001 - any failure: not readable
+        out = {"status": "unreadable", "why": f"not a readable HDF5 file: {_why(exc)}"}
+    sys.stdout.write("\nNPPROBE " + json.dumps(out) + "\n")
+    sys.stdout.flush()
+    os._exit(0)         # skip HDF5's teardown of a damaged file
+
+
+def _probe(path: Path) -> _Probe:
+    """Read ``path`` in a child process with a time bound (see above); cached per file version."""
+    try:
+        st = path.stat()
+    except OSError as exc:
+        return _Probe("unreadable", f"cannot read it ({_why(exc)})")
+    key = (str(path.resolve()), st.st_ino, st.st_size, st.st_mtime_ns)
+    if key in _probe_cache:
+        return _probe_cache[key]
+    if st.st_size == 0:
+        return _Probe("unreadable", "the file is empty")
+    try:
+        base = float(os.environ.get("NANOPOS_ILC_LOG_TIMEOUT", _PROBE_TIMEOUT_S))
+    except ValueError:
+        base = _PROBE_TIMEOUT_S
+    limit = base + st.st_size / 20e6
+    root = str(Path(__file__).resolve().parents[3])
+    try:
+        done = subprocess.run([sys.executable, "-c", _PROBE_CODE, root, str(Path(__file__).resolve()), str(path)],
+                              stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                              timeout=limit, check=False)
+    except subprocess.TimeoutExpired:
+        probe = _Probe("unreadable", f"not a readable HDF5 file (HDF5 did not finish reading it in {limit:.0f} s)")
+    except OSError as exc:
+        raise NanoposError(f"{path}: cannot start a process to check the log ({_why(exc)})") from None
+    else:
+        lines = [ln for ln in done.stdout.decode(errors="replace").splitlines() if ln.startswith("NPPROBE ")]
+        try:
+            out = json.loads(lines[-1][len("NPPROBE "):])
+            probe = _Probe(out["status"], out.get("why", ""), out.get("header"), int(out.get("stored", 0)),
+                           int(out.get("verified", 0)))
+        except (IndexError, KeyError, TypeError, ValueError):
+            probe = _Probe("unreadable", f"not a readable HDF5 file (HDF5 failed reading it, exit status "
+                                         f"{done.returncode})")
+    _probe_cache.clear()
+    _probe_cache[key] = probe
+    return probe
+
+
+def _open_checked(path: Path, writable: bool) -> _H5:
+    """Open a log the probe read to the end (raises NanoposError if it now fails)."""
+    try:
+        h5, why = _H5.open(path, writable=writable)
+    except NanoposError:
+        raise
+    except Exception as exc:  # noqa: BLE001
+        h5, why = None, _why(exc)
+    require(h5 is not None, f"{path}: the ILC log could not be opened ({why})")
+    return h5
+
+
 def read_header(path: str | Path) -> tuple[dict, np.ndarray]:
     """The logged attrs and reference (from the HDF5 file, or from the journal when it is unreadable)."""
     p = Path(path)
-    h5, why = _H5.open(p, writable=False)
-    if h5 is not None:
+    probe = _probe(p)
+    if probe.status == "refuse":
+        raise NanoposError(probe.why)
+    if probe.status == "ok":
+        h5 = _open_checked(p, writable=False)
         try:
-            return h5.header, h5.reference
+            return dict(probe.header), h5.reference
         finally:
             h5.close()
     scan = _scan(journal_path(p))
     if scan is None:
-        raise NanoposError(f"{p}: {why}, and there is no intact journal {journal_path(p).name} to rebuild it from")
+        raise NanoposError(f"{p}: {probe.why}, and there is no intact journal {journal_path(p).name} to rebuild it "
+                           "from")
     return scan.header, scan.reference
 
 
@@ -672,13 +776,16 @@ class IlcLog:
 
 
 # ============================================================================ resume: verify and repair
-def _rebuild(path: Path, scan: _Scan) -> _H5:
-    """A new HDF5 file from the journal, renamed over ``path``."""
+def _rebuild(path: Path, header: dict, reference: np.ndarray, rows: Iterable[Row], source: str) -> None:
+    """A new HDF5 file from ``rows`` (written to ``LOG.rebuild``, renamed over ``path`` only when complete).
+
+    On any failure the temporary file is removed and ``path`` is left byte for byte as it was.
+    """
     tmp = path.with_name(path.name + ".rebuild")
     try:
-        h5 = _H5.create(tmp, scan.reference, scan.header)
+        h5 = _H5.create(tmp, np.asarray(reference, dtype=float), header)
         try:
-            for row in scan.rows():
+            for row in rows:
                 h5.append(row)
         except BaseException:
             h5.close()
@@ -686,13 +793,15 @@ def _rebuild(path: Path, scan: _Scan) -> _H5:
         h5.finish()
         os.replace(tmp, path)
         _fsync_dir(path)
-    except (OSError, RuntimeError) as exc:
-        tmp.unlink(missing_ok=True)
-        raise NanoposError(f"{path}: cannot rebuild the log from {scan.path.name} ({_why(exc)}); "
-                           "the journal is unchanged") from None
-    h5, why = _H5.open(path)
-    require(h5 is not None, f"{path}: the log rebuilt from {scan.path.name} is unreadable ({why})")
-    return h5
+    except BaseException as exc:
+        try:
+            tmp.unlink(missing_ok=True)
+        except OSError:
+            pass
+        if isinstance(exc, NanoposError) or not isinstance(exc, Exception):
+            raise
+        raise NanoposError(f"{path}: cannot repair the log from {source} ({_why(exc)}); the log and its journal "
+                           "are unchanged") from None
 
 
 def _rewrite_journal(path: Path, h5: _H5) -> _Journal:
@@ -703,29 +812,17 @@ def _rewrite_journal(path: Path, h5: _H5) -> _Journal:
         _Journal.create(tmp, h5.header, h5.reference, (h5.read_row(j) for j in range(h5.rows))).close()
         os.replace(tmp, jp)
         _fsync_dir(jp)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
+    except BaseException as exc:
+        try:
+            tmp.unlink(missing_ok=True)
+        except OSError:
+            pass
+        if isinstance(exc, NanoposError) or not isinstance(exc, Exception):
+            raise
         raise NanoposError(f"{path}: cannot rewrite the journal {jp.name} ({_why(exc)})") from None
     scan = _scan(jp)
     require(scan is not None and scan.count == h5.rows, f"{jp}: the rewritten journal does not read back")
     return _Journal.attach(scan)
-
-
-def _repair_rows(path: Path, h5: _H5, scan: _Scan | None) -> list[str]:
-    """Cut the HDF5 rows to their intact prefix and restore what the journal holds beyond it."""
-    stored, k = h5.stored, h5.verify()
-    kj = scan.count if scan is not None else 0
-    if k == stored and kj <= k:
-        return []
-    h5.truncate(k)
-    if kj <= k:
-        return [f"{path}: iteration {k} failed its checksum or was incomplete; kept the {k} intact "
-                f"iterations before it ({stored - k} dropped)"]
-    for row in scan.rows(k):
-        h5.append(row)
-    what = (f"iteration {k} failed its checksum or was incomplete" if k < stored
-            else f"{kj - k} iteration(s) had reached only the journal")
-    return [f"{path}: {what}; restored from {scan.path.name}: {kj} iterations kept"]
 
 
 def _sync_journal(path: Path, h5: _H5, scan: _Scan | None) -> _Journal:
@@ -743,33 +840,58 @@ def _sync_journal(path: Path, h5: _H5, scan: _Scan | None) -> _Journal:
 
 
 def _reconcile(path: Path, check: Callable[[dict], None] | None) -> tuple[_H5, _Journal, list[str]]:
+    """Verify the log and repair it where needed; the HDF5 file is never changed in place by a repair.
+
+    A repair writes the intact rows (the HDF5 file's verified prefix and what the journal holds
+    beyond it) into a new file that replaces the log only once it is complete.
+    """
     jp = journal_path(path)
-    h5, why = _H5.open(path)
+    probe = _probe(path)
+    if probe.status == "refuse":
+        raise NanoposError(probe.why)
     scan = _scan(jp)
     notes: list[str] = []
-    try:
-        if h5 is None:
-            if scan is None:
-                raise NanoposError(f"{path}: {why}, and there is no intact journal {jp.name} to rebuild it from")
-            if check is not None:
-                check(scan.header)
-            h5 = _rebuild(path, scan)
-            notes.append(f"{path}: {why}; rebuilt from {jp.name}: {scan.count} iterations recovered")
-            return h5, _Journal.attach(scan), notes
+    if probe.status != "ok":
+        if scan is None:
+            raise NanoposError(f"{path}: {probe.why}, and there is no intact journal {jp.name} to rebuild it from")
         if check is not None:
-            check(h5.header)
-        if scan is not None and scan.header.get("log_id") != h5.header.get("log_id"):
-            notes.append(f"{jp}: belongs to another log; rewritten from {path.name}")
-            scan = None
+            check(scan.header)
+        _rebuild(path, scan.header, scan.reference, scan.rows(), jp.name)
+        notes.append(f"{path}: {probe.why}; rebuilt from {jp.name}: {scan.count} iterations recovered")
+        h5 = _open_checked(path, writable=True)
         try:
-            notes += _repair_rows(path, h5, scan)
-        except (OSError, RuntimeError) as exc:
-            raise NanoposError(f"{path}: cannot repair the log ({_why(exc)})") from None
-        try:
-            return h5, _sync_journal(path, h5, scan), notes
-        except OSError as exc:
-            raise NanoposError(f"{path}: cannot bring the journal {jp.name} up to date ({_why(exc)})") from None
-    except BaseException:
-        if h5 is not None:
+            return h5, _Journal.attach(scan), notes
+        except BaseException:
             h5.close()
+            raise
+    header = dict(probe.header)
+    if check is not None:
+        check(header)
+    if scan is not None and scan.header.get("log_id") != header.get("log_id"):
+        notes.append(f"{jp}: belongs to another log; rewritten from {path.name}")
+        scan = None
+    k, stored = probe.verified, probe.stored
+    kj = scan.count if scan is not None else 0
+    if k < stored or kj > k:
+        src = _open_checked(path, writable=False)
+        try:
+            rows = itertools.chain((src.read_row(j) for j in range(k)), scan.rows(k) if kj > k else ())
+            _rebuild(path, header, src.reference, rows, f"its intact rows{f' and {jp.name}' if kj > k else ''}")
+        finally:
+            src.close()
+        if kj <= k:
+            notes.append(f"{path}: iteration {k} failed its checksum or was incomplete; kept the {k} intact "
+                         f"iterations before it ({stored - k} dropped)")
+        else:
+            what = (f"iteration {k} failed its checksum or was incomplete" if k < stored
+                    else f"{kj - k} iteration(s) had reached only the journal")
+            notes.append(f"{path}: {what}; restored from {jp.name}: {kj} iterations kept")
+    h5 = _open_checked(path, writable=True)
+    try:
+        return h5, _sync_journal(path, h5, scan), notes
+    except OSError as exc:
+        h5.close()
+        raise NanoposError(f"{path}: cannot bring the journal {jp.name} up to date ({_why(exc)})") from None
+    except BaseException:
+        h5.close()
         raise

@@ -46,6 +46,7 @@ def produce(ctx) -> None:
 
     fs = X.FS
     from nanopos import params
+    from nanopos.errors import NanoposError
 
     dp = X.design_parameters()
     pp = params.bundled("ilc")
@@ -85,9 +86,13 @@ def produce(ctx) -> None:
             reconciled={"value": gk.exit_hz, "hypothesis": hyp})
     loop_k = R.sampled_loop_gain("single-axis", 0, kfc, fs)
     rob = A.gain_robustness(loop_k, L6, QA)
-    ctx.set("ch3.ilc.gain_robustness_pct", 0.0,
+    try:       # the printed loop: 0 % when its nominal design already fails Eq. (3.10) (checked, not assumed)
+        rob1_pct = A.gain_robustness(R.sampled_loop_gain("single-axis", 0, 1.0, fs), L6, QA).symmetric_pct
+    except NanoposError:
+        rob1_pct = 0.0
+    ctx.set("ch3.ilc.gain_robustness_pct", rob1_pct,
             note=(f"on the printed loop the nominal design already violates Eq. (3.10) (max {c1A.max_value:.2f}), so no "
-                  f"gain variation keeps the criterion (0 %). With {hyp}: plant gain factors "
+                  f"gain variation keeps the criterion ({rob1_pct:.0f} %: gain_robustness refuses the nominal k = 1). With {hyp}: plant gain factors "
                   f"{rob.lower_factor:.2f}..{rob.upper_factor:.2f} keep the loop stable and max|Q(1-LT)| < 1, i.e. "
                   f"±{rob.symmetric_pct:.0f} % symmetric (gain may drop by {100 * (1 - rob.lower_factor):.0f} % and "
                   f"rise by {100 * (rob.upper_factor - 1):.0f} %); the thesis' 45 % is 'overall system stable', "
