@@ -121,6 +121,12 @@ ISSUE_CASES = [
     spec("resume-torn-tail-half", RESUME, ANY, run__h5=_truncate("ilc_log", 0.5)),
     spec("resume-torn-tail-90pct", RESUME, ANY, run__h5=_truncate("ilc_log", 0.9)),
     spec("resume-missing-log", RESUME, CLEAN_ERROR),
+    # fixed (were known defects): HDF5 read in a bounded child process, repairs into a temporary file
+    spec("resume-empty-log-intact-journal", RESUME, OK, run__h5=b"", run__h5__journal="ilc_journal"),
+    spec("resume-flipped-bytes", RESUME + " --json", ANY, run__h5=_mutate("ilc_log", "bytes flipped", 13)),
+    spec("resume-zeroed-blocks-hang", RESUME, CLEAN_ERROR, run__h5=_mutate_times("ilc_log", "zeroed", 1, 3)),
+    spec("resume-zeroed-blocks-repair", RESUME, ANY, run__h5=_mutate_times("ilc_log", "zeroed", 3, 3)),
+    spec("resume-spliced-log", RESUME + " --json", ANY, run__h5=_mutate("ilc_log", "spliced", 1)),
     spec("ilc-run-overwrite-without-force", f"{ILC_BASE} --log run.h5", CLEAN_ERROR, run__h5="ilc_log"),
     # ---- disk full (a 20 kB file-size limit): one error line, nothing corrupt left behind
     spec("disk-full-simulate-log", f"{SIM_STEP} --log s.h5", CLEAN_ERROR, fsize=20_000),
@@ -207,26 +213,52 @@ ISSUE_CASES = [
     spec("ilc-update-mat73", "ilc update --log it.mat --config ilc.toml --out next.csv", OK,
          it__mat="iter_mat73", ilc__toml="ilc_cfg"),
     spec("identify-mat73", "identify --data rec.mat --orders 2/4 --f-max 400", OK, rec__mat="rec_mat73"),
+    # ---- found by the fuzz runs, fixed since (damaged HDF5/MAT v7.3, full disk, range checks, JSON null)
+    spec("disk-full-montecarlo", "flexure montecarlo mech1 --out mc.h5 --samples 50 --grid 3 --workers 0",
+         CLEAN_ERROR, fsize=4_000),
+    spec("show-pole-at-zero-json", "identify show model.toml --json", OK,
+         model__toml=_sub("model", r"(^den = \[\s*\[\s*1\.0,\s*\S+,\s*)\S+?(,?\s*\])", r"\g<1>0.0\2")),
+    spec("show-pole-at-zero-text", "identify show model.toml", OK,
+         model__toml=_sub("model", r"(^den = \[\s*\[\s*1\.0,\s*\S+,\s*)\S+?(,?\s*\])", r"\g<1>0.0\2")),
+    spec("thermal-hours-1e-300-hang", "design thermal --hours 1e-300", CLEAN_ERROR),
+    spec("show-quality-field-list", "identify show model.toml", CLEAN_ERROR,
+         model__toml=_sub("model", r"^median_rel_error = \S+", "median_rel_error = [1.0, 2.0]")),
+    spec("identify-nmp-pair-5e-324-json", "identify --data rec.csv --orders 2/4 --f-max 400 --nmp-pair 5e-324 --json",
+         CLEAN_ERROR, rec__csv="rec_csv"),
+    spec("proportions-magnet-length-1e308", "design proportions --magnet-length 1e308", CLEAN_ERROR),
+    spec("nmp-check-y-max-2e170", "flexure nmp-check mech2 --points 5 --y-max 2.084357963209601e+170",
+         CLEAN_ERROR),
+    spec("hdf5-zeroed-identify", "identify --data rec.h5 --orders 2/4 --f-max 400", CLEAN_ERROR,
+         rec__h5=_mutate("rec_h5", "tail zeroed", 0)),
+    spec("mat73-damaged-identify", "identify --data rec.mat --orders 2/4 --f-max 400", CLEAN_ERROR,
+         rec__mat=_mutate("rec_mat73", "bytes flipped", 4)),
+    spec("hdf5-zeroed-ilc-update", "ilc update --log it.h5 --config ilc.toml --out next.csv", CLEAN_ERROR,
+         it__h5=_mutate("iter_h5", "zeroed", 0), ilc__toml="ilc_cfg"),
+    spec("mat73-damaged-ilc-update", "ilc update --log it.mat --config ilc.toml --out next.csv", CLEAN_ERROR,
+         it__mat=_mutate("iter_mat73", "zeroed", 1), ilc__toml="ilc_cfg"),
+    spec("twin-u-max-5e-324", "identify --on-twin single-axis --period-s 0.2 --periods 1 --f-min 10 --f-max 400 "
+         "--u-max 5e-324", CLEAN_ERROR),
+    spec("show-quality-inf-json", "identify show model.toml --json", CLEAN_ERROR,
+         model__toml=_sub("model", r"^rms_phase_error_deg = \S+", "rms_phase_error_deg = inf")),
+    spec("model-20-digit-coefficient", "identify show model.toml", OK,
+         model__toml=_sub("model", r"^(\s+)1\.0,", r"\g<1>99999999999999999999,")),
+    spec("model-20-digit-coefficient-prior", "identify excite e.csv --prior model.toml --bound-um 10 --fs 1000 "
+         "--period-s 0.5 --periods 2 --f-max 100", OK,
+         model__toml=_sub("model", r"^(\s+)1\.0,", r"\g<1>99999999999999999999,")),
+    spec("bearing-negative-stiffness-0-json", "design bearing --negative-stiffness 0 --json", OK),
+    spec("thermal-hours-5e-324", "design thermal --hours 5e-324 --no-tms", CLEAN_ERROR),
+    spec("proportions-max-outer-radius-1e308", "design proportions --max-outer-radius 1e308", CLEAN_ERROR),
+    spec("zeros-y-op-8e214", "flexure zeros mech1 --y-op 8.482558098100873e+214", CLEAN_ERROR),
+    spec("bode-thickness-1e308", "flexure bode mech1 --points 50 --thickness 1e308", CLEAN_ERROR),
 ]
 
 #: Found by the fuzz runs of this suite: DEFECT today, kept in test_known_defects.py (skipped)
 #: until fixed, then moved to ISSUE_CASES.  Each: (Spec, the defect as seen).
 KNOWN_DEFECTS: list[tuple[Spec, str]] = [
-    (spec("disk-full-montecarlo", "flexure montecarlo mech1 --out mc.h5 --samples 50 --grid 3 --workers 0",
-          ANY, fsize=4_000),
-     "montecarlo --out on a full disk: h5py RuntimeError tracebacks, internal error or a segfault (exit 139), "
-     "its temporary .mc.*.h5 left behind"),
     (spec("xy-circle-8mm-1hz", "simulate xy circle --diameter 8e-3 --frequency 1 --periods 1 --no-log",
           CLEAN_ERROR),
      "XY twin: an 8 mm, 1 Hz circle (43 W mean, 120 W peak drive power) exits 0; the bundled xy system "
      "has no power/voltage rating, so the checks are only reported as off"),
-    (spec("show-pole-at-zero-json", "identify show model.toml --json", ANY,
-          model__toml=_sub("model", r"(^den = \[\s*\[\s*1\.0,\s*\S+,\s*)\S+?(,?\s*\])", r"\g<1>0.0\2")),
-     "identify show --json on a model with a pole at s = 0 (a den factor [1, a, 0]): internal error "
-     "ValueError (inf DC gain is not JSON)"),
-    (spec("show-pole-at-zero-text", "identify show model.toml", ANY,
-          model__toml=_sub("model", r"(^den = \[\s*\[\s*1\.0,\s*\S+,\s*)\S+?(,?\s*\])", r"\g<1>0.0\2")),
-     "identify show on a model with a pole at s = 0: prints 'DC gain inf um/V' and exits 0"),
     (spec("triangle-dwell-inf", "simulate single-axis triangle --frequency 10 --periods 1 --amplitude 1e-4 "
           "--no-log --dwell inf", CLEAN_ERROR),
      "silent accept: --dwell inf (unused by the triangle experiment) exits 0"),
@@ -234,92 +266,19 @@ KNOWN_DEFECTS: list[tuple[Spec, str]] = [
           "--diameter -inf", CLEAN_ERROR),
      "silent accept: --diameter -inf (unused by the step experiment) exits 0"),
     # found by the long runs (NANOPOS_FUZZ_SEED=2 and 3) and targeted runs of one mutation over rng seeds
-    (spec("thermal-hours-1e-300-hang", "design thermal --hours 1e-300", CLEAN_ERROR),
-     "HANG: design thermal --hours 1e-300 runs past 100 s at 100 % CPU (--hours 5e-324: internal ValueError)"),
     (spec("system-missing-sensor-quantization", "simulate --system system.toml hold --duration 0.6 --no-log --json",
           CLEAN_ERROR, system__toml=_sub("system_sa", r"^sensor_quantization = .*?\n", "")),
      "a system file without electronics.sensor_quantization (single-axis or xy): internal error ZeroDivisionError "
      "instead of a missing-key message or a documented default"),
-    (spec("resume-empty-log-intact-journal", RESUME, ANY,
-          run__h5=b"", run__h5__journal="ilc_journal"),
-     "ilc run --resume with an empty run.h5 and its intact journal: refused ('not a nanopos ILC log') instead of "
-     "resuming from the journal, and the failed resume rewrote the empty run.h5 (800 bytes)"),
-    (spec("show-quality-field-list", "identify show model.toml", CLEAN_ERROR,
-          model__toml=_sub("model", r"^median_rel_error = \S+", "median_rel_error = [1.0, 2.0]")),
-     "identify show on a model whose quality field is a list: internal error TypeError (unsupported format "
-     "string passed to list.__format__); a band_hz entry [] gives ValueError (Unknown format code 'g' for str)"),
-    (spec("identify-nmp-pair-5e-324-json", "identify --data rec.csv --orders 2/4 --f-max 400 --nmp-pair 5e-324 --json",
-          CLEAN_ERROR, rec__csv="rec_csv"),
-     "identify --nmp-pair 5e-324 --json: internal error ValueError (inf is not JSON)"),
-    (spec("proportions-magnet-length-1e308", "design proportions --magnet-length 1e308", CLEAN_ERROR),
-     "design proportions --magnet-length 1e308: numpy RuntimeWarnings (actuator/mma.py:85-87) and 'magnet length "
-     "inf mm', exit 0"),
-    (spec("nmp-check-y-max-2e170", "flexure nmp-check mech2 --points 5 --y-max 2.084357963209601e+170",
-          CLEAN_ERROR),
-     "flexure nmp-check --y-max 2e170: numpy RuntimeWarning (overflow, flexure/mechanism.py:669) printed"),
-    (spec("hdf5-zeroed-identify", "identify --data rec.h5 --orders 2/4 --f-max 400", ANY,
-          rec__h5=_mutate("rec_h5", "tail zeroed", 0)),
-     "identify --data on a damaged HDF5 file (tail zeroed): internal error KeyError (h5py 'unable to determine "
-     "object type'); RuntimeError / ValueError for other damage (bad object header, B-tree signature)"),
-    (spec("mat73-damaged-identify", "identify --data rec.mat --orders 2/4 --f-max 400", ANY,
-          rec__mat=_mutate("rec_mat73", "bytes flipped", 4)),
-     "identify --data on a damaged MAT v7.3 file: internal error ValueError (Insufficient precision ...)"),
-    (spec("hdf5-zeroed-ilc-update", "ilc update --log it.h5 --config ilc.toml --out next.csv", ANY,
-          it__h5=_mutate("iter_h5", "zeroed", 0), ilc__toml="ilc_cfg"),
-     "ilc update --log on a damaged HDF5 file: internal error KeyError; RuntimeError for other damage"),
-    (spec("mat73-damaged-ilc-update", "ilc update --log it.mat --config ilc.toml --out next.csv", ANY,
-          it__mat=_mutate("iter_mat73", "zeroed", 1), ilc__toml="ilc_cfg"),
-     "ilc update --log on a damaged MAT v7.3 file: internal error RuntimeError (bad object header version)"),
-    (spec("twin-u-max-5e-324", "identify --on-twin single-axis --period-s 0.2 --periods 1 --f-min 10 --f-max 400 "
-          "--u-max 5e-324", CLEAN_ERROR),
-     "identify --on-twin --u-max 5e-324: numpy RuntimeWarnings (overflow/invalid in divide, identify/frf.py:170)"),
-    (spec("show-quality-inf-json", "identify show model.toml --json", ANY,
-          model__toml=_sub("model", r"^rms_phase_error_deg = \S+", "rms_phase_error_deg = inf")),
-     "identify show --json on a model whose quality holds inf: internal error ValueError (not JSON); the text "
-     "mode prints inf in the table"),
-    (spec("resume-flipped-bytes", RESUME + " --json", ANY, run__h5=_mutate("ilc_log", "bytes flipped", 13)),
-     "ilc run --resume on a log with flipped bytes: internal error TypeError (keys must be str ... not bytes), "
-     "an empty run.h5.journal.tmp left behind"),
-    (spec("resume-zeroed-blocks-hang", RESUME, ANY, run__h5=_mutate_times("ilc_log", "zeroed", 1, 3)),
-     "HANG: ilc run --resume on a log with three zeroed blocks (up to 4 kB each) spins at 100 % CPU past 120 s "
-     "(same with --law three-buffer; rng seeds 1, 5, 40, 49, 73 of 80 tried)"),
-    (spec("resume-zeroed-blocks-repair", RESUME, ANY, run__h5=_mutate_times("ilc_log", "zeroed", 3, 3)),
-     "ilc run --resume on a log with zeroed blocks: 'cannot repair the log', but the failed repair changed the "
-     "log in place and left it unreadable as HDF5 (14 of 80 rng seeds)"),
-    (spec("resume-spliced-log", RESUME + " --json", ANY, run__h5=_mutate("ilc_log", "spliced", 1)),
-     "ilc run --resume on a spliced (damaged) log: 'cannot repair the log' but the log was changed by the "
-     "failed run and is left unreadable as HDF5"),
     (spec("system-feedforward-den-1e-300", "simulate --system system.toml hold --duration 0.6 --no-log --json", ANY,
           system__toml=_sub("system_sa", r"den = \[\[1\.0, 3350\.0\]\]", "den = [[1e-300, 3350.0]]")),
      "system file with feedforward den [[1e-300, 3350]]: RuntimeWarning overflow printed, then internal error "
      "ValueError (array must not contain infs or NaNs); also `ilc analyze --system`"),
-    (spec("model-20-digit-coefficient", "identify show model.toml", ANY,
-          model__toml=_sub("model", r"^(\s+)1\.0,", r"\g<1>99999999999999999999,")),
-     "model TOML with a 20-digit integer coefficient: internal error TypeError (ufunc 'isfinite' not supported); "
-     "also identify show --json and identify excite --prior"),
-    (spec("model-20-digit-coefficient-prior", "identify excite e.csv --prior model.toml --bound-um 10 --fs 1000 "
-          "--period-s 0.5 --periods 2 --f-max 100", ANY,
-          model__toml=_sub("model", r"^(\s+)1\.0,", r"\g<1>99999999999999999999,")),
-     "identify excite --prior with a 20-digit integer coefficient: internal error TypeError"),
-    (spec("bearing-negative-stiffness-0-json", "design bearing --negative-stiffness 0 --json", ANY),
-     "design bearing --negative-stiffness 0 --json: internal error ValueError (inf snap-in margin is not JSON); "
-     "the text mode prints 'snap-in margin inf'"),
-    (spec("thermal-hours-5e-324", "design thermal --hours 5e-324 --no-tms", CLEAN_ERROR),
-     "design thermal --hours 5e-324: internal error ValueError (t_eval not within t_span)"),
     (spec("ilc-config-frequency-5e-324", "ilc config --template --out ilc.toml --frequency-hz 5e-324", CLEAN_ERROR),
      "ilc config --frequency-hz 5e-324: internal error OverflowError (float infinity to integer)"),
     (spec("set-dac-range-5e-324", "simulate --set electronics.dac_range=5e-324 xy step --dwell 0.1 --steps 1 "
           "--size 1e-5 --no-log", CLEAN_ERROR),
      "simulate --set electronics.dac_range=5e-324 xy step: internal error ZeroDivisionError"),
-    (spec("proportions-max-outer-radius-1e308", "design proportions --max-outer-radius 1e308", ANY),
-     "design proportions --max-outer-radius 1e308: scipy RuntimeWarning (invalid value in subtract) printed "
-     "with its source line, exit 0"),
-    (spec("zeros-y-op-8e214", "flexure zeros mech1 --y-op 8.482558098100873e+214", CLEAN_ERROR),
-     "flexure zeros --y-op 8.5e214: numpy RuntimeWarning (overflow, flexure/mechanism.py:669) printed before "
-     "'static equilibrium diverged' (the operating point is not range-checked)"),
-    (spec("bode-thickness-1e308", "flexure bode mech1 --points 50 --thickness 1e308", CLEAN_ERROR),
-     "flexure bode --thickness 1e308: numpy RuntimeWarning (overflow, flexure/pfm.py:39) printed before the "
-     "error line"),
     (spec("system-chirp-frequency-minus-inf", "simulate --system xy.toml chirp --duration 0.2 --amplitude 0.5 "
           "--no-log --frequency -inf", CLEAN_ERROR, xy__toml="system_xy"),
      "silent accept: --frequency -inf (unused by chirp) exits 0"),

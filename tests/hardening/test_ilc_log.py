@@ -486,3 +486,114 @@ def test_file_size_limit_ends_in_one_line_not_a_crash_and_the_log_resumes(tmp_pa
     ref = tmp_path / "ref.h5"
     assert cli(*args[:-1], ref, "--json")[0] == 0
     assert np.array_equal(read_log(p)["u"], read_log(ref)["u"]) and _verified_rows(p) == FULL
+
+
+# ============================================================================ 6. damaged logs on --resume (fuzz)
+# The fuzz suite's seeds (tests/fuzz/conftest.py) and mutations (tests/fuzz/strategies.py): every
+# resume of a damaged log ends in success with a correct, resumable log, or in one error line with
+# the user's files byte for byte as they were and nothing left behind.
+_OPTS = ["--frequency-hz", "100", "--amplitude-mm", "0.1"]
+_LINEAR = ["ilc", "run", "--backend", "linear", *_OPTS]
+_TWIN = ["ilc", "run", "--frequency-hz", "50", "--amplitude-mm", "0.1"]
+
+
+@pytest.fixture(scope="module")
+def fuzz_seed(tmp_path_factory):
+    """{"run.h5", "run.h5.journal", "twin.h5", "twin.h5.journal"}: the bytes of the fuzz seed logs."""
+    from nanopos.cli.main import main
+
+    d = tmp_path_factory.mktemp("fuzz-seed")
+    assert main([*_LINEAR, "--iterations", "2", "--log", str(d / "run.h5"), "--json"]) == 0
+    assert main([*_TWIN, "--iterations", "2", "--log", str(d / "twin.h5"), "--json"]) == 0
+    return {p.name: p.read_bytes() for p in d.iterdir() if not p.name.endswith(".lock")}
+
+
+def _mutated(data: bytes, how: str, rng_seed: int, times: int = 1) -> bytes:
+    from tests.fuzz import strategies as St
+
+    rng = np.random.default_rng(rng_seed)
+    for _ in range(times):
+        data = St.MUTATIONS[how](data, rng)
+    return data
+
+
+def _resume_ends_well(cli, folder: Path, files: dict, argv: list, log: str, iterations: int = 3) -> str:
+    """Write ``files`` into ``folder``, resume ``log``; check the outcome; "ok" or "error"."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for name, data in files.items():
+        (folder / name).write_bytes(data)
+    code, out, err = cli(*argv, "--iterations", str(iterations), "--log", folder / log, "--resume", "--json")
+    left = sorted(p.name for p in folder.iterdir() if not p.name.endswith(".lock"))
+    if code == 0:
+        assert all(ln.startswith(("nanopos: note:", "nanopos: warning:")) for ln in err.splitlines()), err
+        assert read_log(folder / log)["rms_error"].shape[0] == iterations
+        assert left == sorted({log, log + ".journal"}), left
+        code2, _, err2 = cli(*argv, "--iterations", str(iterations + 1), "--log", folder / log, "--resume", "--json")
+        assert code2 == 0 and err2 == "", err2                       # resumable, nothing left to repair
+        assert read_log(folder / log)["rms_error"].shape[0] == iterations + 1
+        return "ok"
+    assert one_line_error(code, err), err
+    assert left == sorted(files), left                              # nothing created, nothing left behind
+    for name, data in files.items():
+        assert (folder / name).read_bytes() == data, f"{name} changed by the failed resume"
+    return "error"
+
+
+def test_resume_of_a_log_hdf5_cannot_read_in_bounded_time_is_refused_in_one_line(fuzz_seed, tmp_path, cli,
+                                                                                 monkeypatch):
+    """Defect 1: three zeroed blocks made HDF5 spin at 100 % CPU past 120 s (also with --law three-buffer)."""
+    import time
+
+    monkeypatch.setenv("NANOPOS_ILC_LOG_TIMEOUT", "4")
+    bad = _mutated(fuzz_seed["run.h5"], "zeroed", 1, times=3)
+    for k, extra in enumerate(([], ["--law", "three-buffer"])):
+        t0 = time.monotonic()
+        outcome = _resume_ends_well(cli, tmp_path / f"h{k}", {"run.h5": bad}, _LINEAR + extra, "run.h5")
+        assert time.monotonic() - t0 < 30
+        assert outcome == "error"
+    # with its journal the log is rebuilt from it
+    files = {"run.h5": bad, "run.h5.journal": fuzz_seed["run.h5.journal"]}
+    assert _resume_ends_well(cli, tmp_path / "j", files, _LINEAR, "run.h5") == "ok"
+
+
+@pytest.mark.parametrize("how,rng_seed,times", [("zeroed", 3, 3), ("spliced", 1, 1)])
+def test_a_failed_repair_leaves_the_log_byte_for_byte_unchanged(fuzz_seed, tmp_path, cli, how, rng_seed, times):
+    """Defect 2: 'cannot repair the log (... wrong B-tree signature)' but run.h5 had been modified in place."""
+    bad = _mutated(fuzz_seed["run.h5"], how, rng_seed, times)
+    _resume_ends_well(cli, tmp_path / "a", {"run.h5": bad}, _LINEAR, "run.h5")
+
+
+@pytest.mark.parametrize("rng_seed", range(12))
+def test_damaged_logs_without_a_journal_end_in_success_or_one_line(fuzz_seed, tmp_path, cli, rng_seed, monkeypatch):
+    """Defects 2 and 3 over more generator seeds: zeroed blocks, flipped bytes and splices."""
+    monkeypatch.setenv("NANOPOS_ILC_LOG_TIMEOUT", "4")
+    for how, times in (("zeroed", 3), ("bytes flipped", 1), ("spliced", 1)):
+        bad = _mutated(fuzz_seed["run.h5"], how, rng_seed, times)
+        _resume_ends_well(cli, tmp_path / f"{how}-{rng_seed}", {"run.h5": bad}, _LINEAR, "run.h5")
+
+
+def test_flipped_bytes_end_in_one_line_and_leave_no_journal_tmp(fuzz_seed, tmp_path, cli):
+    """Defect 3: TypeError (keys must be str, not bytes) and an empty run.h5.journal.tmp left behind."""
+    bad = _mutated(fuzz_seed["run.h5"], "bytes flipped", 13)
+    _resume_ends_well(cli, tmp_path / "a", {"run.h5": bad}, _LINEAR, "run.h5")
+    assert not (tmp_path / "a" / "run.h5.journal.tmp").exists()
+
+
+@pytest.mark.parametrize("journal", [False, True], ids=["hdf5-only", "with-journal"])
+@pytest.mark.parametrize("how,rng_seed", [("tail zeroed", 0), ("truncated", 0), ("zeroed", 2), ("bytes flipped", 4)])
+def test_twin_log_with_a_damaged_tail_ends_well(fuzz_seed, tmp_path, cli, how, rng_seed, journal, monkeypatch):
+    """Defect 4: a twin log (array rig state) with a damaged tail: KeyError (Couldn't delete link), log modified."""
+    monkeypatch.setenv("NANOPOS_ILC_LOG_TIMEOUT", "4")
+    files = {"twin.h5": _mutated(fuzz_seed["twin.h5"], how, rng_seed)}
+    if journal:
+        files["twin.h5.journal"] = fuzz_seed["twin.h5.journal"]
+    outcome = _resume_ends_well(cli, tmp_path / "a", files, _TWIN, "twin.h5")
+    if journal:
+        assert outcome == "ok"
+
+
+def test_empty_log_with_an_intact_journal_is_rebuilt_from_it(fuzz_seed, tmp_path, cli):
+    """Defect 5: an empty run.h5 was refused as 'not a nanopos ILC log' and rewritten by the failed run."""
+    files = {"run.h5": b"", "run.h5.journal": fuzz_seed["run.h5.journal"]}
+    assert _resume_ends_well(cli, tmp_path / "a", files, _LINEAR, "run.h5") == "ok"
+    assert _resume_ends_well(cli, tmp_path / "b", {"run.h5": b""}, _LINEAR, "run.h5") == "error"

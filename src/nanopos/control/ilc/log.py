@@ -35,11 +35,17 @@ For a log ``LOG`` (e.g. ``run.h5``) a run writes three files:
 waiting, before anything is created or truncated, released when the run ends; the file stays).
 A second writer of the same log - overwriting or resuming - fails at once with one line.
 
-Resume (:meth:`IlcLog.open`) verifies every HDF5 row against its checksum and keeps the intact
-prefix; rows the journal holds intact beyond it are restored from the journal; an HDF5 file that
-cannot be opened at all (e.g. its tail lost) is rebuilt from the journal (into ``LOG.rebuild``,
-then renamed over ``LOG``); a missing, foreign or shorter journal is rewritten from the HDF5
-file.  Each repair is reported as a note saying how many iterations were kept.
+Resume (:meth:`IlcLog.open`) first reads the HDF5 file in a child process with a time bound
+(HDF5 can spin forever or crash on a damaged file): it checks the header and verifies every row
+against its checksum.  A file that is empty, not HDF5, or not read to the end in time (10 s plus
+1 s per 20 MB; ``NANOPOS_ILC_LOG_TIMEOUT`` sets the base) counts as unreadable; only a file the
+child read to the end is opened in this process.  Resume keeps the intact prefix of rows; rows
+the journal holds intact beyond it are restored from the journal; an unreadable HDF5 file is
+rebuilt from the journal (or, without one, refused in one line).  A repair never changes ``LOG``
+in place: the intact rows are written into ``LOG.rebuild``, which is renamed over ``LOG`` only
+once complete, so a failed repair leaves ``LOG`` byte for byte as it was.  A missing, foreign or
+shorter journal is rewritten from the HDF5 file (via ``LOG.journal.tmp``, removed on failure).
+Each repair is reported as a note saying how many iterations were kept.
 
 Write failures (disk full, file-size limit) end the run with one :class:`NanoposError` line
 saying how many iterations are in the log; HDF5 is written through a file object that never
@@ -569,7 +575,7 @@ class _H5:
 # HDF5 may spin forever (or crash) on a damaged file, so a log is first read in a child process
 # with a time bound: it opens the file read-only, checks the header and verifies every row.  Only
 # a file the child read to the end is opened in this process (the same reads, known to end).
-_PROBE_TIMEOUT_S = 20.0          # plus 1 s per 20 MB; NANOPOS_ILC_LOG_TIMEOUT overrides the base
+_PROBE_TIMEOUT_S = 10.0          # plus 1 s per 20 MB; NANOPOS_ILC_LOG_TIMEOUT overrides the base
 _PROBE_CODE = ("import importlib.util, sys\n"
                "sys.path.insert(0, sys.argv[1])\n"
                "spec = importlib.util.spec_from_file_location('_nanopos_ilc_log_probe', sys.argv[2])\n"
