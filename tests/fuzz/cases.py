@@ -250,6 +250,20 @@ ISSUE_CASES = [
     spec("proportions-max-outer-radius-1e308", "design proportions --max-outer-radius 1e308", CLEAN_ERROR),
     spec("zeros-y-op-8e214", "flexure zeros mech1 --y-op 8.482558098100873e+214", CLEAN_ERROR),
     spec("bode-thickness-1e308", "flexure bode mech1 --points 50 --thickness 1e308", CLEAN_ERROR),
+    # fixed after the fuzz runs (were KNOWN_DEFECTS); a missing sensor_quantization means none (schema default 0)
+    spec("triangle-dwell-inf", "simulate single-axis triangle --frequency 10 --periods 1 --amplitude 1e-4 "
+         "--no-log --dwell inf", CLEAN_ERROR),
+    spec("xy-step-diameter-minus-inf", "simulate xy step --dwell 0.1 --steps 1 --size 1e-5 --no-log "
+         "--diameter -inf", CLEAN_ERROR),
+    spec("system-missing-sensor-quantization", "simulate --system system.toml hold --duration 0.6 --no-log --json",
+         OK, system__toml=_sub("system_sa", r"^sensor_quantization = .*?\n", "")),
+    spec("system-feedforward-den-1e-300", "simulate --system system.toml hold --duration 0.6 --no-log --json", CLEAN_ERROR,
+         system__toml=_sub("system_sa", r"den = \[\[1\.0, 3350\.0\]\]", "den = [[1e-300, 3350.0]]")),
+    spec("ilc-config-frequency-5e-324", "ilc config --template --out ilc.toml --frequency-hz 5e-324", CLEAN_ERROR),
+    spec("set-dac-range-5e-324", "simulate --set electronics.dac_range=5e-324 xy step --dwell 0.1 --steps 1 "
+         "--size 1e-5 --no-log", CLEAN_ERROR),
+    spec("system-chirp-frequency-minus-inf", "simulate --system xy.toml chirp --duration 0.2 --amplitude 0.5 "
+         "--no-log --frequency -inf", CLEAN_ERROR, xy__toml="system_xy"),
 ]
 
 #: Found by the fuzz runs of this suite: DEFECT today, kept in test_known_defects.py (skipped)
@@ -259,27 +273,5 @@ KNOWN_DEFECTS: list[tuple[Spec, str]] = [
           CLEAN_ERROR),
      "XY twin: an 8 mm, 1 Hz circle (43 W mean, 120 W peak drive power) exits 0; the bundled xy system "
      "has no power/voltage rating, so the checks are only reported as off"),
-    (spec("triangle-dwell-inf", "simulate single-axis triangle --frequency 10 --periods 1 --amplitude 1e-4 "
-          "--no-log --dwell inf", CLEAN_ERROR),
-     "silent accept: --dwell inf (unused by the triangle experiment) exits 0"),
-    (spec("xy-step-diameter-minus-inf", "simulate xy step --dwell 0.1 --steps 1 --size 1e-5 --no-log "
-          "--diameter -inf", CLEAN_ERROR),
-     "silent accept: --diameter -inf (unused by the step experiment) exits 0"),
     # found by the long runs (NANOPOS_FUZZ_SEED=2 and 3) and targeted runs of one mutation over rng seeds
-    (spec("system-missing-sensor-quantization", "simulate --system system.toml hold --duration 0.6 --no-log --json",
-          CLEAN_ERROR, system__toml=_sub("system_sa", r"^sensor_quantization = .*?\n", "")),
-     "a system file without electronics.sensor_quantization (single-axis or xy): internal error ZeroDivisionError "
-     "instead of a missing-key message or a documented default"),
-    (spec("system-feedforward-den-1e-300", "simulate --system system.toml hold --duration 0.6 --no-log --json", ANY,
-          system__toml=_sub("system_sa", r"den = \[\[1\.0, 3350\.0\]\]", "den = [[1e-300, 3350.0]]")),
-     "system file with feedforward den [[1e-300, 3350]]: RuntimeWarning overflow printed, then internal error "
-     "ValueError (array must not contain infs or NaNs); also `ilc analyze --system`"),
-    (spec("ilc-config-frequency-5e-324", "ilc config --template --out ilc.toml --frequency-hz 5e-324", CLEAN_ERROR),
-     "ilc config --frequency-hz 5e-324: internal error OverflowError (float infinity to integer)"),
-    (spec("set-dac-range-5e-324", "simulate --set electronics.dac_range=5e-324 xy step --dwell 0.1 --steps 1 "
-          "--size 1e-5 --no-log", CLEAN_ERROR),
-     "simulate --set electronics.dac_range=5e-324 xy step: internal error ZeroDivisionError"),
-    (spec("system-chirp-frequency-minus-inf", "simulate --system xy.toml chirp --duration 0.2 --amplitude 0.5 "
-          "--no-log --frequency -inf", CLEAN_ERROR, xy__toml="system_xy"),
-     "silent accept: --frequency -inf (unused by chirp) exits 0"),
 ]

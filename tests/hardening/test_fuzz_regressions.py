@@ -230,7 +230,7 @@ def test_show_good_quality_band(tmp_path, cli):
      "--nmp-pair"),
     (["design", "proportions", "--magnet-length", "1e308"], "--magnet-length"),
     (["design", "proportions", "--max-outer-radius", "1e308"], "--max-outer-radius"),
-    (["design", "proportions", "--coil-separation", "inf"], "--coil-separation"),
+    (["design", "proportions", "--coil-separation", "1e308"], "--coil-separation"),
     (["flexure", "zeros", "mech1", "--y-op", "8.482558098100873e+214"], "--y-op"),
     (["flexure", "modes", "mech1", "--y-op", "-2"], "--y-op"),
     (["flexure", "bode", "mech1", "--points", "50", "--y-op", "1e300"], "--y-op"),

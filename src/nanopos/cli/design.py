@@ -208,10 +208,11 @@ def proportions_cmd(
     if stroke == 0:   # negative, non-finite and too long strokes: refused by the optimiser itself
         raise NanoposError("--stroke must be a positive length [m]: a zero stroke makes Eq. (2.10) degenerate "
                            "(the magnet only needs to span the coil gap)")
-    _check_values(magnet_length=(magnet_length, MIN_LENGTH, MAX_LENGTH, "m"),
-                  coil_separation=(coil_separation, 0.0, MAX_LENGTH, "m"))
-    if max_outer_radius != 0:   # 0: no size limit; else a length (1e308 overflowed the optimiser)
-        _check_values(max_outer_radius=(max_outer_radius, MIN_LENGTH, MAX_LENGTH, "m"))
+    _check_values(magnet_length=(magnet_length, MIN_LENGTH, MAX_LENGTH, "m"))
+    # the optimiser refuses negative and non-finite ones itself; huge ones (1e308) overflowed it
+    for opt, v in (("--coil-separation", coil_separation), ("--max-outer-radius", max_outer_radius)):
+        if math.isfinite(v) and v > MAX_LENGTH:
+            raise NanoposError(f"{opt} must be a length of at most {MAX_LENGTH:g} m, got {v:g}")
     from nanopos.actuator import mma as lm
 
     if engine not in ("lumped", "fe"):

@@ -529,8 +529,14 @@ def show(
     fit = FitResult(tf, delay, info.get("method", ""), tuple(info.get("orders", (0, 0))),
                     int(info.get("iterations", 0)), bool(info.get("converged", True)))
     summ = _summary(fit, info.get("quality", []))
-    # the quality bands are checked by read_model_toml (fields present, finite numbers), so --json
-    # and the text mode accept the same files; a non-finite DC gain (a pole at s = 0) is JSON null
+    # read_model_toml checks the quality fields present (finite numbers); show needs all of them, in
+    # both modes (--json accepts what the text mode accepts); a non-finite DC gain (a pole at s = 0) is JSON null
+    from nanopos.identify.io import QUALITY_KEYS
+
+    for band in summ["quality"]:
+        missing = [k for k in QUALITY_KEYS if k not in band]
+        if missing:
+            raise NanoposError(f"{model}: [identify] quality band lacks {', '.join(missing)}")
     if as_json:
         emit_json(summ)
         return

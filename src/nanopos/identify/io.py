@@ -395,20 +395,17 @@ QUALITY_KEYS = ("band_hz", "points", "median_rel_error", "max_rel_error", "rms_m
 
 def _check_quality(p: Path, q) -> None:
     """Each quality band: band_hz two finite frequencies, points a count, the errors finite numbers."""
-    for i, b in enumerate(q):
+    for i, b in enumerate(q):     # fields present are checked; `identify show` also needs every field
         where = f"{p}: [identify] quality band {i + 1}"
-        missing = [k for k in QUALITY_KEYS if k not in b]
-        if missing:
-            raise NanoposError(f"{p}: [identify] quality band lacks {', '.join(missing)}")
-        band = b["band_hz"]
+        band = b.get("band_hz", [0.0, 0.0])
         if not (isinstance(band, list) and len(band) == 2 and all(_finite_number(f) and f >= 0 for f in band)):
             raise NanoposError(f"{where}: band_hz must be two finite, non-negative frequencies [Hz] "
                                f"[f_lo, f_hi], got {_short(band)}")
-        pts = b["points"]
+        pts = b.get("points", 0)
         if isinstance(pts, bool) or not isinstance(pts, int) or pts < 0:
             raise NanoposError(f"{where}: points must be a non-negative integer, got {_short(pts)}")
         for k in QUALITY_KEYS[2:]:
-            if not _finite_number(b[k]):
+            if k in b and not _finite_number(b[k]):
                 raise NanoposError(f"{where}: {k} must be a finite number, got {_short(b[k])}")
 
 
