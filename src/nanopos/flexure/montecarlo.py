@@ -22,6 +22,7 @@ import numpy as np
 
 from nanopos import validate as V
 from nanopos.errors import NanoposError
+from nanopos.distributed import dask_client
 from nanopos.progress import progress_bar
 from nanopos.fileio import atomic_path, default_permissions, write_hdf5_guarded
 from nanopos.flexure import analysis as A
@@ -221,23 +222,9 @@ def run(spec: MonteCarloSpec, out: str | Path | None = None, *, workers: int = 2
 
 
 def _run_dask(args, workers, scheduler, processes, client, advance, connect_timeout="10s"):
-    from dask.distributed import Client, LocalCluster, as_completed
+    from dask.distributed import as_completed
 
-    own_client = client is None
-    cluster = None
-    if own_client:
-        if scheduler:
-            try:
-                client = Client(scheduler, timeout=connect_timeout)
-            except Exception as exc:  # noqa: BLE001 - report the address, not a traceback
-                raise NanoposError(f"cannot connect to dask scheduler '{scheduler}': {exc}") from None
-        else:
-            if workers < 1:
-                raise NanoposError("--workers must be >= 1 for a local cluster (0 runs without dask)")
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=processes,
-                                   dashboard_address=None)
-            client = Client(cluster)
-    try:
+    with dask_client(scheduler, workers, processes, client, connect_timeout) as client:
         futs = [client.submit(evaluate_chunk, *a, pure=False) for a in args]
         index = {f.key: j for j, f in enumerate(futs)}
         results = [None] * len(futs)
@@ -245,11 +232,6 @@ def _run_dask(args, workers, scheduler, processes, client, advance, connect_time
             results[index[f.key]] = f.result()
             advance()
         return results
-    finally:
-        if own_client:
-            client.close()
-            if cluster is not None:
-                cluster.close()
 
 
 def save(res: MonteCarloResult, path: str | Path, description: Mapping | None = None) -> Path:

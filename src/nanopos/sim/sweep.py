@@ -37,8 +37,9 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from nanopos.errors import NanoposError, require
+from nanopos.distributed import dask_client
 from nanopos.progress import progress_bar
-from nanopos.fileio import atomic_path, default_permissions
+from nanopos.fileio import atomic_path, default_permissions, write_hdf5_guarded
 
 FORMAT = "nanopos-sweep/1"
 #: bounds of a sweep grid (keys, values per key, what-ifs in all)
@@ -396,22 +397,9 @@ def _safe_what_if(s, combo, kw) -> dict:
 
 
 def _run_dask(s, combos, kw, workers, scheduler, client, advance, connect_timeout):
-    from dask.distributed import Client, LocalCluster, as_completed
+    from dask.distributed import as_completed
 
-    own = client is None
-    cluster = None
-    if own:
-        if scheduler:
-            try:
-                client = Client(scheduler, timeout=connect_timeout)
-            except Exception as exc:  # noqa: BLE001 - report the address, not a traceback
-                raise NanoposError(f"cannot connect to dask scheduler '{scheduler}': {exc}") from None
-        else:
-            require(workers >= 1, "workers must be >= 1 for a local cluster (0 runs without dask)")
-            cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
-                                   dashboard_address=None)
-            client = Client(cluster)
-    try:
+    with dask_client(scheduler, workers, True, client, connect_timeout) as client:
         n_workers = len(client.scheduler_info().get("workers", {}))
         sfut = client.scatter(s, broadcast=True)
         futs = [client.submit(_safe_what_if, sfut, c, kw, pure=False) for c in combos]
@@ -427,11 +415,6 @@ def _run_dask(s, combos, kw, workers, scheduler, client, advance, connect_timeou
                               "rms_history_m": [], **{k: float("nan") for k in SCALARS}}
             advance()
         return results, n_workers
-    finally:
-        if own:
-            client.close()
-            if cluster is not None:
-                cluster.close()
 
 
 # ----------------------------------------------------------------------------- files
@@ -445,26 +428,29 @@ def save_sweep(res: SweepResult, path: str | Path) -> Path:
     for i, r in enumerate(res.results):
         h = r.get("rms_history_m", [])
         hist[i, :len(h)] = h
+
+    def fill(h) -> None:
+        h.attrs["format"] = FORMAT
+        h.attrs["system"] = res.system
+        h.attrs["keys"] = json.dumps(res.keys)
+        h.attrs["grid"] = json.dumps(res.grid)
+        h.attrs["settings"] = json.dumps(res.settings, default=str)
+        h.attrs["wall_s"] = float(res.wall_s)
+        h.attrs["workers"] = int(res.workers)
+        h.attrs["created"] = _dt.datetime.now(_dt.timezone.utc).isoformat()
+        h.create_dataset("values", data=np.asarray(res.values, float).reshape(len(res.results), len(res.keys)))
+        for name in SCALARS:
+            h.create_dataset(name, data=res.array(name))
+        h.create_dataset("rms_history_m", data=hist)
+        st = h5py.string_dtype()
+        h.create_dataset("status", data=np.array(res.status, dtype=object), dtype=st)
+        h.create_dataset("message", data=np.array([str(r.get("message", "")) for r in res.results],
+                                                  dtype=object), dtype=st)
+        h.create_dataset("limits_exceeded", data=np.array(["; ".join(r.get("limits_exceeded", []))
+                                                           for r in res.results], dtype=object), dtype=st)
+
     with atomic_path(path, overwrite=True) as tmp:
-        with h5py.File(tmp, "w") as h:
-            h.attrs["format"] = FORMAT
-            h.attrs["system"] = res.system
-            h.attrs["keys"] = json.dumps(res.keys)
-            h.attrs["grid"] = json.dumps(res.grid)
-            h.attrs["settings"] = json.dumps(res.settings, default=str)
-            h.attrs["wall_s"] = float(res.wall_s)
-            h.attrs["workers"] = int(res.workers)
-            h.attrs["created"] = _dt.datetime.now(_dt.timezone.utc).isoformat()
-            h.create_dataset("values", data=np.asarray(res.values, float).reshape(len(res.results), len(res.keys)))
-            for name in SCALARS:
-                h.create_dataset(name, data=res.array(name))
-            h.create_dataset("rms_history_m", data=hist)
-            st = h5py.string_dtype()
-            h.create_dataset("status", data=np.array(res.status, dtype=object), dtype=st)
-            h.create_dataset("message", data=np.array([str(r.get("message", "")) for r in res.results],
-                                                      dtype=object), dtype=st)
-            h.create_dataset("limits_exceeded", data=np.array(["; ".join(r.get("limits_exceeded", []))
-                                                               for r in res.results], dtype=object), dtype=st)
+        write_hdf5_guarded(tmp, fill)
         default_permissions(tmp)
     return path
 
