@@ -315,6 +315,18 @@ def reading_hdf5(path: str | Path) -> Iterator[None]:
         raise hdf5_damaged(path, exc) from None
 
 
+def open_hdf5_readonly(path):
+    """``h5py.File(path, "r")``, or one-line :class:`NanoposError` for an unreadable or damaged file."""
+    import h5py
+
+    try:
+        return h5py.File(path, "r")
+    except OSError as exc:
+        raise NanoposError(f"{path}: not a readable HDF5 file ({_first_line(exc)})") from None
+    except Exception as exc:
+        raise hdf5_damaged(path, exc) from None
+
+
 def read_hdf5_numeric(path: str | Path, attr_names=()) -> tuple[dict, dict]:
     """Every real numeric dataset of an HDF5 file (MATLAB v7.3 ``.mat`` files are HDF5).
 
@@ -345,12 +357,7 @@ def read_hdf5_numeric(path: str | Path, attr_names=()) -> tuple[dict, dict]:
     names = set(attr_names)
     cols: dict = {}
     attrs: dict = {}
-    try:
-        fh = h5py.File(path, "r")
-    except OSError as exc:
-        raise NanoposError(f"{path}: not a readable HDF5 file ({_first_line(exc)})") from None
-    except Exception as exc:
-        raise hdf5_damaged(path, exc) from None
+    fh = open_hdf5_readonly(path)
     total = [0]
     visited = [0]
     deadline = time.monotonic() + HDF5_READ_SECONDS

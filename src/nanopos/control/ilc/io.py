@@ -51,7 +51,7 @@ import numpy as np
 from nanopos.control.ilc import filters as F
 from nanopos.params import load_model_tf
 from nanopos.control.ilc import update as U
-from nanopos.fileio import hdf5_damaged, read_hdf5_numeric, reading_hdf5, write_text_atomic
+from nanopos.fileio import read_hdf5_numeric, reading_hdf5, write_text_atomic
 from nanopos.errors import NanoposError, require
 from nanopos.validate import MAX_FILE_BYTES, regular_file
 
@@ -332,13 +332,9 @@ def _read_h5(p: Path, signals: dict) -> RecordedIteration:
     import h5py
 
     from nanopos.control.ilc.runner import LOG_FORMAT
+    from nanopos.fileio import open_hdf5_readonly
 
-    try:
-        fh = h5py.File(p, "r")
-    except OSError as exc:
-        raise NanoposError(f"{p}: not a readable HDF5 file ({exc})") from None
-    except Exception as exc:
-        raise hdf5_damaged(p, exc) from None
+    fh = open_hdf5_readonly(p)
     with reading_hdf5(p):   # any h5py error on a damaged file: one line naming it
         with fh as f:
             if f.attrs.get("format") == LOG_FORMAT:

@@ -800,14 +800,20 @@ def _rebuild(path: Path, header: dict, reference: np.ndarray, rows: Iterable[Row
         os.replace(tmp, path)
         _fsync_dir(path)
     except BaseException as exc:
-        try:
-            tmp.unlink(missing_ok=True)
-        except OSError:
-            pass
-        if isinstance(exc, NanoposError) or not isinstance(exc, Exception):
-            raise
-        raise NanoposError(f"{path}: cannot repair the log from {source} ({_why(exc)}); the log and its journal "
-                           "are unchanged") from None
+        _discard(tmp, exc, f"{path}: cannot repair the log from {source} ({_why(exc)}); the log and its journal "
+                           "are unchanged")
+
+
+def _discard(tmp: Path, exc: BaseException, message: str) -> None:
+    """Remove the temporary file ``tmp`` and re-raise ``exc`` (a NanoposError, interrupt or exit as it
+    is; any other error as one NanoposError line ``message``).  Called from an ``except`` block."""
+    try:
+        tmp.unlink(missing_ok=True)
+    except OSError:
+        pass
+    if isinstance(exc, NanoposError) or not isinstance(exc, Exception):
+        raise exc
+    raise NanoposError(message) from None
 
 
 def _rewrite_journal(path: Path, h5: _H5) -> _Journal:
@@ -819,13 +825,7 @@ def _rewrite_journal(path: Path, h5: _H5) -> _Journal:
         os.replace(tmp, jp)
         _fsync_dir(jp)
     except BaseException as exc:
-        try:
-            tmp.unlink(missing_ok=True)
-        except OSError:
-            pass
-        if isinstance(exc, NanoposError) or not isinstance(exc, Exception):
-            raise
-        raise NanoposError(f"{path}: cannot rewrite the journal {jp.name} ({_why(exc)})") from None
+        _discard(tmp, exc, f"{path}: cannot rewrite the journal {jp.name} ({_why(exc)})")
     scan = _scan(jp)
     require(scan is not None and scan.count == h5.rows, f"{jp}: the rewritten journal does not read back")
     return _Journal.attach(scan)
