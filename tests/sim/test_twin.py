@@ -152,6 +152,33 @@ def test_xy_twin_stable_hold_and_cross_coupling():
     assert np.all(np.std(rec.y[n // 2:], axis=0) < 20e-9)
 
 
+def test_xy_limits_rating_advisory_supply_and_current_hard():
+    """XY (Appendix B driver, current mode): 20 W advisory (a warning), 25 V supply and 10 A hard."""
+    from nanopos.sim import experiments as ex
+
+    with pytest.warns(RuntimeWarning, match=r"per axis > 20 W advisory rating \(limits.rated_power\)"):
+        res = ex.Circle(diameter=8e-3, frequency=1.0, periods=2).run(XYTwin(seed=0, noise=False))
+    lim = res.record.limits
+    assert lim["exceeded"] == [] and lim["rated_power_w"] == 20.0 and lim["mean_power_w"] > 20.0
+    assert len(lim["warnings"]) == 1 and lim["voltage_limit_v"] == 25.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")   # a 2 mm circle is within every rating: no warning at all
+        small = ex.Circle(diameter=2e-3, frequency=1.0, periods=2).run(XYTwin(seed=0, noise=False))
+    assert small.record.limits["warnings"] == [] and small.record.limits["mean_power_w"] < 20.0
+    with pytest.raises(NanoposError, match="coil current peaked at .* > 10 A"):
+        ex.Circle(diameter=12e-3, frequency=1.0, periods=2).run(XYTwin(seed=0, noise=False))
+
+
+def test_fade_into_the_measured_period_is_warned():
+    from nanopos.sim import experiments as ex
+
+    with pytest.warns(RuntimeWarning, match="run at least 2 periods"):
+        ex.Sine(amplitude=1e-5, frequency=1.0, periods=1).reference(FS)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ex.Sine(amplitude=1e-5, frequency=1.0, periods=2).reference(FS)
+
+
 def test_batch_runs_are_independent_and_match_single_runs():
     tw = SingleAxisTwin(seed=5, fidelity="full", feedforward=True)
     r = _sine(6000, amp=1e-3)

@@ -32,6 +32,8 @@ def test_bundled_systems_carry_units_and_sources():
     assert load_system("single_axis") == sa          # the old spelling is accepted
     assert xy.axis("y").actuator["peak_force"] == pytest.approx(111.2)
     assert "limits.power" in xy.checks_off() and "limits.power" not in sa.checks_off()
+    assert "limits.voltage" not in xy.checks_off() and xy.limits["voltage"] == 25.0
+    assert xy.limits["rated_power"] == 20.0 and not sa.limits.get("rated_power")
 
 
 def test_thesis_models_come_from_the_system():

@@ -11,6 +11,7 @@ All lengths in metres, times in seconds, frequencies in hertz.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -30,7 +31,12 @@ class ExperimentResult:
     window: slice = field(default_factory=lambda: slice(None))
 
 
-def _fade(n: int, n_fade: int) -> np.ndarray:
+def _fade(n: int, n_fade: int, n_measure: int = 0, need_periods: int = 0) -> np.ndarray:
+    """Raised-cosine fade-in of ``n_fade`` samples over ``n``; a warning when it reaches into the
+    last ``n_measure`` (measured) samples, whose metrics are then not steady state."""
+    if n_measure and n_fade > n - n_measure:
+        warnings.warn(f"the {n_fade}-sample fade-in reaches into the measured period(s), whose metrics are then "
+                      f"not steady state: run at least {need_periods} periods", RuntimeWarning, stacklevel=3)
     w = np.ones(n)
     if n_fade > 0:
         k = np.arange(min(n_fade, n))
@@ -175,7 +181,9 @@ class _Periodic:
             raise NanoposError(f"frequency {self.frequency:g} Hz must be below the Nyquist frequency {fs / 2:g} Hz")
         n = _n(self.periods / self.frequency, fs, f"{self.periods} periods at {self.frequency:g} Hz")
         t = np.arange(n) / fs
-        return self.waveform(t) * _fade(n, int(round(self.fade_s * fs)))
+        nm = int(round(self.measure_periods * fs / self.frequency))
+        need = self.measure_periods + int(math.ceil(self.fade_s * self.frequency))
+        return self.waveform(t) * _fade(n, int(round(self.fade_s * fs)), nm, need)
 
     def run(self, twin) -> ExperimentResult:
         fs = twin.fs
@@ -269,11 +277,12 @@ class Circle:
         n = _n(self.periods / self.frequency, fs, f"{self.periods} periods at {self.frequency:g} Hz")
         t = np.arange(n) / fs
         R = self.diameter / 2
-        fade = _fade(n, int(round(self.fade_s * fs)))
+        nm = int(round(self.measure_periods * fs / self.frequency))
+        need = self.measure_periods + int(math.ceil(self.fade_s * self.frequency))
+        fade = _fade(n, int(round(self.fade_s * fs)), nm, need)
         r = np.column_stack([R * np.cos(2 * np.pi * self.frequency * t) * fade,
                              R * np.sin(2 * np.pi * self.frequency * t) * fade])
         rec = twin.run_closed_loop(r)
-        nm = int(round(self.measure_periods * fs / self.frequency))
         w = slice(n - nm, n)
         ce = M.contour_error(rec.y[w], center=(0.0, 0.0), radius=R)
         m = {"contour_rms_m": M.rms(ce), "contour_peak_m": M.peak(ce),

@@ -342,6 +342,7 @@ class _Twin:
         if n_probe:
             problems.append(f"capacitance probe out of its range on {n_probe} samples")
         lim["exceeded"] = problems
+        lim["warnings"] = self._advisories(lim)
         if problems:
             msg = "experiment exceeds actuator limits: " + "; ".join(problems)
             if self.on_limit == "raise":
@@ -349,6 +350,18 @@ class _Twin:
             if self.on_limit == "warn":
                 warnings.warn(msg, RuntimeWarning, stacklevel=4)
         return lim
+
+    def _advisories(self, lim: dict) -> list[str]:
+        """Advisory ratings exceeded (``limits.rated_power``): warned about unless on_limit='ignore'."""
+        rated = self.system.limits.get("rated_power") or None
+        lim["rated_power_w"] = rated
+        notes = []
+        if rated is not None and lim["mean_power_w"] > rated:
+            notes.append(f"mean coil power {lim['mean_power_w']:.3g} W per axis > {rated:g} W advisory rating "
+                         "(limits.rated_power): expect more amplifier noise and distortion")
+        if notes and self.on_limit != "ignore" and not (lim["exceeded"] and self.on_limit == "raise"):
+            warnings.warn("; ".join(notes), RuntimeWarning, stacklevel=5)
+        return notes
 
     # ------------------------------------------------------------------ public API
     def run_closed_loop(self, reference, ilc_input=None, feedforward: bool | None = None) -> SimRecord:
@@ -568,9 +581,7 @@ class XYTwin(_Twin):
         amp = ServoAmplifier.from_params("current", noise=noise, distortion=(fidelity != "linear"))
         self.fidelity = fidelity
         self.use_feedforward = False
-        # the thesis states no power or voltage rating for the XY drives (its own 1.5 mm steps
-        # over 9 mm need ~8 A, i.e. far above 20 W in the 2.2 ohm coil): check the voice coil's
-        # peak force rating 111.2 N / 11.12 N/A = 10 A instead (§4.1.3)
+        # limits from the system file: 25 V supply, 10 A coil current (peak force), 20 W advisory
         _apply_system_limits(self, s)
         super().__init__(plant, ctrl, amp, s.rate_hz, None, seed, noise, delay, 1, on_limit, floor_vibration_rms,
                          thermal_delta_t, nonlinear=False, system=s, expansion=tw.value("encoder_scale_expansion"))

@@ -90,7 +90,9 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "sensor_noise_rms": Spec("m", 0.0, 1e-3, "position sensor reading noise RMS", 0.0),
     },
     "limits": {
-        "power": Spec("W", 0.0, 1e6, "continuous (mean) coil power rating per axis (0: not checked)", 0.0),
+        "power": Spec("W", 0.0, 1e6, "continuous (mean) coil power limit per axis, an error above it (0: not checked)", 0.0),
+        "rated_power": Spec("W", 0.0, 1e6, "advisory continuous (mean) power rating per axis: a warning above it, "
+                            "not an error (0: none)", 0.0),
         "peak_power": Spec("W", 0.0, 1e7, "peak coil power (0: not checked)", 0.0),
         "voltage": Spec("V", 0.0, 1e4, "amplifier supply voltage limit, the drive saturates here (0: none)", 0.0),
         "current": Spec("A", 0.0, 1e4, "peak coil current (0: from the actuator's peak force)", 0.0),
