@@ -327,7 +327,97 @@ def open_hdf5_readonly(path):
         raise hdf5_damaged(path, exc) from None
 
 
+_CHILD_CODE = ("import sys\n"
+               "sys.path.insert(0, sys.argv[1])\n"
+               "from nanopos.fileio import _hdf5_child_main\n"
+               "_hdf5_child_main(sys.argv[2], sys.argv[3], sys.argv[4:])\n")
+
+
+def _hdf5_child_main(path: str, out: str, names: list[str]) -> None:
+    """Child side of :func:`read_hdf5_numeric`: read, save the arrays to ``out`` (npz), one status line."""
+    import json
+    import sys
+
+    import numpy as np
+
+    try:
+        cols, attrs = _read_hdf5_numeric_here(path, names)
+        keys, index, arrays = list(cols), {}, {}
+        for k in keys:                       # a base-name alias shares its array: stored once
+            j = index.setdefault(id(cols[k]), len(index))
+            arrays.setdefault(f"c{j}", cols[k])
+        which = [index[id(cols[k])] for k in keys]
+        akeys = list(attrs)
+        for i, k in enumerate(akeys):
+            a = np.asarray(attrs[k])
+            arrays[f"a{i}"] = a if a.dtype.kind in "fiubSU" else np.asarray(str(attrs[k]))
+        with open(out, "wb") as fh:
+            np.savez(fh, **arrays)
+        status = {"status": "ok", "cols": keys, "which": which, "attrs": akeys}
+    except NanoposError as exc:
+        status = {"status": "error", "why": str(exc)}
+    except Exception as exc:  # noqa: BLE001 - any failure of the reader: a damaged file
+        status = {"status": "error", "why": str(hdf5_damaged(path, exc))}
+    sys.stdout.write("\nNPHDF5 " + json.dumps(status) + "\n")
+    sys.stdout.flush()
+    os._exit(0)          # skip HDF5's teardown of a damaged file
+
+
+def _hdf5_child_seconds(path: Path) -> float:
+    """Time bound [s] for reading ``path`` in the child: ``NANOPOS_HDF5_TIMEOUT`` (default
+    :data:`HDF5_READ_SECONDS`) plus 1 s per 20 MB."""
+    try:
+        base = float(os.environ.get("NANOPOS_HDF5_TIMEOUT", HDF5_READ_SECONDS))
+    except ValueError:
+        base = HDF5_READ_SECONDS
+    try:
+        size = path.stat().st_size
+    except OSError:
+        size = 0
+    return base + size / 20e6
+
+
 def read_hdf5_numeric(path: str | Path, attr_names=()) -> tuple[dict, dict]:
+    """Every real numeric dataset of an HDF5 file, read in a child process with a time bound.
+
+    A damaged file can make one h5py call spin without returning; the child is stopped after
+    :func:`_hdf5_child_seconds` and the file refused in one line.  The arrays come back through
+    an ``.npz`` file in a private temporary folder (read with ``allow_pickle=False``).  Same
+    parameters, returns and errors as :func:`_read_hdf5_numeric_here`.
+    """
+    import json
+    import subprocess
+    import sys
+
+    import numpy as np
+
+    p = Path(path)
+    limit = _hdf5_child_seconds(p)
+    root = str(Path(__file__).resolve().parents[1])
+    with tempfile.TemporaryDirectory(prefix="nanopos-h5-") as d:
+        out = os.path.join(d, "cols.npz")
+        try:
+            done = subprocess.run([sys.executable, "-c", _CHILD_CODE, root, str(p), out, *map(str, attr_names)],
+                                  stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                                  timeout=limit, check=False)
+        except subprocess.TimeoutExpired:
+            raise NanoposError(f"{p}: damaged HDF5 file (HDF5 did not finish reading it in {limit:.0f} s)") from None
+        except OSError as exc:
+            raise NanoposError(f"{p}: cannot start a process to read it ({_first_line(exc)})") from None
+        lines = [ln for ln in done.stdout.decode(errors="replace").splitlines() if ln.startswith("NPHDF5 ")]
+        if not lines:
+            raise NanoposError(f"{p}: damaged HDF5 file (the reader failed, exit status {done.returncode})")
+        status = json.loads(lines[-1][len("NPHDF5 "):])
+        if status["status"] != "ok":
+            raise NanoposError(status["why"])
+        with np.load(out, allow_pickle=False) as z:
+            arrays = {j: z[f"c{j}"] for j in set(status["which"])}
+            cols = {k: arrays[j] for k, j in zip(status["cols"], status["which"])}
+            attrs = {k: z[f"a{i}"][()] for i, k in enumerate(status["attrs"])}
+    return cols, attrs
+
+
+def _read_hdf5_numeric_here(path: str | Path, attr_names=()) -> tuple[dict, dict]:
     """Every real numeric dataset of an HDF5 file (MATLAB v7.3 ``.mat`` files are HDF5).
 
     Parameters

@@ -134,6 +134,21 @@ def test_ilc_update_reads_mat_v73_like_identify(tmp_path, config, cli):
     assert (tmp_path / "u.csv").is_file()
 
 
+def test_hdf5_reader_is_time_bounded(tmp_path, monkeypatch):
+    """A damaged HDF5 file can spin inside one h5py call: the reader runs in a child with a time
+    bound and refuses the file in one line when the bound passes (forced here with a bound of 0 s)."""
+    t, e, u = _signals()
+    mat = tmp_path / "trial.mat"
+    write_mat73(mat, t=t, e=e, u=u)
+    from nanopos.fileio import read_hdf5_numeric
+
+    cols, _ = read_hdf5_numeric(mat)
+    np.testing.assert_array_equal(cols["e"].ravel(), e)  # through the child: the same values
+    monkeypatch.setenv("NANOPOS_HDF5_TIMEOUT", "0")
+    with pytest.raises(NanoposError, match=r"damaged HDF5 file \(HDF5 did not finish reading it in 0 s\)"):
+        read_recording(mat, input="u", output="e")
+
+
 # ------------------------------------------------------------------ model TOML
 GOOD = ('[tf.fit]\nsource = "x"\ngain = 2.0\nnum = []\nden = [[1.0, 10.0]]\nto_si = 1.0\n'
         '[identify]\ndelay_s = 0.0\n')
