@@ -25,6 +25,24 @@ def _best(fn, repeat: int = 7, number: int = 200) -> float:
     return best
 
 
+def _gradient_update(T, L, Q, fs: float, n: int = 20_000) -> dict:
+    """One gradient-ILC update (time-reversed adjoint, N = 20,000, one core) vs the classical update."""
+    from nanopos.control.ilc import gradient as GR
+    from nanopos.control.ilc import update as U
+
+    rng = np.random.default_rng(1)
+    u, e = rng.normal(size=n) * 1e-6, rng.normal(size=n) * 1e-8
+    grad = GR.GradientIlc(T, fs, 1.0, Q, boundary="pad")
+    classical = U.ClassicalIlc(L, Q, boundary="pad")
+    grad.update([u], [e])
+    classical.update([u], [e])
+    t_g = _best(lambda: grad.update([u], [e]), repeat=5, number=10)
+    t_c = _best(lambda: classical.update([u], [e]), repeat=5, number=10)
+    print(f"gradient ILC update, {n} samples (trial from rest): {t_g * 1e3:.2f} ms vs classical "
+          f"Q[u + L e] {t_c * 1e3:.2f} ms")
+    return {"gradient_update_s": t_g, "classical_update_pad_s": t_c, "gradient_update_samples": n}
+
+
 def main() -> dict:
     from nanopos.control.ilc import experiments as X
     from nanopos.control.ilc import filters as F
@@ -66,7 +84,8 @@ def main() -> dict:
           f"{t_fast * 1e3:.4f} ms (FFT law) vs {t_scipy * 1e3:.4f} ms (scipy sosfilt + filtfilt): "
           f"x{t_scipy / t_fast:.1f}; max interior difference {d:.2e} m")
     print(f"40-iteration experiment on {backend}: {t_exp:.3f} s (final RMS {ex.rms_error[-1] * 1e9:.1f} nm)")
-    return {"ilc_update_ms": t_fast * 1e3, "scipy_update_ms": t_scipy * 1e3, "speedup_vs_scipy": t_scipy / t_fast,
+    grad = _gradient_update(Ty, L, Q, fs)
+    return {**grad, "ilc_update_ms": t_fast * 1e3, "scipy_update_ms": t_scipy * 1e3, "speedup_vs_scipy": t_scipy / t_fast,
             "experiment_40_iterations_s": t_exp, "experiment_backend": backend}
 
 

@@ -203,7 +203,7 @@ def step_twin(s, quick: bool, seed: int, out: dict, figs: dict):
         f"{step.metrics['settling_time_s'] * 1e3:.1f} ms, peak power {step.metrics['peak_power_w']:.2f} W")
     say(f"   {ILC['amplitude_m'] * 1e3:g} mm {ILC['frequency_hz']:g} Hz sine: RMS error "
         f"{sine.metrics['rms_error_m'] * 1e6:.2f} um, peak {sine.metrics['peak_error_m'] * 1e6:.2f} um, "
-        f"mean power {sine.metrics['mean_power_w']:.3f} W")
+        f"mean power {sine.metrics['window_mean_power_w']:.3f} W")
     say(f"   hold: noise {hold.metrics['noise_rms_m'] * 1e9:.2f} nm RMS (measured), "
         f"{hold.metrics['true_noise_rms_m'] * 1e9:.2f} nm RMS (true position)")
     out["twin"] = d

@@ -98,10 +98,30 @@ def test_bearing_wraps_flexure_model(capsys):
     code, out, err = run(capsys, "design", "bearing", "--json", "--thickness", "0.6e-3")
     assert code == 0, err
     d = json.loads(out)
-    assert d == pytest.approx(fb.thesis_bearing(thickness=0.6e-3).as_dict())
+    assert d == pytest.approx(fb.thesis_bearing(thickness=0.6e-3).as_unit_dict())
     # 2 DPFMs in parallel, each 12 E I / L^3 (§2.3.3, Eq. 4.7): the stiffness scales with T^3
     code, out, _ = run(capsys, "design", "bearing", "--json", "--thickness", "1.2e-3")
-    assert json.loads(out)["motion_stiffness"] == pytest.approx(8 * d["motion_stiffness"], rel=1e-12)
+    assert json.loads(out)["motion_stiffness_n_per_m"] == pytest.approx(8 * d["motion_stiffness_n_per_m"], rel=1e-12)
+
+
+def test_bearing_json_keys_carry_units_and_values_are_float64(capsys):
+    """Issue 15: keys without units, and values that looked like float32."""
+    from fractions import Fraction
+
+    import numpy as np
+
+    code, out, err = run(capsys, "design", "bearing", "--json", "--thickness", "0.6e-3")
+    assert code == 0, err
+    d = json.loads(out)
+    unitless = {"safety_factor", "snap_in_margin", "snap_in_stable"}
+    for k in d:
+        assert k in unitless or k.rsplit("_", 1)[-1] in ("m", "pa", "hz", "kg") or k.endswith("_n_per_m"), k
+    # 2 x 12 E I / L^3 with I = W T^3 / 12, exact in rationals, then rounded once to float64
+    E, W, T, L = (Fraction(x) for x in ("68.9e9", "25.4e-3", "0.6e-3", "80e-3"))
+    exact = float(2 * E * W * T ** 3 / L ** 3)
+    k = d["motion_stiffness_n_per_m"]
+    assert k == pytest.approx(exact, rel=4e-16)
+    assert float(np.float32(exact)) != pytest.approx(exact, rel=4e-16)    # a float32 path would fail above
 
 
 def test_help_texts(capsys):

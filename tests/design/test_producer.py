@@ -21,6 +21,17 @@ def test_design_producer(tmp_path: Path):
         assert c.computed is not None, c.id
         if c.status == "deviates":
             assert c.note.strip() and "MISSING" not in c.note, c.id
+    # one shared explanation, referenced: no long sentence in two notes (issue 15: the FE / K_t
+    # explanation was repeated in three Chapter II notes)
+    import re
+
+    seen: dict[str, str] = {}
+    for c in mine:
+        for sentence in re.split(r"(?<=[.)])\s+", c.note or ""):
+            if len(sentence) > 80 and "in the note of ch2." not in sentence:     # a reference may repeat
+                assert sentence not in seen, (c.id, seen.get(sentence), sentence[:60])
+                seen[sentence] = c.id
+    assert "ch2.mma.actuator_constant_n_per_sqrt_w" in claims["ch2.mma.beta_sqrt_hz"].note
     # every status pinned (a change of value across the tolerance must show up here), and the
     # values that follow from the geometry alone recomputed independently
     reproduced = {"ch2.mma.beta_scaling_spread", "ch2.mma.force_nonuniformity_pct", "ch2.mma.resistance_ohm",

@@ -149,3 +149,42 @@ def test_montecarlo_cli_writes_reopenable_file(capsys, tmp_path):
     d = json.loads(out)
     assert d["models"] == 15 and len(d["map"]) == 3
     assert mc.load(f).probability_map().tolist() == d["map"]
+
+
+# ---------------------------------------------------------------- frictions of issue 15
+def test_montecarlo_map_has_axis_labels(capsys, tmp_path):
+    from nanopos.cli.flexure import probability_map_lines
+
+    rc, out, _ = run(capsys, "montecarlo", "mech2", "--out", str(tmp_path / "r.h5"), "--samples", "2",
+                     "--grid", "3", "--workers", "0")
+    assert rc == 0
+    assert "rows: operating point y_op [mm]" in out and "y_op [mm]" in out
+    two = probability_map_lines({"grid_x_m": [-1e-3, 1e-3], "grid_y_m": [0.0, 2e-3], "map": [[0.1, 0.2], [0.3, 0.4]]})
+    assert "rows: Y [mm], columns: X [mm]" in two[0]
+    assert two[1].split()[-2:] == ["-1", "1"] and two[3].split() == ["2", "0.30", "0.40"]
+
+
+def test_mode_shape_plot_shows_every_stage_arrow(tmp_path):
+    """The tip of an arrow outside the autoscaled limits made matplotlib drop it (a user mechanism)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from nanopos.cli import flexure as cf
+    from nanopos.flexure import plots
+
+    toml = tmp_path / "my.toml"
+    toml.write_text('name = "my_stage"\nmodel = "simplified"\n[beam]\nlength = 0.05\nthickness = 0.6e-3\n'
+                    'height = 0.02\nyoungs_modulus = 7.0e10\n[[stage]]\nname = "s"\nmass = 0.2\n'
+                    '[[stage]]\nname = "m"\nmass = 0.02\n[[dpfm]]\nname = "D"\nends = ["s", "ground"]\n'
+                    'secondary = "m"\nbeam_axis_deg = 0\n[[input]]\nname = "F"\nstage = "s"\naxis_deg = 90\n'
+                    '[[output]]\nname = "Y"\nstage = "s"\naxis_deg = 90\n[operating_point]\ninput = "F"\n'
+                    'output = "Y"\nvalue = 2e-3\n')
+    for mech in (str(toml), "mech1"):
+        fm = cf._model(mech, None, None, None, None, True, None)
+        fig = plots.mode_shapes_figure(fm)
+        FigureCanvasAgg(fig).draw()
+        for ax in fig.axes:
+            arrows = [c for c in ax.get_children() if type(c).__name__ == "Annotation"]
+            assert len(arrows) == len(fm.mech.stage_names)
+            (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+            for a in arrows:
+                assert x0 <= a.xy[0] <= x1 and y0 <= a.xy[1] <= y1, (mech, ax.get_title(), a.xy)

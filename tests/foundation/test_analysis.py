@@ -3,7 +3,7 @@
 import control
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import assume, given, settings, strategies as st
 from scipy.integrate import quad
 
 from nanopos.control import analysis as an
@@ -266,6 +266,10 @@ def test_random_loops_match_python_control(poles, zero, K, integrators):
     for wn, zeta, cplx in poles:
         L = L * (1 / (s**2 / wn**2 + 2 * zeta * s / wn + 1) if cplx else 1 / (s / wn + 1))
     gm, pm, sm, wpc, wgc, wsm = control.stability_margins(L, returnall=True)
+    # a loop passing within 1 % of -1 is marginal: its phase can hug -180 deg to 1e-3 deg over a
+    # decade (a zero cancelling a pole pair on a double integrator), and where exactly it crosses
+    # is rounding, not a margin (found by hypothesis: both tools then disagree on a crossing)
+    assume(sm.size == 0 or float(np.min(sm)) > 1e-2)
     m = an.loop_margins(L)
     keep = np.isfinite(gm) & (gm > 0)
     np.testing.assert_allclose(10 ** (np.array(m.gain_margins_db) / 20), gm[keep], rtol=1e-5)

@@ -9,7 +9,7 @@ ROOT = Path(nanopos.__file__).parent
 # parameters -> physics -> plant -> control / identify -> sim -> reproduce -> cli
 RANK = {"params": 0, "errors": 0, "plotting": 0, "validate": 0, "system": 0, "progress": 0, "distributed": 0,
         "actuator": 1, "flexure": 1, "electronics": 1, "thermal": 1,
-        "plant": 2, "control": 3, "identify": 3, "sim": 4, "reproduce": 5, "cli": 6}
+        "plant": 2, "control": 3, "identify": 3, "sim": 4, "export": 5, "reproduce": 5, "cli": 6}
 
 
 def _imports(path: Path):

@@ -139,3 +139,35 @@ def test_atomic_write_leaves_no_temp_files(tmp_path):
     registry.write_atomic(tmp_path / "a.json", "{\"x\": 1}")
     assert [p.name for p in tmp_path.iterdir()] == ["a.json"]
     assert json.loads((tmp_path / "a.json").read_text()) == {"x": 1}
+
+
+def test_role_claims_are_counted_apart():
+    """calibration / by-construction claims take their role as status, never 'reproduced'."""
+    spec = ClaimSpec("ch5.h", "ch5", "§5.2", "ratio", "-", 3.6, 0.5, role="calibration", role_reason="sets a level")
+    c = Claim.from_spec(spec)
+    c.computed = 3.59
+    c.evaluate()
+    assert c.status == "calibration" and c.agrees is True
+    c.computed, c.note = 9.0, "off"
+    c.evaluate()
+    assert c.status == "calibration" and c.agrees is False
+    d = c.to_json()
+    assert d["role"] == "calibration" and d["role_reason"] == "sets a level" and d["agrees"] is False
+    assert "role" not in _claim().to_json()
+    res = registry.ReproductionResult([c, _claim()], [])
+    counts = res.by_status()
+    assert counts["calibration"] == 1 and counts["reproduced"] == 0 and counts["not-implemented"] == 1
+
+
+def test_catalog_roles():
+    """The claims used to set a parameter, or true by construction, are marked in the catalogue."""
+    cat = registry.load_catalog()
+    roles = {cid: s.role for cid, s in cat.items() if s.role}
+    assert roles == {
+        "appb.driver.snr_db": "by-construction", "appb.driver.thd_current_mode_db": "by-construction",
+        "appb.driver.thd_voltage_mode_db": "by-construction", "ch3.ident.first_resonance_hz": "by-construction",
+        "ch3.ident.coil_pole_hz": "by-construction", "ch3.hold.noise_rms_nm": "by-construction",
+        "ch3.hold.noise_pp_nm": "by-construction", "ch5.ident.first_resonance_hz": "by-construction",
+        "ch5.hold.open_to_closed_ratio": "calibration", "ch5.plant.cross_axis_ratio": "by-construction",
+        "ch5.ilc.convergence_max": "by-construction"}
+    assert all(cat[cid].role_reason.strip() for cid in roles)

@@ -259,6 +259,11 @@ ISSUE_CASES = [
          OK, system__toml=_sub("system_sa", r"^sensor_quantization = .*?\n", "")),
     spec("system-feedforward-den-1e-300", "simulate --system system.toml hold --duration 0.6 --no-log --json", CLEAN_ERROR,
          system__toml=_sub("system_sa", r"den = \[\[1\.0, 3350\.0\]\]", "den = [[1e-300, 3350.0]]")),
+    # long run NANOPOS_FUZZ_SEED=7: a swapped value made the Tustin conversion ill-conditioned (LinAlgWarning)
+    spec("system-feedforward-pole-at-tustin-point", "simulate --system system.toml hold --duration 0.6 --no-log",
+         CLEAN_ERROR, system__toml=_sub("system_sa", r"den = \[\[1\.0, 3350\.0\]\]", "den = [[1.0, -20000.0]]")),
+    spec("system-feedforward-pole-near-tustin-point", "simulate --system system.toml hold --duration 0.6 --no-log",
+         CLEAN_ERROR, system__toml=_sub("system_sa", r"den = \[\[1\.0, 3350\.0\]\]", "den = [[1.0, -19999.999999999996]]")),
     spec("ilc-config-frequency-5e-324", "ilc config --template --out ilc.toml --frequency-hz 5e-324", CLEAN_ERROR),
     spec("set-dac-range-5e-324", "simulate --set electronics.dac_range=5e-324 xy step --dwell 0.1 --steps 1 "
          "--size 1e-5 --no-log", CLEAN_ERROR),

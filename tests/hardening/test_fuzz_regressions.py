@@ -109,7 +109,7 @@ def test_any_h5py_error_becomes_damaged_hdf5_file(tmp_path, monkeypatch, exc):
 
     monkeypatch.setattr(h5py.Group, "visititems", boom)
     with pytest.raises(NanoposError, match=r"r\.h5: damaged HDF5 file \("):
-        fileio.read_hdf5_numeric(p)
+        fileio._read_hdf5_numeric_here(p)      # what the time-bounded child process runs
 
 
 def test_hdf5_reader_bounds_the_objects_it_visits(tmp_path, monkeypatch):
@@ -118,7 +118,7 @@ def test_hdf5_reader_bounds_the_objects_it_visits(tmp_path, monkeypatch):
     _h5(p, **{f"d{i}": np.zeros(2) for i in range(20)})
     monkeypatch.setattr(fileio, "MAX_HDF5_OBJECTS", 5)
     with pytest.raises(NanoposError, match="damaged HDF5 file .*objects"):
-        fileio.read_hdf5_numeric(p)
+        fileio._read_hdf5_numeric_here(p)      # what the time-bounded child process runs
 
 
 def test_good_hdf5_still_reads(tmp_path):

@@ -59,8 +59,6 @@ def test_identify_welch_estimator_on_same_record(recording, capsys):
     (["identify", "--data", "{rec}", "--output", "y_um", "--orders", "x"], "must look like NB/NA"),
     (["identify", "--data", "{rec}", "--on-twin", "xy"], "not both"),
     (["identify", "--data", "{rec}", "--output", "y_um", "--orders", "2/5", "--delay-us", "soon"], "delay-us"),
-    (["identify", "--data", "{rec}", "--output", "y_um", "--orders", "2/5", "--estimator", "periodic"],
-     "needs --period-samples"),
     (["identify", "--on-twin", "z"], "--on-twin must be single-axis, xy or a system .toml file"),
     (["identify", "excite", "x.txt"], "must end in .csv"),
 ])

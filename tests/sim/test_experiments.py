@@ -103,3 +103,45 @@ def test_physical_options_refused_on_the_linear_twin():
         SingleAxisTwin(fidelity="linear", eddy=True)
     with pytest.raises(NanoposError, match="fidelity='full'"):
         SingleAxisTwin(fidelity="linear", mma="thesis")
+
+
+# ---------------------------------------------------------------- frictions of issue 15
+def test_step_metrics_agree_with_control_step_info_on_its_own_cases():
+    import control
+
+    from nanopos.sim.experiments import step_metrics
+
+    fs = 10_000.0
+    for zeta, wn in ((0.2, 200.0), (0.7, 100.0), (1.2, 300.0)):
+        sys = control.tf([wn ** 2], [1, 2 * zeta * wn, wn ** 2])
+        t = np.arange(5000) / fs
+        _, y = control.step_response(sys, t)
+        size = 2e-3
+        ref = control.step_info(size * y, t, None, size, SettlingTimeThreshold=0.02)
+        got = step_metrics(size * y, fs, size)
+        assert got["settling_band_m"] == pytest.approx(0.02 * size)
+        assert got["settling_time_s"] == pytest.approx(ref["SettlingTime"])
+        assert got["overshoot_m"] == pytest.approx(ref["Overshoot"] / 100 * size)
+
+
+def test_settling_band_accounts_for_the_measurement_noise():
+    from nanopos.sim.experiments import step_metrics
+
+    fs = 10_000.0
+    t = np.arange(5000) / fs
+    size, sigma = 200e-9, 5e-9
+    y = size * (1 - np.exp(-t / 2e-3)) + np.random.default_rng(0).normal(0, sigma, t.size)
+    got = step_metrics(y, fs, size, noise_rms=sigma)
+    assert got["settling_band_m"] == pytest.approx(4 * sigma)
+    assert 0.002 < got["settling_time_s"] < 0.05          # not the whole 0.5 s record
+    # a step not resolved against the noise: not reached, with the reason
+    small = step_metrics(20e-9 * (1 - np.exp(-t / 2e-3)) + np.random.default_rng(1).normal(0, sigma, t.size),
+                         fs, 20e-9, noise_rms=sigma)
+    assert np.isnan(small["settling_time_s"]) and "noise" in small["note"]
+
+
+def test_experiment_result_echoes_its_inputs():
+    res = ex.Step(size=1e-4, n_steps=1, dwell=0.2).run(SingleAxisTwin(seed=0, fidelity="linear"))
+    assert res.inputs["size_m"] == 1e-4 and res.inputs["dwell_s"] == 0.2 and res.inputs["n_steps"] == 1
+    assert np.isfinite(res.metrics["settling_time_s"]) and res.notes == []
+    assert ex.experiment_inputs(ex.Chirp(amplitude=0.01))["amplitude_v"] == 0.01

@@ -159,12 +159,12 @@ def test_xy_limits_rating_advisory_supply_and_current_hard():
     with pytest.warns(RuntimeWarning, match=r"per axis > 20 W advisory rating \(limits.rated_power\)"):
         res = ex.Circle(diameter=8e-3, frequency=1.0, periods=2).run(XYTwin(seed=0, noise=False))
     lim = res.record.limits
-    assert lim["exceeded"] == [] and lim["rated_power_w"] == 20.0 and lim["mean_power_w"] > 20.0
+    assert lim["exceeded"] == [] and lim["rated_power_w"] == 20.0 and lim["run_mean_power_w"] > 20.0
     assert len(lim["warnings"]) == 1 and lim["voltage_limit_v"] == 25.0
     with warnings.catch_warnings():
         warnings.simplefilter("error")   # a 2 mm circle is within every rating: no warning at all
         small = ex.Circle(diameter=2e-3, frequency=1.0, periods=2).run(XYTwin(seed=0, noise=False))
-    assert small.record.limits["warnings"] == [] and small.record.limits["mean_power_w"] < 20.0
+    assert small.record.limits["warnings"] == [] and small.record.limits["run_mean_power_w"] < 20.0
     with pytest.raises(NanoposError, match="coil current peaked at .* > 10 A"):
         ex.Circle(diameter=12e-3, frequency=1.0, periods=2).run(XYTwin(seed=0, noise=False))
 
@@ -201,13 +201,14 @@ def test_hold_noise_is_sensor_noise_shaped_by_sensitivity():
     L = an.sampled_loop(single_axis_plant(), single_axis_controller(), FS)
     f = np.linspace(0.05, FS / 2 - 0.05, 100_000)
     gain = math.sqrt(np.mean(np.abs(an.freqresp(an.sensitivity(L), f)) ** 2))
-    h = ex.Hold(duration=10.5, settle=0.5).run(SingleAxisTwin(seed=11, fidelity="linear"))
+    # the sensor path alone: the system file's floor vibration is switched off here
+    h = ex.Hold(duration=10.5, settle=0.5).run(SingleAxisTwin(seed=11, fidelity="linear", floor_vibration_rms=0.0))
     assert h.metrics["noise_rms_m"] == pytest.approx(4e-9 * gain, rel=0.05)
 
 
 def test_clamped_encoder_reads_4nm_rms():
     """Open loop, zero command: the reading noise is the Fig. 3.7 4 nm RMS (stage barely moves)."""
-    tw = SingleAxisTwin(seed=2, fidelity="linear")
+    tw = SingleAxisTwin(seed=2, fidelity="linear", floor_vibration_rms=0.0)   # clamped: no relative floor motion
     y = tw.run_open_loop(np.zeros(50_000))
     assert np.std(y[10_000:]) == pytest.approx(4e-9, rel=0.05)
 

@@ -402,3 +402,110 @@ def analyze(
     if not as_json:
         for w in written:
             typer.echo(f"wrote {w}")
+
+
+class Fidelity(str, Enum):
+    linear = "linear"
+    physics = "physics"
+
+
+def parse_point(text: str | None) -> tuple[float, float] | None:
+    """'X,Y' [m] -> (X, Y), each finite and within the +-5 mm stroke."""
+    if text is None:
+        return None
+    try:
+        x, y = (float(p) for p in text.split(","))
+    except ValueError:
+        raise NanoposError(f"--point must be X,Y in metres (e.g. 0,3e-3), got '{text}'") from None
+    if not all(math.isfinite(v) and abs(v) <= 5e-3 for v in (x, y)):
+        raise NanoposError(f"--point must be finite and within the +-5e-3 m stroke on each axis, got '{text}'")
+    return x + 0.0, y + 0.0
+
+
+def _mimo_lines(r: dict, what: str) -> list[str]:
+    def verdict(ok):
+        return "stable" if ok else "UNSTABLE"
+
+    lines = [f"plant: {what}; loop: {r['loop_rate_hz']:g} Hz (ZOH plant, Tustin controller), "
+             f"delay {r['delay_samples']} samples",
+             "RGA of P:  " + ";  ".join(f"{x['f_hz']:g} Hz: lambda11 {x['lambda11'].real:.4f}{x['lambda11'].imag:+.4f}j"
+                                        f" (RGA number {x['rga_number']:.3g})" for x in r["rga"]),
+             f"           largest RGA number {r['rga_number_max']:.3g} at {r['rga_number_max_hz']:.1f} Hz; plant "
+             f"Gershgorin ratio max {r['plant_dominance_max']:.3g} at {r['plant_dominance_max_hz']:.1f} Hz "
+             f"({'diagonally dominant' if r['plant_dominance_max'] < 1 else 'not diagonally dominant'})",
+             f"decoupler D (static, {r['decouple_hz']:g} Hz): "
+             + np.array2string(np.asarray(r["decoupler"]), precision=5, separator=", ", suppress_small=True).replace("\n", "")]
+    for name, label in (("per_axis", "per-axis C"), ("decoupled", "D diag(C)")):
+        x = r[name]
+        pole = x.get("max_pole_radius", x.get("max_pole_real_rad_per_s"))
+        kind = "max |z|" if "max_pole_radius" in x else "max Re [rad/s]"
+        lines += [f"{label:<11} Gershgorin: discs of I + L {'exclude' if x['gershgorin_dominant'] else 'do NOT exclude'}"
+                  f" the origin at every frequency (worst ratio {x['gershgorin_worst_ratio']:.3g} at "
+                  f"{x['gershgorin_worst_hz']:.1f} Hz)",
+                  f"{'':<11} generalized Nyquist: {x['open_loop_unstable_poles']} open-loop unstable poles, "
+                  f"{x['nyquist_encirclements']} encirclements of -1 -> {x['nyquist_closed_loop_unstable']} unstable "
+                  f"closed-loop poles: {verdict(x['nyquist_stable'])}",
+                  f"{'':<11} closed-loop poles (control.feedback): {verdict(x['poles_stable'])} ({kind} {pole:.6f}); "
+                  + ("verdicts agree" if x["agree"] else "verdicts DISAGREE")]
+    return lines
+
+
+def _mimo_json(r: dict, what: str, written: list[str]) -> dict:
+    out = {k: v for k, v in r.items() if not k.startswith("_") and k not in ("rga", "per_axis", "decoupled")}
+    out["plant"] = what
+    out["rga"] = [{"f_hz": x["f_hz"], "lambda11_re": x["lambda11"].real, "lambda11_im": x["lambda11"].imag,
+                   "lambda11_abs": abs(x["lambda11"]), "rga_number": x["rga_number"]} for x in r["rga"]]
+    for name in ("per_axis", "decoupled"):
+        out[name] = {k: v for k, v in r[name].items() if not k.startswith("_")}
+    out["decoupler"] = np.asarray(r["decoupler"]).tolist()
+    out["dc_gain_m_per_v"] = np.asarray(r["dc_gain_m_per_v"]).tolist()
+    out["written"] = written
+    return _clean(out)
+
+
+@app.command("mimo")
+def mimo(
+    fidelity: Fidelity = typer.Option(Fidelity.linear, "--fidelity",
+                                      help="XY plant: linear (Eq. 5.2 per axis + the twin's coupling) or physics "
+                                           "(Chapter IV mechanism at --point)."),
+    point: str = typer.Option(None, "--point", metavar="X,Y",
+                              help="Operating point of the physics plant (m), e.g. 0,3e-3 (default 0,0)."),
+    decouple_hz: float = typer.Option(0.0, "--decouple-hz", metavar="HZ",
+                                      help="Design frequency of the static decoupler (Hz) (0: DC gain inverse)."),
+    system: str = typer.Option(None, "--system", metavar="FILE|NAME", help=SYSTEM_HELP + " (default: xy)."),
+    plot: Path = typer.Option(None, "--plot", metavar="FILE.png",
+                              help="Write RGA, Gershgorin and characteristic-loci plots."),
+    force: bool = typer.Option(False, "--force", help="Overwrite an existing --plot file."),
+    as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+) -> None:
+    """MIMO analysis of the 2x2 XY loop: RGA, Gershgorin bands, generalized Nyquist vs closed-loop poles."""
+    from nanopos import validate as V
+    from nanopos.control import mimo as mm
+
+    pt = parse_point(point)
+    if pt is not None and fidelity != Fidelity.physics:
+        raise NanoposError("--point applies to --fidelity physics (the linear plant does not depend on it)")
+    V.in_range("--decouple-hz", decouple_hz, 0.0, 1e4, "Hz", what="a decoupler design frequency")
+    _check_outputs(None, plot, force)
+    pt = (0.0, 0.0) if pt is None else pt
+    from nanopos.system import load_system
+
+    s = load_system("xy" if system is None else system)
+    if decouple_hz >= 0.5 * s.rate_hz:
+        raise NanoposError(f"--decouple-hz must be below the Nyquist frequency {0.5 * s.rate_hz:g} Hz")
+    r = mm.xy_analysis(fidelity.value, pt, s, decouple_hz=decouple_hz)
+    what = (f"system {s.name} XY, {fidelity.value}" + (f" at ({pt[0] * 1e3:g}, {pt[1] * 1e3:g}) mm"
+                                                       if fidelity == Fidelity.physics else ""))
+    written = []
+    if plot is not None:
+        from nanopos.fileio import save_figure_atomic
+
+        save_figure_atomic(mm.mimo_figure(r, what), plot, overwrite=force, dpi=110, bbox_inches="tight")
+        written.append(str(plot))
+    if as_json:
+        emit_json(_mimo_json(r, what, written))
+        return
+    for line in _mimo_lines(r, what):
+        typer.echo(line)
+    for w in written:
+        typer.echo(f"wrote {w}")

@@ -384,7 +384,8 @@ def bearing_cmd(
     moving_mass: Optional[float] = typer.Option(None, help="Actuator moving mass [kg] (thesis 0.106)."),
     negative_stiffness: Optional[float] = typer.Option(None, help="Actuator's destabilising off-axis stiffness "
                                                        "[N/m] (thesis 1.3e3)."),
-    json_out: bool = typer.Option(False, "--json", help="Print the results as JSON (SI units)."),
+    json_out: bool = typer.Option(False, "--json", help="Print the results as JSON (SI units; each key ends in "
+                                                         "its unit, e.g. motion_stiffness_n_per_m)."),
 ) -> None:
     """Double-parallelogram flexure bearing (wraps nanopos.flexure.bearing): stiffness, stroke, f_n, off-axis."""
     m, L = (MIN_LENGTH, MAX_LENGTH)
@@ -398,9 +399,10 @@ def bearing_cmd(
                                 stage_mass=stage_mass, moving_mass=moving_mass,
                                 negative_stiffness=negative_stiffness).items() if v is not None}
     b = fb.thesis_bearing(**kw)
-    out = b.as_dict()
     if json_out:
-        emit_json(out)
+        # unit in every key; float64 values (the thesis stiffness 2884.010009765625 N/m is the
+        # exact value of 2 x 12 E I / L^3 for the decimal inputs, not a float32 rounding)
+        emit_json(b.as_unit_dict())
     else:
         _print_table([("motion stiffness", f"{b.motion_stiffness/1e3:.3f} N/mm"),
                       ("safety factor at stroke", f"{b.safety_factor:.2f}"),

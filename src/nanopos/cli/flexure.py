@@ -339,8 +339,35 @@ def montecarlo(
     typer.echo(f"{s['models']} models in {s['wall_s']:.2f} s ({s['models_per_s']:.0f} models/s); "
                f"P(NMP) overall = {s['p_nmp_overall']:.3f}; exact zeros skipped by the residue screen: "
                f"{s['screened_out_fraction']:.1%}; wrote {out}")
-    for row in s["map"]:
-        typer.echo("  " + " ".join(f"{p:5.2f}" for p in row))
+    for line in probability_map_lines(s):
+        typer.echo(line)
+
+
+def probability_map_lines(summary: dict) -> list[str]:
+    """The P(NMP) map of a Monte Carlo summary as text lines with both axes labelled.
+
+    Parameters
+    ----------
+    summary : dict
+        :meth:`~nanopos.flexure.montecarlo.MonteCarloResult.summary`: ``map`` (rows over
+        ``grid_y_m``, columns over ``grid_x_m``), operating points [m].
+
+    Returns
+    -------
+    list of str
+        A title line, a header of the X operating points [mm] (two-input mechanisms) and one
+        row per Y operating point [mm].
+    """
+    gx, gy, pmap = summary["grid_x_m"], summary["grid_y_m"], summary["map"]
+    if len(gx) == 1:
+        lines = ["  P(NMP) per operating point (rows: operating point y_op [mm])",
+                 f"  {'y_op [mm]':>10}  P(NMP)"]
+        lines += [f"  {y * 1e3:10.3g}  {row[0]:6.2f}" for y, row in zip(gy, pmap)]
+        return lines
+    lines = ["  P(NMP) per operating point (rows: Y [mm], columns: X [mm])",
+             "  " + "Y \\ X".rjust(8) + " " + " ".join(f"{x * 1e3:6.3g}" for x in gx)]
+    lines += [f"  {y * 1e3:8.3g} " + " ".join(f"{p:6.2f}" for p in row) for y, row in zip(gy, pmap)]
+    return lines
 
 
 def _check_montecarlo(samples: int, grid: int, y_max: float, seed: int, workers: int, chunk: int) -> None:

@@ -289,6 +289,10 @@ def identify(
         raise NanoposError("give either --data FILE or --on-twin SYSTEM, not both")
     orders_t = parse_orders(orders)
     delay = parse_delay(delay_us)
+    if data is not None:                      # inputs first: a missing record is the first thing to say
+        from nanopos.identify.io import check_recording_path
+
+        check_recording_path(data)
     _check_outputs(out, plot, force)
     _check_frf_out(frf_out, (out, plot), force)
     _check_numbers(f_min, f_max, per_decade, nperseg, period_samples, skip_periods, fs, output_scale,
@@ -367,7 +371,8 @@ def identify(
             if orders_t is None:
                 raise NanoposError("--orders NB/NA is required with --data (e.g. 2/5 as Eq. 3.1)")
             nb, na = orders_t
-            from nanopos.identify.frf import h1_estimate, h2_estimate, periodic_estimate, three_point_estimate
+            from nanopos.identify.frf import (detect_period, h1_estimate, h2_estimate, periodic_estimate,
+                                              three_point_estimate)
             from nanopos.identify.io import read_recording
 
             say(f"reading {data.name}", 0.05)
@@ -376,8 +381,21 @@ def identify(
                 raise NanoposError(f"--delay-us {delay_us} is not shorter than the record ({rec.n / rec.fs:g} s)")
             y = rec.y * output_scale
             est = estimator.value
+            choice = ""
+            if period_samples is None and est in ("auto", "periodic") and not reference:
+                # a periodic excitation: the period recorded in the file, else found by autocorrelation
+                if rec.period_samples is not None:
+                    period_samples, choice = rec.period_samples, (f"periodic excitation of {rec.period_samples} "
+                                                                  "samples (period_samples recorded in the file)")
+                else:
+                    found = detect_period(rec.u, min_periods=skip_periods + 1)
+                    if found is not None:
+                        period_samples, choice = found, (f"periodic excitation of {found} samples "
+                                                         "(detected by autocorrelation of the input)")
             if est == "auto":
                 est = "three-point" if reference else ("periodic" if period_samples else "h1")
+                choice = f"auto: {est}" + (f", {choice}" if choice and est == "periodic" else
+                                           ("" if est != "h1" else ", no periodic excitation found"))
             say(f"estimating the FRF ({est})", 0.3)
             if est == "three-point":
                 if rec.r is None:
@@ -385,7 +403,8 @@ def identify(
                 frf = three_point_estimate(rec.r, rec.u, y, rec.fs, period_samples, skip_periods, nperseg)
             elif est == "periodic":
                 if not period_samples:
-                    raise NanoposError("--estimator periodic needs --period-samples N")
+                    raise NanoposError("--estimator periodic needs --period-samples N (the file records no period "
+                                      "and none was found in the input)")
                 frf = periodic_estimate(rec.u, y, rec.fs, period_samples, skip_periods)
             elif est == "h2":
                 frf = h2_estimate(rec.u, y, rec.fs, nperseg)
@@ -402,6 +421,9 @@ def identify(
             report = fit_report(frf, fit)
             header = f"{data}: {rec.n} samples at {rec.fs:g} Hz, FRF by {frf.method}"
             extra = {"data": str(data), "fs_hz": rec.fs, "estimator": frf.method}
+            if choice:
+                extra["estimator_choice"] = choice
+                header += f" ({choice})"
             in_name, out_name = input, output
         say("writing results", 0.95)
     summ = _summary(fit, report)
@@ -497,7 +519,7 @@ def excite(
         raise NanoposError(f"the {kind} peaks at {float(np.max(np.abs(u))):.4g} V (crest factor "
                            f"{float(np.max(np.abs(u)) / u_max):.3g} times --u-max {u_max:g} V RMS), above the "
                            f"{dac_note}; lower --u-max")
-    write_signal_csv(out, {"t": np.arange(u.size) / fs, "u": u}, fs, overwrite=force)
+    write_signal_csv(out, {"t": np.arange(u.size) / fs, "u": u}, fs, overwrite=force, period_samples=n)
     typer.echo(f"wrote {out}: {u.size} samples, {periods} periods of {n} (use --period-samples {n}), "
                f"peak {np.max(np.abs(u)):.4g} V")
 

@@ -85,6 +85,9 @@ def analyze(
     q_cutoff_hz: float = typer.Option(400.0, help="Q cutoff [Hz]; 0 for Q = 1."),
     loop_gain_factor: float = typer.Option(1.0, help="Scale the printed controller by this factor [-]."),
     robustness: bool = typer.Option(False, "--robustness", help="Also find the plant-gain range keeping the criterion."),
+    trial_mode: str = typer.Option("settle", help="Trial mode the criterion is read for: reset, settle, periodic."),
+    settle_periods: int = typer.Option(0, help="Settle periods before each recorded one (settle mode)."),
+    frequency_hz: float = typer.Option(2.0, help="Reference frequency [Hz]: one period is one trial."),
     plot: Path | None = typer.Option(None, help="Write the Nyquist plot of Q(1-LT) to this PNG file."),
     force: bool = typer.Option(False, "--force", help="Overwrite an existing --plot file."),
     json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
@@ -100,9 +103,16 @@ def analyze(
     T = _loop(sysd, loop_gain_factor)
     L, Q = _filters(sysd, learning, gain, lead, q_order, q_cutoff_hz, loop_gain_factor)
     c = A.convergence_criterion(T, L, Q)
+    import math
+
+    require(math.isfinite(frequency_hz) and frequency_hz > 0, f"--frequency-hz must be positive [Hz], got {frequency_hz}")
+    require(settle_periods >= 0, f"--settle-periods must be >= 0, got {settle_periods}")
+    cov = A.trial_coupling(trial_mode, A.settling_time(T), 1.0 / frequency_hz, settle_periods)
     out = {"system": sysd.name, "loop_rate_hz": sysd.rate_hz, "learning": L.name, "q": "1" if Q is None else Q.name,
            "loop_gain_factor": loop_gain_factor, "max_criterion": c.max_value, "f_at_max_hz": c.f_at_max_hz,
-           "exceeds_one_from_hz": c.exit_hz, "monotonic": c.monotonic}
+           "exceeds_one_from_hz": c.exit_hz, "monotonic": c.monotonic, "trial_mode": trial_mode,
+           "settle_periods": settle_periods, "settling_time_s": cov.settling_time_s, "trial_s": cov.trial_s,
+           "trial_mode_covered": cov.covered, "trial_mode_statement": cov.statement}
     if robustness:
         from nanopos.control.ilc import rig as R
 
@@ -130,6 +140,7 @@ def analyze(
                f"({'monotonic convergence guaranteed' if c.monotonic else 'NOT monotonic'})")
     if c.exit_hz is not None:
         typer.echo(f"|Q(1-LT)| exceeds 1 from {c.exit_hz:.1f} Hz")
+    typer.echo(f"{cov.statement} ({'covered' if cov.covered else 'NOT covered by the criterion'})")
     if robustness:
         typer.echo(f"plant gain factors {out['gain_factor_min']:.3f}..{out['gain_factor_max']:.3f} keep it "
                    f"(±{out['symmetric_variation_pct']:.1f} %)")
@@ -158,7 +169,9 @@ def run(
     frequency_hz: float = typer.Option(2.0, help="Command frequency [Hz]; one period is one iteration."),
     diameter_mm: float = typer.Option(2.0, help="Circle diameter \\[mm]."),
     iterations: int = typer.Option(40, help="Number of ILC iterations."),
-    law: str = typer.Option("classical", help="classical (Eq. 3.9), three-buffer (Eq. 3.13), norm-optimal, ccilc (xy)."),
+    law: str = typer.Option("classical", help="classical (Eq. 3.9), three-buffer (Eq. 3.13), norm-optimal, ccilc (xy), gradient "
+                             "(adjoint of the loop model, --gain = β in (0, 2)), model-free (adjoint trial on the rig; "
+                             "needs --trial-mode reset)."),
     learning: str = typer.Option("", help="Learning filter (default: phase-lead single_axis, zpetc xy)."),
     gain: float = typer.Option(0.5, help="Learning gain λ [-]."),
     lead: int = typer.Option(6, help="Phase lead γ \\[samples]."),
@@ -172,6 +185,9 @@ def run(
     input_limit_mm: float = typer.Option(0.0, help="Stop if |u| would exceed this \\[mm]; 0 for no limit."),
     diverge_after: int = typer.Option(3, help="Stop after this many consecutive RMS increases; 0 never."),
     plot: Path | None = typer.Option(None, help="Write the convergence plot (RMS vs iteration) to this PNG."),
+    trial_mode: str = typer.Option("settle", help="reset (rest before each trial), settle (--settle-periods "
+                                   "unrecorded periods first; 0: back to back) or periodic (continuous, stream update)."),
+    settle_periods: int = typer.Option(0, help="Unrecorded periods with the new input before each recorded one (settle)."),
     json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
 ) -> None:
     """Run ILC on the digital twin (or the linear rig) and report the RMS error per iteration.
@@ -179,6 +195,7 @@ def run(
     Example: nanopos ilc run --iterations 40 --loop-gain-factor 0.631 --log sine.h5
     """
     from nanopos.control.ilc import experiments as X
+    from nanopos.control.ilc import rig as R
     from nanopos.control.ilc import update as U
     from nanopos.control.ilc import waveforms as W
     from nanopos.control.ilc.runner import IlcRun
@@ -225,13 +242,25 @@ def run(
         base = U.ThreeBufferIlc(L, Q)
     elif law == "norm-optimal":
         base = U.NormOptimalIlc(_loop(sysd, loop_gain_factor), fs, 0.0, 1.0)   # model: the loop run
+    elif law == "gradient":
+        from nanopos.control.ilc.gradient import GradientIlc
+
+        base = GradientIlc(_loop(sysd, loop_gain_factor), fs, gain, Q)       # step γ = gain/||T||²∞
+    elif law == "model-free":
+        from nanopos.control.ilc.gradient import ModelFreeIlc
+
+        require(trial_mode == "reset", "--law model-free plays the time-reversed error as an extra trial from "
+                "rest: it needs --trial-mode reset")
+        base = ModelFreeIlc(fs, None, Q)                                     # exact line-search step
     elif law == "ccilc":
         require(two, "ccilc is for two-axis systems (xy)")
         base = None
     else:
-        raise NanoposError(f"--law must be classical, three-buffer, norm-optimal or ccilc, got '{law}'")
+        raise NanoposError(f"--law must be classical, three-buffer, norm-optimal, ccilc, gradient or model-free, "
+                           f"got '{law}'")
     if two:
-        ilc_law = (U.CrossCoupledIlc([U.ClassicalIlc(L, Q), U.ClassicalIlc(L, Q)], ref, 1.0) if law == "ccilc"
+        ilc_law = base if law == "model-free" else (   # model-free: one (N, 2) law on the coupled rig
+                   U.CrossCoupledIlc([U.ClassicalIlc(L, Q), U.ClassicalIlc(L, Q)], ref, 1.0) if law == "ccilc"
                    else U.PerAxisIlc([base, base]))
     else:
         ilc_law = base
@@ -250,19 +279,31 @@ def run(
         opts.update({"--learning": learning, "--gain": gain, "--q-order": q_order, "--q-cutoff-hz": q_cut})
         if learning in ("phase-lead", "shaped"):
             opts["--lead"] = lead
-    kw.update(identity=_run_identity(sysd, ref, opts),
+    from nanopos.control.ilc.analysis import TRIAL_MODES, settling_time
+
+    require(trial_mode in TRIAL_MODES, f"--trial-mode must be one of {', '.join(TRIAL_MODES)}, got '{trial_mode}'")
+    require(settle_periods >= 0, f"--settle-periods must be >= 0, got {settle_periods}")
+    kw.update(identity=_run_identity(sysd, ref, opts), trial_mode=trial_mode, settle_periods=settle_periods,
+              settling_time_s=max(settling_time(R.system_loop(sysd, j, loop_gain_factor)[0]) for j in range(sysd.n_axes)),
               on_note=lambda m: typer.echo(f"nanopos: warning: {m}", err=True))
-    if resume:
-        runner = IlcRun.resume(rig, ilc_law, log, iterations, **kw)
-    else:
-        runner = IlcRun(rig, ilc_law, ref, iterations, log=log, overwrite=force, warmup_iterations=1,
-                        fade_in=True, **kw)
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:     # the slow-settling warning: one stderr line
+        warnings.simplefilter("always", RuntimeWarning)
+        if resume:
+            runner = IlcRun.resume(rig, ilc_law, log, iterations, **kw)
+        else:
+            runner = IlcRun(rig, ilc_law, ref, iterations, log=log, overwrite=force, warmup_iterations=1,
+                            fade_in=True, **kw)
+    # said once the run has ended (an error stays one line): after the results, or in the stop line
+    slow = "; ".join(str(w.message) for w in caught)
     res = runner.run()
     rms_nm = (res.rms_error * 1e9).tolist()
     out = {"system": sysd.name, "loop_rate_hz": fs, "backend": backend, "waveform": waveform,
            "amplitude_mm": amplitude_mm, "frequency_hz": frequency_hz, "iterations": res.iterations,
            "stop_reason": res.stop_reason, "message": res.message, "rms_error_nm": rms_nm,
-           "initial_rms_nm": rms_nm[0] if rms_nm else None, "final_rms_nm": rms_nm[-1] if rms_nm else None}
+           "initial_rms_nm": rms_nm[0] if rms_nm else None, "final_rms_nm": rms_nm[-1] if rms_nm else None,
+           "trial_mode": trial_mode, "settle_periods": settle_periods, "trial_warning": slow or None}
     if waveform == "circle" and res.iterations:
         rad = U.radial_error(np.zeros(2), res.last_output, diameter_mm * 0.5e-3)
         out["final_rms_radial_error_nm"] = float(np.sqrt(np.mean(rad ** 2)) * 1e9)
@@ -284,8 +325,10 @@ def run(
         if "final_rms_radial_error_nm" in out:
             typer.echo(f"RMS radial (contour) error, last iteration: {out['final_rms_radial_error_nm']:.2f} nm")
     if not res.completed and res.stop_reason != "interrupted":
-        typer.echo(f"nanopos: stopped: {res.message}", err=True)
+        typer.echo(f"nanopos: stopped: {res.message}" + (f" ({slow})" if slow else ""), err=True)
         raise typer.Exit(3)
+    if slow and not json_out:          # with --json the warning is the "trial_warning" key
+        typer.echo(f"nanopos: warning: {slow}", err=True)
 
 
 @app.command("update")

@@ -34,6 +34,7 @@ _GROUPS = {
     "simulate": "Run experiments on the digital twin (single-axis, xy, or --system FILE).",
     "ilc": "Iterative learning control: analysis, runs, offline updates for real rigs, config templates.",
     "control": "Controller design and loop analysis on measured FRFs.",
+    "export": "From the twin to the rig: controllers and ILC inputs as real-time C99 code.",
 }
 
 

@@ -81,17 +81,25 @@ def _finish(result, twin_name: str, attrs: dict, log: Path | None, force: bool, 
         saved = save_hdf5(log, result, attrs, force=force)
     if plot is not None:
         _plot(result, plot)
-    out = {"twin": twin_name, "experiment": result.name, "metrics": result.metrics,
+    # inputs: the experiment's own parameters (keys end in their unit); settings: the twin's
+    # options; metrics over the measured window; limits over the whole run
+    out = {"twin": twin_name, "experiment": result.name, "inputs": result.inputs, "settings": attrs,
+           "metrics": result.metrics, "notes": result.notes,
            "limits": result.record.limits, "log": str(saved) if saved else None}
     if as_json:
         emit_json(out)
         return
     typer.echo(f"{twin_name} / {result.name}:")
+    shown = ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
+                      for k, v in result.inputs.items() if k != "experiment")
+    typer.echo(f"  inputs: {shown}")
     for k, v in result.metrics.items():
-        typer.echo(f"  {k:<22} {_fmt(k, v)}")
+        typer.echo(f"  {k:<26} {_fmt(k, v)}")
+    for note in result.notes:
+        typer.echo(f"  note: {note}")
     lim = result.record.limits
-    typer.echo(f"  {'peak command':<22} {lim['peak_command_v']:.3f} V   peak drive {lim['peak_voltage_v']:.2f} V   "
-               f"whole-run mean power {lim['mean_power_w']:.3f} W")
+    typer.echo(f"  {'peak command':<26} {lim['peak_command_v']:.3f} V   peak drive {lim['peak_voltage_v']:.2f} V   "
+               f"whole-run mean power {lim['run_mean_power_w']:.3f} W (most loaded axis)")
     for p in lim.get("exceeded", []):
         typer.echo(f"  LIMIT: {p}")
     if lim.get("checks_off"):
@@ -120,6 +128,10 @@ def _check_outputs(log: Path | None, plot: Path | None, force: bool) -> None:
 
 
 def _fmt(k: str, v: float) -> str:
+    import math
+
+    if not math.isfinite(v):
+        return "not reached" if k == "settling_time_s" else f"{v}"
     if k.endswith("_m"):
         a = abs(v)
         if a < 1e-6:
@@ -139,18 +151,26 @@ def _fmt(k: str, v: float) -> str:
 
 
 def _plot(result, path: Path) -> None:
+    from nanopos.fileio import save_figure_atomic
+
+    save_figure_atomic(_figure(result), path, overwrite=True, dpi=100, bbox_inches="tight")
+
+
+def _figure(result):
+    """Figure of a run: reference (dashed) and measured position [um] above, error [um] below."""
     import numpy as np
     from matplotlib.figure import Figure
-
-    from nanopos.fileio import save_figure_atomic
 
     rec = result.record
     fig = Figure(figsize=(7, 5))
     a1, a2 = fig.subplots(2, 1, sharex=True)
     y = np.atleast_2d(rec.y.T).T
+    r = np.atleast_2d(np.asarray(rec.r).T).T
     e = np.atleast_2d(rec.error.T).T
     labels = ["X", "Y"] if y.shape[1] == 2 else [""]
     for j in range(y.shape[1]):
+        if result.name != "chirp":          # an open-loop run (chirp) has no position reference
+            a1.plot(rec.t, r[:, j] * 1e6, lw=0.9, ls="--", color="k", label=f"reference {labels[j]}".strip())
         a1.plot(rec.t, y[:, j] * 1e6, lw=0.6, label=f"measured {labels[j]}".strip())
         a2.plot(rec.t, e[:, j] * 1e6, lw=0.6, label=f"error {labels[j]}".strip())
     a1.set_ylabel("position [um]")
@@ -158,7 +178,7 @@ def _plot(result, path: Path) -> None:
     a2.set_xlabel("time [s]")
     a1.legend()
     a1.set_title(f"{result.name}")
-    save_figure_atomic(fig, path, overwrite=True, dpi=100, bbox_inches="tight")
+    return fig
 
 
 _OPT = dict(
@@ -231,19 +251,25 @@ def xy(
     steps: int = _OPT["steps"], dwell: float = _OPT["dwell"],
     diameter: float = typer.Option(5e-3, "--diameter", help="Circle diameter \\[m] (§5.2: 5e-3)."),
     coupling: float = typer.Option(None, "--coupling", help="Cross-axis coupling \\[rad] of the linear/full "
-                                                            "twins (default 0.01; physics takes it from the mechanism)."),
+                                                            "twins (default 0.01; needs --fidelity linear or full: the "
+                                                            "physics twin takes it from the mechanism)."),
     seed: int = _OPT["seed"],
-    fidelity: str = typer.Option("full", "--fidelity", help="'full' (Eq. 5.2 + probe + distortion), 'linear' "
-                                                            "(Eq. 5.2) or 'physics' (the Ch. IV mechanism + voice coils, "
-                                                            "scheduled on the X-Y position; see docs/twin.md)."),
+    fidelity: str = typer.Option("physics", "--fidelity",
+                                 help="'physics' (default: the Ch. IV mechanism + voice coils + current drive, "
+                                      "linearised at the run's mean X-Y position, with the probe, distortion and "
+                                      "disturbances of the system file), 'linear' (Eq. 5.2 per axis + assumed "
+                                      "coupling, the twin before issue 11) or 'full' (Eq. 5.2 + probe + distortion: "
+                                      "the twin of `nanopos reproduce`); see docs/twin.md."),
     no_noise: bool = _OPT["no_noise"],
     delay: bool = _OPT["delay"], on_limit: str = _OPT["on_limit"], log: Path = _OPT["log"],
     no_log: bool = _OPT["no_log"], force: bool = _OPT["force"], as_json: bool = _OPT["as_json"],
     plot: Path = _OPT["plot"],
 ) -> None:
-    """XY rig of Chapter V: Eq. (5.2) per axis + coupling (or the mechanism, --fidelity physics), C_yy per axis.
+    """XY rig of Chapter V: the Ch. IV mechanism + voice coils (or Eq. 5.2 per axis, --fidelity linear|full), C_yy per axis.
 
-    Example: nanopos simulate xy circle --diameter 5e-3 --frequency 1 --json
+    Physics twin: linearised at the run's mean; warns where the path reaches an unstable loop (~2.8 mm out on an axis).
+
+    Example: nanopos simulate xy circle --diameter 2e-3 --frequency 1 --json
     """
     from nanopos.sim import XYTwin
 

@@ -291,6 +291,45 @@ def level_crossings_hz(sys, level_db: float, f_hz: np.ndarray | None = None,
     return _refine(lambda x: 20 * np.log10(abs(freqresp(sys, x))) - level_db, f, idx)
 
 
+def _real_axis_candidates_hz(L) -> np.ndarray:
+    """Frequencies [Hz] where a continuous rational L may be real: the positive real roots of
+    Im(num(jω) · conj(den(jω))) (python-control's method), as *candidates* only.
+
+    A loop whose phase hugs -180° beyond its last pole or zero (a zero nearly cancelling a
+    pole pair) crosses it far outside the grid span; these roots put grid points there.  The
+    expanded polynomials are ill-conditioned for high orders, so nothing is taken from them
+    but where to look (each candidate is bracketed and refined on the response itself).
+    """
+    if _is_frd(L) or control.isdtime(L, strict=True):
+        return np.zeros(0)
+    try:
+        tf = control.tf(L)
+        num, den = np.ravel(tf.num[0][0]).astype(float), np.ravel(tf.den[0][0]).astype(float)
+    except Exception:  # noqa: BLE001 - a system python-control cannot convert: no candidates
+        return np.zeros(0)
+    if num.size + den.size > 40:
+        return np.zeros(0)
+    j = np.array([1.0, 1j, -1.0, -1j])
+
+    def on_jw(c):          # coefficients of c(jω) as a polynomial in ω (highest power first)
+        n = c.size - 1
+        return c * j[np.arange(n, -1, -1) % 4]
+
+    prod = np.polymul(on_jw(num), np.conj(on_jw(den)))
+    r = np.roots(np.imag(prod)) if np.any(np.imag(prod)) else np.zeros(0)
+    w = np.real(r[(np.abs(np.imag(r)) <= 1e-6 * np.abs(r)) & (np.real(r) > 0)])
+    return np.sort(w[np.isfinite(w)]) / (2 * np.pi)
+
+
+def _with_real_axis_candidates(L, f: np.ndarray) -> np.ndarray:
+    """The grid ``f`` [Hz] with a bracket (x(1 ± 1e-3)) around each candidate outside its span."""
+    c = _real_axis_candidates_hz(L)
+    c = c[(c > 0) & ((c < f[0]) | (c > f[-1]))]
+    if not c.size:
+        return f
+    return np.unique(np.concatenate([f, c * (1 - 1e-3), c, c * (1 + 1e-3)]))
+
+
 def real_axis_crossings(L, f_hz: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Frequencies [Hz] where L(jω) is real, and the real values there.
 
@@ -300,6 +339,8 @@ def real_axis_crossings(L, f_hz: np.ndarray | None = None) -> tuple[np.ndarray, 
     """
     _check_siso(L, "L")
     f = _grid(L, f_hz)
+    if f_hz is None:
+        f = _with_real_axis_candidates(L, f)
     h = freqresp(L, f)
     im = np.where(np.abs(np.imag(h)) <= 1e-12 * np.abs(h), 0.0, np.imag(h))  # on the axis to rounding
     fx = _refine(lambda x: np.imag(freqresp(L, x)), f, _sign_changes(im))
@@ -464,6 +505,8 @@ def loop_margins(L, f_hz: np.ndarray | None = None) -> LoopMargins:
     if _is_frd(L) and getattr(L, "ifunc", None) is None:
         L = control.FrequencyResponseData(L, smooth=True)
     f = _grid(L, f_hz)
+    if f_hz is None:
+        f = _with_real_axis_candidates(L, f)
     wc = gain_crossovers_hz(L, f)
     pms = np.array([_phase_margin_at(complex(freqresp(L, x))) for x in wc])
     if len(pms):

@@ -48,6 +48,7 @@ LOWPASS_FACTORS = (None, 3.0, 5.0, 8.0)      # low-pass corner / f_c ("auto")
 LOWPASS_ZETA = 0.7
 INTEGRATOR_FACTOR = 5.0          # weak-integrator zero at f_c / this ("auto")
 PM_TOL_DEG = 0.5
+PENALTY_TOL = 1e-9            # relative shortfall of a screened design counted as none
 DEFAULT_MAX_S_PEAK_DB = 6.0
 
 
@@ -650,6 +651,9 @@ def _penalty(a: dict, t: ShapeTargets) -> float:
         p += max(0.0, a["s_peak_db"] - t.max_s_peak_db) / t.max_s_peak_db
     if t.max_hf_gain_db is not None:
         p += max(0.0, a["hf_gain_db"] - t.max_hf_gain_db) / max(abs(t.max_hf_gain_db), 1.0)
+    # a shortfall at rounding level (the lead is solved for exactly the target phase: 37 - 1e-14 deg)
+    # is a met target, so that all designs meeting the limits compete on the |S| peak alone
+    p = 0.0 if p < PENALTY_TOL else p
     return p + (10.0 if a.get("closed_loop_stable") is False else 0.0)
 
 

@@ -358,7 +358,7 @@ def zero_locus(mechanism, parameter: str, values: Sequence[float], *, y_op=None,
 def nmp_threshold(mechanism, mass_dev: Mapping[str, float], y_max: float, *, n_grid: int = 201,
                   band_hz=(100.0, 200.0), input=None, output=None, thickness=None,
                   geometric: bool = True) -> float:
-    """Smallest operating point in [0, y_max] [m] where an NMP pair appears (bisection refined); nan if none."""
+    """Smallest operating point in ``[0, y_max]`` [m] where an NMP pair appears (bisection refined); nan if none."""
     desc = mechanism if isinstance(mechanism, Mapping) else _lib.description(mechanism, thickness)
     mech = _m.build(desc)
     cm = _m.compile_mechanism(mech)

@@ -129,7 +129,28 @@ class DPBearing:
     snap_in_stable: bool
 
     def as_dict(self) -> dict:
+        """The fields by their attribute names (SI units, see the class)."""
         return asdict(self)
+
+    def as_unit_dict(self) -> dict:
+        """The fields with their unit in each key (``motion_stiffness_n_per_m``, ``stroke_m``, ...).
+
+        Returns
+        -------
+        dict
+            Python floats (float64) in SI units, dimensionless ratios without a suffix
+            (``safety_factor``, ``snap_in_margin``), and ``snap_in_stable`` (bool).
+        """
+        return {f"{k}_{UNITS[k]}" if UNITS[k] else k: (v if isinstance(v, bool) else float(v))
+                for k, v in asdict(self).items()}
+
+
+#: unit suffix of each :class:`DPBearing` field in :meth:`DPBearing.as_unit_dict` ("": dimensionless)
+UNITS = {"motion_stiffness": "n_per_m", "stroke": "m", "max_beam_stress": "pa", "safety_factor": "",
+         "stroke_at_design_safety": "m", "natural_frequency": "hz", "moving_mass": "kg",
+         "offaxis_x_stiffness": "n_per_m", "offaxis_z_stiffness": "n_per_m",
+         "offaxis_x_stiffness_centre": "n_per_m", "offaxis_z_stiffness_centre": "n_per_m",
+         "negative_stiffness": "n_per_m", "snap_in_margin": "", "snap_in_stable": ""}
 
 
 def offaxis_stiffness_curve(displacement, thickness, width, length, youngs_modulus=None, shear_modulus=None,

@@ -74,18 +74,26 @@ def mode_shapes_figure(fm, index: int = 0, max_modes: int = 10) -> Figure:
             pa = pos.get(e.base, pos.get(e.end, np.zeros(2)) - u)
             pb = pos.get(e.end, pa + u)
             ax.plot([pa[0], pb[0]], [pa[1], pb[1]], color="0.85", lw=1)
-            for nm, pt in ((e.base, pa), (e.end, pb)):
-                if nm == "ground" and "ground" not in pos:
+            for stage, pt in ((e.base, pa), (e.end, pb)):
+                if stage == "ground" and "ground" not in pos:
                     ax.plot(*pt, "ks", ms=4)
         nd = 3 if getattr(mech, "rotation", False) else 2
+        tips = []
         for j, n in enumerate(mech.stage_names):
             p0 = pos[n]
             d = shapes[nd * j:nd * j + 2, k] * scale
             ax.plot(*p0, "o", color="0.6", ms=5)
-            ax.annotate("", xy=p0 + d, xytext=p0, arrowprops=dict(arrowstyle="->", color="C3"))
+            # annotation_clip=False and the tips in the data limits: an arrow whose tip fell
+            # outside the autoscaled limits used to be dropped, hiding that stage's motion
+            ax.annotate("", xy=p0 + d, xytext=p0, arrowprops=dict(arrowstyle="->", color="C3"),
+                        annotation_clip=False)
+            tips.append(p0 + d)
             ax.text(p0[0], p0[1] + 0.08, n, fontsize=7, ha="center")
         if "ground" in pos:
             ax.plot(*pos["ground"], "ks", ms=6)
+        if tips:
+            ax.update_datalim(np.array(tips))
+            ax.autoscale_view()
         ax.set_title(f"mode {k + 1}: {f[index, k]:.1f} Hz", fontsize=9)
         ax.set_aspect("equal")
         ax.set_xticks([])

@@ -243,3 +243,49 @@ def log_bin(frf: FRF, per_decade: int = 40) -> FRF:
     var = None if frf.variance is None else 1.0 / sw
     coh = None if frf.coherence is None else np.bincount(inv, frf.coherence) / np.bincount(inv)
     return FRF(fb, h, coh, var, f"{frf.method}, log-binned {per_decade}/decade")
+
+
+def detect_period(u, min_samples: int = 4, min_periods: int = 2, rtol: float = 1e-3) -> int | None:
+    """Samples per period of a periodic record ``u``, or None where it is not periodic.
+
+    Candidate periods are the peaks (above 0.9) of the normalised, unbiased autocorrelation
+    of ``u`` about its mean (:func:`scipy.signal.correlate`, FFT method) at lags from
+    ``min_samples`` to ``len(u) // min_periods``; the shortest candidate N for which the
+    record repeats, ``||u[N:] - u[:-N]|| <= rtol ||u[:-N]||``, is returned.  A periodic
+    excitation written by ``nanopos identify excite`` and recorded as the DAC command repeats
+    to within its quantisation; a single chirp or noise has no such lag.
+
+    Parameters
+    ----------
+    u : array_like
+        The excitation record, 1-D (any unit).
+    min_samples : int
+        Shortest period considered [samples].
+    min_periods : int
+        Whole periods the record must hold [-].
+    rtol : float
+        Relative RMS mismatch allowed between the record and itself shifted by one period [-].
+
+    Returns
+    -------
+    int or None
+        The period [samples].
+    """
+    x = np.asarray(u, dtype=float).ravel()
+    n = x.size
+    max_lag = n // max(int(min_periods), 1)
+    if n < 2 * min_samples or max_lag <= min_samples or not np.all(np.isfinite(x)):
+        return None
+    x = x - x.mean()
+    energy = float(np.dot(x, x))
+    if energy == 0.0:
+        return None
+    ac = signal.correlate(x, x, mode="full", method="fft")[n - 1:n + max_lag]
+    lags = np.arange(ac.size)
+    r = ac / (n - lags) / (energy / n)
+    peaks, _ = signal.find_peaks(r, height=0.9)
+    for k in peaks[peaks >= min_samples]:
+        a, b = x[k:], x[:-k]
+        if np.linalg.norm(a - b) <= rtol * np.linalg.norm(b):
+            return int(k)
+    return None

@@ -47,6 +47,9 @@ class Recording:
     fs: float
     r: np.ndarray | None = None
     source: str = ""
+    #: samples per period of a periodic excitation, where the file records it (a CSV ``# period_samples = N``
+    #: line as ``nanopos identify excite`` writes, or an HDF5 attribute ``period_samples``); else None
+    period_samples: int | None = None
 
     @property
     def n(self) -> int:
@@ -61,14 +64,17 @@ class Recording:
 
 
 def _read_csv(path: Path) -> tuple[dict[str, np.ndarray], dict[str, float]]:
-    meta: dict[str, float] = {}
+    """Columns and ``# key = value`` metadata of a CSV record (numbers parsed by :func:`numpy.loadtxt`)."""
+    import warnings
+
     try:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError:
         raise NanoposError(f"{path}: not a text CSV file (cannot decode as UTF-8)") from None
     lines = text.splitlines()
+    meta: dict[str, float] = {}
     body_start = 0
-    for i, line in enumerate(lines):
+    for i, line in enumerate(lines):          # the preamble: comment lines (metadata) and blank lines
         if line.lstrip().startswith("#"):
             m = re.match(r"#\s*([A-Za-z_]+)\s*[=:]\s*([-+0-9.eE]+)\s*$", line.strip())
             if m:
@@ -76,32 +82,42 @@ def _read_csv(path: Path) -> tuple[dict[str, np.ndarray], dict[str, float]]:
                     meta[m.group(1)] = float(m.group(2))
                 except ValueError:
                     pass
-            body_start = i + 1
-        elif line.strip() == "":
-            body_start = i + 1
-        else:
+        elif line.strip():
+            body_start = i
             break
-    body = lines[body_start:]
-    if not body:
+    else:
         raise NanoposError(f"{path}: no header row with column names")
-    reader = csv.reader(_io.StringIO("\n".join(body)))
-    header = [h.strip() for h in next(reader)]
+    header = [h.strip() for h in next(csv.reader([lines[body_start]]))]
     if len(set(header)) != len(header) or any(h == "" for h in header):
         raise NanoposError(f"{path}: header row must hold distinct, non-empty column names, got {header}")
-    rows = []
-    for k, row in enumerate(reader, start=body_start + 2):
-        if not row or all(c.strip() == "" for c in row):
-            continue
-        if len(row) != len(header):
-            raise NanoposError(f"{path}: line {k} has {len(row)} fields, the header has {len(header)}")
-        try:
-            rows.append([float(c) for c in row])
-        except ValueError:
-            raise NanoposError(f"{path}: line {k} holds a non-numeric value: {','.join(row)[:60]}") from None
-    if not rows:
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)           # "input contained no data"
+            data = np.loadtxt(_io.StringIO(text), delimiter=",", comments="#", skiprows=body_start + 1,
+                              ndmin=2, dtype=float)
+    except ValueError:
+        raise _csv_problem(path, lines, body_start, len(header)) from None
+    if data.size == 0:
         raise NanoposError(f"{path}: header but no data rows")
-    data = np.asarray(rows, dtype=float)
+    if data.shape[1] != len(header):
+        raise _csv_problem(path, lines, body_start, len(header))
     return {h: data[:, j] for j, h in enumerate(header)}, meta
+
+
+def _csv_problem(path: Path, lines: list[str], body_start: int, n_fields: int) -> NanoposError:
+    """The one-line error naming the first data line that :func:`numpy.loadtxt` could not read."""
+    for k in range(body_start + 1, len(lines)):
+        line = lines[k].split("#", 1)[0]
+        if not line.strip():
+            continue
+        row = next(csv.reader([line]))
+        if len(row) != n_fields:
+            return NanoposError(f"{path}: line {k + 1} has {len(row)} fields, the header has {n_fields}")
+        try:
+            [float(c) for c in row]
+        except ValueError:
+            return NanoposError(f"{path}: line {k + 1} holds a non-numeric value: {','.join(row)[:60]}")
+    return NanoposError(f"{path}: unreadable CSV data")
 
 
 def _attr_rate(path: Path, key: str, v) -> float:
@@ -114,7 +130,7 @@ def _attr_rate(path: Path, key: str, v) -> float:
 
 def _read_hdf5(path: Path) -> tuple[dict[str, np.ndarray], dict[str, float]]:
     """Numeric datasets and sample-rate attributes of an HDF5 (or MATLAB v7.3) file."""
-    cols, raw = read_hdf5_numeric(path, FS_NAMES)
+    cols, raw = read_hdf5_numeric(path, FS_NAMES + ("period_samples",))
     return cols, {k: _attr_rate(path, k, v) for k, v in raw.items()}
 
 
@@ -153,6 +169,32 @@ def _column(cols: dict[str, np.ndarray], name: str, path: Path, what: str) -> np
     return a
 
 
+def check_recording_path(path: str | Path) -> Path:
+    """Refuse a recording path that cannot be read (unknown type, missing, not a file, too large).
+
+    Parameters
+    ----------
+    path : str or Path
+        A ``.csv``/``.txt``, ``.h5``/``.hdf5``/``.hdf`` or ``.mat`` file.
+
+    Returns
+    -------
+    Path
+        ``path``, checked.
+
+    Raises
+    ------
+    NanoposError
+        One line naming the problem.
+    """
+    p = Path(path)
+    suffix = p.suffix.lower()
+    if suffix not in _FORMAT:
+        raise NanoposError(f"{p}: unknown file type '{suffix}'; use .csv, .h5/.hdf5 or .mat")
+    regular_file(p, "CSV, HDF5 or MAT recording", MAX_FILE_BYTES[_FORMAT[suffix]])
+    return p
+
+
 def read_recording(path: str | Path, input: str = "u", output: str = "y", reference: str | None = None,
                    fs: float | None = None, time: str = "t") -> Recording:
     """Read an identification record from CSV/HDF5/MAT (see the module docstring).
@@ -161,11 +203,8 @@ def read_recording(path: str | Path, input: str = "u", output: str = "y", refere
     overrides the file's rate; otherwise the rate comes from the file's ``fs`` metadata or
     from a uniformly sampled time column ``time`` [s].
     """
-    p = Path(path)
+    p = check_recording_path(path)
     suffix = p.suffix.lower()
-    if suffix not in _FORMAT:
-        raise NanoposError(f"{p}: unknown file type '{suffix}'; use .csv, .h5/.hdf5 or .mat")
-    regular_file(p, "CSV, HDF5 or MAT recording", MAX_FILE_BYTES[_FORMAT[suffix]])
     if suffix in (".csv", ".txt"):
         cols, meta = _read_csv(p)
     elif suffix in (".h5", ".hdf5", ".hdf"):
@@ -183,7 +222,10 @@ def read_recording(path: str | Path, input: str = "u", output: str = "y", refere
     if u.size < 16:
         raise NanoposError(f"{p}: only {u.size} samples; need at least 16")
     rate = _sample_rate(fs, cols, meta, time, p, u.size)
-    return Recording(u, y, rate, r, str(p))
+    period = meta.get("period_samples")
+    if period is not None and not (float(period).is_integer() and 4 <= period <= u.size):
+        raise NanoposError(f"{p}: period_samples must be a whole number of samples from 4 to {u.size}, got {period:g}")
+    return Recording(u, y, rate, r, str(p), None if period is None else int(period))
 
 
 def _sample_rate(fs, cols, meta, time, p, n) -> float:
@@ -443,13 +485,35 @@ def _identify_info(p: Path, info) -> tuple[float, dict]:
     return float(delay), info
 
 
-def write_signal_csv(path: str | Path, columns: dict[str, np.ndarray], fs: float, overwrite: bool = False) -> Path:
-    """Write signals (e.g. an excitation for a real rig) as CSV with a ``# fs = ...`` line."""
+def write_signal_csv(path: str | Path, columns: dict[str, np.ndarray], fs: float, overwrite: bool = False,
+                     period_samples: int | None = None) -> Path:
+    """Write signals (e.g. an excitation for a real rig) as CSV with a ``# fs = ...`` line.
+
+    Parameters
+    ----------
+    path : str or Path
+        The CSV file.
+    columns : dict of str to array_like
+        Column name -> samples (SI units).
+    fs : float
+        Sample rate [Hz], written as ``# fs = ...``.
+    overwrite : bool
+        Replace an existing file.
+    period_samples : int, optional
+        Samples per period of a periodic signal, written as ``# period_samples = N`` so that
+        ``nanopos identify --data`` picks the periodic estimator for a record that keeps it.
+
+    Returns
+    -------
+    Path
+    """
     p = Path(path)
     names = list(columns)
     data = np.column_stack([np.asarray(columns[k], dtype=float) for k in names])
     buf = _io.StringIO()
     buf.write(f"# fs = {float(fs):.17g}\n")
+    if period_samples is not None:
+        buf.write(f"# period_samples = {int(period_samples)}\n")
     buf.write(",".join(names) + "\n")
     np.savetxt(buf, data, delimiter=",", fmt="%.10g")
     _write_atomic_bytes(p, buf.getvalue().encode("utf-8"), overwrite)

@@ -112,10 +112,22 @@ def controller(system=None, axis: int | str = 0, form: str = "tf"):
 
 
 def feedforward(system=None, axis: int | str = 0, form: str = "tf"):
-    """The command pre-filter of one axis [-], or None when the system has none."""
+    """The command pre-filter of one axis [-], or None when the system has none.
+
+    A pre-filter acts on the command outside the loop, so it must be stable: a pole on or right
+    of the imaginary axis (on or outside the unit circle, discrete) is refused in one line."""
     s = _system(system)
     a = s.axis(axis)
-    return None if a.feedforward is None else lti(a.feedforward, s.dt, form, f"axis.{a.name}.feedforward")
+    if a.feedforward is None:
+        return None
+    where = f"axis.{a.name}.feedforward"
+    F = lti(a.feedforward, s.dt, form, where)
+    p = np.asarray(control.poles(F), complex)
+    bad = p[np.abs(p) >= 1.0] if control.isdtime(F, strict=True) else p[p.real >= 0.0]
+    if bad.size:
+        raise NanoposError(f"{where}: a command pre-filter must be stable, but it has a pole at {bad[0]:.6g} "
+                           f"{'(|z| >= 1)' if control.isdtime(F, strict=True) else 'rad/s (real part >= 0)'}")
+    return F
 
 
 def identified_plant(system=None, axis: int | str = 0, form: str = "ss"):

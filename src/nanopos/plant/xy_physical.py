@@ -208,6 +208,7 @@ class XYPhysics:
         self.kt = np.array([a.actuator["force_constant"] for a in s.axes])
         self.gain = float(s.electronics["amplifier_gain"])
         self._cache: dict[tuple[float, float], Linearisation] = {}
+        self._f0: dict[tuple[float, float], np.ndarray] = {}     # fitted static force at each point [N]
 
     @property
     def force_map(self) -> ForceMap:
@@ -264,7 +265,10 @@ class XYPhysics:
         p = np.ascontiguousarray(np.asarray(p, float).reshape(-1, 2))
         fm = self.force_map
         a, b, c = fm._packed
-        f0 = fm(lin.point[None])[0]
+        key = (float(lin.point[0]), float(lin.point[1]))
+        f0 = self._f0.get(key)
+        if f0 is None:       # the same polynomial evaluated once per point (re-scheduling calls this per call)
+            f0 = self._f0[key] = fm(lin.point[None])[0]
         out = np.empty((p.shape[0], 2))
         _poly_kernel(p, 1.0 / fm.scale, a, b, c, f0, np.ascontiguousarray(lin.stiffness), lin.point.astype(float), out)
         return out

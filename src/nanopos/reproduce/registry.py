@@ -12,6 +12,17 @@ Status rules (applied in :meth:`Claim.evaluate`):
 
 A claim may also carry a ``reconciled`` value: a second, clearly labelled number obtained
 under a stated hypothesis (e.g. a loop-gain factor).  It never replaces ``computed``.
+
+A catalogued ``role`` marks claims that are not predictions (catalog.toml, with ``role_reason``):
+
+* ``calibration`` - the thesis value was used to set a model parameter (e.g. the floor
+  vibration level from the open/closed-loop hold-noise ratio of Fig. 5.7);
+* ``by-construction`` - the computed value is true by construction (the amplifier SNR/THD
+  measured back from the values it was set to, a hold noise that is the encoder jitter it was
+  set to, resonances identified on a twin built from the same equation).
+
+Such a claim gets its role as ``status`` (it is never counted as reproduced); whether it meets
+the thesis value under the tolerance rule is kept in ``agrees``.
 """
 
 from __future__ import annotations
@@ -31,7 +42,8 @@ from typing import Any, Callable, Iterable
 from nanopos.errors import NanoposError
 from nanopos.fileio import save_figure_atomic, write_text_atomic
 
-STATUSES = ("reproduced", "deviates", "withheld", "not-implemented")
+STATUSES = ("reproduced", "deviates", "withheld", "not-implemented", "calibration", "by-construction")
+ROLES = ("calibration", "by-construction")
 CHAPTER_TITLES = {
     "ch2": "Chapter II - Moving magnet actuation and single-axis design",
     "appb": "Appendix B - Servo amplifier",
@@ -54,6 +66,8 @@ class ClaimSpec:
     thesis: float | None
     tolerance: float | None
     bound: str | None = None
+    role: str | None = None          # None: a prediction; else one of ROLES
+    role_reason: str = ""
 
 
 @dataclass
@@ -72,11 +86,15 @@ class Claim:
     note: str
     reconciled: dict[str, Any] | None = None
     bound: str | None = None
+    role: str | None = None
+    role_reason: str = ""
+    agrees: bool | None = None
 
     @classmethod
     def from_spec(cls, spec: ClaimSpec) -> "Claim":
         return cls(spec.id, spec.chapter, spec.source, spec.quantity, spec.unit, spec.thesis,
-                   None, spec.tolerance, "not-implemented", "", bound=spec.bound)
+                   None, spec.tolerance, "not-implemented", "", bound=spec.bound, role=spec.role,
+                   role_reason=spec.role_reason)
 
     def within_tolerance(self) -> bool:
         """Whether ``computed`` agrees with ``thesis`` under the tolerance (and bound) rule."""
@@ -88,11 +106,15 @@ class Claim:
         return self.tolerance is not None and abs(self.computed - self.thesis) <= tol
 
     def evaluate(self) -> None:
-        """Set ``status`` from ``computed``, ``thesis`` and ``tolerance``."""
+        """Set ``status`` from ``computed``, ``thesis``, ``tolerance`` and the catalogued ``role``."""
+        self.agrees = None
         if self.computed is None:
             self.status = "not-implemented"
         elif self.thesis is None:
             self.status = "withheld"
+        elif self.role is not None:
+            self.agrees = bool(self.within_tolerance())
+            self.status = self.role
         elif self.within_tolerance():
             self.status = "reproduced"
         else:
@@ -104,6 +126,9 @@ class Claim:
         d = asdict(self)
         if d["bound"] is None:  # only claims stated as bounds carry the key
             del d["bound"]
+        if d["role"] is None:   # only calibration / by-construction claims carry their role
+            for k in ("role", "role_reason", "agrees"):
+                del d[k]
         return d
 
 
@@ -119,9 +144,12 @@ def load_catalog() -> dict[str, ClaimSpec]:
         spec = ClaimSpec(entry["id"], entry["chapter"], entry["source"], entry["quantity"],
                          entry["unit"], None if thesis is None else float(thesis),
                          None if "tolerance" not in entry else float(entry["tolerance"]),
-                         entry.get("bound"))
+                         entry.get("bound"), entry.get("role"), entry.get("role_reason", ""))
         if spec.bound not in (None, "lower", "upper"):
             raise RuntimeError(f"claim {spec.id}: bound must be 'lower' or 'upper', got {spec.bound!r}")
+        if spec.role not in (None, *ROLES) or (spec.role is not None and not spec.role_reason.strip()):
+            raise RuntimeError(f"claim {spec.id}: role must be one of {', '.join(ROLES)} with a role_reason, "
+                               f"got {spec.role!r}")
         if spec.id in out:
             raise RuntimeError(f"duplicate claim id in catalog: {spec.id}")
         out[spec.id] = spec

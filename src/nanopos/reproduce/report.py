@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import html
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from nanopos import __version__
@@ -20,9 +21,11 @@ th,td{border:1px solid #ddd;padding:.3rem .45rem;vertical-align:top;text-align:l
 th{background:#f4f4f4} td.num{text-align:right;font-variant-numeric:tabular-nums;white-space:nowrap}
 .reproduced{background:#e6f6e6} .deviates{background:#fff1db} .withheld{background:#e8eefc}
 .not-implemented{background:#eee;color:#777}
+.calibration{background:#f3e8fa} .by-construction{background:#f0f0e0}
 .status{font-weight:600;white-space:nowrap} .note{color:#444;font-size:.78rem}
 td code{font-size:.75rem;overflow-wrap:anywhere} .fn{font-size:.8rem;color:#444}
 figure{display:inline-block;margin:.5rem;max-width:560px;vertical-align:top}
+figure.wide{display:block;max-width:100%} figure.wide img{height:auto}
 figure img{max-width:100%;border:1px solid #eee} figcaption{font-size:.8rem;color:#555}
 .summary span{margin-right:1.2rem} pre.err{background:#fee;padding:.5rem;white-space:pre-wrap;font-size:.75rem}
 """
@@ -56,6 +59,43 @@ def _fmt(v) -> str:
     return html.escape(str(v))
 
 
+def _status(c) -> str:
+    """Status cell: a role claim also says whether it meets the thesis value, and why it is not a prediction."""
+    if getattr(c, "role", None) is None or c.agrees is None:
+        return html.escape(c.status)
+    return (f"{html.escape(c.status)} ({'agrees' if c.agrees else 'off'})"
+            f"<br><span class='note'>{html.escape(c.role_reason)}</span>")
+
+
+#: A figure wider than this [px] (a multi-panel figure) is shown at its own width, up to the
+#: page width, instead of in the 560 px box that shrank its text below legibility.
+WIDE_FIGURE_PX = 800
+
+
+def png_size(path) -> tuple[int, int] | None:
+    """(width, height) [px] of a PNG file from its IHDR chunk, or None if it is not a readable PNG."""
+    import struct
+
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(24)
+    except OSError:
+        return None
+    if len(head) < 24 or head[:8] != b"\x89PNG\r\n\x1a\n" or head[12:16] != b"IHDR":
+        return None
+    return struct.unpack(">II", head[16:24])
+
+
+def _figure_html(f, out_dir) -> str:
+    """One ``<figure>``: a wide (multi-panel) image at its natural width, others in the 560 px box."""
+    size = png_size(Path(out_dir) / f.path) if out_dir is not None else None
+    img = f"<img src='{html.escape(f.path)}' alt='{html.escape(f.name)}'"
+    if size is not None and size[0] > WIDE_FIGURE_PX:
+        return (f"<figure class='wide'>{img} width='{size[0]}' height='{size[1]}'>"
+                f"<figcaption>{html.escape(f.caption)}</figcaption></figure>")
+    return f"<figure>{img}><figcaption>{html.escape(f.caption)}</figcaption></figure>"
+
+
 def render_html(result: "ReproductionResult") -> str:
     from nanopos.reproduce.registry import CHAPTER_ORDER, CHAPTER_TITLES
 
@@ -69,6 +109,9 @@ def render_html(result: "ReproductionResult") -> str:
         "Computed values come from the stated physics and parameters; where they differ from the "
         "thesis the note says why (see docs/thesis-notes.md). Tolerances are absolute, in the claim's unit.</p>",
         "<p class='summary'>" + "".join(f"<span class='{s}'>{s}: {n}</span>" for s, n in counts.items()) + "</p>",
+        "<p class='fn'>calibration: the thesis value set a model parameter; by-construction: the value is true by "
+        "construction of the model. Neither is counted as reproduced; 'agrees' / 'off' says whether it meets the "
+        "thesis value under the tolerance.</p>",
     ]
     if result.errors:
         parts.append("<h2>Producer errors</h2>")
@@ -96,14 +139,13 @@ def render_html(result: "ReproductionResult") -> str:
                 f"<td>{html.escape(c.quantity)}</td><td>{html.escape(c.source)}</td>"
                 f"<td>{html.escape(c.unit)}</td><td class='num'>{thesis}</td>"
                 f"<td class='num'>{_fmt(c.computed)}</td><td class='num'>{_fmt(c.tolerance)}</td>"
-                f"<td class='status'>{c.status}</td><td class='num'>{rec}</td>"
+                f"<td class='status'>{_status(c)}</td><td class='num'>{rec}</td>"
                 f"<td class='note'>{html.escape(c.note)}</td></tr>")
         parts.append("</tbody></table>")
         for i, hyp in enumerate(hypotheses, 1):
             parts.append(f"<p class='fn'>[{i}] reconciled under the hypothesis: {html.escape(hyp)}</p>")
         for f in (f for f in result.figures if f.chapter == ch):
-            parts.append(f"<figure><img src='{html.escape(f.path)}' alt='{html.escape(f.name)}'>"
-                         f"<figcaption>{html.escape(f.caption)}</figcaption></figure>")
+            parts.append(_figure_html(f, getattr(result, "out_dir", None)))
         parts.append("</section>")
     parts.append("</body></html>")
     return "\n".join(parts)

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import control
 import numpy as np
-from numba import njit, prange
+from numba import njit
 from scipy.linalg import expm
 
 from nanopos.errors import NanoposError
@@ -44,6 +44,24 @@ def zoh_matrices(sys: control.StateSpace, dt: float) -> tuple[np.ndarray, np.nda
     return E[:n, :n].copy(), E[:n, n:].copy(), np.asarray(sys.C, float).copy(), np.asarray(sys.D, float).copy()
 
 
+def sample_checked(sys, dt: float, method: str, what: str = "controller"):
+    """``control.sample_system(sys, dt, method)``; an ill-conditioned conversion (scipy's
+    LinAlgWarning, e.g. a coefficient near 1e-300 or a pole at the Tustin point s = 2/dt) is a
+    one-line :class:`NanoposError` naming ``what`` instead of a warning and a meaningless system."""
+    import warnings
+
+    from scipy.linalg import LinAlgWarning
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", LinAlgWarning)
+        try:
+            return control.sample_system(sys, dt, method=method)
+        except (LinAlgWarning, np.linalg.LinAlgError, ValueError) as exc:
+            why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise NanoposError(f"the {what} cannot be discretised at {1.0 / dt:g} Hz ({why}): check its "
+                               "coefficients") from None
+
+
 def discrete_controller(C, dt: float, method: str = "tustin") -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Discrete state-space matrices of the controller ``C`` (continuous TF/SS or discrete)."""
     if isinstance(C, control.TransferFunction) or isinstance(C, control.StateSpace):
@@ -52,7 +70,7 @@ def discrete_controller(C, dt: float, method: str = "tustin") -> tuple[np.ndarra
                 raise NanoposError(f"controller sample time {C.dt} s does not match the loop's {dt} s")
             Cd = C
         else:
-            Cd = control.sample_system(C, dt, method=method)
+            Cd = sample_checked(C, dt, method, "controller")
         ss = control.ss(Cd)
         return (np.asarray(ss.A, float), np.asarray(ss.B, float), np.asarray(ss.C, float),
                 np.asarray(ss.D, float))
@@ -133,7 +151,7 @@ def _round_to(x, q):
     return q * np.round(x / q)
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=True, nogil=True)
 def loop_kernel(rf, u_ol, n_amp, n_s1, n_s2, d_out,
                 Ac, Bc, Cc, Dc, xc,
                 Ap, Bp, Cp, xp, n_sub, rlo, rhi,
@@ -172,6 +190,9 @@ def loop_kernel(rf, u_ol, n_amp, n_s1, n_s2, d_out,
     n_rail = 0
     P1 = kt_poly.shape[1]
     P2 = fr_poly.shape[1]
+    # without the position-dependent actuator terms the force and voltage inputs stay zero:
+    # only the command inputs enter the plant update
+    nin_on = nin if nl_on else min(nin, nch)
     for k in range(N):
         # plant outputs at t_k
         for o in range(nout):
@@ -271,7 +292,7 @@ def loop_kernel(rf, u_ol, n_amp, n_s1, n_s2, d_out,
                 s = 0.0
                 for i in range(rlo[j], rhi[j]):
                     s += Ap[j, i] * xp[i]
-                for i in range(nin):
+                for i in range(nin_on):
                     s += Bp[j, i] * uin[i]
                 tmp_p[j] = s
             for j in range(nxp):
@@ -283,30 +304,28 @@ def loop_kernel(rf, u_ol, n_amp, n_s1, n_s2, d_out,
     return out
 
 
-@njit(cache=True, parallel=True)
-def batch_kernel(rf, u_ol, n_amp, n_s1, n_s2, d_out,
-                 Ac, Bc, Cc, Dc, xc,
-                 Ap, Bp, Cp, xp, n_sub, rlo, rhi,
-                 closed, delay, u_prev,
-                 dac_q, dac_lo, dac_hi,
-                 dist2, dist3, rail,
-                 nl_on, kt0, kt_poly, fr_poly,
-                 q1, q2, kappa, probe_lo, probe_hi, scale,
-                 y_meas, y_true, u_out, aux):
-    """:func:`loop_kernel` over a batch of independent experiments (leading axis B), in parallel.
 
-    Every per-experiment array gets a leading batch axis (rf: (B, N, nch), xc: (B, nxc), ...);
-    the system matrices are shared.  Returns the counts as a (B, 3) array.
+@njit(cache=True, nogil=True)
+def current_drive_electrical(cur, vel, R, L, Ke, dt, volt, power):
+    """Drive voltage and coil power of a current-mode drive, in one pass over the samples.
+
+    volt = R i + L di/dt + K_e v and power = i^2 R per channel c (R, L, K_e: (nch,)), with di/dt
+    as :func:`numpy.gradient` takes it at spacing ``dt`` (central differences inside, one-sided at
+    the two ends, zero for a single sample): the same operations in the same order as the numpy
+    expressions, so the same numbers.  cur, vel, volt, power: (N, nch).
     """
-    B = rf.shape[0]
-    out = np.zeros((B, 3), dtype=np.int64)
-    for b in prange(B):
-        c = loop_kernel(rf[b], u_ol[b], n_amp[b], n_s1[b], n_s2[b], d_out[b],
-                        Ac, Bc, Cc, Dc, xc[b], Ap, Bp, Cp, xp[b], n_sub, rlo, rhi,
-                        closed, delay, u_prev[b], dac_q, dac_lo, dac_hi, dist2, dist3, rail,
-                        nl_on, kt0, kt_poly, fr_poly, q1, q2, kappa, probe_lo, probe_hi, scale,
-                        y_meas[b], y_true[b], u_out[b], aux[b])
-        out[b, 0] = c[0]
-        out[b, 1] = c[1]
-        out[b, 2] = c[2]
-    return out
+    n, nch = cur.shape
+    h2 = 2.0 * dt
+    for k in range(n):
+        for c in range(nch):
+            if n < 2:
+                d = 0.0
+            elif k == 0:
+                d = (cur[1, c] - cur[0, c]) / dt
+            elif k == n - 1:
+                d = (cur[k, c] - cur[k - 1, c]) / dt
+            else:
+                d = (cur[k + 1, c] - cur[k - 1, c]) / h2
+            i = cur[k, c]
+            volt[k, c] = i * R[c] + d * L[c] + vel[k, c] * Ke[c]
+            power[k, c] = i * i * R[c]

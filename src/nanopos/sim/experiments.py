@@ -29,6 +29,49 @@ class ExperimentResult:
     record: SimRecord
     metrics: dict
     window: slice = field(default_factory=lambda: slice(None))
+    inputs: dict = field(default_factory=dict)
+    notes: list = field(default_factory=list)
+
+
+# Unit suffix of each experiment input (dataclass field) in :func:`experiment_inputs`; counts
+# and indices are dimensionless and keep their name.  A chirp's amplitude is a command [V].
+_INPUT_UNITS = {"amplitude": "m", "frequency": "hz", "periods": "", "measure_periods": "", "fade_s": "",
+                "duration": "s", "position": "m", "settle": "s", "size": "m", "n_steps": "", "dwell": "s",
+                "start": "m", "axis": "", "rise_time": "s", "n_harmonics": "", "f_min": "hz", "f_max": "hz",
+                "diameter": "m", "hold": "m", "ramp_s": ""}
+
+
+def experiment_inputs(exp) -> dict:
+    """The inputs of experiment ``exp`` as a flat dict whose keys end in their unit.
+
+    Parameters
+    ----------
+    exp : dataclass
+        One of the experiments of this module (:class:`Sine`, :class:`Step`, ...).
+
+    Returns
+    -------
+    dict
+        ``{"experiment": name, "amplitude_m": 4e-3, "frequency_hz": 2.0, "periods": 4, ...}``:
+        lengths [m], times [s], frequencies [Hz], a chirp's amplitude [V]; counts and indices
+        without a suffix; tuples (a hold point) as lists.
+    """
+    import dataclasses
+
+    out: dict = {"experiment": _NAMES.get(type(exp), type(exp).__name__.lower())}
+    for f in dataclasses.fields(exp):
+        unit = "v" if (isinstance(exp, Chirp) and f.name == "amplitude") else _INPUT_UNITS.get(f.name, "")
+        v = getattr(exp, f.name)
+        v = [float(x) for x in v] if isinstance(v, (tuple, list)) else v
+        out[f"{f.name}_{unit}" if unit else f.name] = v
+    return out
+
+
+def _result(exp, name: str, rec: SimRecord, metrics: dict, window: slice | None = None,
+            notes: list | None = None) -> ExperimentResult:
+    """An :class:`ExperimentResult` that echoes the inputs of ``exp``."""
+    return ExperimentResult(name, rec, metrics, slice(None) if window is None else window,
+                            experiment_inputs(exp), list(notes or []))
 
 
 def _fade(n: int, n_fade: int, n_measure: int = 0, need_periods: int = 0) -> np.ndarray:
@@ -62,8 +105,10 @@ def _axes(twin) -> int:
 
 def _tracking_metrics(rec: SimRecord, w: slice, fs: float, f0: float | None, steady: slice | None = None) -> dict:
     e = rec.error[w]
+    # window_mean_power_w: mean coil power over the measured window, summed over the axes; the
+    # twin's limit report holds the whole-run mean of the most loaded axis (run_mean_power_w)
     out = {"rms_error_m": M.rms(e), "peak_error_m": M.peak(e),
-           "mean_power_w": float(np.mean(np.sum(np.atleast_2d(rec.power[w].T).T.reshape(len(e), -1), axis=1))),
+           "window_mean_power_w": float(np.mean(np.sum(np.atleast_2d(rec.power[w].T).T.reshape(len(e), -1), axis=1))),
            "peak_power_w": rec.limits.get("peak_power_w", 0.0), "peak_voltage_v": rec.limits.get("peak_voltage_v", 0.0)}
     # THD of the output over the steady part (after the fade-in) when it holds >= 10 periods,
     # so that the window's lobes of neighbouring harmonics do not overlap
@@ -99,8 +144,9 @@ class Hold:
         e = rec.y[w] - np.mean(rec.y[w], axis=0)
         step = max(1, int(round(fs / 1000.0)))  # 1 kHz measurement bandwidth (§3.2)
         m = {"noise_rms_m": M.rms_ac(e), "noise_pp_m": M.peak_to_peak(e[::step]),
-             "true_noise_rms_m": M.rms_ac(rec.y_true[w]), "mean_power_w": float(np.mean(rec.power[w]))}
-        return ExperimentResult("hold", rec, m, w)
+             "true_noise_rms_m": M.rms_ac(rec.y_true[w]),
+             "window_mean_power_w": float(np.mean(np.sum(np.atleast_2d(rec.power[w].T).T, axis=1)))}
+        return _result(self, "hold", rec, m, w)
 
 
 @dataclass
@@ -145,18 +191,74 @@ class Step:
             r[:, self.axis] = r1
         rec = twin.run_closed_loop(r)
         y = rec.y if _axes(twin) == 1 else rec.y[:, self.axis]
-        settle = []
-        for j in range(1, self.n_steps + 1):
-            seg = y[j * nd:(j + 1) * nd] - levels[j]
-            band = max(0.02 * abs(self.size), 10e-9)
-            out = np.nonzero(np.abs(seg) > band)[0]
-            settle.append((out[-1] + 1) / fs if out.size else 0.0)
+        # measurement noise: the measured position at rest, over the second half of the first
+        # dwell (before any step), about its mean
+        noise = M.rms_ac(y[nd // 2:nd])
+        segs = [y[j * nd:(j + 1) * nd] - levels[j - 1] for j in range(1, self.n_steps + 1)]
+        st = [step_metrics(seg, fs, self.size, noise) for seg in segs]
         tail = np.concatenate([y[j * nd + nd // 2:(j + 1) * nd] - levels[j] for j in range(self.n_steps + 1)])
-        m = {"settling_time_s": float(max(settle)), "steady_state_rms_m": M.rms_ac(tail),
-             "overshoot_m": float(max(np.max(np.sign(self.size) * (y[j * nd:(j + 1) * nd] - levels[j]))
-                                      for j in range(1, self.n_steps + 1))),
+        times = [s_["settling_time_s"] for s_ in st]
+        m = {"settling_time_s": float(max(times)) if all(math.isfinite(x) for x in times) else math.nan,
+             "settling_band_m": st[0]["settling_band_m"], "measurement_noise_rms_m": noise,
+             "steady_state_rms_m": M.rms_ac(tail),
+             "overshoot_m": float(max(s_["overshoot_m"] for s_ in st)),
              "peak_power_w": rec.limits["peak_power_w"]}
-        return ExperimentResult("step", rec, m)
+        notes = sorted({s_["note"] for s_ in st if s_["note"]})
+        return _result(self, "step", rec, m, None, notes)
+
+
+def step_metrics(response, fs: float, size: float, noise_rms: float = 0.0) -> dict:
+    """Settling time and overshoot of one step response, by :func:`control.step_info`.
+
+    The settling band is ``max(2 % of |size|, 10 nm, 4 * noise_rms)``: a band narrower than
+    the measurement noise would be left by noise alone and report the whole record as the
+    settling time.  Where that band is wider than half the step, the step is not resolved
+    against the noise and the settling time is reported as not reached (NaN) with a note;
+    likewise where the response is still outside the band at the end of the record.
+
+    Parameters
+    ----------
+    response : array_like
+        Measured response [m] to the step, relative to the level before it (from about 0
+        to about ``size``), sampled at ``fs`` from the start of the step.
+    fs : float
+        Sample rate [Hz].
+    size : float
+        Commanded step [m] (non-zero).
+    noise_rms : float
+        RMS measurement noise [m] at rest (0: noise-free).
+
+    Returns
+    -------
+    dict
+        ``settling_time_s`` [s] (NaN: not reached), ``settling_band_m`` [m] (half width),
+        ``overshoot_m`` [m] (beyond ``size``, >= 0) and ``note`` (why settling was not
+        reached, else ``""``).
+    """
+    import control
+
+    yr = np.asarray(response, float)
+    size = float(size)
+    band = max(0.02 * abs(size), 10e-9, 4.0 * float(noise_rms))
+    out = {"settling_time_s": math.nan, "settling_band_m": band, "overshoot_m": 0.0, "note": ""}
+    if yr.size < 2 or size == 0:
+        out["note"] = "the step record is too short"
+        return out
+    if not np.any(np.sign(size) * (yr - 0.9 * size) >= 0):      # step_info needs the 90 % rise
+        out["note"] = "the response never reached 90 % of the step"
+        out["overshoot_m"] = 0.0
+        return out
+    # positional (time points, their number, final value): the keyword names changed in 0.10.2
+    info = control.step_info(yr, np.arange(yr.size) / fs, None, size, SettlingTimeThreshold=band / abs(size))
+    out["overshoot_m"] = float(info["Overshoot"]) / 100.0 * abs(size)
+    if band > 0.5 * abs(size):
+        out["note"] = (f"settling not resolved: the band of 4x the measurement noise ({band * 1e9:.3g} nm) "
+                       f"is wider than half the {abs(size) * 1e9:.3g} nm step")
+    elif not math.isfinite(info["SettlingTime"]):
+        out["note"] = f"settling not reached: still outside +-{band * 1e9:.3g} nm at the end of the dwell"
+    else:
+        out["settling_time_s"] = float(info["SettlingTime"])
+    return out
 
 
 @dataclass
@@ -198,7 +300,7 @@ class _Periodic:
         w = slice(n - nm, n)
         n_steady = int(math.ceil(self.fade_s * self.frequency)) * int(round(fs / self.frequency))
         rec_m = _tracking_metrics(rec, w, fs, self.frequency, slice(min(n_steady, n), n))
-        return ExperimentResult(type(self).__name__.lower(), rec, rec_m, w)
+        return _result(self, _NAMES.get(type(self), type(self).__name__.lower()), rec, rec_m, w)
 
 
 @dataclass
@@ -252,7 +354,7 @@ class Chirp:
             u = np.column_stack([u, np.zeros_like(u)])
         rec = twin.run_open_loop(u, record=True)
         m = {"peak_displacement_m": M.peak(rec.y_true), "peak_power_w": rec.limits["peak_power_w"]}
-        return ExperimentResult("chirp", rec, m)
+        return _result(self, "chirp", rec, m)
 
 
 @dataclass
@@ -288,8 +390,52 @@ class Circle:
         m = {"contour_rms_m": M.rms(ce), "contour_peak_m": M.peak(ce),
              "rms_error_x_m": M.rms(rec.error[w, 0]), "rms_error_y_m": M.rms(rec.error[w, 1]),
              "peak_power_w": rec.limits["peak_power_w"]}
-        return ExperimentResult("circle", rec, m, w)
+        return _result(self, "circle", rec, m, w)
+
+
+@dataclass
+class CrossAxis(_Periodic):
+    """Cross-axis coupling: a sine of ``amplitude`` [m], ``frequency`` [Hz] on X only, Y held.
+
+    The stage first moves smoothly (``ramp_s`` [s], then as long again to settle) from rest to
+    ``hold`` (X0, Y0) [m]; then X = X0 + sine (with fade-in), Y = Y0.  Metrics over the last
+    ``measure_periods``: ``cross_rms_m`` / ``cross_peak_m``, the Y error about its mean (what X
+    motion puts into Y), ``cross_static_m`` its mean, and ``rms_error_x_m``.
+    """
+
+    amplitude: float = 1e-3
+    frequency: float = 1.0
+    periods: int = 3
+    hold: tuple = (0.0, 0.0)
+    ramp_s: float = 1.0
+
+    def waveform(self, t):
+        return self.amplitude * np.sin(2 * np.pi * self.frequency * t)
+
+    def run(self, twin) -> ExperimentResult:
+        if _axes(twin) != 2:
+            raise NanoposError("a cross-axis experiment needs the XY twin")
+        h = np.asarray(self.hold, float).reshape(-1)
+        if h.shape != (2,) or not np.all(np.isfinite(h)):
+            raise NanoposError(f"hold must be a finite (X, Y) point [m], got {self.hold!r}")
+        fs = twin.fs
+        if np.any(h != 0):
+            _check_pos(ramp_s=self.ramp_s)
+            n = _n(2 * self.ramp_s, fs, f"a {self.ramp_s:g} s ramp")
+            s = np.clip(np.arange(n) / (self.ramp_s * fs), 0.0, 1.0)
+            twin.run_closed_loop(np.outer(s * s * (3 - 2 * s), h))
+        x = self.reference(fs)
+        rec = twin.run_closed_loop(np.column_stack([h[0] + x, np.full(x.size, h[1])]))
+        nm = int(round(self.measure_periods * fs / self.frequency))
+        w = slice(x.size - nm, x.size)
+        ey = rec.error[w, 1]
+        m = {"cross_rms_m": M.rms(ey - ey.mean()), "cross_peak_m": float(np.max(np.abs(ey - ey.mean()))),
+             "cross_static_m": float(ey.mean()), "rms_error_x_m": M.rms(rec.error[w, 0]),
+             "peak_power_w": rec.limits["peak_power_w"]}
+        return _result(self, "cross_axis", rec, m, w)
 
 
 EXPERIMENTS = {"hold": Hold, "step": Step, "sine": Sine, "triangle": BandLimitedTriangle,
-               "circle": Circle, "chirp": Chirp}
+               "circle": Circle, "chirp": Chirp, "cross_axis": CrossAxis}
+_NAMES = {Hold: "hold", Step: "step", Sine: "sine", BandLimitedTriangle: "bandlimitedtriangle", Circle: "circle",
+          Chirp: "chirp", CrossAxis: "cross_axis"}

@@ -6,6 +6,7 @@ rigs: ``"twin"`` (:class:`~nanopos.sim.SingleAxisTwin` / :class:`~nanopos.sim.XY
 nonlinearities and noise) or ``"linear"`` (:func:`nanopos.control.ilc.experiments.linear_rig`,
 the sampled P, C, F loop with encoder jitter).  ``loop_gain_factor`` scales the feedback
 controller (1 = the printed Eqs. (3.2)/(5.3)); see docs/thesis-notes.md (Iterative learning control section).
+The twin rigs get a ``rest()`` (:func:`rest_twin`) for the ``reset`` trial mode.
 """
 
 from __future__ import annotations
@@ -26,6 +27,27 @@ def _thesis_name(system: str) -> str:
     return name
 
 
+def rest_twin(twin) -> None:
+    """Bring a twin to rest between ILC trials, with its noise streams and clock going on.
+
+    :meth:`~nanopos.sim.twin.SingleAxisTwin.reset` also restarts the noise from the seed, which
+    would repeat the same noise in every trial of the ``reset`` trial mode; this keeps the noise
+    generator and the sample counter of the state before the reset.
+    """
+    before = twin.get_state()
+    twin.reset()
+    state = twin.get_state()
+    for key in ("rng_words", "rng_extra", "k"):
+        state[key] = before[key]
+    twin.set_state(state)
+
+
+def with_rest(twin):
+    """``twin`` with a ``rest()`` method (:func:`rest_twin`) for the ``reset`` trial mode of IlcRun."""
+    twin.rest = lambda: rest_twin(twin)
+    return twin
+
+
 def twin_rig(system: str = "single-axis", seed: int = 0, loop_gain_factor: float = 1.0, on_limit: str = "ignore"):
     """The twin as an ILC rig: F(s) on (single axis), controller x ``loop_gain_factor``.
 
@@ -36,11 +58,11 @@ def twin_rig(system: str = "single-axis", seed: int = 0, loop_gain_factor: float
     if system == "single_axis":
         from nanopos.plant.linear import single_axis_controller
 
-        return SingleAxisTwin(seed=seed, feedforward=True, on_limit=on_limit,
-                              controller=loop_gain_factor * single_axis_controller())
+        return with_rest(SingleAxisTwin(seed=seed, feedforward=True, on_limit=on_limit,
+                                        controller=loop_gain_factor * single_axis_controller()))
     from nanopos.plant.linear import xy_controller
 
-    return XYTwin(seed=seed, on_limit=on_limit, controller=loop_gain_factor * xy_controller())
+    return with_rest(XYTwin(seed=seed, on_limit=on_limit, controller=loop_gain_factor * xy_controller()))
 
 
 def system_rig(system, backend: str = "twin", seed: int = 0, loop_gain_factor: float = 1.0,
@@ -57,7 +79,7 @@ def system_rig(system, backend: str = "twin", seed: int = 0, loop_gain_factor: f
     s = load_system(system)
     if backend == "twin":
         ctrls = [loop_gain_factor * compose.controller(s, j) for j in range(s.n_axes)]
-        return StageTwin(s, seed, plant=plant, on_limit=on_limit, controller=ctrls)
+        return with_rest(StageTwin(s, seed, plant=plant, on_limit=on_limit, controller=ctrls))
     noise = s.electronics["sensor_noise_rms"]
     rigs = []
     for j in range(s.n_axes):

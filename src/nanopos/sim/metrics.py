@@ -57,6 +57,39 @@ def contour_error(xy, center=(0.0, 0.0), radius: float | None = None) -> np.ndar
     return r - (np.mean(r) if radius is None else radius)
 
 
+def path_contour_error(xy, path, upsample: int = 8) -> np.ndarray:
+    """Signed distance [m] of points ``xy`` (M, 2) [m] to the nearest point of a closed path (N, 2) [m].
+
+    The path (one periodic lap, e.g. an ILC reference) is refined by periodic FFT interpolation
+    (``upsample`` times; 1: as given) and taken as a closed polyline; each point is projected on
+    the segments next to its nearest vertices.  The sign is that of the right-hand normal of
+    the direction of travel (positive outside a counter-clockwise loop), so on a
+    counter-clockwise circle this is :func:`contour_error` with the commanded radius.
+    """
+    from scipy.signal import resample
+    from scipy.spatial import cKDTree
+
+    xy, p = np.asarray(xy, float), np.asarray(path, float)
+    if xy.ndim != 2 or xy.shape[1] != 2 or p.ndim != 2 or p.shape[1] != 2 or p.shape[0] < 3:
+        raise NanoposError(f"path contour error needs (M, 2) points and an (N >= 3, 2) path, got {xy.shape}, {p.shape}")
+    if int(upsample) > 1:
+        p = resample(p, p.shape[0] * int(upsample), axis=0)
+    q = np.roll(p, -1, axis=0) - p                                   # segment i: p[i] -> p[i+1]
+    k = min(4, p.shape[0])
+    _, idx = cKDTree(p).query(xy, k=k)
+    seg = np.concatenate([idx, (idx - 1) % p.shape[0]], axis=1)      # segments starting or ending at them
+    a, d = p[seg], q[seg]                                            # (M, 2k, 2)
+    w = xy[:, None, :] - a
+    t = np.clip(np.sum(w * d, axis=2) / np.maximum(np.sum(d * d, axis=2), 1e-300), 0.0, 1.0)
+    r = w - t[..., None] * d
+    dist = np.linalg.norm(r, axis=2)
+    j = np.argmin(dist, axis=1)
+    rows = np.arange(xy.shape[0])
+    dj, rj = d[rows, j], r[rows, j]
+    side = np.sign(dj[:, 1] * rj[:, 0] - dj[:, 0] * rj[:, 1])        # right of the direction of travel: +
+    return side * dist[rows, j]
+
+
 def output_thd_db(y, fs: float, f0: float, fmax: float = 50.0) -> float:
     """THD [dB] of an output record at fundamental ``f0`` [Hz], harmonics up to ``fmax``."""
     return _thd_db(y, fs, f0, fmax)

@@ -140,7 +140,7 @@ class _RecordingRig:
             if p not in self.exceeded:
                 self.exceeded.append(p)
         self.peak_power = max(self.peak_power, float(lim.get("peak_power_w", 0.0)))
-        self.mean_power = max(self.mean_power, float(lim.get("mean_power_w", 0.0)))
+        self.mean_power = max(self.mean_power, float(lim.get("run_mean_power_w", 0.0)))
         self.peak_current = max(self.peak_current, float(lim.get("peak_current_a", 0.0)))
         return rec.y
 

@@ -27,9 +27,11 @@ from __future__ import annotations
 
 import math
 import warnings
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import control
+import numba
 import numpy as np
 from scipy import signal
 
@@ -38,8 +40,9 @@ from nanopos.electronics.driver import ServoAmplifier
 from nanopos.errors import NanoposError
 from nanopos.system import System, load_system
 from nanopos.plant import compose, physical
-from nanopos.sim.engine import (batch_kernel, block_diag_ss, discrete_controller, loop_kernel, modal_form,
-                                row_ranges, zoh_matrices)
+from nanopos.sim import disturbances as dist
+from nanopos.sim.engine import (block_diag_ss, current_drive_electrical, discrete_controller, sample_checked,
+                                loop_kernel, modal_form, row_ranges, zoh_matrices)
 
 FIDELITIES = ("linear", "full")
 ON_LIMIT = ("raise", "warn", "ignore")
@@ -127,13 +130,20 @@ class _Twin:
         Ap, Bp, Cp, _ = zoh_matrices(plant.sys, self.dt / self.n_sub)
         self._Ap, self._Bp, self._Cp, _ = modal_form(Ap, Bp, Cp)
         self._rlo, self._rhi = row_ranges(self._Ap)
-        ctrls = list(controller) if isinstance(controller, (list, tuple)) else [controller] * self.nch
-        if len(ctrls) != self.nch:
-            raise NanoposError(f"need one controller per axis ({self.nch}), got {len(ctrls)}")
-        mats = [discrete_controller(c, self.dt) for c in ctrls]
-        self._Ac, self._Bc, self._Cc, self._Dc = block_diag_ss(mats) if self.nch > 1 else mats[0]
+        mimo = getattr(controller, "ninputs", 1) > 1 or getattr(controller, "noutputs", 1) > 1
+        if mimo:  # one nch x nch controller (errors -> commands), e.g. a decoupled K = D diag(C)
+            if (controller.ninputs, controller.noutputs) != (self.nch, self.nch):
+                raise NanoposError(f"a MIMO controller must be {self.nch}x{self.nch} (errors -> commands), "
+                                   f"got {controller.noutputs}x{controller.ninputs}")
+            self._Ac, self._Bc, self._Cc, self._Dc = discrete_controller(controller, self.dt)
+        else:
+            ctrls = list(controller) if isinstance(controller, (list, tuple)) else [controller] * self.nch
+            if len(ctrls) != self.nch:
+                raise NanoposError(f"need one controller per axis ({self.nch}), got {len(ctrls)}")
+            mats = [discrete_controller(c, self.dt) for c in ctrls]
+            self._Ac, self._Bc, self._Cc, self._Dc = block_diag_ss(mats) if self.nch > 1 else mats[0]
         if prefilter is not None:
-            Fd = control.sample_system(prefilter, self.dt, method="tustin")
+            Fd = sample_checked(prefilter, self.dt, "tustin", "feedforward pre-filter")
             self._F = (np.asarray(Fd.num[0][0], float), np.asarray(Fd.den[0][0], float))
         else:
             self._F = None
@@ -149,7 +159,25 @@ class _Twin:
                            if self.noise else 0.0)
         self.expansion = float(expansion)
         self._probe = (0.0, 1.0, 0.0, -1.0, 1.0)  # kappa, q2, noise rms, lo, hi
+        self._init_disturbances(system)
         self.reset()
+
+    def _init_disturbances(self, system: System) -> None:
+        """Disturbance settings of ``system.disturbances`` (:mod:`nanopos.sim.disturbances`).
+
+        The floor-vibration *shape* always comes from the system (its level is ``floor_rms``);
+        with ``noise=False`` the 1/f, power-dependent and drift terms are off as well.
+        """
+        from dataclasses import replace
+
+        dm = dist.DisturbanceModel.from_section(system.disturbances)
+        if not self.noise:
+            dm = replace(dm, flicker_corner=0.0, power_exponent=0.0, drift_rate=0.0)
+        if self.floor_rms > 0:      # validate the spectrum once, with a one-line message
+            dist.floor_vibration_psd(np.array([1.0]), self.floor_rms, self.fs, dm.floor_corner,
+                                     dm.floor_highpass, dm.floor_order)
+        self._dist = dm
+        self._iresp: tuple | None = None
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
@@ -244,26 +272,76 @@ class _Twin:
             out[:, c], self._Fzi[c] = signal.lfilter(self._F[0], self._F[1], r[:, c], zi=self._Fzi[c])
         return out
 
-    def _noises(self, n: int):
-        rng = self._rng
-        z = np.zeros((n, self.nch))
-        n_amp = rng.standard_normal((n, self.nch)) * self.amp.input_noise_rms if self.noise else z
-        n_s1 = rng.standard_normal((n, self.nch)) * self.jitter_rms if self.jitter_rms > 0 else z
-        kappa, q2, s2, lo, hi = self._probe
-        n_s2 = rng.standard_normal((n, self.nch)) * s2 if (kappa and s2 > 0) else z
-        if self.floor_rms > 0:
-            from nanopos.electronics.sensors import floor_vibration
+    def _noises(self, n: int, rf: np.ndarray | None = None, u_ol: np.ndarray | None = None, k0: int | None = None):
+        """Noise streams of one run: amplifier (input-referred), encoder, probe, output disturbance.
 
-            d = np.column_stack([floor_vibration(n, self.fs, self.floor_rms, rng=rng) for _ in range(self.nch)])
-        else:
-            d = z
+        Drawn in a fixed order from the twin's generator: white amplifier noise, encoder jitter,
+        probe noise, floor vibration, then the 1/f amplifier part.  The power-dependent amplifier
+        level is set from the run's *expected* mean coil power (:meth:`_expected_power`: the
+        current the open-loop plant needs to follow the loop reference ``rf``, plus the current
+        of an open-loop command ``u_ol``), not from the run's own power (that would need the loop
+        state).  The thermal drift uses ``rf`` as the position and the time of sample ``k0``
+        (default: the twin's clock; run_batch: 0, each run starts from rest).
+        """
+        rng, dm, nch = self._rng, self._dist, self.nch
+        z = np.zeros((n, nch))
+        sig = self.amp.input_noise_rms
+        n_amp = rng.standard_normal((n, nch)) * sig if self.noise else z
+        n_s1 = dist.sensor_jitter(n, self.jitter_rms, rng, nch) if self.jitter_rms > 0 else z
+        kappa, q2, s2, lo, hi = self._probe
+        n_s2 = rng.standard_normal((n, nch)) * s2 if (kappa and s2 > 0) else z
+        d = (dist.floor_vibration(n, self.fs, self.floor_rms, rng, corner=dm.floor_corner, highpass=dm.floor_highpass,
+                                  order=dm.floor_order, channels=nch) if self.floor_rms > 0 else z)
+        if self.noise and sig > 0 and dm.flicker_corner > 0:
+            n_amp = n_amp + dist.flicker_noise(n, self.fs, sig, dm.flicker_corner, rng, nch)
+        if self.noise and sig > 0 and dm.power_exponent != 0:
+            p = self._expected_power(n, rf, u_ol)
+            n_amp = n_amp * dist.amplifier_noise_power_factor(p, dm.power_exponent, dm.power_scale, dm.power_ref)
+        if dm.drift_rate != 0 and self.expansion != 0 and rf is not None:
+            t = ((self._k if k0 is None else k0) + np.arange(n)) * self.dt
+            n_s1 = n_s1 + (1.0 - kappa) * dist.scale_expansion_drift(rf, t, self.expansion, self.thermal_delta_t,
+                                                                     dm.drift_rate)
         return (np.ascontiguousarray(n_amp), np.ascontiguousarray(n_s1), np.ascontiguousarray(n_s2),
                 np.ascontiguousarray(d))
+
+    def _current_response(self):
+        """|coil current per metre of position| and |per volt of command| of each channel vs f.
+
+        From the plant's own outputs (position and current per amplifier command, channel c from
+        input c), on a log grid up to fs/2; cached per plant.
+        """
+        sys_ = self.plant.sys
+        if self._iresp is not None and self._iresp[0] is sys_:
+            return self._iresp[1:]
+        nch = self.nch
+        f = np.concatenate([[0.0], np.logspace(-2, math.log10(self.fs / 2), 400)])
+        A, B, C, D = (np.asarray(m, float) for m in (sys_.A, sys_.B, sys_.C, sys_.D))
+        s = 2j * np.pi * f
+        X = np.linalg.solve(s[:, None, None] * np.eye(A.shape[0]) - A, np.broadcast_to(B, (f.size, *B.shape)))
+        H = C @ X + D                                     # (nf, outputs, inputs)
+        idx = np.arange(nch)
+        hx, hi = H[:, idx, idx], H[:, nch + idx, idx]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            per_m = np.nan_to_num(np.abs(hi / hx), nan=0.0, posinf=0.0)
+        self._iresp = (sys_, f, per_m, np.abs(hi))
+        return self._iresp[1:]
+
+    def _expected_power(self, n: int, rf: np.ndarray | None, u_ol: np.ndarray | None) -> np.ndarray:
+        """Expected mean coil power [W] per channel of a run (see :meth:`_noises`)."""
+        f, per_m, per_v = self._current_response()
+        R = np.broadcast_to(np.asarray(self.plant.coil_resistance, float), (self.nch,))
+        p = np.zeros(self.nch)
+        for sig, mag in ((rf, per_m), (u_ol, per_v)):
+            if sig is not None and np.any(sig):
+                def resp(ff, mag=mag):
+                    return np.column_stack([np.interp(ff, f, mag[:, c]) for c in range(self.nch)])
+                p = p + dist.expected_drive_power(sig, self.fs, resp, R)
+        return p
 
     def _run(self, rf: np.ndarray, u_ol: np.ndarray, closed: bool):
         n = rf.shape[0]
         nch = self.nch
-        n_amp, n_s1, n_s2, d = self._noises(n)
+        n_amp, n_s1, n_s2, d = self._noises(n, rf, u_ol)
         y = np.empty((n, nch))
         yt = np.empty((n, nch))
         u = np.empty((n, nch))
@@ -310,7 +388,9 @@ class _Twin:
                "peak_command_v": float(np.max(np.abs(u))),
                "peak_voltage_v": float(np.max(np.abs(volt))),
                "voltage_limit_v": self.amp.voltage_limit if self.check_voltage else None,
-               "peak_power_w": float(np.max(power)), "mean_power_w": float(np.max(np.mean(power, axis=0))),
+               "peak_power_w": float(np.max(power)),
+               # whole-run mean coil power of the most loaded axis (what the continuous rating limits)
+               "run_mean_power_w": float(np.max(np.mean(power, axis=0))),
                "power_rating_w": self.power_rating, "current_limit_a": self.current_limit,
                "probe_out_of_range_samples": n_probe, "checks_off": self.system.checks_off()}
         problems = []
@@ -336,8 +416,8 @@ class _Twin:
         lim["peak_power_rating_w"] = peak_rating
         if peak_rating is not None and lim["peak_power_w"] > peak_rating:
             problems.append(f"peak coil power {lim['peak_power_w']:.3g} W > {peak_rating:g} W peak rating")
-        if self.power_rating is not None and lim["mean_power_w"] > self.power_rating:
-            problems.append(f"mean coil power {lim['mean_power_w']:.3g} W > {self.power_rating:g} W "
+        if self.power_rating is not None and lim["run_mean_power_w"] > self.power_rating:
+            problems.append(f"mean coil power {lim['run_mean_power_w']:.3g} W > {self.power_rating:g} W "
                             "continuous rating of the driver")
         if n_probe:
             problems.append(f"capacitance probe out of its range on {n_probe} samples")
@@ -356,8 +436,8 @@ class _Twin:
         rated = self.system.limits.get("rated_power") or None
         lim["rated_power_w"] = rated
         notes = []
-        if rated is not None and lim["mean_power_w"] > rated:
-            notes.append(f"mean coil power {lim['mean_power_w']:.3g} W per axis > {rated:g} W advisory rating "
+        if rated is not None and lim["run_mean_power_w"] > rated:
+            notes.append(f"mean coil power {lim['run_mean_power_w']:.3g} W per axis > {rated:g} W advisory rating "
                          "(limits.rated_power): expect more amplifier noise and distortion")
         if notes and self.on_limit != "ignore" and not (lim["exceeded"] and self.on_limit == "raise"):
             warnings.warn("; ".join(notes), RuntimeWarning, stacklevel=5)
@@ -394,7 +474,11 @@ class _Twin:
         return so(y)
 
     def run_batch(self, references, ilc_inputs=None, seeds=None) -> list[SimRecord]:
-        """Run several independent closed-loop experiments from rest in one compiled, parallel call.
+        """Run several independent closed-loop experiments from rest, in parallel.
+
+        The compiled loops of the experiments run concurrently on ``numba.get_num_threads()``
+        threads (1: one after the other); each record is bit-identical to a single run from rest
+        with the same seed.
 
         references: sequence of equally long references [m] (or an array with a leading batch
         axis); ilc_inputs: same shape or None; seeds: one per experiment (default: seed + index).
@@ -412,51 +496,75 @@ class _Twin:
             seeds = [None if self.seed is None else int(self.seed) + j for j in range(B)]
         if len(seeds) != B:
             raise NanoposError(f"need one seed per experiment ({B}), got {len(seeds)}")
-        rf = np.empty((B, n, nch))
-        noises = [np.empty((B, n, nch)) for _ in range(4)]
+        # Each experiment is one call of the compiled loop (it releases the GIL).  This thread
+        # prepares the experiments' inputs in order (pre-filter, noise streams: they use the twin's
+        # generator and filter state) and hands each to a pool of worker threads as soon as it is
+        # ready, then post-processes the finished runs in order while the others still run; so the
+        # Python work of one run overlaps the loops of the others instead of adding to them.
+        run = self._batch_job(n)
+        workers = max(1, min(B, int(numba.get_num_threads())))
+        pool = ThreadPoolExecutor(workers, thread_name_prefix="nanopos-batch") if workers > 1 else None
+        jobs, rfs = [], []
         saved_rng = self._rng
         saved_zi = [z.copy() for z in self._Fzi] if self._F is not None else None
         try:
-            for j, r in enumerate(refs):
-                if self._F is not None:
-                    self._Fzi = [z * 0.0 for z in self._Fzi]
-                x = self._prefilter(r, self.use_feedforward)
-                if ilc_inputs is not None:
-                    x = x + self._as2d(ilc_inputs[j], f"ilc_inputs[{j}]", n)
-                rf[j] = x
-                self._rng = np.random.default_rng(seeds[j])
-                for a, z in zip(noises, self._noises(n)):
-                    a[j] = z
+            try:
+                for j, r in enumerate(refs):
+                    if self._F is not None:
+                        self._Fzi = [z * 0.0 for z in self._Fzi]
+                    x = self._prefilter(r, self.use_feedforward)
+                    if ilc_inputs is not None:
+                        x = x + self._as2d(ilc_inputs[j], f"ilc_inputs[{j}]", n)
+                    x = np.ascontiguousarray(x)
+                    rfs.append(x)
+                    self._rng = np.random.default_rng(seeds[j])
+                    noises = self._noises(n, x, None, 0)
+                    jobs.append(pool.submit(run, x, noises) if pool is not None else (x, noises))
+            finally:
+                self._rng = saved_rng
+                if saved_zi is not None:
+                    self._Fzi = saved_zi
+            t = np.arange(n) * self.dt
+            so = self._shape_out
+            out = []
+            for j in range(B):
+                job, jobs[j] = jobs[j], None          # let the finished run's buffers go with its record
+                y, yt, u, aux, counts = job.result() if pool is not None else run(*job)
+                cur, vel, volt, power = self._electrical(aux, n)
+                self._last_position = yt
+                lim = self._limits(u, volt, power, int(counts[0]), int(counts[1]), cur, int(counts[2]))
+                out.append(SimRecord(t.copy(), so(refs[j]), so(rfs[j]), so(u), so(y), so(yt), so(cur), so(volt),
+                                     so(power), self.fs, lim))
+            return out
         finally:
-            self._rng = saved_rng
-            if saved_zi is not None:
-                self._Fzi = saved_zi
-        y, yt, u = np.empty((B, n, nch)), np.empty((B, n, nch)), np.empty((B, n, nch))
-        aux = np.empty((B, n, self._Cp.shape[0]))
-        pl = self.plant
+            if pool is not None:
+                pool.shutdown(wait=True, cancel_futures=True)
+
+    def _batch_job(self, n: int):
+        """A function running one experiment of :meth:`run_batch` from rest: (loop reference, noise
+        streams) -> (y, y_true, u, aux, counts), the same kernel call as :meth:`_run` makes.  The
+        twin's matrices and settings are bound now, so it may run on a worker thread."""
+        nch, pl = self.nch, self.plant
         kappa, q2, _, lo, hi = self._probe
-        nl = self.nonlinear and (pl.kt_poly.any() or pl.fr_poly.any())
+        nl = bool(self.nonlinear and (pl.kt_poly.any() or pl.fr_poly.any()))
         scale = 1.0 / (1.0 + self.expansion * self.thermal_delta_t)
-        counts = batch_kernel(rf, np.zeros_like(rf), *noises,
-                              self._Ac, self._Bc, self._Cc, self._Dc, np.zeros((B, self._Ac.shape[0])),
-                              self._Ap, self._Bp, self._Cp, np.zeros((B, self._Ap.shape[0])), self.n_sub,
-                              self._rlo, self._rhi, True, self.delay, np.zeros((B, nch)),
-                              self.dac_step, self.dac_limits[0], self.dac_limits[1],
-                              np.full(nch, self.amp.c2), np.full(nch, self.amp.c3), self._rail(), bool(nl),
-                              pl.kt0.astype(float), np.ascontiguousarray(pl.kt_poly, float),
-                              np.ascontiguousarray(pl.fr_poly, float), self.encoder_step, q2, kappa, lo, hi, scale,
-                              y, yt, u, aux)
-        t = np.arange(n) * self.dt
-        so = self._shape_out
-        out = []
-        for j in range(B):
-            cur, vel, volt, power = self._electrical(aux[j], n)
-            self._last_position = yt[j]
-            lim = self._limits(u[j], volt, power, int(counts[j, 0]), int(counts[j, 1]), cur, int(counts[j, 2]))
-            r = refs[j]
-            out.append(SimRecord(t.copy(), so(r), so(rf[j]), so(u[j]), so(y[j]), so(yt[j]), so(cur), so(volt),
-                                 so(power), self.fs, lim))
-        return out
+        Ac, Bc, Cc, Dc = self._Ac, self._Bc, self._Cc, self._Dc
+        Ap, Bp, Cp, rlo, rhi, n_sub, delay = self._Ap, self._Bp, self._Cp, self._rlo, self._rhi, self.n_sub, self.delay
+        dac = (self.dac_step, self.dac_limits[0], self.dac_limits[1])
+        amp = (np.full(nch, self.amp.c2), np.full(nch, self.amp.c3), self._rail())
+        act = (nl, pl.kt0.astype(float), np.ascontiguousarray(pl.kt_poly, float),
+               np.ascontiguousarray(pl.fr_poly, float))
+        sens = (self.encoder_step, q2, kappa, lo, hi, scale)
+
+        def run(rf, noises):
+            y, yt, u = np.empty((n, nch)), np.empty((n, nch)), np.empty((n, nch))
+            aux = np.empty((n, Cp.shape[0]))
+            counts = loop_kernel(rf, np.zeros_like(rf), *noises, Ac, Bc, Cc, Dc, np.zeros(Ac.shape[0]),
+                                 Ap, Bp, Cp, np.zeros(Ap.shape[0]), n_sub, rlo, rhi, True, delay, np.zeros(nch),
+                                 *dac, *amp, *act, *sens, y, yt, u, aux)
+            return y, yt, u, aux, counts
+
+        return run
 
     def _electrical(self, aux: np.ndarray, n: int):
         nch, pl = self.nch, self.plant
@@ -464,10 +572,13 @@ class _Twin:
         vel = aux[:, 2 * nch:3 * nch]
         if pl.drive == "voltage":
             volt = aux[:, 3 * nch:4 * nch].copy()
-        else:  # current drive: the driver supplies R i + L di/dt + K_e v
-            didt = np.gradient(cur, self.dt, axis=0) if n > 1 else np.zeros_like(cur)
-            volt = cur * pl.coil_resistance + didt * pl.coil_inductance + vel * pl.back_emf
-        return cur, vel, volt, cur ** 2 * pl.coil_resistance
+            return cur, vel, volt, cur ** 2 * pl.coil_resistance
+        # current drive: the driver supplies R i + L di/dt + K_e v (one compiled pass)
+        per_ch = [np.ascontiguousarray(np.broadcast_to(np.asarray(v, float), (nch,)))
+                  for v in (pl.coil_resistance, pl.coil_inductance, pl.back_emf)]
+        volt, power = np.empty_like(cur), np.empty_like(cur)
+        current_drive_electrical(cur, vel, *per_ch, self.dt, volt, power)
+        return cur, vel, volt, power
 
     def loop_tf(self):
         """Sampled loop gain L(z) = P_zoh(z) C(z) [-] for channel 0 (direct term)."""
@@ -485,14 +596,15 @@ class SingleAxisTwin(_Twin):
     eddy: add the explicit aluminium-bobbin shorted turn (Fig. 2.20; full only); noise: amplifier noise + encoder jitter;
     feedforward: apply F(s) of Eq. (3.4) to the reference; delay: one-sample computation
     delay; thd: amplifier THD calibration "appendix_b" (-87 dB at 19 V pp) or "ch3" (-90 dB at
-    15 V); floor_vibration_rms [m]; thermal_delta_t [K] (encoder scale expansion); mma: K_t(x)
+    15 V); floor_vibration_rms [m], thermal_delta_t [K] (encoder scale expansion): None takes the
+    system file's ``[disturbances]`` (floor vibration only with noise); mma: K_t(x)
     and reluctance-force shape, "parametric" (twin.toml) or "thesis"/"fe" (nanopos.actuator curves).
     """
 
     def __init__(self, seed: int | None = 0, fidelity: str = "full", *, eddy: bool = False,
                  noise: bool = True, feedforward: bool = False, delay: bool = False, n_sub: int = 1,
-                 thd: str = "appendix_b", on_limit: str = "raise", floor_vibration_rms: float = 0.0,
-                 thermal_delta_t: float = 0.0, controller=None, mma: str = "parametric", system=None,
+                 thd: str = "appendix_b", on_limit: str = "raise", floor_vibration_rms: float | None = None,
+                 thermal_delta_t: float | None = None, controller=None, mma: str = "parametric", system=None,
                  ps=None):
         if fidelity not in FIDELITIES:
             raise NanoposError(f"fidelity must be one of {', '.join(FIDELITIES)}, got {fidelity!r}")
@@ -509,7 +621,8 @@ class SingleAxisTwin(_Twin):
         _apply_system_limits(self, s)
         super().__init__(plant, controller if controller is not None else compose.controller(s), amp,
                          s.rate_hz, compose.feedforward(s), seed, noise, delay, n_sub, on_limit,
-                         floor_vibration_rms, thermal_delta_t, nonlinear=(fidelity == "full"), system=s,
+                         *_system_disturbances(s, noise, floor_vibration_rms, thermal_delta_t),
+                         nonlinear=(fidelity == "full"), system=s,
                          expansion=tw.value("encoder_scale_expansion"))
 
 
@@ -537,8 +650,8 @@ class XYTwin(_Twin):
     FIDELITIES = ("linear", "full", "physics")
 
     def __init__(self, seed: int | None = 0, fidelity: str = "full", *, noise: bool = True, delay: bool = False,
-                 coupling: float | None = None, on_limit: str = "raise", floor_vibration_rms: float = 0.0,
-                 thermal_delta_t: float = 0.0, controller=None, system=None, ps=None,
+                 coupling: float | None = None, on_limit: str = "raise", floor_vibration_rms: float | None = None,
+                 thermal_delta_t: float | None = None, controller=None, system=None, ps=None,
                  schedule="mean", schedule_step: float | None = None):
         if fidelity not in self.FIDELITIES:
             raise NanoposError(f"fidelity must be one of {', '.join(self.FIDELITIES)}, got {fidelity!r}")
@@ -568,6 +681,8 @@ class XYTwin(_Twin):
             self._xyp = XP.XYPhysics(s)
             self._schedule, self._schedule_step, self._start = schedule, float(step), start
             self._disc: dict = {}
+            self._per_point: dict = {}
+            self._radius: dict = {}
             self._inject: list = []
             self._cur_add: list = []
             self._lin = self._xyp.linearise(start)
@@ -583,8 +698,9 @@ class XYTwin(_Twin):
         self.use_feedforward = False
         # limits from the system file: 25 V supply, 10 A coil current (peak force), 20 W advisory
         _apply_system_limits(self, s)
-        super().__init__(plant, ctrl, amp, s.rate_hz, None, seed, noise, delay, 1, on_limit, floor_vibration_rms,
-                         thermal_delta_t, nonlinear=False, system=s, expansion=tw.value("encoder_scale_expansion"))
+        super().__init__(plant, ctrl, amp, s.rate_hz, None, seed, noise, delay, 1, on_limit,
+                         *_system_disturbances(s, noise, floor_vibration_rms, thermal_delta_t),
+                         nonlinear=False, system=s, expansion=tw.value("encoder_scale_expansion"))
         if fidelity != "linear":
             span = tw.value("capacitance_probe_range")
             q2 = span / 2 ** int(tw.value("dac_bits"))
@@ -601,6 +717,13 @@ class XYTwin(_Twin):
             Ap, Bp, Cp, _ = zoh_matrices(lin.plant.sys, self.dt / self.n_sub)
             J, Bm, Cm, T = modal_form(Ap, Bp, Cp)
             self._disc[key] = (J, Bm, Cm, T, np.linalg.inv(T), *row_ranges(J))
+        # what the twin caches for one plant (the noise model's current response) is kept per
+        # point, so that a trajectory re-scheduled back and forth does not recompute it per call
+        old, resp = getattr(self, "_lin", None), getattr(self, "_iresp", None)
+        if old is not None and resp is not None:
+            self._per_point[(float(old.point[0]), float(old.point[1]))] = resp
+        if hasattr(self, "_iresp"):
+            self._iresp = self._per_point.get(key)
         self._Ap, self._Bp, self._Cp, self._T, self._Ti, self._rlo, self._rhi = self._disc[key]
         self._lin = lin
         self.plant = lin.plant
@@ -618,6 +741,72 @@ class XYTwin(_Twin):
         """(amplifier-input offset [V], output offset [m], coil-current offset [A]) per sample along ``traj``."""
         amp, cur = self._xyp.drive_offsets(traj, self._lin)
         return amp, np.broadcast_to(self._lin.point, traj.shape), cur
+
+    # ------------------------------------------------------------------ physics: loop stability
+    def loop_radius(self, point) -> tuple[float, float]:
+        """Spectral radius of this twin's sampled loop with the plant linearised at ``point`` (X, Y)
+        [m], and the frequency [Hz] of its largest pole (< 1: stable; physics fidelity; cached).
+
+        The twin's own discretisation: ZOH plant, its controller(s) and computation delay; the
+        measured position is the true position (the sensors' sum, noise aside).
+        """
+        key = (float(point[0]) + 0.0, float(point[1]) + 0.0)
+        if key not in self._radius:
+            lin = self._xyp.linearise(key)
+            Ap, Bp, Cp, _ = zoh_matrices(lin.plant.sys, self.dt)   # = n_sub ZOH sub-steps of a held command
+            nc, nx, nu = self._Ac.shape[0], Ap.shape[0], self.nch
+            B, Cy, Ac, Bc, Cc, Dc = Bp[:, :nu], Cp[:nu], self._Ac, self._Bc, self._Cc, self._Dc
+            if self.delay:          # the command of sample k is applied at k + 1
+                A = np.block([[Ap, np.zeros((nx, nc)), B], [-Bc @ Cy, Ac, np.zeros((nc, nu))],
+                              [-Dc @ Cy, Cc, np.zeros((nu, nu))]])
+            else:
+                A = np.block([[Ap - B @ Dc @ Cy, B @ Cc], [-Bc @ Cy, Ac]])
+            lam = np.linalg.eigvals(A)
+            k = int(np.argmax(np.abs(lam)))
+            self._radius[key] = (float(abs(lam[k])), float(abs(np.angle(lam[k])) * self.fs / (2 * math.pi)))
+        return self._radius[key]
+
+    def _check_stability(self, traj: np.ndarray) -> dict:
+        """Loop stability of a closed-loop run along ``traj`` (N, 2) [m] (physics fidelity).
+
+        At the scheduling point an unstable loop makes the simulated motion grow until the
+        actuators saturate: refused with a one-line :class:`NanoposError` (``on_limit="raise"``),
+        else warned about.  The trajectory's extreme points (along the axes and diagonals, rounded
+        towards the centre to 0.1 mm) are checked too: where the loop linearised there is unstable
+        but the scheduled model is not, the twin cannot show it; that is warned about (unless
+        ``on_limit="ignore"``).  Returns the report that goes into the record's ``limits``.
+        """
+        pt = (float(self._lin.point[0]), float(self._lin.point[1]))
+        rad, f = self.loop_radius(pt)
+        mm = "({:.3g}, {:.3g}) mm".format
+        out = {"schedule_point_m": list(pt), "loop_spectral_radius": rad, "loop_pole_hz": f,
+               "unstable_points_m": []}
+        if rad >= 1.0:
+            msg = (f"the sampled C_yy loop is unstable with the physics plant linearised at {mm(pt[0] * 1e3, pt[1] * 1e3)}, "
+                   f"where this run is scheduled (spectral radius {rad:.5f}, pole at {f:.0f} Hz): the motion grows "
+                   "until the actuators saturate; keep the trajectory's mean nearer the centre (docs/twin.md, "
+                   "'Loop stability off-centre')")
+            if self.on_limit == "raise":
+                raise NanoposError(msg)
+            warnings.warn(msg, RuntimeWarning, stacklevel=4)
+            return out
+        d = np.array([[1, 0], [0, 1], [-1, 0], [0, -1], [1, 1], [1, -1], [-1, 1], [-1, -1]], float).T
+        ext = traj[np.argmax(traj @ d, axis=0)]
+        cand = {tuple(float(v) + 0.0 for v in np.trunc(p / 1e-4) * 1e-4) for p in ext}
+        bad = []
+        for p in sorted(cand - {pt}):
+            r_p, f_p = self.loop_radius(p)
+            if r_p >= 1.0:
+                bad.append((p, r_p, f_p))
+        out["unstable_points_m"] = [list(p) for p, _, _ in bad]
+        if bad and self.on_limit != "ignore":
+            p, r_p, f_p = max(bad, key=lambda b: b[1])
+            warnings.warn(f"this trajectory reaches {mm(p[0] * 1e3, p[1] * 1e3)}, where the sampled C_yy loop with the "
+                          f"physics plant linearised there is unstable (spectral radius {r_p:.5f}, pole at {f_p:.0f} Hz); "
+                          f"the twin, linearised at the run's mean {mm(pt[0] * 1e3, pt[1] * 1e3)}, does not show it "
+                          "(a stage held there would oscillate; docs/twin.md, 'Loop stability off-centre')",
+                          RuntimeWarning, stacklevel=4)
+        return out
 
     @property
     def schedule_point(self) -> tuple[float, float] | None:
@@ -650,8 +839,8 @@ class XYTwin(_Twin):
             raise NanoposError(f"twin state 'op_point' must be a finite (X, Y) pair [m], got shape {op.shape}")
         self._use(self._xyp.linearise((float(op[0]), float(op[1]))))
 
-    def _noises(self, n: int):
-        out = super()._noises(n)
+    def _noises(self, n: int, rf=None, u_ol=None, k0=None):
+        out = super()._noises(n, rf, u_ol, k0)
         if self._xyp is not None and self._inject:
             a, d = self._inject.pop(0)
             out = (np.ascontiguousarray(out[0] + a), out[1], out[2], np.ascontiguousarray(out[3] + d))
@@ -670,12 +859,16 @@ class XYTwin(_Twin):
             from nanopos.plant.xy_physical import snap
 
             self._reschedule(snap(np.mean(traj, axis=0), self._schedule_step))
+        stab = self._check_stability(traj) if closed else None
         a, d, c = self._offsets(traj)
         self._inject, self._cur_add = [(a, d)], [c]
         try:
-            return super()._run(rf, u_ol, closed)
+            out = super()._run(rf, u_ol, closed)
         finally:
             self._inject, self._cur_add = [], []
+        if stab is not None:
+            out[-1]["loop_stability"] = stab
+        return out
 
     def _open_loop_trajectory(self, u_ol: np.ndarray) -> np.ndarray:
         """Open loop: the true position of a first pass without the static correction (state restored)."""
@@ -705,13 +898,28 @@ class XYTwin(_Twin):
             refs = [r + self._as2d(ilc_inputs[j], f"ilc_inputs[{j}]", r.shape[0]) for j, r in enumerate(refs)]
         saved = self._lin
         self._use(self._xyp.linearise((0.0, 0.0)))
-        offs = [self._offsets(r) for r in refs]
-        self._inject, self._cur_add = [(a, d) for a, d, _ in offs], [c for _, _, c in offs]
         try:
-            return super().run_batch(references, ilc_inputs, seeds)
+            stab = [self._check_stability(r) for r in refs]
+            offs = [self._offsets(r) for r in refs]
+            self._inject, self._cur_add = [(a, d) for a, d, _ in offs], [c for _, _, c in offs]
+            recs = super().run_batch(references, ilc_inputs, seeds)
         finally:
             self._inject, self._cur_add = [], []
             self._use(saved)
+        for rec, st in zip(recs, stab):
+            rec.limits["loop_stability"] = st
+        return recs
+
+
+def _system_disturbances(s: System, noise: bool, floor_rms, delta_t) -> tuple[float, float]:
+    """(floor vibration RMS [m], scale temperature change [K]): the arguments, else the system's.
+
+    The system's floor vibration applies to a noisy twin only (``noise=False`` is noise-free);
+    an explicit ``floor_rms`` always applies.
+    """
+    d = s.disturbances
+    floor = (d.get("floor_vibration_rms", 0.0) if noise else 0.0) if floor_rms is None else floor_rms
+    return floor, d.get("thermal_delta_t", 0.0) if delta_t is None else delta_t
 
 
 def _apply_system_limits(twin: _Twin, s: System) -> None:
@@ -757,5 +965,5 @@ class StageTwin(_Twin):
         ctrls = controller if controller is not None else [compose.controller(s, j) for j in range(pm.nch)]
         _apply_system_limits(self, s)
         super().__init__(pm, ctrls, _amplifier(s, noise, distortion), s.rate_hz, ff, seed, noise,
-                         bool(s.loop["delay_samples"]), 1, on_limit, s.disturbances["floor_vibration_rms"],
-                         s.disturbances["thermal_delta_t"], nonlinear=False, system=s)
+                         bool(s.loop["delay_samples"]), 1, on_limit, *_system_disturbances(s, noise, None, None),
+                         nonlinear=False, system=s, expansion=s.disturbances.get("sensor_scale_expansion", 0.0))

@@ -7,7 +7,7 @@ A *system* is what a precision-motion engineer writes down about a stage::
     ├── loop            rate [Hz], computation delay [samples]
     ├── electronics     amplifier mode/gain/bandwidth/SNR/THD, DAC bits/range, sensor step/noise
     ├── limits          mean and peak coil power [W], supply voltage [V], current [A], stroke [m]
-    ├── disturbances    floor vibration [m RMS], temperature change [K]
+    ├── disturbances    floor vibration, amplifier 1/f and power-dependent noise, thermal drift
     └── axes            one Axis per motion axis ("x", "y", ...)
         ├── actuator    voice coil (K_t, R, L, moving mass, peak force) or an MMA
         ├── flexure     lumped (mass, stiffness, damping) or a mechanism file of the builder
@@ -99,8 +99,27 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "stroke": Spec("m", 1e-6, 1.0, "travel from the centre (+-)"),
     },
     "disturbances": {
-        "floor_vibration_rms": Spec("m", 0.0, 1e-3, "output disturbance from floor vibration, RMS", 0.0),
+        "floor_vibration_rms": Spec("m", 0.0, 1e-3, "output disturbance from floor vibration (relative stage/sensor "
+                                    "motion), RMS over 0..fs/2 (0: off)", 0.0),
+        "floor_vibration_corner": Spec("Hz", 0.0, 1e5, "floor-vibration PSD corner: flat below, falling as "
+                                       "f^(-2 rolloff) above (the stage's first mode)", 20.0, lo_open=True),
+        "floor_vibration_highpass": Spec("Hz", 0.0, 1e4, "floor-vibration PSD high-pass corner (isolation-table "
+                                         "mount resonance); below the corner frequency", 1.0, lo_open=True),
+        "floor_vibration_rolloff": Spec("-", 0.0, 10.0, "floor-vibration PSD roll-off order m above the corner "
+                                        "(PSD ~ f^-2m)", 2.0, lo_open=True),
+        "amplifier_flicker_corner": Spec("Hz", 0.0, 1e5, "1/f corner of the amplifier noise: PSD S_w (1 + f_k/f) "
+                                         "(0: white)", 0.0),
+        "amplifier_noise_power_exponent": Spec("-", 0.0, 5.0, "exponent a of the amplifier noise RMS vs delivered "
+                                               "power, ((1 + P/P_s) / (1 + P_ref/P_s))^a (0: power-independent)", 0.0),
+        "amplifier_noise_power_scale": Spec("W", 0.0, 1e6, "power P_s at which the load-dependent amplifier noise "
+                                            "equals the quiescent part", 20.0, lo_open=True),
+        "amplifier_noise_power_ref": Spec("W", 0.0, 1e6, "electrical power at which the amplifier SNR was measured",
+                                          0.0),
         "thermal_delta_t": Spec("K", -100.0, 100.0, "temperature change of the encoder scale", 0.0),
+        "thermal_drift_rate": Spec("K/s", -1.0, 1.0, "temperature ramp of the encoder scale during a run "
+                                   "(slow drift of the reading away from the scale origin; 0: none)", 0.0),
+        "sensor_scale_expansion": Spec("1/K", 0.0, 1e-3, "thermal expansion coefficient of the sensor scale "
+                                       "(0: none)", 0.0),
     },
     "actuator": {
         "force_constant": Spec("N/A", 1e-6, 1e4, "force constant K_t (= back-EMF constant)"),

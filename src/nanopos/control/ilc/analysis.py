@@ -9,6 +9,11 @@ so |Q(1 - LT)| < 1 on the unit circle (Eq. 3.10) is sufficient for monotonic con
 (in the 2-norm of periodic signals, and for long trials), and the error converges to
 Eq. (3.12)  e∞ = (1 - Q) / (1 - Q(1 - LT)) · e0.
 
+Which way of running trials this covers is said by :func:`trial_coupling`: trials reset to
+rest, trials recorded after the loop settled (``settle``), and continuous operation with the
+stream update (``periodic``); trials run back to back on a loop that settles slower than
+:data:`SLOW_SETTLING_FRACTION` of a trial are not covered.
+
 ``T`` may be a discrete python-control system (``dt`` = 1/fs), or any callable returning
 the complex response at an array of frequencies in hertz.  L and Q are
 :class:`~nanopos.control.ilc.filters.IlcFilter` objects.
@@ -211,3 +216,73 @@ def settled_iteration(rms, rel_tol: float = 0.1, window: int = 5) -> int:
     final = float(np.median(r[-window:]))
     outside = np.nonzero(np.abs(r - final) > rel_tol * final)[0]
     return int(outside[-1] + 1) if outside.size else 0
+
+
+# ============================================================================ trial coupling
+#: How consecutive trials are coupled (see :class:`~nanopos.control.ilc.runner.IlcRun`).
+TRIAL_MODES = ("reset", "settle", "periodic")
+
+#: A closed loop counts as slow when its settling time exceeds this fraction of the trial [-].
+SLOW_SETTLING_FRACTION = 0.1
+
+
+def settling_time(T, fraction: float = 0.01) -> float:
+    """Time [s] for the slowest pole of the discrete system ``T`` to decay to ``fraction`` of its start.
+
+    t = ln(fraction) / (fs·ln|p_max|): 1 % (the default) is 4.6 time constants.  Infinite for a
+    pole on or outside the unit circle, 0 for a system without poles.
+    """
+    require(0 < fraction < 1, f"settling fraction must lie in (0, 1), got {fraction}")
+    _, p, _, dt = discrete_zpk(T)
+    r = float(np.max(np.abs(p))) if p.size else 0.0
+    if r >= 1.0:
+        return float("inf")
+    if r == 0.0:
+        return 0.0
+    return float(np.log(fraction) / np.log(r) * dt)
+
+
+@dataclass(frozen=True)
+class TrialCoupling:
+    """Which trial mode the criterion of Eq. (3.10) covers, for a loop and a trial length."""
+
+    mode: str
+    settling_time_s: float     # 1 % settling time of the slowest closed-loop pole [s]
+    trial_s: float             # trial (period) length [s]
+    settle_periods: int
+    covered: bool              # True: the criterion describes the trial-to-trial error in this mode
+    statement: str             # one sentence saying what the criterion covers here
+
+
+def trial_coupling(mode: str, settling_time_s: float, trial_s: float, settle_periods: int = 0,
+                   fraction: float = SLOW_SETTLING_FRACTION) -> TrialCoupling:
+    """Say whether max|Q(1 - LT)| < 1 covers trials run in ``mode`` (see docs/ilc.md, Trial modes).
+
+    * ``reset``: every trial starts at rest with the same input history, so trials are
+      independent; the criterion covers it for trials much longer than the loop's memory
+      (the lifted finite-trial map tends to Q(1 - LT); updates filter finite records);
+    * ``settle``: ``settle_periods`` unrecorded periods with the new input precede the recorded
+      one; covered when the loop settles within ``fraction`` of a trial or within the settle
+      periods, so that the recorded period is in periodic steady state;
+    * ``periodic``: continuous operation with the stream update of
+      :class:`~nanopos.control.ilc.update.PeriodicStreamIlc`; the criterion bounds each
+      period's error by the one two periods earlier, transients included (covered).
+    """
+    require(mode in TRIAL_MODES, f"trial mode must be one of {', '.join(TRIAL_MODES)}, got '{mode}'")
+    require(trial_s > 0 and settling_time_s >= 0, "trial length must be > 0 s and settling time >= 0 s")
+    require(int(settle_periods) >= 0, f"settle periods must be >= 0, got {settle_periods}")
+    n = int(settle_periods)
+    slow = settling_time_s > fraction * trial_s
+    ts = f"the closed loop settles (1 %) in {settling_time_s * 1e3:.4g} ms, the trial lasts {trial_s * 1e3:.4g} ms"
+    if mode == "reset":
+        ok, why = True, "each trial starts at rest, so trials are independent (finite-trial updates)"
+    elif mode == "periodic":
+        ok, why = True, ("the stream update bounds each period's error by max|Q(1-LT)| times the error two "
+                         "periods earlier, transients included")
+    else:
+        ok = (not slow) or settling_time_s <= n * trial_s
+        why = (f"{n} settle period(s) let the recorded period reach periodic steady state" if ok else
+               f"{n} settle period(s) do not cover it, so each recorded period holds the transient of the "
+               "input change at the period boundary and the criterion does not describe the trials")
+    text = f"trial mode {mode}: {ts}; {why}"
+    return TrialCoupling(mode, float(settling_time_s), float(trial_s), n, bool(ok), text)

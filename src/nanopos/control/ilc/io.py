@@ -9,8 +9,9 @@ Config (TOML, SI units)::
 
     fs_hz = 10000.0            # loop / sample rate [Hz]
     n_samples = 5000           # samples per iteration
-    law = "classical"          # classical | excess-zero | norm-optimal
+    law = "classical"          # classical | excess-zero | norm-optimal | gradient
     boundary = "periodic"      # periodic (continuous operation) | pad (finite trials)
+    trial_mode = "settle"      # reset | settle | periodic (docs/ilc.md, Trial modes); reset implies boundary = "pad"
 
     [learning]
     kind = "phase-lead"        # phase-lead | zpetc | zmetc | nmp-ignore | shaped
@@ -55,7 +56,7 @@ from nanopos.fileio import read_hdf5_numeric, reading_hdf5, write_text_atomic
 from nanopos.errors import NanoposError, require
 from nanopos.validate import MAX_FILE_BYTES, regular_file
 
-LAWS = ("classical", "excess-zero", "norm-optimal")
+LAWS = ("classical", "excess-zero", "norm-optimal", "gradient")
 LEARNING = ("phase-lead", "zpetc", "zmetc", "nmp-ignore", "shaped")
 DEFAULT_SIGNALS = {"error": ["e", "error", "tracking_error"], "input": ["u", "ilc_input", "u_ilc"],
                    "time": ["t", "time", "t_s"]}
@@ -73,12 +74,25 @@ class IlcConfig:
     robustness: dict = field(default_factory=lambda: {"kind": "butterworth", "order": 7, "cutoff_hz": 400.0})
     signals: dict = field(default_factory=lambda: dict(DEFAULT_SIGNALS))
     base: Path | None = None      # folder of the config file: relative learning.loop paths start here
+    trial_mode: str = "settle"    # how the rig runs its trials: reset | settle | periodic
 
     def __post_init__(self):
+        from nanopos.control.ilc.analysis import TRIAL_MODES
+
+        require(self.trial_mode in TRIAL_MODES,
+                f"config: trial_mode must be one of {', '.join(TRIAL_MODES)}, got '{self.trial_mode}'")
+        require(not (self.trial_mode == "reset" and self.boundary == "periodic"),
+                "config: trial_mode = \"reset\" runs finite trials; use boundary = \"pad\" (the default for reset)")
+        require(self.trial_mode != "periodic",
+                "config: trial_mode = \"periodic\" needs the stream update over several consecutive periods, which "
+                "`nanopos ilc update` (one recorded iteration) cannot make; record after settle periods "
+                "(trial_mode = \"settle\") or reset between trials")
         require(isinstance(self.fs_hz, (int, float)) and math.isfinite(self.fs_hz) and self.fs_hz > 0,
                 f"config: fs_hz must be a positive number, got {self.fs_hz!r}")
         require(isinstance(self.n_samples, int) and self.n_samples >= 8,
                 f"config: n_samples must be an integer >= 8, got {self.n_samples!r}")
+        require(self.law != "model-free", "config: law = \"model-free\" measures the adjoint with an extra trial on "
+                "the rig (nanopos ilc run --law model-free --trial-mode reset); one recorded iteration cannot give it")
         require(self.law in LAWS, f"config: law must be one of {', '.join(LAWS)}, got '{self.law}'")
         require(self.boundary in F.BOUNDARIES, f"config: boundary must be one of {', '.join(F.BOUNDARIES)}")
         kind = self.learning.get("kind", "phase-lead")
@@ -128,6 +142,11 @@ class IlcConfig:
 
     def build_law(self):
         """The configured update law."""
+        if self.law == "gradient":             # step γ = learning.gain / ||T||²∞ (0 < gain < 2)
+            from nanopos.control.ilc.gradient import GradientIlc
+
+            return GradientIlc(self._loop(), self.fs_hz, float(self.learning.get("gain", 1.0)), self.q_filter(),
+                               self.boundary)
         if self.law == "norm-optimal":
             lr = self.learning
             return U.NormOptimalIlc(self._loop(), self.fs_hz, float(lr.get("input_weight", 0.0)),
@@ -154,7 +173,7 @@ def _check_types(p: Path, data: dict) -> None:
     for key in ("fs_hz",):
         v = data[key]
         require(isinstance(v, (int, float)) and not isinstance(v, bool), f"{p}: {key} must be a number, got {v!r}")
-    for key in ("law", "boundary"):
+    for key in ("law", "boundary", "trial_mode"):
         if key in data:
             require(isinstance(data[key], str), f"{p}: {key} must be a string, got {data[key]!r}")
     n = data["n_samples"]
@@ -188,7 +207,7 @@ def load_config(path: str | Path) -> IlcConfig:
 
     p = Path(path)
     data = load_toml(p, "ILC config file")
-    known = {"fs_hz", "n_samples", "law", "boundary", "learning", "robustness", "signals"}
+    known = {"fs_hz", "n_samples", "law", "boundary", "trial_mode", "learning", "robustness", "signals"}
     extra = sorted(set(data) - known)
     require(not extra, f"{p}: unknown key(s) {', '.join(extra)}; allowed: {', '.join(sorted(known))}")
     require("fs_hz" in data and "n_samples" in data, f"{p}: fs_hz and n_samples are required")
@@ -198,10 +217,11 @@ def load_config(path: str | Path) -> IlcConfig:
         require(k in DEFAULT_SIGNALS, f"{p}: unknown signal role '{k}'; allowed: error, input, time")
         signals[k] = [v] if isinstance(v, str) else list(v)
     try:
+        mode = data.get("trial_mode", "settle")
         return IlcConfig(float(data["fs_hz"]), data["n_samples"], data.get("law", "classical"),
-                         data.get("boundary", "periodic"), dict(data.get("learning", {})),
+                         data.get("boundary", "pad" if mode == "reset" else "periodic"), dict(data.get("learning", {})),
                          dict(data.get("robustness", {"kind": "butterworth", "order": 7, "cutoff_hz": 400.0})),
-                         signals, p.parent)
+                         signals, p.parent, mode)
     except NanoposError as exc:
         raise NanoposError(f"{p}: {exc}") from None
 
@@ -450,8 +470,9 @@ def config_template(loop: str = "single-axis", fs_hz: float = 10_000.0, n_sample
     return f"""# nanopos offline ILC configuration: `nanopos ilc update --log TRIAL --config THIS --out u_next.csv`
 fs_hz = {float(fs_hz)!r}            # loop / sample rate of the recorded iteration [Hz]
 n_samples = {int(n_samples)}            # samples per iteration (one period of the reference)
-law = "classical"          # classical (Eq. 3.9) | excess-zero | norm-optimal
+law = "classical"          # classical (Eq. 3.9) | excess-zero | norm-optimal | gradient
 boundary = "periodic"      # periodic (continuous operation, as the thesis ran it) | pad (finite trials)
+trial_mode = "settle"      # settle (record after the loop settled with the new input) | reset (pad boundary)
 
 [learning]
 kind = "phase-lead"        # phase-lead | zpetc | zmetc | nmp-ignore | shaped

@@ -10,7 +10,8 @@ input bypasses F, so the learning sees T(z) = PC/(1+PC), the T of Eq. 3.10).  Th
 adds white noise (RMS ``noise_rms`` [m], e.g. the 4 nm encoder jitter of §3.2) and,
 optionally, quantisation; the measured output is T·r_loop + S·n.  Consecutive calls
 continue from the previous state (continuous periodic operation, like the rig), so the
-first iterations contain the start-up transient; :meth:`reset` returns to rest.
+first iterations contain the start-up transient; :meth:`reset` returns to rest and restarts
+the noise, :meth:`rest` returns to rest with the noise going on (the ``reset`` trial mode).
 
 All filtering is done by ``scipy.signal.sosfilt`` over the whole iteration with the
 filter state carried between calls (no per-sample Python loop).
@@ -182,6 +183,21 @@ class LinearLoopRig:
                 ch.reset()
         self._rng = np.random.default_rng(self.seed)
 
+    def rest(self) -> None:
+        """Bring the loop to rest (zero filter states) between trials; the noise sequence goes on.
+
+        Used by the ``reset`` trial mode of :class:`~nanopos.control.ilc.runner.IlcRun`.
+        """
+        for ch in (self._t, self._s, self._f):
+            if ch is not None:
+                ch.reset()
+
+    def settling_time(self, fraction: float = 0.01) -> float:
+        """Time [s] for the slowest closed-loop pole of T to decay to ``fraction`` (1 %: 4.6 time constants)."""
+        from nanopos.control.ilc.analysis import settling_time
+
+        return settling_time(self.T, fraction)
+
     def run_iteration(self, reference, ilc_input) -> np.ndarray:
         """Run one iteration: measured output [m] for ``reference`` y_d and ILC input u [m]."""
         r = np.asarray(reference, float)
@@ -228,6 +244,15 @@ class MultiAxisRig:
     def reset(self) -> None:
         for r in self.rigs:
             r.reset()
+
+    def rest(self) -> None:
+        """Bring every axis to rest (noise sequences go on); see :meth:`LinearLoopRig.rest`."""
+        for r in self.rigs:
+            r.rest()
+
+    def settling_time(self, fraction: float = 0.01) -> float:
+        """The slowest axis' settling time [s] (see :meth:`LinearLoopRig.settling_time`)."""
+        return max(r.settling_time(fraction) for r in self.rigs)
 
     def run_iteration(self, reference, ilc_input) -> np.ndarray:
         r = np.asarray(reference, float)

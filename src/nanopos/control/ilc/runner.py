@@ -20,6 +20,20 @@ refuses to continue a log whose identity differs, naming the field.  Every itera
 a checksum; resume keeps the intact iterations (from the HDF5 file or its journal) and says
 how many it kept; a log killed before its first iteration starts afresh.
 
+Trials (``trial_mode``, logged and part of the run's identity; see docs/ilc.md, Trial modes):
+
+* ``"settle"`` (default) - ``settle_periods`` unrecorded periods with the new input, then the
+  recorded period, continuing from the rig's state; ``settle_periods=0`` runs the trials back
+  to back (the behaviour of logs written before trial modes existed);
+* ``"reset"`` - the rig is brought to rest before every trial (``rig.rest()``, else
+  ``rig.reset()``) and laws with a ``boundary`` filter each trial as a finite record (``"pad"``);
+* ``"periodic"`` - one period after another with the stream update
+  :class:`~nanopos.control.ilc.update.PeriodicStreamIlc` around the law.
+
+When the closed loop's 1 % settling time (``settling_time_s``, or ``rig.settling_time()``)
+exceeds :data:`~nanopos.control.ilc.analysis.SLOW_SETTLING_FRACTION` of the trial and the
+mode does not account for it, the run warns (:class:`RuntimeWarning`).
+
 Stopping rules: the run stops (``IlcResult.stop_reason``) when the RMS error has grown
 for ``diverge_after`` consecutive iterations, or when the next ILC input would exceed
 ``input_limit`` [m] in magnitude (it is then not applied).
@@ -38,6 +52,7 @@ from typing import Callable
 
 import numpy as np
 
+from nanopos.control.ilc.analysis import SLOW_SETTLING_FRACTION, TRIAL_MODES, trial_coupling
 from nanopos.control.ilc.log import LOG_FORMAT, IlcLog, journal_path, read_header
 from nanopos.errors import NanoposError, require
 
@@ -177,6 +192,57 @@ def _mismatch(path, key: str, logged, new) -> NanoposError:
                         f"in this run; resume with the logged value or start a new log")
 
 
+# ============================================================================ trial modes
+def _check_mode(trial_mode: str, settle_periods) -> tuple[str, int]:
+    require(trial_mode in TRIAL_MODES, f"trial mode must be one of {', '.join(TRIAL_MODES)}, got '{trial_mode}'")
+    require(isinstance(settle_periods, (int, np.integer)) and not isinstance(settle_periods, bool)
+            and 0 <= int(settle_periods) <= 1000, f"settle periods must be an integer 0..1000, got {settle_periods!r}")
+    require(trial_mode == "settle" or int(settle_periods) == 0,
+            f"settle periods apply to the settle trial mode only, got {settle_periods} with '{trial_mode}'")
+    return trial_mode, int(settle_periods)
+
+
+def mode_law(law, trial_mode: str):
+    """The law as run in ``trial_mode``: wrapped for ``periodic``, finite-record filtering for ``reset``."""
+    from nanopos.control.ilc import update as U
+
+    if trial_mode == "periodic":
+        return law if isinstance(law, U.PeriodicStreamIlc) else U.PeriodicStreamIlc(law)
+    if trial_mode == "reset":
+        if isinstance(law, U.PerAxisIlc):
+            return U.PerAxisIlc([mode_law(x, "reset") for x in law.laws])
+        if dataclasses.is_dataclass(law) and "boundary" in {f.name for f in dataclasses.fields(law)}:
+            return dataclasses.replace(law, boundary="pad")
+    return law
+
+
+def rest_rig(rig) -> None:
+    """Bring ``rig`` to rest between trials (``rig.rest()``, else ``rig.reset()``)."""
+    for name in ("rest", "reset"):
+        fn = getattr(rig, name, None)
+        if callable(fn):
+            fn()
+            return
+    raise NanoposError(f"the reset trial mode needs a rig with rest() or reset(); {type(rig).__name__} has neither")
+
+
+def _coupling_warning(rig, n: int, fs: float, mode: str, settle: int, settling_time_s) -> str | None:
+    """The warning sentence when the loop settles slower than the trial allows for ``mode``, else None."""
+    ts = settling_time_s
+    if ts is None and callable(getattr(rig, "settling_time", None)):
+        ts = rig.settling_time()
+    if ts is None:
+        return None
+    c = trial_coupling(mode, float(ts), n / fs, settle)
+    if c.covered:
+        return None
+    need = int(math.ceil(ts * fs / n))
+    return (f"ILC trial mode '{mode}' with {settle} settle period(s) does not account for the closed loop's "
+            f"settling: it settles (1 %) in {ts * 1e3:.4g} ms, more than {SLOW_SETTLING_FRACTION:g} x the "
+            f"{n / fs * 1e3:.4g} ms trial, so each trial starts in the transient of the previous input change "
+            f"(use settle_periods >= {need}, trial mode 'periodic' or 'reset')")
+
+
 # ============================================================================ the run
 class IlcRun:
     """Drive ``rig`` with ILC ``law`` on ``reference`` for ``iterations`` iterations.
@@ -193,15 +259,24 @@ class IlcRun:
     reference's own value and slope.  ``identity``: what the caller names the run by
     (``{field: str | int | float}``, e.g. command-line options), logged and compared on
     resume.  ``on_note(message)``: told what resume found and repaired in the log
-    (default: :func:`warnings.warn`).
+    (default: :func:`warnings.warn`).  ``trial_mode`` ("settle", "reset", "periodic") and
+    ``settle_periods`` [-]: how trials are run (module docstring); ``settling_time_s`` [s]:
+    the closed loop's 1 % settling time for the slow-settling warning (default:
+    ``rig.settling_time()`` where the rig has it, else no check).
     """
 
     def __init__(self, rig, law, reference, iterations: int, log: str | Path | None = None,
                  overwrite: bool = False, warmup_iterations: int = 0, input_limit: float | None = None,
                  diverge_after: int | None = 3, u0=None, keep_history: bool = False, fade_in: bool = False,
-                 identity: dict | None = None, on_note: Callable[[str], None] | None = None):
+                 identity: dict | None = None, on_note: Callable[[str], None] | None = None,
+                 trial_mode: str = "settle", settle_periods: int = 0, settling_time_s: float | None = None):
+        self.trial_mode, self.settle_periods = _check_mode(trial_mode, settle_periods)
         self.rig = rig
-        self.law = law
+        self.law = mode_law(law, self.trial_mode)
+        self.extra_trials = 0            # unrecorded trials run by laws that measure on the rig (model-free ILC)
+        require(not getattr(self.law, "needs_trial", False) or self.trial_mode == "reset",
+                f"{type(law).__name__} measures the adjoint with an extra trial from rest: it needs "
+                f"trial_mode='reset' (LTI rig, zero initial state in every trial), got '{self.trial_mode}'")
         self.reference = np.asarray(reference, dtype=float)
         require(self.reference.ndim in (1, 2) and self.reference.shape[0] >= 2,
                 f"reference must be (N,) or (N, k) with N >= 2, got shape {self.reference.shape}")
@@ -229,6 +304,12 @@ class IlcRun:
         self.on_note = on_note
         self.notes: list[str] = []
         self._resume_from = None
+        require(settling_time_s is None or (math.isfinite(settling_time_s) and settling_time_s >= 0)
+                or settling_time_s == math.inf, f"settling time must be >= 0 s, got {settling_time_s}")
+        warning = _coupling_warning(rig, self.reference.shape[0], self.fs, self.trial_mode, self.settle_periods,
+                                    settling_time_s)
+        if warning is not None:
+            warnings.warn(warning, RuntimeWarning, stacklevel=2)
 
     # ------------------------------------------------------------------ identity
     def _header(self) -> dict:
@@ -236,11 +317,15 @@ class IlcRun:
         desc, sha = law_identity(self.law)
         return {"fs_hz": self.fs, "law": desc, "law_sha256": sha, "rig": type(self.rig).__name__,
                 "warmup_iterations": self.warmup, "fade_in": int(self.fade_in),
+                "trial_mode": self.trial_mode, "settle_periods": self.settle_periods,
                 "identity": json.dumps(self.identity)}
 
     @staticmethod
-    def _check_identity(path, logged: dict, identity: dict, law, rig) -> None:
-        """Refuse to resume ``logged`` (a log's attrs) with another identity, law or rig."""
+    def _check_identity(path, logged: dict, identity: dict, law, rig, trial: tuple[str, int]) -> None:
+        """Refuse to resume ``logged`` (a log's attrs) with another identity, law, rig or trial mode.
+
+        Logs written before trial modes existed ran their trials back to back: settle, 0 periods.
+        """
         try:
             stored = json.loads(logged.get("identity", "{}"))
             require(isinstance(stored, dict), "not an object")
@@ -252,6 +337,11 @@ class IlcRun:
                                    "program or version); start a new log")
             if stored[key] != value:
                 raise _mismatch(path, key, stored[key], value)
+        mode, settle = _logged_mode(logged)
+        if mode != trial[0]:
+            raise _mismatch(path, "the trial mode (--trial-mode)", mode, trial[0])
+        if settle != trial[1]:
+            raise _mismatch(path, "the settle periods (--settle-periods)", settle, trial[1])
         desc, sha = law_identity(law)
         for attr, label, value in (("law", "the law", desc), ("law_sha256", "the law's coefficients (sha256)", sha),
                                    ("rig", "the rig", type(rig).__name__)):
@@ -279,7 +369,11 @@ class IlcRun:
         require(not path.is_dir(), f"{path} is a folder, not an ILC log")
         header, reference = read_header(path)
         identity = _checked_identity(identity)
-        cls._check_identity(path, header, identity, law, rig)
+        logged_mode, logged_settle = _logged_mode(header)
+        mode = kwargs.setdefault("trial_mode", logged_mode)
+        settle = kwargs.setdefault("settle_periods", logged_settle if mode == logged_mode else 0)
+        trial = _check_mode(mode, settle)
+        cls._check_identity(path, header, identity, mode_law(law, trial[0]), rig, trial)
         try:
             fs = float(header["fs_hz"])
             warm = int(header.get("warmup_iterations", 0))
@@ -297,7 +391,8 @@ class IlcRun:
     def _open_resumed(self):
         """Lock and repair the log; the history to continue from, or None to start afresh."""
         path = self._resume_from
-        log = IlcLog.open(path, check=lambda h: self._check_identity(path, h, self.identity, self.law, self.rig))
+        trial = (self.trial_mode, self.settle_periods)
+        log = IlcLog.open(path, check=lambda h: self._check_identity(path, h, self.identity, self.law, self.rig, trial))
         try:
             for note in log.notes:
                 self._note(note)
@@ -316,7 +411,10 @@ class IlcRun:
             self._note(f"{self._resume_from}: the log holds no iteration yet; starting the run afresh")
             self._start()
             return [], [], [], self.u0.copy(), 0
-        u = self.law.update(us, es)
+        if getattr(self.law, "needs_trial", False) and len(state) and hasattr(self.rig, "set_state"):
+            self.rig.set_state(state)          # the law's extra trials continue from the logged state
+            return us, es, rms, self._next_input(us, es), len(rms)
+        u = self._next_input(us, es)
         if len(state) and hasattr(self.rig, "set_state"):
             self.rig.set_state(state)          # exact continuation
         else:
@@ -369,7 +467,7 @@ class IlcRun:
                 message = (f"iteration {j}: the ILC input would reach {np.max(np.abs(u)):.4g} m, beyond the "
                            f"limit {self.input_limit:.4g} m; stopped without applying it")
                 break
-            y = np.asarray(self.rig.run_iteration(self.reference, u), dtype=float)
+            y = self._trial(u)
             require(y.shape == self.reference.shape,
                     f"the rig returned shape {y.shape}, expected {self.reference.shape}")
             e = self.reference - y
@@ -388,7 +486,7 @@ class IlcRun:
                 kept_u.append(u)
             grow = grow + 1 if (rms and r > rms[-1]) else 0
             rms.append(r)
-            u = self.law.update(us, es)
+            u = self._next_input(us, es)
             if callback is not None and callback(j, r) is False:
                 stop, message = "interrupted", f"stopped by the caller after iteration {j}"
                 break
@@ -403,10 +501,42 @@ class IlcRun:
         return IlcResult(np.asarray(rms), last_e, last_u, y if y is not None else np.zeros_like(self.reference),
                          u, stop, message, len(rms), kept_e, kept_u, list(self.notes))
 
+    def _next_input(self, us, es) -> np.ndarray:
+        """The law's next input; laws with ``needs_trial`` get :meth:`_extra_trial` to measure on the rig."""
+        if getattr(self.law, "needs_trial", False):
+            return self.law.update(us, es, trial=self._extra_trial)
+        return self.law.update(us, es)
+
+    def _extra_trial(self, v: np.ndarray) -> np.ndarray:
+        """One unrecorded trial from rest with zero reference and ILC input ``v`` [m]: the output G v [m]."""
+        v = np.asarray(v, dtype=float)
+        require(v.shape == self.reference.shape, f"extra trial input must have shape {self.reference.shape}")
+        rest_rig(self.rig)
+        self.extra_trials += 1
+        y = np.asarray(self.rig.run_iteration(np.zeros_like(self.reference), v), dtype=float)
+        require(y.shape == self.reference.shape, f"the rig returned shape {y.shape}, expected {self.reference.shape}")
+        return y
+
+    def _trial(self, u: np.ndarray) -> np.ndarray:
+        """One recorded trial with input ``u`` in the run's trial mode; the measured output [m]."""
+        if self.trial_mode == "reset":
+            rest_rig(self.rig)
+        for _ in range(self.settle_periods):
+            self.rig.run_iteration(self.reference, u)
+        return np.asarray(self.rig.run_iteration(self.reference, u), dtype=float)
+
     def _warm(self, u=None, count: int | None = None) -> None:
         u = np.zeros_like(self.reference) if u is None else u
         for _ in range(self.warmup if count is None else count):
             self.rig.run_iteration(self.reference, u)
+
+
+def _logged_mode(logged: dict) -> tuple[str, int]:
+    """(trial mode, settle periods) of a log's attrs; older logs ran back to back (settle, 0)."""
+    try:
+        return str(logged.get("trial_mode", "settle")), int(logged.get("settle_periods", 0))
+    except (TypeError, ValueError):
+        raise NanoposError("damaged ILC log (its settle_periods attribute is not an integer)") from None
 
 
 def read_log(path: str | Path) -> dict:

@@ -370,3 +370,81 @@ class CrossCoupledIlc:
         eps = np.sum(self._n * e, axis=1)
         e_eff = e + self.contour_gain * self._n * eps[:, None]
         return np.column_stack([law.step(u[:, k], e_eff[:, k]) for k, law in enumerate(self.laws)])
+
+
+def _stream_filters(law):
+    """(L, Q) of a law whose update is Q[u + L e] (classical or excess-zero), else None."""
+    L, Q = getattr(law, "L", None), getattr(law, "Q", None)
+    return (L, Q) if isinstance(L, IlcFilter) and isinstance(Q, IlcFilter) else None
+
+
+@dataclass
+class PeriodicStreamIlc:
+    """Classical ILC for continuous periodic operation (``trial_mode="periodic"``).
+
+    One period runs after another and the input changes at every period boundary, so a
+    recorded period is not in periodic steady state: it holds the transients of the earlier
+    input changes.  This law treats the records as one continuous stream and applies the
+    learning law as the repetitive-control operator of the stream,
+
+        u(t) = Q[u + L e](t - 2N)      (N samples per period),
+
+    i.e. u_{j+1} is Q[u + L e] evaluated over period j - 1, with the ``past_periods``
+    periods before it as the filters' past and period j as their (non-causal) future, all
+    filtered circularly by FFT on the stacked periods.  No sample needs data that has not
+    been recorded yet, so on the stream the error obeys exactly (to the filters' memory
+    beyond ``past_periods`` periods) e(t) = Q(1 - LT)e(t - 2N) + (1 - Q)r: each period's
+    error is max|Q(1 - LT)| (Eq. 3.10) times, at most, the error two periods earlier,
+    transients included.  With a single recorded period (the first update, made from the
+    steady state the warm-up reached) the base law's circular step is used.
+
+    ``base``: a :class:`ClassicalIlc` or :class:`ExcessZeroIlc` (its L and Q are used), or
+    a :class:`PerAxisIlc` of them; ``past_periods``: periods of past context [-].
+    """
+
+    base: object
+    past_periods: int = 3
+
+    def __post_init__(self):
+        require(int(self.past_periods) >= 1, f"past_periods must be >= 1, got {self.past_periods}")
+        laws = self.base.laws if isinstance(self.base, PerAxisIlc) else [self.base]
+        filters = [_stream_filters(law) for law in laws]
+        require(all(f is not None for f in filters),
+                f"the periodic trial mode needs a law of the form Q[u + L e] (ClassicalIlc, ExcessZeroIlc or "
+                f"PerAxisIlc of them), got {type(self.base).__name__}; use the settle or reset trial mode")
+        self._filters = filters
+        self._cache = _FftCache()
+
+    @property
+    def memory(self) -> int:
+        return int(self.past_periods) + 2
+
+    @property
+    def fs(self) -> float:
+        return self.base.fs
+
+    def _operators(self, m: int, k: int) -> tuple[np.ndarray, np.ndarray]:
+        L, Q = self._filters[k]
+        return self._cache.get((m, k), lambda: (Q.rfft_response(m), Q.rfft_response(m) * L.rfft_response(m)))
+
+    def update(self, us: Sequence, es: Sequence) -> np.ndarray:
+        us, es = _check_history(us, es)
+        if len(us) < 2:
+            return self.base.update(us[-1:], es[-1:])
+        p = int(self.past_periods)
+        us, es = us[-(p + 2):], es[-(p + 2):]
+        pad = p + 2 - len(us)            # not enough history yet: the oldest period stands for the earlier ones
+        us, es = [us[0]] * pad + us, [es[0]] * pad + es
+        n = us[-1].shape[0]
+        u_stack, e_stack = np.concatenate(us, axis=0), np.concatenate(es, axis=0)
+        m = u_stack.shape[0]
+        U_, E_ = sfft.rfft(u_stack, axis=0), sfft.rfft(e_stack, axis=0)
+        if u_stack.ndim == 1:
+            hq, hql = self._operators(m, 0)
+            x = sfft.irfft(hq * U_ + hql * E_, n=m, axis=0)
+        else:
+            cols = [self._operators(m, k if len(self._filters) > 1 else 0) for k in range(u_stack.shape[1])]
+            hq = np.column_stack([c[0] for c in cols])
+            hql = np.column_stack([c[1] for c in cols])
+            x = sfft.irfft(hq * U_ + hql * E_, n=m, axis=0)
+        return x[p * n:(p + 1) * n]

@@ -191,3 +191,57 @@ def linear_region_speed(x: np.ndarray, fs: float, linear_range: float) -> float:
     block = idx[idx < x.size // 2]
     tt = block / fs
     return float(np.polyfit(tt, x[block], 1)[0])
+
+
+def _whole_period(length: float, speed: float, fs: float) -> tuple[int, float]:
+    """(samples per period, path speed [m/s] rounded so that one lap is a whole number of samples)."""
+    require(length > 0 and speed > 0 and fs > 0, "path length, speed and fs must be positive")
+    n = max(8, int(round(length / speed * fs)))
+    return n, length * fs / n
+
+
+def rounded_square(side: float, corner_radius: float, speed: float, fs: float = 10_000.0) -> np.ndarray:
+    """(N, 2) one lap [m] of a counter-clockwise square with rounded corners, centred at 0, at constant speed.
+
+    ``side`` [m]: outer side length; ``corner_radius`` ρ [m] (0 < ρ <= side/2; ρ = side/2 is a
+    circle); ``speed`` [m/s]: path speed, rounded so that the lap (4(side - 2ρ) + 2πρ) is a whole
+    number of samples.  Velocity is continuous (constant magnitude, tangent direction), the
+    acceleration is bounded (v²/ρ on the arcs, 0 on the straights) and the path is periodic.
+    Starts at the middle of the right side, (side/2, 0), heading +Y.
+    """
+    require(side > 0 and 0 < corner_radius <= side / 2, "need side > 0 and 0 < corner_radius <= side/2")
+    h, rho = 0.5 * side, float(corner_radius)
+    straight = side - 2 * rho
+    seg = np.array([straight, 0.5 * np.pi * rho] * 4)
+    n, v = _whole_period(float(seg.sum()), speed, fs)
+    s = (np.arange(n) * v / fs + 0.5 * straight) % seg.sum()      # arc length from the bottom of the right side
+    ends = np.cumsum(seg)
+    i = np.searchsorted(ends, s, side="right")
+    local = s - np.concatenate([[0.0], ends])[i]
+    k = i // 2                                                   # side / corner number 0..3 (right, top, left, bottom)
+    ang = 0.5 * np.pi * k                                        # heading of side k is ang + π/2
+    on_arc = (i % 2) == 1
+    theta = ang + np.where(on_arc, local / rho, 0.0)             # arc: angle of the corner's radius vector
+    c = np.column_stack([np.cos(ang), np.sin(ang)])              # outward normal of side k
+    t = np.column_stack([-np.sin(ang), np.cos(ang)])             # its direction of travel
+    p_line = (h * c) + (local - 0.5 * straight)[:, None] * t
+    centre = (h - rho) * (c + t)
+    p_arc = centre + rho * np.column_stack([np.cos(theta), np.sin(theta)])
+    return np.where(on_arc[:, None], p_arc, p_line)
+
+
+def figure_eight(width: float, tip_radius: float, speed: float, fs: float = 10_000.0) -> np.ndarray:
+    """(N, 2) one lap [m] of a figure-eight x = a sin θ, y = b sin 2θ (a = width/2), centred at 0.
+
+    ``tip_radius`` [m]: radius of curvature at the two tips (x = ±a), b = sqrt(ρ a)/2 (so
+    ρ = 4b²/a); ``speed`` [m/s]: the largest path speed (at the crossing, ω·sqrt(a² + 4b²)),
+    rounded so that the lap is a whole number of samples.  Smooth (all derivatives
+    continuous) and periodic; starts at the crossing (0, 0).
+    """
+    require(width > 0 and tip_radius > 0, "figure-eight width and tip radius must be positive")
+    a = 0.5 * width
+    b = 0.5 * np.sqrt(tip_radius * a)
+    require(tip_radius < a, "figure-eight tip radius must be below half the width")
+    n, v = _whole_period(2 * np.pi * np.hypot(a, 2 * b), speed, fs)   # period from the peak speed
+    th = 2 * np.pi * np.arange(n) / n
+    return np.column_stack([a * np.sin(th), b * np.sin(2 * th)])

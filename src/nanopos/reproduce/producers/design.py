@@ -53,9 +53,12 @@ def _mma(ctx, ps, dr):
     fill_needed = d.copper_fill * (th["thesis_actuator_constant"] / d.actuator_constant) ** 2
     why = why_kt % (kt_thesis, kt_if, nfe_r, d.inductance * 1e3, d.turns_per_coil, fill_needed)
 
+    # the FE model and the K_t gap are explained once, in the actuator-constant note; the other
+    # claims that inherit the gap refer to it (the report repeated it three times before)
+    see_kt = "The K_t gap is explained once, in the note of ch2.mma.actuator_constant_n_per_sqrt_w."
     ctx.set("ch2.mma.actuator_constant_n_per_sqrt_w", d.actuator_constant, note=common + why)
     ctx.set("ch2.mma.beta_sqrt_hz", d.beta,
-            note=common + f"beta = K_t/sqrt(R m_a) with m_a = {d.moving_mass*1e3:.1f} g (magnet only). " + why,
+            note=f"beta = K_t/sqrt(R m_a) with m_a = {d.moving_mass*1e3:.1f} g (magnet only). " + see_kt,
             reconciled={"value": th["thesis_actuator_constant"] / math.sqrt(
                 th["thesis_moving_mass"]), "hypothesis": "thesis' own K_t/sqrt(R) = 4.5 N/sqrt(W) and m_a = 106 g "
                 "(Eq. 2.7 applied to the Table 2.1 numbers: internally consistent)"})
@@ -80,7 +83,7 @@ def _mma(ctx, ps, dr):
             note=(f"K_t(0) x i_max = {d.force_constant:.2f} x {d.max_current:.3f} A (the 25 V-limited current, "
                   f"{d.max_current**2*d.resistance:.1f} W); at a full 20 W it would be "
                   f"{d.force_at_power_limit:.1f} N. The thesis' 17 N is likewise K_t x 0.56 A (= 4.5 N/sqrt(W) x "
-                  f"sqrt(13.9 W)), not 4.5 x sqrt(20 W) = 20.1 N. The gap is the K_t gap: " + why),
+                  f"sqrt(13.9 W)), not 4.5 x sqrt(20 W) = 20.1 N. " + see_kt),
             reconciled={"value": kt_thesis * V_supply / th["thesis_resistance"],
                         "hypothesis": "thesis K_t = 4.5 x sqrt(44.3) N/A at the 25 V-limited current 25/44.3 A"})
     ctx.set("ch2.mma.force_nonuniformity_pct", d.nonuniformity * 100,
@@ -237,12 +240,13 @@ def _thermal(ctx, ps, dr):
                           f"{float(a['melt'][-1])*100:.0f} %."),
             reconciled={"value": stage_h, "hypothesis": "heat pipes sized for the housing (not the bobbin) at "
                                                         "room temperature in steady state"})
+    see_basis = "Thermal model as in the note of ch2.thermal.stage_rise_with_tms_c. "
     ctx.set("ch2.thermal.stage_rise_without_tms_c", stage_free,
-            note=basis + ("Stage rise after 4 h. Lower than the thesis' ~10 degC: the estimated stage coupling "
+            note=see_basis + ("Stage rise after 4 h. Lower than the thesis' ~10 degC: the estimated stage coupling "
                           "(flexure beams 0.08 W/K from a frame that convects to the room) is weak; the thesis "
                           "quotes FEA + measurement without giving its heat paths."))
     ctx.set("ch2.thermal.bobbin_rise_without_tms_c", bob_free,
-            note=basis + ("Bobbin rise after 4 h (thesis: 'more than 50'). The estimate rests mainly on the assumed "
+            note=see_basis + ("Bobbin rise after 4 h (thesis: 'more than 50'). The estimate rests mainly on the assumed "
                           "combined convection+radiation coefficient 8 W/(m^2 K) over ~0.17 m^2 of housing and "
                           "frame; 50 degC would need about half that heat loss."))
     dl = float(encoder_expansion(10.0, ps.value("encoder_length"), ps.value("encoder_cte")))

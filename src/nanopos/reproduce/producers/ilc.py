@@ -36,6 +36,48 @@ def _psd(x: np.ndarray, fs: float):
     return f, p
 
 
+def y_axis_figure(rms_error, first_error, last_error, fs: float, n_iter: int) -> Figure:
+    """Fig. 5.12 analogue: RMS per iteration [nm], Y error before/after [nm] and its PSD [nm^2/Hz].
+
+    Parameters
+    ----------
+    rms_error : array_like
+        RMS tracking error per iteration [m].
+    first_error, last_error : array_like
+        Y error over one period, feedback only and after ``n_iter`` iterations [m].
+    fs : float
+        Sample rate [Hz].
+    n_iter : int
+        Iterations run [-].
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Three panels side by side, laid out by matplotlib's constrained layout so that the
+        middle panel's symlog tick labels keep clear of the right panel's axis label.
+    """
+    fig = Figure(figsize=(12, 4), layout="constrained")
+    a1, a2, a3 = fig.subplots(1, 3)
+    a1.semilogy(np.asarray(rms_error) * 1e9)
+    a1.set_xlabel("iteration [-]")
+    a1.set_ylabel("RMS error (X and Y) [nm]")
+    first, last = np.asarray(first_error), np.asarray(last_error)
+    t = np.arange(first.shape[0]) / fs
+    a2.plot(t, first * 1e9, lw=0.8, label="feedback only")
+    a2.plot(t, last * 1e9, lw=0.8, label=f"iteration {n_iter}")
+    a2.set_yscale("symlog", linthresh=20)
+    a2.set_xlabel("time [s]")
+    a2.set_ylabel("Y tracking error [nm]")
+    a2.legend(fontsize=7)
+    for e, lab in ((first, "feedback only"), (last, f"iteration {n_iter}")):
+        f, p = _psd(np.tile(e, 2), fs)
+        a3.loglog(f[1:], p[1:] * 1e18, lw=0.8, label=lab)
+    a3.set_xlabel("frequency [Hz]")
+    a3.set_ylabel("Y error PSD [nm²/Hz]")
+    a3.legend(fontsize=7)
+    return fig
+
+
 def produce(ctx) -> None:
     from nanopos.control.ilc import analysis as A
     from nanopos.control.ilc import experiments as X
@@ -334,24 +376,7 @@ def produce(ctx) -> None:
                   f"its own error too) on {where5}; reduction x{ey0 / eyN:.0f}"))
     ctx.set("ch5.ilc.y_sine_iterations_to_final", sy,
             note=f"first iteration whose RMS (both axes) is within 1.5x of the converged {levy * 1e9:.1f} nm")
-    fig = Figure(figsize=(10, 4))
-    a1, a2, a3 = fig.subplots(1, 3)
-    a1.semilogy(exy.rms_error * 1e9)
-    a1.set_xlabel("iteration [-]")
-    a1.set_ylabel("RMS error (X and Y) [nm]")
-    t = np.arange(ry.shape[0]) / fs
-    a2.plot(t, exy.first_error[:, 1] * 1e9, lw=0.8, label="feedback only")
-    a2.plot(t, exy.last_error[:, 1] * 1e9, lw=0.8, label=f"iteration {ITER_XY}")
-    a2.set_yscale("symlog", linthresh=20)
-    a2.set_xlabel("time [s]")
-    a2.set_ylabel("Y tracking error [nm]")
-    a2.legend(fontsize=7)
-    for e, lab in ((exy.first_error[:, 1], "feedback only"), (exy.last_error[:, 1], f"iteration {ITER_XY}")):
-        f, p = _psd(np.tile(e, 2), fs)
-        a3.loglog(f[1:], p[1:] * 1e18, lw=0.8, label=lab)
-    a3.set_xlabel("frequency [Hz]")
-    a3.set_ylabel("Y error PSD [nm²/Hz]")
-    a3.legend(fontsize=7)
+    fig = y_axis_figure(exy.rms_error, exy.first_error[:, 1], exy.last_error[:, 1], fs, ITER_XY)
     ctx.figure("ch5", "ilc_y_axis_fig5_12", fig,
                f"Fig. 5.12 analogue: Y axis, 1 mm 1 Hz sine, ZPETC ILC on {backend}: convergence, error, spectrum.")
 

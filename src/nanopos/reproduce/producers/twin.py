@@ -62,7 +62,8 @@ def _ch3(ctx) -> None:
     ctx.set("ch3.hold.noise_rms_nm", rms * 1e9,
             reconciled={"value": float(np.std(y_bw)) * 1e9, "hypothesis": hyp},
             note=(f"full twin, 5 s hold after 0.5 s settling, measured (encoder) position RMS. Sources: 4 nm RMS "
-                  f"encoder jitter + 5 nm quantization + amplifier noise (SNR 110 dB) + 16-bit DAC steps, all "
+                  f"encoder jitter + 5 nm quantization + amplifier noise (SNR 110 dB, 1/f below 10 Hz) + 16-bit DAC "
+                  f"steps + floor vibration ({twin.floor_rms * 1e9:.1f} nm RMS open loop, single-axis.toml), all "
                   f"inside the loop; the true stage motion is {hold.metrics['true_noise_rms_m'] * 1e9:.2f} nm RMS. "
                   f"Without amplifier noise and jitter (DAC + encoder quantization only) {np.std(yq) * 1e9:.2f} nm. "
                   f"The measured noise is the 4 nm reading noise shaped by the sampled loop's sensitivity: "
@@ -180,18 +181,25 @@ def _ch5(ctx) -> None:
     yo = xy_o.run_open_loop(np.zeros((n, 2)))[int(fs):, 1]
     yo = yo - yo.mean()
     closed, opened = float(np.std(yc)), float(np.std(yo))
+    # the same holds without the floor vibration (attribution)
+    jc = XYTwin(seed=SEED, fidelity="full", floor_vibration_rms=0.0).run_closed_loop(np.zeros((n, 2))).y[int(fs):, 1]
+    jo = XYTwin(seed=SEED + 1, fidelity="full", floor_vibration_rms=0.0).run_open_loop(np.zeros((n, 2)))[int(fs):, 1]
+    jit_c, jit_o = float(np.std(jc - jc.mean())), float(np.std(jo - jo.mean()))
     true_c = float(np.std(rec.y_true[int(fs):, 1]))
     ctx.set("ch5.hold.noise_rms_nm", closed * 1e9,
             note=(f"XY twin, Y axis, 5 s hold, measured (encoder + capacitance probe) RMS; the true motion is "
-                  f"{true_c * 1e9:.2f} nm RMS. The measured value is dominated by the 4 nm encoder jitter, which the "
-                  "thesis' Fig. 5.7 noise also contains."))
+                  f"{true_c * 1e9:.2f} nm RMS. Sources: the 4 nm encoder jitter shaped by the loop's sensitivity "
+                  f"(alone {jit_c * 1e9:.2f} nm) and the floor vibration calibrated from the open/closed ratio "
+                  f"({xy.floor_rms * 1e9:.0f} nm RMS, flat to the 17 Hz first mode, f^-4 above), of which the loop "
+                  "leaves about a fifth: the assumed vibration spectrum reaches up to where |S| is no longer small. "
+                  "The thesis' 4 nm closed loop with a 3.6x larger open loop needs a disturbance the loop rejects "
+                  "almost entirely (below a few Hz) or a smaller sensor noise than Fig. 3.7's 4 nm."))
     ctx.set("ch5.hold.open_to_closed_ratio", opened / closed,
-            note=(f"open-loop measured noise {opened * 1e9:.2f} nm RMS (zero command, same sensors) over closed-loop "
-                  f"{closed * 1e9:.2f} nm. In the twin the amplifier noise (9.7 uA RMS white, from SNR 110 dB across "
-                  "2.2 ohm) moves the open-loop stage far less than the 4 nm sensor jitter, so open and closed loop "
-                  "read nearly the same. The thesis' 3.6x implies an open-loop input disturbance about "
-                  "14 nm RMS at the stage: low-frequency drift, floor vibration or driver noise below 100 Hz "
-                  "well above the white 110 dB floor."))
+            note=(f"CALIBRATION: the XY twin's floor-vibration level ({xy.floor_rms * 1e9:.0f} nm RMS, xy.toml) was set "
+                  f"so that this ratio is 3.6. Open-loop measured noise {opened * 1e9:.2f} nm RMS (zero command, same "
+                  f"sensors) over closed-loop {closed * 1e9:.2f} nm. Without the floor vibration the ratio is "
+                  f"{jit_o / jit_c:.2f}: the amplifier noise (white from SNR 110 dB, 1/f below 10 Hz) moves the "
+                  "open-loop stage far less than the 4 nm sensor jitter."))
     # cross-axis coupling from a broadband open-loop identification of the twin
     idt = XYTwin(seed=SEED + 2, fidelity="full", on_limit="warn")
     rng = np.random.default_rng(SEED)

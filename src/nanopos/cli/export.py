@@ -1,0 +1,99 @@
+"""``nanopos export c``: a controller (and a learned ILC input) as real-time C99 code.
+
+    nanopos export c --controller single-axis --out rig/
+    nanopos export c --controller xy --out rig/ --precision single --saturation 10
+    nanopos export c --controller ctrl.toml --fs 10000 --out rig/ --ilc-table u_next.csv
+
+Units at this edge: --in-scale in metres per input unit (e.g. 5e-9 for a 5 nm encoder count),
+--dac-scale in output units per volt, --saturation in volts.  See docs/export.md.
+"""
+
+from __future__ import annotations
+
+import re
+from enum import Enum
+from pathlib import Path
+
+import typer
+
+from nanopos.cli.common import emit_json
+from nanopos.errors import NanoposError, require
+
+app = typer.Typer(no_args_is_help=True, context_settings={"help_option_names": ["-h", "--help"]},
+                  help="Export controllers and ILC inputs as real-time code.")
+
+
+class Precision(str, Enum):
+    double = "double"
+    single = "single"
+
+
+class Form(str, Enum):
+    sos = "sos"
+    ss = "ss"
+
+
+class AntiWindup(str, Enum):
+    clamp = "clamp"
+    none = "none"
+
+
+def _stem(controller: str, label: str, several: bool) -> str:
+    base = re.sub(r"[^A-Za-z0-9_]", "_", Path(controller).stem if controller.endswith(".toml") else controller)
+    base = f"nanopos_{base}" if not base[:1].isalpha() or not base.startswith("nanopos") else base
+    return f"{base}_{label}" if several else base
+
+
+@app.command("c")
+def c_code(
+    controller: str = typer.Option(..., "--controller", help="single-axis, xy, a system/controller/model .toml."),
+    out: Path = typer.Option(..., "--out", help="Folder for NAME.h and NAME.c (created if missing)."),
+    precision: Precision = typer.Option(Precision.double, "--precision", help="Arithmetic of the code."),
+    form: Form = typer.Option(Form.sos, "--form", help="Second-order sections or the twin's state space."),
+    axis: str = typer.Option(None, "--axis", help="One axis of a system (index or name); default every axis."),
+    name: str = typer.Option(None, "--name", help="C prefix / file stem (default from --controller)."),
+    fs: float = typer.Option(None, "--fs", help="Loop rate [Hz] for controller/model files (default 10000)."),
+    in_scale: float = typer.Option(1.0, "--in-scale", help="Metres per input unit (e.g. encoder count)."),
+    dac_scale: float = typer.Option(1.0, "--dac-scale", help="Output units per volt (e.g. DAC codes/V)."),
+    saturation: float = typer.Option(None, "--saturation", help="Command limit [V], symmetric."),
+    anti_windup: AntiWindup = typer.Option(AntiWindup.clamp, "--anti-windup", help="With --saturation."),
+    ilc_table: Path = typer.Option(None, "--ilc-table", help="Learned ILC input CSV (t_s,u_m) to embed."),
+    feedforward: bool = typer.Option(True, "--feedforward/--no-feedforward",
+                                     help="Also export the system's command pre-filter (e.g. F(s))."),
+    force: bool = typer.Option(False, "--force", help="Overwrite existing files."),
+    as_json: bool = typer.Option(False, "--json", help="Print the numerics report as JSON."),
+) -> None:
+    """Write C99 code of the controller(s), checked for rounding; refuses an unstable realisation.
+
+    Example: nanopos export c --controller single-axis --out rig/ && cc -std=c99 -c rig/*.c
+    """
+    from nanopos.export import export_c, load_sources, read_ilc_csv, realise
+
+    require(saturation is None or saturation > 0, f"--saturation must be a positive limit [V], got {saturation}")
+    ax = None if axis is None else (int(axis) if axis.lstrip("-").isdigit() else axis)
+    srcs = load_sources(controller, ax, fs, feedforward=feedforward and axis is None)
+    require(name is None or len(srcs) == 1, f"--name names one controller; {controller} gives {len(srcs)} "
+                                            "(pick one with --axis)")
+    table = read_ilc_csv(ilc_table, srcs[0].fs_hz) if ilc_table is not None else None
+    reals = [realise(s, form.value) for s in srcs]
+    done = []
+    for s, r in zip(srcs, reals):
+        stem = name or _stem(controller, s.label, len(srcs) > 1)
+        is_ff = s.label == "ff"
+        ex = export_c(r, out, stem, precision=precision.value, form=form.value, in_scale=1.0 if is_ff else in_scale,
+                      out_scale=1.0 if is_ff else dac_scale, saturation=None if is_ff else saturation,
+                      anti_windup=anti_windup.value, ilc_table=None if is_ff else table, overwrite=force)
+        done.append(ex)
+    if as_json:
+        emit_json({"files": [[str(e.header), str(e.source)] for e in done],
+                   "numerics": [{"name": e.name, **e.numerics} for e in done]})
+        return
+    for e in done:
+        n = e.numerics
+        typer.echo(f"wrote {e.header} and {e.source}: {e.realisation.description}, {form.value}, {precision.value}; "
+                   f"poles after rounding move by <= {n['max_rel_pole_move']:.2g} (relative), "
+                   f"max |p| = {n['max_pole_radius']:.12g}")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise NanoposError("run through the nanopos command")
