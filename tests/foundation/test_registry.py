@@ -171,3 +171,20 @@ def test_catalog_roles():
         "ch5.hold.open_to_closed_ratio": "calibration", "ch5.plant.cross_axis_ratio": "by-construction",
         "ch5.ilc.convergence_max": "by-construction"}
     assert all(cat[cid].role_reason.strip() for cid in roles)
+
+
+def test_results_json_carries_producer_extras_json_safe(tmp_path):
+    """ctx.extra of each producer lands in results.json under ``extra``; NaN/inf become null."""
+    import json
+
+    import numpy as np
+
+    from nanopos.reproduce import registry as R
+
+    res = R.ReproductionResult([], [], out_dir=tmp_path)
+    res.extra["demo"] = {"pm_deg": np.float64(43.0), "gm_db": float("inf"), "f_hz": np.array([1.0, np.nan]),
+                         "n": np.int64(3), "ok": np.bool_(True), "pair": (1, 2)}
+    R.write_results(res)
+    data = json.loads((tmp_path / "results.json").read_text())
+    assert data["extra"] == {"demo": {"pm_deg": 43.0, "gm_db": None, "f_hz": [1.0, None], "n": 3, "ok": True,
+                                      "pair": [1, 2]}}

@@ -34,9 +34,8 @@ def test_unconstrained_equals_norm_optimal(setup):
     assert np.max(np.abs(res.u_next - u_no)) <= 1e-6 * np.max(np.abs(u_no))
 
 
-@pytest.mark.xfail(reason="OSQP stops at max_iter with the command limit active (ill-conditioned QP; open work, "
-                          "see the helper report)", raises=NanoposError, strict=False)
-def test_qp_satisfies_every_limit(setup):
+@pytest.mark.parametrize("periodic", [True, False])
+def test_qp_satisfies_every_limit(setup, periodic):
     paths, ref, e = setup
     u0 = np.zeros(ref.size)
     free = K.constrained_step(u0, e, paths, K.IlcConstraints(), reference=ref).u_next
@@ -46,14 +45,26 @@ def test_qp_satisfies_every_limit(setup):
                            command_max_v=0.9 * np.max(np.abs(v_free)), stroke_m=5e-3)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = K.constrained_step(u0, e, paths, lim, reference=ref)
-    assert res.any_active
+        res = K.constrained_step(u0, e, paths, lim, reference=ref, periodic=periodic, tol=1e-3)
+    assert res.any_active and res.active["command"] and res.active["slew"]
     u = res.u_next
-    tol = 1e-2
+    tol = 1e-3                                           # the stated feasibility tolerance (relative)
     assert np.max(np.abs(u)) <= lim.input_max_m * (1 + tol)
-    assert np.max(np.abs(np.diff(np.append(u, u[0])))) <= lim.slew_max_m_per_s / FS * (1 + tol)
-    v = paths.offsets(ref, True)["command_v"] + paths.apply("command", u, True)
+    du = np.diff(np.append(u, u[0])) if periodic else np.diff(u)
+    assert np.max(np.abs(du)) <= lim.slew_max_m_per_s / FS * (1 + tol)
+    v = paths.offsets(ref, periodic)["command_v"] + paths.apply("command", u, periodic)
     assert np.max(np.abs(v)) <= lim.command_max_v * (1 + tol)
+    assert max(res.violation.values()) <= tol
+    # the error of the constrained optimum is still well below the uncorrected error
+    assert np.sqrt(np.mean(res.predicted_error ** 2)) < 0.5 * np.sqrt(np.mean(e ** 2))
+
+
+def test_infeasible_limits_raise_in_one_line(setup):
+    paths, ref, e = setup
+    lim = K.IlcConstraints(command_max_v=1e-3)          # the reference alone needs volts
+    with pytest.raises(NanoposError) as ei:
+        K.constrained_step(np.zeros(ref.size), e, paths, lim, reference=ref)
+    assert "\n" not in str(ei.value)
 
 
 def test_bad_constraint_values_refused_in_one_line():

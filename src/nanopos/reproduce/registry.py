@@ -259,6 +259,8 @@ class ReproductionResult:
     errors: dict[str, str] = field(default_factory=dict)
     timings_s: dict[str, float] = field(default_factory=dict)
     out_dir: Path | None = None
+    #: numbers the producers report beside the claims (``ctx.extra``), by producer name
+    extra: dict[str, dict] = field(default_factory=dict)
 
     def by_status(self) -> dict[str, int]:
         counts = {s: 0 for s in STATUSES}
@@ -318,6 +320,8 @@ def run_reproduction(out_dir: str | Path = "nanopos-report", only: str | Iterabl
             result.errors[prod.name] = f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=6)}"
         result.timings_s[prod.name] = time.perf_counter() - t0
         result.figures += ctx.figures
+        if ctx.extra:
+            result.extra[prod.name] = ctx.extra
     if on_progress:
         on_progress("writing report", len(selected), len(selected))
     for c in claims.values():
@@ -329,11 +333,35 @@ def run_reproduction(out_dir: str | Path = "nanopos-report", only: str | Iterabl
     return result
 
 
+def _json_safe(obj):
+    """``obj`` with numpy scalars/arrays as Python numbers/lists, non-finite floats as None
+    (JSON has no NaN or infinity) and tuples as lists; other objects as their ``str``."""
+    import numpy as np
+
+    if isinstance(obj, dict):
+        return {str(k): _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _json_safe(obj.tolist())
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if np.isfinite(obj) else None
+    if isinstance(obj, complex):
+        return {"re": _json_safe(obj.real), "im": _json_safe(obj.imag)}
+    if obj is None or isinstance(obj, str):
+        return obj
+    return str(obj)
+
+
 def write_results(result: ReproductionResult) -> None:
     from nanopos.reproduce.report import render_html
 
     out = result.out_dir
     assert out is not None
-    payload = {"claims": [c.to_json() for c in result.claims]}
+    payload = {"claims": [c.to_json() for c in result.claims], "extra": _json_safe(result.extra)}
     write_atomic(out / "results.json", json.dumps(payload, indent=2))
     write_atomic(out / "report.html", render_html(result))

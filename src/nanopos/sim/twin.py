@@ -772,7 +772,8 @@ class XYTwin(_Twin):
         At the scheduling point an unstable loop makes the simulated motion grow until the
         actuators saturate: refused with a one-line :class:`NanoposError` (``on_limit="raise"``),
         else warned about.  The trajectory's extreme points (along the axes and diagonals, rounded
-        towards the centre to 0.1 mm) are checked too: where the loop linearised there is unstable
+        towards the centre to 0.1 mm; those within the stroke and the mechanism model's range) are
+        checked too: where the loop linearised there is unstable
         but the scheduled model is not, the twin cannot show it; that is warned about (unless
         ``on_limit="ignore"``).  Returns the report that goes into the record's ``limits``.
         """
@@ -792,10 +793,15 @@ class XYTwin(_Twin):
             return out
         d = np.array([[1, 0], [0, 1], [-1, 0], [0, -1], [1, 1], [1, -1], [-1, 1], [-1, -1]], float).T
         ext = traj[np.argmax(traj @ d, axis=0)]
+        stroke = self.system.limits["stroke"]      # beyond it the stroke check reports the run
+        ext = ext[np.all(np.abs(ext) <= stroke, axis=1)]
         cand = {tuple(float(v) + 0.0 for v in np.trunc(p / 1e-4) * 1e-4) for p in ext}
         bad = []
         for p in sorted(cand - {pt}):
-            r_p, f_p = self.loop_radius(p)
+            try:
+                r_p, f_p = self.loop_radius(p)
+            except NanoposError:                   # outside the mechanism model's range
+                continue
             if r_p >= 1.0:
                 bad.append((p, r_p, f_p))
         out["unstable_points_m"] = [list(p) for p, _, _ in bad]
@@ -858,7 +864,12 @@ class XYTwin(_Twin):
         if isinstance(self._schedule, str):
             from nanopos.plant.xy_physical import snap
 
-            self._reschedule(snap(np.mean(traj, axis=0), self._schedule_step))
+            mean = snap(np.mean(traj, axis=0), self._schedule_step)
+            if max(abs(mean[0]), abs(mean[1])) > self.system.limits["stroke"]:
+                raise NanoposError(f"the run's mean position ({mean[0] * 1e3:.4g}, {mean[1] * 1e3:.4g}) mm is beyond "
+                                   f"the +-{self.system.limits['stroke'] * 1e3:g} mm stroke, where the physics twin "
+                                   "cannot be linearised (a diverging ILC input?)")
+            self._reschedule(mean)
         stab = self._check_stability(traj) if closed else None
         a, d, c = self._offsets(traj)
         self._inject, self._cur_add = [(a, d)], [c]

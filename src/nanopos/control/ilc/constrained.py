@@ -43,6 +43,8 @@ from nanopos.errors import NanoposError, require
 
 LIMIT_KEYS = ("input_max_m", "command_max_v", "current_max_a", "power_max_w", "slew_max_m_per_s",
               "error_band_m", "stroke_m")
+import os
+_DEBUG = bool(os.environ.get('NANOPOS_QP_DEBUG'))
 DENSE_MAX = 2048          # trials up to this length use dense lifted matrices
 
 
@@ -280,165 +282,260 @@ def system_paths(system=None, loop_gain_factor: float = 1.0) -> PathModel:
 # ---------------------------------------------------------------------------- the QP
 @dataclass
 class StepResult:
-    """One constrained update: u_next [m], which limits were active, solver status and time."""
+    """One constrained update: u_next [m], active limits, solver status, time and accuracy.
+
+    ``violation`` maps each limit family to its worst excess over the limit, relative to the
+    limit (<= 0: inside; checked on the exact path responses, nothing clipped); ``iterations``
+    the working-set rounds that solved a QP (0 where the unconstrained optimum was feasible).
+    """
 
     u_next: np.ndarray
     active: dict
     status: str
     solve_s: float
     predicted_error: np.ndarray
+    violation: dict = field(default_factory=dict)
+    iterations: int = 0
 
     @property
     def any_active(self) -> bool:
         return any(self.active.values())
 
 
-def _difference(n: int, periodic: bool):
-    """(N or N-1) x N first-difference matrix (sparse)."""
-    D = sp.diags([-np.ones(n), np.ones(n - 1)], [0, 1], shape=(n, n), format="lil")
-    if periodic:
-        D[n - 1, 0] = 1.0
-        return D.tocsc()
-    return D.tocsc()[: n - 1]
+@dataclass
+class _Family:
+    """One block of rows A_j u of the QP: a circulant operator as its rfft multiplier (None: I),
+    physical bounds [lo, hi] (length of the solve grid), the limit value ``b`` (None: cost only),
+    and for the output block the quadratic cost target c (weight w per sample)."""
+
+    name: str
+    mult: np.ndarray | None
+    lo: np.ndarray
+    hi: np.ndarray
+    b: float | None
+    target: np.ndarray | None = None
+    weight: np.ndarray | None = None
 
 
-def _rows(maps: dict, lim: IlcConstraints, ctx: dict, n: int, periodic: bool) -> list:
-    """[(name, A, lower, upper)] of the limit families on the decision vector z (u = maps["input"] z)."""
-    out = []
-    inf = np.full(n, np.inf)
+def _families(paths, lim: IlcConstraints, ctx: dict, n: int, n_p: int, names, periodic: bool = True) -> list:
+    """The QP's row blocks: bounds [physical units] on N samples (``n_p`` = N; kept for padded grids)."""
+    from scipy.fft import rfftfreq
+
+    f = rfftfreq(n_p, 1.0 / paths.fs_hz)
+    inf = np.full(n_p, np.inf)
+
+    def pad(x, fill):
+        return np.concatenate([x, np.full(n_p - n, fill)])
+
+    fams = [_Family("output", paths.freq("output", f), -inf, inf.copy(), None, pad(ctx["c"], 0.0),
+                    pad(np.ones(n), 0.0))]
+    o = fams[0]
+    if lim.error_band_m is not None:                  # e⁺ = c - G u within ±band
+        b = lim._scaled("error_band_m")
+        o.lo, o.hi, o.b = pad(ctx["c"] - b, -np.inf), pad(ctx["c"] + b, np.inf), b
+    if lim.stroke_m is not None:                      # y⁺ = r - c + G u within ±stroke
+        require(ctx["reference"] is not None, "the stroke constraint needs the reference")
+        b, r, c = lim._scaled("stroke_m"), ctx["reference"], ctx["c"]
+        o.lo = np.maximum(o.lo, pad(-b - r + c, -np.inf))
+        o.hi = np.minimum(o.hi, pad(b - r + c, np.inf))
+        o.b = b if o.b is None else min(o.b, b)
     if lim.input_max_m is not None:
         b = lim._scaled("input_max_m")
-        out.append(("input", maps["input"], np.full(n, -b), np.full(n, b)))
-    if lim.slew_max_m_per_s is not None:
-        D = _Diff(periodic) if isinstance(maps["input"], _Eye) else _difference(n, periodic) @ maps["input"]
-        b = lim._scaled("slew_max_m_per_s") / ctx["fs"]
+        bb = np.inf if b is None else b
+        fams.append(_Family("input", None, pad(np.full(n, -bb), 0.0), pad(np.full(n, bb), 0.0), b))
+    if lim.slew_max_m_per_s is not None:              # u(t+1) - u(t), circular on the grid
+        b = lim._scaled("slew_max_m_per_s") / paths.fs_hz
         m = n if periodic else n - 1
-        out.append(("slew", D, np.full(m, -b), np.full(m, b)))
-    if lim.error_band_m is not None or lim.stroke_m is not None:
-        c = ctx["c"]                                  # e⁺ = c - G u
-        lo, hi = -inf.copy(), inf.copy()
-        if lim.error_band_m is not None:
-            b = lim._scaled("error_band_m")
-            lo, hi = np.maximum(lo, c - b), np.minimum(hi, c + b)
-        if lim.stroke_m is not None:                  # y⁺ = r - c + G u
-            require(ctx["reference"] is not None, "the stroke constraint needs the reference")
-            b, r = lim._scaled("stroke_m"), ctx["reference"]
-            lo, hi = np.maximum(lo, -b - r + c), np.minimum(hi, b - r + c)
-        out.append(("output", maps["output"], lo, hi))
-    for name, bound in (("command", lim._scaled("command_max_v")), ("current", lim.current_bound_a())):
-        if bound is not None:                         # v⁺ = v_k + M (u - u_k) = base + M u
+        lo, hi = np.full(n_p, -np.inf), np.full(n_p, np.inf)
+        lo[:m], hi[:m] = -b, b
+        fams.append(_Family("slew", np.exp(2j * np.pi * np.arange(f.size) / n_p) - 1.0, lo, hi, b))
+    for name, b in (("command", lim._scaled("command_max_v")), ("current", lim.current_bound_a())):
+        if b is not None and name in names:           # v⁺ = base + M u
             base = ctx[name]
-            out.append((name, maps[name], -bound - base, bound - base))
+            fams.append(_Family(name, paths.freq(name, f), pad(-b - base, -np.inf), pad(b - base, np.inf), b))
+    return fams
+
+
+def _post_check(paths, fams, u, periodic, ctx) -> dict:
+    """Worst excess of each bounded family over its limit [relative to the limit], exact paths."""
+    out = {}
+    n = u.size
+    for fam in fams:
+        if fam.b is None:
+            continue
+        if fam.name == "input":
+            val = u
+        elif fam.name == "slew":
+            val = np.diff(np.append(u, u[0])) if periodic else np.diff(u)
+        else:
+            val = paths.apply(fam.name, u, periodic)
+        m = val.size
+        lo, hi = fam.lo[:m], fam.hi[:m]
+        out[fam.name] = float(np.max(np.maximum(val - hi, lo - val))) / fam.b
     return out
 
 
-def _lifted_maps(paths: PathModel, names: list, n: int, periodic: bool) -> dict:
-    """Dense lifted operators on z = u (short trials)."""
-    maps = {"input": np.eye(n)}
-    for name in names:
-        maps[name] = lifted_operator(paths.impulse(name, n, periodic), n, periodic, True)
-    return maps
+def _step_context(u_k, e_k, paths, limits, periodic, reference, command_v, current_a):
+    """Offsets of the incremental form: c = e_k + G u_k and command/current bases v_k - M u_k."""
+    ctx = {"u_k": u_k, "reference": reference, "c": e_k + paths.apply("output", u_k, periodic)}
+    names, model = ["output"], None
+    for name, needed, measured in (("command", limits.needs_command, command_v),
+                                   ("current", limits.needs_current, current_a)):
+        if not needed:
+            continue
+        names.append(name)
+        if measured is None:
+            require(reference is not None, f"the {name} limit needs the measured {name} or the reference")
+            model = paths.offsets(reference, periodic) if model is None else model
+            measured = model["command_v" if name == "command" else "current_a"] + paths.apply(name, u_k, periodic)
+        measured = np.asarray(measured, float).ravel()
+        require(measured.size == u_k.size, f"the measured {name} must have the trial's length {u_k.size}")
+        ctx[name] = measured - paths.apply(name, u_k, periodic)
+    return ctx, names
 
 
-def _state_maps(paths: PathModel, names: list, n: int, periodic: bool) -> dict:
-    """Sparse maps on z = [u; x_0..x_{N-1}] of the closed loop's state recursion (long trials).
+def _impulse_rows(h: np.ndarray, t: np.ndarray, n: int, periodic: bool) -> np.ndarray:
+    """Rows ``t`` (k x N) of the lifted operator with impulse response ``h`` (circulant or Toeplitz)."""
+    lag = t[:, None] - np.arange(n)[None, :]
+    if periodic:
+        return h[lag % n]
+    return np.where(lag >= 0, h[np.clip(lag, 0, n - 1)], 0.0)
 
-    ``dynamics``: x_{t+1} - A x_t - B u_t = 0 (periodic: x_N = x_0; from rest: x_0 = 0); each
-    output row j is C_j x_t + D_j u_t.  nnz grows as N·nx², so OSQP's sparse factorisation is
-    linear in N.
+
+class _Qp:
+    """min ½uᵀHu + gᵀu, H = qGᵀG + (r+s)I, with the row families of the limits (see _families).
+
+    Periodic: H is circulant and solved by FFT; from rest: dense Toeplitz, Cholesky (N <= DENSE_MAX).
     """
-    require(paths.ss is not None, "long constrained trials need the path model's state space (paths_from_plant)")
-    A, B, C, D = paths.ss
-    nx = A.shape[0]
-    I_n = sp.identity(n, format="csc")
-    shift = sp.eye(n, n, -1, format="csc")             # row t takes x_{t-1}
-    if periodic:
-        shift = shift + sp.csc_matrix(([1.0], ([0], [n - 1])), shape=(n, n))
-    Bu = sp.kron(shift, sp.csc_matrix(B))             # row block t: B u_{t-1}
-    X = sp.kron(I_n, sp.identity(nx)) - sp.kron(shift, sp.csc_matrix(A))
-    dyn = sp.hstack([-Bu, X], format="csc")
-    if not periodic:                                   # x_0 = 0: drop the wrap terms of block 0
-        dyn = dyn.tolil()
-        dyn[:nx, :] = 0
-        dyn[:nx, n:n + nx] = sp.identity(nx)
-        dyn = dyn.tocsc()
-    rows = {"output": 0, "command": 1, "current": 2}
-    maps = {"input": sp.hstack([I_n, sp.csc_matrix((n, n * nx))], format="csc"), "dynamics": dyn}
-    for name in names:
-        j = rows[name]
-        maps[name] = sp.hstack([D[j] * I_n, sp.kron(I_n, sp.csc_matrix(C[j:j + 1]))], format="csc")
-    return maps
+
+    def __init__(self, paths, fams, ctx, n, periodic, q, r, s_):
+        self.paths, self.fams, self.n, self.periodic = paths, fams, n, periodic
+        self.h = {f.name: paths.impulse(f.name, n, periodic) for f in fams if f.name not in ("input", "slew")}
+        self.q, self.rs = q, r + s_
+        if periodic:
+            self.Hf = q * np.abs(paths.freq("output", np.fft.rfftfreq(n, 1.0 / paths.fs_hz))) ** 2 + r + s_
+        else:
+            from scipy.linalg import cho_factor
+
+            require(n <= DENSE_MAX, f"constrained ILC from rest is dense: N <= {DENSE_MAX} samples (got {n}); "
+                    "use the periodic boundary for longer trials")
+            G = lifted_operator(self.h["output"], n, False, True)
+            self.chol = cho_factor(q * G.T @ G + (r + s_) * np.eye(n))
+        self.rhs = q * self._adjoint_output(ctx["c"]) + s_ * ctx["u_k"]
+
+    def _adjoint_output(self, x):
+        hf = np.fft.rfft(self.h["output"], n=self.n) if self.periodic else None
+        if self.periodic:
+            return np.fft.irfft(np.conj(hf) * np.fft.rfft(x), n=self.n)
+        return lifted_operator(self.h["output"], self.n, False, True).T @ x
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        """H⁻¹ b for b of shape (N,) or (N, k)."""
+        if self.periodic:
+            B = np.fft.rfft(b, axis=0)
+            return np.fft.irfft(B / (self.Hf[:, None] if b.ndim == 2 else self.Hf), n=self.n, axis=0)
+        from scipy.linalg import cho_solve
+
+        return cho_solve(self.chol, b)
+
+    def rows(self, fam, t: np.ndarray) -> np.ndarray:
+        """Rows ``t`` of family ``fam`` as a dense k x N matrix."""
+        n = self.n
+        if fam.name == "input":
+            out = np.zeros((t.size, n))
+            out[np.arange(t.size), t] = 1.0
+            return out
+        if fam.name == "slew":
+            out = np.zeros((t.size, n))
+            out[np.arange(t.size), (t + 1) % n] = 1.0
+            out[np.arange(t.size), t] = -1.0
+            return out
+        return _impulse_rows(self.h[fam.name], t, n, self.periodic)
+
+    def values(self, fam, u):
+        if fam.name == "input":
+            return u
+        if fam.name == "slew":
+            return np.diff(np.append(u, u[0])) if self.periodic else np.diff(u)
+        return self.paths.apply(fam.name, u, self.periodic)
 
 
-def _states(paths: PathModel, u: np.ndarray, periodic: bool) -> np.ndarray:
-    """Closed-loop states (N, nx) driven by u (periodic steady state or from rest), by FFT."""
-    A, B, _, _ = paths.ss
-    n = u.size
-    m = n if periodic else _long_length(n)
-    z = np.exp(2j * np.pi * np.fft.rfftfreq(m, 1.0 / paths.fs_hz) / paths.fs_hz)
-    Xf = np.linalg.solve(z[:, None, None] * np.eye(A.shape[0]) - A, np.broadcast_to(B.astype(complex), (z.size,) + B.shape))
-    return np.fft.irfft(Xf[:, :, 0] * np.fft.rfft(u, n=m)[:, None], n=m, axis=0)[:n]
+def _working_set_solve(qp: _Qp, u_free, tol: float, max_rounds: int = 60, max_rows: int = 4000):
+    """Exact QP solution by constraint generation: add the violated rows, solve the equality-free
+    dual on the working set (a bound-constrained QP, as non-negative least squares), repeat.
 
+    Returns (u, rounds, rows in the working set).  Each round's dual is exact (``scipy.optimize.nnls``,
+    an active-set method), so the loop stops when no row exceeds its limit by ``tol``/100.
+    """
+    from scipy.linalg import cholesky, solve_triangular
+    from scipy.optimize import nnls
 
-def _violations(rows: list, u: np.ndarray, tol: float) -> dict:
-    """Which limit families ``u`` touches or exceeds (within ``tol`` relative to the bound)."""
-    act = {}
-    for name, A, lo, hi in rows:
-        z = A @ u
-        span = np.maximum(np.abs(np.where(np.isfinite(hi), hi, 0)), np.abs(np.where(np.isfinite(lo), lo, 0)))
-        slack = tol * np.maximum(span, 1e-30)
-        act[name] = bool(np.any(z > hi - slack) or np.any(z < lo + slack))
-    return act
-
-
-def _solve_osqp(H, g, rows: list, x0: np.ndarray, scale: float, eps: float, max_iter: int):
-    try:
-        import osqp
-    except ImportError:
-        raise NanoposError("constrained ILC needs the OSQP solver: pip install osqp") from None
-    A = sp.vstack([sp.csc_matrix(r[1]) for r in rows], format="csc") * scale
-    lo = np.concatenate([r[2] for r in rows])
-    hi = np.concatenate([r[3] for r in rows])
-    prob = osqp.OSQP()
-    prob.setup(sp.triu(H, format="csc"), g, A, lo, hi, eps_abs=eps, eps_rel=eps, max_iter=max_iter,
-               polishing=True, verbose=False, warm_starting=True)
-    prob.warm_start(x=x0)
-    res = prob.solve()
-    status = str(res.info.status)
-    require(res.x is not None and np.all(np.isfinite(res.x)) and "solved" in status.lower(),
-            f"constrained ILC: the QP was not solved ({status}); the limits may be infeasible for this trial "
-            "(e.g. the reference itself needs more than the command/current limit)")
-    return res.x, status
-
-
-def _free_optimum(paths, ctx, n, periodic, q, r, s_, maps, dense):
-    """The unconstrained optimum u (norm-optimal closed form), or None where it is not cheap."""
-    u_k, c = ctx["u_k"], ctx["c"]
-    if periodic:
-        g = paths.freq("output", np.fft.rfftfreq(n, 1.0 / paths.fs_hz))
-        U = (q * np.conj(g) * np.fft.rfft(c) + s_ * np.fft.rfft(u_k)) / (q * np.abs(g) ** 2 + r + s_)
-        return np.fft.irfft(U, n=n)
-    if dense:
-        G = maps["output"]
-        return np.linalg.solve(q * G.T @ G + (r + s_) * np.eye(n), q * G.T @ c + s_ * u_k)
-    return None
+    work = {f.name: (np.zeros(0, int), np.zeros(0)) for f in qp.fams}       # rows, side (+1 hi, -1 lo)
+    u = u_free
+    for rounds in range(1, max_rounds + 1):
+        added = 0
+        for f in qp.fams:
+            if f.b is None:
+                continue
+            val = qp.values(f, u)
+            m = val.size
+            over, under = val - f.hi[:m], f.lo[:m] - val
+            lim_ = 1e-2 * tol * f.b                   # keys 2t (+1: upper side) and 2t+1 (lower side)
+            bad = np.concatenate([2 * np.flatnonzero(over > lim_), 2 * np.flatnonzero(under > lim_) + 1])
+            t0, s0 = work[f.name]
+            new = np.setdiff1d(bad, 2 * t0 + (s0 < 0))
+            if new.size:
+                work[f.name] = (np.concatenate([t0, new // 2]), np.concatenate([s0, np.where(new % 2, -1.0, 1.0)]))
+                added += new.size
+        if not added:
+            return u, rounds, sum(v[0].size for v in work.values())
+        A, b = [], []
+        for f in qp.fams:
+            t, side = work[f.name]
+            if t.size:
+                rows = qp.rows(f, t) * side[:, None]
+                A.append(rows)
+                b.append(np.where(side > 0, f.hi[t], -f.lo[t]))
+        A, b = np.vstack(A), np.concatenate(b)
+        require(A.shape[0] <= max_rows, f"constrained ILC: more than {max_rows} limit rows active; the limits "
+                "may be infeasible for this trial")
+        nr = np.linalg.norm(A, axis=1)
+        A, b = A / nr[:, None], b / nr
+        HiAt = qp.solve(A.T)
+        S = A @ HiAt
+        S = 0.5 * (S + S.T) + 1e-12 * np.trace(S) / S.shape[0] * np.eye(S.shape[0])
+        L = cholesky(S, lower=True)
+        d = A @ u_free - b
+        lam, _ = nnls(L.T, solve_triangular(L, d, lower=True), maxiter=50 * S.shape[0])
+        u = u_free - HiAt @ lam
+        if _DEBUG:
+            print(rounds, A.shape[0], np.max(A @ u - b) / np.max(np.abs(b)), np.sum(lam > 0), np.linalg.cond(S))
+    raise NanoposError(f"constrained ILC: no feasible solution within {max_rounds} working-set rounds; the limits "
+                       "may be infeasible for this trial")
 
 
 def constrained_step(u_k, e_k, paths: PathModel, limits: IlcConstraints, *, periodic: bool = True,
                      error_weight: float = 1.0, input_weight: float = 0.0, rate_weight: float = 0.1,
-                     reference=None, command_v=None, current_a=None, dense: bool | None = None,
-                     eps: float = 1e-5, max_iter: int = 4000) -> StepResult:
-    """One constrained ILC update (module docstring): the QP solved by OSQP.
+                     reference=None, command_v=None, current_a=None, tol: float = 1e-3) -> StepResult:
+    """One constrained ILC update (module docstring): the QP, solved exactly by constraint generation.
 
     Parameters
     ----------
     u_k, e_k : (N,) ILC input applied [m] and measured error [m] of iteration k.
     paths : PathModel of the loop; limits : IlcConstraints.
-    periodic : circulant (continuous periodic operation) or from rest (finite trial).
+    periodic : circulant (continuous periodic operation, any N, H solved by FFT) or from rest
+        (finite trial, dense Toeplitz, N <= DENSE_MAX).
     error_weight, input_weight, rate_weight : q, r, s of J [-].
     reference : (N,) y_d [m], for the stroke and, without measurements, the command/current.
     command_v, current_a : (N,) measured command [V] / current [A] of iteration k (optional).
-    dense : dense lifted matrices (default for N <= DENSE_MAX) or the sparse state recursion.
+    tol : feasibility tolerance [-], relative to each limit: the result is inside every limit
+        (checked on the exact path responses); an excess over ``tol`` raises.
+
+    Raises
+    ------
+    NanoposError
+        The working set did not settle (the limits may be infeasible) or the result exceeds a
+        limit by more than ``tol``.
     """
     import time
 
@@ -449,76 +546,21 @@ def constrained_step(u_k, e_k, paths: PathModel, limits: IlcConstraints, *, peri
     q, r, s_ = float(error_weight), float(input_weight), float(rate_weight)
     require(q > 0 and r >= 0 and s_ >= 0 and r + s_ > 0,
             "constrained ILC weights: error_weight > 0, input/rate weights >= 0, not both 0")
-    dense = (paths.ss is None and n <= DENSE_MAX) if dense is None else bool(dense)
+    require(0 < tol < 1, f"constrained ILC tolerance must be in (0, 1), got {tol}")
     ref = None if reference is None else np.asarray(reference, float).ravel()
-    ctx = {"fs": paths.fs_hz, "u_k": u_k, "reference": ref, "c": e_k + paths.apply("output", u_k, periodic)}
-    names = ["output"]
-    model = None
-    for name, needed, measured in (("command", limits.needs_command, command_v),
-                                   ("current", limits.needs_current, current_a)):
-        if not needed:
-            continue
-        names.append(name)
-        if measured is None:
-            require(ref is not None, f"the {name} limit needs the measured {name} or the reference")
-            model = paths.offsets(ref, periodic) if model is None else model
-            measured = model["command_v" if name == "command" else "current_a"] + paths.apply(name, u_k, periodic)
-        ctx[name] = np.asarray(measured, float).ravel() - paths.apply(name, u_k, periodic)
-    maps = (_lifted_maps if dense else _state_maps)(paths, names, n, periodic)
-    rows = _rows(maps, limits, ctx, n, periodic)
-    u_free = _free_optimum(paths, ctx, n, periodic, q, r, s_, maps, dense)
-    if u_free is not None:
-        G_u = paths.apply("output", u_free, periodic)
-        act = _violations(_rows(_lifted_free(paths, names, periodic), limits, ctx, n, periodic), u_free, 0.0) \
-            if rows else {}
-        if not any(act.values()):
-            return StepResult(u_free, act, "unconstrained optimum feasible", time.perf_counter() - t0,
-                              ctx["c"] - G_u)
-    Y, S = maps["output"], maps["input"]
-    H = (q * (Y.T @ Y) + (r + s_) * (S.T @ S))
-    g = -(q * (Y.T @ ctx["c"]) + s_ * (S.T @ u_k))
-    guess = u_k if u_free is None else u_free
-    z0 = guess if dense else np.concatenate([guess, _states(paths, guess, periodic).ravel()])
-    if not dense:
-        zero = np.zeros(maps["dynamics"].shape[0])
-        rows = rows + [("dynamics", maps["dynamics"], zero, zero)]
-    scale = max(float(np.max(np.abs(guess))), float(np.max(np.abs(u_k))), 1e-9)   # z = scale · ẑ
-    H = sp.csc_matrix(H) * scale ** 2
-    z, status = _solve_osqp(H, np.asarray(g).ravel() * scale, rows, z0 / scale, scale, eps, max_iter)
-    u = z[:n] * scale
-    fam = _lifted_free(paths, names, periodic)
-    act = _violations([x for x in _rows(fam, limits, ctx, n, periodic)], u, 1e-4)
-    return StepResult(u, act, status, time.perf_counter() - t0, ctx["c"] - paths.apply("output", u, periodic))
-
-
-class _FftOp:
-    """A path applied by FFT (``op @ u``), for checking limits on u without lifted matrices."""
-
-    def __init__(self, paths, name, periodic):
-        self.paths, self.name, self.periodic = paths, name, periodic
-
-    def __matmul__(self, u):
-        return self.paths.apply(self.name, u, self.periodic)
-
-
-class _Eye:
-    def __matmul__(self, u):
-        return u
-
-
-class _Diff:
-    def __init__(self, periodic):
-        self.periodic = periodic
-
-    def __matmul__(self, u):
-        return np.diff(np.append(u, u[0])) if self.periodic else np.diff(u)
-
-
-def _lifted_free(paths, names, periodic) -> dict:
-    """Matrix-free maps on u (FFT) with the interface of the lifted maps, for limit checks."""
-    maps = {"input": _Eye()}
-    maps.update({name: _FftOp(paths, name, periodic) for name in names})
-    return maps
+    ctx, names = _step_context(u_k, e_k, paths, limits, periodic, ref, command_v, current_a)
+    fams = _families(paths, limits, ctx, n, n, names, periodic)
+    qp_ = _Qp(paths, fams, ctx, n, periodic, q, r, s_)
+    u_free = qp_.solve(qp_.rhs)
+    u, rounds, k = _working_set_solve(qp_, u_free, tol)
+    viol = _post_check(paths, fams, u, periodic, ctx)
+    status = "unconstrained optimum feasible" if rounds == 1 else f"solved ({rounds} working-set rounds, {k} rows)"
+    worst = max(viol, key=viol.get) if viol else None
+    require(worst is None or viol[worst] <= tol, f"constrained ILC: the solution exceeds the {worst} limit by "
+            f"{viol[worst] if viol else 0:.2e} of the limit (tolerance {tol:g}); nothing was clipped")
+    act = {k: v > -tol for k, v in viol.items()}
+    return StepResult(u, act, status, time.perf_counter() - t0, ctx["c"] - paths.apply("output", u, periodic),
+                      viol, rounds - 1)
 
 
 @dataclass

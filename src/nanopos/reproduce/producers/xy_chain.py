@@ -99,7 +99,9 @@ def hold_noise(variant: str, rigs=None, seed: int = SEED) -> dict:
 def circles(variant: str, iterations: int, rigs=None) -> dict:
     """RMS contour error [m] of the circles: feedback only (:data:`CIRCLES_FB`) and after
     ``iterations`` per-axis ZPETC ILC iterations (:data:`CIRCLES_ILC`), seed 0 as the catalogue;
-    ``ilc_history_m``: the RMS tracking error (both axes) per iteration."""
+    ``ilc_history_m``: the RMS tracking error (both axes) per iteration.  (The cross-coupled ILC of
+    the catalogue's notes is left out: on the physics twin it diverges out of the stroke, see
+    docs/thesis-notes.md.)"""
     from nanopos.control.ilc import experiments as X
 
     rigs = make_twin if rigs is None else rigs
@@ -258,7 +260,7 @@ def _caption(res: dict) -> str:
         "driver distortion), disturbances off; + disturbances = the same with xy.toml's [disturbances] "
         "(floor vibration, 1/f and power-dependent amplifier noise). Same seeds and experiments as the "
         "catalogue's ch5 producers (hold 6 s, first 1 s dropped, Y axis; circles after a warm-up, radial "
-        f"RMS over one period; per-axis ZPETC ILC lambda 0.5, Q 7th 200 Hz, {it} iterations); the 0.01 Hz "
+        f"RMS over one period; per-axis ZPETC ILC lambda 0.5, Q 7th 200 Hz, {it} iterations as the catalogue); the 0.01 Hz "
         "circle is left out (100 s per twin). Not catalogued claims (the thesis prints no such comparison); "
         f"values per twin: {rows}. Loops (Y axis, printed C_yy): sqrt(mean|S|^2) {lp['identified']['rms_S']:.4f} "
         f"(Eq. 5.2) / {lp['physics']['rms_S']:.4f} (mechanism at the centre); the {lp['reading_noise_m'] * 1e9:g} nm "
