@@ -81,6 +81,7 @@ nav:
       - Digital twin: twin.md
       - Iterative learning control: ilc.md
       - Export to C99: export.md
+      - Figures: plot.md
       - Hardening: hardening.md
       - Fuzz suite: fuzz.md
   - Examples:
@@ -102,5 +103,6 @@ nav:
       - nanopos.flexure: api/flexure.md
       - nanopos.actuator: api/actuator.md
       - nanopos.export: api/export.md
+      - nanopos.plot: api/plot.md
   - Reproduction report: reproduction-report.md
   - Thesis notes: thesis-notes.md

@@ -179,6 +179,7 @@ def test_frf_loop_refuses_bad_arguments(xy):
 
 def test_loop_figure_draws_all_panels(xy):
     loop = fl.frf_loop(xy["data"], xy["C"])
-    fig = fl.loop_figure(loop.f_hz, loop.L, "t", fl.frf_margins(loop), np.full(loop.f_hz.size, 0.05),
-                         loop.plant, loop.controller)
+    from nanopos import plot
+
+    fig = plot.loop(loop, title="t")
     assert len(fig.axes) == 4

@@ -49,6 +49,7 @@ API_MEMBERS = {
     "api/flexure.html": ["nanopos.flexure.analysis.nmp_threshold", "nanopos.flexure.bearing.dp_bearing"],
     "api/actuator.html": ["nanopos.actuator.profile.mma_force_profile"],
     "api/export.html": ["nanopos.export.api.export_c"],
+    "api/plot.html": ["nanopos.plot.loop", "nanopos.plot.record", "nanopos.plot.ilc_run"],
     "api/nanopos.html": ["nanopos"],
 }
 

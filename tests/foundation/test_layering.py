@@ -9,7 +9,9 @@ ROOT = Path(nanopos.__file__).parent
 # parameters -> physics -> plant -> control / identify -> sim -> reproduce -> cli
 RANK = {"params": 0, "errors": 0, "plotting": 0, "validate": 0, "system": 0, "progress": 0, "distributed": 0,
         "actuator": 1, "flexure": 1, "electronics": 1, "thermal": 1,
-        "plant": 2, "control": 3, "identify": 3, "sim": 4, "export": 5, "reproduce": 5, "cli": 6}
+        "plant": 2, "control": 3, "identify": 3, "sim": 4, "export": 5, "plot": 5, "reproduce": 5, "cli": 6}
+# nanopos.plot draws the objects of every layer up to sim and is used by the report and the CLI:
+# it shares reproduce's rank but must not import it (nor cli), checked below
 
 
 def _imports(path: Path):
@@ -42,6 +44,7 @@ def test_lower_layers_never_import_higher_ones():
             if names[0] != "nanopos" or len(names) < 2 or names[1] not in RANK:
                 continue
             target = names[1]
-            if RANK[target] > RANK[me] or (target == "cli" and me != "cli"):
+            if (RANK[target] > RANK[me] or (target == "cli" and me != "cli")
+                    or (me == "plot" and target == "reproduce")):
                 bad.append(f"{path.relative_to(ROOT)}:{line}: {me} imports {mod}")
     assert not bad, "layering violations:\n" + "\n".join(bad)

@@ -30,6 +30,8 @@ def test_report_opens_with_all_figures(tmp_path):
     res = registry.run_reproduction(out, "ch3,ch5", producer_names=["loops"])
     n_fig = len(res.figures)
     assert n_fig >= 7
+    n_fig += len(list(out.glob("figures/report_summary_*.png")))  # the summary charts, one per chapter
+    assert n_fig == len(res.figures) + 2
     dom = _dump_dom(out / "report.html", tmp_path / "profile")
     total = re.search(r'data-images-total="(\d+)"', dom)
     loaded = re.search(r'data-images-loaded="(\d+)"', dom)
@@ -50,4 +52,4 @@ def test_browser_check_detects_a_missing_figure(tmp_path):
     (out / res.figures[0].path).unlink()
     dom = _dump_dom(out / "report.html", tmp_path / "profile")
     loaded = int(re.search(r'data-images-loaded="(\d+)"', dom).group(1))
-    assert loaded == len(res.figures) - 1
+    assert loaded == len(res.figures) - 1 + 1  # and the chapter's summary chart

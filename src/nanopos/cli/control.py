@@ -251,16 +251,10 @@ def _loop_of(plant, C, rate, delay):
 
 
 def _figure(loop, a: dict, title: str):
-    """Bode / Nyquist / S-T figure of an FRF loop or an LTI loop."""
-    from nanopos.control import analysis as an
-    from nanopos.control import frf_loop as fl
+    """Bode / Nyquist / S-T figure of an FRF loop or an LTI loop (:func:`nanopos.plot.loop`)."""
+    import nanopos.plot as nplot
 
-    if isinstance(loop, fl.FrfLoop):
-        conf = fl.frf_confidence(loop)
-        return fl.loop_figure(loop.f_hz, loop.L, title, fl.frf_margins(loop), None if conf is None else conf.radius,
-                              loop.plant, loop.controller)
-    f = an.default_grid(loop, 4000)
-    return fl.loop_figure(f, an.freqresp(loop, f), title, an.loop_margins(loop))
+    return nplot.loop(loop, title=title)
 
 
 def _emit(a: dict, header: list[str], extra: dict, as_json: bool) -> None:
@@ -500,7 +494,9 @@ def mimo(
     if plot is not None:
         from nanopos.fileio import save_figure_atomic
 
-        save_figure_atomic(mm.mimo_figure(r, what), plot, overwrite=force, dpi=110, bbox_inches="tight")
+        import nanopos.plot as nplot
+
+        save_figure_atomic(nplot.mimo(r, what), plot, overwrite=force, dpi=110, bbox_inches="tight")
         written.append(str(plot))
     if as_json:
         emit_json(_mimo_json(r, what, written))

@@ -116,8 +116,10 @@ def modes(
     shapes = A.mode_shapes_stage(fm.lin, phi)[0]
     names = fm.mech.coord_names()
     if plot is not None:
+        import nanopos.plot as nplot
         from nanopos.flexure import plots
-        plots.save(plots.mode_shapes_figure(fm), plot, overwrite=force)
+
+        plots.save(nplot.modes(fm), plot, overwrite=force)
         typer.echo(f"wrote {plot}", err=True)
     if as_json:
         out = _common_json(fm, y_op)

@@ -441,10 +441,10 @@ def identify(
                          source=f"nanopos identify ({fit.method})")
         written.append(str(out))
     if plot is not None:
-        from nanopos.identify.plot import bode_data_vs_fit
+        import nanopos.plot as nplot
 
-        fig = bode_data_vs_fit(frf, fit, header, reference=reference_model,
-                               reference_label="thesis model (prior)")
+        fig = nplot.frf(frf, fit, title=header, reference=reference_model,
+                        reference_label="thesis model (prior)")
         _save_plot(fig, plot, force)
         written.append(str(plot))
     if as_json:

@@ -184,7 +184,7 @@ def run(
     force: bool = typer.Option(False, "--force", help="Overwrite an existing --log / --plot."),
     input_limit_mm: float = typer.Option(0.0, help="Stop if |u| would exceed this \\[mm]; 0 for no limit."),
     diverge_after: int = typer.Option(3, help="Stop after this many consecutive RMS increases; 0 never."),
-    plot: Path | None = typer.Option(None, help="Write the convergence plot (RMS vs iteration) to this PNG."),
+    plot: Path | None = typer.Option(None, help="Write RMS per iteration, error before/after and spectra to this PNG."),
     trial_mode: str = typer.Option("settle", help="reset (rest before each trial), settle (--settle-periods "
                                    "unrecorded periods first; 0: back to back) or periodic (continuous, stream update)."),
     settle_periods: int = typer.Option(0, help="Unrecorded periods with the new input before each recorded one (settle)."),
@@ -308,13 +308,10 @@ def run(
         rad = U.radial_error(np.zeros(2), res.last_output, diameter_mm * 0.5e-3)
         out["final_rms_radial_error_nm"] = float(np.sqrt(np.mean(rad ** 2)) * 1e9)
     if plot is not None:
-        from matplotlib.figure import Figure
+        import nanopos.plot as nplot
 
-        fig = Figure(figsize=(6, 4))
-        ax = fig.subplots()
-        ax.semilogy(rms_nm, "o-", ms=3)
-        ax.set_xlabel("iteration [-]")
-        ax.set_ylabel("RMS tracking error [nm]")
+        # RMS per iteration, error before/after, spectra; the first trial is in the log (if any)
+        fig = nplot.ilc_run(log if log is not None and res.iterations else res, fs, title=f"{sysd.name}: {law} ILC")
         _save_plot(fig, plot)
         out["plot"] = str(plot)
     if json_out:

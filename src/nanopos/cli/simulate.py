@@ -157,28 +157,10 @@ def _plot(result, path: Path) -> None:
 
 
 def _figure(result):
-    """Figure of a run: reference (dashed) and measured position [um] above, error [um] below."""
-    import numpy as np
-    from matplotlib.figure import Figure
+    """Figure of a run (:func:`nanopos.plot.record`): reference, position, error, actuator signals, limits."""
+    import nanopos.plot as nplot
 
-    rec = result.record
-    fig = Figure(figsize=(7, 5))
-    a1, a2 = fig.subplots(2, 1, sharex=True)
-    y = np.atleast_2d(rec.y.T).T
-    r = np.atleast_2d(np.asarray(rec.r).T).T
-    e = np.atleast_2d(rec.error.T).T
-    labels = ["X", "Y"] if y.shape[1] == 2 else [""]
-    for j in range(y.shape[1]):
-        if result.name != "chirp":          # an open-loop run (chirp) has no position reference
-            a1.plot(rec.t, r[:, j] * 1e6, lw=0.9, ls="--", color="k", label=f"reference {labels[j]}".strip())
-        a1.plot(rec.t, y[:, j] * 1e6, lw=0.6, label=f"measured {labels[j]}".strip())
-        a2.plot(rec.t, e[:, j] * 1e6, lw=0.6, label=f"error {labels[j]}".strip())
-    a1.set_ylabel("position [um]")
-    a2.set_ylabel("r - y [um]")
-    a2.set_xlabel("time [s]")
-    a1.legend()
-    a1.set_title(f"{result.name}")
-    return fig
+    return nplot.record(result, limits=True)
 
 
 _OPT = dict(
@@ -198,7 +180,8 @@ _OPT = dict(
     no_log=typer.Option(False, "--no-log", help="Do not write an HDF5 log."),
     force=typer.Option(False, "--force", help="Overwrite existing log/plot files."),
     as_json=typer.Option(False, "--json", help="Print the result as JSON."),
-    plot=typer.Option(None, "--plot", help="Save a plot of position and error to FILE (png, pdf, svg)."),
+    plot=typer.Option(None, "--plot", help="Save a plot of reference, position, error and the actuator "
+                      "signals with their limits to FILE (png, pdf, svg)."),
 )
 
 

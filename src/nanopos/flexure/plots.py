@@ -122,13 +122,17 @@ def bode_figure(f_hz, curves, title: str = "") -> Figure:
     return fig
 
 
-def zero_locus_figure(loci, title: str = "") -> Figure:
-    """Zeros in the s-plane [Hz units] for several parameter values: ``loci`` = [(label, zeros (P, m), values)]."""
+def zero_locus_figure(loci, title: str = "", band_hz=(100.0, 200.0)) -> Figure:
+    """Zeros in the s-plane [Hz units] for several parameter values: ``loci`` = [(label, values (P,), zeros (P, m))].
+
+    Only zeros with ``band_hz[0] < |z|/2pi < band_hz[1]`` and Im z > 0 are drawn (Fig. 4.12: 100-200 Hz).
+    """
+    lo, hi = band_hz
     fig = Figure(figsize=(6.5 * len(loci), 5))
     for k, (lab, vals, z) in enumerate(loci):
         ax = fig.add_subplot(1, len(loci), k + 1)
         zz = z / (2 * np.pi)
-        sel = np.isfinite(zz.real) & (np.abs(zz) > 100) & (np.abs(zz) < 200) & (zz.imag > 0)
+        sel = np.isfinite(zz.real) & (np.abs(zz) > lo) & (np.abs(zz) < hi) & (zz.imag > 0)
         cvals = np.repeat(np.asarray(vals)[:, None], zz.shape[1], axis=1)
         sc = ax.scatter(zz.real[sel], zz.imag[sel], c=cvals[sel], s=8, cmap="viridis")
         ax.axvline(0, color="k", lw=0.8)

@@ -162,6 +162,9 @@ class Figure:
     name: str
     path: str  # relative to the report directory
     caption: str
+    #: ids of the claims the figure supports: the report shows it right after their rows
+    #: (empty: placed by the thesis figure it reproduces, else at the end of its chapter)
+    claims: tuple[str, ...] = ()
 
 
 class ProducerContext:
@@ -214,16 +217,24 @@ class ProducerContext:
         """True if ``chapter`` is being reproduced (producers may skip work for the others)."""
         return self.selected is None or chapter in self.selected
 
-    def figure(self, chapter: str, name: str, fig, caption: str) -> Path:
-        """Save a matplotlib Figure as ``figures/<name>.png`` and list it in the report."""
+    def figure(self, chapter: str, name: str, fig, caption: str, claims: Iterable[str] = ()) -> Path:
+        """Save a matplotlib Figure as ``figures/<name>.png`` and list it in the report.
+
+        ``claims``: ids of the claims the figure supports; the report places it right after
+        their table rows (see :func:`nanopos.reproduce.report.place_figures`).
+        """
         if chapter not in self.chapters:
             raise KeyError(f"{self.producer}: figure chapter '{chapter}' not in {self.chapters}")
+        claims = tuple(claims)
+        unknown = [cid for cid in claims if cid not in self._catalog]
+        if unknown:
+            raise KeyError(f"{self.producer}: figure '{name}' names unknown claim id(s) {', '.join(unknown)}")
         path = self.figures_dir / f"{name}.png"
         if not self.wants(chapter):
             return path
         self.figures_dir.mkdir(parents=True, exist_ok=True)
         save_figure_atomic(fig, path, dpi=100, bbox_inches="tight")
-        self.figures.append(Figure(chapter, name, f"figures/{name}.png", caption))
+        self.figures.append(Figure(chapter, name, f"figures/{name}.png", caption, claims))
         return path
 
 

@@ -21,13 +21,17 @@ subject to, on every sample,
 
 v_k and i_k are the measured command and current of iteration k when given (the incremental
 form absorbs what the linear model misses, e.g. K_t(x)); otherwise the model's prediction from
-the reference (:meth:`PathModel.offsets`).  The lifted operators are built from impulse
-responses truncated to their significant length as sparse banded matrices (``scipy.sparse``,
-lower-triangular Toeplitz for a trial from rest, circulant for periodic operation), dense for
-short trials.  The QP is solved with OSQP (sparse ADMM, warm-startable); OSQP is imported only
-when a constraint is active, so the rest of the ILC imports without it.  When the unconstrained
-optimum (the norm-optimal closed form) already satisfies every limit it *is* the QP's solution
-and is returned without calling the solver.
+the reference (:meth:`PathModel.offsets`).
+
+Solver: H = qGᵀG + (r+s)I is circulant for periodic operation (solved by FFT, any N) and a
+dense Toeplitz Cholesky for a trial from rest (N <= DENSE_MAX).  The QP is solved exactly by
+constraint generation: start from the unconstrained optimum (the norm-optimal closed form; when
+it satisfies every limit it *is* the solution), add every limit row it exceeds, solve the
+working-set QP through its dual (a bound-constrained QP in the working rows, solved by
+``scipy.optimize.nnls``, an exact active-set method), repeat until no row exceeds its limit.
+ADMM (OSQP, and an FFT-diagonalised ADMM) converged too slowly here: the command path C/(1+PC)
+spans decades of gain over frequency, which no row scaling removes.  The result is checked on the
+exact path responses: an excess over ``tol`` of a limit raises; nothing is clipped.
 """
 
 from __future__ import annotations
@@ -43,8 +47,6 @@ from nanopos.errors import NanoposError, require
 
 LIMIT_KEYS = ("input_max_m", "command_max_v", "current_max_a", "power_max_w", "slew_max_m_per_s",
               "error_band_m", "stroke_m")
-import os
-_DEBUG = bool(os.environ.get('NANOPOS_QP_DEBUG'))
 DENSE_MAX = 2048          # trials up to this length use dense lifted matrices
 
 
@@ -508,8 +510,6 @@ def _working_set_solve(qp: _Qp, u_free, tol: float, max_rounds: int = 60, max_ro
         d = A @ u_free - b
         lam, _ = nnls(L.T, solve_triangular(L, d, lower=True), maxiter=50 * S.shape[0])
         u = u_free - HiAt @ lam
-        if _DEBUG:
-            print(rounds, A.shape[0], np.max(A @ u - b) / np.max(np.abs(b)), np.sum(lam > 0), np.linalg.cond(S))
     raise NanoposError(f"constrained ILC: no feasible solution within {max_rounds} working-set rounds; the limits "
                        "may be infeasible for this trial")
 

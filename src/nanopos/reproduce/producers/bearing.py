@@ -67,7 +67,8 @@ def produce(ctx) -> None:
     ax.set_title("DP flexure bearing (T 0.75, W 25.4, L 80 mm): off-axis stiffness vs displacement")
     ctx.figure("ch2", "bearing_offaxis_stiffness", fig,
                f"DP bearing off-axis stiffness versus displacement against the MMA's negative stiffness "
-               f"(snap-in margin {r.snap_in_margin:.0f}x at 5 mm).")
+               f"(snap-in margin {r.snap_in_margin:.0f}x at 5 mm).",
+               claims=["ch2.bearing.offaxis_x_n_per_mm_at_5mm", "ch2.bearing.offaxis_z_n_per_mm_at_5mm"])
     strokes = np.linspace(0.5e-3, 8e-3, 100)
     fig2 = Figure(figsize=(6.5, 4.0))
     a2 = fig2.add_subplot(1, 1, 1)
@@ -81,4 +82,5 @@ def produce(ctx) -> None:
     a2.legend(fontsize=8)
     a2.grid(True, alpha=0.3)
     a2.set_title("DP bearing, L = 80 mm, Al 6061-T6 (yield 276 MPa)")
-    ctx.figure("ch2", "bearing_safety_factor", fig2, "Yield safety factor of the DP bearing versus stroke and beam thickness.")
+    ctx.figure("ch2", "bearing_safety_factor", fig2, "Yield safety factor of the DP bearing versus stroke and beam thickness.",
+               claims=["ch2.bearing.safety_factor_at_5mm"])

@@ -117,7 +117,8 @@ def _mma(ctx, ps, dr):
                                 th["thesis_beta"]),
                "Fig. 2.5 analog: actuator constant vs sqrt(moving mass) under geometric scaling; lumped model "
                "(pi/4 fill, no leakage) and FE of the scaled thesis design (fill 0.63) both lie on straight lines "
-               "through the origin: beta is scale invariant. The thesis' beta = 14 line is shown for comparison.")
+               "through the origin: beta is scale invariant. The thesis' beta = 14 line is shown for comparison.",
+               claims=["ch2.mma.beta_scaling_spread"])
     r = np.linspace(4e-3, 25e-3, 60)
     t = np.linspace(3e-3, 25e-3, 60)
     opt = lm.optimise_proportions(stroke=ps.value("stroke"), coil_separation=g.coil_separation,

@@ -18,6 +18,7 @@ def produce(ctx) -> None:
     from nanopos.flexure import library as L
     from nanopos.flexure import mechanism as Mm
     from nanopos.flexure import pfm
+    from nanopos import plot as nplot
     from nanopos.flexure import plots
 
     ps = params.bundled("xy_mechanism")
@@ -137,9 +138,9 @@ def produce(ctx) -> None:
                   f"removed by beta = {s0.damping_to_min_phase.max():.2g} s (zeta ~ {s0.zeta_equivalent.max():.2g})"))
 
     # ---- figures
-    ctx.figure("ch4", "fig4_8_mech1_modes", plots.mode_shapes_figure(fm1),
+    ctx.figure("ch4", "fig4_8_mech1_modes", nplot.modes(fm1),
                "Fig. 4.8 analog: Mechanism I mode shapes at (0, 5) mm (builder, T = 0.63 mm).")
-    ctx.figure("ch4", "fig4_10_mech2_modes", plots.mode_shapes_figure(fm2),
+    ctx.figure("ch4", "fig4_10_mech2_modes", nplot.modes(fm2),
                "Fig. 4.10 analog: Mechanism II mode shapes at (0, 5) mm.")
     f = np.logspace(np.log10(5), np.log10(300), 3000)
     beta = 2 * 1e-3 / (2 * np.pi * 150)
@@ -159,9 +160,9 @@ def produce(ctx) -> None:
     dv, za = A.zero_locus("mech2", "mass_dev", np.linspace(-20, 40, 121), y_op=y_op)
     yv, zb = A.zero_locus("mech2", "y_op", np.linspace(0, 5e-3, 101), mass_dev={"2": 10.0})
     ctx.figure("ch4", "fig4_12_zero_loci",
-               plots.zero_locus_figure([("(a) m2 deviation -20..40 % at (0,5) mm (colour: %)", dv, za),
-                                        ("(b) Y-bar 0..5 mm, delta = +10 % (colour: m)", yv, zb)],
-                                       "Zero loci of G_xx, Mechanism II"),
+               nplot.zero_loci([("(a) m2 deviation -20..40 % at (0,5) mm (colour: %)", dv, za),
+                                ("(b) Y-bar 0..5 mm, delta = +10 % (colour: m)", yv, zb)],
+                               "Zero loci of G_xx, Mechanism II"),
                f"Fig. 4.12 analog: zeros of G_xx between 100 and 200 Hz; NMP threshold at delta = +10 %: {thr * 1e3:.2f} mm.")
     fp = np.linspace(100, 200, 2000)
     terms, labels = [], []

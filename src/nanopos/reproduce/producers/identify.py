@@ -51,7 +51,7 @@ def _modes(roots) -> list[dict]:
 def produce(ctx) -> None:
     from nanopos.identify.experiment import ChirpDesign, LinearRig, chirp_identification
     from nanopos.identify.fit import first_resonance_hz, modal_table, real_poles_hz
-    from nanopos.identify.plot import bode_data_vs_fit
+    from nanopos import plot as nplot
     from nanopos.plant.linear import single_axis_plant, xy_plant
     from nanopos.sim.identification import identify_on_twin
 
@@ -97,8 +97,8 @@ def produce(ctx) -> None:
         ctx.extra["identify_ch3"] = {"poles": _modes(fit.poles()),
                                      "zeros": _modes(fit.zeros()),
                                      "quality": res.report, "delay_s": fit.delay_s, "source": src}
-        fig = bode_data_vs_fit(res.frf, fit, "Single-axis open loop: amplifier command to position",
-                               reference=P, reference_label="thesis Eq. (3.1)")
+        fig = nplot.frf(res.frf, fit, title="Single-axis open loop: amplifier command to position",
+                        reference=P, reference_label="thesis Eq. (3.1)")
         ctx.figure("ch3", "fig3_1_identification", fig,
                    f"Fig. 3.1 analog: open-loop frequency response identified on {src} (dots), the fitted "
                    f"5th-order model (line, poles at {wn:.1f} Hz and {coil:.1f} Hz) and the thesis' Eq. (3.1) (dashed).")
@@ -121,8 +121,8 @@ def produce(ctx) -> None:
                       f"(s^2 + 5.77 s + 1.164e4); the thesis text says 'about 18 Hz' (Fig. 4.2).{twin_txt}"))
         ctx.extra["identify_ch5"] = {"poles": _modes(fit.poles()),
                                      "quality": res.report, "delay_s": fit.delay_s, "source": src}
-        fig = bode_data_vs_fit(res.frf, fit, "XY stage, Y axis at (0,0) mm: driver command to Y position",
-                               reference=G, reference_label="thesis Eq. (5.2)")
+        fig = nplot.frf(res.frf, fit, title="XY stage, Y axis at (0,0) mm: driver command to Y position",
+                        reference=G, reference_label="thesis Eq. (5.2)")
         ctx.figure("ch5", "fig5_3_identification", fig,
                    f"Fig. 5.3 analog: Y-axis open-loop response identified on {src} (dots), the fitted 11th-order "
                    f"model with the fixed NMP pair (line) and the thesis' Eq. (5.2) (dashed).")

@@ -39,6 +39,8 @@ def _psd(x: np.ndarray, fs: float):
 def y_axis_figure(rms_error, first_error, last_error, fs: float, n_iter: int) -> Figure:
     """Fig. 5.12 analogue: RMS per iteration [nm], Y error before/after [nm] and its PSD [nm^2/Hz].
 
+    A thin wrapper of :func:`nanopos.plot.ilc_run` (the one implementation of this figure).
+
     Parameters
     ----------
     rms_error : array_like
@@ -53,28 +55,19 @@ def y_axis_figure(rms_error, first_error, last_error, fs: float, n_iter: int) ->
     Returns
     -------
     matplotlib.figure.Figure
-        Three panels side by side, laid out by matplotlib's constrained layout so that the
-        middle panel's symlog tick labels keep clear of the right panel's axis label.
+        Three panels side by side (see :func:`nanopos.plot.ilc_run`).
     """
-    fig = Figure(figsize=(12, 4), layout="constrained")
-    a1, a2, a3 = fig.subplots(1, 3)
-    a1.semilogy(np.asarray(rms_error) * 1e9)
-    a1.set_xlabel("iteration [-]")
+    from types import SimpleNamespace
+
+    from nanopos import plot as nplot
+
+    run = SimpleNamespace(rms_error=np.asarray(rms_error), first_error=np.asarray(first_error),
+                          last_error=np.asarray(last_error))
+    fig = nplot.ilc_run(run, fs, iterations=n_iter)
+    a1, a2, a3 = fig.axes
     a1.set_ylabel("RMS error (X and Y) [nm]")
-    first, last = np.asarray(first_error), np.asarray(last_error)
-    t = np.arange(first.shape[0]) / fs
-    a2.plot(t, first * 1e9, lw=0.8, label="feedback only")
-    a2.plot(t, last * 1e9, lw=0.8, label=f"iteration {n_iter}")
-    a2.set_yscale("symlog", linthresh=20)
-    a2.set_xlabel("time [s]")
     a2.set_ylabel("Y tracking error [nm]")
-    a2.legend(fontsize=7)
-    for e, lab in ((first, "feedback only"), (last, f"iteration {n_iter}")):
-        f, p = _psd(np.tile(e, 2), fs)
-        a3.loglog(f[1:], p[1:] * 1e18, lw=0.8, label=lab)
-    a3.set_xlabel("frequency [Hz]")
     a3.set_ylabel("Y error PSD [nm²/Hz]")
-    a3.legend(fontsize=7)
     return fig
 
 

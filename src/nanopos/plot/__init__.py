@@ -1,0 +1,28 @@
+"""Figures of nanopos objects, shared by the CLI's ``--plot`` options and the reproduction report.
+
+Each function takes data or result objects and returns a :class:`matplotlib.figure.Figure`
+(no pyplot state: nothing is shown or kept open); axes carry their units. Save one with
+:func:`save` (atomic, no silent overwrite) or ``fig.savefig``.
+
+- :func:`loop`: Bode of L with the margins marked, Nyquist near -1, |S| and |T|
+- :func:`mimo`: RGA, Gershgorin discs and characteristic loci of an XY loop
+- :func:`frf`: a measured FRF (magnitude, phase, coherence) and its fit
+- :func:`ilc_run`: RMS error per iteration, error before/after learning, error spectra
+- :func:`record`: a twin record: reference, position, error, actuator signals and limits
+- :func:`modes`: a mechanism's mode shapes
+- :func:`zero_loci`: a mechanism's zero loci
+
+Layering: this package may import the physics, plant, control, identify and sim layers,
+never :mod:`nanopos.reproduce` or :mod:`nanopos.cli` (which use it).
+"""
+
+from __future__ import annotations
+
+from nanopos.plot._flexure import modes, zero_loci
+from nanopos.plot._frf import frf
+from nanopos.plot._ilc import ilc_history, ilc_run
+from nanopos.plot._loop import loop, loop_response, mimo
+from nanopos.plot._record import record
+from nanopos.plotting import save_figure as save
+
+__all__ = ["loop", "mimo", "frf", "ilc_run", "record", "modes", "zero_loci", "save", "loop_response", "ilc_history"]

@@ -1,0 +1,125 @@
+"""An ILC run: RMS error per iteration, the error before and after learning, and their spectra."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from nanopos.errors import NanoposError
+
+__all__ = ["ilc_run", "ilc_history"]
+
+
+def ilc_history(history, fs_hz: float | None = None) -> dict:
+    """The arrays :func:`ilc_run` draws, from any of the forms it accepts.
+
+    Parameters
+    ----------
+    history : str, Path, dict, IlcResult or object
+        An ILC log path (:class:`~nanopos.control.ilc.runner.IlcRun` with ``log=``), the dict of
+        :func:`~nanopos.control.ilc.runner.read_log`, an
+        :class:`~nanopos.control.ilc.runner.IlcResult`, or any object with ``rms_error`` [m] and
+        ``first_error``, ``last_error`` [m] (one trial each).
+    fs_hz : float, optional
+        Sample rate [Hz]; default the log's ``fs_hz`` (or ``fs`` of the object), else 10 kHz.
+
+    Returns
+    -------
+    dict
+        ``rms`` (K,) [m], ``first`` (N,) or (N, k) [m] or None when the first trial was not
+        kept, ``last`` [m], ``fs_hz`` [Hz].
+    """
+    if isinstance(history, (str, Path)):
+        from nanopos.control.ilc.runner import read_log
+
+        history = read_log(history)
+    if isinstance(history, dict):
+        e = np.asarray(history["e"], float)
+        if e.shape[0] == 0:
+            raise NanoposError("the ILC log holds no iteration yet")
+        fs = fs_hz or float(history.get("attrs", {}).get("fs_hz", 10_000.0))
+        return {"rms": np.asarray(history["rms_error"], float), "first": e[0], "last": e[-1], "fs_hz": fs}
+    rms = np.asarray(getattr(history, "rms_error"), float)
+    if hasattr(history, "first_error"):
+        first = np.asarray(history.first_error, float)
+    else:                                   # an IlcResult: the first trial only with keep_history
+        kept = getattr(history, "errors", None) or []
+        first = np.asarray(kept[0], float) if kept else None
+    fs = fs_hz or float(getattr(history, "fs", None) or getattr(history, "fs_hz", None) or 10_000.0)
+    return {"rms": rms, "first": first, "last": np.asarray(history.last_error, float), "fs_hz": fs}
+
+
+def _psd(x: np.ndarray, fs: float):
+    from scipy.signal import welch
+
+    return welch(x, fs=fs, nperseg=min(len(x), 4096))
+
+
+def ilc_run(history, fs_hz: float | None = None, *, axis: int | None = None, iterations: int | None = None,
+            title: str = "") -> Figure:
+    """RMS error per iteration [nm], the error before/after learning [nm] and its PSD [nm²/Hz].
+
+    Parameters
+    ----------
+    history : str, Path, dict, IlcResult or object
+        The run (see :func:`ilc_history`): a log path, :func:`~nanopos.control.ilc.runner.read_log`'s
+        dict, an ``IlcResult`` (its first trial is drawn if it was run with ``keep_history``)
+        or an object with ``rms_error``, ``first_error`` and ``last_error`` [m].
+    fs_hz : float, optional
+        Sample rate [Hz] (default: the log's, else 10 kHz).
+    axis : int, optional
+        For a two-axis run, the axis (0: X, 1: Y) whose error is drawn; default both.
+    iterations : int, optional
+        The iteration number shown for the last error (default: the number of RMS values - 1).
+    title : str
+        Figure title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Three axes side by side (constrained layout, so the middle panel's symlog tick labels
+        keep clear of the right panel's label): RMS tracking error per iteration [nm], the
+        error over one trial [nm] vs time [s], and the error PSD [nm²/Hz] vs frequency [Hz].
+    """
+    h = ilc_history(history, fs_hz)
+    rms, first, last, fs = h["rms"], h["first"], h["last"], h["fs_hz"]
+    n_iter = len(rms) - 1 if iterations is None else int(iterations)
+    names = ["X", "Y"] if last.ndim == 2 and last.shape[1] == 2 else [f"axis {j}" for j in range(last.shape[-1])]
+
+    def columns(e):
+        if e is None:
+            return []
+        if e.ndim == 1:
+            return [("", e)]
+        if axis is not None:
+            return [(names[axis], e[:, axis])]
+        return [(names[j], e[:, j]) for j in range(e.shape[1])]
+
+    which = "" if last.ndim == 1 else (f"{names[axis]} " if axis is not None else "")
+    fig = Figure(figsize=(12, 4), layout="constrained")
+    a1, a2, a3 = fig.subplots(1, 3)
+    a1.semilogy(np.arange(len(rms)), rms * 1e9, "o-", ms=2.5, lw=1.0)
+    a1.set_xlabel("iteration [-]")
+    a1.set_ylabel("RMS tracking error" + (" (X and Y)" if last.ndim == 2 and last.shape[1] == 2 else "") + " [nm]")
+    t = np.arange(last.shape[0]) / fs
+    curves = [(f"feedback only{' ' + n if n else ''}", e) for n, e in columns(first)]
+    curves += [(f"iteration {n_iter}{' ' + n if n else ''}", e) for n, e in columns(last)]
+    for lab, e in curves:
+        a2.plot(t, e * 1e9, lw=0.8, label=lab)
+    a2.set_yscale("symlog", linthresh=20)
+    a2.set_xlabel("time [s]")
+    a2.set_ylabel(f"{which}tracking error [nm]")
+    a2.legend(fontsize=7)
+    for lab, e in curves:
+        f, p = _psd(np.tile(e, 2), fs)           # one period, made periodic for the estimate
+        a3.loglog(f[1:], p[1:] * 1e18, lw=0.8, label=lab)
+    a3.set_xlabel("frequency [Hz]")
+    a3.set_ylabel(f"{which}error PSD [nm²/Hz]")
+    a3.legend(fontsize=7)
+    if first is None:
+        a2.set_title("first trial not kept (log the run, or keep_history=True)", fontsize=8)
+    if title:
+        fig.suptitle(title)
+    return fig
