@@ -9,6 +9,12 @@ class NanoposError(ValueError):
     """
 
 
+class ActuatorLimitError(NanoposError):
+    """A simulated (or real) run exceeded an actuator limit (DAC, supply, current, power,
+    stroke): the run happened but its result must not be used.  An ILC run stops on it and keeps
+    the iterations completed before it."""
+
+
 def require(condition: bool, message: str) -> None:
     """Raise :class:`NanoposError` with ``message`` unless ``condition`` holds."""
     if not condition:

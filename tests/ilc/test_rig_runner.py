@@ -104,3 +104,29 @@ def test_three_buffer_law_converges_in_continuous_operation_three_times_slower_a
     np.testing.assert_allclose(t[1] / t[0], 1.0, rtol=0.02)
     assert c[3] / c[0] < 0.2
     assert t[40] < 1e-3 * t[0] and c[40] < 1e-3 * c[0]
+
+
+def test_actuator_limit_on_the_rig_stops_the_run_and_keeps_completed_iterations(tmp_path):
+    """A trial the rig refuses for an actuator limit ends the run (stop_reason "actuator-limit")
+    with the iterations before it kept in the result and the log; that trial is not recorded."""
+    from nanopos.errors import ActuatorLimitError
+
+    class Rig:
+        fs = 10_000.0
+
+        def __init__(self):
+            self.calls = 0
+
+        def run_iteration(self, r, u):
+            self.calls += 1
+            if self.calls == 3:
+                raise ActuatorLimitError("experiment exceeds actuator limits: DAC saturated on 4 samples "
+                                         "(reduce the amplitude, or pass on_limit='warn' to simulate anyway)")
+            return 0.5 * (r + u)
+
+    ref = np.sin(np.linspace(0, 2 * np.pi, 50, endpoint=False)) * 1e-3
+    res = IlcRun(Rig(), U.ClassicalIlc(F.phase_lead(0.5, 0)), ref, 10, log=tmp_path / "run.h5").run()
+    assert res.stop_reason == "actuator-limit" and res.iterations == 2
+    assert "iteration 2: experiment exceeds actuator limits: DAC saturated" in res.message
+    assert "on_limit='warn'" not in res.message          # the library hint is not a CLI option
+    assert read_log(tmp_path / "run.h5")["rms_error"].shape == (2,)

@@ -159,7 +159,7 @@ def test_xy_limits_rating_advisory_supply_and_current_hard():
     with pytest.warns(RuntimeWarning, match=r"per axis > 20 W advisory rating \(limits.rated_power\)"):
         res = ex.Circle(diameter=8e-3, frequency=1.0, periods=2).run(XYTwin(seed=0, noise=False))
     lim = res.record.limits
-    assert lim["exceeded"] == [] and lim["rated_power_w"] == 20.0 and lim["run_mean_power_w"] > 20.0
+    assert lim["exceeded"] == [] and lim["advisory_power_rating_w"] == 20.0 and lim["run_mean_power_w"] > 20.0
     assert len(lim["warnings"]) == 1 and lim["voltage_limit_v"] == 25.0
     with warnings.catch_warnings():
         warnings.simplefilter("error")   # a 2 mm circle is within every rating: no warning at all

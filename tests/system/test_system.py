@@ -31,7 +31,7 @@ def test_bundled_systems_carry_units_and_sources():
     assert (q.value, q.unit) == (20.0, "W") and "§2.3" in q.source and "driver.power_rating" in q.source
     assert load_system("single_axis") == sa          # the old spelling is accepted
     assert xy.axis("y").actuator["peak_force"] == pytest.approx(111.2)
-    assert "limits.power" in xy.checks_off() and "limits.power" not in sa.checks_off()
+    assert "limits.power" not in xy.checks_off() and "limits.power" not in sa.checks_off()  # XY: advisory rating
     assert "limits.voltage" not in xy.checks_off() and xy.limits["voltage"] == 25.0
     assert xy.limits["rated_power"] == 20.0 and not sa.limits.get("rated_power")
 
@@ -151,7 +151,7 @@ def test_cli_init_simulate_and_ilc_config_update(tmp_path):
     import json
 
     out = json.loads(r.stdout)
-    assert out["metrics"]["contour_rms_m"] > 0 and "limits.power" in out["limits"]["checks_off"]
+    assert out["metrics"]["contour_rms_m"] > 0 and "limits.peak_power" in out["limits"]["checks_off"]
     r = _cli("init", "xy", "--out", "s.toml", cwd=tmp_path)
     assert r.returncode != 0 and "nanopos: error:" in r.stderr            # no silent overwrite
     r = _cli("ilc", "run", "--iterations", "2", "--log", "run.h5", "--json", cwd=tmp_path)

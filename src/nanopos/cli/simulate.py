@@ -103,7 +103,8 @@ def _finish(result, twin_name: str, attrs: dict, log: Path | None, force: bool, 
     for p in lim.get("exceeded", []):
         typer.echo(f"  LIMIT: {p}")
     if lim.get("checks_off"):
-        typer.echo(f"  not checked (no rating in the system; --set KEY=VALUE to add one): {', '.join(lim['checks_off'])}")
+        typer.echo(f"  not checked (no rating in the system; add one with `nanopos simulate --set KEY=VALUE "
+                   f"TWIN EXPERIMENT`): {', '.join(lim['checks_off'])}")
     if saved:
         typer.echo(f"log: {saved}")
 

@@ -37,7 +37,7 @@ from scipy import signal
 
 from nanopos import params
 from nanopos.electronics.driver import ServoAmplifier
-from nanopos.errors import NanoposError
+from nanopos.errors import ActuatorLimitError, NanoposError
 from nanopos.system import System, load_system
 from nanopos.plant import compose, physical
 from nanopos.sim import disturbances as dist
@@ -426,7 +426,7 @@ class _Twin:
         if problems:
             msg = "experiment exceeds actuator limits: " + "; ".join(problems)
             if self.on_limit == "raise":
-                raise NanoposError(msg + " (reduce the amplitude, or pass on_limit='warn' to simulate anyway)")
+                raise ActuatorLimitError(msg + " (reduce the amplitude, or pass on_limit='warn' to simulate anyway)")
             if self.on_limit == "warn":
                 warnings.warn(msg, RuntimeWarning, stacklevel=4)
         return lim
@@ -434,7 +434,7 @@ class _Twin:
     def _advisories(self, lim: dict) -> list[str]:
         """Advisory ratings exceeded (``limits.rated_power``): warned about unless on_limit='ignore'."""
         rated = self.system.limits.get("rated_power") or None
-        lim["rated_power_w"] = rated
+        lim["advisory_power_rating_w"] = rated
         notes = []
         if rated is not None and lim["run_mean_power_w"] > rated:
             notes.append(f"mean coil power {lim['run_mean_power_w']:.3g} W per axis > {rated:g} W advisory rating "

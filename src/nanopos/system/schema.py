@@ -288,7 +288,8 @@ class System:
 
     def checks_off(self) -> list[str]:
         """The limit checks this system switches off (a rating of 0 or not given)."""
-        off = [f"limits.{k}" for k in ("power", "peak_power", "voltage") if not self.limits.get(k)]
+        off = [f"limits.{k}" for k in ("power", "peak_power", "voltage") if not self.limits.get(k)
+               and not (k == "power" and self.limits.get("rated_power"))]   # an advisory rating is checked
         if not self.limits.get("current") and not all(a.actuator.values.get("peak_force") for a in self.axes):
             off.append("limits.current")
         return off

@@ -35,8 +35,10 @@ exceeds :data:`~nanopos.control.ilc.analysis.SLOW_SETTLING_FRACTION` of the tria
 mode does not account for it, the run warns (:class:`RuntimeWarning`).
 
 Stopping rules: the run stops (``IlcResult.stop_reason``) when the RMS error has grown
-for ``diverge_after`` consecutive iterations, or when the next ILC input would exceed
-``input_limit`` [m] in magnitude (it is then not applied).
+for ``diverge_after`` consecutive iterations, when the next ILC input would exceed
+``input_limit`` [m] in magnitude (it is then not applied), or when the rig reports that a
+trial exceeded an actuator limit (:class:`~nanopos.errors.ActuatorLimitError`; that trial is
+not recorded, ``stop_reason = "actuator-limit"``).
 """
 
 from __future__ import annotations
@@ -54,7 +56,7 @@ import numpy as np
 
 from nanopos.control.ilc.analysis import SLOW_SETTLING_FRACTION, TRIAL_MODES, trial_coupling
 from nanopos.control.ilc.log import LOG_FORMAT, IlcLog, journal_path, read_header
-from nanopos.errors import NanoposError, require
+from nanopos.errors import ActuatorLimitError, NanoposError, require
 
 __all__ = ["IlcResult", "IlcRun", "LOG_FORMAT", "law_identity", "read_log"]
 
@@ -467,7 +469,14 @@ class IlcRun:
                 message = (f"iteration {j}: the ILC input would reach {np.max(np.abs(u)):.4g} m, beyond the "
                            f"limit {self.input_limit:.4g} m; stopped without applying it")
                 break
-            y = self._trial(u)
+            try:
+                y = self._trial(u)
+            except ActuatorLimitError as exc:
+                stop = "actuator-limit"
+                why = str(exc).split(" (reduce the amplitude")[0]
+                message = (f"iteration {j}: {why}; learning stopped, this trial not recorded. Check "
+                           "max|Q(1-LT)| < 1 (nanopos ilc analyze) or reduce the amplitude")
+                break
             require(y.shape == self.reference.shape,
                     f"the rig returned shape {y.shape}, expected {self.reference.shape}")
             e = self.reference - y
