@@ -32,6 +32,18 @@ def test_simulate_xy_hold_text_and_plot(tmp_path, capsys):
     assert "noise_rms_m" in capsys.readouterr().out
 
 
+def test_json_carries_the_warnings_printed_on_stderr(capsys):
+    """The physics twin's off-centre stability warning reaches --json users too (key "warnings")."""
+    rc = main(["simulate", "xy", "step", "--no-log", "--json", "--dwell", "0.2"])
+    assert rc == 0
+    cap = capsys.readouterr()
+    out = json.loads(cap.out)
+    assert len(out["warnings"]) == 1 and "unstable" in out["warnings"][0]
+    assert cap.err.count("nanopos: warning:") == 1 and out["warnings"][0] in cap.err
+    rc = main(["simulate", "xy", "hold", "--duration", "1", "--no-log", "--json"])
+    assert rc == 0 and json.loads(capsys.readouterr().out)["warnings"] == []
+
+
 def test_simulate_errors_are_one_line(capsys):
     assert main(["simulate", "single-axis", "circle", "--no-log"]) == 1
     err = capsys.readouterr().err

@@ -175,4 +175,4 @@ def test_simulate_xy_defaults_to_the_physics_twin(capsys):
 def test_default_xy_step_to_3mm_warns_in_one_line(capsys):
     assert main(["simulate", "xy", "step", "--no-log"]) == 0
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
-    assert len(err) == 1 and err[0].startswith("nanopos: warning: this trajectory reaches (0, 2.9) mm")
+    assert len(err) == 1 and err[0].startswith("nanopos: warning: this trajectory reaches (0, 3) mm")

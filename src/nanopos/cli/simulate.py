@@ -67,8 +67,10 @@ def _run(exp, twin):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RuntimeWarning)
         result = exp.run(twin)
-    for w in caught:
-        typer.echo(f"nanopos: warning: {str(w.message).splitlines()[0]}", err=True)
+    said = [str(w.message).splitlines()[0] for w in caught]
+    for m in said:
+        typer.echo(f"nanopos: warning: {m}", err=True)
+    result.warnings = said          # also in --json (key "warnings")
     return result
 
 
@@ -84,7 +86,7 @@ def _finish(result, twin_name: str, attrs: dict, log: Path | None, force: bool, 
     # inputs: the experiment's own parameters (keys end in their unit); settings: the twin's
     # options; metrics over the measured window; limits over the whole run
     out = {"twin": twin_name, "experiment": result.name, "inputs": result.inputs, "settings": attrs,
-           "metrics": result.metrics, "notes": result.notes,
+           "metrics": result.metrics, "notes": result.notes, "warnings": getattr(result, "warnings", []),
            "limits": result.record.limits, "log": str(saved) if saved else None}
     if as_json:
         emit_json(out)

@@ -771,11 +771,10 @@ class XYTwin(_Twin):
 
         At the scheduling point an unstable loop makes the simulated motion grow until the
         actuators saturate: refused with a one-line :class:`NanoposError` (``on_limit="raise"``),
-        else warned about.  The trajectory's extreme points (along the axes and diagonals, rounded
-        towards the centre to 0.1 mm; those within the stroke and the mechanism model's range) are
-        checked too: where the loop linearised there is unstable
-        but the scheduled model is not, the twin cannot show it; that is warned about (unless
-        ``on_limit="ignore"``).  Returns the report that goes into the record's ``limits``.
+        else warned about.  The trajectory's extreme points (along the axes and diagonals; those
+        within the stroke and the mechanism model's range) are checked too, rounded away from the
+        centre to 0.1 mm: where the loop linearised there is unstable but the scheduled model is
+        not, the twin cannot show it; that is warned about (unless ``on_limit="ignore"``).  Returns the report that goes into the record's ``limits``.
         """
         pt = (float(self._lin.point[0]), float(self._lin.point[1]))
         rad, f = self.loop_radius(pt)
@@ -795,7 +794,9 @@ class XYTwin(_Twin):
         ext = traj[np.argmax(traj @ d, axis=0)]
         stroke = self.system.limits["stroke"]      # beyond it the stroke check reports the run
         ext = ext[np.all(np.abs(ext) <= stroke, axis=1)]
-        cand = {tuple(float(v) + 0.0 for v in np.trunc(p / 1e-4) * 1e-4) for p in ext}
+        # rounded away from the centre to 0.1 mm (cached per point): conservative, a peak of
+        # 2.86 mm is checked at 2.9 mm
+        cand = {tuple(float(v) + 0.0 for v in np.sign(p) * np.ceil(np.round(np.abs(p) / 1e-4, 6)) * 1e-4) for p in ext}
         bad = []
         for p in sorted(cand - {pt}):
             try:
@@ -807,7 +808,8 @@ class XYTwin(_Twin):
         out["unstable_points_m"] = [list(p) for p, _, _ in bad]
         if bad and self.on_limit != "ignore":
             p, r_p, f_p = max(bad, key=lambda b: b[1])
-            warnings.warn(f"this trajectory reaches {mm(p[0] * 1e3, p[1] * 1e3)}, where the sampled C_yy loop with the "
+            warnings.warn(f"this trajectory reaches {mm(p[0] * 1e3, p[1] * 1e3)} (its extreme point rounded outwards to "
+                          "0.1 mm), where the sampled C_yy loop with the "
                           f"physics plant linearised there is unstable (spectral radius {r_p:.5f}, pole at {f_p:.0f} Hz); "
                           f"the twin, linearised at the run's mean {mm(pt[0] * 1e3, pt[1] * 1e3)}, does not show it "
                           "(a stage held there would oscillate; docs/twin.md, 'Loop stability off-centre')",
