@@ -138,6 +138,7 @@ def test_settling_band_accounts_for_the_measurement_noise():
     small = step_metrics(20e-9 * (1 - np.exp(-t / 2e-3)) + np.random.default_rng(1).normal(0, sigma, t.size),
                          fs, 20e-9, noise_rms=sigma)
     assert np.isnan(small["settling_time_s"]) and "noise" in small["note"]
+    assert np.isnan(small["overshoot_m"])                  # noise, not overshoot: not reported
 
 
 def test_experiment_result_echoes_its_inputs():

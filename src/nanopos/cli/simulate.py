@@ -134,7 +134,7 @@ def _fmt(k: str, v: float) -> str:
     import math
 
     if not math.isfinite(v):
-        return "not reached" if k == "settling_time_s" else f"{v}"
+        return "not reached" if k == "settling_time_s" else ("not resolved" if k == "overshoot_m" else f"{v}")
     if k.endswith("_m"):
         a = abs(v)
         if a < 1e-6:

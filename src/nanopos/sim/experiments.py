@@ -201,7 +201,8 @@ class Step:
         m = {"settling_time_s": float(max(times)) if all(math.isfinite(x) for x in times) else math.nan,
              "settling_band_m": st[0]["settling_band_m"], "measurement_noise_rms_m": noise,
              "steady_state_rms_m": M.rms_ac(tail),
-             "overshoot_m": float(max(s_["overshoot_m"] for s_ in st)),
+             "overshoot_m": (float(max(s_["overshoot_m"] for s_ in st))
+                             if all(math.isfinite(s_["overshoot_m"]) for s_ in st) else math.nan),
              "peak_power_w": rec.limits["peak_power_w"]}
         notes = sorted({s_["note"] for s_ in st if s_["note"]})
         return _result(self, "step", rec, m, None, notes)
@@ -232,8 +233,8 @@ def step_metrics(response, fs: float, size: float, noise_rms: float = 0.0) -> di
     -------
     dict
         ``settling_time_s`` [s] (NaN: not reached), ``settling_band_m`` [m] (half width),
-        ``overshoot_m`` [m] (beyond ``size``, >= 0) and ``note`` (why settling was not
-        reached, else ``""``).
+        ``overshoot_m`` [m] (beyond ``size``, >= 0; NaN where the step is not resolved against
+        the noise) and ``note`` (why settling was not reached, else ``""``).
     """
     import control
 
@@ -251,9 +252,10 @@ def step_metrics(response, fs: float, size: float, noise_rms: float = 0.0) -> di
     # positional (time points, their number, final value): the keyword names changed in 0.10.2
     info = control.step_info(yr, np.arange(yr.size) / fs, None, size, SettlingTimeThreshold=band / abs(size))
     out["overshoot_m"] = float(info["Overshoot"]) / 100.0 * abs(size)
-    if band > 0.5 * abs(size):
-        out["note"] = (f"settling not resolved: the band of 4x the measurement noise ({band * 1e9:.3g} nm) "
-                       f"is wider than half the {abs(size) * 1e9:.3g} nm step")
+    if band > 0.5 * abs(size):          # the noise, not the loop, sets both numbers: not reported
+        out["overshoot_m"] = math.nan
+        out["note"] = (f"settling and overshoot not resolved: the band of 4x the measurement noise "
+                       f"({band * 1e9:.3g} nm) is wider than half the {abs(size) * 1e9:.3g} nm step")
     elif not math.isfinite(info["SettlingTime"]):
         out["note"] = f"settling not reached: still outside +-{band * 1e9:.3g} nm at the end of the dwell"
     else:
