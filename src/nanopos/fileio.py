@@ -484,3 +484,26 @@ def _matlab_numeric(obj) -> bool:
         return True
     cls = cls.decode() if isinstance(cls, bytes) else str(cls)
     return cls not in ("char", "logical", "cell", "struct")
+
+
+def json_safe(o):
+    """``o`` with numpy values made plain Python, tuples made lists and every non-finite float
+    (nan, inf) made ``None`` (JSON has no NaN or infinity); other objects are returned as they
+    are (a ``json.dumps`` ``default=`` decides on them)."""
+    import math
+
+    import numpy as np
+
+    if isinstance(o, dict):
+        return {k: json_safe(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [json_safe(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return json_safe(o.tolist())
+    if isinstance(o, (np.floating, np.integer, np.bool_)):
+        return json_safe(o.item())
+    if isinstance(o, complex):
+        return {"re": json_safe(o.real), "im": json_safe(o.imag)}
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
+    return o

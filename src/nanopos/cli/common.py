@@ -11,6 +11,7 @@ import numpy as np
 import typer
 
 from nanopos.errors import NanoposError
+from nanopos.fileio import json_safe as _json_safe
 
 
 def _default(o: Any):
@@ -21,23 +22,6 @@ def _default(o: Any):
     if isinstance(o, complex):
         return {"re": o.real, "im": o.imag}
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
-
-
-def _json_safe(o: Any) -> Any:
-    """``o`` with numpy values made plain and every non-finite float (nan, inf) made ``None``."""
-    if isinstance(o, dict):
-        return {k: _json_safe(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_json_safe(v) for v in o]
-    if isinstance(o, np.ndarray):
-        return _json_safe(o.tolist())
-    if isinstance(o, (np.floating, np.integer, np.bool_)):
-        return _json_safe(o.item())
-    if isinstance(o, complex):
-        return {"re": _json_safe(o.real), "im": _json_safe(o.imag)}
-    if isinstance(o, float) and not math.isfinite(o):
-        return None
-    return o
 
 
 def emit_json(obj: Any) -> None:

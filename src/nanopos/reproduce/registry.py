@@ -40,7 +40,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterable
 
 from nanopos.errors import NanoposError
-from nanopos.fileio import save_figure_atomic, write_text_atomic
+from nanopos.fileio import json_safe, save_figure_atomic, write_text_atomic
 
 STATUSES = ("reproduced", "deviates", "withheld", "not-implemented", "calibration", "by-construction")
 ROLES = ("calibration", "by-construction")
@@ -344,35 +344,11 @@ def run_reproduction(out_dir: str | Path = "nanopos-report", only: str | Iterabl
     return result
 
 
-def _json_safe(obj):
-    """``obj`` with numpy scalars/arrays as Python numbers/lists, non-finite floats as None
-    (JSON has no NaN or infinity) and tuples as lists; other objects as their ``str``."""
-    import numpy as np
-
-    if isinstance(obj, dict):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _json_safe(obj.tolist())
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        return float(obj) if np.isfinite(obj) else None
-    if isinstance(obj, complex):
-        return {"re": _json_safe(obj.real), "im": _json_safe(obj.imag)}
-    if obj is None or isinstance(obj, str):
-        return obj
-    return str(obj)
-
-
 def write_results(result: ReproductionResult) -> None:
     from nanopos.reproduce.report import render_html
 
     out = result.out_dir
     assert out is not None
-    payload = {"claims": [c.to_json() for c in result.claims], "extra": _json_safe(result.extra)}
-    write_atomic(out / "results.json", json.dumps(payload, indent=2))
+    payload = {"claims": [c.to_json() for c in result.claims], "extra": json_safe(result.extra)}
+    write_atomic(out / "results.json", json.dumps(payload, indent=2, default=str))
     write_atomic(out / "report.html", render_html(result))
