@@ -18,6 +18,7 @@ state is returned so that the next call continues from it (periodic operation).
 
 from __future__ import annotations
 
+import math
 
 import control
 import numpy as np
@@ -60,6 +61,24 @@ def sample_checked(sys, dt: float, method: str, what: str = "controller"):
             why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             raise NanoposError(f"the {what} cannot be discretised at {1.0 / dt:g} Hz ({why}): check its "
                                "coefficients") from None
+
+
+def closed_loop_spectral_radius(Ap, Bp, Cp, Ac, Bc, Cc, Dc, n_axes: int, delay: int = 0,
+                                fs: float = 1.0) -> tuple[float, float]:
+    """Largest |pole| of the sampled loop (plant Ap, Bp, Cp by ZOH; controller Ac, Bc, Cc, Dc;
+    unity negative feedback on the first ``n_axes`` inputs/outputs; ``delay`` 0 or 1 sample of
+    computation delay) and the frequency [Hz] of that pole at the sample rate ``fs`` [Hz].
+    Below 1: stable."""
+    nc, nx, nu = Ac.shape[0], Ap.shape[0], n_axes
+    B, Cy = Bp[:, :nu], Cp[:nu]
+    if delay:               # the command of sample k is applied at k + 1
+        A = np.block([[Ap, np.zeros((nx, nc)), B], [-Bc @ Cy, Ac, np.zeros((nc, nu))],
+                      [-Dc @ Cy, Cc, np.zeros((nu, nu))]])
+    else:
+        A = np.block([[Ap - B @ Dc @ Cy, B @ Cc], [-Bc @ Cy, Ac]])
+    lam = np.linalg.eigvals(A)
+    k = int(np.argmax(np.abs(lam)))
+    return float(abs(lam[k])), float(abs(np.angle(lam[k])) * fs / (2 * math.pi))
 
 
 def discrete_controller(C, dt: float, method: str = "tustin") -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -41,7 +41,8 @@ from nanopos.errors import ActuatorLimitError, NanoposError
 from nanopos.system import System, load_system
 from nanopos.plant import compose, physical
 from nanopos.sim import disturbances as dist
-from nanopos.sim.engine import (block_diag_ss, current_drive_electrical, discrete_controller, sample_checked,
+from nanopos.sim.engine import (block_diag_ss, closed_loop_spectral_radius, current_drive_electrical,
+                                discrete_controller, sample_checked,
                                 loop_kernel, modal_form, row_ranges, zoh_matrices)
 
 FIDELITIES = ("linear", "full")
@@ -754,16 +755,8 @@ class XYTwin(_Twin):
         if key not in self._radius:
             lin = self._xyp.linearise(key)
             Ap, Bp, Cp, _ = zoh_matrices(lin.plant.sys, self.dt)   # = n_sub ZOH sub-steps of a held command
-            nc, nx, nu = self._Ac.shape[0], Ap.shape[0], self.nch
-            B, Cy, Ac, Bc, Cc, Dc = Bp[:, :nu], Cp[:nu], self._Ac, self._Bc, self._Cc, self._Dc
-            if self.delay:          # the command of sample k is applied at k + 1
-                A = np.block([[Ap, np.zeros((nx, nc)), B], [-Bc @ Cy, Ac, np.zeros((nc, nu))],
-                              [-Dc @ Cy, Cc, np.zeros((nu, nu))]])
-            else:
-                A = np.block([[Ap - B @ Dc @ Cy, B @ Cc], [-Bc @ Cy, Ac]])
-            lam = np.linalg.eigvals(A)
-            k = int(np.argmax(np.abs(lam)))
-            self._radius[key] = (float(abs(lam[k])), float(abs(np.angle(lam[k])) * self.fs / (2 * math.pi)))
+            self._radius[key] = closed_loop_spectral_radius(Ap, Bp, Cp, self._Ac, self._Bc, self._Cc, self._Dc,
+                                                            self.nch, int(bool(self.delay)), self.fs)
         return self._radius[key]
 
     def _check_stability(self, traj: np.ndarray) -> dict:

@@ -72,7 +72,7 @@ def closed_loop_radius(system=None, point=(0.0, 0.0), controllers=None) -> tuple
 
     ``controllers``: one per axis (default: the system's, C_yy of Eq. (5.3) on both for ``xy``).
     """
-    from nanopos.sim.engine import block_diag_ss, discrete_controller, zoh_matrices
+    from nanopos.sim.engine import block_diag_ss, closed_loop_spectral_radius, discrete_controller, zoh_matrices
 
     ph = XYPhysics(system)
     s = ph.system
@@ -80,11 +80,7 @@ def closed_loop_radius(system=None, point=(0.0, 0.0), controllers=None) -> tuple
     Ac, Bc, Cc, Dc = block_diag_ss([discrete_controller(c, s.dt) for c in ctrls])
     lin = ph.linearise(snap(point, 0.0))
     Ap, Bp, Cp, _ = zoh_matrices(lin.plant.sys, s.dt)
-    B, Cy = Bp[:, :2], Cp[:2]
-    A = np.block([[Ap - B @ Dc @ Cy, B @ Cc], [-Bc @ Cy, Ac]])
-    lam = np.linalg.eigvals(A)
-    k = int(np.argmax(np.abs(lam)))
-    return float(np.abs(lam[k])), float(abs(np.angle(lam[k])) * s.rate_hz / TWO_PI)
+    return closed_loop_spectral_radius(Ap, Bp, Cp, Ac, Bc, Cc, Dc, 2, 0, s.rate_hz)
 
 
 def stability_boundary(system=None, direction=(0.0, 1.0), r_max: float = 5e-3, step: float = 0.5e-3,
