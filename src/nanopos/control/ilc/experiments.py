@@ -155,11 +155,14 @@ class Experiment:
 
 
 def run_experiment(rig, law, reference, iterations: int, warmup_iterations: int = 1, u0=None) -> Experiment:
-    """Run ``iterations`` ILC iterations (no stopping rule: a diverging run is reported as it is)."""
-    run = IlcRun(rig, law, reference, iterations, warmup_iterations=warmup_iterations, diverge_after=None,
-                 keep_history=True, u0=u0)
+    """Run ``iterations`` ILC iterations (no stopping rule: a diverging run is reported as it is).
+
+    Trials run back to back, one period after another, as the thesis ran them; the slow-settling
+    warning of :class:`IlcRun` about that choice is not repeated for each reproduced experiment."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
+        run = IlcRun(rig, law, reference, iterations, warmup_iterations=warmup_iterations, diverge_after=None,
+                     keep_history=True, u0=u0)
         res = run.run()
     ref = np.asarray(reference, float)
     return Experiment(ref, res.rms_error, res.errors[0], res.errors[-1], res.last_output,
