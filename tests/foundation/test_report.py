@@ -172,3 +172,37 @@ def test_report_has_no_external_assets(tmp_path):
     page = render_html(ReproductionResult(claims=_claims(), figures=[], out_dir=tmp_path))
     assert not re.search(r"(?:src|href)=['\"](?:https?:)?//", page)
     assert "<link" not in page and "@import" not in page
+
+
+def test_producer_tables_are_checked_and_placed_after_their_claims(tmp_path):
+    from nanopos.reproduce.registry import Table
+
+    cat = load_catalog()
+    cid = next(k for k, s in cat.items() if s.chapter == "ch3")
+    ctx = ProducerContext({k: Claim.from_spec(s) for k, s in cat.items() if s.chapter == "ch3"},
+                          tmp_path, "t", ("ch3",), cat)
+    ctx.table("ch3", "params", "caption", ("a", "b"), [("x", 1.5)], claims=[cid])
+    assert ctx.tables[0].rows == [("x", 1.5)] and ctx.tables[0].claims == (cid,)
+    with pytest.raises(ValueError, match="row 0 has 1 cells, expected 2"):
+        ctx.table("ch3", "bad", "c", ("a", "b"), [("x",)])
+    with pytest.raises(KeyError, match="unknown claim"):
+        ctx.table("ch3", "bad", "c", ("a",), [("x",)], claims=["ch3.nope"])
+    with pytest.raises(KeyError, match="not in"):
+        ctx.table("ch5", "bad", "c", ("a",), [("x",)])
+    tables = [Table("ch3", "placed", "after ch3.c", ("key", "source"), [("k1", "a <b> source")], ("ch3.c",)),
+              Table("ch3", "tail", "chapter end", ("key",), [("k2",)])]
+    page = render_html(ReproductionResult(claims=_claims(), figures=[], out_dir=tmp_path, tables=tables))
+    assert "a &lt;b&gt; source" in page                                 # cells are escaped
+    c, placed, h, tail = (page.index(s) for s in ("claim-ch3.c", "table-placed", "claim-ch3.h", "table-tail"))
+    assert c < placed < h < tail < page.index("claim-ch5.a")
+
+
+def test_disturbance_table_gives_every_parameter_a_source():
+    from nanopos.reproduce.producers.xy_chain import DISTURBANCE_COLUMNS, disturbance_table
+
+    rows = disturbance_table()
+    assert all(len(r) == len(DISTURBANCE_COLUMNS) for r in rows)
+    keys = {r[0]: r for r in rows}
+    assert keys["disturbances.floor_vibration_rms"][3] == pytest.approx(25e-9)
+    assert keys["disturbances.floor_vibration_rms"][5].startswith("calibrated")
+    assert all(r[4] and r[5] and r[4] != "user" for r in rows)          # a source for every value

@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 from nanopos.control.ilc import analysis as A
 from nanopos.control.ilc import filters as F
 from nanopos.control.ilc import update as U
+from nanopos.errors import NanoposError
 
 from .conftest import FS, PeriodicRig, nmp_closed_loop
 
@@ -40,8 +41,20 @@ def test_classical_update_equals_lifted_matrices():
     Qm = sla.circulant(q)
     expected = Qm @ (u + Lm @ e)
     np.testing.assert_allclose(law.update([u], [e]), expected, rtol=1e-9, atol=1e-12)
-    # and the generic lifted_matrix helper agrees
+    # and the lifted_matrix helper agrees, circulant (auto for a filter) and column by column
     np.testing.assert_allclose(U.lifted_matrix(law.Q, n), Qm, atol=1e-12)
+    np.testing.assert_allclose(U.lifted_matrix(law.Q, n, "general"), Qm, atol=1e-12)
+
+
+def test_lifted_matrix_toeplitz_for_a_trial_from_rest():
+    n = 40
+    b, a = sps.butter(2, 0.2)
+    op = lambda x: sps.lfilter(b, a, x)           # noqa: E731  causal LTI, from rest
+    G = U.lifted_matrix(op, n, "toeplitz")
+    np.testing.assert_allclose(G, U.lifted_matrix(op, n, "general"), atol=1e-14)
+    assert np.allclose(np.triu(G, 1), 0.0)
+    with pytest.raises(NanoposError, match="structure must be"):
+        U.lifted_matrix(op, n, "banded")
 
 
 def test_excess_zero_form_equals_classical():

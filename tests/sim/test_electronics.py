@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from nanopos.electronics import DAC, CapacitanceProbe, Encoder, ServoAmplifier, floor_vibration, quantize
+from nanopos.electronics import DAC, CapacitanceProbe, Encoder, ServoAmplifier, quantize
 from nanopos.electronics.distortion import harmonic_amplitudes, snr_db, thd_db
 from nanopos.electronics.driver import distortion_coefficients
 from nanopos.electronics.driver import test_noise_rms as noise_rms_from_snr
@@ -64,16 +64,6 @@ def test_capacitance_probe_range_and_resolution():
     assert n_out == 2
     y, _ = p.measure(np.zeros(50_000), rng=1)
     assert np.std(y) == pytest.approx(math.sqrt(1e-18 + p.step ** 2 / 12), rel=0.05)
-
-
-def test_floor_vibration_rms_and_band():
-    d = floor_vibration(100_000, FS, 10e-9, band=(5.0, 50.0), rng=3)
-    assert np.sqrt(np.mean(d ** 2)) == pytest.approx(10e-9, rel=1e-9)
-    f = np.fft.rfftfreq(d.size, 1 / FS)
-    P = np.abs(np.fft.rfft(d)) ** 2
-    assert P[(f > 5) & (f < 50)].sum() / P.sum() > 0.9
-    with pytest.raises(NanoposError):
-        floor_vibration(10, FS, 1e-9, band=(10.0, 6000.0))
 
 
 def test_noise_from_snr_matches_appendix_b_20uV():

@@ -176,3 +176,22 @@ def test_default_xy_step_to_3mm_warns_in_one_line(capsys):
     assert main(["simulate", "xy", "step", "--no-log"]) == 0
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
     assert len(err) == 1 and err[0].startswith("nanopos: warning: this trajectory reaches (0, 3) mm")
+
+
+def test_claims_table_maps_each_experiment_to_its_catalogued_claim():
+    from nanopos.reproduce.producers import xy_chain as X
+    from nanopos.reproduce.registry import load_catalog
+
+    one = {"hold": {"closed_rms_m": 4e-9, "open_rms_m": 1e-8, "open_to_closed": 2.5},
+           "fb_rms_m": {f"d{d * 1e3:g}mm_f{f:g}hz": 1e-6 for d, f in X.CIRCLES_FB},
+           "ilc_rms_m": {f"d{d * 1e3:g}mm_f{f:g}hz": 1e-8 for d, f in X.CIRCLES_ILC},
+           "y_sine": {"initial_rms_m": 1e-6, "final_rms_m": 2e-8}}
+    cols, rows = X.claims_table({"variants": {v: one for v in X.VARIANTS}, "iterations": 70})
+    assert cols[3:] == tuple(X.VARIANTS) and all(len(r) == len(cols) for r in rows)
+    cat = load_catalog()
+    ids = [r[1] for r in rows if r[1]]
+    assert len(ids) == len(rows) - 1 and set(ids) <= set(cat)          # all but the open-loop hold
+    by_id = {r[1]: r for r in rows}
+    assert by_id["ch5.hold.open_to_closed_ratio"][2] == 3.6 and by_id["ch5.hold.open_to_closed_ratio"][3] == 2.5
+    assert by_id["ch5.ilc.y_sine_final_rms_nm"][2] == "withheld"
+    assert by_id["ch5.ilc.y_sine_final_rms_nm"][4] == pytest.approx(20.0)   # nm

@@ -94,6 +94,14 @@ def test_thesis_twins_follow_a_modified_system():
     assert xy.current_limit == pytest.approx(5.0)
 
 
+def test_current_limit_is_the_stated_one_or_the_actuators_rating():
+    xy = load_system("xy")
+    assert xy.limits.get("current") == 0.0 and xy.current_limit_a() == pytest.approx(111.2 / 11.12)
+    assert xy.with_values({"limits.current": 3.0}).current_limit_a() == 3.0
+    assert load_system("single-axis").current_limit_a() is None        # no rating: not checked
+    assert "limits.current" in load_system("single-axis").checks_off()
+
+
 @pytest.mark.parametrize("text, needle", [
     ("[loop]\nrate = -1\n", "loop.rate must be a number >= 10"),
     ("[loop]\nrate = { value = 5, unit = \"kHz\" }\n", "loop.rate must be given in Hz"),

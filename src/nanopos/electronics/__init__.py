@@ -8,7 +8,7 @@ uses the same parameters inside its compiled loop.
 from nanopos.electronics.daq import DAC, ADC, quantize
 from nanopos.electronics.distortion import snr_db, thd_db, harmonic_amplitudes
 from nanopos.electronics.driver import ServoAmplifier
-from nanopos.electronics.sensors import Encoder, CapacitanceProbe, floor_vibration
+from nanopos.electronics.sensors import Encoder, CapacitanceProbe
 
 __all__ = ["DAC", "ADC", "quantize", "snr_db", "thd_db", "harmonic_amplitudes", "ServoAmplifier",
-           "Encoder", "CapacitanceProbe", "floor_vibration"]
+           "Encoder", "CapacitanceProbe"]

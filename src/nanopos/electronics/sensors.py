@@ -1,4 +1,4 @@
-"""Position sensors and floor vibration.
+"""Position sensors: the linear encoder and the capacitance probe (floor vibration: nanopos.sim.disturbances).
 
 * :class:`Encoder` - Renishaw RELM/Si-HN-4000/SiGNUM linear encoder (§3.2, §3.3, §4.1.2):
   reading = quantize(x / (1 + alpha dT) + jitter, 5 nm), jitter white Gaussian 3.73 nm RMS so
@@ -8,7 +8,6 @@
   50 um range mapped onto the +-10 V 16-bit ADC (0.76 nm step); readings outside the
   range saturate and are counted.  On the XY stage it reads the small relative motion
   between the intermediate and the motion stage and is summed with the encoder.
-* :func:`floor_vibration` - band-limited Gaussian output disturbance [m].
 """
 
 from __future__ import annotations
@@ -17,7 +16,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal
 
 from nanopos import params
 from nanopos.electronics.daq import quantize
@@ -105,26 +103,3 @@ class CapacitanceProbe:
         lo, hi = self.limits
         n_out = int(np.count_nonzero((q < lo) | (q > hi)))
         return np.clip(q, lo, hi), n_out
-
-
-def floor_vibration(n: int, fs: float, rms: float, band: tuple[float, float] = (1.0, 100.0),
-                    rng: np.random.Generator | int | None = None) -> np.ndarray:
-    """Band-limited Gaussian floor vibration [m], ``n`` samples at ``fs`` [Hz], RMS ``rms`` [m].
-
-    White noise through a 4th-order Butterworth band-pass ``band`` [Hz], scaled to the exact
-    sample RMS (so a short record has exactly ``rms``).
-    """
-    if n < 0 or not fs > 0:
-        raise NanoposError(f"need n >= 0 samples and fs > 0 Hz, got n={n!r}, fs={fs!r}")
-    if not rms >= 0:
-        raise NanoposError(f"floor vibration RMS must be >= 0 [m], got {rms!r}")
-    lo, hi = band
-    if not (0 < lo < hi < fs / 2):
-        raise NanoposError(f"vibration band must satisfy 0 < f_lo < f_hi < fs/2, got {band!r} at fs={fs:g} Hz")
-    if n == 0 or rms == 0:
-        return np.zeros(n)
-    rng = np.random.default_rng(rng)
-    sos = signal.butter(4, [lo, hi], btype="bandpass", fs=fs, output="sos")
-    w = signal.sosfilt(sos, rng.standard_normal(n + int(5 * fs / lo)))[-n:]
-    s = math.sqrt(float(np.mean(w ** 2)))
-    return w * (rms / s) if s > 0 else w

@@ -167,6 +167,23 @@ class Figure:
     claims: tuple[str, ...] = ()
 
 
+@dataclass
+class Table:
+    """A table a producer reports beside the claims (e.g. model parameters with their sources).
+
+    ``columns`` are the header cells (units in them where not per row); ``rows`` the cells as
+    strings or numbers.  ``claims``: ids of the claims it supports (the report shows it after
+    their rows; empty: at the end of its chapter).
+    """
+
+    chapter: str
+    name: str
+    caption: str
+    columns: tuple[str, ...]
+    rows: list[tuple]
+    claims: tuple[str, ...] = ()
+
+
 class ProducerContext:
     """What a producer writes into: claim values and figures.
 
@@ -183,6 +200,7 @@ class ProducerContext:
         self.producer = producer
         self.chapters = tuple(chapters)
         self.figures: list[Figure] = []
+        self.tables: list[Table] = []
         self.extra: dict[str, Any] = {}
 
     def set(self, claim_id: str, computed: float | bool | None, note: str = "",
@@ -238,6 +256,24 @@ class ProducerContext:
         return path
 
 
+    def table(self, chapter: str, name: str, caption: str, columns: Iterable[str], rows: Iterable[Iterable],
+              claims: Iterable[str] = ()) -> None:
+        """List a table in the report (and in results.json under ``tables``); see :class:`Table`."""
+        if chapter not in self.chapters:
+            raise KeyError(f"{self.producer}: table chapter '{chapter}' not in {self.chapters}")
+        claims, columns = tuple(claims), tuple(str(c) for c in columns)
+        unknown = [cid for cid in claims if cid not in self._catalog]
+        if unknown:
+            raise KeyError(f"{self.producer}: table '{name}' names unknown claim id(s) {', '.join(unknown)}")
+        rows = [tuple(r) for r in rows]
+        bad = [i for i, r in enumerate(rows) if len(r) != len(columns)]
+        if bad:
+            raise ValueError(f"{self.producer}: table '{name}' row {bad[0]} has {len(rows[bad[0]])} cells, "
+                             f"expected {len(columns)}")
+        if self.wants(chapter):
+            self.tables.append(Table(chapter, name, caption, columns, rows, claims))
+
+
 @dataclass
 class ProducerInfo:
     name: str
@@ -272,6 +308,7 @@ class ReproductionResult:
     out_dir: Path | None = None
     #: numbers the producers report beside the claims (``ctx.extra``), by producer name
     extra: dict[str, dict] = field(default_factory=dict)
+    tables: list[Table] = field(default_factory=list)
 
     def by_status(self) -> dict[str, int]:
         counts = {s: 0 for s in STATUSES}
@@ -331,6 +368,7 @@ def run_reproduction(out_dir: str | Path = "nanopos-report", only: str | Iterabl
             result.errors[prod.name] = f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=6)}"
         result.timings_s[prod.name] = time.perf_counter() - t0
         result.figures += ctx.figures
+        result.tables += ctx.tables
         if ctx.extra:
             result.extra[prod.name] = ctx.extra
     if on_progress:
@@ -349,6 +387,7 @@ def write_results(result: ReproductionResult) -> None:
 
     out = result.out_dir
     assert out is not None
-    payload = {"claims": [c.to_json() for c in result.claims], "extra": json_safe(result.extra)}
+    payload = {"claims": [c.to_json() for c in result.claims], "extra": json_safe(result.extra),
+               "tables": json_safe([asdict(t) for t in result.tables])}
     write_atomic(out / "results.json", json.dumps(payload, indent=2, default=str))
     write_atomic(out / "report.html", render_html(result))

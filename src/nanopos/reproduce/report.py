@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Iterable
 from nanopos import __version__
 
 if TYPE_CHECKING:
-    from nanopos.reproduce.registry import Claim, Figure, ReproductionResult
+    from nanopos.reproduce.registry import Claim, Figure, ReproductionResult, Table
 
 _CSS = """
 body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:2rem auto;max-width:1600px;padding:0 1rem;color:#222}
@@ -43,6 +43,7 @@ table.counts{width:auto;table-layout:auto} table.counts td{text-align:right} tab
 .charts{display:flex;flex-wrap:wrap;gap:.5rem} .charts figure{max-width:800px}
 tr.figrow>td{background:#fff;padding:.4rem 0 .8rem;border-left:none;border-right:none}
 details>summary{cursor:pointer} details>summary::marker{color:#888} td details div{margin-top:.25rem}
+table.params{table-layout:auto;font-size:.8rem} table.params caption{text-align:left;font-size:.85rem;color:#333;padding:.2rem 0}
 a.noteref{font-size:.75rem;white-space:nowrap} .noteno{font-size:.7rem;color:#888;margin-right:.3rem}
 """
 
@@ -427,6 +428,15 @@ def _claim_row(c: "Claim", notes: NoteBook, hypotheses: list[str]) -> str:
             f"<td class='note'>{notes.cell(c.note)}</td></tr>")
 
 
+def table_html(t: "Table") -> str:
+    """A producer's table (:class:`nanopos.reproduce.registry.Table`): caption, header, rows."""
+    head = "".join(f"<th>{html.escape(c)}</th>" for c in t.columns)
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(_fmt(v) if isinstance(v, float) else str(v))}</td>"
+                                    for v in row) + "</tr>" for row in t.rows)
+    return (f"<table class='params' id='table-{html.escape(t.name)}'><caption>{html.escape(t.caption)}</caption>"
+            f"<thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
+
+
 def _chapter_html(result: "ReproductionResult", ch: str, notes: NoteBook) -> str:
     """A chapter's section: its claims table, each figure after the rows it supports, the rest below."""
     from nanopos.reproduce.registry import CHAPTER_TITLES
@@ -437,15 +447,23 @@ def _chapter_html(result: "ReproductionResult", ch: str, notes: NoteBook) -> str
     parts = [f"<section id='{ch}' class='chapter'><h2>{html.escape(CHAPTER_TITLES.get(ch, ch))}</h2>",
              f"<table class='claims'>{_COLGROUP}<thead><tr>{_HEADER}</tr></thead><tbody>"]
     hypotheses: list[str] = []
+    tables = [t for t in getattr(result, "tables", []) if t.chapter == ch]
+    ids = {c.id for c in claims}
+    placed = {}
+    for t in tables:
+        anchor = next((cid for cid in t.claims if cid in ids), None)
+        placed.setdefault(anchor, []).append(t)
     for c in claims:
         parts.append(_claim_row(c, notes, hypotheses))
-        if c.id in after:
+        if c.id in after or c.id in placed:
             parts.append("<tr class='figrow'><td colspan='10'>"
-                         + "".join(_figure_html(f, out_dir) for f in after[c.id]) + "</td></tr>")
+                         + "".join(_figure_html(f, out_dir) for f in after.get(c.id, []))
+                         + "".join(table_html(t) for t in placed.get(c.id, [])) + "</td></tr>")
     parts.append("</tbody></table>")
     for i, hyp in enumerate(hypotheses, 1):
         parts.append(f"<p class='fn'>[{i}] reconciled under the hypothesis: {html.escape(hyp)}</p>")
     parts += [_figure_html(f, out_dir) for f in tail]
+    parts += [table_html(t) for t in placed.get(None, [])]
     parts.append("</section>")
     return "\n".join(parts)
 

@@ -932,10 +932,7 @@ def _apply_system_limits(twin: _Twin, s: System) -> None:
     """Set the twin's limit checks from ``s.limits`` and the actuators' peak force (0: off)."""
     twin.power_rating = s.limits.get("power") or None
     twin.check_voltage = bool(s.limits.get("voltage"))
-    cur = s.limits.get("current")
-    if not cur and all(a.actuator.values.get("peak_force") for a in s.axes):
-        cur = min(a.actuator["peak_force"] / a.actuator["force_constant"] for a in s.axes)
-    twin.current_limit = cur or None
+    twin.current_limit = s.current_limit_a()
 
 
 def _amplifier(s: System, noise: bool, distortion: bool) -> ServoAmplifier:

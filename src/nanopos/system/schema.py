@@ -286,11 +286,22 @@ class System:
                 return a
         raise NanoposError(f"system '{self.name}' has no axis '{name}'; axes: {', '.join(a.name for a in self.axes)}")
 
+    def current_limit_a(self) -> float | None:
+        """The coil-current limit [A] the twins enforce: ``limits.current`` where it is set, else
+        the smallest actuator rating peak_force / force_constant over the axes (``limits.current``
+        = 0 means exactly that); None when neither is given (not checked)."""
+        cur = self.limits.get("current")
+        if cur:
+            return float(cur)
+        if self.axes and all(a.actuator.values.get("peak_force") for a in self.axes):
+            return float(min(a.actuator["peak_force"] / a.actuator["force_constant"] for a in self.axes))
+        return None
+
     def checks_off(self) -> list[str]:
         """The limit checks this system switches off (a rating of 0 or not given)."""
         off = [f"limits.{k}" for k in ("power", "peak_power", "voltage") if not self.limits.get(k)
                and not (k == "power" and self.limits.get("rated_power"))]   # an advisory rating is checked
-        if not self.limits.get("current") and not all(a.actuator.values.get("peak_force") for a in self.axes):
+        if self.current_limit_a() is None:
             off.append("limits.current")
         return off
 

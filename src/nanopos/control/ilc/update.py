@@ -255,15 +255,30 @@ class NormOptimalIlc:
         return np.fft.irfft(a * np.fft.rfft(u, axis=0) + b * np.fft.rfft(e, axis=0), n=n, axis=0)
 
 
-def lifted_matrix(op, n: int) -> np.ndarray:
-    """Dense N×N matrix of a linear operator on iterations (columns = responses to unit vectors).
+def lifted_matrix(op, n: int, structure: str = "auto") -> np.ndarray:
+    """Dense N×N matrix of a linear operator on iterations.
 
     ``op``: an :class:`IlcFilter` (periodic application) or a callable x -> y.
+    ``structure``: ``"circulant"`` for a shift-invariant periodic operator (built by
+    :func:`scipy.linalg.circulant` from its response to a unit impulse at sample 0),
+    ``"toeplitz"`` for a causal LTI operator on a trial from rest (lower-triangular
+    :func:`scipy.linalg.toeplitz` of the impulse response), ``"general"`` for any linear
+    operator (one response per unit vector), ``"auto"``: circulant for an :class:`IlcFilter`,
+    general for a callable (nothing is assumed about a callable).
     """
+    from scipy.linalg import circulant, toeplitz
+
     require(1 <= n <= 4096, f"lifted matrices are for small N (<= 4096), got {n}")
+    require(structure in ("auto", "circulant", "toeplitz", "general"),
+            f"structure must be auto, circulant, toeplitz or general, got '{structure}'")
     f = (lambda x: op.apply(x, "periodic")) if isinstance(op, IlcFilter) else op
-    eye = np.eye(n)
-    return np.column_stack([f(eye[:, k]) for k in range(n)])
+    if structure == "auto":
+        structure = "circulant" if isinstance(op, IlcFilter) else "general"
+    if structure == "general":
+        eye = np.eye(n)
+        return np.column_stack([f(eye[:, k]) for k in range(n)])
+    h = np.asarray(f(np.eye(n)[:, 0]), dtype=float)
+    return circulant(h) if structure == "circulant" else toeplitz(h, np.zeros(n))
 
 
 def norm_optimal_matrices(G: np.ndarray, input_weight: float = 0.0, rate_weight: float = 0.1,

@@ -15,7 +15,9 @@ on three twins that add one physical ingredient at a time:
 
 The thesis prints no number for this comparison, so nothing here is a catalogued claim: the
 numbers go into the figure caption and ``ctx.extra["xy_chain"]`` and are tabulated in
-docs/thesis-notes.md ("Chapter V on the physics-composed twin").  The catalogued Ch. V claims
+docs/thesis-notes.md ("Chapter V on the physics-composed twin").  The disturbance model's
+parameters, each with the source its system file states, are a report table
+(:func:`disturbance_table`, placed after the calibration claim ``ch5.hold.open_to_closed_ratio``).  The catalogued Ch. V claims
 stay on ``fidelity="full"`` (producers ``twin`` and ``ilc``).  The experiments and the ILC law
 are those of the catalogue's producers (:mod:`nanopos.control.ilc.experiments`); nothing is
 fitted or tuned, and the withheld thesis values play no part.
@@ -35,8 +37,8 @@ ORDER = 65
 FIGURE = "xy_chain_linear_mechanism_disturbances"
 SEED = 20260101          # the hold seeds of the catalogue's XY hold (producer ``twin``)
 VARIANTS = {"linear": ("linear", False), "+ mechanism": ("physics", False), "+ disturbances": ("physics", True)}
-# The catalogue's circles (claims ch5.circle.*), less the 0.01 Hz one (100 s per twin).
-CIRCLES_FB = ((2e-3, 1.0), (3e-3, 1.0), (2e-3, 2.0), (5e-3, 1.0), (5e-3, 0.1))
+# The catalogue's circles (claims ch5.circle.*); the 0.01 Hz one is 100 s (1e6 samples) per twin.
+CIRCLES_FB = ((2e-3, 1.0), (3e-3, 1.0), (2e-3, 2.0), (5e-3, 1.0), (5e-3, 0.1), (5e-3, 0.01))
 CIRCLES_ILC = ((2e-3, 1.0), (3e-3, 1.0), (2e-3, 2.0))
 HOLD_S, HOLD_SETTLE_S = 6.0, 1.0
 ITERATIONS: int | None = None   # ILC iterations; None: the catalogue's xy_iterations (70, §5.3)
@@ -216,6 +218,35 @@ def table_rows(res: dict) -> list[tuple[str, list[float]]]:
     return rows
 
 
+def _claim_of(quantity: str) -> str:
+    """The catalogued Ch. V claim a row of :func:`table_rows` re-runs ('' where none)."""
+    if quantity.startswith("hold RMS, closed"):
+        return "ch5.hold.noise_rms_nm"
+    if quantity.startswith("hold open/closed"):
+        return "ch5.hold.open_to_closed_ratio"
+    if quantity.startswith("circle "):
+        key = quantity.split()[1].rstrip(",")
+        return f"ch5.circle.{'fb' if 'feedback' in quantity else 'ilc'}_rms_nm.{key}"
+    if quantity.startswith("Y sine"):
+        return "ch5.ilc.y_sine_initial_rms_nm" if "feedback" in quantity else "ch5.ilc.y_sine_final_rms_nm"
+    return ""
+
+
+def claims_table(res: dict) -> tuple[tuple[str, ...], list[tuple]]:
+    """(columns, rows): each re-run Ch. V experiment, the claim it re-runs, the thesis value and
+    the value on each twin (the catalogued claim itself is computed on ``fidelity="full"``)."""
+    from nanopos.reproduce.registry import load_catalog
+
+    cat = load_catalog()
+    rows = []
+    for q, vals in table_rows(res):
+        cid = _claim_of(q)
+        spec = cat.get(cid)
+        thesis = "" if spec is None else ("withheld" if spec.thesis is None else spec.thesis)
+        rows.append((q, cid, thesis, *vals))
+    return ("experiment", "catalogued claim", "thesis", *res["variants"]), rows
+
+
 def _figure(res: dict) -> Figure:
     """Grouped bars, one group per experiment, one bar per twin (log scale, nm)."""
     rows = table_rows(res)
@@ -260,8 +291,8 @@ def _caption(res: dict) -> str:
         "driver distortion), disturbances off; + disturbances = the same with xy.toml's [disturbances] "
         "(floor vibration, 1/f and power-dependent amplifier noise). Same seeds and experiments as the "
         "catalogue's ch5 producers (hold 6 s, first 1 s dropped, Y axis; circles after a warm-up, radial "
-        f"RMS over one period; per-axis ZPETC ILC lambda 0.5, Q 7th 200 Hz, {it} iterations as the catalogue); the 0.01 Hz "
-        "circle is left out (100 s per twin). Not catalogued claims (the thesis prints no such comparison); "
+        f"RMS over one period; per-axis ZPETC ILC lambda 0.5, Q 7th 200 Hz, {it} iterations as the catalogue). "
+        "Not catalogued claims (the thesis prints no such comparison); "
         f"values per twin: {rows}. Loops (Y axis, printed C_yy): sqrt(mean|S|^2) {lp['identified']['rms_S']:.4f} "
         f"(Eq. 5.2) / {lp['physics']['rms_S']:.4f} (mechanism at the centre); the {lp['reading_noise_m'] * 1e9:g} nm "
         f"reading noise through it predicts {lp['identified']['hold_sensor_m'] * 1e9:.2f} / "
@@ -275,9 +306,48 @@ def _caption(res: dict) -> str:
         f"{cp['physics_diagonal_2.5mm']:.3g} at 2.5 mm on the diagonal.")
 
 
+#: the rows of the disturbance-model table: (section, key) of the noise sources of both twins
+DISTURBANCE_KEYS = (("electronics", "amplifier_snr"), ("electronics", "sensor_noise_rms"),
+                    ("electronics", "sensor_quantization"),
+                    *(("disturbances", k) for k in ("floor_vibration_rms", "floor_vibration_corner",
+                                                    "floor_vibration_highpass", "floor_vibration_rolloff",
+                                                    "amplifier_flicker_corner", "amplifier_noise_power_exponent",
+                                                    "amplifier_noise_power_scale", "amplifier_noise_power_ref",
+                                                    "thermal_drift_rate", "sensor_scale_expansion")))
+DISTURBANCE_COLUMNS = ("parameter", "unit", "single axis", "XY", "source (single axis)", "source (XY)")
+
+
+def disturbance_table(systems: dict[str, System] | None = None) -> list[tuple]:
+    """Rows of :data:`DISTURBANCE_COLUMNS`: each disturbance parameter of the two bundled systems
+    (or ``systems``, two of them) with its value in SI, unit and source as the system file states it."""
+    systems = systems or {"single-axis": load_system("single-axis"), "xy": load_system("xy")}
+    (_, a), (_, b) = systems.items()
+    rows = []
+    for sec, key in DISTURBANCE_KEYS:
+        qa, qb = getattr(a, sec).values.get(key), getattr(b, sec).values.get(key)
+        if qa is None and qb is None:
+            continue
+        unit = (qa or qb).unit
+        val = [float("nan") if q is None else float(q.value) for q in (qa, qb)]
+        src = ["schema default" if q is None else q.source for q in (qa, qb)]
+        rows.append((f"{sec}.{key}", unit, val[0], val[1], src[0], src[1] if src[1] != src[0] else "same"))
+    return rows
+
+
 def produce(ctx) -> None:
     if not ctx.wants("ch5"):
         return
+    ctx.table("ch5", "disturbance_model", "Disturbance model of both twins: each parameter's value (SI) and its "
+              "source as the system files state it (single-axis.toml, xy.toml). The one calibrated level is the "
+              "XY floor vibration (claim ch5.hold.open_to_closed_ratio, marked calibration); everything else "
+              "is stated, derived or an assumption said as such.", DISTURBANCE_COLUMNS, disturbance_table(),
+              claims=("ch5.hold.open_to_closed_ratio",))
     res = chain()
     ctx.extra["xy_chain"] = res
     ctx.figure("ch5", FIGURE, _figure(res), _caption(res))
+    cols, rows = claims_table(res)
+    ctx.table("ch5", "ch5_claims_three_twins", "Chapter V claims re-run on three XY twins (linear = Eq. 5.2 as "
+              "before; + mechanism = the physics-composed twin; + disturbances = the same with the disturbance "
+              "model). The catalogued values above come from fidelity='full' (Eq. 5.2 twin with probe and driver "
+              "distortion); this table shows what the physics twin predicts for the same experiments, same seeds. "
+              "Units as in the experiment name.", cols, rows)
