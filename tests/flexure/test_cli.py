@@ -82,8 +82,6 @@ _OK_TOML = ('name="x"\n[beam]\nlength=0.05\nthickness=0.6e-3\nheight=0.02\nyoung
     (("modes", "mech1", "--y-op", "1"), None, "beyond the beam constraint model's 0.1 L"),
     (("nmp-check", "mech2", "--y-max", "0.02"), None, "beyond the beam constraint model's 0.1 L"),
     (("modes", "mech1", "--thickness", "0.5"), None, "must be well below length/10"),
-    (("bode", "xy", "--points", "100000000"), None, "--points <="),
-    (("nmp-check", "xy", "--points", "100000000"), None, "--points <="),
     (("modes", "{f}"), b"\xff\xfe\x00", "not UTF-8"),
     (("modes", "{f}"), 'name="x"\nbeam=3\n', "[beam] must be a table"),
     (("modes", "{f}"), _OK_TOML + '[bcm]\na="x"\n', "'a' must be a number"),
@@ -104,6 +102,38 @@ def test_bad_input_one_line(capsys, tmp_path, args, text, msg):
         f.write_text(text)
     rc, _, err = run(capsys, *(a.format(f=f, d=tmp_path) for a in args))
     assert rc == 1 and err.startswith("nanopos: error:") and msg in err and err.count("\n") == 1, err
+
+
+@pytest.mark.parametrize("args, msg", [
+    (("bode", "xy", "--points", "100000000"), "Invalid value for '--points': Input should be less than or equal to 20000"),
+    (("bode", "xy", "--points", "1"), "Invalid value for '--points': Input should be greater than or equal to 2"),
+    (("nmp-check", "xy", "--points", "100000000"),
+     "Invalid value for '--points': Input should be less than or equal to 10000"),
+    (("nmp-check", "xy", "--points", "1"), "Invalid value for '--points': Input should be greater than or equal to 2"),
+    (("montecarlo", "mech1", "--out", "{d}/r.h5", "--samples", "0"),
+     "Invalid value for '--samples': Input should be greater than or equal to 1"),
+    (("montecarlo", "mech1", "--out", "{d}/r.h5", "--grid", "1001"),
+     "Invalid value for '--grid': Input should be less than or equal to 1000"),
+    (("montecarlo", "mech1", "--out", "{d}/r.h5", "--workers", "-1"),
+     "Invalid value for '--workers': Input should be greater than or equal to 0"),
+    (("montecarlo", "mech1", "--out", "{d}/r.h5", "--chunk", "5000001"),
+     "Invalid value for '--chunk': Input should be less than or equal to 5000000"),
+    (("montecarlo", "mech1", "--out", "{d}/r.h5", "--seed", str(2**63)),
+     "Invalid value for '--seed': Input should be less than or equal to 9223372036854775807"),
+])
+def test_integer_bounds_are_option_ranges(capsys, tmp_path, args, msg):
+    """Integer bounds are typer's min/max: a usage error (exit 2) naming the option, before any model."""
+    rc, _, err = run(capsys, *(a.format(d=tmp_path) for a in args))
+    assert rc == 2 and err.startswith("nanopos: error:") and msg in err and err.count("\n") == 1, err
+    assert not (tmp_path / "r.h5").exists()
+
+
+def test_montecarlo_option_bounds_match_the_library():
+    from nanopos.cli import flexure as cf
+    from nanopos.flexure import montecarlo as mc
+
+    assert (cf.MC_MAX_GRID, cf.MC_MAX_SEED, cf.MC_MAX_WORKERS, cf.MC_MAX_MODELS) == (
+        mc.MAX_GRID, mc.MAX_SEED, mc.MAX_WORKERS, mc.MAX_MODELS)
 
 
 def test_user_toml_runs(capsys, tmp_path):

@@ -41,17 +41,18 @@ DESIGN = [
 ]
 
 FLEXURE = [
-    (("--grid", "99999999999999999999"), "--grid must be a number of operating points per axis in 1..1000"),
-    (("--workers", "99999999999999999999"), "--workers must be a number of workers (0: no dask) in 0..64"),
+    # integer options: bounded by typer's min/max (exit 2, "Invalid value for '--grid': ...")
+    (("--grid", "99999999999999999999"), "Invalid value for '--grid': Input should be less than or equal to 1000"),
+    (("--workers", "99999999999999999999"), "Invalid value for '--workers': Input should be less than or equal to 64"),
     (("--range", "0"), "--range must be a half range in (0, 0.01] m"),
-    (("--seed", "-1"), "--seed must be a non-negative integer seed"),
-    (("--chunk", "0"), "--chunk must be"),
+    (("--seed", "-1"), "Invalid value for '--seed': Input should be greater than or equal to 0"),
+    (("--chunk", "0"), "Invalid value for '--chunk': Input should be greater than or equal to 1"),
 ]
 
 IDENTIFY = [
     (("--f-max", "inf"), "--f-max must be a frequency > 0 Hz (finite)"),
-    (("--nperseg", "0"), "--nperseg must be a Welch segment length in samples in 8.."),
-    (("--per-decade", "99999"), "--per-decade must be a number of bins per decade (0: off) in 0..1000"),
+    (("--nperseg", "0"), "Invalid value for '--nperseg': Input should be greater than or equal to 8"),
+    (("--per-decade", "99999"), "Invalid value for '--per-decade': Input should be less than or equal to 1000"),
     (("--output-scale", "1e308"), "--output-scale must be a non-zero factor"),
     (("--output-scale", "0"), "--output-scale must be a non-zero factor"),
     (("--fs", "-3"), "--fs must be a sample rate"),
@@ -89,7 +90,7 @@ def test_identify_numbers(cli, recording, args, needle):
 
 def test_identify_seed_on_twin(cli):
     code, _, err = cli("identify", "--on-twin", "single-axis", "--seed", "-1")
-    assert one_line_error(code, err) and "--seed must be a non-negative integer" in err, err
+    assert one_line_error(code, err) and "Invalid value for '--seed'" in err and "greater than or equal to 0" in err, err
 
 
 @pytest.mark.parametrize("args, needle", EXCITE)

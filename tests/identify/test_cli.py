@@ -91,13 +91,38 @@ def test_identify_on_twin_cli(tmp_path, capsys):
 
 @pytest.mark.parametrize("args, needle", [
     (["--orders", "0/200"], "above"),                                   # was a LinAlgError
-    (["--orders", "2/5", "--period-samples", "100", "--skip-periods", "-1"], "non-negative"),
     (["--orders", "2/5", "--delay-us", "1e300"], "not shorter than the record"),
 ])
 def test_data_bad_options_are_one_line(recording, capsys, args, needle):
     assert main(["identify", "--data", str(recording), "--output", "y_um", *args]) == 1
     err = capsys.readouterr().err
     assert err.startswith("nanopos: error:") and needle in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--orders", "2/5", "--period-samples", "100", "--skip-periods", "-1"],
+     "Invalid value for '--skip-periods': Input should be greater than or equal to 0"),
+    (["--orders", "2/5", "--period-samples", "1"],
+     "Invalid value for '--period-samples': Input should be greater than or equal to 2"),
+    (["--orders", "2/5", "--nperseg", "7"], "Invalid value for '--nperseg': Input should be greater than or equal to 8"),
+    (["--orders", "2/5", "--per-decade", "1001"],
+     "Invalid value for '--per-decade': Input should be less than or equal to 1000"),
+    (["--orders", "2/5", "--seed", "-1"], "Invalid value for '--seed': Input should be greater than or equal to 0"),
+])
+def test_data_integer_bounds_are_option_ranges(recording, capsys, args, needle):
+    """Integer bounds are typer's min/max: a usage error (exit 2) naming the option."""
+    assert main(["identify", "--data", str(recording), "--output", "y_um", *args]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("nanopos: error:") and needle in err and err.count("\n") == 1, err
+
+
+@pytest.mark.parametrize("args", [["--on-twin", "single-axis", "--periods", "0"], ["excite", "x.csv", "--periods", "0"]])
+def test_periods_at_least_one(args, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["identify", *args]) == 2
+    err = capsys.readouterr().err
+    assert "Invalid value for '--periods': Input should be greater than or equal to 1" in err and err.count("\n") == 1
+    assert not (tmp_path / "x.csv").exists()
 
 
 @pytest.mark.parametrize("args", [["--on-twin", "single-axis", "--period-s", "1e9"],

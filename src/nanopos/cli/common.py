@@ -34,6 +34,17 @@ def emit_json(obj: Any) -> None:
     typer.echo(json.dumps(_json_safe(obj), indent=2, default=_default, allow_nan=False))
 
 
+def with_unit_keys(obj: Any, units: dict[str, str]) -> Any:
+    """``obj`` with each dict key found in ``units`` renamed ``key_<unit>`` (recursively; lists
+    of dicts too).  ``units`` maps a key to its unit suffix (``"hz"``, ``"n_per_a"``); a key
+    mapped to "" (dimensionless) or absent keeps its name."""
+    if isinstance(obj, dict):
+        return {(f"{k}_{units[k]}" if units.get(k) else k): with_unit_keys(v, units) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [with_unit_keys(v, units) for v in obj]
+    return obj
+
+
 def fail(message: str, code: int = 2) -> None:
     """Print ``nanopos: error: message`` on stderr and exit with ``code``."""
     typer.echo(f"nanopos: error: {message}", err=True)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from enum import Enum
 from pathlib import Path
+from typing import Annotated
 
 import numpy as np
 import typer
@@ -94,14 +95,12 @@ def parse_waterbed(text: str | None):
     return f1, fc, k
 
 
-def _check_numbers(fs, delay_samples, crossover=None, phase_margin=None, gain_margin=None, max_s_peak=None,
+def _check_numbers(fs, crossover=None, phase_margin=None, gain_margin=None, max_s_peak=None,
                    max_hf_gain=None) -> None:
     from nanopos import validate as V
 
     if fs is not None:
         V.in_range("--fs", fs, 1.0, 1e9, "Hz", what="a loop rate")
-    if delay_samples is not None:
-        V.integer("--delay-samples", delay_samples, 0, MAX_DELAY_SAMPLES, "a number of samples")
     if crossover is not None:
         V.positive("--crossover", crossover, "Hz", 1e7, "a crossover frequency")
     if phase_margin is not None:
@@ -273,38 +272,46 @@ _DELAY_HELP = f"Implementation delay (samples), 0..{MAX_DELAY_SAMPLES} (default:
 
 @app.command("shape")
 def shape(
-    frf: Path = typer.Option(None, "--frf", metavar="FILE.csv", help=_FRF_HELP),
-    system: str = typer.Option(None, "--system", metavar="FILE|NAME", help=SYSTEM_HELP + " Its plant is designed for."),
-    sets: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE", help=SET_HELP),
-    axis: str = typer.Option(None, "--axis", metavar="NAME", help="Axis of --system (default: the first)."),
-    plant: PlantSource = typer.Option(PlantSource.auto, "--plant", help=_PLANT_HELP),
-    crossover: float = typer.Option(..., "--crossover", metavar="HZ", help="Target gain crossover (Hz)."),
-    phase_margin: float = typer.Option(..., "--phase-margin", metavar="DEG", help="Target phase margin (deg), 0..90."),
-    gain_margin: float = typer.Option(None, "--gain-margin", metavar="DB",
-                                      help="Least gain margin (dB) (upper and lower)."),
-    max_s_peak: float = typer.Option(6.0, "--max-s-peak", metavar="DB", help="Largest |S| peak (dB)."),
-    max_hf_gain: float = typer.Option(None, "--max-hf-gain", metavar="DB",
-                                      help="Largest controller gain above the crossover, relative to |C(f_c)| (dB)."),
-    notch: list[str] = typer.Option(None, "--notch", metavar="HZ[,DEPTH_DB[,WIDTH]]",
-                                    help="Add a notch (repeatable): centre (Hz), depth (dB) (default 20), relative "
-                                         "width (default 0.5)."),
-    integrator: str = typer.Option("auto", "--integrator", metavar="HZ|auto|none",
-                                   help="Weak-integrator zero (Hz) (auto: crossover/5)."),
-    lowpass: str = typer.Option("auto", "--lowpass", metavar="HZ|auto|none",
-                                help="Second-order roll-off corner (Hz) (auto: tried at none, 3, 5, 8 x crossover)."),
-    fs: float = typer.Option(None, "--fs", metavar="HZ", help=_FS_HELP),
-    delay_samples: int = typer.Option(None, "--delay-samples", metavar="N", help=_DELAY_HELP),
-    domain: Domain = typer.Option(Domain.s, "--domain", help="Write the controller in s (the twin discretises it "
-                                                             "by Tustin) or as its Tustin z-domain form."),
-    out: Path = typer.Option(None, "--out", metavar="FILE.toml", help="Write the controller file."),
-    plot: Path = typer.Option(None, "--plot", metavar="FILE.png", help="Write Bode, Nyquist and S/T plots."),
-    force: bool = typer.Option(False, "--force", help="Overwrite existing --out/--plot files."),
-    as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+    *,  # keyword-only: the required --crossover/--phase-margin (no default) follow options with defaults
+    frf: Annotated[Path, typer.Option("--frf", metavar="FILE.csv", help=_FRF_HELP)] = None,
+    system: Annotated[str, typer.Option(
+        "--system", metavar="FILE|NAME", help=SYSTEM_HELP + " Its plant is designed for.")] = None,
+    sets: Annotated[list[str], typer.Option("--set", metavar="KEY=VALUE", help=SET_HELP)] = None,
+    axis: Annotated[str, typer.Option("--axis", metavar="NAME", help="Axis of --system (default: the first).")] = None,
+    plant: Annotated[PlantSource, typer.Option("--plant", help=_PLANT_HELP)] = PlantSource.auto,
+    crossover: Annotated[float, typer.Option("--crossover", metavar="HZ", help="Target gain crossover (Hz).")],
+    phase_margin: Annotated[float, typer.Option(
+        "--phase-margin", metavar="DEG", help="Target phase margin (deg), 0..90.")],
+    gain_margin: Annotated[float, typer.Option("--gain-margin", metavar="DB",
+                                               help="Least gain margin (dB) (upper and lower).")] = None,
+    max_s_peak: Annotated[float, typer.Option("--max-s-peak", metavar="DB", help="Largest |S| peak (dB).")] = 6.0,
+    max_hf_gain: Annotated[float, typer.Option(
+        "--max-hf-gain", metavar="DB",
+        help="Largest controller gain above the crossover, relative to |C(f_c)| (dB).")] = None,
+    notch: Annotated[list[str], typer.Option(
+        "--notch", metavar="HZ[,DEPTH_DB[,WIDTH]]",
+        help="Add a notch (repeatable): centre (Hz), depth (dB) (default 20), relative "
+             "width (default 0.5).")] = None,
+    integrator: Annotated[str, typer.Option("--integrator", metavar="HZ|auto|none",
+                                            help="Weak-integrator zero (Hz) (auto: crossover/5).")] = "auto",
+    lowpass: Annotated[str, typer.Option(
+        "--lowpass", metavar="HZ|auto|none",
+        help="Second-order roll-off corner (Hz) (auto: tried at none, 3, 5, 8 x crossover).")] = "auto",
+    fs: Annotated[float, typer.Option("--fs", metavar="HZ", help=_FS_HELP)] = None,
+    delay_samples: Annotated[int, typer.Option("--delay-samples", metavar="N", min=0, max=MAX_DELAY_SAMPLES,
+                                               help=_DELAY_HELP)] = None,
+    domain: Annotated[Domain, typer.Option(
+        "--domain", help="Write the controller in s (the twin discretises it "
+                                   "by Tustin) or as its Tustin z-domain form.")] = Domain.s,
+    out: Annotated[Path, typer.Option("--out", metavar="FILE.toml", help="Write the controller file.")] = None,
+    plot: Annotated[Path, typer.Option("--plot", metavar="FILE.png", help="Write Bode, Nyquist and S/T plots.")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite existing --out/--plot files.")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
 ) -> None:
     """Design a loop-shaping controller for a target crossover and phase margin, checked on the sampled loop."""
     from nanopos.control import shaping as sh
 
-    _check_numbers(fs, delay_samples, crossover, phase_margin, gain_margin, max_s_peak, max_hf_gain)
+    _check_numbers(fs, crossover, phase_margin, gain_margin, max_s_peak, max_hf_gain)
     if notch and len(notch) > MAX_NOTCHES:
         raise NanoposError(f"--notch given {len(notch)} times; at most {MAX_NOTCHES}")
     notches = [parse_notch(n) for n in notch or []]
@@ -350,27 +357,30 @@ def _write_design(res, out, plot, domain, force, what) -> list[str]:
 
 @app.command("analyze")
 def analyze(
-    frf: Path = typer.Option(None, "--frf", metavar="FILE.csv", help=_FRF_HELP),
-    system: str = typer.Option(None, "--system", metavar="FILE|NAME", help=SYSTEM_HELP),
-    sets: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE", help=SET_HELP),
-    axis: str = typer.Option(None, "--axis", metavar="NAME", help="Axis of --system (default: the first)."),
-    plant: PlantSource = typer.Option(PlantSource.auto, "--plant", help=_PLANT_HELP),
-    controller: Path = typer.Option(None, "--controller", metavar="FILE.toml",
-                                    help="Controller file ([controller] table; default with --system: its own)."),
-    fs: float = typer.Option(None, "--fs", metavar="HZ", help=_FS_HELP),
-    delay_samples: int = typer.Option(None, "--delay-samples", metavar="N", help=_DELAY_HELP),
-    waterbed: str = typer.Option(None, "--waterbed", metavar="F1,FC,K",
-                                 help="Also check the waterbed bound Eq. (3.6)-(3.8) for |S| small below F1 (Hz) "
-                                      "and |T| rolling off as (FC/f)^(1+K) above FC (Hz)."),
-    plot: Path = typer.Option(None, "--plot", metavar="FILE.png", help="Write Bode, Nyquist and S/T plots."),
-    force: bool = typer.Option(False, "--force", help="Overwrite an existing --plot file."),
-    as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+    frf: Annotated[Path, typer.Option("--frf", metavar="FILE.csv", help=_FRF_HELP)] = None,
+    system: Annotated[str, typer.Option("--system", metavar="FILE|NAME", help=SYSTEM_HELP)] = None,
+    sets: Annotated[list[str], typer.Option("--set", metavar="KEY=VALUE", help=SET_HELP)] = None,
+    axis: Annotated[str, typer.Option("--axis", metavar="NAME", help="Axis of --system (default: the first).")] = None,
+    plant: Annotated[PlantSource, typer.Option("--plant", help=_PLANT_HELP)] = PlantSource.auto,
+    controller: Annotated[Path, typer.Option(
+        "--controller", metavar="FILE.toml",
+        help="Controller file (\\[controller] table; default with --system: its own).")] = None,
+    fs: Annotated[float, typer.Option("--fs", metavar="HZ", help=_FS_HELP)] = None,
+    delay_samples: Annotated[int, typer.Option("--delay-samples", metavar="N", min=0, max=MAX_DELAY_SAMPLES,
+                                               help=_DELAY_HELP)] = None,
+    waterbed: Annotated[str, typer.Option(
+        "--waterbed", metavar="F1,FC,K",
+        help="Also check the waterbed bound Eq. (3.6)-(3.8) for |S| small below F1 (Hz) "
+             "and |T| rolling off as (FC/f)^(1+K) above FC (Hz).")] = None,
+    plot: Annotated[Path, typer.Option("--plot", metavar="FILE.png", help="Write Bode, Nyquist and S/T plots.")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing --plot file.")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
 ) -> None:
     """Margins, peaks, bandwidths and stability of a loop: measured FRF (or system plant) x controller."""
     from nanopos.control import analysis as an
     from nanopos.control import frf_loop as fl
 
-    _check_numbers(fs, delay_samples)
+    _check_numbers(fs)
     wb = parse_waterbed(waterbed)
     _check_outputs(None, plot, force)
     P, rate, delay, what, s = _plant(frf, system, sets, axis, plant, fs, delay_samples)
@@ -459,18 +469,21 @@ def _mimo_json(r: dict, what: str, written: list[str]) -> dict:
 
 @app.command("mimo")
 def mimo(
-    fidelity: Fidelity = typer.Option(Fidelity.linear, "--fidelity",
-                                      help="XY plant: linear (Eq. 5.2 per axis + the twin's coupling) or physics "
-                                           "(Chapter IV mechanism at --point)."),
-    point: str = typer.Option(None, "--point", metavar="X,Y",
-                              help="Operating point of the physics plant (m), e.g. 0,3e-3 (default 0,0)."),
-    decouple_hz: float = typer.Option(0.0, "--decouple-hz", metavar="HZ",
-                                      help="Design frequency of the static decoupler (Hz) (0: DC gain inverse)."),
-    system: str = typer.Option(None, "--system", metavar="FILE|NAME", help=SYSTEM_HELP + " (default: xy)."),
-    plot: Path = typer.Option(None, "--plot", metavar="FILE.png",
-                              help="Write RGA, Gershgorin and characteristic-loci plots."),
-    force: bool = typer.Option(False, "--force", help="Overwrite an existing --plot file."),
-    as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+    fidelity: Annotated[Fidelity, typer.Option(
+        "--fidelity",
+        help="XY plant: linear (Eq. 5.2 per axis + the twin's coupling) or physics "
+             "(Chapter IV mechanism at --point).")] = Fidelity.linear,
+    point: Annotated[str, typer.Option(
+        "--point", metavar="X,Y",
+        help="Operating point of the physics plant (m), e.g. 0,3e-3 (default 0,0).")] = None,
+    decouple_hz: Annotated[float, typer.Option(
+        "--decouple-hz", metavar="HZ",
+        help="Design frequency of the static decoupler (Hz) (0: DC gain inverse).")] = 0.0,
+    system: Annotated[str, typer.Option("--system", metavar="FILE|NAME", help=SYSTEM_HELP + " (default: xy).")] = None,
+    plot: Annotated[Path, typer.Option("--plot", metavar="FILE.png",
+                                       help="Write RGA, Gershgorin and characteristic-loci plots.")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing --plot file.")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
 ) -> None:
     """MIMO analysis of the 2x2 XY loop: RGA, Gershgorin bands, generalized Nyquist vs closed-loop poles."""
     from nanopos import validate as V

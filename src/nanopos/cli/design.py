@@ -7,20 +7,44 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Optional
+from typing import Annotated, Optional
 
 import numpy as np
 import typer
 
-from nanopos.cli.common import emit_json
+from nanopos.cli.common import emit_json, with_unit_keys
 from nanopos.errors import NanoposError
 from nanopos.plotting import check_figure_path, save_figure
 
-app = typer.Typer(no_args_is_help=True, rich_markup_mode=None,
+app = typer.Typer(no_args_is_help=True,
                   help="Chapter II design tools: MMA, trade-off, bearing, wire, thermal.")
 
 _PLOT_HELP = "Write a figure to FILE (.png, .pdf or .svg)."
 _FORCE_HELP = "Overwrite an existing --plot file."
+
+#: unit suffix of every dimensional key in the ``--json`` outputs of ``nanopos design`` (SI units;
+#: keys not listed are dimensionless or not numbers)
+JSON_UNITS = {
+    # mma (MMADesign.summary) and its cross-checks
+    "wire_diameter": "m", "resistance": "ohm", "inductance": "h", "electrical_time_constant": "s",
+    "force_constant": "n_per_a", "force_constant_min": "n_per_a", "actuator_constant": "n_per_sqrt_w",
+    "moving_mass": "kg", "beta": "sqrt_hz", "beta_lumped": "sqrt_hz", "max_current": "a",
+    "max_voltage_at_power": "v", "force_at_max_current": "n", "force_at_power_limit": "n",
+    "reluctance_force_at_stroke": "n", "peak_iron_flux_density": "t", "stroke": "m", "power_limit": "w",
+    "voltage_limit": "v", "electrical_corner_frequency": "hz", "ironfree_force_constant_fe": "n_per_a",
+    "ironfree_force_constant_magpylib": "n_per_a", "radial_stiffness": "n_per_m",
+    # proportions
+    "magnet_radius": "m", "coil_thickness": "m", "coil_length": "m", "magnet_length": "m",
+    "beta_fe": "sqrt_hz", "beta_fe_thesis_design": "sqrt_hz",
+    # tradeoff
+    "max_natural_frequency": "hz", "actuator_mass": "kg", "stage_mass": "kg", "power": "w",
+    "scan_frequency": "hz", "best_actuator_mass_for_fixed_beta": "kg", "natural_frequency": "hz",
+    "power_needed": "w", "range_reachable": "m",
+    # wire
+    "current_at_power": "a", "voltage_at_power": "v", "max_current_with_voltage_limit": "a",
+    # thermal
+    "duration": "s", "final_rise": "k", "peak_abs_rise": "k", "encoder_expansion": "m",
+}
 
 
 def _check_plot(path: Path | None, force: bool) -> None:
@@ -110,27 +134,36 @@ def _print_table(rows: list[tuple[str, str]]) -> None:
 
 @app.command("mma")
 def mma_cmd(
-    magnet_radius: Optional[float] = typer.Option(None, help="Magnet radius r_m [m] (thesis 12.7e-3)."),
-    magnet_length: Optional[float] = typer.Option(None, help="Magnet length l_m [m] (thesis 25.4e-3)."),
-    coil_thickness: Optional[float] = typer.Option(None, help="Coil radial thickness t_c [m] (thesis 15e-3)."),
-    coil_length: Optional[float] = typer.Option(None, help="Axial length of each coil l_c [m] (thesis 26e-3)."),
-    coil_separation: Optional[float] = typer.Option(None, help="Axial gap between the coils l_g [m] (thesis 10e-3)."),
-    back_iron_thickness: Optional[float] = typer.Option(None, help="Back-iron thickness t_s [m] (thesis 7.6e-3)."),
-    back_iron_length: Optional[float] = typer.Option(None, help="Back-iron length l_s [m] (thesis 65e-3)."),
-    iron_mu_r: Optional[float] = typer.Option(None, help="Relative permeability of the (linear) back iron."),
-    wire_diameter: Optional[float] = typer.Option(None, help="Bare wire diameter d [m] (thesis 0.455e-3, 25 AWG)."),
-    fill: Optional[float] = typer.Option(None, help="Copper fill factor of the winding window (assumed 0.63)."),
-    stroke: Optional[float] = typer.Option(None, help="Design stroke Delta_0 (one side) [m] (thesis 5e-3)."),
-    power: Optional[float] = typer.Option(None, help="Power limit [W] (thesis 20; refused above the driver rating)."),
-    voltage: Optional[float] = typer.Option(None, help="Supply voltage limit [V] (thesis 25)."),
-    mesh: str = typer.Option("coarse", help=_MESH_HELP),
-    radial: bool = typer.Option(False, "--radial", help="Also compute the negative radial stiffness "
-                                "(see --radial-engine)."),
-    radial_engine: str = typer.Option("fe", help="Radial stiffness engine: fe (m = 1 Fourier-mode FE, about a "
-                                      "second) or mmr (magpylib-material-response 3-D, minutes, cached)."),
-    json_out: bool = typer.Option(False, "--json", help="Print the results as JSON (SI units)."),
-    plot: Optional[Path] = typer.Option(None, "--plot", metavar="FILE", help=_PLOT_HELP + " K_t(x) and F0(x)."),
-    force: bool = typer.Option(False, "--force", help=_FORCE_HELP),
+    magnet_radius: Annotated[Optional[float], typer.Option(help="Magnet radius r_m \\[m] (thesis 12.7e-3).")] = None,
+    magnet_length: Annotated[Optional[float], typer.Option(help="Magnet length l_m \\[m] (thesis 25.4e-3).")] = None,
+    coil_thickness: Annotated[Optional[float], typer.Option(
+        help="Coil radial thickness t_c \\[m] (thesis 15e-3).")] = None,
+    coil_length: Annotated[Optional[float], typer.Option(
+        help="Axial length of each coil l_c \\[m] (thesis 26e-3).")] = None,
+    coil_separation: Annotated[Optional[float], typer.Option(
+        help="Axial gap between the coils l_g \\[m] (thesis 10e-3).")] = None,
+    back_iron_thickness: Annotated[Optional[float], typer.Option(
+        help="Back-iron thickness t_s \\[m] (thesis 7.6e-3).")] = None,
+    back_iron_length: Annotated[Optional[float], typer.Option(help="Back-iron length l_s \\[m] (thesis 65e-3).")] = None,
+    iron_mu_r: Annotated[Optional[float], typer.Option(help="Relative permeability of the (linear) back iron.")] = None,
+    wire_diameter: Annotated[Optional[float], typer.Option(
+        help="Bare wire diameter d \\[m] (thesis 0.455e-3, 25 AWG).")] = None,
+    fill: Annotated[Optional[float], typer.Option(
+        help="Copper fill factor of the winding window (assumed 0.63).")] = None,
+    stroke: Annotated[Optional[float], typer.Option(help="Design stroke Delta_0 (one side) \\[m] (thesis 5e-3).")] = None,
+    power: Annotated[Optional[float], typer.Option(
+        help="Power limit \\[W] (thesis 20; refused above the driver rating).")] = None,
+    voltage: Annotated[Optional[float], typer.Option(help="Supply voltage limit \\[V] (thesis 25).")] = None,
+    mesh: Annotated[str, typer.Option(help=_MESH_HELP)] = "coarse",
+    radial: Annotated[bool, typer.Option("--radial", help="Also compute the negative radial stiffness "
+                                         "(see --radial-engine).")] = False,
+    radial_engine: Annotated[str, typer.Option(
+        help="Radial stiffness engine: fe (m = 1 Fourier-mode FE, about a "
+        "second) or mmr (magpylib-material-response 3-D, minutes, cached).")] = "fe",
+    json_out: Annotated[bool, typer.Option("--json", help="Print the results as JSON (SI units).")] = False,
+    plot: Annotated[Optional[Path], typer.Option(
+        "--plot", metavar="FILE", help=_PLOT_HELP + " K_t(x) and F0(x).")] = None,
+    force: Annotated[bool, typer.Option("--force", help=_FORCE_HELP)] = False,
 ) -> None:
     """Evaluate a moving magnet actuator: FE force-stroke profile, K_t/sqrt(R), beta, coil, limits."""
     _check_mma_numbers(power, voltage, stroke, wire_diameter, fill, plot, force)
@@ -158,7 +191,7 @@ def mma_cmd(
         out["radial_stiffness"] = radial_stiffness(g, engine=radial_engine, mesh=mesh)
         out["radial_stiffness_engine"] = radial_engine
     if json_out:
-        emit_json(out)
+        emit_json(with_unit_keys(out, JSON_UNITS))
     else:
         rows = [("turns per coil", f"{d.turns_per_coil:.0f}"), ("resistance", f"{d.resistance:.2f} ohm"),
                 ("inductance (FE)", f"{d.inductance*1e3:.1f} mH"),
@@ -193,15 +226,16 @@ def mma_cmd(
 
 @app.command("proportions")
 def proportions_cmd(
-    stroke: float = typer.Option(5e-3, help="Stroke Delta_0 [m]; sets l_m >= 2 Delta_0 + l_g (Eq. 2.10)."),
-    coil_separation: float = typer.Option(10e-3, help="Coil separation l_g [m]."),
-    magnet_length: Optional[float] = typer.Option(None, help="Fix l_m [m] (default: the Eq. 2.10 minimum)."),
-    max_outer_radius: float = typer.Option(36.8e-3, help="Radial size limit [m] (0 for none)."),
-    engine: str = typer.Option("lumped", help="lumped: Eq. (2.6) over r_m, t_c and l_c; fe: FE beta over r_m and "
-                               "t_c at the thesis' l_m and l_c (a few seconds)."),
-    json_out: bool = typer.Option(False, "--json", help="Print the optimum as JSON (SI units)."),
-    plot: Optional[Path] = typer.Option(None, "--plot", metavar="FILE", help=_PLOT_HELP + " beta map (Fig. 2.6)."),
-    force: bool = typer.Option(False, "--force", help=_FORCE_HELP),
+    stroke: Annotated[float, typer.Option(help="Stroke Delta_0 \\[m]; sets l_m >= 2 Delta_0 + l_g (Eq. 2.10).")] = 5e-3,
+    coil_separation: Annotated[float, typer.Option(help="Coil separation l_g \\[m].")] = 10e-3,
+    magnet_length: Annotated[Optional[float], typer.Option(help="Fix l_m \\[m] (default: the Eq. 2.10 minimum).")] = None,
+    max_outer_radius: Annotated[float, typer.Option(help="Radial size limit \\[m] (0 for none).")] = 36.8e-3,
+    engine: Annotated[str, typer.Option(help="lumped: Eq. (2.6) over r_m, t_c and l_c; fe: FE beta over r_m and "
+                                        "t_c at the thesis' l_m and l_c (a few seconds).")] = "lumped",
+    json_out: Annotated[bool, typer.Option("--json", help="Print the optimum as JSON (SI units).")] = False,
+    plot: Annotated[Optional[Path], typer.Option(
+        "--plot", metavar="FILE", help=_PLOT_HELP + " beta map (Fig. 2.6).")] = None,
+    force: Annotated[bool, typer.Option("--force", help=_FORCE_HELP)] = False,
 ) -> None:
     """Best magnet radius / coil thickness (/ coil length) for beta under Eqs. (2.10)-(2.11) and a size limit."""
     _check_plot(plot, force)
@@ -225,7 +259,7 @@ def proportions_cmd(
                "beta_fe_thesis_design": o.beta_design, "evaluations": o.evaluations,
                "active_constraints": list(o.active)}
         if json_out:
-            emit_json(res)
+            emit_json(with_unit_keys(res, JSON_UNITS))
         else:
             _print_table([("magnet radius", f"{o.magnet_radius*1e3:.2f} mm"),
                           ("coil thickness", f"{o.coil_thickness*1e3:.2f} mm"),
@@ -246,7 +280,7 @@ def proportions_cmd(
            "coil_length": opt.coil_length, "magnet_length": opt.magnet_length, "beta_lumped": opt.beta,
            "active_constraints": list(opt.active)}
     if json_out:
-        emit_json(res)
+        emit_json(with_unit_keys(res, JSON_UNITS))
     else:
         _print_table([("magnet length", f"{opt.magnet_length*1e3:.2f} mm"),
                       ("magnet radius", f"{opt.magnet_radius*1e3:.2f} mm"),
@@ -265,19 +299,20 @@ def proportions_cmd(
 
 @app.command("tradeoff")
 def tradeoff_cmd(
-    beta: float = typer.Option(14.0, help="Dynamic actuator constant beta [sqrt(Hz)] (thesis 14)."),
-    actuator_mass: float = typer.Option(0.106, help="Actuator moving mass m_a [kg] (thesis 0.106)."),
-    stage_mass: float = typer.Option(0.042, help="Stage mass m [kg] (thesis 0.042)."),
-    power: float = typer.Option(20.0, help="Power [W] (thesis 20; refused above the driver rating)."),
-    stroke: float = typer.Option(5e-3, help="Scan amplitude Delta_0 [m] (thesis 5e-3)."),
-    scan_frequency: float = typer.Option(10.0, help="Scan frequency [Hz] (thesis 10)."),
-    natural_frequency: Optional[float] = typer.Option(None, help="If given [Hz]: also the power needed and the "
-                                                      "range reachable at this natural frequency."),
-    driver_rating: Optional[float] = typer.Option(None, help="Driver power rating [W] (default: driver.toml "
-                                                  "power_rating, 20)."),
-    json_out: bool = typer.Option(False, "--json", help="Print the results as JSON (SI units, Hz)."),
-    plot: Optional[Path] = typer.Option(None, "--plot", metavar="FILE", help=_PLOT_HELP + " f_n,max vs power."),
-    force: bool = typer.Option(False, "--force", help=_FORCE_HELP),
+    beta: Annotated[float, typer.Option(help="Dynamic actuator constant beta \\[sqrt(Hz)] (thesis 14).")] = 14.0,
+    actuator_mass: Annotated[float, typer.Option(help="Actuator moving mass m_a \\[kg] (thesis 0.106).")] = 0.106,
+    stage_mass: Annotated[float, typer.Option(help="Stage mass m \\[kg] (thesis 0.042).")] = 0.042,
+    power: Annotated[float, typer.Option(help="Power \\[W] (thesis 20; refused above the driver rating).")] = 20.0,
+    stroke: Annotated[float, typer.Option(help="Scan amplitude Delta_0 \\[m] (thesis 5e-3).")] = 5e-3,
+    scan_frequency: Annotated[float, typer.Option(help="Scan frequency \\[Hz] (thesis 10).")] = 10.0,
+    natural_frequency: Annotated[Optional[float], typer.Option(help="If given \\[Hz]: also the power needed and the "
+                                                               "range reachable at this natural frequency.")] = None,
+    driver_rating: Annotated[Optional[float], typer.Option(help="Driver power rating \\[W] (default: driver.toml "
+                                                           "power_rating, 20).")] = None,
+    json_out: Annotated[bool, typer.Option("--json", help="Print the results as JSON (SI units, Hz).")] = False,
+    plot: Annotated[Optional[Path], typer.Option(
+        "--plot", metavar="FILE", help=_PLOT_HELP + " f_n,max vs power.")] = None,
+    force: Annotated[bool, typer.Option("--force", help=_FORCE_HELP)] = False,
 ) -> None:
     """Eq. (2.9): the highest natural frequency an MMA stage can have, and the inverse questions."""
     _check_plot(plot, force)
@@ -300,7 +335,7 @@ def tradeoff_cmd(
                                       driver_rating))
         res["range_reachable"] = rr if math.isfinite(rr) else None
     if json_out:
-        emit_json(res)
+        emit_json(with_unit_keys(res, JSON_UNITS))
     else:
         rows = [("max natural frequency", f"{fn:.2f} Hz")]
         if natural_frequency is not None:
@@ -321,14 +356,15 @@ def tradeoff_cmd(
 
 @app.command("wire")
 def wire_cmd(
-    power: float = typer.Option(20.0, help="Power to dissipate [W] (thesis 20)."),
-    voltage_limit: float = typer.Option(25.0, help="Supply voltage limit [V] (thesis 25)."),
-    gauge_min: int = typer.Option(18, help="Thickest AWG gauge to list."),
-    gauge_max: int = typer.Option(32, help="Thinnest AWG gauge to list."),
-    fill: Optional[float] = typer.Option(None, help="Copper fill factor (assumed 0.63)."),
-    json_out: bool = typer.Option(False, "--json", help="Print the table as JSON (SI units)."),
-    plot: Optional[Path] = typer.Option(None, "--plot", metavar="FILE", help=_PLOT_HELP + " Fig. 2.9 analog."),
-    force: bool = typer.Option(False, "--force", help=_FORCE_HELP),
+    power: Annotated[float, typer.Option(help="Power to dissipate \\[W] (thesis 20).")] = 20.0,
+    voltage_limit: Annotated[float, typer.Option(help="Supply voltage limit \\[V] (thesis 25).")] = 25.0,
+    gauge_min: Annotated[int, typer.Option(min=0, help="Thickest AWG gauge to list.")] = 18,
+    gauge_max: Annotated[int, typer.Option(max=46, help="Thinnest AWG gauge to list.")] = 32,
+    fill: Annotated[Optional[float], typer.Option(help="Copper fill factor (assumed 0.63).")] = None,
+    json_out: Annotated[bool, typer.Option("--json", help="Print the table as JSON (SI units).")] = False,
+    plot: Annotated[Optional[Path], typer.Option(
+        "--plot", metavar="FILE", help=_PLOT_HELP + " Fig. 2.9 analog.")] = None,
+    force: Annotated[bool, typer.Option("--force", help=_FORCE_HELP)] = False,
 ) -> None:
     """Wire-gauge trade-off of current vs voltage at a fixed power (Fig. 2.9) for the thesis coil window."""
     _check_plot(plot, force)
@@ -336,7 +372,7 @@ def wire_cmd(
     from nanopos.actuator import coil
     from nanopos.actuator.geometry import MMAGeometry
 
-    if gauge_min > gauge_max or gauge_min < 0 or gauge_max > 46:
+    if gauge_min > gauge_max:      # 0 <= --gauge-min and --gauge-max <= 46: min/max of the options
         raise NanoposError(f"gauges must satisfy 0 <= gauge-min <= gauge-max <= 46, got {gauge_min}..{gauge_max}")
     _check_drive(power, voltage_limit)
     _check_values(fill=(fill, 1e-3, 1.0, ""))
@@ -356,8 +392,8 @@ def wire_cmd(
             for a, di, n, r, i, v, m in zip(gauges, d, tab["turns_per_coil"], tab["resistance"], tab["current"],
                                             tab["voltage"], imax)]
     if json_out:
-        emit_json({"power": power, "voltage_limit": voltage_limit, "copper_fill": f, "rows": rows,
-                   "thinnest_gauge_within_voltage_limit": choice})
+        emit_json(with_unit_keys({"power": power, "voltage_limit": voltage_limit, "copper_fill": f, "rows": rows,
+                                  "thinnest_gauge_within_voltage_limit": choice}, JSON_UNITS))
     else:
         typer.echo(f"{'AWG':>4} {'d [mm]':>7} {'N/coil':>7} {'R [ohm]':>8} {'I@P [A]':>8} {'V@P [V]':>8} "
                    f"{'Imax [A]':>8}")
@@ -375,17 +411,17 @@ def wire_cmd(
 
 @app.command("bearing")
 def bearing_cmd(
-    thickness: Optional[float] = typer.Option(None, help="Beam thickness T [m] (thesis 0.75e-3)."),
-    width: Optional[float] = typer.Option(None, help="Beam width W [m] (thesis 25.4e-3)."),
-    length: Optional[float] = typer.Option(None, help="Beam length L [m] (thesis 80e-3)."),
-    spacing: Optional[float] = typer.Option(None, help="Beam spacing B [m] (thesis 40e-3)."),
-    stroke: Optional[float] = typer.Option(None, help="Stroke (one side) [m] (thesis 5e-3)."),
-    stage_mass: Optional[float] = typer.Option(None, help="Stage mass [kg] (thesis 0.042)."),
-    moving_mass: Optional[float] = typer.Option(None, help="Actuator moving mass [kg] (thesis 0.106)."),
-    negative_stiffness: Optional[float] = typer.Option(None, help="Actuator's destabilising off-axis stiffness "
-                                                       "[N/m] (thesis 1.3e3)."),
-    json_out: bool = typer.Option(False, "--json", help="Print the results as JSON (SI units; each key ends in "
-                                                         "its unit, e.g. motion_stiffness_n_per_m)."),
+    thickness: Annotated[Optional[float], typer.Option(help="Beam thickness T \\[m] (thesis 0.75e-3).")] = None,
+    width: Annotated[Optional[float], typer.Option(help="Beam width W \\[m] (thesis 25.4e-3).")] = None,
+    length: Annotated[Optional[float], typer.Option(help="Beam length L \\[m] (thesis 80e-3).")] = None,
+    spacing: Annotated[Optional[float], typer.Option(help="Beam spacing B \\[m] (thesis 40e-3).")] = None,
+    stroke: Annotated[Optional[float], typer.Option(help="Stroke (one side) \\[m] (thesis 5e-3).")] = None,
+    stage_mass: Annotated[Optional[float], typer.Option(help="Stage mass \\[kg] (thesis 0.042).")] = None,
+    moving_mass: Annotated[Optional[float], typer.Option(help="Actuator moving mass \\[kg] (thesis 0.106).")] = None,
+    negative_stiffness: Annotated[Optional[float], typer.Option(help="Actuator's destabilising off-axis stiffness "
+                                                                "\\[N/m] (thesis 1.3e3).")] = None,
+    json_out: Annotated[bool, typer.Option("--json", help="Print the results as JSON (SI units; each key ends in "
+                                                                  "its unit, e.g. motion_stiffness_n_per_m).")] = False,
 ) -> None:
     """Double-parallelogram flexure bearing (wraps nanopos.flexure.bearing): stiffness, stroke, f_n, off-axis."""
     m, L = (MIN_LENGTH, MAX_LENGTH)
@@ -416,16 +452,17 @@ def bearing_cmd(
 
 @app.command("thermal")
 def thermal_cmd(
-    tms: bool = typer.Option(True, "--tms/--no-tms", help="With or without the thermal management system."),
-    power: float = typer.Option(20.0, help="Coil power [W] (thesis 20)."),
-    hours: float = typer.Option(4.0, help="Duration [h] (thesis 4)."),
-    design_target: str = typer.Option("bobbin", help="Node held at room temperature in steady state by the "
-                                      "heat-pipe sizing: bobbin (the thesis' rule), coil, housing, magnet, frame, "
-                                      "stage."),
-    json_out: bool = typer.Option(False, "--json", help="Print final and peak rises as JSON (kelvin)."),
-    plot: Optional[Path] = typer.Option(None, "--plot", metavar="FILE", help=_PLOT_HELP +
-                                        " Fig. 2.18 analog (both cases)."),
-    force: bool = typer.Option(False, "--force", help=_FORCE_HELP),
+    tms: Annotated[bool, typer.Option("--tms/--no-tms", help="With or without the thermal management system.")] = True,
+    power: Annotated[float, typer.Option(help="Coil power \\[W] (thesis 20).")] = 20.0,
+    hours: Annotated[float, typer.Option(help="Duration \\[h] (thesis 4).")] = 4.0,
+    design_target: Annotated[str, typer.Option(
+        help="Node held at room temperature in steady state by the "
+        "heat-pipe sizing: bobbin (the thesis' rule), coil, housing, magnet, frame, "
+        "stage.")] = "bobbin",
+    json_out: Annotated[bool, typer.Option("--json", help="Print final and peak rises as JSON (kelvin).")] = False,
+    plot: Annotated[Optional[Path], typer.Option("--plot", metavar="FILE", help=_PLOT_HELP +
+                                                 " Fig. 2.18 analog (both cases).")] = None,
+    force: Annotated[bool, typer.Option("--force", help=_FORCE_HELP)] = False,
 ) -> None:
     """Lumped thermal network of coil, bobbin, housing, heat pipes, ice packs and stage (Fig. 2.18)."""
     _check_plot(plot, force)
@@ -451,7 +488,7 @@ def thermal_cmd(
     if tms and r["melt"] is not None:
         res["ice_melt_fraction_end"] = float(r["melt"][-1])
     if json_out:
-        emit_json(res)
+        emit_json(with_unit_keys(res, JSON_UNITS))
     else:
         rows = [(f"{n} rise at end", f"{v:.2f} degC") for n, v in res["final_rise"].items()]
         rows.append(("encoder expansion (10 mm, peak stage rise)", f"{res['encoder_expansion']*1e9:.1f} nm"))

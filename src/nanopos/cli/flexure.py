@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import List, Optional
+from typing import Annotated, List, Optional
 
 import numpy as np
 import typer
@@ -20,6 +20,9 @@ MAX_POINTS = 20_000  # Bode frequencies (batched solve; memory ~ 16 B x points x
 MAX_OPERATING_POINTS = 10_000  # nmp-check: one eigen-problem per operating point
 MAX_Y_OP = 1.0                  # m: --y-op / --y-max, as a mechanism file's operating point
 THICKNESS_RANGE = (1e-8, 1.0)   # m: --thickness, as a mechanism file's beam thickness
+# bounds of the montecarlo integer options: nanopos.flexure.montecarlo's MAX_GRID, MAX_SEED, MAX_WORKERS and
+# MAX_MODELS (repeated here so that `nanopos --help` need not import it; tests/flexure/test_cli.py compares)
+MC_MAX_GRID, MC_MAX_SEED, MC_MAX_WORKERS, MC_MAX_MODELS = 1000, 2**63 - 1, 64, 5_000_000
 
 app = typer.Typer(
     help="Chapter IV flexure mechanism dynamics: modes, zeros, Bode, Monte Carlo, NMP check.\n\n"
@@ -94,16 +97,20 @@ def _common_json(fm, y_op):
 
 @app.command()
 def modes(
-    mechanism: str = typer.Argument(..., help=MECH_HELP),
-    y_op: Optional[float] = typer.Option(None, "--y-op", metavar="METRES", help=YOP_HELP),
-    mass_dev: Optional[List[str]] = typer.Option(None, "--mass-dev", metavar="STAGE=PERCENT", help=MASS_HELP),
-    stiffness_dev: Optional[List[str]] = typer.Option(None, "--stiffness-dev", metavar="NAME=PERCENT", help=STIFF_HELP),
-    thickness: Optional[float] = typer.Option(None, "--thickness", metavar="METRES", help="Override the beam thickness T \\[m]."),
-    model: Optional[str] = typer.Option(None, "--model", metavar="simplified|full", help=MODEL_HELP),
-    no_geometric: bool = typer.Option(False, "--no-geometric", help="Drop the geometric-stiffness terms of the axial loads."),
-    plot: Optional[Path] = typer.Option(None, "--plot", metavar="FILE", help="Draw the mode shapes (stages moving) to FILE (png/pdf/svg)."),
-    force: bool = typer.Option(False, "--force", help="Overwrite an existing --plot file."),
-    as_json: bool = typer.Option(False, "--json", help="Print JSON."),
+    mechanism: Annotated[str, typer.Argument(help=MECH_HELP)],
+    y_op: Annotated[Optional[float], typer.Option("--y-op", metavar="METRES", help=YOP_HELP)] = None,
+    mass_dev: Annotated[Optional[List[str]], typer.Option("--mass-dev", metavar="STAGE=PERCENT", help=MASS_HELP)] = None,
+    stiffness_dev: Annotated[Optional[List[str]], typer.Option(
+        "--stiffness-dev", metavar="NAME=PERCENT", help=STIFF_HELP)] = None,
+    thickness: Annotated[Optional[float], typer.Option(
+        "--thickness", metavar="METRES", help="Override the beam thickness T \\[m].")] = None,
+    model: Annotated[Optional[str], typer.Option("--model", metavar="simplified|full", help=MODEL_HELP)] = None,
+    no_geometric: Annotated[bool, typer.Option(
+        "--no-geometric", help="Drop the geometric-stiffness terms of the axial loads.")] = False,
+    plot: Annotated[Optional[Path], typer.Option(
+        "--plot", metavar="FILE", help="Draw the mode shapes (stages moving) to FILE (png/pdf/svg).")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing --plot file.")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
 ) -> None:
     """Natural frequencies \\[Hz] and mode shapes of the linearised mechanism (Figs. 4.8, 4.10)."""
     from nanopos.flexure import analysis as A
@@ -136,17 +143,21 @@ def modes(
 
 @app.command()
 def zeros(
-    mechanism: str = typer.Argument(..., help=MECH_HELP),
-    y_op: Optional[float] = typer.Option(None, "--y-op", metavar="METRES", help=YOP_HELP),
-    mass_dev: Optional[List[str]] = typer.Option(None, "--mass-dev", metavar="STAGE=PERCENT", help=MASS_HELP),
-    stiffness_dev: Optional[List[str]] = typer.Option(None, "--stiffness-dev", metavar="NAME=PERCENT", help=STIFF_HELP),
-    band: str = typer.Option("100,200", "--band", metavar="LO,HI", help=BAND_HELP),
-    input: Optional[str] = typer.Option(None, "--input", help="Input name (default: the first, e.g. P or Fx)."),
-    output: Optional[str] = typer.Option(None, "--output", help="Output name (default: the first, e.g. X1)."),
-    thickness: Optional[float] = typer.Option(None, "--thickness", metavar="METRES", help="Override the beam thickness T \\[m]."),
-    model: Optional[str] = typer.Option(None, "--model", metavar="simplified|full", help=MODEL_HELP),
-    no_geometric: bool = typer.Option(False, "--no-geometric", help="Drop the geometric-stiffness terms."),
-    as_json: bool = typer.Option(False, "--json", help="Print JSON: zeros, nmp_pairs, nmp_margin, damping_to_min_phase."),
+    mechanism: Annotated[str, typer.Argument(help=MECH_HELP)],
+    y_op: Annotated[Optional[float], typer.Option("--y-op", metavar="METRES", help=YOP_HELP)] = None,
+    mass_dev: Annotated[Optional[List[str]], typer.Option("--mass-dev", metavar="STAGE=PERCENT", help=MASS_HELP)] = None,
+    stiffness_dev: Annotated[Optional[List[str]], typer.Option(
+        "--stiffness-dev", metavar="NAME=PERCENT", help=STIFF_HELP)] = None,
+    band: Annotated[str, typer.Option("--band", metavar="LO,HI", help=BAND_HELP)] = "100,200",
+    input: Annotated[Optional[str], typer.Option(
+        "--input", help="Input name (default: the first, e.g. P or Fx).")] = None,
+    output: Annotated[Optional[str], typer.Option("--output", help="Output name (default: the first, e.g. X1).")] = None,
+    thickness: Annotated[Optional[float], typer.Option(
+        "--thickness", metavar="METRES", help="Override the beam thickness T \\[m].")] = None,
+    model: Annotated[Optional[str], typer.Option("--model", metavar="simplified|full", help=MODEL_HELP)] = None,
+    no_geometric: Annotated[bool, typer.Option("--no-geometric", help="Drop the geometric-stiffness terms.")] = False,
+    as_json: Annotated[bool, typer.Option(
+        "--json", help="Print JSON: zeros, nmp_pairs, nmp_margin, damping_to_min_phase.")] = False,
 ) -> None:
     """Transmission zeros of G(s) (undamped) with NMP count, margin and the damping that removes them."""
     from nanopos.flexure import analysis as A
@@ -195,29 +206,34 @@ def _finite(x: float):
 
 @app.command()
 def bode(
-    mechanism: str = typer.Argument(..., help=MECH_HELP),
-    y_op: Optional[List[float]] = typer.Option(None, "--y-op", metavar="METRES",
-                                               help="Operating point(s) \\[m], repeatable: one curve each."),
-    mass_dev: Optional[List[str]] = typer.Option(None, "--mass-dev", metavar="STAGE=PERCENT", help=MASS_HELP),
-    stiffness_dev: Optional[List[str]] = typer.Option(None, "--stiffness-dev", metavar="NAME=PERCENT", help=STIFF_HELP),
-    fmin: float = typer.Option(5.0, "--fmin", help="Lowest frequency \\[Hz]."),
-    fmax: float = typer.Option(300.0, "--fmax", help="Highest frequency \\[Hz]."),
-    points: int = typer.Option(2000, "--points", help="Number of frequencies (log spaced)."),
-    zeta: float = typer.Option(1e-3, "--zeta", help="Stiffness-proportional damping as a damping ratio at 150 Hz "
-                               "(the thesis uses an 'infinitesimal' amount)."),
-    input: Optional[str] = typer.Option(None, "--input", help="Input name."),
-    output: Optional[str] = typer.Option(None, "--output", help="Output name."),
-    thickness: Optional[float] = typer.Option(None, "--thickness", metavar="METRES", help="Override the beam thickness T \\[m]."),
-    model: Optional[str] = typer.Option(None, "--model", metavar="simplified|full", help=MODEL_HELP),
-    plot: Optional[Path] = typer.Option(None, "--plot", metavar="FILE", help="Write the Bode plot to FILE."),
-    force: bool = typer.Option(False, "--force", help="Overwrite an existing --plot file."),
-    as_json: bool = typer.Option(False, "--json", help="Print JSON (frequency, magnitude \\[m/N], phase \\[deg])."),
+    mechanism: Annotated[str, typer.Argument(help=MECH_HELP)],
+    y_op: Annotated[Optional[List[float]], typer.Option(
+        "--y-op", metavar="METRES",
+        help="Operating point(s) \\[m], repeatable: one curve each.")] = None,
+    mass_dev: Annotated[Optional[List[str]], typer.Option("--mass-dev", metavar="STAGE=PERCENT", help=MASS_HELP)] = None,
+    stiffness_dev: Annotated[Optional[List[str]], typer.Option(
+        "--stiffness-dev", metavar="NAME=PERCENT", help=STIFF_HELP)] = None,
+    fmin: Annotated[float, typer.Option("--fmin", help="Lowest frequency \\[Hz].")] = 5.0,
+    fmax: Annotated[float, typer.Option("--fmax", help="Highest frequency \\[Hz].")] = 300.0,
+    points: Annotated[int, typer.Option("--points", min=2, max=MAX_POINTS,
+                                        help="Number of frequencies (log spaced).")] = 2000,
+    zeta: Annotated[float, typer.Option("--zeta", help="Stiffness-proportional damping as a damping ratio at 150 Hz "
+                                        "(the thesis uses an 'infinitesimal' amount).")] = 1e-3,
+    input: Annotated[Optional[str], typer.Option("--input", help="Input name.")] = None,
+    output: Annotated[Optional[str], typer.Option("--output", help="Output name.")] = None,
+    thickness: Annotated[Optional[float], typer.Option(
+        "--thickness", metavar="METRES", help="Override the beam thickness T \\[m].")] = None,
+    model: Annotated[Optional[str], typer.Option("--model", metavar="simplified|full", help=MODEL_HELP)] = None,
+    plot: Annotated[Optional[Path], typer.Option("--plot", metavar="FILE", help="Write the Bode plot to FILE.")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing --plot file.")] = False,
+    as_json: Annotated[bool, typer.Option(
+        "--json", help="Print JSON (frequency, magnitude \\[m/N], phase \\[deg]).")] = False,
 ) -> None:
     """Frequency response of G(s) \\[m/N] over operating points (Figs. 4.7, 4.11, 4.15, 4.16)."""
     from nanopos.flexure import analysis as A
 
-    if not (0 < fmin < fmax < math.inf) or not (2 <= points <= MAX_POINTS):
-        raise NanoposError(f"need 0 < --fmin < --fmax (finite) and 2 <= --points <= {MAX_POINTS}")
+    if not (0 < fmin < fmax < math.inf):       # --points: min/max of the option
+        raise NanoposError("need 0 < --fmin < --fmax (finite)")
     if plot is not None:
         check_figure_path(plot, force)
     if not (0 <= zeta < 1):
@@ -248,17 +264,21 @@ def bode(
 
 @app.command("nmp-check")
 def nmp_check(
-    mechanism: str = typer.Argument(..., help=MECH_HELP),
-    y_max: float = typer.Option(5e-3, "--y-max", metavar="METRES", help="Check operating points in \\[-Y_MAX, Y_MAX] \\[m]."),
-    points: int = typer.Option(41, "--points", help="Number of operating points."),
-    mass_dev: Optional[List[str]] = typer.Option(None, "--mass-dev", metavar="STAGE=PERCENT", help=MASS_HELP),
-    stiffness_dev: Optional[List[str]] = typer.Option(None, "--stiffness-dev", metavar="NAME=PERCENT", help=STIFF_HELP),
-    band: str = typer.Option("100,200", "--band", metavar="LO,HI", help=BAND_HELP),
-    input: Optional[str] = typer.Option(None, "--input", help="Input name."),
-    output: Optional[str] = typer.Option(None, "--output", help="Output name."),
-    thickness: Optional[float] = typer.Option(None, "--thickness", metavar="METRES", help="Override the beam thickness T \\[m]."),
-    model: Optional[str] = typer.Option(None, "--model", metavar="simplified|full", help=MODEL_HELP),
-    as_json: bool = typer.Option(False, "--json", help="Print JSON."),
+    mechanism: Annotated[str, typer.Argument(help=MECH_HELP)],
+    y_max: Annotated[float, typer.Option(
+        "--y-max", metavar="METRES", help="Check operating points in \\[-Y_MAX, Y_MAX] \\[m].")] = 5e-3,
+    points: Annotated[int, typer.Option("--points", min=2, max=MAX_OPERATING_POINTS,
+                                        help="Number of operating points.")] = 41,
+    mass_dev: Annotated[Optional[List[str]], typer.Option("--mass-dev", metavar="STAGE=PERCENT", help=MASS_HELP)] = None,
+    stiffness_dev: Annotated[Optional[List[str]], typer.Option(
+        "--stiffness-dev", metavar="NAME=PERCENT", help=STIFF_HELP)] = None,
+    band: Annotated[str, typer.Option("--band", metavar="LO,HI", help=BAND_HELP)] = "100,200",
+    input: Annotated[Optional[str], typer.Option("--input", help="Input name.")] = None,
+    output: Annotated[Optional[str], typer.Option("--output", help="Output name.")] = None,
+    thickness: Annotated[Optional[float], typer.Option(
+        "--thickness", metavar="METRES", help="Override the beam thickness T \\[m].")] = None,
+    model: Annotated[Optional[str], typer.Option("--model", metavar="simplified|full", help=MODEL_HELP)] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
 ) -> None:
     """Design check: is G(s) minimum phase over the whole operating range? (§4.5, Fig. 4.16)
 
@@ -267,9 +287,8 @@ def nmp_check(
     from nanopos.flexure import analysis as A
     from nanopos.flexure import mechanism as Mm
 
-    if not (math.isfinite(y_max) and 0 < y_max <= MAX_Y_OP) or not (2 <= points <= MAX_OPERATING_POINTS):
-        raise NanoposError(f"--y-max must be a length in (0, {MAX_Y_OP:g}] m and 2 <= --points <= "
-                           f"{MAX_OPERATING_POINTS}, got --y-max {y_max:g}, --points {points}")
+    if not (math.isfinite(y_max) and 0 < y_max <= MAX_Y_OP):      # --points: min/max of the option
+        raise NanoposError(f"--y-max must be a length in (0, {MAX_Y_OP:g}] m, got {y_max:g}")
     lo_hi = _band(band)
     mech = Mm.build(_description(mechanism, thickness, model))
     cm = Mm.compile_mechanism(mech)
@@ -303,32 +322,38 @@ def nmp_check(
 
 @app.command()
 def montecarlo(
-    mechanism: str = typer.Argument(..., help=MECH_HELP),
-    out: Path = typer.Option(..., "--out", metavar="FILE.h5", help="HDF5 results file (reopen with nanopos.flexure.montecarlo.load)."),
-    samples: int = typer.Option(200, "--samples", help="Random asymmetry draws per operating point "
-                                "(operating points x samples <= 5000000)."),
-    grid: int = typer.Option(5, "--grid", help="Operating points per axis over the workspace (grid x grid for xy), "
-                             "1..1000."),
-    y_max: float = typer.Option(5e-3, "--range", metavar="METRES", help="Half range of the workspace \\[m], "
-                                "in (0, 0.01]."),
-    mass_tol: float = typer.Option(5.0, "--mass-tol", metavar="PERCENT", help="Mass tolerance: uniform +-PERCENT per stage."),
-    stiffness_tol: float = typer.Option(2.0, "--stiffness-tol", metavar="PERCENT", help="Stiffness tolerance: uniform +-PERCENT per PFM."),
-    mass_dev: Optional[List[str]] = typer.Option(None, "--mass-dev", metavar="STAGE=PERCENT", help="Intentional mass offsets added to every draw."),
-    band: str = typer.Option("100,200", "--band", metavar="LO,HI", help=BAND_HELP),
-    seed: int = typer.Option(0, "--seed", help="Random seed, 0..2^63-1."),
-    workers: int = typer.Option(2, "--workers", help="Workers of the local dask cluster, 0..64 (0: run in this "
-                                "process, no dask)."),
-    model: Optional[str] = typer.Option(None, "--model", metavar="simplified|full", help=MODEL_HELP),
-    scheduler: Optional[str] = typer.Option(None, "--scheduler", metavar="ADDRESS", help="Use an existing dask scheduler (tcp://host:port)."),
-    chunk: int = typer.Option(500, "--chunk", help="Models per task (one batched eigen-problem each), "
-                              "1..5000000."),
-    force: bool = typer.Option(False, "--force", help="Overwrite FILE if it exists."),
-    as_json: bool = typer.Option(False, "--json", help="Print the NMP probability map as JSON."),
+    mechanism: Annotated[str, typer.Argument(help=MECH_HELP)],
+    out: Annotated[Path, typer.Option(
+        "--out", metavar="FILE.h5", help="HDF5 results file (reopen with nanopos.flexure.montecarlo.load).")],
+    samples: Annotated[int, typer.Option("--samples", min=1, max=2**63, help="Random asymmetry draws per operating point "
+                                         "(operating points x samples <= 5000000).")] = 200,
+    grid: Annotated[int, typer.Option(
+        "--grid", min=1, max=MC_MAX_GRID, help="Operating points per axis over the workspace (grid x grid for xy), "
+        "1..1000.")] = 5,
+    y_max: Annotated[float, typer.Option("--range", metavar="METRES", help="Half range of the workspace \\[m], "
+                                         "in (0, 0.01].")] = 5e-3,
+    mass_tol: Annotated[float, typer.Option(
+        "--mass-tol", metavar="PERCENT", help="Mass tolerance: uniform +-PERCENT per stage.")] = 5.0,
+    stiffness_tol: Annotated[float, typer.Option(
+        "--stiffness-tol", metavar="PERCENT", help="Stiffness tolerance: uniform +-PERCENT per PFM.")] = 2.0,
+    mass_dev: Annotated[Optional[List[str]], typer.Option(
+        "--mass-dev", metavar="STAGE=PERCENT", help="Intentional mass offsets added to every draw.")] = None,
+    band: Annotated[str, typer.Option("--band", metavar="LO,HI", help=BAND_HELP)] = "100,200",
+    seed: Annotated[int, typer.Option("--seed", min=0, max=MC_MAX_SEED, help="Random seed, 0..2^63-1.")] = 0,
+    workers: Annotated[int, typer.Option("--workers", min=0, max=MC_MAX_WORKERS, help="Workers of the local dask cluster, 0..64 (0: run in this "
+                                         "process, no dask).")] = 2,
+    model: Annotated[Optional[str], typer.Option("--model", metavar="simplified|full", help=MODEL_HELP)] = None,
+    scheduler: Annotated[Optional[str], typer.Option(
+        "--scheduler", metavar="ADDRESS", help="Use an existing dask scheduler (tcp://host:port).")] = None,
+    chunk: Annotated[int, typer.Option("--chunk", min=1, max=MC_MAX_MODELS, help="Models per task (one batched eigen-problem each), "
+                                       "1..5000000.")] = 500,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite FILE if it exists.")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the NMP probability map as JSON.")] = False,
 ) -> None:
     """Random asymmetry x operating points -> probability of NMP zeros over the workspace (dask)."""
     from nanopos.flexure import montecarlo as mc
 
-    _check_montecarlo(samples, grid, y_max, seed, workers, chunk)
+    _check_montecarlo(y_max)
     spec = mc.MonteCarloSpec(mechanism=_description(mechanism, None, model), samples=samples, grid=grid, half_range=y_max,
                              mass_tol_pct=mass_tol, stiffness_tol_pct=stiffness_tol,
                              mass_offset_pct=parse_assignments(mass_dev, "STAGE=PERCENT"),
@@ -372,14 +397,11 @@ def probability_map_lines(summary: dict) -> list[str]:
     return lines
 
 
-def _check_montecarlo(samples: int, grid: int, y_max: float, seed: int, workers: int, chunk: int) -> None:
-    """Bounds of the Monte Carlo options (named as the user typed them), before any model is built."""
+def _check_montecarlo(y_max: float) -> None:
+    """Bounds of --range (a length: finite, open at 0), before any model is built; the integer options
+    (--samples, --grid, --chunk, --seed, --workers) are bounded by their min/max (samples x operating
+    points <= MAX_MODELS is checked in run())."""
     from nanopos import validate as V
     from nanopos.flexure import montecarlo as mc
 
-    V.integer("--samples", samples, 1, 2**63, "a number of draws")   # x operating points: <= MAX_MODELS in run()
-    V.integer("--grid", grid, 1, mc.MAX_GRID, "a number of operating points per axis")
-    V.integer("--chunk", chunk, 1, mc.MAX_MODELS, "a number of models per task")
-    V.integer("--seed", seed, 0, mc.MAX_SEED, "a non-negative integer seed")
-    V.integer("--workers", workers, 0, mc.MAX_WORKERS, "a number of workers (0: no dask)")
     V.in_range("--range", y_max, 0.0, mc.MAX_HALF_RANGE, "m", what="a half range", lo_open=True)

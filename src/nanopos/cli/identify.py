@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from enum import Enum
 from pathlib import Path
+from typing import Annotated
 
 import numpy as np
 import typer
@@ -172,8 +173,7 @@ MAX_SKIP = 10_000              # transient periods
 SCALE_RANGE = (1e-15, 1e6)     # |--output-scale|: column unit to metres
 
 
-def _check_numbers(f_min, f_max, per_decade, nperseg, period_samples, skip_periods, fs, output_scale,
-                   bound_um, u_max, seed, nmp_pair) -> None:
+def _check_numbers(f_min, f_max, fs, output_scale, bound_um, u_max, nmp_pair) -> None:
     """Refuse non-finite, degenerate or unbounded options of ``nanopos identify`` (one line each)."""
     from nanopos import validate as V
 
@@ -181,13 +181,7 @@ def _check_numbers(f_min, f_max, per_decade, nperseg, period_samples, skip_perio
     V.positive("--f-max", f_max, "Hz", what="a frequency")
     if not f_min < f_max:
         raise NanoposError(f"need 0 < --f-min < --f-max, got {f_min:g} and {f_max:g} Hz")
-    V.integer("--per-decade", per_decade, 0, MAX_PER_DECADE, "a number of bins per decade (0: off)")
-    if nperseg is not None:
-        V.integer("--nperseg", nperseg, 8, MAX_SEGMENT, "a Welch segment length in samples")
-    if period_samples is not None:
-        V.integer("--period-samples", period_samples, 2, MAX_SEGMENT, "a number of samples per period")
-    V.integer("--skip-periods", skip_periods, 0, MAX_SKIP, "a non-negative number of periods")
-    V.integer("--seed", seed, 0, 2**63 - 1, "a non-negative integer seed")
+    # --per-decade, --nperseg, --period-samples, --skip-periods, --seed: min/max of the options
     if fs is not None:
         V.in_range("--fs", fs, 1e-3, 1e9, "Hz", what="a sample rate")
     k = V.finite("--output-scale", output_scale)
@@ -213,69 +207,87 @@ def _dac_limit(system: str | None = None) -> tuple[float, str, float]:
 @app.callback(invoke_without_command=True)
 def identify(
     ctx: typer.Context,
-    data: Path = typer.Option(None, "--data", metavar="FILE",
-                              help="Recorded data: .csv (header row; '# fs = ...' line or a time column), "
-                                   ".h5/.hdf5 or .mat, with input and output columns."),
-    on_twin: str = typer.Option(None, "--on-twin", metavar="single-axis|xy|SYSTEM.toml",
-                                help="Run a chirp experiment (§3.2.1) on the digital twin instead of reading data: "
-                                     "single-axis, xy (Y axis) or a system file (its last axis)."),
-    input: str = typer.Option("u", "--input", metavar="NAME", help="Input column/dataset/variable (plant input, V)."),
-    output: str = typer.Option("y", "--output", metavar="NAME", help="Output column (plant output, m; see --output-scale)."),
-    reference: str = typer.Option(None, "--reference", metavar="NAME",
-                                  help="Reference column of a closed-loop record: the plant is estimated by the "
-                                       "three-point method P = H_ry/H_ru."),
-    fs: float = typer.Option(None, "--fs", metavar="HZ", help="Sample rate [Hz] (overrides the file's)."),
-    output_scale: float = typer.Option(1.0, "--output-scale", metavar="K",
-                                       help="Multiply the output column by K to get metres (1e-6 if it is in um); "
-                                            f"{SCALE_RANGE[0]:g} <= |K| <= {SCALE_RANGE[1]:g}."),
-    estimator: Estimator = typer.Option(Estimator.auto, "--estimator",
-                                        help="FRF estimator for --data: h1/h2 (Welch), periodic (needs "
-                                             "--period-samples), three-point (needs --reference); auto picks."),
-    period_samples: int = typer.Option(None, "--period-samples", metavar="N",
-                                       help="Samples per period of a periodic excitation (periodic estimator)."),
-    skip_periods: int = typer.Option(1, "--skip-periods", metavar="N", help="Transient periods to discard."),
-    nperseg: int = typer.Option(None, "--nperseg", metavar="N",
-                                help=f"Welch segment length (H1/H2), 8..{MAX_SEGMENT} samples."),
-    orders: str = typer.Option(None, "--orders", metavar="NB/NA",
-                               help="Numerator/denominator degree, e.g. 2/5 (twin default: 2/5 single-axis as "
-                                    "Eq. 3.1, 9/11 xy as Eq. 5.2)."),
-    nmp_pair: float = typer.Option(None, "--nmp-pair", metavar="RAD_S",
-                                   help="Fix a factor (s - a)/(s + a) in the model (Eq. 5.2 has a = 7500 rad/s; "
-                                        "default for --on-twin xy)."),
-    delay_us: str = typer.Option("estimate", "--delay-us", metavar="US|estimate",
-                                 help="Fixed pure delay (us) of the model, or 'estimate' to search 0..10 samples."),
-    method: Method = typer.Option(Method.sk, "--method",
-                                  help="sk: Levy + Sanathanan-Koerner (invfreqs-like); aaa: scipy AAA poles; "
-                                       "best: both, keep the lower error."),
-    weights: Weights = typer.Option(Weights.auto, "--weights",
-                                    help="Fit weights: relative = 1/|H|^2, variance = 1/var(H) (periodic estimator), "
-                                         "auto = variance when known, else relative."),
-    f_min: float = typer.Option(1.0, "--f-min", metavar="HZ", help="Lowest frequency used [Hz]."),
-    f_max: float = typer.Option(1000.0, "--f-max", metavar="HZ", help="Highest frequency used [Hz]."),
-    per_decade: int = typer.Option(0, "--per-decade", metavar="N",
-                                   help="Average the FRF into N log-spaced bins per decade before fitting: faster, "
-                                        f"but biases poles by a few per cent (0: off, default; at most {MAX_PER_DECADE})."),
-    bound_um: float = typer.Option(10.0, "--bound-um", metavar="UM",
-                                   help="Twin: keep the stage within this displacement (um) (§3.2.1: 10)."),
-    u_max: float = typer.Option(None, "--u-max", metavar="V",
-                                help="Twin: largest input amplitude [V] (default 4 single-axis, 2 xy: within the "
-                                     "drive's 25 V / 20 W limits)."),
-    sweep: Sweep = typer.Option(Sweep.logarithmic, "--sweep", help="Twin: chirp sweep law."),
-    period_s: float = typer.Option(2.0, "--period-s", metavar="S", help="Twin: chirp period (s) (resolution 1/S Hz)."),
-    periods: int = typer.Option(None, "--periods", metavar="N",
-                                help="Twin: averaged periods, plus one transient (default 4 chirp, 10 closed loop)."),
-    seed: int = typer.Option(0, "--seed", help="Twin: noise seed."),
-    closed_loop: bool = typer.Option(False, "--closed-loop",
-                                     help="Twin: identify with the loop closed (thesis controller), a multisine "
-                                          "reference and the three-point method, instead of the open-loop chirp."),
-    name: str = typer.Option("fit", "--name", help="Name of the transfer function in the model TOML."),
-    out: Path = typer.Option(None, "--out", metavar="FILE.toml", help="Write the fitted model (nanopos TOML)."),
-    plot: Path = typer.Option(None, "--plot", metavar="FILE.png", help="Write a Bode plot of data and fit."),
-    frf_out: Path = typer.Option(None, "--frf-out", metavar="FILE.csv",
-                                 help="Also write the measured FRF (f_hz, re, im[, coherence]) for "
-                                      "`nanopos control shape|analyze --frf`."),
-    force: bool = typer.Option(False, "--force", help="Overwrite existing --out/--plot files."),
-    as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+    data: Annotated[Path, typer.Option("--data", metavar="FILE",
+                                       help="Recorded data: .csv (header row; '# fs = ...' line or a time column), "
+                                            ".h5/.hdf5 or .mat, with input and output columns.")] = None,
+    on_twin: Annotated[str, typer.Option(
+        "--on-twin", metavar="single-axis|xy|SYSTEM.toml",
+        help="Run a chirp experiment (§3.2.1) on the digital twin instead of reading data: "
+             "single-axis, xy (Y axis) or a system file (its last axis).")] = None,
+    input: Annotated[str, typer.Option(
+        "--input", metavar="NAME", help="Input column/dataset/variable (plant input, V).")] = "u",
+    output: Annotated[str, typer.Option(
+        "--output", metavar="NAME", help="Output column (plant output, m; see --output-scale).")] = "y",
+    reference: Annotated[str, typer.Option(
+        "--reference", metavar="NAME",
+        help="Reference column of a closed-loop record: the plant is estimated by the "
+             "three-point method P = H_ry/H_ru.")] = None,
+    fs: Annotated[float, typer.Option("--fs", metavar="HZ", help="Sample rate [Hz] (overrides the file's).")] = None,
+    output_scale: Annotated[float, typer.Option(
+        "--output-scale", metavar="K",
+        help="Multiply the output column by K to get metres (1e-6 if it is in um); "
+             f"{SCALE_RANGE[0]:g} <= |K| <= {SCALE_RANGE[1]:g}.")] = 1.0,
+    estimator: Annotated[Estimator, typer.Option(
+        "--estimator",
+        help="FRF estimator for --data: h1/h2 (Welch), periodic (needs "
+             "--period-samples), three-point (needs --reference); auto picks.")] = Estimator.auto,
+    period_samples: Annotated[int, typer.Option(
+        "--period-samples", metavar="N", min=2, max=MAX_SEGMENT,
+        help="Samples per period of a periodic excitation (periodic estimator).")] = None,
+    skip_periods: Annotated[int, typer.Option("--skip-periods", metavar="N", min=0, max=MAX_SKIP,
+                                              help="Transient periods to discard.")] = 1,
+    nperseg: Annotated[int, typer.Option("--nperseg", metavar="N", min=8, max=MAX_SEGMENT,
+                                         help=f"Welch segment length (H1/H2), 8..{MAX_SEGMENT} samples.")] = None,
+    orders: Annotated[str, typer.Option("--orders", metavar="NB/NA",
+                                        help="Numerator/denominator degree, e.g. 2/5 (twin default: 2/5 single-axis as "
+                                             "Eq. 3.1, 9/11 xy as Eq. 5.2).")] = None,
+    nmp_pair: Annotated[float, typer.Option(
+        "--nmp-pair", metavar="RAD_S",
+        help="Fix a factor (s - a)/(s + a) in the model (Eq. 5.2 has a = 7500 rad/s; "
+             "default for --on-twin xy).")] = None,
+    delay_us: Annotated[str, typer.Option(
+        "--delay-us", metavar="US|estimate",
+        help="Fixed pure delay (us) of the model, or 'estimate' to search 0..10 samples.")] = "estimate",
+    method: Annotated[Method, typer.Option("--method",
+                                           help="sk: Levy + Sanathanan-Koerner (invfreqs-like); aaa: scipy AAA poles; "
+                                                "best: both, keep the lower error.")] = Method.sk,
+    weights: Annotated[Weights, typer.Option(
+        "--weights",
+        help="Fit weights: relative = 1/|H|^2, variance = 1/var(H) (periodic estimator), "
+             "auto = variance when known, else relative.")] = Weights.auto,
+    f_min: Annotated[float, typer.Option("--f-min", metavar="HZ", help="Lowest frequency used [Hz].")] = 1.0,
+    f_max: Annotated[float, typer.Option("--f-max", metavar="HZ", help="Highest frequency used [Hz].")] = 1000.0,
+    per_decade: Annotated[int, typer.Option(
+        "--per-decade", metavar="N", min=0, max=MAX_PER_DECADE,
+        help="Average the FRF into N log-spaced bins per decade before fitting: faster, "
+             f"but biases poles by a few per cent (0: off, default; at most {MAX_PER_DECADE}).")] = 0,
+    bound_um: Annotated[float, typer.Option(
+        "--bound-um", metavar="UM",
+        help="Twin: keep the stage within this displacement (um) (§3.2.1: 10).")] = 10.0,
+    u_max: Annotated[float, typer.Option(
+        "--u-max", metavar="V",
+        help="Twin: largest input amplitude [V] (default 4 single-axis, 2 xy: within the "
+             "drive's 25 V / 20 W limits).")] = None,
+    sweep: Annotated[Sweep, typer.Option("--sweep", help="Twin: chirp sweep law.")] = Sweep.logarithmic,
+    period_s: Annotated[float, typer.Option(
+        "--period-s", metavar="S", help="Twin: chirp period (s) (resolution 1/S Hz).")] = 2.0,
+    periods: Annotated[int, typer.Option(
+        "--periods", metavar="N", min=1,
+        help="Twin: averaged periods, plus one transient (default 4 chirp, 10 closed loop).")] = None,
+    seed: Annotated[int, typer.Option("--seed", min=0, max=2**63 - 1, help="Twin: noise seed.")] = 0,
+    closed_loop: Annotated[bool, typer.Option(
+        "--closed-loop",
+        help="Twin: identify with the loop closed (thesis controller), a multisine "
+             "reference and the three-point method, instead of the open-loop chirp.")] = False,
+    name: Annotated[str, typer.Option("--name", help="Name of the transfer function in the model TOML.")] = "fit",
+    out: Annotated[Path, typer.Option(
+        "--out", metavar="FILE.toml", help="Write the fitted model (nanopos TOML).")] = None,
+    plot: Annotated[Path, typer.Option("--plot", metavar="FILE.png", help="Write a Bode plot of data and fit.")] = None,
+    frf_out: Annotated[Path, typer.Option("--frf-out", metavar="FILE.csv",
+                                          help="Also write the measured FRF (f_hz, re, im[, coherence]) for "
+                                               "`nanopos control shape|analyze --frf`.")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite existing --out/--plot files.")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
 ) -> None:
     """Identify a plant from recorded data (--data) or on the digital twin (--on-twin): estimate the
     frequency response, fit a stable continuous-time transfer function (invfreqs-equivalent), report
@@ -295,8 +307,7 @@ def identify(
         check_recording_path(data)
     _check_outputs(out, plot, force)
     _check_frf_out(frf_out, (out, plot), force)
-    _check_numbers(f_min, f_max, per_decade, nperseg, period_samples, skip_periods, fs, output_scale,
-                   bound_um, u_max, seed, nmp_pair)
+    _check_numbers(f_min, f_max, fs, output_scale, bound_um, u_max, nmp_pair)
 
     from nanopos.identify import experiment as ex
     from nanopos.identify.fit import fit_report, fit_tf, fit_with_delay_search, nmp_pair as _nmp
@@ -328,8 +339,8 @@ def identify(
                 periods = 10 if closed_loop else 4
             if nmp_pair is None:
                 known = setup["known"]
-            if not (np.isfinite(period_s) and period_s > 0) or periods < 1:
-                raise NanoposError("--period-s must be positive and finite and --periods at least 1")
+            if not (np.isfinite(period_s) and period_s > 0):      # --periods >= 1: min of the option
+                raise NanoposError(f"--period-s must be a positive, finite duration [s], got {period_s:g}")
             if delay != "estimate" and delay >= period_s:
                 raise NanoposError(f"--delay-us {delay_us} is not shorter than the chirp period ({period_s:g} s)")
             from nanopos.sim.twin import check_samples
@@ -457,24 +468,29 @@ def identify(
 
 @app.command("excite")
 def excite(
-    out: Path = typer.Argument(..., metavar="FILE.csv", help="CSV file to write (columns t (s), u [V])."),
-    kind: str = typer.Option("chirp", "--kind", help="chirp or multisine."),
-    f_min: float = typer.Option(1.0, "--f-min", metavar="HZ", help="Lowest frequency [Hz]."),
-    f_max: float = typer.Option(1000.0, "--f-max", metavar="HZ", help="Highest frequency [Hz]."),
-    fs: float = typer.Option(None, "--fs", metavar="HZ", help="Sample rate [Hz] (default: the system's loop rate)."),
-    system: str = typer.Option(None, "--system", metavar="FILE|NAME",
-                               help="System whose DAC range and loop rate apply (default single-axis)."),
-    period_s: float = typer.Option(2.0, "--period-s", metavar="S", help="Length of one period (s)."),
-    periods: int = typer.Option(5, "--periods", metavar="N", help="Number of periods (first one is transient)."),
-    sweep: Sweep = typer.Option(Sweep.logarithmic, "--sweep", help="Chirp sweep law."),
-    bound_um: float = typer.Option(None, "--bound-um", metavar="UM",
-                                   help="Schedule the chirp amplitude with a prior model to keep the stage within "
-                                        "UM micrometres (needs --prior)."),
-    prior: str = typer.Option(None, "--prior", metavar="single-axis|xy|FILE.toml",
-                              help="Prior model for amplitude scheduling: a thesis plant or a model TOML."),
-    u_max: float = typer.Option(1.0, "--u-max", metavar="V", help="Largest amplitude [V] (multisine: RMS); the "
-                                "peak must stay within the system's DAC range (thesis: +-10 V)."),
-    force: bool = typer.Option(False, "--force", help="Overwrite FILE."),
+    out: Annotated[Path, typer.Argument(metavar="FILE.csv", help="CSV file to write (columns t (s), u [V]).")],
+    kind: Annotated[str, typer.Option("--kind", help="chirp or multisine.")] = "chirp",
+    f_min: Annotated[float, typer.Option("--f-min", metavar="HZ", help="Lowest frequency [Hz].")] = 1.0,
+    f_max: Annotated[float, typer.Option("--f-max", metavar="HZ", help="Highest frequency [Hz].")] = 1000.0,
+    fs: Annotated[float, typer.Option(
+        "--fs", metavar="HZ", help="Sample rate [Hz] (default: the system's loop rate).")] = None,
+    system: Annotated[str, typer.Option(
+        "--system", metavar="FILE|NAME",
+        help="System whose DAC range and loop rate apply (default single-axis).")] = None,
+    period_s: Annotated[float, typer.Option("--period-s", metavar="S", help="Length of one period (s).")] = 2.0,
+    periods: Annotated[int, typer.Option(
+        "--periods", metavar="N", min=1, help="Number of periods (first one is transient).")] = 5,
+    sweep: Annotated[Sweep, typer.Option("--sweep", help="Chirp sweep law.")] = Sweep.logarithmic,
+    bound_um: Annotated[float, typer.Option(
+        "--bound-um", metavar="UM",
+        help="Schedule the chirp amplitude with a prior model to keep the stage within "
+             "UM micrometres (needs --prior).")] = None,
+    prior: Annotated[str, typer.Option(
+        "--prior", metavar="single-axis|xy|FILE.toml",
+        help="Prior model for amplitude scheduling: a thesis plant or a model TOML.")] = None,
+    u_max: Annotated[float, typer.Option("--u-max", metavar="V", help="Largest amplitude [V] (multisine: RMS); the "
+                                         "peak must stay within the system's DAC range (thesis: +-10 V).")] = 1.0,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite FILE.")] = False,
 ) -> None:
     """Write an excitation signal for a real rig: a periodic (optionally amplitude-scheduled) chirp or a
     Schroeder-phase multisine on exact FFT lines. Record u and y with it and run `nanopos identify --data`."""
@@ -494,8 +510,8 @@ def excite(
         V.positive("--bound-um", bound_um, "um", 1e4, "a displacement bound")
     if not (np.isfinite(fs) and fs > 0):
         raise NanoposError(f"--fs must be a positive sample rate [Hz], got {fs}")
-    if not (np.isfinite(period_s) and period_s > 0) or periods < 1:
-        raise NanoposError("--period-s must be positive and finite and --periods at least 1")
+    if not (np.isfinite(period_s) and period_s > 0):      # --periods >= 1: min of the option
+        raise NanoposError(f"--period-s must be a positive, finite duration [s], got {period_s:g}")
     from nanopos.sim.twin import check_samples
 
     check_samples(periods * period_s * fs, f"{periods} periods of {period_s:g} s", fs)
@@ -539,9 +555,9 @@ def _load_prior(prior: str):
 
 @app.command("show")
 def show(
-    model: Path = typer.Argument(..., metavar="FILE.toml", help="Model written by `nanopos identify --out`."),
-    name: str = typer.Option("fit", "--name", help="Transfer function name in the file."),
-    as_json: bool = typer.Option(False, "--json", help="Print as JSON."),
+    model: Annotated[Path, typer.Argument(metavar="FILE.toml", help="Model written by `nanopos identify --out`.")],
+    name: Annotated[str, typer.Option("--name", help="Transfer function name in the file.")] = "fit",
+    as_json: Annotated[bool, typer.Option("--json", help="Print as JSON.")] = False,
 ) -> None:
     """Read back a fitted model TOML and print its poles, zeros and DC gain."""
     from nanopos.identify.fit import FitResult

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Annotated
 
 import typer
 
@@ -10,9 +11,11 @@ from nanopos.errors import require
 
 
 def init(
-    template: str = typer.Argument("single-axis", help="Starting point: single-axis (Ch. III stage) or xy (Ch. V)."),
-    out: Path = typer.Option(..., "--out", help="System file to write (.toml)."),
-    force: bool = typer.Option(False, "--force", help="Overwrite an existing file."),
+    template: Annotated[str, typer.Argument(
+        help="Starting point: single-axis (Ch. III stage) or xy (Ch. V).")] = "single-axis",
+    *,  # --out is required (no default) yet comes after TEMPLATE's default: keyword-only
+    out: Annotated[Path, typer.Option("--out", help="System file to write (.toml).")],
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing file.")] = False,
 ) -> None:
     """Write an annotated system description (every value with unit and source) to edit for your stage.
 

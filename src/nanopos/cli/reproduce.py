@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Annotated
 
 import typer
 from rich.console import Console
@@ -12,12 +13,15 @@ from nanopos.errors import NanoposError
 
 
 def reproduce(
-    only: str = typer.Option(None, "--only", metavar="CHAPTERS",
-                             help="Comma-separated chapters to reproduce: ch2, appb, ch3, ch4, ch5 (default: all)."),
-    out: Path = typer.Option(Path("nanopos-report"), "--out", metavar="DIR",
-                             help="Output folder for results.json, report.html and figures/."),
-    force: bool = typer.Option(False, "--force",
-                               help="Write into DIR even if it holds files that are not a nanopos report."),
+    only: Annotated[str, typer.Option(
+        "--only", metavar="CHAPTERS",
+        help="Comma-separated chapters to reproduce: ch2, appb, ch3, ch4, ch5 (default: all).")] = None,
+    out: Annotated[Path, typer.Option(
+        "--out", metavar="DIR",
+        help="Output folder for results.json, report.html and figures/.")] = Path("nanopos-report"),
+    force: Annotated[bool, typer.Option(
+        "--force",
+        help="Write into DIR even if it holds files that are not a nanopos report.")] = False,
 ) -> None:
     """Compute the thesis' registered claims; write DIR/results.json, DIR/report.html, DIR/figures/."""
     from nanopos.reproduce.registry import parse_chapters, run_reproduction

@@ -7,6 +7,7 @@ overwrite without --force) and optionally a plot.  Lengths in metres, times in s
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Annotated
 
 import typer
 
@@ -20,9 +21,9 @@ app = typer.Typer(no_args_is_help=True, context_settings={"help_option_names": [
 
 @app.callback()
 def _group(ctx: typer.Context,
-           system: str = typer.Option(None, "--system", metavar="FILE|NAME", help=SYSTEM_HELP),
-           sets: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE", help=SET_HELP),
-           controller: Path = typer.Option(None, "--controller", metavar="FILE", help=CONTROLLER_HELP)) -> None:
+           system: Annotated[str, typer.Option("--system", metavar="FILE|NAME", help=SYSTEM_HELP)] = None,
+           sets: Annotated[list[str], typer.Option("--set", metavar="KEY=VALUE", help=SET_HELP)] = None,
+           controller: Annotated[Path, typer.Option("--controller", metavar="FILE", help=CONTROLLER_HELP)] = None) -> None:
     """Run experiments on the digital twin of a thesis stage or of a system file."""
     ctx.obj = {"system": system, "sets": sets or [], "controller": controller}
 
@@ -166,43 +167,48 @@ def _figure(result):
     return nplot.record(result, limits=True)
 
 
-_OPT = dict(
-    amplitude=typer.Option(4e-3, "--amplitude", help="Amplitude \\[m] (sine/triangle) or chirp amplitude \\[V]."),
-    frequency=typer.Option(2.0, "--frequency", help="Frequency \\[Hz] of sine/triangle/circle."),
-    periods=typer.Option(4, "--periods", min=1, help="Periods to run (the last one is measured)."),
-    duration=typer.Option(None, "--duration", help="Duration \\[s] of hold/chirp (default 2 s / 4 s)."),
-    size=typer.Option(2e-3, "--size", help="Step size \\[m] (thesis: 2e-3 and 20e-9; XY 1.5e-3)."),
-    steps=typer.Option(2, "--steps", min=1, help="Number of steps."),
-    dwell=typer.Option(0.5, "--dwell", help="Time at each step level \\[s]."),
-    seed=typer.Option(0, "--seed", help="Random seed (noise streams)."),
-    fidelity=typer.Option("full", "--fidelity", help="'full' (physical/nonlinear) or 'linear' (identified TF)."),
-    no_noise=typer.Option(False, "--no-noise", help="Switch off amplifier noise and encoder jitter."),
-    delay=typer.Option(False, "--delay", help="Add one sample of computation delay."),
-    on_limit=typer.Option("raise", "--on-limit", help="What to do when a limit is exceeded: raise, warn, ignore."),
-    log=typer.Option(None, "--log", help="HDF5 log file (default: sim-<twin>-<experiment>.h5)."),
-    no_log=typer.Option(False, "--no-log", help="Do not write an HDF5 log."),
-    force=typer.Option(False, "--force", help="Overwrite existing log/plot files."),
-    as_json=typer.Option(False, "--json", help="Print the result as JSON."),
-    plot=typer.Option(None, "--plot", help="Save a plot of reference, position, error and the actuator "
-                      "signals with their limits to FILE (png, pdf, svg)."),
-)
+# Options shared by the experiment commands (Annotated types; each command gives the default after `=`)
+_Amplitude = Annotated[float, typer.Option("--amplitude",
+                                           help="Amplitude \\[m] (sine/triangle) or chirp amplitude \\[V].")]
+_Frequency = Annotated[float, typer.Option("--frequency", help="Frequency \\[Hz] of sine/triangle/circle.")]
+_Periods = Annotated[int, typer.Option("--periods", min=1, help="Periods to run (the last one is measured).")]
+_Duration = Annotated[float, typer.Option("--duration", help="Duration \\[s] of hold/chirp (default 2 s / 4 s).")]
+_Size = Annotated[float, typer.Option("--size", help="Step size \\[m] (thesis: 2e-3 and 20e-9; XY 1.5e-3).")]
+_Steps = Annotated[int, typer.Option("--steps", min=1, help="Number of steps.")]
+_Dwell = Annotated[float, typer.Option("--dwell", help="Time at each step level \\[s].")]
+_Seed = Annotated[int, typer.Option("--seed", help="Random seed (noise streams).")]
+_Fidelity = Annotated[str, typer.Option("--fidelity", help="'full' (physical/nonlinear) or 'linear' (identified TF).")]
+_NoNoise = Annotated[bool, typer.Option("--no-noise", help="Switch off amplifier noise and encoder jitter.")]
+_Delay = Annotated[bool, typer.Option("--delay", help="Add one sample of computation delay.")]
+_OnLimit = Annotated[str, typer.Option("--on-limit",
+                                       help="What to do when a limit is exceeded: raise, warn, ignore.")]
+_Log = Annotated[Path, typer.Option("--log", help="HDF5 log file (default: sim-<twin>-<experiment>.h5).")]
+_NoLog = Annotated[bool, typer.Option("--no-log", help="Do not write an HDF5 log.")]
+_Force = Annotated[bool, typer.Option("--force", help="Overwrite existing log/plot files.")]
+_Json = Annotated[bool, typer.Option("--json", help="Print the result as JSON.")]
+_Plot = Annotated[Path, typer.Option("--plot", help="Save a plot of reference, position, error and the actuator "
+                                     "signals with their limits to FILE (png, pdf, svg).")]
 
 
 @app.command("single-axis")
 def single_axis(
     ctx: typer.Context,
-    experiment: str = typer.Argument(..., help=f"One of: {', '.join(SINGLE)}."),
-    amplitude: float = _OPT["amplitude"], frequency: float = _OPT["frequency"], periods: int = _OPT["periods"],
-    duration: float = _OPT["duration"], size: float = _OPT["size"], steps: int = _OPT["steps"],
-    dwell: float = _OPT["dwell"], seed: int = _OPT["seed"], fidelity: str = _OPT["fidelity"],
-    feedforward: bool = typer.Option(False, "--feedforward", help="Apply F(s) of Eq. (3.4) to the reference."),
-    eddy: bool = typer.Option(False, "--eddy", help="Add the explicit aluminium-bobbin eddy-current shell (Fig. 2.20)."),
-    mma: str = typer.Option("parametric", "--mma",
-                            help="K_t(x)/reluctance-force shape: parametric (twin.toml), thesis or fe (nanopos.actuator)."),
-    thd: str = typer.Option("appendix_b", "--thd", help="Driver THD calibration: appendix_b (-87 dB) or ch3 (-90 dB)."),
-    no_noise: bool = _OPT["no_noise"], delay: bool = _OPT["delay"], on_limit: str = _OPT["on_limit"],
-    log: Path = _OPT["log"], no_log: bool = _OPT["no_log"], force: bool = _OPT["force"],
-    as_json: bool = _OPT["as_json"], plot: Path = _OPT["plot"],
+    experiment: Annotated[str, typer.Argument(help=f"One of: {', '.join(SINGLE)}.")],
+    amplitude: _Amplitude = 4e-3, frequency: _Frequency = 2.0, periods: _Periods = 4,
+    duration: _Duration = None, size: _Size = 2e-3, steps: _Steps = 2,
+    dwell: _Dwell = 0.5, seed: _Seed = 0, fidelity: _Fidelity = "full",
+    feedforward: Annotated[bool, typer.Option(
+        "--feedforward", help="Apply F(s) of Eq. (3.4) to the reference.")] = False,
+    eddy: Annotated[bool, typer.Option(
+        "--eddy", help="Add the explicit aluminium-bobbin eddy-current shell (Fig. 2.20).")] = False,
+    mma: Annotated[str, typer.Option(
+        "--mma",
+        help="K_t(x)/reluctance-force shape: parametric (twin.toml), thesis or fe (nanopos.actuator).")] = "parametric",
+    thd: Annotated[str, typer.Option(
+        "--thd", help="Driver THD calibration: appendix_b (-87 dB) or ch3 (-90 dB).")] = "appendix_b",
+    no_noise: _NoNoise = False, delay: _Delay = False, on_limit: _OnLimit = "raise",
+    log: _Log = None, no_log: _NoLog = False, force: _Force = False,
+    as_json: _Json = False, plot: _Plot = None,
 ) -> None:
     """Single-axis rig of Chapter III: P(s)/physical plant, C(s), optional F(s), voltage-mode driver.
 
@@ -229,27 +235,30 @@ def single_axis(
 @app.command("xy")
 def xy(
     ctx: typer.Context,
-    experiment: str = typer.Argument(..., help=f"One of: {', '.join(XY)}."),
-    amplitude: float = typer.Option(1e-3, "--amplitude", help="Amplitude \\[m] of a Y sine or chirp amplitude \\[V]."),
-    frequency: float = typer.Option(1.0, "--frequency", help="Frequency \\[Hz] of sine/circle."),
-    periods: int = _OPT["periods"], duration: float = _OPT["duration"],
-    size: float = typer.Option(1.5e-3, "--size", help="Y step size \\[m] (Fig. 5.8: 1.5e-3 and 20e-9)."),
-    steps: int = _OPT["steps"], dwell: float = _OPT["dwell"],
-    diameter: float = typer.Option(5e-3, "--diameter", help="Circle diameter \\[m] (§5.2: 5e-3)."),
-    coupling: float = typer.Option(None, "--coupling", help="Cross-axis coupling \\[rad] of the linear/full "
-                                                            "twins (default 0.01; needs --fidelity linear or full: the "
-                                                            "physics twin takes it from the mechanism)."),
-    seed: int = _OPT["seed"],
-    fidelity: str = typer.Option("physics", "--fidelity",
-                                 help="'physics' (default: the Ch. IV mechanism + voice coils + current drive, "
-                                      "linearised at the run's mean X-Y position, with the probe, distortion and "
-                                      "disturbances of the system file), 'linear' (Eq. 5.2 per axis + assumed "
-                                      "coupling, the twin before issue 11) or 'full' (Eq. 5.2 + probe + distortion: "
-                                      "the twin of `nanopos reproduce`); see docs/twin.md."),
-    no_noise: bool = _OPT["no_noise"],
-    delay: bool = _OPT["delay"], on_limit: str = _OPT["on_limit"], log: Path = _OPT["log"],
-    no_log: bool = _OPT["no_log"], force: bool = _OPT["force"], as_json: bool = _OPT["as_json"],
-    plot: Path = _OPT["plot"],
+    experiment: Annotated[str, typer.Argument(help=f"One of: {', '.join(XY)}.")],
+    amplitude: Annotated[float, typer.Option(
+        "--amplitude", help="Amplitude \\[m] of a Y sine or chirp amplitude \\[V].")] = 1e-3,
+    frequency: Annotated[float, typer.Option("--frequency", help="Frequency \\[Hz] of sine/circle.")] = 1.0,
+    periods: _Periods = 4, duration: _Duration = None,
+    size: Annotated[float, typer.Option("--size", help="Y step size \\[m] (Fig. 5.8: 1.5e-3 and 20e-9).")] = 1.5e-3,
+    steps: _Steps = 2, dwell: _Dwell = 0.5,
+    diameter: Annotated[float, typer.Option("--diameter", help="Circle diameter \\[m] (§5.2: 5e-3).")] = 5e-3,
+    coupling: Annotated[float, typer.Option(
+        "--coupling", help="Cross-axis coupling \\[rad] of the linear/full "
+                                 "twins (default 0.01; needs --fidelity linear or full: the "
+                                 "physics twin takes it from the mechanism).")] = None,
+    seed: _Seed = 0,
+    fidelity: Annotated[str, typer.Option(
+        "--fidelity",
+        help="'physics' (default: the Ch. IV mechanism + voice coils + current drive, "
+             "linearised at the run's mean X-Y position, with the probe, distortion and "
+             "disturbances of the system file), 'linear' (Eq. 5.2 per axis + assumed "
+             "coupling, the twin before issue 11) or 'full' (Eq. 5.2 + probe + distortion: "
+             "the twin of `nanopos reproduce`); see docs/twin.md.")] = "physics",
+    no_noise: _NoNoise = False,
+    delay: _Delay = False, on_limit: _OnLimit = "raise", log: _Log = None,
+    no_log: _NoLog = False, force: _Force = False, as_json: _Json = False,
+    plot: _Plot = None,
 ) -> None:
     """XY rig of Chapter V: the Ch. IV mechanism + voice coils (or Eq. 5.2 per axis, --fidelity linear|full), C_yy per axis.
 
@@ -303,18 +312,19 @@ def _system_experiment(ctx: typer.Context, name: str, amplitude: float, frequenc
 def _make_generic(name: str):
     def command(
         ctx: typer.Context,
-        amplitude: float = typer.Option(1e-3, "--amplitude", help="Amplitude \\[m] (sine/triangle) or chirp amplitude \\[V]."),
-        frequency: float = typer.Option(1.0, "--frequency", help="Frequency \\[Hz] of sine/triangle/circle."),
-        periods: int = _OPT["periods"], duration: float = _OPT["duration"],
-        size: float = typer.Option(1e-4, "--size", help="Step size \\[m]."),
-        steps: int = _OPT["steps"], dwell: float = _OPT["dwell"],
-        diameter: float = typer.Option(1e-3, "--diameter", help="Circle diameter \\[m] (two-axis systems)."),
-        seed: int = _OPT["seed"],
-        plant: str = typer.Option("auto", "--plant", help="auto (identified model where the system gives one, "
-                                                          "else physics), physics or identified."),
-        no_noise: bool = _OPT["no_noise"], on_limit: str = _OPT["on_limit"], log: Path = _OPT["log"],
-        no_log: bool = _OPT["no_log"], force: bool = _OPT["force"], as_json: bool = _OPT["as_json"],
-        plot: Path = _OPT["plot"],
+        amplitude: Annotated[float, typer.Option(
+            "--amplitude", help="Amplitude \\[m] (sine/triangle) or chirp amplitude \\[V].")] = 1e-3,
+        frequency: Annotated[float, typer.Option("--frequency", help="Frequency \\[Hz] of sine/triangle/circle.")] = 1.0,
+        periods: _Periods = 4, duration: _Duration = None,
+        size: Annotated[float, typer.Option("--size", help="Step size \\[m].")] = 1e-4,
+        steps: _Steps = 2, dwell: _Dwell = 0.5,
+        diameter: Annotated[float, typer.Option("--diameter", help="Circle diameter \\[m] (two-axis systems).")] = 1e-3,
+        seed: _Seed = 0,
+        plant: Annotated[str, typer.Option("--plant", help="auto (identified model where the system gives one, "
+                                                                   "else physics), physics or identified.")] = "auto",
+        no_noise: _NoNoise = False, on_limit: _OnLimit = "raise", log: _Log = None,
+        no_log: _NoLog = False, force: _Force = False, as_json: _Json = False,
+        plot: _Plot = None,
     ) -> None:
         _system_experiment(ctx, name, amplitude, frequency, periods, duration, size, steps, dwell, diameter, seed,
                            plant, no_noise, on_limit, log, no_log, force, as_json, plot)

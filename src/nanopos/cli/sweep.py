@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Annotated
 
 import typer
 
@@ -30,19 +31,23 @@ def _grid(items: list[str] | None) -> dict[str, list[float]]:
 
 
 def sweep(
-    system: str = typer.Option(..., "--system", metavar="FILE|NAME", help=SYSTEM_HELP),
-    grid: list[str] = typer.Option(None, "--grid", metavar="KEY=V1,V2,...",
-                                   help="Values of one design key (SI), repeatable: the sweep is their product."),
-    workers: int = typer.Option(2, "--workers", min=0, max=256, help="Local dask workers (0: in this process)."),
-    scheduler: str = typer.Option(None, "--scheduler", metavar="ADDRESS",
-                                  help="An existing dask scheduler (tcp://host:8786) instead of a local cluster."),
-    iterations: int = typer.Option(15, "--iterations", min=1, max=1000, help="ILC iterations per what-if."),
-    frequency_hz: float = typer.Option(10.0, "--frequency-hz", help="Reference frequency [Hz] (one period per iteration)."),
-    waveform: str = typer.Option("sine", "--waveform", help="sine or triangle."),
-    out: Path = typer.Option(Path("sweep.h5"), "--out", help="Results (HDF5)."),
-    plot: Path = typer.Option(None, "--plot", help="Figure of the results (png, pdf, svg)."),
-    force: bool = typer.Option(False, "--force", help="Overwrite --out / --plot."),
-    json_out: bool = typer.Option(False, "--json", help="Print the results as JSON."),
+    system: Annotated[str, typer.Option("--system", metavar="FILE|NAME", help=SYSTEM_HELP)],
+    grid: Annotated[list[str], typer.Option(
+        "--grid", metavar="KEY=V1,V2,...",
+        help="Values of one design key (SI), repeatable: the sweep is their product.")] = None,
+    workers: Annotated[int, typer.Option(
+        "--workers", min=0, max=256, help="Local dask workers (0: in this process).")] = 2,
+    scheduler: Annotated[str, typer.Option(
+        "--scheduler", metavar="ADDRESS",
+        help="An existing dask scheduler (tcp://host:8786) instead of a local cluster.")] = None,
+    iterations: Annotated[int, typer.Option("--iterations", min=1, max=1000, help="ILC iterations per what-if.")] = 15,
+    frequency_hz: Annotated[float, typer.Option(
+        "--frequency-hz", help="Reference frequency [Hz] (one period per iteration).")] = 10.0,
+    waveform: Annotated[str, typer.Option("--waveform", help="sine or triangle.")] = "sine",
+    out: Annotated[Path, typer.Option("--out", help="Results (HDF5).")] = Path("sweep.h5"),
+    plot: Annotated[Path, typer.Option("--plot", help="Figure of the results (png, pdf, svg).")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite --out / --plot.")] = False,
+    json_out: Annotated[bool, typer.Option("--json", help="Print the results as JSON.")] = False,
 ) -> None:
     """Predicted converged ILC error on the twin for a grid of design changes (dask.distributed).
 
