@@ -37,7 +37,27 @@ HDF5_READ_SECONDS = 60.0
 
 
 def check_writable(path: str | Path, overwrite: bool, flag: str = "--force") -> Path:
-    """Return ``path`` as a Path; refuse an existing file unless ``overwrite``, and any folder."""
+    """Return ``path`` as a Path; refuse an existing file unless ``overwrite``, and any folder.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The target file.
+    overwrite : bool
+        Accept an existing file.
+    flag : str
+        The option that allows overwriting, named in the message.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Raises
+    ------
+    NanoposError
+        If ``path`` is a folder, or exists and ``overwrite`` is False.
+    """
     p = Path(path)
     if p.is_dir():
         raise NanoposError(f"{p} is a folder, not a file")
@@ -47,7 +67,13 @@ def check_writable(path: str | Path, overwrite: bool, flag: str = "--force") -> 
 
 
 def default_permissions(path: str | Path) -> None:
-    """Give ``path`` the permissions a plain ``open()`` would (0666 less the umask), not mkstemp's 0600."""
+    """Give ``path`` the permissions a plain ``open()`` would (0666 less the umask), not mkstemp's 0600.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The file.
+    """
     umask = os.umask(0)
     os.umask(umask)
     os.chmod(path, 0o666 & ~umask)
@@ -113,12 +139,19 @@ def atomic_path(path: str | Path, overwrite: bool = True, flag: str = "--force")
     flag : str
         The option that allows overwriting, named in the message.
 
+    Yields
+    ------
+    pathlib.Path
+        The temporary file to write (in the target's folder); removed if the block fails.
+
     Raises
     ------
     NanoposError
         The target exists (``overwrite=False``), is a folder, or an OS error (disk full,
         file-size limit, ...) stopped the write; the previous file is kept intact.
 
+    Examples
+    --------
     >>> with atomic_path("log.h5", overwrite=False) as tmp:   # doctest: +SKIP
     ...     with h5py.File(tmp, "w") as h: ...
     """
@@ -150,21 +183,92 @@ def _discard(tmp: str) -> None:
 
 
 def write_text_atomic(path: str | Path, text: str, overwrite: bool = True, flag: str = "--force") -> Path:
-    """Write ``text`` (UTF-8) to ``path`` atomically."""
+    """Write ``text`` (UTF-8) to ``path`` atomically.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The target file.
+    text : str
+        The contents.
+    overwrite : bool
+        Replace an existing file (atomic rename); if False an existing one is refused.
+    flag : str
+        The option that allows overwriting, named in the message.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Raises
+    ------
+    NanoposError
+        The target exists (``overwrite=False``), is a folder, or an OS error (disk full,
+        file-size limit, ...) stopped the write; the previous file is kept intact.
+    """
     with atomic_path(path, overwrite, flag) as tmp:
         tmp.write_text(text, encoding="utf-8")
     return Path(path)
 
 
 def write_bytes_atomic(path: str | Path, data: bytes, overwrite: bool = True, flag: str = "--force") -> Path:
-    """Write ``data`` to ``path`` atomically."""
+    """Write ``data`` to ``path`` atomically.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The target file.
+    data : bytes
+        The contents.
+    overwrite : bool
+        Replace an existing file (atomic rename); if False an existing one is refused.
+    flag : str
+        The option that allows overwriting, named in the message.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Raises
+    ------
+    NanoposError
+        The target exists (``overwrite=False``), is a folder, or an OS error (disk full,
+        file-size limit, ...) stopped the write; the previous file is kept intact.
+    """
     with atomic_path(path, overwrite, flag) as tmp:
         tmp.write_bytes(data)
     return Path(path)
 
 
 def save_figure_atomic(fig, path: str | Path, overwrite: bool = True, flag: str = "--force", **savefig_kw) -> Path:
-    """Save a matplotlib Figure atomically (the format follows the file's extension)."""
+    """Save a matplotlib Figure atomically (the format follows the file's extension).
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure.
+    path : str or pathlib.Path
+        The target file.
+    overwrite : bool
+        Replace an existing file (atomic rename); if False an existing one is refused.
+    flag : str
+        The option that allows overwriting, named in the message.
+    **savefig_kw
+        Keyword arguments of ``Figure.savefig`` (``format`` defaults to the extension, else png).
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Raises
+    ------
+    NanoposError
+        The target exists (``overwrite=False``), is a folder, or an OS error (disk full,
+        file-size limit, ...) stopped the write; the previous file is kept intact.
+    """
     p = Path(path)
     savefig_kw.setdefault("format", p.suffix.lstrip(".") or "png")
     with atomic_path(p, overwrite, flag) as tmp:
@@ -184,6 +288,15 @@ class GuardedFile(io.RawIOBase):
     """
 
     def __init__(self, path: str | Path, mode: str):
+        """Open ``path`` unbuffered.
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            The file.
+        mode : str
+            Binary mode of :func:`open` (e.g. ``"r+b"``).
+        """
         super().__init__()
         self._f = open(path, mode, buffering=0)
         self.error: OSError | None = None
@@ -205,6 +318,20 @@ class GuardedFile(io.RawIOBase):
             self.error = exc
 
     def seek(self, offset: int, whence: int = 0) -> int:
+        """Move to ``offset``; an OS error is kept in :attr:`error`, not raised.
+
+        Parameters
+        ----------
+        offset : int
+            Position [bytes], relative to ``whence``.
+        whence : int
+            0: from the start, 1: from the current position, 2: from the end.
+
+        Returns
+        -------
+        int
+            The new position [bytes] (``offset`` after a failure).
+        """
         try:
             return self._f.seek(offset, whence)
         except OSError as exc:
@@ -265,6 +392,18 @@ def write_hdf5_guarded(tmp: str | Path, fill) -> None:
     The file is closed before this returns; the first OS error of any write (disk full,
     file-size limit) is raised then as that ``OSError`` (``atomic_path`` turns it into one line
     and removes the temporary file).  HDF5 never sees the failing write, so it cannot crash.
+
+    Parameters
+    ----------
+    tmp : str or pathlib.Path
+        The (existing, e.g. from :func:`atomic_path`) file to write.
+    fill : callable
+        ``fill(h5py.File)`` writes the contents.
+
+    Raises
+    ------
+    OSError
+        The first OS error of a write.
     """
     import h5py
 
@@ -295,7 +434,20 @@ def _first_line(exc: BaseException) -> str:
 
 
 def hdf5_damaged(path: str | Path, exc: BaseException) -> NanoposError:
-    """One line for an h5py failure while reading ``path`` (a damaged HDF5 or MAT v7.3 file)."""
+    """One line for an h5py failure while reading ``path`` (a damaged HDF5 or MAT v7.3 file).
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The file.
+    exc : BaseException
+        The h5py failure (its first line is quoted).
+
+    Returns
+    -------
+    NanoposError
+        The error to raise.
+    """
     return NanoposError(f"{path}: damaged HDF5 file ({_first_line(exc)})")
 
 
@@ -305,6 +457,21 @@ def reading_hdf5(path: str | Path) -> Iterator[None]:
 
     HDF5 reports damage (a bad object header, a B-tree signature, an unknown object type,
     "insufficient precision") as any of these; a :class:`NanoposError` passes unchanged.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The file being read (named in the message).
+
+    Yields
+    ------
+    None
+        Context manager: the block reads the file.
+
+    Raises
+    ------
+    NanoposError
+        For any h5py failure inside the block.
     """
     try:
         yield
@@ -316,7 +483,23 @@ def reading_hdf5(path: str | Path) -> Iterator[None]:
 
 
 def open_hdf5_readonly(path):
-    """``h5py.File(path, "r")``, or one-line :class:`NanoposError` for an unreadable or damaged file."""
+    """``h5py.File(path, "r")``, or one-line :class:`NanoposError` for an unreadable or damaged file.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The file.
+
+    Returns
+    -------
+    h5py.File
+        Open for reading.
+
+    Raises
+    ------
+    NanoposError
+        If the file is not a readable HDF5 file or is damaged.
+    """
     import h5py
 
     try:
@@ -384,6 +567,26 @@ def read_hdf5_numeric(path: str | Path, attr_names=()) -> tuple[dict, dict]:
     :func:`_hdf5_child_seconds` and the file refused in one line.  The arrays come back through
     an ``.npz`` file in a private temporary folder (read with ``allow_pickle=False``).  Same
     parameters, returns and errors as :func:`_read_hdf5_numeric_here`.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file (checked to be a regular file by the caller).
+    attr_names : iterable of str
+        Scalar attributes to collect (e.g. sample-rate names); the root's win over a group's.
+
+    Returns
+    -------
+    cols : dict of str to ndarray
+        Float arrays keyed by dataset path (``run1/u``) and by base name (``u``, first wins).
+    attrs : dict of str to object
+        The collected scalar attributes, as stored.
+
+    Raises
+    ------
+    NanoposError
+        Not a readable HDF5 file, a damaged one, too many values or objects, reading took
+        too long, or the child process could not be started.
     """
     import json
     import subprocess
@@ -487,9 +690,22 @@ def _matlab_numeric(obj) -> bool:
 
 
 def json_safe(o):
-    """``o`` with numpy values made plain Python, tuples made lists and every non-finite float
-    (nan, inf) made ``None`` (JSON has no NaN or infinity); other objects are returned as they
-    are (a ``json.dumps`` ``default=`` decides on them)."""
+    """``o`` with numpy values made plain Python, tuples made lists and every non-finite float.
+
+    Non-finite floats (nan, inf) become ``None`` (JSON has no NaN or infinity) and complex
+    numbers ``{"re": ..., "im": ...}``; other objects are returned as they are (a
+    ``json.dumps`` ``default=`` decides on them).
+
+    Parameters
+    ----------
+    o : object
+        Value to convert (dicts, lists and tuples recursively).
+
+    Returns
+    -------
+    object
+        The JSON-safe value.
+    """
     import math
 
     import numpy as np

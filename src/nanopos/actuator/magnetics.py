@@ -135,7 +135,26 @@ def _probe(basis, psi, r, z) -> np.ndarray:
 
 
 def mesh_size(geometry: MMAGeometry, mesh: str | float = "coarse") -> float:
-    """Maximum element size [m] in the device region for a preset or an explicit size."""
+    """Maximum element size [m] in the device region for a preset or an explicit size.
+
+    Parameters
+    ----------
+    geometry : MMAGeometry
+        Actuator geometry [m] and materials.
+    mesh : str or float
+        Mesh preset (a key of ``MESH_PRESETS``) or the maximum element size [m] in the device
+        region, in (0, magnet_radius].
+
+    Returns
+    -------
+    float
+        Element size [m] (a preset is a multiple of the magnet radius).
+
+    Raises
+    ------
+    NanoposError
+        If ``mesh`` is an unknown preset or a size outside (0, magnet_radius].
+    """
     if isinstance(mesh, str):
         if mesh not in MESH_PRESETS:
             raise NanoposError(f"unknown mesh preset '{mesh}'; choose from {', '.join(MESH_PRESETS)}")
@@ -167,6 +186,30 @@ def coil_solve(geometry: MMAGeometry, turns_per_coil: float, x=None, mesh: str |
     psi_1(r_m, x - l_m/2)], psi_1 the field of both coils in series at 1 A.  ``iron=False``
     sets the back iron to mu_r = 1 (the iron-free case, cf. :mod:`nanopos.actuator.ironfree`).
     Sign convention: positive current pushes the magnet towards +z.
+
+    Parameters
+    ----------
+    geometry : MMAGeometry
+        Actuator geometry [m] and materials.
+    turns_per_coil : float
+        Turns per coil [-], > 0.
+    x : array_like, optional
+        Magnet positions [m]; default 41 points over ±5 mm.
+    mesh : str or float
+        Mesh preset (a key of ``MESH_PRESETS``) or the maximum element size [m] in the device
+        region, in (0, magnet_radius].
+    iron : bool
+        Model the back iron (False: μ_r = 1).
+
+    Returns
+    -------
+    CoilSolution
+        K_t(x) [N/A], inductance [H], peak iron |B| per ampere [T/A] and the DoF count.
+
+    Raises
+    ------
+    NanoposError
+        If ``turns_per_coil`` is not positive or ``mesh`` is invalid.
     """
     g = geometry
     if not (math.isfinite(turns_per_coil) and turns_per_coil > 0):
@@ -214,6 +257,26 @@ def reluctance_force(geometry: MMAGeometry, x, mesh: str | float = "coarse") -> 
     One magnet-only solve with iron and one with mu_r = 1 on the same mesh per position;
     F0 = 2 pi K [dpsi(r_m, z_top) - dpsi(r_m, z_bot)], dpsi the iron's contribution.
     Positive F0 points to +z (a force towards the centre is negative for x > 0).
+
+    Parameters
+    ----------
+    geometry : MMAGeometry
+        Actuator geometry [m] and materials.
+    x : float or array_like
+        Magnet positions [m].
+    mesh : str or float
+        Mesh preset (a key of ``MESH_PRESETS``) or the maximum element size [m] in the device
+        region, in (0, magnet_radius].
+
+    Returns
+    -------
+    numpy.ndarray
+        F0 [N], shape (len(x),).
+
+    Raises
+    ------
+    NanoposError
+        If ``mesh`` is an unknown preset or a size outside (0, magnet_radius].
     """
     g = geometry
     x = np.atleast_1d(np.asarray(x, dtype=float))
@@ -232,7 +295,26 @@ def reluctance_force(geometry: MMAGeometry, x, mesh: str | float = "coarse") -> 
 
 
 def magnet_field_peak_iron(geometry: MMAGeometry, mesh: str | float = "coarse") -> float:
-    """Peak |B| [T] in the back iron due to the centred magnet alone (saturation check)."""
+    """Peak |B| [T] in the back iron due to the centred magnet alone (saturation check).
+
+    Parameters
+    ----------
+    geometry : MMAGeometry
+        Actuator geometry [m] and materials.
+    mesh : str or float
+        Mesh preset (a key of ``MESH_PRESETS``) or the maximum element size [m] in the device
+        region, in (0, magnet_radius].
+
+    Returns
+    -------
+    float
+        Peak flux density [T].
+
+    Raises
+    ------
+    NanoposError
+        If ``mesh`` is an unknown preset or a size outside (0, magnet_radius].
+    """
     g = geometry
     m = _build_mesh(g, mesh_size(g, mesh), magnet_centers=(0.0,))
     b, psi = _solve(g, m, g.iron_relative_permeability, 1.0, 0.0, 0.0)
@@ -298,6 +380,26 @@ def magnet_energy(geometry: MMAGeometry, magnet_center: float, mesh: str | float
     """Interaction energy [J] of the magnet with the back iron, U = 1/2 b A^-1 b (iron minus iron-free).
 
     Scalar-potential (m = 0) form; -dU/dx is the reluctance force F0 (a check of the formulation).
+
+    Parameters
+    ----------
+    geometry : MMAGeometry
+        Actuator geometry [m] and materials.
+    magnet_center : float
+        Axial magnet position [m].
+    mesh : str or float
+        Mesh preset (a key of ``MESH_PRESETS``) or the maximum element size [m] in the device
+        region, in (0, magnet_radius].
+
+    Returns
+    -------
+    float
+        U [J].
+
+    Raises
+    ------
+    NanoposError
+        If ``mesh`` is an unknown preset or a size outside (0, magnet_radius].
     """
     g = geometry
     m = _build_mesh(g, mesh_size(g, mesh), magnet_centers=(magnet_center,))
@@ -327,6 +429,24 @@ def radial_stiffness_fe(geometry: MMAGeometry, mesh: str | float = "coarse") -> 
     mesh (the free-space value is zero by translation invariance; the subtraction removes the
     singular self terms).  A 3-D result from two 2-D solves; cross-checked against
     magpylib-material-response in tests/design.
+
+    Parameters
+    ----------
+    geometry : MMAGeometry
+        Actuator geometry [m] and materials.
+    mesh : str or float
+        Mesh preset (a key of ``MESH_PRESETS``) or the maximum element size [m] in the device
+        region, in (0, magnet_radius].
+
+    Returns
+    -------
+    float
+        k_r [N/m].
+
+    Raises
+    ------
+    NanoposError
+        If ``mesh`` is an unknown preset or a size outside (0, magnet_radius].
     """
     g = geometry
     m = _build_mesh(g, mesh_size(g, mesh), magnet_centers=(0.0,))

@@ -24,53 +24,217 @@ LUMPED_FILL = math.pi / 4
 
 
 def magnetomotive_force(remanence, magnet_length, alpha=1.0, mu_m=MU0):
-    """F_m = alpha B_r l_m / mu_m [A], Eq. (2.1)."""
+    """F_m = alpha B_r l_m / mu_m [A], Eq. (2.1).
+
+    Parameters
+    ----------
+    remanence : float or array_like
+        Magnet remanence B_r [T].
+    magnet_length : float or array_like
+        Magnet length l_m [m].
+    alpha : float
+        Geometric scale factor α [-].
+    mu_m : float
+        Magnet permeability μ_m [H/m] (default μ0).
+
+    Returns
+    -------
+    numpy.ndarray
+        F_m [A].
+    """
     return alpha * np.asarray(remanence) * np.asarray(magnet_length) / mu_m
 
 
 def magnet_reluctance(magnet_length, magnet_radius, alpha=1.0, mu_m=MU0):
-    """R_m = l_m / (pi alpha mu_m r_m^2) [1/H], Eq. (2.1)."""
+    """R_m = l_m / (pi alpha mu_m r_m^2) [1/H], Eq. (2.1).
+
+    Parameters
+    ----------
+    magnet_length : float or array_like
+        Magnet length l_m [m].
+    magnet_radius : float or array_like
+        Magnet radius r_m [m].
+    alpha : float
+        Geometric scale factor α [-].
+    mu_m : float
+        Magnet permeability μ_m [H/m] (default μ0).
+
+    Returns
+    -------
+    numpy.ndarray
+        R_m [1/H].
+    """
     return np.asarray(magnet_length) / (math.pi * alpha * mu_m * np.asarray(magnet_radius) ** 2)
 
 
 def gap_reluctance(pole_length, magnet_radius, gap_thickness, alpha=1.0):
-    """R_g = ln(1 + t_m/r_m) / (2 pi alpha mu0 l_p) [1/H], Eq. (2.1)."""
+    """R_g = ln(1 + t_m/r_m) / (2 pi alpha mu0 l_p) [1/H], Eq. (2.1).
+
+    Parameters
+    ----------
+    pole_length : float or array_like
+        Pole (coil) length l_p [m].
+    magnet_radius : float or array_like
+        Magnet radius r_m [m].
+    gap_thickness : float or array_like
+        Gap (coil) thickness t_m [m].
+    alpha : float
+        Geometric scale factor α [-].
+
+    Returns
+    -------
+    numpy.ndarray
+        R_g [1/H].
+    """
     return np.log1p(np.asarray(gap_thickness) / np.asarray(magnet_radius)) / (
         2 * math.pi * alpha * MU0 * np.asarray(pole_length))
 
 
 def flux(mmf, magnet_rel, gap_rel):
-    """phi = F_m / (R_m + 2 R_g) [Wb], Eq. (2.2)."""
+    """phi = F_m / (R_m + 2 R_g) [Wb], Eq. (2.2).
+
+    Parameters
+    ----------
+    mmf : float or array_like
+        Magnetomotive force F_m [A].
+    magnet_rel : float or array_like
+        Magnet reluctance R_m [1/H].
+    gap_rel : float or array_like
+        Gap reluctance R_g [1/H].
+
+    Returns
+    -------
+    numpy.ndarray
+        φ [Wb].
+    """
     return np.asarray(mmf) / (np.asarray(magnet_rel) + 2 * np.asarray(gap_rel))
 
 
 def gap_flux_density(phi, pole_length, magnet_radius, gap_thickness, alpha=1.0):
-    """B_g = phi / (2 pi alpha^2 l_p (r_m + t_m/2)) [T], Eq. (2.2)."""
+    """B_g = phi / (2 pi alpha^2 l_p (r_m + t_m/2)) [T], Eq. (2.2).
+
+    Parameters
+    ----------
+    phi : float or array_like
+        Magnetic flux φ [Wb].
+    pole_length : float or array_like
+        Pole (coil) length l_p [m].
+    magnet_radius : float or array_like
+        Magnet radius r_m [m].
+    gap_thickness : float or array_like
+        Gap (coil) thickness t_m [m].
+    alpha : float
+        Geometric scale factor α [-].
+
+    Returns
+    -------
+    numpy.ndarray
+        B_g [T].
+    """
     return np.asarray(phi) / (2 * math.pi * alpha ** 2 * np.asarray(pole_length)
                               * (np.asarray(magnet_radius) + np.asarray(gap_thickness) / 2))
 
 
 def actuator_force(current, phi, gap_thickness, wire_diameter, alpha=1.0):
-    """F = i phi 2 alpha t_m / d^2 [N], Eq. (2.3) (two coils, d x d per wire)."""
+    """F = i phi 2 alpha t_m / d^2 [N], Eq. (2.3) (two coils, d x d per wire).
+
+    Parameters
+    ----------
+    current : float or array_like
+        Coil current i [A].
+    phi : float or array_like
+        Magnetic flux φ [Wb].
+    gap_thickness : float or array_like
+        Gap (coil) thickness t_m [m].
+    wire_diameter : float or array_like
+        Wire diameter d [m].
+    alpha : float
+        Geometric scale factor α [-].
+
+    Returns
+    -------
+    numpy.ndarray
+        F [N].
+    """
     return np.asarray(current) * np.asarray(phi) * 2 * alpha * np.asarray(gap_thickness) / np.asarray(
         wire_diameter) ** 2
 
 
 def coil_power(current, resistivity, pole_length, magnet_radius, gap_thickness, wire_diameter, alpha=1.0):
-    """P = i^2 rho_c 16 alpha^3 l_p t_m (r_m + t_m/2) / d^4 [W], Eq. (2.4)."""
+    """P = i^2 rho_c 16 alpha^3 l_p t_m (r_m + t_m/2) / d^4 [W], Eq. (2.4).
+
+    Parameters
+    ----------
+    current : float or array_like
+        Coil current i [A].
+    resistivity : float
+        Coil resistivity ρ_c [Ω·m].
+    pole_length : float or array_like
+        Pole (coil) length l_p [m].
+    magnet_radius : float or array_like
+        Magnet radius r_m [m].
+    gap_thickness : float or array_like
+        Gap (coil) thickness t_m [m].
+    wire_diameter : float or array_like
+        Wire diameter d [m].
+    alpha : float
+        Geometric scale factor α [-].
+
+    Returns
+    -------
+    numpy.ndarray
+        P [W].
+    """
     return np.asarray(current) ** 2 * resistivity * 16 * alpha ** 3 * np.asarray(pole_length) * np.asarray(
         gap_thickness) * (np.asarray(magnet_radius) + np.asarray(gap_thickness) / 2) / np.asarray(
         wire_diameter) ** 4
 
 
 def moving_mass(magnet_density, magnet_radius, magnet_length, alpha=1.0):
-    """m_a = rho_m pi alpha^3 r_m^2 l_m [kg], Eq. (2.5)."""
+    """m_a = rho_m pi alpha^3 r_m^2 l_m [kg], Eq. (2.5).
+
+    Parameters
+    ----------
+    magnet_density : float or array_like
+        Magnet density ρ_m [kg/m³].
+    magnet_radius : float or array_like
+        Magnet radius r_m [m].
+    magnet_length : float or array_like
+        Magnet length l_m [m].
+    alpha : float
+        Geometric scale factor α [-].
+
+    Returns
+    -------
+    numpy.ndarray
+        m_a [kg].
+    """
     return np.asarray(magnet_density) * math.pi * alpha ** 3 * np.asarray(magnet_radius) ** 2 * np.asarray(
         magnet_length)
 
 
 def beta_from_constants(force_constant, resistance, mass):
-    """beta = K_t / (sqrt(R) sqrt(m_a)) [sqrt(Hz)], Eq. (2.7)."""
+    """beta = K_t / (sqrt(R) sqrt(m_a)) [sqrt(Hz)], Eq. (2.7).
+
+    Parameters
+    ----------
+    force_constant : float or array_like
+        Force constant K_t [N/A].
+    resistance : float or array_like
+        Coil resistance R [Ω], > 0.
+    mass : float or array_like
+        Moving mass m_a [kg], > 0.
+
+    Returns
+    -------
+    numpy.ndarray
+        β [sqrt(Hz)].
+
+    Raises
+    ------
+    NanoposError
+        If ``resistance`` or ``mass`` is not positive.
+    """
     kt, R, m = (np.asarray(v, dtype=float) for v in (force_constant, resistance, mass))
     if np.any(R <= 0) or np.any(m <= 0):
         raise NanoposError("resistance and moving mass must be positive")
@@ -79,7 +243,32 @@ def beta_from_constants(force_constant, resistance, mass):
 
 def beta_closed_form(remanence, magnet_length, pole_length, magnet_radius, gap_thickness,
                      resistivity, magnet_density, copper_fill=LUMPED_FILL):
-    """beta [sqrt(Hz)] from Eq. (2.6); independent of alpha, d and i."""
+    """beta [sqrt(Hz)] from Eq. (2.6); independent of alpha, d and i.
+
+    Parameters
+    ----------
+    remanence : float or array_like
+        Magnet remanence B_r [T].
+    magnet_length : float or array_like
+        Magnet length l_m [m].
+    pole_length : float or array_like
+        Pole (coil) length l_p [m].
+    magnet_radius : float or array_like
+        Magnet radius r_m [m].
+    gap_thickness : float or array_like
+        Gap (coil) thickness t_m [m].
+    resistivity : float
+        Coil resistivity ρ_c [Ω·m].
+    magnet_density : float or array_like
+        Magnet density ρ_m [kg/m³].
+    copper_fill : float
+        Copper fill factor [-] (β scales with sqrt(fill/LUMPED_FILL)).
+
+    Returns
+    -------
+    numpy.ndarray
+        β [sqrt(Hz)] (broadcast shape).
+    """
     lm, lp, rm, tm = (np.asarray(v, dtype=float) for v in (magnet_length, pole_length, magnet_radius,
                                                             gap_thickness))
     den = lm * lp / rm ** 2 + np.log1p(tm / rm)
@@ -89,7 +278,38 @@ def beta_closed_form(remanence, magnet_length, pole_length, magnet_radius, gap_t
 
 def beta_lumped(remanence, magnet_length, pole_length, magnet_radius, gap_thickness, resistivity,
                 magnet_density, alpha=1.0, wire_diameter=0.455e-3, current=1.0, copper_fill=LUMPED_FILL):
-    """beta = F / sqrt(P m_a) [sqrt(Hz)] composed from Eqs. (2.1)-(2.5) step by step."""
+    """beta = F / sqrt(P m_a) [sqrt(Hz)] composed from Eqs. (2.1)-(2.5) step by step.
+
+    Parameters
+    ----------
+    remanence : float or array_like
+        Magnet remanence B_r [T].
+    magnet_length : float or array_like
+        Magnet length l_m [m].
+    pole_length : float or array_like
+        Pole (coil) length l_p [m].
+    magnet_radius : float or array_like
+        Magnet radius r_m [m].
+    gap_thickness : float or array_like
+        Gap (coil) thickness t_m [m].
+    resistivity : float
+        Coil resistivity ρ_c [Ω·m].
+    magnet_density : float or array_like
+        Magnet density ρ_m [kg/m³].
+    alpha : float
+        Geometric scale factor α [-].
+    wire_diameter : float or array_like
+        Wire diameter d [m].
+    current : float or array_like
+        Coil current i [A].
+    copper_fill : float
+        Copper fill factor [-] (β scales with sqrt(fill/LUMPED_FILL)).
+
+    Returns
+    -------
+    numpy.ndarray
+        β [sqrt(Hz)].
+    """
     fm = magnetomotive_force(remanence, magnet_length, alpha)
     phi = flux(fm, magnet_reluctance(magnet_length, magnet_radius, alpha),
                gap_reluctance(pole_length, magnet_radius, gap_thickness, alpha))
@@ -100,7 +320,20 @@ def beta_lumped(remanence, magnet_length, pole_length, magnet_radius, gap_thickn
 
 
 def beta_scaling_spread(alphas, **kw) -> float:
-    """Relative spread (max - min)/mean of beta_lumped over scale factors ``alphas`` (Eq. 2.6: 0)."""
+    """Relative spread (max - min)/mean of beta_lumped over scale factors ``alphas`` (Eq. 2.6: 0).
+
+    Parameters
+    ----------
+    alphas : float or array_like
+        Geometric scale factors α [-].
+    **kw
+        The other keyword arguments of :func:`beta_lumped` (SI units).
+
+    Returns
+    -------
+    float
+        Relative spread [-].
+    """
     b = np.array([beta_lumped(alpha=a, **kw) for a in np.atleast_1d(alphas)])
     return float((b.max() - b.min()) / b.mean())
 
@@ -110,6 +343,30 @@ def beta_map(magnet_radius, gap_thickness, magnet_length, pole_length, remanence
     """beta [sqrt(Hz)] on a grid of magnet radius x coil thickness [m] (Fig. 2.6 analog).
 
     Returns an array of shape (len(gap_thickness), len(magnet_radius)).
+
+    Parameters
+    ----------
+    magnet_radius : array_like
+        Magnet radii r_m [m], shape (R,).
+    gap_thickness : array_like
+        Coil (gap) thicknesses t_m [m], shape (T,).
+    magnet_length : float
+        Magnet length l_m [m].
+    pole_length : float
+        Pole (coil) length l_p [m].
+    remanence : float
+        Magnet remanence B_r [T].
+    resistivity : float
+        Coil resistivity ρ_c [Ω·m].
+    magnet_density : float
+        Magnet density ρ_m [kg/m³].
+    copper_fill : float
+        Copper fill factor [-].
+
+    Returns
+    -------
+    numpy.ndarray
+        β [sqrt(Hz)], shape (T, R).
     """
     R, T = np.meshgrid(np.asarray(magnet_radius, dtype=float), np.asarray(gap_thickness, dtype=float))
     return beta_closed_form(remanence, magnet_length, pole_length, R, T, resistivity, magnet_density,
@@ -117,17 +374,56 @@ def beta_map(magnet_radius, gap_thickness, magnet_length, pole_length, remanence
 
 
 def min_magnet_length(stroke: float, coil_separation: float) -> float:
-    """l_m >= 2 Delta_0 + l_g [m], Eq. (2.10)."""
+    """l_m >= 2 Delta_0 + l_g [m], Eq. (2.10).
+
+    Parameters
+    ----------
+    stroke : float
+        Stroke Δ0 (one side) [m].
+    coil_separation : float
+        Coil separation l_g [m].
+
+    Returns
+    -------
+    float
+        Smallest magnet length [m].
+    """
     return 2 * stroke + coil_separation
 
 
 def min_coil_length(stroke: float, magnet_radius) -> float:
-    """l_c >= 2 Delta_0 + r_m [m], Eq. (2.11) (flux path width ~ magnet radius)."""
+    """l_c >= 2 Delta_0 + r_m [m], Eq. (2.11) (flux path width ~ magnet radius).
+
+    Parameters
+    ----------
+    stroke : float
+        Stroke Δ0 (one side) [m].
+    magnet_radius : float or array_like
+        Magnet radius r_m [m].
+
+    Returns
+    -------
+    float or numpy.ndarray
+        Smallest coil length [m].
+    """
     return 2 * stroke + np.asarray(magnet_radius)
 
 
 def check_outer_radius(max_outer_radius: float | None, smallest: float) -> None:
-    """Refuse a radial size limit [m] that is not positive or below ``smallest`` (r_m + t_c + rest, m)."""
+    """Refuse a radial size limit [m] that is not positive or below ``smallest`` (r_m + t_c + rest, m).
+
+    Parameters
+    ----------
+    max_outer_radius : float or None
+        Radial size limit [m]; None: no limit (nothing checked).
+    smallest : float
+        Smallest outer radius of the designs considered [m].
+
+    Raises
+    ------
+    NanoposError
+        If the limit is not a positive finite length or is below ``smallest``.
+    """
     if max_outer_radius is None:
         return
     if not (math.isfinite(max_outer_radius) and max_outer_radius > 0):
@@ -161,6 +457,43 @@ def optimise_proportions(stroke: float = 5e-3, coil_separation: float = 10e-3, m
     Constraints: l_m = max(given, 2 Delta_0 + l_g) (Eq. 2.10); l_c >= 2 Delta_0 + r_m (Eq. 2.11);
     r_m + t_c + ``non_coil_radial`` (gap + bobbin + back iron) <= ``max_outer_radius``.
     The coil length plays the role of l_p.  Returns the optimum and the active constraints.
+
+    Parameters
+    ----------
+    stroke : float
+        Stroke Δ0 (one side) [m].
+    coil_separation : float
+        Coil separation l_g [m].
+    magnet_length : float, optional
+        Magnet length l_m [m]; default the smallest of Eq. (2.10).
+    radius_bounds : tuple of float
+        (min, max) magnet radius [m].
+    thickness_bounds : tuple of float
+        (min, max) coil thickness [m].
+    max_outer_radius : float or None
+        Radial size limit [m]; None: no limit.
+    non_coil_radial : float
+        Radial size of gap, bobbin and back iron [m].
+    remanence : float
+        Magnet remanence B_r [T].
+    resistivity : float
+        Coil resistivity ρ_c [Ω·m].
+    magnet_density : float
+        Magnet density ρ_m [kg/m³].
+    copper_fill : float
+        Copper fill factor [-].
+
+    Returns
+    -------
+    ProportionOptimum
+        r_m, t_c, l_c, l_m [m], β [sqrt(Hz)] and the active constraints.
+
+    Raises
+    ------
+    NanoposError
+        If a length is negative or not finite, stroke and separation are both zero, the
+        magnet is shorter than Eq. (2.10) allows, the radius limit is too small, or the coil
+        would have to exceed 200 mm.
     """
     from scipy.optimize import minimize
 

@@ -48,7 +48,18 @@ def _check_siso(sys, name: str = "system") -> None:
 
 
 def nyquist_hz(sys) -> float | None:
-    """Nyquist frequency 1/(2·dt) [Hz] of a discrete system, None for a continuous one."""
+    """Nyquist frequency 1/(2·dt) [Hz] of a discrete system, None for a continuous one.
+
+    Parameters
+    ----------
+    sys : control.LTI
+        The system (frequency response data count as continuous).
+
+    Returns
+    -------
+    float or None
+        Nyquist frequency [Hz], or None.
+    """
     if not _is_frd(sys) and control.isdtime(sys, strict=True):
         return 0.5 / float(sys.dt)
     return None
@@ -187,6 +198,18 @@ def frequency_span_hz(sys) -> tuple[float, float]:
     where the asymptotes of |sys| reach 0 dB outside it (integrators, high gain).  Systems
     without a nonzero pole or zero start from DEFAULT_F_MIN_HZ..DEFAULT_F_MAX_HZ; frequency
     response data use their own frequencies.
+
+    Parameters
+    ----------
+    sys : control.LTI
+        SISO system: continuous, discrete or frequency response data.
+
+    Returns
+    -------
+    f_lo : float
+        Lower end [Hz].
+    f_hi : float
+        Upper end [Hz].
     """
     if _is_frd(sys):
         w = np.asarray(sys.omega, float)
@@ -281,7 +304,27 @@ def level_crossings_hz(sys, level_db: float, f_hz: np.ndarray | None = None,
                        direction: str = "both") -> np.ndarray:
     """Frequencies [Hz] where |sys| crosses ``level_db``.
 
-    ``direction``: "up" (from below), "down" (from above) or "both".
+    Parameters
+    ----------
+    sys : control.LTI
+        SISO system (continuous, discrete or frequency response data).
+    level_db : float
+        Level [dB].
+    f_hz : array_like, optional
+        Search grid [Hz]; default :func:`default_grid`.  Grid crossings are refined with
+        Brent's method.
+    direction : {"both", "up", "down"}
+        "up" (from below), "down" (from above) or "both".
+
+    Returns
+    -------
+    numpy.ndarray
+        Crossing frequencies [Hz], increasing.
+
+    Raises
+    ------
+    NanoposError
+        If ``sys`` is not a SISO python-control LTI system.
     """
     _check_siso(sys)
     f = _grid(sys, f_hz)
@@ -336,6 +379,26 @@ def real_axis_crossings(L, f_hz: np.ndarray | None = None) -> tuple[np.ndarray, 
     Like python-control's ``phase_crossover_frequencies``: the grid crossings of the real
     axis (phase 0° or -180°) followed by ω = 0 (value inf for a pole at the origin).
     Passages through a pole on the imaginary axis are not crossings and are dropped.
+
+    Parameters
+    ----------
+    L : control.LTI
+        SISO loop transfer function.
+    f_hz : array_like, optional
+        Search grid [Hz]; default :func:`default_grid` with the candidate real-axis points
+        added.
+
+    Returns
+    -------
+    f_hz : numpy.ndarray
+        Crossing frequencies [Hz] (for a model, 0 appended last).
+    values : numpy.ndarray
+        Real value of L at each (dimensionless loop gain; inf for a pole at the origin).
+
+    Raises
+    ------
+    NanoposError
+        If ``L`` is not a SISO python-control LTI system.
     """
     _check_siso(L, "L")
     f = _grid(L, f_hz)
@@ -415,7 +478,20 @@ def _phase_margin_at(h: complex) -> float:
 
 
 def gain_crossovers_hz(L, f_hz: np.ndarray | None = None) -> np.ndarray:
-    """All frequencies [Hz] where |L| = 1 (0 dB)."""
+    """All frequencies [Hz] where |L| = 1 (0 dB).
+
+    Parameters
+    ----------
+    L : control.LTI
+        SISO loop transfer function.
+    f_hz : array_like, optional
+        Search grid [Hz]; default :func:`default_grid`.
+
+    Returns
+    -------
+    numpy.ndarray
+        Gain crossover frequencies [Hz], increasing.
+    """
     return level_crossings_hz(L, 0.0, f_hz)
 
 
@@ -429,6 +505,18 @@ def phase_crossovers_hz(L, f_hz: np.ndarray | None = None) -> np.ndarray:
     In increasing frequency, including ω = 0 (a negative DC gain) and ω → ∞ (inf; a
     negative high-frequency gain of a biproper loop) or, for a discrete loop, the Nyquist
     frequency, where L is real by symmetry.
+
+    Parameters
+    ----------
+    L : control.LTI
+        SISO loop transfer function.
+    f_hz : array_like, optional
+        Search grid [Hz]; default :func:`default_grid`.
+
+    Returns
+    -------
+    numpy.ndarray
+        Phase crossover frequencies [Hz] (0 for ω = 0, inf for ω → ∞).
     """
     fx, re = real_axis_crossings(L, f_hz)
     keep = fx > 0
@@ -664,29 +752,104 @@ def conditioned_ss(sys):
 
 # --------------------------------------------------------------------------- closed loop
 def sensitivity(L):
-    """S = 1/(1+L), Eq. (3.5)."""
+    """S = 1/(1+L), Eq. (3.5).
+
+    Parameters
+    ----------
+    L : control.LTI
+        SISO loop transfer function.
+
+    Returns
+    -------
+    control.LTI
+        S (dimensionless).
+
+    Raises
+    ------
+    NanoposError
+        If ``L`` is not a SISO python-control LTI system.
+    """
     _check_siso(L, "L")
     return control.feedback(1, L)
 
 
 def complementary_sensitivity(L):
-    """T = L/(1+L), Eq. (3.3)."""
+    """T = L/(1+L), Eq. (3.3).
+
+    Parameters
+    ----------
+    L : control.LTI
+        SISO loop transfer function.
+
+    Returns
+    -------
+    control.LTI
+        T (dimensionless).
+
+    Raises
+    ------
+    NanoposError
+        If ``L`` is not a SISO python-control LTI system.
+    """
     _check_siso(L, "L")
     return control.feedback(L, 1)
 
 
 def input_disturbance_tf(G, C):
-    """T_di = G/(1+GC), Eq. (5.4): input (actuator) disturbance to position."""
+    """T_di = G/(1+GC), Eq. (5.4): input (actuator) disturbance to position.
+
+    Parameters
+    ----------
+    G : control.LTI
+        Plant, actuator input to position.
+    C : control.LTI
+        Feedback controller, position error to actuator input.
+
+    Returns
+    -------
+    control.LTI
+        T_di, in the units of G (position per unit of actuator input).
+    """
     return control.feedback(G, C)
 
 
 def output_disturbance_tf(G, C):
-    """T_do = 1/(1+GC), Eq. (5.5): output disturbance to position (= S)."""
+    """T_do = 1/(1+GC), Eq. (5.5): output disturbance to position (= S).
+
+    Parameters
+    ----------
+    G : control.LTI
+        Plant, actuator input to position.
+    C : control.LTI
+        Feedback controller, position error to actuator input.
+
+    Returns
+    -------
+    control.LTI
+        T_do (dimensionless).
+    """
     return control.feedback(1, G * C)
 
 
 def closed_loop_poles(L) -> np.ndarray:
-    """Poles of the unity negative-feedback loop around L (of :func:`conditioned_ss` of L)."""
+    """Poles of the unity negative-feedback loop around L (of :func:`conditioned_ss` of L).
+
+    Parameters
+    ----------
+    L : control.LTI
+        SISO loop model (continuous or discrete; not frequency response data).
+
+    Returns
+    -------
+    numpy.ndarray
+        Complex poles ([rad/s] for a continuous loop, z-plane for a discrete one).
+
+    Raises
+    ------
+    NanoposError
+        If ``L`` is not a SISO LTI model, is frequency response data, or the loop is not
+        well posed (1 + L(∞) = 0).
+    """
     _check_siso(L, "L")
     if _is_frd(L):
         raise NanoposError("closed-loop poles need a model of L, not frequency response data")
@@ -699,7 +862,23 @@ def closed_loop_poles(L) -> np.ndarray:
 
 
 def is_closed_loop_stable(L) -> bool:
-    """True if the unity-feedback loop around L is well posed and internally stable (closed-loop poles)."""
+    """True if the unity-feedback loop around L is well posed and internally stable (closed-loop poles).
+
+    Parameters
+    ----------
+    L : control.LTI
+        SISO loop model.
+
+    Returns
+    -------
+    bool
+        Closed-loop stability (False for an ill-posed loop).
+
+    Raises
+    ------
+    NanoposError
+        If ``L`` is frequency response data (no model to take poles of).
+    """
     try:
         poles = closed_loop_poles(L)
     except NanoposError:
@@ -712,17 +891,58 @@ def is_closed_loop_stable(L) -> bool:
 
 
 def gain_at_db(sys, f_hz: float) -> float:
-    """|sys(j2πf)| in dB."""
+    """|sys(j2πf)| in dB.
+
+    Parameters
+    ----------
+    sys : control.LTI
+        SISO system.
+    f_hz : float
+        Frequency [Hz].
+
+    Returns
+    -------
+    float
+        Gain [dB].
+    """
     return float(20 * np.log10(abs(freqresp(sys, f_hz))))
 
 
 def phase_at_deg(sys, f_hz: float) -> float:
-    """∠sys(j2πf) in degrees, wrapped to (-180, 180]."""
+    """∠sys(j2πf) in degrees, wrapped to (-180, 180].
+
+    Parameters
+    ----------
+    sys : control.LTI
+        SISO system.
+    f_hz : float
+        Frequency [Hz].
+
+    Returns
+    -------
+    float
+        Phase [deg].
+    """
     return float(np.degrees(np.angle(freqresp(sys, f_hz))))
 
 
 def peak_sensitivity(L, f_hz: np.ndarray | None = None) -> tuple[float, float]:
-    """(max |S| in dB, frequency [Hz] where it occurs) over the grid."""
+    """(max |S| in dB, frequency [Hz] where it occurs) over the grid.
+
+    Parameters
+    ----------
+    L : control.LTI
+        SISO loop transfer function; S = 1/(1+L).
+    f_hz : array_like, optional
+        Grid [Hz]; default :func:`default_grid`.
+
+    Returns
+    -------
+    peak_db : float
+        max |S| over the grid [dB].
+    f_peak_hz : float
+        Where it occurs [Hz].
+    """
     f = _grid(L, f_hz)
     s = np.abs(1 / (1 + freqresp(L, f)))
     i = int(np.argmax(s))
@@ -731,7 +951,25 @@ def peak_sensitivity(L, f_hz: np.ndarray | None = None) -> tuple[float, float]:
 
 # --------------------------------------------------------------------------- bandwidths
 def open_loop_bandwidth_hz(G, drop_db: float = -3.0) -> float:
-    """First frequency [Hz] where |G| falls ``drop_db`` below its DC gain (§3.2.1)."""
+    """First frequency [Hz] where |G| falls ``drop_db`` below its DC gain (§3.2.1).
+
+    Parameters
+    ----------
+    G : control.LTI
+        SISO system.
+    drop_db : float
+        Negative drop [dB] that defines the bandwidth.
+
+    Returns
+    -------
+    float
+        Bandwidth [Hz] (python-control's ``bandwidth`` in hertz).
+
+    Raises
+    ------
+    NanoposError
+        If ``G`` is not a SISO python-control LTI system.
+    """
     _check_siso(G)
     return float(control.bandwidth(G, drop_db)) / (2 * np.pi)
 
@@ -776,7 +1014,27 @@ def bandwidth_hz(sys, drop_db: float = -3.0, f_hz: np.ndarray | None = None) -> 
 
 
 def closed_loop_bandwidth_hz(L, drop_db: float = -3.0, f_hz: np.ndarray | None = None) -> float:
-    """Closed-loop bandwidth [Hz]: first frequency where |T| = |L/(1+L)| falls ``drop_db`` below |T(0)|."""
+    """Closed-loop bandwidth [Hz]: first frequency where |T| = |L/(1+L)| falls ``drop_db`` below |T(0)|.
+
+    Parameters
+    ----------
+    L : control.LTI
+        SISO loop transfer function.
+    drop_db : float
+        Negative drop [dB] that defines the bandwidth.
+    f_hz : array_like, optional
+        Search grid [Hz]; default :func:`default_grid`.
+
+    Returns
+    -------
+    float
+        Bandwidth [Hz]; nan for an infinite DC gain of T, inf if |T| never drops that far.
+
+    Raises
+    ------
+    NanoposError
+        If ``drop_db`` is not a negative number.
+    """
     return bandwidth_hz(complementary_sensitivity(L), drop_db, f_hz)
 
 
@@ -786,6 +1044,25 @@ def sensitivity_bandwidth_hz(L, level_db: float = -3.0, f_hz: np.ndarray | None 
     This is the thesis' definition taken literally.  Lightly damped plant zeros put
     notches in |L| that can make |S| cross -3 dB early; see
     :func:`level_crossings_hz` for all crossings.
+
+    Parameters
+    ----------
+    L : control.LTI
+        SISO loop transfer function; S = 1/(1+L).
+    level_db : float
+        Level [dB].
+    f_hz : array_like, optional
+        Search grid [Hz]; default :func:`default_grid`.
+
+    Returns
+    -------
+    float
+        Sensitivity bandwidth [Hz].
+
+    Raises
+    ------
+    NanoposError
+        If |S| never crosses ``level_db`` from below in the grid.
     """
     x = level_crossings_hz(sensitivity(L), level_db, f_hz, direction="up")
     if not len(x):
@@ -798,6 +1075,25 @@ def zoh_phase_loss_deg(f_hz, loop_rate_hz: float, delay_samples: float = 0.0):
     """Phase lag [deg] of a zero-order hold (half a sample) plus ``delay_samples`` of delay.
 
     φ = 360·f·(1/2 + d)/f_s.  With d = 0 this is the classic ZOH estimate.
+
+    Parameters
+    ----------
+    f_hz : float or array_like
+        Frequencies [Hz].
+    loop_rate_hz : float
+        Sample rate f_s [Hz].
+    delay_samples : float
+        Extra delay d [samples], >= 0.
+
+    Returns
+    -------
+    numpy.ndarray
+        Phase lag [deg], same shape as ``f_hz``.
+
+    Raises
+    ------
+    NanoposError
+        If ``loop_rate_hz`` <= 0 or ``delay_samples`` < 0.
     """
     if loop_rate_hz <= 0:
         raise NanoposError(f"loop rate must be positive, got {loop_rate_hz} Hz")
@@ -814,6 +1110,29 @@ def sampled_loop(P, C, loop_rate_hz: float, controller_method: str = "tustin", d
     multiplied-out polynomials with poles clustered near z = 1 is so ill-conditioned at a
     10 kHz rate that the Tustin transform's linear solves lose all accuracy (scipy
     ``LinAlgWarning``).  Returned as a balanced state space.
+
+    Parameters
+    ----------
+    P : control.LTI
+        Continuous SISO plant.
+    C : control.LTI
+        Continuous SISO controller.
+    loop_rate_hz : float
+        Sample rate [Hz].
+    controller_method : str
+        ``control.sample_system`` method for C ("tustin", "zoh", ...).
+    delay_samples : int
+        Loop delay d [samples].
+
+    Returns
+    -------
+    control.StateSpace
+        Discrete loop with dt = 1/``loop_rate_hz`` [s].
+
+    Raises
+    ------
+    NanoposError
+        If ``loop_rate_hz`` <= 0, or P or C cannot be realised (see :func:`conditioned_ss`).
     """
     if loop_rate_hz <= 0:
         raise NanoposError(f"loop rate must be positive, got {loop_rate_hz} Hz")
@@ -830,6 +1149,22 @@ def sine_tracking_error_amplitude(T, f_hz: float, amplitude: float, F=None) -> f
     """Steady-state error amplitude of a sine of ``amplitude`` through T (and pre-filter F).
 
     e = r - y, so |E| = A·|1 - T(jω)F(jω)| (F = 1 if None).  Same unit as ``amplitude``.
+
+    Parameters
+    ----------
+    T : control.LTI
+        Complementary sensitivity (reference to position).
+    f_hz : float
+        Sine frequency [Hz].
+    amplitude : float
+        Sine amplitude A (any unit, e.g. [m]).
+    F : control.LTI, optional
+        Reference pre-filter; None for F = 1.
+
+    Returns
+    -------
+    float
+        Error amplitude, in the unit of ``amplitude``.
     """
     h = freqresp(T, f_hz)
     if F is not None:
@@ -844,6 +1179,29 @@ def waterbed_lower_bound(alpha: float, omega1: float, omega_c: float, epsilon: f
     Given |S| ≤ α < 1 for ω ≤ ω1 (Eq. 3.6) and |T| < ε(ωc/ω)^(1+k) for ω > ωc (Eq. 3.7),
     sup ln|S| ≥ [ω1·ln(1/α) − 3εωc/(2k)] / (ωc − ω1).  Frequencies in any one unit.
     Returns the bound in nepers (natural log); multiply by 20/ln(10) for dB.
+
+    Parameters
+    ----------
+    alpha : float
+        Bound α on |S| below ω1, in (0, 1).
+    omega1 : float
+        Upper end ω1 of the low-frequency band (any frequency unit, the same as ``omega_c``).
+    omega_c : float
+        Start ωc of the high-frequency band, > ``omega1``.
+    epsilon : float
+        ε of Eq. (3.7), in (0, 1/2).
+    k : float
+        Roll-off exponent k > 0 of Eq. (3.7).
+
+    Returns
+    -------
+    float
+        Bound on sup ln|S| [Np].
+
+    Raises
+    ------
+    NanoposError
+        If any argument is outside its range.
     """
     if not (0 < alpha < 1):
         raise NanoposError(f"alpha must be in (0, 1), got {alpha}")
@@ -875,6 +1233,29 @@ def waterbed_check(L, f1_hz: float, fc_hz: float, k: float, f_hz: np.ndarray | N
     α = max |S| on (0, f1]; ε = the smallest value with |T| ≤ ε(fc/f)^(1+k) for f > fc;
     the bound of Eq. (3.8) is compared with the actual peak of |S| on (f1, fc).
     Raises if ε ≥ 1/2 (Eq. 3.7's premise fails for this fc, k).
+
+    Parameters
+    ----------
+    L : control.LTI
+        SISO loop transfer function.
+    f1_hz : float
+        Upper end f1 of the low-frequency band [Hz].
+    fc_hz : float
+        Start fc of the high-frequency band [Hz].
+    k : float
+        Roll-off exponent k > 0 of Eq. (3.7).
+    f_hz : array_like, optional
+        Grid [Hz]; default :func:`default_grid`.
+
+    Returns
+    -------
+    WaterbedCheck
+        α, f1 [Hz], fc [Hz], ε, k, the bound [dB] and the actual peak of |S| on (f1, fc) [dB].
+
+    Raises
+    ------
+    NanoposError
+        If ε ≥ 1/2 or another premise of :func:`waterbed_lower_bound` fails.
     """
     f = default_grid(L) if f_hz is None else np.asarray(f_hz, float)
     S = np.abs(freqresp(sensitivity(L), f))
@@ -890,7 +1271,29 @@ def waterbed_check(L, f1_hz: float, fc_hz: float, k: float, f_hz: np.ndarray | N
 
 # --------------------------------------------------------------------------- areas
 def magnitude_area(sys, f_lo_hz: float, f_hi_hz: float, n: int = 20000) -> float:
-    """Area under |sys(j2πf)| on a linear frequency axis between f_lo and f_hi [unit·Hz]."""
+    """Area under |sys(j2πf)| on a linear frequency axis between f_lo and f_hi [unit·Hz].
+
+    Parameters
+    ----------
+    sys : control.LTI
+        SISO system.
+    f_lo_hz : float
+        Lower end [Hz], > 0.
+    f_hi_hz : float
+        Upper end [Hz], > ``f_lo_hz``.
+    n : int
+        Number of (logarithmically spaced) integration points.
+
+    Returns
+    -------
+    float
+        ∫|sys| df [unit of sys · Hz] (trapezoid rule).
+
+    Raises
+    ------
+    NanoposError
+        If not 0 < ``f_lo_hz`` < ``f_hi_hz``.
+    """
     if not (0 < f_lo_hz < f_hi_hz):
         raise NanoposError(f"need 0 < f_lo < f_hi, got {f_lo_hz}, {f_hi_hz}")
     f = np.logspace(np.log10(f_lo_hz), np.log10(f_hi_hz), n)
@@ -900,12 +1303,53 @@ def magnitude_area(sys, f_lo_hz: float, f_hi_hz: float, n: int = 20000) -> float
 
 
 def area_ratio(G, T_di, f_lo_hz: float = 1.0, f_hi_hz: float = 1000.0) -> float:
-    """Ratio of the areas under |G| and |T_di| (§5.2, Fig. 5.6), linear frequency axis."""
+    """Ratio of the areas under |G| and |T_di| (§5.2, Fig. 5.6), linear frequency axis.
+
+    Parameters
+    ----------
+    G : control.LTI
+        Open-loop plant.
+    T_di : control.LTI
+        Input disturbance transfer function, Eq. (5.4).
+    f_lo_hz : float
+        Lower end of the band [Hz].
+    f_hi_hz : float
+        Upper end of the band [Hz].
+
+    Returns
+    -------
+    float
+        Area ratio (dimensionless).
+
+    Raises
+    ------
+    NanoposError
+        If not 0 < ``f_lo_hz`` < ``f_hi_hz``.
+    """
     return magnitude_area(G, f_lo_hz, f_hi_hz) / magnitude_area(T_di, f_lo_hz, f_hi_hz)
 
 
 def rms_gain_ratio(G, T_di, f_lo_hz: float = 1.0, f_hi_hz: float = 1000.0, n: int = 20000) -> float:
-    """sqrt(∫|G|² df / ∫|T_di|² df): the RMS-noise ratio for white input noise in the band."""
+    """sqrt(∫|G|² df / ∫|T_di|² df): the RMS-noise ratio for white input noise in the band.
+
+    Parameters
+    ----------
+    G : control.LTI
+        Open-loop plant.
+    T_di : control.LTI
+        Input disturbance transfer function, Eq. (5.4).
+    f_lo_hz : float
+        Lower end of the band [Hz].
+    f_hi_hz : float
+        Upper end of the band [Hz].
+    n : int
+        Number of (logarithmically spaced) integration points.
+
+    Returns
+    -------
+    float
+        RMS gain ratio (dimensionless).
+    """
     from scipy.integrate import trapezoid
 
     f = np.logspace(np.log10(f_lo_hz), np.log10(f_hi_hz), n)
@@ -921,6 +1365,24 @@ def reconciling_gain(metric, target: float, k_lo: float = 0.3, k_hi: float = 1.5
     Scans k on a grid and refines the first sign change with Brent's method.  Used to
     document which gain factor would reconcile a printed model with a reported number;
     never used to change a computed value.
+
+    Parameters
+    ----------
+    metric : callable
+        ``metric(k) -> float`` for a loop-gain factor k.
+    target : float
+        Value sought, in the unit of ``metric``.
+    k_lo : float
+        Lower end of the scanned gain factors.
+    k_hi : float
+        Upper end of the scanned gain factors.
+    n : int
+        Number of grid points.
+
+    Returns
+    -------
+    float or None
+        The first k with ``metric(k) == target``; None if there is no sign change.
     """
     ks = np.linspace(k_lo, k_hi, n)
     vals = np.array([metric(k) - target for k in ks])

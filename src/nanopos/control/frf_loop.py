@@ -186,6 +186,18 @@ def tustin_frequency_hz(f_hz, fs_hz: float) -> np.ndarray:
 
     C_d(e^{j2πf/f_s}) = C(j·2f_s·tan(πf/f_s)), so a continuous design evaluated at
     ``(f_s/π)·tan(πf/f_s)`` gives the discrete implementation's response exactly.
+
+    Parameters
+    ----------
+    f_hz : float or array_like
+        Frequencies of the discrete implementation [Hz], below f_s/2.
+    fs_hz : float
+        Loop rate f_s [Hz].
+
+    Returns
+    -------
+    numpy.ndarray
+        Warped continuous frequencies [Hz], same shape as ``f_hz``.
     """
     return fs_hz / np.pi * np.tan(np.pi * np.asarray(f_hz, float) / fs_hz)
 
@@ -270,7 +282,13 @@ class FrfLoop:
         return self.L / (1.0 + self.L)
 
     def frd(self) -> control.FrequencyResponseData:
-        """L as python-control frequency response data (omega in rad/s, spline-interpolated)."""
+        """L as python-control frequency response data (omega in rad/s, spline-interpolated).
+
+        Returns
+        -------
+        control.FrequencyResponseData
+            L [-] at 2π·f_hz [rad/s], ``smooth=True``.
+        """
         return control.FrequencyResponseData(self.L, 2 * np.pi * self.f_hz, smooth=True)
 
 
@@ -320,6 +338,16 @@ def frf_margins(loop: FrfLoop) -> an.LoopMargins:
 
     Only crossings inside the measured band are found; ``closed_loop_stable`` is None
     (see :func:`nyquist_crossings` for a stability check from the data).
+
+    Parameters
+    ----------
+    loop : FrfLoop
+        The loop on its measured frequencies.
+
+    Returns
+    -------
+    LoopMargins
+        Gain [dB] and phase [deg] margins and their crossover frequencies [Hz].
     """
     return an.loop_margins(loop.frd())
 
@@ -331,6 +359,24 @@ def frf_disk_margin(loop: FrfLoop, skew: float = 0.0) -> dict[str, float]:
     the disk's real-axis gains γ_min, γ_max, DGM = 20·log10 min(1/γ_min, γ_max) and
     DPM = acos((1 + γ_min·γ_max)/(γ_min + γ_max)), worst case over frequency.  The keys are
     those of :func:`nanopos.control.analysis.disk_margin`.
+
+    Parameters
+    ----------
+    loop : FrfLoop
+        The loop on its measured frequencies.
+    skew : float
+        Disk skew σ, in [-1, 1].
+
+    Returns
+    -------
+    dict
+        ``alpha`` [-], ``gain_margin_db`` [dB], ``phase_margin_deg`` [deg] and
+        ``gain_range_db`` (decrease, increase) [dB].
+
+    Raises
+    ------
+    NanoposError
+        If ``skew`` is not in [-1, 1].
     """
     if not (np.isfinite(skew) and -1 <= skew <= 1):
         raise NanoposError(f"disk skew must be in [-1, 1], got {skew!r}")
@@ -361,6 +407,11 @@ def nyquist_crossings(loop: FrfLoop) -> tuple[int, np.ndarray]:
     integrator, the closed loop has 2·net unstable poles, provided the data reach from
     where |L| >> 1 to beyond the last gain crossover.
 
+    Parameters
+    ----------
+    loop : FrfLoop
+        The loop on its measured frequencies.
+
     Returns
     -------
     (int, numpy.ndarray)
@@ -384,6 +435,16 @@ def nyquist_stable(loop: FrfLoop) -> bool | None:
 
     Undecidable when |L| is still above 1 at the highest measured frequency or below 1 at
     the lowest (a crossover may lie outside the data).
+
+    Parameters
+    ----------
+    loop : FrfLoop
+        The loop on its measured frequencies.
+
+    Returns
+    -------
+    bool or None
+        True if the net crossing count is 0, False if not, None if undecidable.
     """
     mag = np.abs(loop.L)
     if mag[-1] >= 1 or mag[0] <= 1:
@@ -392,7 +453,29 @@ def nyquist_stable(loop: FrfLoop) -> bool | None:
 
 
 def frf_waterbed(loop: FrfLoop, f1_hz: float, fc_hz: float, k: float) -> an.WaterbedCheck:
-    """Waterbed bound of Eq. (3.6)-(3.8) on the data (:func:`~nanopos.control.analysis.waterbed_check`)."""
+    """Waterbed bound of Eq. (3.6)-(3.8) on the data (:func:`~nanopos.control.analysis.waterbed_check`).
+
+    Parameters
+    ----------
+    loop : FrfLoop
+        The loop on its measured frequencies.
+    f1_hz : float
+        Upper end f1 of the low-frequency band [Hz].
+    fc_hz : float
+        Start fc of the high-frequency band [Hz].
+    k : float
+        Roll-off exponent k > 0 of Eq. (3.7).
+
+    Returns
+    -------
+    WaterbedCheck
+        The bound [dB] and the actual peak of |S| [dB] with α, ε, k.
+
+    Raises
+    ------
+    NanoposError
+        If f1 < fc do not both lie inside the data band, or a premise of Eq. (3.8) fails.
+    """
     f = loop.f_hz
     if not (f[0] <= f1_hz < fc_hz < f[-1]):
         raise NanoposError(f"waterbed check needs {f[0]:g} Hz <= f1 < fc < {f[-1]:g} Hz (the data band), "
@@ -417,6 +500,18 @@ def frf_bandwidths(loop: FrfLoop, drop_db: float = -3.0) -> dict[str, float]:
     ``closed_loop_bandwidth_hz``: first frequency where |T| falls ``drop_db`` below its
     value at the lowest measured frequency; ``sensitivity_bandwidth_hz``: first frequency
     where |S| crosses ``drop_db`` from below (§3.3).
+
+    Parameters
+    ----------
+    loop : FrfLoop
+        The loop on its measured frequencies.
+    drop_db : float
+        Level [dB] (negative).
+
+    Returns
+    -------
+    dict
+        ``closed_loop_bandwidth_hz`` and ``sensitivity_bandwidth_hz`` [Hz].
     """
     f = loop.f_hz
     T, S = 20 * np.log10(np.abs(loop.T)), 20 * np.log10(np.abs(loop.S))
@@ -431,6 +526,16 @@ def relative_uncertainty(loop: FrfLoop) -> np.ndarray | None:
     From the variance of the estimate where given, else from the coherence with n
     averages (``loop.averages``, 1 if unknown, which overstates the error):
     σ²/|P|² = (1 - γ²)/(n·γ²).
+
+    Parameters
+    ----------
+    loop : FrfLoop
+        The loop on its measured frequencies.
+
+    Returns
+    -------
+    numpy.ndarray or None
+        σ/|P| [-] per frequency, or None without variance and coherence.
     """
     if loop.variance is not None:
         return np.sqrt(np.asarray(loop.variance, float)) / np.abs(loop.plant)
@@ -519,7 +624,20 @@ def frf_confidence(loop: FrfLoop, margins: an.LoopMargins | None = None,
 
 # --------------------------------------------------------------------------- summary
 def band_notes(loop: FrfLoop, m: an.LoopMargins) -> list[str]:
-    """Warnings about what the measured band cannot show."""
+    """Warnings about what the measured band cannot show.
+
+    Parameters
+    ----------
+    loop : FrfLoop
+        The loop on its measured frequencies.
+    m : LoopMargins
+        Its margins (:func:`frf_margins`).
+
+    Returns
+    -------
+    list of str
+        One sentence per warning; empty if none.
+    """
     notes = []
     mag = np.abs(loop.L)
     if mag[-1] >= 1:
@@ -536,10 +654,22 @@ def band_notes(loop: FrfLoop, m: an.LoopMargins) -> list[str]:
 def analyze_frf(loop: FrfLoop, level: float = DEFAULT_CONFIDENCE) -> dict:
     """Margins, peaks, bandwidths, stability and confidence of a loop on FRF data (units in keys).
 
+    Parameters
+    ----------
+    loop : FrfLoop
+        The loop on its measured frequencies.
+    level : float
+        Probability in (0, 1) for the confidence disks (:func:`frf_confidence`).
+
     Returns
     -------
     dict
         JSON-ready summary (see :func:`nanopos.control.shaping.loop_summary` for the keys).
+
+    Raises
+    ------
+    NanoposError
+        If ``level`` is not in (0, 1).
     """
     from nanopos.control.shaping import margins_dict
 

@@ -72,20 +72,68 @@ def _w(f_hz: float, name: str = "frequency") -> float:
 
 # --------------------------------------------------------------------------- building blocks
 def gain(k: float) -> control.TransferFunction:
-    """Static gain k [V/m or -]."""
+    """Static gain k [V/m or -].
+
+    Parameters
+    ----------
+    k : float
+        Gain, finite and non-zero [V/m or -].
+
+    Returns
+    -------
+    control.TransferFunction
+        k/1.
+
+    Raises
+    ------
+    NanoposError
+        If ``k`` is zero or not finite.
+    """
     if not (math.isfinite(k) and k != 0):
         raise NanoposError(f"gain must be a finite non-zero number, got {k!r}")
     return control.tf([float(k)], [1.0])
 
 
 def integrator(f_hz: float) -> control.TransferFunction:
-    """Pure integrator ω_i/s with unit gain at ``f_hz`` [Hz]."""
+    """Pure integrator ω_i/s with unit gain at ``f_hz`` [Hz].
+
+    Parameters
+    ----------
+    f_hz : float
+        Unit-gain frequency [Hz].
+
+    Returns
+    -------
+    control.TransferFunction
+        ω_i/s (dimensionless).
+
+    Raises
+    ------
+    NanoposError
+        If ``f_hz`` is not a positive frequency in the allowed range.
+    """
     w = _w(f_hz, "integrator frequency")
     return control.tf([w], [1.0, 0.0])
 
 
 def weak_integrator(f_hz: float) -> control.TransferFunction:
-    """Weak (PI) integrator (s + ω_i)/s: integral action below ``f_hz`` [Hz], unit gain above."""
+    """Weak (PI) integrator (s + ω_i)/s: integral action below ``f_hz`` [Hz], unit gain above.
+
+    Parameters
+    ----------
+    f_hz : float
+        Zero frequency [Hz].
+
+    Returns
+    -------
+    control.TransferFunction
+        (s + ω_i)/s (dimensionless).
+
+    Raises
+    ------
+    NanoposError
+        If ``f_hz`` is not a positive frequency in the allowed range.
+    """
     w = _w(f_hz, "integrator frequency")
     return control.tf([1.0, w], [1.0, 0.0])
 
@@ -96,6 +144,23 @@ def lead(f_hz: float, ratio: float) -> control.TransferFunction:
     C = (s/ω_z + 1)/(s/ω_p + 1)/sqrt(ratio), ω_z = ω_0/sqrt(ratio), ω_p = ω_0·sqrt(ratio); the
     phase at the centre is asin((ratio - 1)/(ratio + 1)).  ``ratio`` < 1 gives the mirror
     image, a lag of the same shape.
+
+    Parameters
+    ----------
+    f_hz : float
+        Centre frequency f_0 [Hz].
+    ratio : float
+        Pole/zero ratio ω_p/ω_z (dimensionless, > 0).
+
+    Returns
+    -------
+    control.TransferFunction
+        The lead (dimensionless).
+
+    Raises
+    ------
+    NanoposError
+        If ``f_hz`` is not a positive frequency in the allowed range or ``ratio`` <= 0.
     """
     w0 = _w(f_hz, "lead centre frequency")
     a = _pos("lead ratio", ratio, "-")
@@ -104,7 +169,23 @@ def lead(f_hz: float, ratio: float) -> control.TransferFunction:
 
 
 def lead_ratio(phase_deg: float) -> float:
-    """Pole/zero ratio of a lead stage whose phase at its centre is ``phase_deg`` (|phase| < 90°)."""
+    """Pole/zero ratio of a lead stage whose phase at its centre is ``phase_deg`` (|phase| < 90°).
+
+    Parameters
+    ----------
+    phase_deg : float
+        Phase at the centre [deg], in (-90, 90).
+
+    Returns
+    -------
+    float
+        Ratio (1 + sin φ)/(1 - sin φ) [-].
+
+    Raises
+    ------
+    NanoposError
+        If ``phase_deg`` is not in (-90, 90).
+    """
     if not (math.isfinite(phase_deg) and abs(phase_deg) < 90):
         raise NanoposError(f"lead phase must be in (-90, 90) deg, got {phase_deg!r}")
     s = math.sin(math.radians(phase_deg))
@@ -112,7 +193,25 @@ def lead_ratio(phase_deg: float) -> float:
 
 
 def lag(f_hz: float, ratio: float) -> control.TransferFunction:
-    """Lag (s + ω_z)/(s + ω_z/ratio): zero at ``f_hz`` [Hz], low-frequency gain ``ratio`` (> 1), unit at HF."""
+    """Lag (s + ω_z)/(s + ω_z/ratio): zero at ``f_hz`` [Hz], low-frequency gain ``ratio`` (> 1), unit at HF.
+
+    Parameters
+    ----------
+    f_hz : float
+        Zero frequency [Hz].
+    ratio : float
+        Low-frequency gain (dimensionless, > 0).
+
+    Returns
+    -------
+    control.TransferFunction
+        The lag (dimensionless).
+
+    Raises
+    ------
+    NanoposError
+        If ``f_hz`` is not a positive frequency in the allowed range or ``ratio`` <= 0.
+    """
     wz = _w(f_hz, "lag zero frequency")
     a = _pos("lag ratio", ratio, "-")
     return control.tf([1.0, wz], [1.0, wz / a])
@@ -129,6 +228,16 @@ def notch(f_hz: float, depth_db: float = -20.0, width: float = 0.5) -> control.T
         Gain at the centre [dB], negative (ζ_z = ζ_p·10^(depth/20)).
     width : float
         Relative -3 dB width of a deep notch, Δf/f = 2ζ_p, in (0, 2].
+
+    Returns
+    -------
+    control.TransferFunction
+        The notch (dimensionless, unit gain at DC and HF).
+
+    Raises
+    ------
+    NanoposError
+        If ``f_hz`` is out of range, ``depth_db`` is not negative or ``width`` not in (0, 2].
     """
     w = _w(f_hz, "notch frequency")
     if not (math.isfinite(depth_db) and depth_db < 0):
@@ -146,6 +255,27 @@ def skewed_notch(f_zero_hz: float, f_pole_hz: float, zeta_zero: float = 0.02,
 
     The high-frequency gain is (f_pole/f_zero)²: a skewed notch cancels a
     resonance/anti-resonance pair, or notches with less phase lag below it (f_pole > f_zero).
+
+    Parameters
+    ----------
+    f_zero_hz : float
+        Frequency of the complex zeros [Hz].
+    f_pole_hz : float
+        Frequency of the complex poles [Hz].
+    zeta_zero : float
+        Damping ratio of the zeros, in [0, 2].
+    zeta_pole : float
+        Damping ratio of the poles, in (0, 2].
+
+    Returns
+    -------
+    control.TransferFunction
+        The skewed notch (dimensionless).
+
+    Raises
+    ------
+    NanoposError
+        If a frequency is out of range or a damping ratio outside its interval.
     """
     wz, wp = _w(f_zero_hz, "skewed-notch zero frequency"), _w(f_pole_hz, "skewed-notch pole frequency")
     for n, z in (("zeta_zero", zeta_zero), ("zeta_pole", zeta_pole)):
@@ -158,13 +288,47 @@ def skewed_notch(f_zero_hz: float, f_pole_hz: float, zeta_zero: float = 0.02,
 
 
 def lowpass1(f_hz: float) -> control.TransferFunction:
-    """First-order low-pass ω/(s + ω), corner ``f_hz`` [Hz]."""
+    """First-order low-pass ω/(s + ω), corner ``f_hz`` [Hz].
+
+    Parameters
+    ----------
+    f_hz : float
+        Corner frequency [Hz].
+
+    Returns
+    -------
+    control.TransferFunction
+        The low-pass (dimensionless).
+
+    Raises
+    ------
+    NanoposError
+        If ``f_hz`` is not a positive frequency in the allowed range.
+    """
     w = _w(f_hz, "low-pass frequency")
     return control.tf([w], [1.0, w])
 
 
 def lowpass2(f_hz: float, zeta: float = LOWPASS_ZETA) -> control.TransferFunction:
-    """Second-order low-pass ω²/(s² + 2ζωs + ω²), corner ``f_hz`` [Hz]."""
+    """Second-order low-pass ω²/(s² + 2ζωs + ω²), corner ``f_hz`` [Hz].
+
+    Parameters
+    ----------
+    f_hz : float
+        Corner frequency [Hz].
+    zeta : float
+        Damping ratio ζ, in (0, 2].
+
+    Returns
+    -------
+    control.TransferFunction
+        The low-pass (dimensionless).
+
+    Raises
+    ------
+    NanoposError
+        If ``f_hz`` is out of range or ``zeta`` not in (0, 2].
+    """
     w = _w(f_hz, "low-pass frequency")
     if not (math.isfinite(zeta) and 0 < zeta <= 2):
         raise NanoposError(f"low-pass damping ratio must be in (0, 2], got {zeta!r}")
@@ -172,7 +336,30 @@ def lowpass2(f_hz: float, zeta: float = LOWPASS_ZETA) -> control.TransferFunctio
 
 
 def pid(kp: float, ki: float = 0.0, kd: float = 0.0, f_d_hz: float | None = None) -> control.TransferFunction:
-    """Parallel PID kp + ki/s + kd·s/(1 + s/ω_d) [V/m]; the derivative is filtered at ``f_d_hz`` [Hz]."""
+    """Parallel PID kp + ki/s + kd·s/(1 + s/ω_d) [V/m]; the derivative is filtered at ``f_d_hz`` [Hz].
+
+    Parameters
+    ----------
+    kp : float
+        Proportional gain [V/m].
+    ki : float
+        Integral gain [V/(m·s)].
+    kd : float
+        Derivative gain [V·s/m].
+    f_d_hz : float, optional
+        Derivative filter frequency [Hz]; required when ``kd`` is non-zero.
+
+    Returns
+    -------
+    control.TransferFunction
+        The PID [V/m].
+
+    Raises
+    ------
+    NanoposError
+        If a gain is not finite, all gains are zero, or ``kd`` is given without a valid
+        ``f_d_hz``.
+    """
     for n, v in (("kp", kp), ("ki", ki), ("kd", kd)):
         if not math.isfinite(v):
             raise NanoposError(f"PID {n} must be finite, got {v!r}")
@@ -203,7 +390,25 @@ class Block:
 
     @classmethod
     def make(cls, kind: str, **params) -> "Block":
-        """Block of ``kind`` with ``params`` (checked by building its transfer function once)."""
+        """Block of ``kind`` with ``params`` (checked by building its transfer function once).
+
+        Parameters
+        ----------
+        kind : str
+            A key of :data:`BLOCKS` ("lead", "notch", ...).
+        **params : float
+            Keyword parameters of that block's function (None values are dropped).
+
+        Returns
+        -------
+        Block
+            The block, parameters stored as sorted ``(name, float)`` pairs.
+
+        Raises
+        ------
+        NanoposError
+            If ``kind`` is unknown or the parameters do not fit or are invalid.
+        """
         if kind not in BLOCKS:
             raise NanoposError(f"unknown block kind {kind!r}; allowed: {', '.join(BLOCKS)}")
         b = cls(kind, tuple(sorted((k, float(v)) for k, v in params.items() if v is not None)))
@@ -214,15 +419,33 @@ class Block:
         return b
 
     def tf(self) -> control.TransferFunction:
-        """The block's transfer function."""
+        """The block's transfer function.
+
+        Returns
+        -------
+        control.TransferFunction
+            ``BLOCKS[kind](**params)`` (dimensionless, [V/m] for "gain"/"pid").
+        """
         return BLOCKS[self.kind](**dict(self.params))
 
     def as_dict(self) -> dict:
-        """``{"kind": ..., <params>}`` (for the controller file's [design] table)."""
+        """``{"kind": ..., <params>}`` (for the controller file's [design] table).
+
+        Returns
+        -------
+        dict
+            Kind and parameters (frequencies [Hz]).
+        """
         return {"kind": self.kind, **dict(self.params)}
 
     def describe(self) -> str:
-        """One line, e.g. ``lead(f_hz=240, ratio=4.6)``."""
+        """One line, e.g. ``lead(f_hz=240, ratio=4.6)``.
+
+        Returns
+        -------
+        str
+            Kind and parameters.
+        """
         return f"{self.kind}(" + ", ".join(f"{k}={v:.4g}" for k, v in self.params) + ")"
 
 
@@ -240,21 +463,43 @@ class Controller:
     k: float = 1.0
 
     def tf(self) -> control.TransferFunction:
-        """k·Π blocks as one transfer function (for display; use :meth:`ss` for numerics)."""
+        """k·Π blocks as one transfer function (for display; use :meth:`ss` for numerics).
+
+        Returns
+        -------
+        control.TransferFunction
+            C(s) [V/m].
+        """
         out = control.tf([self.k], [1.0])
         for b in self.blocks:
             out = out * b.tf()
         return control.tf(out)
 
     def ss(self) -> control.StateSpace:
-        """Balanced cascade of the blocks' realisations (well conditioned for sampling)."""
+        """Balanced cascade of the blocks' realisations (well conditioned for sampling).
+
+        Returns
+        -------
+        control.StateSpace
+            C(s) [V/m].
+        """
         out = control.ss([], [], [], [[self.k]])
         for b in self.blocks:
             out = an.conditioned_ss(b.tf()) * out
         return an._balance(out)
 
     def zpk(self) -> tuple[np.ndarray, np.ndarray, float]:
-        """(zeros, poles [rad/s], k): C = k·Π(s - z)/Π(s - p)."""
+        """(zeros, poles [rad/s], k): C = k·Π(s - z)/Π(s - p).
+
+        Returns
+        -------
+        zeros : numpy.ndarray
+            Zeros [rad/s].
+        poles : numpy.ndarray
+            Poles [rad/s].
+        k : float
+            Gain of the factored form.
+        """
         zs, ps, k = [], [], self.k
         for b in self.blocks:
             z, p, kb = _roots(b.tf())
@@ -264,7 +509,18 @@ class Controller:
         return (np.concatenate(zs) if zs else np.zeros(0), np.concatenate(ps) if ps else np.zeros(0), k)
 
     def at_s(self, s: np.ndarray) -> np.ndarray:
-        """C(s) at complex points ``s`` (products of the blocks' polynomials)."""
+        """C(s) at complex points ``s`` (products of the blocks' polynomials).
+
+        Parameters
+        ----------
+        s : numpy.ndarray
+            Complex points [rad/s].
+
+        Returns
+        -------
+        numpy.ndarray
+            C(s) [V/m], same shape as ``s``.
+        """
         out = np.full(np.shape(s), self.k, dtype=complex)
         for b in self.blocks:
             t = b.tf()
@@ -272,15 +528,47 @@ class Controller:
         return out
 
     def response(self, f_hz, fs_hz: float | None = None) -> np.ndarray:
-        """C at ``f_hz`` [Hz]: continuous, or its Tustin implementation at the loop rate ``fs_hz``."""
+        """C at ``f_hz`` [Hz]: continuous, or its Tustin implementation at the loop rate ``fs_hz``.
+
+        Parameters
+        ----------
+        f_hz : float or array_like
+            Frequencies [Hz].
+        fs_hz : float, optional
+            Loop rate [Hz]; None for the continuous response.
+
+        Returns
+        -------
+        numpy.ndarray
+            Complex response [V/m], same shape as ``f_hz``.
+        """
         f = np.asarray(f_hz, float)
         fe = f if fs_hz is None else fl.tustin_frequency_hz(f, fs_hz)
         return self.at_s(TWO_PI * 1j * fe)
 
     def with_gain(self, k: float) -> "Controller":
+        """The same blocks with gain ``k``.
+
+        Parameters
+        ----------
+        k : float
+            New gain [V/m].
+
+        Returns
+        -------
+        Controller
+            A copy with ``k`` replaced.
+        """
         return replace(self, k=float(k))
 
     def describe(self) -> str:
+        """One line: the gain [V/m] and the blocks.
+
+        Returns
+        -------
+        str
+            E.g. ``"12000 V/m x lead(f_hz=240, ratio=4.6)"``.
+        """
         return f"{self.k:.6g} V/m x " + " x ".join(b.describe() for b in self.blocks) if self.blocks else \
             f"{self.k:.6g} V/m"
 
@@ -298,6 +586,29 @@ def controller_spec(controller: Controller, domain: str = "s", fs_hz: float | No
 
     ``domain="z"`` writes its Tustin discretisation at ``fs_hz`` (each factor mapped by
     s = 2f_s(z - 1)/(z + 1); a strictly proper C gets zeros at z = -1).
+
+    Parameters
+    ----------
+    controller : Controller
+        The controller k·Π blocks [V/m].
+    domain : {"s", "z"}
+        Continuous factors, or their Tustin discretisation.
+    fs_hz : float, optional
+        Loop rate [Hz]; required for ``domain="z"``.
+    source : str
+        The spec's ``source`` field.
+    note : str
+        The spec's ``note`` field.
+
+    Returns
+    -------
+    nanopos.system.FilterSpec
+        Factored transfer function [V/m].
+
+    Raises
+    ------
+    NanoposError
+        If ``domain`` is not "s" or "z", or "z" is asked for without a positive ``fs_hz``.
     """
     from nanopos.system import FilterSpec
 
@@ -339,6 +650,18 @@ def controller_toml(spec, design: dict | None = None) -> str:
 
     In ``design``, dict values become sub-tables ``[design.KEY]`` and lists of dicts arrays of
     tables ``[[design.KEY]]``.
+
+    Parameters
+    ----------
+    spec : nanopos.system.FilterSpec
+        The controller (e.g. from :func:`controller_spec`), SI units (V/m).
+    design : dict, optional
+        Contents of the ``[design]`` table (e.g. :func:`design_table`).
+
+    Returns
+    -------
+    str
+        TOML text, ending in a newline.
     """
     lines = ["# nanopos controller file: [controller] in the system description's filter format (SI, V/m);",
              "# [design] records how it was designed (not read back).", "[controller]",
@@ -363,7 +686,31 @@ def controller_toml(spec, design: dict | None = None) -> str:
 
 
 def write_controller_file(path: str | Path, spec, design: dict | None = None, overwrite: bool = False) -> Path:
-    """Write a controller file (see :func:`controller_toml`) atomically; checks it reads back."""
+    """Write a controller file (see :func:`controller_toml`) atomically; checks it reads back.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        Output file, ending in ``.toml``.
+    spec : nanopos.system.FilterSpec
+        The controller [V/m].
+    design : dict, optional
+        Contents of the ``[design]`` table.
+    overwrite : bool
+        Replace an existing file.
+
+    Returns
+    -------
+    pathlib.Path
+        The path written.
+
+    Raises
+    ------
+    NanoposError
+        If the name does not end in ``.toml``, the ``[controller]`` table does not validate, or
+        the file exists and ``overwrite`` is False (see
+        :func:`nanopos.fileio.write_text_atomic`).
+    """
     from nanopos.fileio import write_text_atomic
 
     p = Path(path)
@@ -384,6 +731,21 @@ def read_controller_file(path: str | Path):
     Validated by the system loader (same keys, kinds and messages as ``[axis.NAME.controller]``);
     a ``kind = "model"`` file is resolved relative to the controller file.  Turn it into a
     python-control object with ``nanopos.plant.compose.lti(spec, dt)``.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The controller file (``.toml``).
+
+    Returns
+    -------
+    nanopos.system.FilterSpec
+        The controller [V/m].
+
+    Raises
+    ------
+    NanoposError
+        If the file cannot be read or its ``[controller]`` table does not validate.
     """
     from nanopos.system.loader import load_controller_file
 
@@ -391,7 +753,25 @@ def read_controller_file(path: str | Path):
 
 
 def controller_lti(spec, fs_hz: float | None):
-    """python-control object of a controller spec (``compose.lti``; a z-domain one needs ``fs_hz``)."""
+    """python-control object of a controller spec (``compose.lti``; a z-domain one needs ``fs_hz``).
+
+    Parameters
+    ----------
+    spec : nanopos.system.FilterSpec
+        The controller [V/m].
+    fs_hz : float or None
+        Loop rate [Hz]; required for a z-domain spec.
+
+    Returns
+    -------
+    control.StateSpace
+        The controller [V/m]; discrete with dt = 1/``fs_hz`` [s] for a z-domain spec.
+
+    Raises
+    ------
+    NanoposError
+        If the spec is in the z domain and ``fs_hz`` is None.
+    """
     from nanopos.plant.compose import lti
 
     if spec.domain == "z" and fs_hz is None:
@@ -405,7 +785,19 @@ def _f(x) -> float:
 
 
 def margins_dict(m: an.LoopMargins) -> dict:
-    """The margins of :class:`~nanopos.control.analysis.LoopMargins` as a dict, units in the keys."""
+    """The margins of :class:`~nanopos.control.analysis.LoopMargins` as a dict, units in the keys.
+
+    Parameters
+    ----------
+    m : LoopMargins
+        The margins.
+
+    Returns
+    -------
+    dict
+        Floats: gains [dB], phases [deg], frequencies [Hz] (inf and nan kept), lists of the
+        crossings and margins, and ``closed_loop_stable`` (bool or None).
+    """
     return {"gain_margin_db": _f(m.gain_margin_db), "phase_crossover_hz": _f(m.phase_crossover_hz),
             "upper_gain_margin_db": _f(m.upper_gain_margin_db),
             "upper_phase_crossover_hz": _f(m.upper_phase_crossover_hz),
@@ -458,6 +850,20 @@ def hf_gain_db(controller: Controller, crossover_hz: float, fs_hz: float | None 
     """Largest controller gain above the crossover relative to its gain there [dB].
 
     max over f_c <= f < f_Nyquist (continuous: up to 1000·f_c and s → ∞) of |C(f)|/|C(f_c)|.
+
+    Parameters
+    ----------
+    controller : Controller
+        The controller.
+    crossover_hz : float
+        Crossover frequency f_c [Hz].
+    fs_hz : float, optional
+        Loop rate [Hz] (Tustin response up to the Nyquist frequency); None: continuous.
+
+    Returns
+    -------
+    float
+        Relative gain [dB]; inf for an improper continuous controller.
     """
     hi = 0.999 * fs_hz / 2 if fs_hz else 1e3 * crossover_hz
     f = np.logspace(np.log10(crossover_hz), np.log10(max(hi, crossover_hz * 1.001)), 2000)
@@ -560,6 +966,13 @@ def _interp(f: np.ndarray, L: np.ndarray, i: np.ndarray, t: np.ndarray) -> tuple
 def screen_loop(f_hz: np.ndarray, L: np.ndarray) -> dict:
     """Fast margins of a loop sampled on a dense grid (interpolated crossings; for the design search).
 
+    Parameters
+    ----------
+    f_hz : numpy.ndarray
+        Increasing frequencies [Hz].
+    L : numpy.ndarray
+        Complex loop response at ``f_hz`` (dimensionless), same shape.
+
     Returns
     -------
     dict
@@ -610,6 +1023,19 @@ class ShapeTargets:
     max_hf_gain_db: float | None = None
 
     def check(self) -> "ShapeTargets":
+        """Validate the targets.
+
+        Returns
+        -------
+        ShapeTargets
+            ``self``.
+
+        Raises
+        ------
+        NanoposError
+            If the crossover is not positive, the phase margin not in (0, 90) deg, a gain margin
+            or |S| peak limit not a positive number of dB, or the high-frequency limit not finite.
+        """
         _pos("crossover", self.crossover_hz)
         if not (math.isfinite(self.phase_margin_deg) and 0 < self.phase_margin_deg < 90):
             raise NanoposError(f"phase margin must be in (0, 90) deg, got {self.phase_margin_deg!r}")
@@ -622,7 +1048,20 @@ class ShapeTargets:
 
 
 def violations(achieved: dict, t: ShapeTargets) -> list[str]:
-    """What ``achieved`` (a loop summary with ``hf_gain_db``) misses of the targets ``t``, one line each."""
+    """What ``achieved`` (a loop summary with ``hf_gain_db``) misses of the targets ``t``, one line each.
+
+    Parameters
+    ----------
+    achieved : dict
+        Loop summary (:func:`loop_summary` keys plus ``hf_gain_db``; units in the keys).
+    t : ShapeTargets
+        The targets.
+
+    Returns
+    -------
+    list of str
+        One message per missed target; empty if all are met.
+    """
     out = []
     fc = t.crossover_hz
     xs = np.asarray(achieved.get("gain_crossovers_hz", []), float)
@@ -662,6 +1101,18 @@ def lead_ratio_off_centre(phase_deg: float, x: float) -> float:
     """Ratio of a lead whose phase is ``phase_deg`` at ``x`` times its centre frequency.
 
     φ = atan(x·u) - atan(x/u) with u = sqrt(ratio) gives u² - c·u - 1 = 0, c = (1 + x²)·tan φ / x.
+
+    Parameters
+    ----------
+    phase_deg : float
+        Phase φ wanted [deg].
+    x : float
+        Frequency where it is wanted, relative to the lead's centre (dimensionless).
+
+    Returns
+    -------
+    float
+        Pole/zero ratio (dimensionless).
     """
     c = (1 + x * x) * math.tan(math.radians(phase_deg)) / x
     u = (c + math.sqrt(c * c + 4)) / 2
@@ -811,17 +1262,22 @@ def verify(plant, controller: Controller, targets: ShapeTargets, *, fs_hz: float
     Parameters
     ----------
     plant : FrfData, FRF or control.LTI
-        As for :func:`shape`.
+        As for :func:`shape` [m/V].
     controller : Controller
+        The controller [V/m].
     targets : ShapeTargets
+        The targets.
     fs_hz : float, optional
         Loop rate [Hz].
     delay_samples : float
         Implementation delay [samples].
+    candidates : int
+        Number of placements screened (recorded in the result).
 
     Returns
     -------
     ShapeResult
+        The controller, its verified loop, the achieved summary and the missed targets.
     """
     if isinstance(plant, (fl.FrfData, fl.FRF)):
         loop = fl.frf_loop(plant, controller.ss(), fs_hz, delay_samples)
@@ -838,8 +1294,34 @@ def verify(plant, controller: Controller, targets: ShapeTargets, *, fs_hz: float
 
 def sampled_or_continuous_loop(P, C, fs_hz: float | None = None, delay_samples: float = 0,
                                method: str = "tustin"):
-    """The loop as it runs: L(z) = P_zoh·C_d·z^-d at ``fs_hz`` (C already discrete is used as is),
-    or L(s) = P·C without a loop rate."""
+    """The loop as it runs: L(z) = P_zoh·C_d·z^-d at ``fs_hz``, or L(s) = P·C without a loop rate.
+
+    A C (or P) that is already discrete is used as is.
+
+    Parameters
+    ----------
+    P : control.LTI
+        Plant [m/V], continuous (sampled by ZOH) or discrete at the loop rate.
+    C : control.LTI
+        Controller [V/m], continuous (sampled by ``method``) or discrete at the loop rate.
+    fs_hz : float, optional
+        Loop rate [Hz]; default the rate of a discrete P or C, else a continuous loop.
+    delay_samples : float
+        Loop delay [samples], rounded to an integer.
+    method : str
+        ``control.sample_system`` method for a continuous C.
+
+    Returns
+    -------
+    control.StateSpace
+        Balanced loop L (dimensionless), discrete with dt = 1/``fs_hz`` [s] or continuous.
+
+    Raises
+    ------
+    NanoposError
+        If a delay is given without a loop rate, or a discrete system's rate differs from
+        ``fs_hz``.
+    """
     discrete = [control.isdtime(x, strict=True) for x in (P, C)]
     if fs_hz is None and any(discrete):
         fs_hz = 1.0 / (P.dt if discrete[0] else C.dt)
@@ -862,7 +1344,19 @@ def sampled_or_continuous_loop(P, C, fs_hz: float | None = None, delay_samples: 
 
 
 def design_table(result: ShapeResult) -> dict:
-    """The ``[design]`` table of a controller file: targets, blocks, loop rate, achieved margins."""
+    """The ``[design]`` table of a controller file: targets, blocks, loop rate, achieved margins.
+
+    Parameters
+    ----------
+    result : ShapeResult
+        A tuned or verified controller.
+
+    Returns
+    -------
+    dict
+        Targets and achieved values with units in the keys (``loop_rate_hz``,
+        ``target_phase_margin_deg``, ...), ``blocks`` and ``gain_v_per_m`` [V/m].
+    """
     t, a = result.targets, result.achieved
     keep = ("phase_margin_deg", "gain_crossover_hz", "gain_margin_db", "phase_crossover_hz", "upper_gain_margin_db",
             "lower_gain_margin_db", "s_peak_db", "t_peak_db", "closed_loop_bandwidth_hz", "sensitivity_bandwidth_hz",

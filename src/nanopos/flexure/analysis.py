@@ -43,14 +43,45 @@ class FlexureModel:
     k_factor: np.ndarray        # (B, n_pfm)
 
     def siso(self, input: str | None = None, output: str | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """(b, c) of one input/output pair, batched: (B, n), (B, n)."""
+        """(b, c) of one input/output pair, batched: (B, n), (B, n).
+
+        Parameters
+        ----------
+        input : str, optional
+            Input (load) name; None: the mechanism's default input.
+        output : str, optional
+            Output (measured coordinate) name; None: the default output.
+
+        Returns
+        -------
+        b : numpy.ndarray
+            Input vectors in reduced coordinates, shape (B, n).
+        c : numpy.ndarray
+            Output vectors in reduced coordinates, shape (B, n).
+        """
         i = self.mech.input_index(input)
         o = self.mech.output_index(output)
         return self.lin.b[:, :, i], self.lin.c[:, o, :]
 
 
 def compile_description(desc_or_name) -> _m.Compiled:
-    """Build and compile a description dict, a bundled name or a TOML path."""
+    """Build and compile a description dict, a bundled name or a TOML path.
+
+    Parameters
+    ----------
+    desc_or_name : Mapping, str or pathlib.Path
+        Description dict, bundled mechanism name or TOML path.
+
+    Returns
+    -------
+    Compiled
+        The compiled mechanism.
+
+    Raises
+    ------
+    NanoposError
+        If the description is invalid.
+    """
     desc = desc_or_name if isinstance(desc_or_name, Mapping) else _lib.description(desc_or_name)
     return _m.compile_mechanism(_m.build(desc))
 
@@ -65,6 +96,39 @@ def linear_models(cm: _m.Compiled, y_op=None, m_factor=None, k_factor=None, *, g
     ``op_inputs`` (default ``operating_point.input``); e.g. for the XY mechanism
     ``op_inputs=["Fx", "Fy"], op_outputs=["X1", "Y1"]`` and ``y_op`` of shape (B, 2).
     ``m_factor`` (B, n_stage) and ``k_factor`` (B, n_pfm) scale stage masses and PFM stiffnesses.
+
+    Parameters
+    ----------
+    cm : Compiled
+        Compiled mechanism (:func:`nanopos.flexure.mechanism.compile_mechanism`).
+    y_op : float or array_like, optional
+        Operating-point output values [m], shape (B,) or (B, k); default the description's
+        ``operating_point.value`` (0 if none).
+    m_factor : array_like, optional
+        Stage mass factors [-], shape (B, n_stage) or (n_stage,); default 1.
+    k_factor : array_like, optional
+        PFM stiffness factors [-], shape (B, n_pfm) or (n_pfm,); default 1 (multiplied by
+        each PFM's own ``stiffness_factor``).
+    geometric : bool
+        Include the geometric (load) stiffness of the equilibrium.
+    op_inputs : sequence of str, optional
+        Load inputs that reach the operating point.
+    op_outputs : sequence of str, optional
+        Outputs that ``y_op`` refers to, one per input.
+    check : bool
+        Refuse deflections beyond the BCM's range (:func:`check_deflection_range`) and
+        unstable linearisations.
+
+    Returns
+    -------
+    FlexureModel
+        Batch of B linearised models.
+
+    Raises
+    ------
+    NanoposError
+        If the inputs and outputs do not pair up, ``y_op`` is not finite, a factor has the
+        wrong shape, or a check fails.
     """
     mech = cm.mech
     op = dict(mech.operating_point)
@@ -104,6 +168,31 @@ def model(mechanism="mech2", y_op=None, mass_dev: Mapping[str, float] | None = N
     """One linearised model: ``mechanism`` is ``mech1``/``mech2``/``xy``, a TOML path or a dict.
 
     ``mass_dev`` {stage: percent} (Eq. 4.18), ``stiffness_dev`` {PFM or DPFM name: percent}.
+
+    Parameters
+    ----------
+    mechanism : str, pathlib.Path or Mapping
+        Bundled name, TOML path or description dict.
+    y_op : float, optional
+        Operating point [m] (see :func:`linear_models`).
+    mass_dev : Mapping[str, float], optional
+        Stage mass deviations [%], Eq. (4.18).
+    stiffness_dev : Mapping[str, float], optional
+        PFM or DPFM stiffness deviations [%].
+    geometric : bool
+        Include the geometric stiffness of the equilibrium.
+    thickness : float, optional
+        Override the bundled description's flexure thickness [m].
+
+    Returns
+    -------
+    FlexureModel
+        A batch of one (B = 1).
+
+    Raises
+    ------
+    NanoposError
+        If the description is invalid or a check of :func:`linear_models` fails.
     """
     desc = mechanism if isinstance(mechanism, Mapping) else _lib.description(mechanism, thickness)
     mech = _m.build(desc)
@@ -118,6 +207,18 @@ def check_deflection_range(cm: _m.Compiled, eq: _m.Equilibrium) -> None:
 
     The transverse deflection of each PFM, y_e = W_e q [m], must stay within
     ``BCM_MAX_DEFLECTION_RATIO`` x L (§4.4.1); beyond that Eqs. (4.2)-(4.4) are extrapolated.
+
+    Parameters
+    ----------
+    cm : Compiled
+        Compiled mechanism.
+    eq : Equilibrium
+        Static equilibrium (batched); ``eq.q`` in reduced coordinates [m].
+
+    Raises
+    ------
+    NanoposError
+        If a PFM deflects beyond ``BCM_MAX_DEFLECTION_RATIO`` times its length.
     """
     if cm.n_pfm == 0:
         return
@@ -138,6 +239,18 @@ def modes(lin: _m.Linearized) -> tuple[np.ndarray, np.ndarray]:
     """Natural frequencies [Hz] (B, n) ascending and mass-normalised mode shapes (B, n, n).
 
     Mode shapes are in reduced coordinates; ``lin.T @ shapes`` gives stage coordinates.
+
+    Parameters
+    ----------
+    lin : Linearized
+        Linearised model (batched), M [kg], K [N/m].
+
+    Returns
+    -------
+    f_hz : numpy.ndarray
+        Natural frequencies [Hz], shape (B, n).
+    shapes : numpy.ndarray
+        Mass-normalised mode shapes [kg^-1/2], shape (B, n, n).
     """
     L = np.linalg.cholesky(lin.M)
     Li = np.linalg.inv(L)
@@ -148,7 +261,20 @@ def modes(lin: _m.Linearized) -> tuple[np.ndarray, np.ndarray]:
 
 
 def mode_shapes_stage(lin: _m.Linearized, phi: np.ndarray) -> np.ndarray:
-    """Mode shapes in stage coordinates (B, N, n), each mode scaled to unit max |component|."""
+    """Mode shapes in stage coordinates (B, N, n), each mode scaled to unit max |component|.
+
+    Parameters
+    ----------
+    lin : Linearized
+        Linearised model (batched).
+    phi : numpy.ndarray
+        Mode shapes in reduced coordinates, shape (B, n, n) (from :func:`modes`).
+
+    Returns
+    -------
+    numpy.ndarray
+        Shapes in stage coordinates, shape (B, N, n), dimensionless.
+    """
     full = lin.T @ phi
     mx = np.max(np.abs(full), axis=1, keepdims=True)
     j = np.argmax(np.abs(full), axis=1)[:, None, :]
@@ -157,7 +283,24 @@ def mode_shapes_stage(lin: _m.Linearized, phi: np.ndarray) -> np.ndarray:
 
 
 def residues(lin: _m.Linearized, b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Modal expansion G(s) = sum r_i / (s^2 + w_i^2), Eq. (4.19): (f_i [Hz], r_i [1/kg])."""
+    """Modal expansion G(s) = sum r_i / (s^2 + w_i^2), Eq. (4.19): (f_i [Hz], r_i [1/kg]).
+
+    Parameters
+    ----------
+    lin : Linearized
+        Linearised model (batched).
+    b : numpy.ndarray
+        Input vectors, shape (B, n).
+    c : numpy.ndarray
+        Output vectors, shape (B, n).
+
+    Returns
+    -------
+    f_hz : numpy.ndarray
+        Natural frequencies f_i [Hz], shape (B, n), ascending.
+    r : numpy.ndarray
+        Modal residues r_i [1/kg], shape (B, n).
+    """
     f, phi = modes(lin)
     r = np.einsum("bi,bij->bj", c, phi) * np.einsum("bij,bi->bj", phi, b)
     return f, r
@@ -171,6 +314,18 @@ def residue_screen(r: np.ndarray, rel_tol: float = 1e-6) -> np.ndarray:
     zero is accounted for and none can be complex.  Returns True where complex zeros are
     *possible* (some adjacent residues differ in sign, or a residue below ``rel_tol`` times
     the largest makes its sign uncertain), False where they are impossible.
+
+    Parameters
+    ----------
+    r : array_like
+        Residues [1/kg], shape (B, n), in ascending order of frequency (:func:`residues`).
+    rel_tol : float
+        Residues below this fraction of the largest count as of uncertain sign.
+
+    Returns
+    -------
+    numpy.ndarray
+        Bool, shape (B,).
     """
     r = np.asarray(r, dtype=float)
     scale = np.max(np.abs(r), axis=1, keepdims=True)
@@ -193,6 +348,20 @@ def zeros_mu(lin: _m.Linearized, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     """Transmission zeros in mu = s^2 of c (M s^2 + K)^-1 b, batched (B, n-1) complex.
 
     Infinite zeros (relative degree > 2) are returned as nan.
+
+    Parameters
+    ----------
+    lin : Linearized
+        Linearised model (batched), M [kg], K [N/m].
+    b : numpy.ndarray
+        Input vectors, shape (B, n).
+    c : numpy.ndarray
+        Output vectors, shape (B, n).
+
+    Returns
+    -------
+    numpy.ndarray
+        Zeros μ = s² [(rad/s)²], complex, shape (B, n-1), ordered by |μ| (nan last).
     """
     Nb = _null_of_vector(b)
     Nc = _null_of_vector(c)
@@ -216,7 +385,18 @@ def zeros_mu(lin: _m.Linearized, b: np.ndarray, c: np.ndarray) -> np.ndarray:
 
 
 def zeros_s(mu: np.ndarray) -> np.ndarray:
-    """All zeros in s (B, 2m): for each mu the two roots +-sqrt(mu) [rad/s]."""
+    """All zeros in s (B, 2m): for each mu the two roots +-sqrt(mu) [rad/s].
+
+    Parameters
+    ----------
+    mu : numpy.ndarray
+        Zeros in μ = s² [(rad/s)²], shape (B, m).
+
+    Returns
+    -------
+    numpy.ndarray
+        Zeros in s [rad/s], complex, shape (B, 2m).
+    """
     r = np.sqrt(mu.astype(complex))
     return np.concatenate([r, -r], axis=1)
 
@@ -236,7 +416,27 @@ class NMPSummary:
 
 def nmp_summary(mu: np.ndarray, band_hz: tuple[float, float] = (100.0, 200.0),
                 margin_tol: float = MARGIN_TOL) -> NMPSummary:
-    """Count NMP complex pairs in ``band_hz``, margins and the damping that removes them."""
+    """Count NMP complex pairs in ``band_hz``, margins and the damping that removes them.
+
+    Parameters
+    ----------
+    mu : numpy.ndarray
+        Zeros in μ = s² [(rad/s)²], shape (B, m) (from :func:`zeros_mu`; nan for infinite).
+    band_hz : tuple of float
+        (low, high) band [Hz] in which complex NMP pairs are counted.
+    margin_tol : float
+        |Re z|/|z| above which a zero counts as non-minimum phase.
+
+    Returns
+    -------
+    NMPSummary
+        Batched counts, margins, β [s] and the frequency [Hz] of the worst zero.
+
+    Raises
+    ------
+    NanoposError
+        If not 0 <= low < high.
+    """
     lo, hi = band_hz
     if not (0 <= lo < hi):
         raise NanoposError(f"band must be LO,HI with 0 <= LO < HI in Hz, got {band_hz}")
@@ -270,7 +470,20 @@ def nmp_summary(mu: np.ndarray, band_hz: tuple[float, float] = (100.0, 200.0),
 
 
 def damped_zeros(mu: np.ndarray, beta: float) -> np.ndarray:
-    """Zeros in s with stiffness-proportional damping D = beta K: roots of s^2 - beta mu s - mu."""
+    """Zeros in s with stiffness-proportional damping D = beta K: roots of s^2 - beta mu s - mu.
+
+    Parameters
+    ----------
+    mu : numpy.ndarray
+        Undamped zeros in μ = s² [(rad/s)²], shape (..., m).
+    beta : float
+        Stiffness-proportional damping coefficient β [s].
+
+    Returns
+    -------
+    numpy.ndarray
+        Zeros in s [rad/s], complex, shape (..., 2m).
+    """
     mu = np.asarray(mu, dtype=complex)
     disc = np.sqrt((beta * mu) ** 2 + 4.0 * mu)
     return np.concatenate([(beta * mu + disc) / 2.0, (beta * mu - disc) / 2.0], axis=-1)
@@ -281,7 +494,28 @@ def damped_zeros(mu: np.ndarray, beta: float) -> np.ndarray:
 
 def frequency_response(lin: _m.Linearized, b: np.ndarray, c: np.ndarray, f_hz: np.ndarray,
                        beta: float = 0.0, alpha: float = 0.0) -> np.ndarray:
-    """G(j 2 pi f) = c (K - w^2 M + j w (alpha M + beta K))^-1 b [m/N], batched (B, F)."""
+    """G(j 2 pi f) = c (K - w^2 M + j w (alpha M + beta K))^-1 b [m/N], batched (B, F).
+
+    Parameters
+    ----------
+    lin : Linearized
+        Linearised model (batched), M [kg], K [N/m].
+    b : numpy.ndarray
+        Input vectors, shape (B, n).
+    c : numpy.ndarray
+        Output vectors, shape (B, n).
+    f_hz : numpy.ndarray
+        Frequencies [Hz], shape (F,).
+    beta : float
+        Stiffness-proportional damping β [s].
+    alpha : float
+        Mass-proportional damping α [1/s].
+
+    Returns
+    -------
+    numpy.ndarray
+        Complex response [m/N], shape (B, F).
+    """
     f = np.asarray(f_hz, dtype=float)
     w = TWO_PI * f
     D = alpha * lin.M + beta * lin.K
@@ -293,7 +527,28 @@ def frequency_response(lin: _m.Linearized, b: np.ndarray, c: np.ndarray, f_hz: n
 
 def state_space(fm: FlexureModel, index: int = 0, input: str | None = None, output: str | None = None,
                 beta: float = 0.0, alpha: float = 0.0):
-    """python-control StateSpace [N -> m] of one batch member; D = alpha M + beta K."""
+    """python-control StateSpace [N -> m] of one batch member; D = alpha M + beta K.
+
+    Parameters
+    ----------
+    fm : FlexureModel
+        Linearised model (batched).
+    index : int
+        Batch member.
+    input : str, optional
+        Input (load) name; None: the default input.
+    output : str, optional
+        Output name; None: the default output.
+    beta : float
+        Stiffness-proportional damping β [s].
+    alpha : float
+        Mass-proportional damping α [1/s].
+
+    Returns
+    -------
+    control.StateSpace
+        States (q [m], q̇ [m/s]); input force [N], output position [m].
+    """
     import control
 
     lin = fm.lin
@@ -310,7 +565,28 @@ def state_space(fm: FlexureModel, index: int = 0, input: str | None = None, outp
 
 def transfer_function(fm: FlexureModel, index: int = 0, input: str | None = None,
                       output: str | None = None, beta: float = 0.0, alpha: float = 0.0):
-    """python-control TransferFunction [m/N] of one batch member."""
+    """python-control TransferFunction [m/N] of one batch member.
+
+    Parameters
+    ----------
+    fm : FlexureModel
+        Linearised model (batched).
+    index : int
+        Batch member.
+    input : str, optional
+        Input (load) name; None: the default input.
+    output : str, optional
+        Output name; None: the default output.
+    beta : float
+        Stiffness-proportional damping β [s].
+    alpha : float
+        Mass-proportional damping α [1/s].
+
+    Returns
+    -------
+    control.TransferFunction
+        Force [N] to position [m].
+    """
     import control
 
     return control.ss2tf(state_space(fm, index, input, output, beta, alpha))
@@ -321,7 +597,25 @@ def transfer_function(fm: FlexureModel, index: int = 0, input: str | None = None
 
 def analyse(fm: FlexureModel, input: str | None = None, output: str | None = None,
             band_hz: tuple[float, float] = (100.0, 200.0)) -> dict:
-    """Modes, zeros and NMP summary of every batch member as plain arrays."""
+    """Modes, zeros and NMP summary of every batch member as plain arrays.
+
+    Parameters
+    ----------
+    fm : FlexureModel
+        Linearised model (batched).
+    input : str, optional
+        Input (load) name; None: the default input.
+    output : str, optional
+        Output name; None: the default output.
+    band_hz : tuple of float
+        (low, high) band [Hz] for the NMP count (:func:`nmp_summary`).
+
+    Returns
+    -------
+    dict
+        ``modes_hz`` [Hz] (B, n), ``shapes`` (B, n, n), ``mu`` [(rad/s)²], ``zeros`` [rad/s],
+        ``nmp`` (:class:`NMPSummary`), ``residues`` [1/kg] and ``screen_possible`` (bool, (B,)).
+    """
     b, c = fm.siso(input, output)
     f, phi = modes(fm.lin)
     mu = zeros_mu(fm.lin, b, c)
@@ -337,6 +631,41 @@ def zero_locus(mechanism, parameter: str, values: Sequence[float], *, y_op=None,
     """Zeros (in s, rad/s) versus a parameter: ``'mass_dev'`` of ``stage`` [%] or ``'y_op'`` [m].
 
     Returns (values (P,), zeros (P, 2m)); Fig. 4.12 (a)/(b).
+
+    Parameters
+    ----------
+    mechanism : str, pathlib.Path or Mapping
+        Bundled name, TOML path or description dict.
+    parameter : {"mass_dev", "y_op"}
+        Parameter that is varied.
+    values : sequence of float
+        Its values: mass deviation of ``stage`` [%] or operating point [m].
+    y_op : float, optional
+        Fixed operating point [m] when varying ``mass_dev``.
+    mass_dev : Mapping[str, float], optional
+        Base stage mass deviations [%].
+    stage : str
+        Stage whose mass is varied.
+    input : str, optional
+        Input (load) name; None: the default input.
+    output : str, optional
+        Output name; None: the default output.
+    geometric : bool
+        Include the geometric stiffness of the equilibrium.
+    thickness : float, optional
+        Override the bundled description's flexure thickness [m].
+
+    Returns
+    -------
+    values : numpy.ndarray
+        The parameter values, shape (P,).
+    zeros : numpy.ndarray
+        Zeros in s [rad/s], complex, shape (P, 2m).
+
+    Raises
+    ------
+    NanoposError
+        If ``parameter`` is neither "mass_dev" nor "y_op", or a model cannot be built.
     """
     desc = mechanism if isinstance(mechanism, Mapping) else _lib.description(mechanism, thickness)
     mech = _m.build(desc)
@@ -358,7 +687,34 @@ def zero_locus(mechanism, parameter: str, values: Sequence[float], *, y_op=None,
 def nmp_threshold(mechanism, mass_dev: Mapping[str, float], y_max: float, *, n_grid: int = 201,
                   band_hz=(100.0, 200.0), input=None, output=None, thickness=None,
                   geometric: bool = True) -> float:
-    """Smallest operating point in ``[0, y_max]`` [m] where an NMP pair appears (bisection refined); nan if none."""
+    """Smallest operating point in ``[0, y_max]`` [m] where an NMP pair appears (bisection refined); nan if none.
+
+    Parameters
+    ----------
+    mechanism : str, pathlib.Path or Mapping
+        Bundled name, TOML path or description dict.
+    mass_dev : Mapping[str, float]
+        Stage mass deviations [%].
+    y_max : float
+        Upper end of the searched operating points [m].
+    n_grid : int
+        Number of grid points before the bisection.
+    band_hz : tuple of float
+        (low, high) band [Hz] in which NMP pairs are counted.
+    input : str, optional
+        Input (load) name; None: the default input.
+    output : str, optional
+        Output name; None: the default output.
+    thickness : float, optional
+        Override the bundled description's flexure thickness [m].
+    geometric : bool
+        Include the geometric stiffness of the equilibrium.
+
+    Returns
+    -------
+    float
+        Threshold operating point [m]; nan if there is no NMP pair up to ``y_max``.
+    """
     desc = mechanism if isinstance(mechanism, Mapping) else _lib.description(mechanism, thickness)
     mech = _m.build(desc)
     cm = _m.compile_mechanism(mech)

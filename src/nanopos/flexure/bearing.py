@@ -52,32 +52,150 @@ def _pos(name: str, value: float, allow_zero: bool = False) -> float:
 
 
 def beam_motion_stiffness(youngs_modulus, width, thickness, length):
-    """Fixed-guided beam transverse stiffness 12 E I / L^3 [N/m], I = W T^3/12 (Eq. 4.1, p = 0)."""
+    """Fixed-guided beam transverse stiffness 12 E I / L^3 [N/m], I = W T^3/12 (Eq. 4.1, p = 0).
+
+    Parameters
+    ----------
+    youngs_modulus : float or array_like
+        Young's modulus E [Pa].
+    width : float or array_like
+        Beam width W (out of plane) [m].
+    thickness : float or array_like
+        Beam thickness T (in plane) [m].
+    length : float or array_like
+        Beam length L [m].
+
+    Returns
+    -------
+    numpy.ndarray
+        Stiffness of one beam [N/m].
+
+    Raises
+    ------
+    NanoposError
+        If an input is not positive and finite.
+    """
     return 12.0 * _pfm.bending_stiffness_scale(youngs_modulus, width, thickness, length)
 
 
 def dp_motion_stiffness(youngs_modulus, width, thickness, length):
-    """Symmetric DP bearing motion stiffness [N/m]: 2 DPFMs x (2 PFMs in series) x 2 beams = 2 k_beam."""
+    """Symmetric DP bearing motion stiffness [N/m]: 2 DPFMs x (2 PFMs in series) x 2 beams = 2 k_beam.
+
+    Parameters
+    ----------
+    youngs_modulus : float or array_like
+        Young's modulus E [Pa].
+    width : float or array_like
+        Beam width W (out of plane) [m].
+    thickness : float or array_like
+        Beam thickness T (in plane) [m].
+    length : float or array_like
+        Beam length L [m].
+
+    Returns
+    -------
+    numpy.ndarray
+        Motion stiffness of the bearing [N/m].
+
+    Raises
+    ------
+    NanoposError
+        If an input is not positive and finite.
+    """
     return 2.0 * beam_motion_stiffness(youngs_modulus, width, thickness, length)
 
 
 def beam_bending_stress(youngs_modulus, thickness, length, beam_deflection):
-    """Peak bending stress of a fixed-guided beam, sigma = 3 E T d / L^2 [Pa]."""
+    """Peak bending stress of a fixed-guided beam, sigma = 3 E T d / L^2 [Pa].
+
+    Parameters
+    ----------
+    youngs_modulus : float or array_like
+        Young's modulus E [Pa].
+    thickness : float or array_like
+        Beam thickness T (in plane) [m].
+    length : float or array_like
+        Beam length L [m].
+    beam_deflection : float or array_like
+        Transverse deflection d of the beam [m] (sign ignored).
+
+    Returns
+    -------
+    numpy.ndarray
+        σ [Pa].
+    """
     return 3.0 * np.asarray(youngs_modulus) * np.asarray(thickness) * np.abs(beam_deflection) / np.asarray(length) ** 2
 
 
 def safety_factor(yield_strength, youngs_modulus, thickness, length, stroke):
-    """Yield safety factor at a stage stroke [m] (each PFM deflects stroke/2)."""
+    """Yield safety factor at a stage stroke [m] (each PFM deflects stroke/2).
+
+    Parameters
+    ----------
+    yield_strength : float or array_like
+        Yield strength [Pa].
+    youngs_modulus : float or array_like
+        Young's modulus E [Pa].
+    thickness : float or array_like
+        Beam thickness T (in plane) [m].
+    length : float or array_like
+        Beam length L [m].
+    stroke : float or array_like
+        Stage stroke [m].
+
+    Returns
+    -------
+    numpy.ndarray
+        Yield strength / peak stress [-].
+    """
     return yield_strength / beam_bending_stress(youngs_modulus, thickness, length, np.asarray(stroke) / 2.0)
 
 
 def yield_limited_stroke(yield_strength, youngs_modulus, thickness, length, safety=4.0):
-    """Largest stage stroke [m] (one side) keeping ``safety`` against yield."""
+    """Largest stage stroke [m] (one side) keeping ``safety`` against yield.
+
+    Parameters
+    ----------
+    yield_strength : float or array_like
+        Yield strength [Pa].
+    youngs_modulus : float or array_like
+        Young's modulus E [Pa].
+    thickness : float or array_like
+        Beam thickness T (in plane) [m].
+    length : float or array_like
+        Beam length L [m].
+    safety : float
+        Safety factor against yield [-].
+
+    Returns
+    -------
+    float or numpy.ndarray
+        Stroke [m].
+    """
     return 2.0 * yield_strength * length**2 / (safety * 3.0 * youngs_modulus * thickness)
 
 
 def dp_natural_frequency(stiffness, stage_mass, moving_mass=0.0, secondary_mass=0.0, n_secondary=2):
-    """sqrt(k / m_eff) / 2 pi [Hz], m_eff = stage + mover + n_secondary * m_secondary / 4."""
+    """sqrt(k / m_eff) / 2 pi [Hz], m_eff = stage + mover + n_secondary * m_secondary / 4.
+
+    Parameters
+    ----------
+    stiffness : float or array_like
+        Motion stiffness k [N/m].
+    stage_mass : float
+        Motion-stage mass [kg].
+    moving_mass : float
+        Actuator moving mass [kg].
+    secondary_mass : float
+        Mass of each secondary stage [kg].
+    n_secondary : int
+        Number of secondary stages.
+
+    Returns
+    -------
+    float or numpy.ndarray
+        Natural frequency [Hz].
+    """
     m_eff = stage_mass + moving_mass + n_secondary * secondary_mass / 4.0
     return np.sqrt(stiffness / m_eff) / (2.0 * np.pi)
 
@@ -88,6 +206,35 @@ def dpfm_bearing_x_stiffness(youngs_modulus, width, thickness, length, stroke, i
 
     Series of: the two PFMs' axial stiffness EI/(c_x L^3) at deflection stroke/2 (Eq. 4.2)
     and the kinematic term k_PFM L^2 / (2 i^2 D^2) (D = stroke, secondary stage free).
+
+    Parameters
+    ----------
+    youngs_modulus : float or array_like
+        Young's modulus E [Pa].
+    width : float or array_like
+        Beam width W (out of plane) [m].
+    thickness : float or array_like
+        Beam thickness T (in plane) [m].
+    length : float or array_like
+        Beam length L [m].
+    stroke : float or array_like
+        Stage displacement D [m] (sign ignored).
+    i : float
+        BCM coefficient i (default ``BCM_I``), §4.4.1.
+    r : float
+        BCM coefficient r (default ``BCM_R``), §4.4.1.
+    a : float
+        BCM coefficient a (default ``BCM_A``), §4.4.1.
+
+    Returns
+    -------
+    numpy.ndarray
+        Stiffness [N/m].
+
+    Raises
+    ------
+    NanoposError
+        If a beam dimension or the modulus is not positive and finite.
     """
     d = np.abs(np.asarray(stroke, dtype=float))
     k_ax = _pfm.pfm_axial_stiffness(youngs_modulus, width, thickness, length, d / 2.0, r)
@@ -102,6 +249,26 @@ def beam_z_stiffness(youngs_modulus, shear_modulus, width, thickness, length, be
 
     1/k = L^3/(12 E I_z) + (17/140) d^2 L / (G J), I_z = T W^3/12, J = W T^3/3 (1 - 0.63 T/W).
     The 17/140 factor is the integral of (y(s) - mean y)^2 for the S-shape y = d (3 s^2 - 2 s^3).
+
+    Parameters
+    ----------
+    youngs_modulus : float or array_like
+        Young's modulus E [Pa].
+    shear_modulus : float or array_like
+        Shear modulus G [Pa].
+    width : float or array_like
+        Beam width W (out of plane) [m].
+    thickness : float or array_like
+        Beam thickness T (in plane) [m].
+    length : float or array_like
+        Beam length L [m].
+    beam_deflection : float or array_like
+        In-plane deflection d of the beam [m].
+
+    Returns
+    -------
+    numpy.ndarray
+        Out-of-plane stiffness [N/m].
     """
     Iz = thickness * width**3 / 12.0
     J = width * thickness**3 / 3.0 * (1.0 - 0.63 * thickness / width)
@@ -129,7 +296,13 @@ class DPBearing:
     snap_in_stable: bool
 
     def as_dict(self) -> dict:
-        """The fields by their attribute names (SI units, see the class)."""
+        """The fields by their attribute names (SI units, see the class).
+
+        Returns
+        -------
+        dict
+            Field name to value.
+        """
         return asdict(self)
 
     def as_unit_dict(self) -> dict:
@@ -159,6 +332,30 @@ def offaxis_stiffness_curve(displacement, thickness, width, length, youngs_modul
 
     Beam thickness, width and length in metres; ``youngs_modulus`` and ``shear_modulus`` [Pa]
     default to those of the bearing set ``ps`` (default: the bundled ``bearing``, Al 6061-T6).
+
+    Parameters
+    ----------
+    displacement : float or array_like
+        Stage displacement(s) [m].
+    thickness : float
+        Beam thickness T [m].
+    width : float
+        Beam width W (out of plane) [m].
+    length : float
+        Beam length L [m].
+    youngs_modulus : float, optional
+        Young's modulus [Pa]; default from ``ps``.
+    shear_modulus : float, optional
+        Shear modulus [Pa]; default from ``ps``.
+    ps : ParameterSet, optional
+        Bearing parameter set (default: the bundled ``bearing``).
+
+    Returns
+    -------
+    k_x : numpy.ndarray
+        In-plane bearing-direction stiffness [N/m], shape of ``displacement``.
+    k_z : numpy.ndarray
+        Out-of-plane stiffness [N/m], same shape.
     """
     if youngs_modulus is None or shear_modulus is None:
         p = params.resolve(ps, "bearing")

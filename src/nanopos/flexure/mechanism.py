@@ -133,6 +133,23 @@ class Mechanism:
         return [s for s, _ in self.stages]
 
     def stage_index(self, name: str) -> int:
+        """Index of the stage ``name``.
+
+        Parameters
+        ----------
+        name : str
+            Stage name.
+
+        Returns
+        -------
+        int
+            Index into :attr:`stage_names`.
+
+        Raises
+        ------
+        NanoposError
+            If there is no such stage.
+        """
         try:
             return self.stage_names.index(name)
         except ValueError:
@@ -144,13 +161,54 @@ class Mechanism:
         return self.dof_per_stage * len(self.stages)
 
     def coord_names(self) -> list[str]:
+        """Names of the stage coordinates, ``"<stage>.x"``, ``"<stage>.y"`` (and ``"<stage>.theta"``).
+
+        Returns
+        -------
+        list of str
+            One name per coordinate (N).
+        """
         axes = ("x", "y", "theta") if self.rotation else ("x", "y")
         return [f"{s}.{ax}" for s in self.stage_names for ax in axes]
 
     def input_index(self, name: str | None) -> int:
+        """Index of the input (load) ``name``; None: the first input.
+
+        Parameters
+        ----------
+        name : str or None
+            Input name.
+
+        Returns
+        -------
+        int
+            Index into :attr:`inputs`.
+
+        Raises
+        ------
+        NanoposError
+            If the mechanism has no inputs or none named ``name``.
+        """
         return _pick(self.inputs, name, "input", self.name)
 
     def output_index(self, name: str | None) -> int:
+        """Index of the output ``name``; None: the first output.
+
+        Parameters
+        ----------
+        name : str or None
+            Output name.
+
+        Returns
+        -------
+        int
+            Index into :attr:`outputs`.
+
+        Raises
+        ------
+        NanoposError
+            If the mechanism has no outputs or none named ``name``.
+        """
         return _pick(self.outputs, name, "output", self.name)
 
 
@@ -223,6 +281,21 @@ def build(description: Mapping[str, Any]) -> Mechanism:
     """Validate a mechanism description (dict or parsed TOML) and return a :class:`Mechanism`.
 
     Every error names the offending element, e.g. ``pfm 'A1.2': 'length' must be > 0``.
+
+    Parameters
+    ----------
+    description : Mapping
+        Mechanism description (SI units: lengths [m], masses [kg], moduli [Pa]).
+
+    Returns
+    -------
+    Mechanism
+        The validated mechanism.
+
+    Raises
+    ------
+    NanoposError
+        If the description is not a table or an element is invalid.
     """
     if not isinstance(description, Mapping):
         raise NanoposError("a mechanism description must be a table (dict)")
@@ -548,7 +621,18 @@ def _independent_rows(rows, n: int) -> np.ndarray:
 
 
 def compile_mechanism(mech: Mechanism) -> Compiled:
-    """Turn a :class:`Mechanism` into the selector arrays used by the batched numerics."""
+    """Turn a :class:`Mechanism` into the selector arrays used by the batched numerics.
+
+    Parameters
+    ----------
+    mech : Mechanism
+        The mechanism.
+
+    Returns
+    -------
+    Compiled
+        Selector arrays, masses [kg], PFM stiffnesses [N/m] and lengths [m].
+    """
     a_c = mech.bcm.get("a", _pfm.BCM_A)
     i_c = mech.bcm.get("i", _pfm.BCM_I)
     r_c = mech.bcm.get("r", _pfm.BCM_R)
@@ -625,6 +709,20 @@ def stiffness_matrix(cm: Compiled, k_factor: np.ndarray, q: np.ndarray | None = 
     With rotation and ``model='full'`` each PFM contributes the inverse of its symmetric
     (Y, Theta) compliance [[1/k, -(c/a) c_theta L^2/EI], [-(c/a) c_theta L^2/EI, c_theta L/EI]]
     (Eqs. 4.1, 4.3), with c_theta evaluated at the deflection in ``q``.
+
+    Parameters
+    ----------
+    cm : Compiled
+        Compiled mechanism (:func:`compile_mechanism`).
+    k_factor : numpy.ndarray
+        PFM stiffness factors [-], shape (B, n_pfm).
+    q : numpy.ndarray, optional
+        Stage coordinates [m, rad], shape (B, N), at which c_θ is evaluated; default 0.
+
+    Returns
+    -------
+    numpy.ndarray
+        K [N/m] (rotational entries in N·m/rad), shape (B, N, N).
     """
     kk = k_factor * cm.k_pfm  # (B, n_pfm)
     if cm.Rt is None:
@@ -648,6 +746,18 @@ def mass_matrix(cm: Compiled, m_factor: np.ndarray) -> np.ndarray:
     """Diagonal mass matrix [kg, kg m^2] (B, N, N) from per-stage mass factors (B, n_stage).
 
     A mass factor scales a stage's inertia too.
+
+    Parameters
+    ----------
+    cm : Compiled
+        Compiled mechanism (:func:`compile_mechanism`).
+    m_factor : numpy.ndarray
+        Stage mass factors [-], shape (B, n_stage).
+
+    Returns
+    -------
+    numpy.ndarray
+        M [kg, kg·m²], shape (B, N, N).
     """
     if cm.inertia is not None:
         m = np.stack([m_factor * cm.mass, m_factor * cm.mass, m_factor * cm.inertia], axis=-1).reshape(len(m_factor), -1)
@@ -682,7 +792,20 @@ def _constraint_parts(cm: Compiled, q: np.ndarray, k_factor: np.ndarray):
 
 
 def geometric_stiffness(cm: Compiled, lam: np.ndarray) -> np.ndarray:
-    """sum_e lambda_e Hess(g_e) = -2 W^T diag(lambda_e i/L) W [N/m], batched."""
+    """sum_e lambda_e Hess(g_e) = -2 W^T diag(lambda_e i/L) W [N/m], batched.
+
+    Parameters
+    ----------
+    cm : Compiled
+        Compiled mechanism (:func:`compile_mechanism`).
+    lam : numpy.ndarray
+        Relation multipliers (PFM axial forces first) [N], shape (B, n_pfm + n_roll).
+
+    Returns
+    -------
+    numpy.ndarray
+        Geometric stiffness [N/m], shape (B, N, N).
+    """
     lp = lam[:, :cm.n_pfm] * cm.gamma
     return -2.0 * np.einsum("be,ei,ej->bij", lp, cm.W, cm.W, optimize=True)
 
@@ -706,6 +829,34 @@ def equilibrium(cm: Compiled, force_dir: np.ndarray, *, force: np.ndarray | None
     the magnitudes ``s``, or ``target = (rows (N,) or (k, N), values (B,) or (B, k) [m])`` asks
     for the ``s`` that put ``rows . q`` at ``values``.  Solves ``K q - F s + G^T lam = 0``,
     ``g(q) - c lam = 0`` (+ ``rows q = values``).
+
+    Parameters
+    ----------
+    cm : Compiled
+        Compiled mechanism (:func:`compile_mechanism`).
+    force_dir : numpy.ndarray
+        Load directions F, shape (N,) or (N, k).
+    force : numpy.ndarray, optional
+        Load magnitudes s [N], shape (B,) or (B, k).
+    target : tuple of numpy.ndarray, optional
+        (rows, values [m]): output rows and the values they must reach.
+    k_factor : numpy.ndarray, optional
+        PFM stiffness factors [-], shape (B, n_pfm) or (n_pfm,); default 1.
+    tol : float
+        Relative step tolerance of the Newton iteration.
+    max_iter : int
+        Most Newton steps.
+
+    Returns
+    -------
+    Equilibrium
+        q [m], multipliers λ [N], load magnitudes s [N] and the number of iterations.
+
+    Raises
+    ------
+    NanoposError
+        If neither ``force`` nor ``target`` is given, the targets do not match the load
+        directions, or the Newton iteration is singular, diverges or does not converge.
     """
     N = cm.n
     if force is None and target is None:
@@ -795,6 +946,29 @@ def linearize(cm: Compiled, eq: Equilibrium, *, m_factor: np.ndarray | None = No
 
     Tangent stiffness: elastic K + geometric sum(lambda Hess g) (dropped if ``geometric`` is
     False) + compliant relations G_c^T diag(1/c) G_c (``model='full'``).
+
+    Parameters
+    ----------
+    cm : Compiled
+        Compiled mechanism (:func:`compile_mechanism`).
+    eq : Equilibrium
+        Static equilibrium (batched, B members).
+    m_factor : numpy.ndarray, optional
+        Stage mass factors [-], shape (B, n_stage) or (n_stage,); default 1.
+    k_factor : numpy.ndarray, optional
+        PFM stiffness factors [-], shape (B, n_pfm) or (n_pfm,); default 1.
+    geometric : bool
+        Include the geometric stiffness of the multipliers.
+
+    Returns
+    -------
+    Linearized
+        M [kg], K [N/m], b, c and T in reduced coordinates (batched).
+
+    Raises
+    ------
+    NanoposError
+        If a factor has the wrong shape or the constraints are singular at the operating point.
     """
     Bn = eq.q.shape[0]
     kf = _batch(k_factor, Bn, (cm.n_pfm,), "stiffness factors")
@@ -839,7 +1013,21 @@ def linearize(cm: Compiled, eq: Equilibrium, *, m_factor: np.ndarray | None = No
 
 
 def check_stable(cm: Compiled, lin: Linearized) -> None:
-    """Raise a message naming the stage/axis of an unconstrained (zero-stiffness) DoF."""
+    """Raise a message naming the stage/axis of an unconstrained (zero-stiffness) DoF.
+
+    Parameters
+    ----------
+    cm : Compiled
+        Compiled mechanism (:func:`compile_mechanism`).
+    lin : Linearized
+        Linearised model (batched).
+
+    Raises
+    ------
+    NanoposError
+        If a batch member's tangent stiffness has a zero or negative eigenvalue (an
+        unconstrained DoF, or a PFM buckled by the axial loads).
+    """
     w = np.linalg.eigvalsh(lin.K)
     scale = np.max(np.abs(w), axis=1)
     bad = np.nonzero(w[:, 0] <= 1e-9 * scale)[0]
@@ -857,14 +1045,52 @@ def check_stable(cm: Compiled, lin: Linearized) -> None:
 
 
 def direction_vector(mech: Mechanism, stage: str, axis_deg: float) -> np.ndarray:
-    """Coordinate selector of ``stage`` along ``axis_deg`` (N,); ``nan`` selects its rotation."""
+    """Coordinate selector of ``stage`` along ``axis_deg`` (N,); ``nan`` selects its rotation.
+
+    Parameters
+    ----------
+    mech : Mechanism
+        The mechanism.
+    stage : str
+        Stage name.
+    axis_deg : float
+        Direction in the plane [deg]; nan selects the stage's rotation.
+
+    Returns
+    -------
+    numpy.ndarray
+        Selector, shape (N,).
+
+    Raises
+    ------
+    NanoposError
+        If there is no stage named ``stage``.
+    """
     if stage not in mech.stage_names:
         mech.stage_index(stage)
     return _port(mech, stage, axis_deg)
 
 
 def mass_factors(mech: Mechanism, deviations_pct: Mapping[str, float] | None) -> np.ndarray:
-    """Per-stage mass factors 1 + delta/100, Eq. (4.18), from {stage: percent}."""
+    """Per-stage mass factors 1 + delta/100, Eq. (4.18), from {stage: percent}.
+
+    Parameters
+    ----------
+    mech : Mechanism
+        The mechanism.
+    deviations_pct : Mapping[str, float] or None
+        Mass deviation δ [%] per stage name; None: none.
+
+    Returns
+    -------
+    numpy.ndarray
+        Factors [-], shape (n_stage,).
+
+    Raises
+    ------
+    NanoposError
+        If a stage is unknown or a deviation is not finite and > -100 %.
+    """
     f = np.ones(len(mech.stages))
     for st, pct in (deviations_pct or {}).items():
         j = mech.stage_index(str(st))
@@ -875,7 +1101,26 @@ def mass_factors(mech: Mechanism, deviations_pct: Mapping[str, float] | None) ->
 
 
 def stiffness_factors(mech: Mechanism, deviations_pct: Mapping[str, float] | None) -> np.ndarray:
-    """Per-PFM stiffness factors from {pfm name or dpfm name: percent} (times the element's own factor)."""
+    """Per-PFM stiffness factors from {pfm name or dpfm name: percent} (times the element's own factor).
+
+    Parameters
+    ----------
+    mech : Mechanism
+        The mechanism.
+    deviations_pct : Mapping[str, float] or None
+        Stiffness deviation [%] per PFM or DPFM name (a DPFM name applies to both its
+        halves); None: none.
+
+    Returns
+    -------
+    numpy.ndarray
+        Factors [-], shape (n_pfm,).
+
+    Raises
+    ------
+    NanoposError
+        If a name matches no PFM or a deviation is not finite and > -100 %.
+    """
     names = [e.name for e in mech.pfms]
     f = np.array([e.stiffness_factor for e in mech.pfms])
     for key, pct in (deviations_pct or {}).items():
@@ -889,4 +1134,23 @@ def stiffness_factors(mech: Mechanism, deviations_pct: Mapping[str, float] | Non
 
 
 def stages_of(mech: Mechanism, names: Sequence[str]) -> list[int]:
+    """Indices of the stages ``names``.
+
+    Parameters
+    ----------
+    mech : Mechanism
+        The mechanism.
+    names : sequence of str
+        Stage names.
+
+    Returns
+    -------
+    list of int
+        Stage indices, in the order of ``names``.
+
+    Raises
+    ------
+    NanoposError
+        If a name is not a stage of ``mech``.
+    """
     return [mech.stage_index(n) for n in names]

@@ -33,14 +33,54 @@ def _positive(name: str, value) -> np.ndarray:
 
 
 def second_moment_of_area(height, thickness):
-    """In-plane second moment of area I = H T^3 / 12 of one beam [m^4] (H, T in m)."""
+    """In-plane second moment of area I = H T^3 / 12 of one beam [m^4] (H, T in m).
+
+    Parameters
+    ----------
+    height : float or array_like
+        Beam height H (out of plane) [m].
+    thickness : float or array_like
+        Beam thickness T (in plane) [m].
+
+    Returns
+    -------
+    numpy.ndarray
+        I [m^4] (broadcast shape).
+
+    Raises
+    ------
+    NanoposError
+        If a dimensional input is not positive and finite.
+    """
     h = _positive("beam height", height)
     t = _positive("beam thickness", thickness)
     return h * t**3 / 12.0
 
 
 def bending_stiffness_scale(youngs_modulus, height, thickness, length):
-    """EI/L^3 of one beam [N/m], the stiffness scale of Eqs. (4.1)-(4.7)."""
+    """EI/L^3 of one beam [N/m], the stiffness scale of Eqs. (4.1)-(4.7).
+
+    Parameters
+    ----------
+    youngs_modulus : float or array_like
+        Young's modulus E [Pa].
+    height : float or array_like
+        Beam height H (out of plane) [m].
+    thickness : float or array_like
+        Beam thickness T (in plane) [m].
+    length : float or array_like
+        Beam length L [m].
+
+    Returns
+    -------
+    numpy.ndarray
+        EI/L³ [N/m] (broadcast shape).
+
+    Raises
+    ------
+    NanoposError
+        If a dimensional input is not positive and finite.
+    """
     e = _positive("Young's modulus", youngs_modulus)
     length = _positive("beam length", length)
     return e * second_moment_of_area(height, thickness) / length**3
@@ -51,6 +91,25 @@ def transverse_compliance(p, a=BCM_A, i=BCM_I):
 
     ``p`` is the non-dimensional axial force (tension positive).  With i < 0 a tensile
     load stiffens the module.
+
+    Parameters
+    ----------
+    p : float or array_like
+        Non-dimensional axial force p = P L²/(E I) [-], tension positive.
+    a : float
+        BCM coefficient a (default ``BCM_A``), §4.4.1.
+    i : float
+        BCM coefficient i (default ``BCM_I``), §4.4.1.
+
+    Returns
+    -------
+    numpy.ndarray
+        c_y [-].
+
+    Raises
+    ------
+    NanoposError
+        If the compression reaches the buckling load (a - i·p <= 0).
     """
     p = np.asarray(p, dtype=float)
     den = 2.0 * (a - i * p)
@@ -63,6 +122,20 @@ def axial_compliance(y, thickness_over_length, r=BCM_R):
     """Non-dimensional axial (DoC) compliance c_x = (T^2/(12 L^2) + r y^2) / 2, Eq. (4.2).
 
     First term: elastic stretching of the two beams; second: elastokinematic part.
+
+    Parameters
+    ----------
+    y : float or array_like
+        Non-dimensional transverse displacement Y/L [-].
+    thickness_over_length : float or array_like
+        T/L [-].
+    r : float
+        BCM coefficient r (default ``BCM_R``), §4.4.1.
+
+    Returns
+    -------
+    numpy.ndarray
+        c_x [-].
     """
     y = np.asarray(y, dtype=float)
     tl = np.asarray(thickness_over_length, dtype=float)
@@ -73,19 +146,70 @@ def rotational_compliance(y, thickness_over_length, length_over_half_spacing, r=
     """Non-dimensional rotational (DoC) compliance c_theta = (L/W)^2 c_x, Eq. (4.3).
 
     ``length_over_half_spacing`` is L/W with W the half-spacing between the two beams.
+
+    Parameters
+    ----------
+    y : float or array_like
+        Non-dimensional transverse displacement Y/L [-].
+    thickness_over_length : float or array_like
+        T/L [-].
+    length_over_half_spacing : float or array_like
+        L/W [-].
+    r : float
+        BCM coefficient r (default ``BCM_R``), §4.4.1.
+
+    Returns
+    -------
+    numpy.ndarray
+        c_θ [-].
     """
     lw = np.asarray(length_over_half_spacing, dtype=float)
     return lw**2 * axial_compliance(y, thickness_over_length, r)
 
 
 def kinematic_axial_error(y, i=BCM_I):
-    """Non-dimensional kinematic axial error e_x = i y^2, Eq. (4.2)/(4.4)."""
+    """Non-dimensional kinematic axial error e_x = i y^2, Eq. (4.2)/(4.4).
+
+    Parameters
+    ----------
+    y : float or array_like
+        Non-dimensional transverse displacement Y/L [-].
+    i : float
+        BCM coefficient i (default ``BCM_I``), §4.4.1.
+
+    Returns
+    -------
+    numpy.ndarray
+        e_x [-].
+    """
     y = np.asarray(y, dtype=float)
     return i * y**2
 
 
 def pfm_transverse_displacement(f, p, a=BCM_A, i=BCM_I):
-    """y = c_y(p) f, Eq. (4.1) (non-dimensional)."""
+    """y = c_y(p) f, Eq. (4.1) (non-dimensional).
+
+    Parameters
+    ----------
+    f : float or array_like
+        Non-dimensional transverse force F L²/(E I) [-].
+    p : float or array_like
+        Non-dimensional axial force P L²/(E I) [-], tension positive.
+    a : float
+        BCM coefficient a (default ``BCM_A``), §4.4.1.
+    i : float
+        BCM coefficient i (default ``BCM_I``), §4.4.1.
+
+    Returns
+    -------
+    numpy.ndarray
+        y = Y/L [-].
+
+    Raises
+    ------
+    NanoposError
+        If the compression reaches the buckling load.
+    """
     return transverse_compliance(p, a, i) * np.asarray(f, dtype=float)
 
 
@@ -93,6 +217,24 @@ def pfm_axial_displacement(y, p, thickness_over_length, r=BCM_R, i=BCM_I):
     """x = c_x(y) p + i y^2, Eq. (4.2) (non-dimensional).
 
     The simplified constraint of Eq. (4.4) is this relation with c_x -> 0.
+
+    Parameters
+    ----------
+    y : float or array_like
+        Non-dimensional transverse displacement Y/L [-].
+    p : float or array_like
+        Non-dimensional axial force P L²/(E I) [-].
+    thickness_over_length : float or array_like
+        T/L [-].
+    r : float
+        BCM coefficient r (default ``BCM_R``), §4.4.1.
+    i : float
+        BCM coefficient i (default ``BCM_I``), §4.4.1.
+
+    Returns
+    -------
+    numpy.ndarray
+        x = X/L [-].
     """
     return axial_compliance(y, thickness_over_length, r) * np.asarray(p, dtype=float) + kinematic_axial_error(y, i)
 
@@ -102,6 +244,34 @@ def pfm_rotation(y, f, p, m, thickness_over_length, length_over_half_spacing,
     """Stage rotation Theta = c_theta (m - (c/a) f - h y p), Eq. (4.3) [rad].
 
     Eq. (4.5) (Theta ~ 0) is the limit c_theta -> 0.
+
+    Parameters
+    ----------
+    y : float or array_like
+        Non-dimensional transverse displacement Y/L [-].
+    f : float or array_like
+        Non-dimensional transverse force F L²/(E I) [-].
+    p : float or array_like
+        Non-dimensional axial force P L²/(E I) [-].
+    m : float or array_like
+        Non-dimensional moment M L/(E I) [-].
+    thickness_over_length : float or array_like
+        T/L [-].
+    length_over_half_spacing : float or array_like
+        L/W [-].
+    a : float
+        BCM coefficient a (default ``BCM_A``), §4.4.1.
+    r : float
+        BCM coefficient r (default ``BCM_R``), §4.4.1.
+    c : float
+        BCM coefficient c (default ``BCM_C``), §4.4.1.
+    h : float
+        BCM coefficient h (default ``BCM_H``), §4.4.1.
+
+    Returns
+    -------
+    numpy.ndarray
+        Θ [rad].
     """
     ct = rotational_compliance(y, thickness_over_length, length_over_half_spacing, r)
     y = np.asarray(y, dtype=float)
@@ -109,7 +279,27 @@ def pfm_rotation(y, f, p, m, thickness_over_length, length_over_half_spacing,
 
 
 def kinematic_axial_error_m(transverse_displacement, length, i=BCM_I):
-    """Dimensional kinematic axial error X = i Y^2 / L [m], Eq. (4.4) (Y, L in m)."""
+    """Dimensional kinematic axial error X = i Y^2 / L [m], Eq. (4.4) (Y, L in m).
+
+    Parameters
+    ----------
+    transverse_displacement : float or array_like
+        Transverse displacement Y [m].
+    length : float or array_like
+        Beam length L [m].
+    i : float
+        BCM coefficient i (default ``BCM_I``), §4.4.1.
+
+    Returns
+    -------
+    numpy.ndarray
+        X [m].
+
+    Raises
+    ------
+    NanoposError
+        If ``length`` is not positive and finite.
+    """
     length = _positive("beam length", length)
     y = np.asarray(transverse_displacement, dtype=float)
     return i * y**2 / length
@@ -120,6 +310,34 @@ def pfm_transverse_stiffness(youngs_modulus, height, thickness, length, axial_fo
     """Transverse stiffness of a PFM (two beams) 2 (a - i p) EI/L^3 [N/m], Eq. (4.1).
 
     ``axial_force`` [N] is the axial load on the stage, tension positive.
+
+    Parameters
+    ----------
+    youngs_modulus : float or array_like
+        Young's modulus E [Pa].
+    height : float or array_like
+        Beam height H (out of plane) [m].
+    thickness : float or array_like
+        Beam thickness T (in plane) [m].
+    length : float or array_like
+        Beam length L [m].
+    axial_force : float or array_like
+        Axial force P on the stage [N], tension positive.
+    a : float
+        BCM coefficient a (default ``BCM_A``), §4.4.1.
+    i : float
+        BCM coefficient i (default ``BCM_I``), §4.4.1.
+
+    Returns
+    -------
+    numpy.ndarray
+        Transverse stiffness [N/m].
+
+    Raises
+    ------
+    NanoposError
+        If a dimensional input is not positive and finite, or the compression reaches the
+        buckling load.
     """
     scale = bending_stiffness_scale(youngs_modulus, height, thickness, length)
     ei = scale * np.asarray(length, dtype=float) ** 3
@@ -129,7 +347,33 @@ def pfm_transverse_stiffness(youngs_modulus, height, thickness, length, axial_fo
 
 def pfm_axial_stiffness(youngs_modulus, height, thickness, length, transverse_displacement=0.0,
                         r=BCM_R):
-    """Axial (DoC) stiffness of a PFM EI / (c_x L^3) [N/m] at a transverse deflection [m], Eq. (4.2)."""
+    """Axial (DoC) stiffness of a PFM EI / (c_x L^3) [N/m] at a transverse deflection [m], Eq. (4.2).
+
+    Parameters
+    ----------
+    youngs_modulus : float or array_like
+        Young's modulus E [Pa].
+    height : float or array_like
+        Beam height H (out of plane) [m].
+    thickness : float or array_like
+        Beam thickness T (in plane) [m].
+    length : float or array_like
+        Beam length L [m].
+    transverse_displacement : float or array_like
+        Transverse deflection Y [m].
+    r : float
+        BCM coefficient r (default ``BCM_R``), §4.4.1.
+
+    Returns
+    -------
+    numpy.ndarray
+        Axial stiffness [N/m].
+
+    Raises
+    ------
+    NanoposError
+        If a dimensional input is not positive and finite.
+    """
     length = _positive("beam length", length)
     scale = bending_stiffness_scale(youngs_modulus, height, thickness, length)
     y = np.asarray(transverse_displacement, dtype=float) / length

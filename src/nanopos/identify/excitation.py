@@ -43,6 +43,29 @@ def chirp_instantaneous_frequency(t: np.ndarray, f_min: float, f_max: float, dur
     """Instantaneous frequency [Hz] of a sweep from ``f_min`` to ``f_max`` over ``duration`` [s].
 
     ``method`` is ``"linear"`` (f = f0 + (f1-f0) t/T) or ``"logarithmic"`` (f = f0 (f1/f0)^(t/T)).
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Time since the start of the sweep [s].
+    f_min : float
+        Start frequency f0 [Hz].
+    f_max : float
+        End frequency f1 [Hz].
+    duration : float
+        Sweep length T [s].
+    method : {"linear", "logarithmic"}
+        Sweep law.
+
+    Returns
+    -------
+    numpy.ndarray
+        Instantaneous frequency [Hz], same shape as ``t``.
+
+    Raises
+    ------
+    NanoposError
+        If ``method`` is neither "linear" nor "logarithmic".
     """
     t = np.asarray(t, dtype=float)
     if method == "linear":
@@ -119,6 +142,33 @@ def amplitude_schedule(gain_m_per_unit: Callable[[np.ndarray], np.ndarray], boun
     of Eq. 3.1) does not ask for a large amplitude right next to a lightly damped resonance
     the sweep rings up.  The amplitude is clipped to ``u_max`` [V] (actuator/DAC range).
     A ``margin`` < 1 leaves room for the transient overshoot of a swept resonance.
+
+    Parameters
+    ----------
+    gain_m_per_unit : callable
+        ``gain_m_per_unit(f_hz)`` -> model magnitude [m/V] (complex values allowed: their
+        magnitude is used).
+    bound_m : float
+        Displacement bound [m], > 0.
+    u_max : float
+        Largest amplitude [V], > 0.
+    margin : float
+        Fraction of the bound used, in (0, 1].
+    window_octaves : float
+        Half-width of the running maximum [octaves], >= 0.
+    f_range : tuple of float
+        (low, high) frequencies [Hz] on which the envelope is tabulated.
+
+    Returns
+    -------
+    callable
+        ``schedule(f_hz) -> amplitude [V]``, for :func:`chirp_signal`'s ``amplitude``.
+
+    Raises
+    ------
+    NanoposError
+        If ``bound_m`` or ``u_max`` is not positive and finite, ``margin`` not in (0, 1], or
+        ``window_octaves`` negative.
     """
     if not (bound_m > 0 and np.isfinite(bound_m)):
         raise NanoposError(f"displacement bound must be a positive number of metres, got {bound_m!r}")
@@ -152,6 +202,29 @@ def scale_to_bound(u: np.ndarray, y_measured: np.ndarray, bound_m: float, fill: 
 
     Assumes a linear response (the identification premise of §3.2.1).  The peak is taken
     about the mean of ``y_measured``.  Returns the scaled signal and the factor applied.
+
+    Parameters
+    ----------
+    u : numpy.ndarray
+        Pilot excitation [V].
+    y_measured : numpy.ndarray
+        Displacement measured in the pilot run [m].
+    bound_m : float
+        Displacement bound [m].
+    fill : float
+        Fraction of the bound the peak should reach [-].
+
+    Returns
+    -------
+    u_scaled : numpy.ndarray
+        Scaled excitation [V].
+    factor : float
+        Factor applied [-].
+
+    Raises
+    ------
+    NanoposError
+        If the pilot run shows no displacement.
     """
     y = np.asarray(y_measured, dtype=float)
     peak = float(np.max(np.abs(y - np.mean(y, axis=0)))) if y.size else 0.0
@@ -168,6 +241,32 @@ def multisine_lines(f_min: float, f_max: float, fs: float, n_period: int, grid: 
     ``grid`` is ``"linear"`` (every bin in [f_min, f_max]), ``"log"`` (``n_lines``
     logarithmically spaced, distinct bins) or ``"odd"`` (odd bins only, leaving the even
     bins to detect nonlinear distortion).
+
+    Parameters
+    ----------
+    f_min : float
+        Lowest excited frequency [Hz].
+    f_max : float
+        Highest excited frequency [Hz].
+    fs : float
+        Sample rate [Hz].
+    n_period : int
+        Period [samples], >= 4.
+    grid : {"linear", "log", "odd"}
+        Line grid.
+    n_lines : int, optional
+        Number of lines for ``grid="log"`` (default 200; duplicates merged).
+
+    Returns
+    -------
+    numpy.ndarray
+        Bin indices (int), increasing.
+
+    Raises
+    ------
+    NanoposError
+        If the band is invalid for ``fs``, the period is too short, no bin lies in the band,
+        or ``grid`` is unknown.
     """
     _check_band(f_min, f_max, fs)
     if n_period < 4:
@@ -194,6 +293,16 @@ def schroeder_phases(amplitudes: np.ndarray) -> np.ndarray:
 
     phi_k = -2 pi sum_{l<k} (k - l) p_l,  p_l = A_l^2 / sum A^2  (Schroeder, 1970); for equal
     amplitudes this is phi_k = -pi k (k - 1) / K.
+
+    Parameters
+    ----------
+    amplitudes : numpy.ndarray
+        Line amplitudes A_k (any unit).
+
+    Returns
+    -------
+    numpy.ndarray
+        Phases φ_k [rad], one per line.
     """
     a = np.asarray(amplitudes, dtype=float)
     p = a**2 / np.sum(a**2)
@@ -212,6 +321,31 @@ def schroeder_multisine(lines: np.ndarray, n_period: int, amplitudes: ArrayLike 
     u[n] = sum_k A_k cos(2 pi k n / N + phi_k); ``phases`` is ``"schroeder"`` or ``"random"``
     (uniform, from ``seed``).  If ``rms`` is given the signal is scaled to that RMS value.
     Because each line sits on an exact bin, the periodic FRF estimator has no leakage.
+
+    Parameters
+    ----------
+    lines : numpy.ndarray
+        FFT bins, strictly between 0 and n_period/2.
+    n_period : int
+        Period N [samples].
+    amplitudes : float or array_like
+        Line amplitudes A_k [unit of the signal, e.g. V], scalar or one per line.
+    phases : {"schroeder", "random"}
+        Phase choice.
+    seed : int, optional
+        Seed of the random phases.
+    rms : float, optional
+        RMS to scale the signal to [unit of the signal].
+
+    Returns
+    -------
+    numpy.ndarray
+        One period, shape (n_period,).
+
+    Raises
+    ------
+    NanoposError
+        If a line is out of range or ``phases`` is unknown.
     """
     lines = np.asarray(lines, dtype=int)
     if lines.size == 0 or np.any(lines <= 0) or np.any(lines >= n_period / 2):
@@ -232,13 +366,42 @@ def schroeder_multisine(lines: np.ndarray, n_period: int, amplitudes: ArrayLike 
 
 
 def crest_factor(u: np.ndarray) -> float:
-    """Peak over RMS value of a signal (sqrt(2) for a sine)."""
+    """Peak over RMS value of a signal (sqrt(2) for a sine).
+
+    Parameters
+    ----------
+    u : numpy.ndarray
+        Signal (any unit).
+
+    Returns
+    -------
+    float
+        Crest factor [-].
+    """
     u = np.asarray(u, dtype=float)
     return float(np.max(np.abs(u)) / np.sqrt(np.mean(u**2)))
 
 
 def repeat_periods(u_period: np.ndarray, n_periods: int) -> np.ndarray:
-    """Concatenate ``n_periods`` copies of one period (along axis 0)."""
+    """Concatenate ``n_periods`` copies of one period (along axis 0).
+
+    Parameters
+    ----------
+    u_period : numpy.ndarray
+        One period (any unit), samples along axis 0.
+    n_periods : int
+        Number of copies, >= 1.
+
+    Returns
+    -------
+    numpy.ndarray
+        The repeated signal, ``n_periods`` times as long along axis 0.
+
+    Raises
+    ------
+    NanoposError
+        If ``n_periods`` < 1.
+    """
     if int(n_periods) < 1:
         raise NanoposError(f"number of periods must be at least 1, got {n_periods}")
     u = np.asarray(u_period)

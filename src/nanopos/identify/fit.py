@@ -67,22 +67,51 @@ class FitResult:
         return np.asarray(self.tf.den[0][0], dtype=float)
 
     def poles(self) -> np.ndarray:
-        """Poles [rad/s]."""
+        """Poles [rad/s].
+
+        Returns
+        -------
+        numpy.ndarray
+            Roots of the denominator [rad/s].
+        """
         return np.roots(self.den)
 
     def zeros(self) -> np.ndarray:
-        """Zeros [rad/s]."""
+        """Zeros [rad/s].
+
+        Returns
+        -------
+        numpy.ndarray
+            Roots of the numerator [rad/s].
+        """
         return np.roots(self.num)
 
     def response(self, f_hz: np.ndarray) -> np.ndarray:
-        """Complex response of the model (with delay and hold droop) at ``f_hz`` [Hz]."""
+        """Complex response of the model (with delay and hold droop) at ``f_hz`` [Hz].
+
+        Parameters
+        ----------
+        f_hz : numpy.ndarray
+            Frequencies [Hz].
+
+        Returns
+        -------
+        numpy.ndarray
+            Complex response [output unit/input unit], same shape as ``f_hz``.
+        """
         f = np.asarray(f_hz, dtype=float)
         s = 2j * np.pi * f
         h = np.polyval(self.num, s) / np.polyval(self.den, s) * np.exp(-s * self.delay_s)
         return h * zoh_droop(f, self.hold_fs)
 
     def dc_gain(self) -> float:
-        """Static gain [output/input] (inf for a pole at the origin)."""
+        """Static gain [output/input] (inf for a pole at the origin).
+
+        Returns
+        -------
+        float
+            tf(0) [output unit/input unit].
+        """
         d = self.den[-1]
         return float(self.num[-1] / d) if d != 0 else float("inf")
 
@@ -91,7 +120,25 @@ class FitResult:
 
 
 def nmp_pair(a_rad_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """The all-pass factor (s - a)/(s + a) of Eq. (5.2) (a = 7500 rad/s there) as (num, den)."""
+    """The all-pass factor (s - a)/(s + a) of Eq. (5.2) (a = 7500 rad/s there) as (num, den).
+
+    Parameters
+    ----------
+    a_rad_s : float
+        Zero/pole frequency a [rad/s], > 0.
+
+    Returns
+    -------
+    num : numpy.ndarray
+        [1, -a], s-polynomial.
+    den : numpy.ndarray
+        [1, a], s-polynomial.
+
+    Raises
+    ------
+    NanoposError
+        If ``a_rad_s`` is not a positive number.
+    """
     if not (np.isfinite(a_rad_s) and a_rad_s > 0):
         raise NanoposError(f"NMP pair frequency must be a positive number of rad/s, got {a_rad_s!r}")
     return np.array([1.0, -a_rad_s]), np.array([1.0, a_rad_s])
@@ -102,6 +149,18 @@ def reflect_unstable(poly: np.ndarray) -> tuple[np.ndarray, int]:
 
     Returns the new real polynomial with the same leading coefficient and how many roots
     were reflected.  Magnitude response of B/A is unchanged by the reflection.
+
+    Parameters
+    ----------
+    poly : numpy.ndarray
+        Real s-polynomial coefficients, highest power first.
+
+    Returns
+    -------
+    poly : numpy.ndarray
+        The reflected polynomial.
+    reflected : int
+        Number of roots reflected.
     """
     poly = np.asarray(poly, dtype=float)
     r = np.roots(poly)
@@ -144,6 +203,18 @@ def zoh_droop(f_hz: np.ndarray, hold_fs: float | None) -> np.ndarray:
     A DAC holding each sample for T = 1/fs multiplies the response by
     exp(-j w T/2) sin(w T/2)/(w T/2); the half-sample delay is left to ``delay_s``, this is
     the real part of the factor (-1.6 % at 1 kHz for fs = 10 kHz).
+
+    Parameters
+    ----------
+    f_hz : array_like
+        Frequencies [Hz].
+    hold_fs : float or None
+        Hold rate [Hz]; None: no hold.
+
+    Returns
+    -------
+    numpy.ndarray
+        Droop factor [-], same shape as ``f_hz``.
     """
     f = np.asarray(f_hz, dtype=float)
     if hold_fs is None:
@@ -243,6 +314,47 @@ def fit_sk(frf: FRF, nb: int, na: int, weights="relative", max_iter: int = 50, t
     (1/var H, from :func:`~nanopos.identify.frf.periodic_estimate`: the maximum-likelihood
     weighting for output noise), 'auto' (variance if the FRF has one, else relative),
     'coherence', or an array.
+
+    Parameters
+    ----------
+    frf : FRF
+        Frequency response data: f_hz [Hz], response [output unit/input unit].
+    nb : int
+        Numerator degree (including the known factor's).
+    na : int
+        Denominator degree (including the known factor's).
+    weights : str or array_like
+        'relative', 'uniform', 'variance', 'auto', 'coherence' or one non-negative weight per
+        frequency (see :func:`fit_sk`).
+    max_iter : int
+        Most SK iterations.
+    tol : float
+        Relative change of A below which the iteration has converged.
+    stable : bool
+        Reflect unstable poles into the left half plane.
+    known : tuple of sequence of float, optional
+        (num, den) s-polynomials of a fixed known factor (e.g. :func:`nmp_pair`), SI.
+    delay_s : float
+        Fixed pure delay [s], >= 0.
+    refine : bool
+        Run the final Gauss-Newton output-error step.
+    on_iteration : callable, optional
+        ``on_iteration(iteration, cost)`` called after each SK iteration.
+    hold_fs : float, optional
+        Rate [Hz] of the zero-order hold the data came through; its droop is divided out.
+    refine_delay : bool
+        Free the delay in the Gauss-Newton step.
+
+    Returns
+    -------
+    FitResult
+        The model (SI), delay [s], method, orders, iterations and weighted cost.
+
+    Raises
+    ------
+    NanoposError
+        If the orders are invalid or too high for the data, the model would be improper, the
+        delay is negative, the weights or ``hold_fs`` are invalid, or the data are not finite.
     """
     f, s, Hn, kn, kd, nbf, naf = _prepare(frf, nb, na, known, delay_s, hold_fs)
     w = _weights(frf, weights)
@@ -344,6 +456,36 @@ def fit_aaa(frf: FRF, nb: int, na: int, weights="relative", stable: bool = True,
     linear least-squares solution for that denominator.  AAA places its poles by
     minimising the absolute (not relative) error greedily, so it suits data of moderate
     dynamic range best; see :func:`fit_sk` for the arguments.
+
+    Parameters
+    ----------
+    frf : FRF
+        Frequency response data: f_hz [Hz], response [output unit/input unit].
+    nb : int
+        Numerator degree (including the known factor's).
+    na : int
+        Denominator degree (including the known factor's).
+    weights : str or array_like
+        'relative', 'uniform', 'variance', 'auto', 'coherence' or one non-negative weight per
+        frequency (see :func:`fit_sk`).
+    stable : bool
+        Reflect unstable poles into the left half plane.
+    known : tuple of sequence of float, optional
+        (num, den) s-polynomials of a fixed known factor (e.g. :func:`nmp_pair`), SI.
+    delay_s : float
+        Fixed pure delay [s], >= 0.
+    hold_fs : float, optional
+        Rate [Hz] of the zero-order hold the data came through; its droop is divided out.
+
+    Returns
+    -------
+    FitResult
+        The model (SI), delay [s] and weighted cost.
+
+    Raises
+    ------
+    NanoposError
+        As :func:`fit_sk`, if scipy has no AAA (< 1.15), or AAA returns another number of poles.
     """
     try:
         from scipy.interpolate import AAA
@@ -382,6 +524,31 @@ def fit_tf(frf: FRF, nb: int, na: int, method: str = "sk", **kw) -> FitResult:
 
     'best' runs both and keeps the one with the lower weighted output error, recording the
     other's cost in ``info['other_cost']``.
+
+    Parameters
+    ----------
+    frf : FRF
+        Frequency response data: f_hz [Hz], response [output unit/input unit].
+    nb : int
+        Numerator degree (including the known factor's).
+    na : int
+        Denominator degree (including the known factor's).
+    method : {"sk", "aaa", "best"}
+        Fitter.
+    **kw
+        Keyword arguments of the fitter (``weights``, ``stable``, ``known``, ``delay_s`` [s],
+        ``hold_fs`` [Hz], ...).
+
+    Returns
+    -------
+    FitResult
+        The fitted model.
+
+    Raises
+    ------
+    NanoposError
+        If the method is unknown, an argument is invalid (see :func:`fit_sk`), or the fit fails
+        numerically.
     """
     try:
         return _fit_tf(frf, nb, na, method, **kw)
@@ -414,11 +581,26 @@ def _fit_tf(frf: FRF, nb: int, na: int, method: str, **kw) -> FitResult:
 
 
 def fit_report(frf: FRF, fit: FitResult, bands: Sequence[tuple[float, float]] | None = None) -> list[dict]:
-    """Relative error |H_fit - H| / |H| per frequency band [Hz] (lo <= f < hi; the top band
-    includes its upper edge; default: the decades covering the data).
+    """Relative error |H_fit - H| / |H| per frequency band [Hz].
 
-    Returns one dict per band with points, median and max relative error, RMS magnitude
-    error [dB] and RMS phase error [deg]; bands without data are omitted.
+    A band is lo <= f < hi; the top band includes its upper edge; default: the decades
+    covering the data.  Returns one dict per band with points, median and max relative error,
+    RMS magnitude error [dB] and RMS phase error [deg]; bands without data are omitted.
+
+    Parameters
+    ----------
+    frf : FRF
+        Frequency response data: f_hz [Hz], response [output unit/input unit].
+    fit : FitResult
+        The fitted model.
+    bands : sequence of (float, float), optional
+        (lo, hi) bands [Hz].
+
+    Returns
+    -------
+    list of dict
+        ``band_hz`` [Hz], ``points``, ``median_rel_error`` [-], ``max_rel_error`` [-],
+        ``rms_mag_error_db`` [dB] and ``rms_phase_error_deg`` [deg] per band.
     """
     H = frf.response
     Hf = fit.response(frf.f_hz)
@@ -447,6 +629,16 @@ def modal_table(roots: np.ndarray) -> list[dict]:
 
     One entry per real root (kind 'real', zeta = +-1) or per pair (kind 'complex', the
     root with positive imaginary part), sorted by frequency.
+
+    Parameters
+    ----------
+    roots : numpy.ndarray
+        Poles or zeros [rad/s].
+
+    Returns
+    -------
+    list of dict
+        ``kind``, ``f_hz`` [Hz], ``zeta`` [-] and ``root`` [rad/s] per entry.
     """
     out = []
     for r in np.asarray(roots, dtype=complex):
@@ -461,7 +653,25 @@ def modal_table(roots: np.ndarray) -> list[dict]:
 
 
 def first_resonance_hz(fit: FitResult, f_min: float = 0.0) -> float:
-    """Natural frequency [Hz] of the lowest complex pole pair above ``f_min`` [Hz]."""
+    """Natural frequency [Hz] of the lowest complex pole pair above ``f_min`` [Hz].
+
+    Parameters
+    ----------
+    fit : FitResult
+        The fitted model.
+    f_min : float
+        Lowest frequency considered [Hz].
+
+    Returns
+    -------
+    float
+        Natural frequency [Hz].
+
+    Raises
+    ------
+    NanoposError
+        If the model has no complex pole pair at or above ``f_min``.
+    """
     for m in modal_table(fit.poles()):
         if m["kind"] == "complex" and m["f_hz"] >= f_min:
             return float(m["f_hz"])
@@ -469,7 +679,18 @@ def first_resonance_hz(fit: FitResult, f_min: float = 0.0) -> float:
 
 
 def real_poles_hz(fit: FitResult) -> np.ndarray:
-    """Break frequencies [Hz] of the real poles, ascending."""
+    """Break frequencies [Hz] of the real poles, ascending.
+
+    Parameters
+    ----------
+    fit : FitResult
+        The fitted model.
+
+    Returns
+    -------
+    numpy.ndarray
+        Frequencies [Hz].
+    """
     return np.array([m["f_hz"] for m in modal_table(fit.poles()) if m["kind"] == "real"])
 
 
@@ -484,6 +705,36 @@ def fit_with_delay_search(frf: FRF, nb: int, na: int, max_delay_s: float, n_grid
     when it has more than ``scan_points`` points, for speed), refined by bounded scalar
     minimisation around the best one; for ``method='sk'`` the final fit on the full data then
     frees the delay in its Gauss-Newton step.  ``info['delay_scan']`` holds the scan.
+
+    Parameters
+    ----------
+    frf : FRF
+        Frequency response data: f_hz [Hz], response [output unit/input unit].
+    nb : int
+        Numerator degree (including the known factor's).
+    na : int
+        Denominator degree (including the known factor's).
+    max_delay_s : float
+        Largest delay scanned [s], > 0.
+    n_grid : int
+        Number of scanned delays.
+    method : {"sk", "aaa", "best"}
+        Fitter (see :func:`fit_tf`).
+    scan_points : int
+        Largest number of data points used during the scan.
+    **kw
+        Keyword arguments of the fitter (``delay_s`` is ignored).
+
+    Returns
+    -------
+    FitResult
+        The fit at the chosen delay [s]; ``info['delay_scan']`` has the scanned delays [s]
+        and costs.
+
+    Raises
+    ------
+    NanoposError
+        If ``max_delay_s`` is not positive, or the final fit fails (see :func:`fit_tf`).
     """
     from scipy.optimize import minimize_scalar
 

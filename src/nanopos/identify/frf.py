@@ -51,7 +51,25 @@ class FRF:
         return 2 * np.pi * self.f_hz
 
     def band(self, f_min: float | None = None, f_max: float | None = None) -> "FRF":
-        """The part of the response with ``f_min <= f <= f_max`` [Hz]."""
+        """The part of the response with ``f_min <= f <= f_max`` [Hz].
+
+        Parameters
+        ----------
+        f_min : float, optional
+            Lowest frequency kept [Hz]; None: no lower limit.
+        f_max : float, optional
+            Highest frequency kept [Hz]; None: no upper limit.
+
+        Returns
+        -------
+        FRF
+            The band (coherence and variance cut alike).
+
+        Raises
+        ------
+        NanoposError
+            If no frequency point lies in the band.
+        """
         lo = -np.inf if f_min is None else f_min
         hi = np.inf if f_max is None else f_max
         m = (self.f_hz >= lo) & (self.f_hz <= hi)
@@ -63,7 +81,13 @@ class FRF:
                        variance=None if self.variance is None else self.variance[m])
 
     def to_frd(self):
-        """The estimate as a :class:`control.FrequencyResponseData` (omega in rad/s)."""
+        """The estimate as a :class:`control.FrequencyResponseData` (omega in rad/s).
+
+        Returns
+        -------
+        control.FrequencyResponseData
+            The response at 2π·f_hz [rad/s].
+        """
         import control
 
         return control.frd(self.response, self.omega)
@@ -104,6 +128,34 @@ def h1_estimate(u: np.ndarray, y: np.ndarray, fs: float, nperseg: int | None = N
     u : input record (e.g. amplifier command [V]); y : output record (e.g. position [m]);
     fs : sample rate [Hz]; nperseg : Welch segment length (default: about n/8, a power of 2).
     Returns an :class:`FRF` on the Welch grid 0..fs/2 (the DC line is dropped).
+
+    Parameters
+    ----------
+    u : numpy.ndarray
+        Input record, 1-D (e.g. amplifier command [V]).
+    y : numpy.ndarray
+        Output record, same length (e.g. position [m]).
+    fs : float
+        Sample rate [Hz].
+    nperseg : int, optional
+        Welch segment length [samples] (default: about n/8, a power of 2; at least 8).
+    noverlap : int, optional
+        Overlap of the segments [samples] (default: scipy's, half a segment).
+    window : str
+        Window of the segments.
+    detrend : str or bool
+        Detrending of each segment (scipy.signal.welch).
+
+    Returns
+    -------
+    FRF
+        f_hz [Hz], response [unit of y / unit of u] and coherence [-].
+
+    Raises
+    ------
+    NanoposError
+        If the records are not 1-D, differ in length, are not finite or the input is
+        constant, ``fs`` is not positive, or a Welch segment would be shorter than 8 samples.
     """
     u, y = _check_records(u, y, fs)
     f, suu, syy, suy = _spectra(u, y, fs, nperseg, noverlap, window, detrend)
@@ -116,7 +168,36 @@ def h1_estimate(u: np.ndarray, y: np.ndarray, fs: float, nperseg: int | None = N
 
 def h2_estimate(u: np.ndarray, y: np.ndarray, fs: float, nperseg: int | None = None,
                 noverlap: int | None = None, window: str = "hann", detrend: str | bool = "constant") -> FRF:
-    """H2 estimate S_yy/S_yu with Welch averaging (unbiased for input-side noise)."""
+    """H2 estimate S_yy/S_yu with Welch averaging (unbiased for input-side noise).
+
+    Parameters
+    ----------
+    u : numpy.ndarray
+        Input record, 1-D (e.g. amplifier command [V]).
+    y : numpy.ndarray
+        Output record, same length (e.g. position [m]).
+    fs : float
+        Sample rate [Hz].
+    nperseg : int, optional
+        Welch segment length [samples] (default: about n/8, a power of 2; at least 8).
+    noverlap : int, optional
+        Overlap of the segments [samples] (default: scipy's, half a segment).
+    window : str
+        Window of the segments.
+    detrend : str or bool
+        Detrending of each segment (scipy.signal.welch).
+
+    Returns
+    -------
+    FRF
+        f_hz [Hz] (DC dropped), response [unit of y / unit of u] and coherence [-].
+
+    Raises
+    ------
+    NanoposError
+        If the records are not 1-D, differ in length, are not finite or the input is
+        constant, ``fs`` is not positive, or a Welch segment would be shorter than 8 samples.
+    """
     u, y = _check_records(u, y, fs)
     f, suu, syy, suy = _spectra(u, y, fs, nperseg, noverlap, window, detrend)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -130,6 +211,25 @@ def period_spectra(x: np.ndarray, n_period: int, n_skip: int = 1) -> np.ndarray:
     """FFT of each steady-state period: array (P, n_period//2+1), skipping ``n_skip`` periods.
 
     Trailing samples that do not fill a period are ignored.
+
+    Parameters
+    ----------
+    x : numpy.ndarray
+        Record, 1-D (any unit).
+    n_period : int
+        Period [samples].
+    n_skip : int
+        Leading (transient) periods to skip.
+
+    Returns
+    -------
+    numpy.ndarray
+        Complex spectra [unit of x], shape (P, n_period//2 + 1).
+
+    Raises
+    ------
+    NanoposError
+        If ``n_skip`` is not a non-negative integer or no period is left after it.
     """
     x = np.asarray(x, dtype=float)
     if int(n_skip) != n_skip or n_skip < 0:
@@ -152,6 +252,33 @@ def periodic_estimate(u: np.ndarray, y: np.ndarray, fs: float, n_period: int, n_
     (co)variances over periods.  ``lines`` selects the excited FFT bins (default: all bins
     where |Ubar| exceeds 1e-6 of its maximum).  ``coherence`` carries an SNR-based
     coherence |H|^2/(|H|^2 + P var(H)) so that it reads like the Welch coherence.
+
+    Parameters
+    ----------
+    u : numpy.ndarray
+        Input record, 1-D (e.g. amplifier command [V]).
+    y : numpy.ndarray
+        Output record, same length (e.g. position [m]).
+    fs : float
+        Sample rate [Hz].
+    n_period : int
+        Excitation period [samples], >= 4.
+    n_skip : int
+        Leading (transient) periods to skip.
+    lines : numpy.ndarray, optional
+        FFT bin indices to estimate at.
+
+    Returns
+    -------
+    FRF
+        f_hz [Hz], response [unit of y / unit of u]; variance [(unit of y / unit of u)²] and
+        coherence [-] when at least two periods are averaged, else None.
+
+    Raises
+    ------
+    NanoposError
+        If the records are invalid, the period is shorter than 4 samples, or the record holds
+        too few periods.
     """
     u, y = _check_records(u, y, fs)
     n_period = int(n_period)
@@ -191,6 +318,34 @@ def three_point_estimate(r: np.ndarray, u: np.ndarray, y: np.ndarray, fs: float,
     r : reference (external excitation) [m]; u : plant input [V]; y : plant output [m].
     With periodic r pass ``n_period`` (periodic estimator), else Welch cross-spectra with r
     are used.  Noise entering the loop is uncorrelated with r, so both ratios are unbiased.
+
+    Parameters
+    ----------
+    r : numpy.ndarray
+        Reference (external excitation) record [m], 1-D.
+    u : numpy.ndarray
+        Plant input record [V], same length.
+    y : numpy.ndarray
+        Plant output record [m], same length.
+    fs : float
+        Sample rate [Hz].
+    n_period : int, optional
+        Period [samples] of a periodic r; None: Welch estimates.
+    n_skip : int
+        Leading periods to skip (periodic case).
+    nperseg : int, optional
+        Welch segment length [samples] (Welch case).
+
+    Returns
+    -------
+    FRF
+        Plant estimate [m/V] with coherence (and variance, periodic case).
+
+    Raises
+    ------
+    NanoposError
+        If the records are not 1-D, differ in length, are not finite or the input is
+        constant, ``fs`` is not positive, or a Welch segment would be shorter than 8 samples.
     """
     r, u = _check_records(r, u, fs)
     _, y = _check_records(r, y, fs)
@@ -215,6 +370,23 @@ def indirect_plant(T: FRF, controller_response: np.ndarray) -> FRF:
 
     ``T`` is the measured complementary sensitivity r -> y of the loop u = C (r - y);
     ``controller_response`` is C(j 2 pi f) [V/m] at ``T.f_hz``.
+
+    Parameters
+    ----------
+    T : FRF
+        Measured complementary sensitivity [-].
+    controller_response : numpy.ndarray
+        C(j2πf) [V/m] at ``T.f_hz``, same shape as ``T.response``.
+
+    Returns
+    -------
+    FRF
+        Plant estimate [m/V] (coherence of T, no variance).
+
+    Raises
+    ------
+    NanoposError
+        If ``controller_response`` does not match ``T`` in shape.
     """
     C = np.asarray(controller_response, dtype=complex)
     if C.shape != T.response.shape:
@@ -228,6 +400,23 @@ def log_bin(frf: FRF, per_decade: int = 40) -> FRF:
 
     Reduces noise and balances a fit over decades.  Bins with one point keep it; the bin
     frequency is the geometric mean of its members.
+
+    Parameters
+    ----------
+    frf : FRF
+        Dense estimate, f_hz [Hz] > 0.
+    per_decade : int
+        Bins per decade, >= 1.
+
+    Returns
+    -------
+    FRF
+        Binned estimate (same units; variance of the weighted mean where given).
+
+    Raises
+    ------
+    NanoposError
+        If ``per_decade`` < 1.
     """
     if per_decade < 1:
         raise NanoposError(f"per_decade must be at least 1, got {per_decade}")

@@ -38,7 +38,25 @@ def _system(system) -> System:
 
 
 def tf_spec(spec: FilterSpec, name: str = "") -> TransferFunctionSpec:
-    """The factored :class:`~nanopos.params.TransferFunctionSpec` of a ``kind = "tf"`` entry."""
+    """The factored :class:`~nanopos.params.TransferFunctionSpec` of a ``kind = "tf"`` entry.
+
+    Parameters
+    ----------
+    spec : FilterSpec
+        System entry of kind "tf".
+    name : str
+        Name used in messages and for the spec.
+
+    Returns
+    -------
+    TransferFunctionSpec
+        Same gain, factors, SI conversion and unit.
+
+    Raises
+    ------
+    NanoposError
+        If ``spec`` is not of kind "tf".
+    """
     if spec.kind != "tf":
         raise NanoposError(f"{name or 'filter'} is of kind '{spec.kind}', not a factored transfer function")
     return TransferFunctionSpec(name=name, source=spec.source, gain=spec.gain, num=spec.num, den=spec.den,
@@ -56,6 +74,28 @@ def lti(spec: FilterSpec, dt: float, form: str = "ss", name: str = ""):
 
     ``form="ss"`` (default) gives a well-conditioned state space (s-domain factored TFs as a
     cascade of their factors); ``"tf"`` a transfer function.
+
+    Parameters
+    ----------
+    spec : FilterSpec
+        System entry (kind "tf", "zpk", "ss" or "model").
+    dt : float
+        Sample time [s] of a z-domain entry (ignored for domain "s").
+    form : {"ss", "tf"}
+        State space or transfer function.
+    name : str
+        Name used in messages.
+
+    Returns
+    -------
+    control.StateSpace or control.TransferFunction
+        SISO system in SI units (``to_si`` applied).
+
+    Raises
+    ------
+    NanoposError
+        If ``form`` is invalid, the entry cannot be realised, is not SISO, or has
+        non-finite coefficients.
     """
     if form not in ("ss", "tf"):
         raise NanoposError(f"form must be 'ss' or 'tf', got {form!r}")
@@ -105,7 +145,28 @@ def _finite(sys, name: str):
 
 
 def controller(system=None, axis: int | str = 0, form: str = "tf"):
-    """The feedback controller of one axis [V/m] (``form="tf"`` as the thesis twins used it)."""
+    """The feedback controller of one axis [V/m] (``form="tf"`` as the thesis twins used it).
+
+    Parameters
+    ----------
+    system : System, str or pathlib.Path, optional
+        System description (a loaded :class:`nanopos.system.System`, a bundled name or a TOML
+        path); default the bundled "single-axis".
+    axis : int or str
+        Axis index or name.
+    form : {"ss", "tf"}
+        State space or transfer function.
+
+    Returns
+    -------
+    control.TransferFunction or control.StateSpace
+        The controller [V/m], discrete at the system's dt [s] for a z-domain entry.
+
+    Raises
+    ------
+    NanoposError
+        If the axis is unknown or its controller cannot be realised.
+    """
     s = _system(system)
     a = s.axis(axis)
     return lti(a.controller, s.dt, form, f"axis.{a.name}.controller")
@@ -115,7 +176,28 @@ def feedforward(system=None, axis: int | str = 0, form: str = "tf"):
     """The command pre-filter of one axis [-], or None when the system has none.
 
     A pre-filter acts on the command outside the loop, so it must be stable: a pole on or right
-    of the imaginary axis (on or outside the unit circle, discrete) is refused in one line."""
+    of the imaginary axis (on or outside the unit circle, discrete) is refused in one line.
+
+    Parameters
+    ----------
+    system : System, str or pathlib.Path, optional
+        System description (a loaded :class:`nanopos.system.System`, a bundled name or a TOML
+        path); default the bundled "single-axis".
+    axis : int or str
+        Axis index or name.
+    form : {"ss", "tf"}
+        State space or transfer function.
+
+    Returns
+    -------
+    control.TransferFunction, control.StateSpace or None
+        The pre-filter (dimensionless), or None.
+
+    Raises
+    ------
+    NanoposError
+        If the pre-filter is unstable or cannot be realised.
+    """
     s = _system(system)
     a = s.axis(axis)
     if a.feedforward is None:
@@ -131,7 +213,23 @@ def feedforward(system=None, axis: int | str = 0, form: str = "tf"):
 
 
 def identified_plant(system=None, axis: int | str = 0, form: str = "ss"):
-    """The identified plant of one axis [m/V] (e.g. Eq. 3.1), or None when the system gives none."""
+    """The identified plant of one axis [m/V] (e.g. Eq. 3.1), or None when the system gives none.
+
+    Parameters
+    ----------
+    system : System, str or pathlib.Path, optional
+        System description (a loaded :class:`nanopos.system.System`, a bundled name or a TOML
+        path); default the bundled "single-axis".
+    axis : int or str
+        Axis index or name.
+    form : {"ss", "tf"}
+        State space or transfer function.
+
+    Returns
+    -------
+    control.StateSpace, control.TransferFunction or None
+        Command [V] to position [m], or None.
+    """
     s = _system(system)
     a = s.axis(axis)
     return None if a.plant is None else lti(a.plant, s.dt, form, f"axis.{a.name}.plant")
@@ -139,7 +237,31 @@ def identified_plant(system=None, axis: int | str = 0, form: str = "ss"):
 
 # ----------------------------------------------------------------------------- physics
 def mechanics(system=None, axis: int | str = 0, y_op: float | None = None):
-    """(M, D, K, b, c) of one axis' suspension: force at the actuator [N] -> sensed position [m]."""
+    """(M, D, K, b, c) of one axis' suspension: force at the actuator [N] -> sensed position [m].
+
+    Parameters
+    ----------
+    system : System, str or pathlib.Path, optional
+        System description (a loaded :class:`nanopos.system.System`, a bundled name or a TOML
+        path); default the bundled "single-axis".
+    axis : int or str
+        Axis index or name.
+    y_op : float, optional
+        Operating point [m] of the mechanism; default the axis' ``operating_point``.
+
+    Returns
+    -------
+    M : numpy.ndarray
+        Mass matrix [kg], (n, n) (1 x 1 for a lumped flexure, the actuator's moving mass included).
+    D : numpy.ndarray
+        Damping matrix [N·s/m], (n, n) (β·K for a mechanism).
+    K : numpy.ndarray
+        Stiffness matrix [N/m], (n, n).
+    b : numpy.ndarray
+        Input vector, (n,).
+    c : numpy.ndarray
+        Output vector, (n,).
+    """
     s = _system(system)
     a = s.axis(axis)
     fl = a.flexure
@@ -203,6 +325,24 @@ def shared_mechanism(system=None, y_op=None) -> tuple | None:
     Cross-axis coupling and parasitic motion then come from the mechanism: Bm (n, k) maps the
     k actuator forces [N], Cm (k, n) gives the k sensed positions [m].  ``y_op`` (k,) [m]: the
     operating point of each axis' output (default: each axis' ``operating_point``).
+
+    Parameters
+    ----------
+    system : System, str or pathlib.Path, optional
+        System description; default the bundled "single-axis".
+    y_op : array_like, optional
+        Operating point of each axis' output [m], shape (k,).
+
+    Returns
+    -------
+    tuple or None
+        (M [kg], D [N·s/m], K [N/m], Bm (n, k), Cm (k, n)), or None if the axes do not share
+        one mechanism.
+
+    Raises
+    ------
+    NanoposError
+        If axes sharing a mechanism do not each name their input and output port.
     """
     s = _system(system)
     fls = [a.flexure for a in s.axes]
@@ -224,7 +364,23 @@ def shared_mechanism(system=None, y_op=None) -> tuple | None:
 
 
 def physics_plant(system=None, axis: int | str = 0, y_op: float | None = None) -> control.StateSpace:
-    """Linear plant of one axis composed from the physics: command [V] -> position [m]."""
+    """Linear plant of one axis composed from the physics: command [V] -> position [m].
+
+    Parameters
+    ----------
+    system : System, str or pathlib.Path, optional
+        System description (a loaded :class:`nanopos.system.System`, a bundled name or a TOML
+        path); default the bundled "single-axis".
+    axis : int or str
+        Axis index or name.
+    y_op : float, optional
+        Operating point [m] of the mechanism; default the axis' ``operating_point``.
+
+    Returns
+    -------
+    control.StateSpace
+        Command [V] to position [m].
+    """
     s = _system(system)
     a = s.axis(axis)
     full = _axis_physics(s, a, mechanics(s, axis, y_op))
@@ -232,8 +388,31 @@ def physics_plant(system=None, axis: int | str = 0, y_op: float | None = None) -
 
 
 def axis_plant(system=None, axis: int | str = 0, source: str = "auto"):
-    """The plant of one axis [m/V]: ``"identified"`` (the system's model), ``"physics"`` or
-    ``"auto"`` (identified where given, else physics)."""
+    """The plant of one axis [m/V]: "identified", "physics" or "auto".
+
+    "identified" is the system's model, "physics" the plant composed from the physics, and
+    "auto" the identified plant where given, else the physics.
+
+    Parameters
+    ----------
+    system : System, str or pathlib.Path, optional
+        System description (a loaded :class:`nanopos.system.System`, a bundled name or a TOML
+        path); default the bundled "single-axis".
+    axis : int or str
+        Axis index or name.
+    source : {"auto", "physics", "identified"}
+        Which plant.
+
+    Returns
+    -------
+    control.StateSpace
+        Command [V] to position [m].
+
+    Raises
+    ------
+    NanoposError
+        If ``source`` is not allowed, or "identified" is asked for an axis without a plant.
+    """
     if source not in PLANT_SOURCES:
         raise NanoposError(f"plant source must be one of {', '.join(PLANT_SOURCES)}, got {source!r}")
     s = _system(system)
@@ -269,7 +448,29 @@ def _with_auxiliary(s: System, a, P) -> control.StateSpace:
 
 
 def plant_model(system=None, source: str = "auto") -> PlantModel:
-    """The twin's plant for every axis of ``system`` (no cross-axis coupling between axes)."""
+    """The twin's plant for every axis of ``system`` (no cross-axis coupling between axes).
+
+    Axes that share one mechanism file (physics source) are composed together, with the
+    mechanism's coupling.
+
+    Parameters
+    ----------
+    system : System, str or pathlib.Path, optional
+        System description (a loaded :class:`nanopos.system.System`, a bundled name or a TOML
+        path); default the bundled "single-axis".
+    source : {"auto", "physics", "identified"}
+        Which plant (see :func:`axis_plant`).
+
+    Returns
+    -------
+    PlantModel
+        All axes, inputs and outputs as in :class:`nanopos.plant.physical.PlantModel`.
+
+    Raises
+    ------
+    NanoposError
+        If ``source`` is not allowed or an axis lacks the requested plant.
+    """
     s = _system(system)
     shared = shared_mechanism(s) if source == "physics" or (source == "auto" and all(
         a.plant is None for a in s.axes)) else None

@@ -64,7 +64,20 @@ class PlantModel:
     info: dict = field(default_factory=dict)
 
     def position_tf(self, channel: int = 0, input_channel: int | None = None) -> control.StateSpace:
-        """Linear response command [V] -> position [m] of one channel (SISO state space)."""
+        """Linear response command [V] -> position [m] of one channel (SISO state space).
+
+        Parameters
+        ----------
+        channel : int
+            Output (position) channel.
+        input_channel : int, optional
+            Command channel; default ``channel``.
+
+        Returns
+        -------
+        control.StateSpace
+            Command [V] to position [m].
+        """
         j = channel if input_channel is None else input_channel
         s = self.sys
         return control.ss(s.A, s.B[:, [j]], s.C[[channel], :], s.D[[channel], [j]])
@@ -77,6 +90,27 @@ def force_constant_ratio_coefficients(nonuniformity: float, asymmetry: float, st
 
     The larger end drop equals ``nonuniformity`` (Table 2.1: 0.09); the odd part is
     ``asymmetry`` times it, so the drops are n at x = -stroke and n (1 - 2 asymmetry) at +stroke.
+
+    Parameters
+    ----------
+    nonuniformity : float
+        Larger relative drop n of K_t at the stroke ends [-], in [0, 1).
+    asymmetry : float
+        Odd fraction of the drop [-], in [0, 0.5].
+    stroke : float
+        Stroke (one side) [m], > 0.
+
+    Returns
+    -------
+    a1 : float
+        Linear coefficient [1/m].
+    a2 : float
+        Quadratic coefficient [1/m²].
+
+    Raises
+    ------
+    NanoposError
+        If an argument is outside its range.
     """
     if not (0 <= nonuniformity < 1 and 0 <= asymmetry <= 0.5 and stroke > 0):
         raise NanoposError("need 0 <= nonuniformity < 1, 0 <= asymmetry <= 0.5 and stroke > 0 m, "
@@ -87,13 +121,47 @@ def force_constant_ratio_coefficients(nonuniformity: float, asymmetry: float, st
 
 
 def force_constant_profile(x, kt0: float, a1: float, a2: float) -> np.ndarray:
-    """K_t(x) [N/A] = K_t0 (1 + a1 x + a2 x^2), x [m] (Fig. 2.16b analog)."""
+    """K_t(x) [N/A] = K_t0 (1 + a1 x + a2 x^2), x [m] (Fig. 2.16b analog).
+
+    Parameters
+    ----------
+    x : float or array_like
+        Magnet position [m].
+    kt0 : float
+        Force constant at the centre K_t0 [N/A].
+    a1 : float
+        Linear coefficient [1/m].
+    a2 : float
+        Quadratic coefficient [1/m²].
+
+    Returns
+    -------
+    numpy.ndarray
+        K_t(x) [N/A].
+    """
     x = np.asarray(x, dtype=float)
     return kt0 * (1.0 + a1 * x + a2 * x * x)
 
 
 def reluctance_force(x, centring_force: float, asymmetry_force: float, stroke: float) -> np.ndarray:
-    """Zero-current magnet/back-iron force [N] (Fig. 2.8, i = 0): -F_s x/D + F_a (x/D)^2."""
+    """Zero-current magnet/back-iron force [N] (Fig. 2.8, i = 0): -F_s x/D + F_a (x/D)^2.
+
+    Parameters
+    ----------
+    x : float or array_like
+        Magnet position [m].
+    centring_force : float
+        Centring force F_s at the stroke [N].
+    asymmetry_force : float
+        Asymmetric force F_a at the stroke [N].
+    stroke : float
+        Stroke D [m].
+
+    Returns
+    -------
+    numpy.ndarray
+        Force [N].
+    """
     u = np.asarray(x, dtype=float) / stroke
     return -centring_force * u + asymmetry_force * u * u
 
@@ -105,6 +173,19 @@ def bobbin_shell(ps=None, single_axis=None) -> dict:
     R_b = 2 rho 2 pi r_b / (t_b l_c) [ohm]; K_b = 2 B 2 pi r_b [N/A] (Lorentz force per ampere
     of azimuthal shell current in the radial gap field B); the shell is treated as a winding
     with the turns ratio K_b/K_t, so L_b = L (K_b/K_t)^2 and M_b = k_c sqrt(L L_b).
+
+    Parameters
+    ----------
+    ps : ParameterSet or None
+        Twin parameter set (default: the bundled ``twin``).
+    single_axis : ParameterSet or None
+        Single-axis set for the coil inductance (default: the bundled ``single_axis``).
+
+    Returns
+    -------
+    dict
+        ``R_b`` [Ω], ``K_b`` [N/A], ``L_b`` [H], ``M_b`` [H], ``k_c`` [-], ``corner_hz`` [Hz] and
+        ``damping_n_s_per_m`` [N·s/m].
     """
     ps = params.resolve(ps, "twin")
     rho = ps.value("aluminium_resistivity")
@@ -128,6 +209,27 @@ def dp_lumped_parameters(M: float, k_total: float, f_zero: float, f_pole: float)
 
     With the secondary stages moving in phase: zero w_z^2 = (k1 + k2)/m, the two poles obey
     w1^2 w2^2 = k_total w_z^2 / M and w1^2 + w2^2 = 2 k2/M + w_z^2, k_total = 2 k1 k2/(k1 + k2).
+
+    Parameters
+    ----------
+    M : float
+        Motion-stage mass [kg].
+    k_total : float
+        Total bearing stiffness [N/m].
+    f_zero : float
+        Frequency of the secondary-stage zero [Hz].
+    f_pole : float
+        Frequency of the second pole [Hz], above ``f_zero``.
+
+    Returns
+    -------
+    dict
+        ``k1``, ``k2`` [N/m], ``m_secondary`` [kg] and ``f1_hz`` (first pole) [Hz].
+
+    Raises
+    ------
+    NanoposError
+        If M, k are not positive, f_pole <= f_zero, or the pair does not fit the DP model.
     """
     wz, w2 = 2 * math.pi * f_zero, 2 * math.pi * f_pole
     if not (M > 0 and k_total > 0 and w2 > wz > 0):
@@ -238,6 +340,29 @@ def identify_single_axis(back_emf: str = "physical", twin=None, single_axis=None
     M = 88 g and no back-EMF coupling, which the 30 V s/m of the MMA contradicts.
     Parameter sets ``twin``, ``single_axis``, ``driver`` default to the bundled thesis sets;
     results are cached per set of values.
+
+    Parameters
+    ----------
+    back_emf : {"physical", "none"}
+        Back-EMF model, see above.
+    twin : ParameterSet or None
+        Twin parameter set.
+    single_axis : ParameterSet or None
+        Single-axis parameter set (Eq. 3.1, coil R and L).
+    driver : ParameterSet or None
+        Driver parameter set.
+
+    Returns
+    -------
+    dict
+        A copy of the identified parameters (SI: ``M``, ``m`` [kg], ``c``, ``c_s`` [N·s/m],
+        ``k1``, ``k2``, ``k_total`` [N/m], ``Kt`` [N/A], ``Ke`` [V·s/m], ``R`` [Ω], ``L`` [H]),
+        plus ``back_emf`` and the fit report ``fit``.
+
+    Raises
+    ------
+    NanoposError
+        If ``back_emf`` is not one of ``BACK_EMF``.
     """
     if back_emf not in BACK_EMF:
         raise NanoposError(f"back_emf must be one of {', '.join(BACK_EMF)}, got {back_emf!r}")
@@ -323,7 +448,21 @@ def _identify_single_axis(back_emf: str, tw, sa, dr) -> dict:
 
 
 def linear_match(model: "PlantModel", f_hz=None) -> dict:
-    """Relative deviation |P_model / P_3.1 - 1| of a single-axis model on ``f_hz`` [Hz]."""
+    """Relative deviation |P_model / P_3.1 - 1| of a single-axis model on ``f_hz`` [Hz].
+
+    Parameters
+    ----------
+    model : PlantModel
+        Single-axis model (its channel 0 is compared).
+    f_hz : array_like, optional
+        Frequencies [Hz]; default 400 points over 1-1000 Hz.
+
+    Returns
+    -------
+    dict
+        ``f_hz`` [Hz], ``rel_error`` [-], ``max_rel_error`` [-] and ``phase_deg`` (phase of
+        P_model/P_3.1) [deg].
+    """
     from nanopos.plant.linear import single_axis_plant
 
     f = np.logspace(0, 3, 400) if f_hz is None else np.asarray(f_hz, float)
@@ -341,10 +480,31 @@ MMA_PROFILES = ("parametric", "thesis", "fe")
 
 def actuator_profile_coefficients(source: str, stroke: float, kt_degree: int = 4,
                                   f0_degree: int = 5) -> tuple[np.ndarray, np.ndarray, str]:
-    """Polynomial coefficients of K_t(x)/K_t(0) - 1 (x^1..) and of the nonlinear part of F0(x)
-    (x^0.., linear term removed: it belongs to the identified stiffness) from
-    :func:`nanopos.actuator.profile.mma_force_profile` (``source`` "thesis" or "fe"), fitted by
-    least squares over +-``stroke`` [m].  Returns (kt_poly, fr_poly, provenance).
+    """Polynomial coefficients of K_t(x)/K_t(0) - 1 (x^1..) and of the nonlinear part of F0(x).
+
+    F0(x) is fitted in x^0.. with its linear term removed (it belongs to the identified
+    stiffness), from :func:`nanopos.actuator.profile.mma_force_profile` (``source`` "thesis" or
+    "fe"), by least squares over +-``stroke`` [m].  Returns (kt_poly, fr_poly, provenance).
+
+    Parameters
+    ----------
+    source : {"thesis", "fe"}
+        Force profile of :func:`nanopos.actuator.profile.mma_force_profile`.
+    stroke : float
+        Fit range ±stroke [m].
+    kt_degree : int
+        Highest power of the K_t polynomial.
+    f0_degree : int
+        Highest power of the F0 polynomial.
+
+    Returns
+    -------
+    kt_poly : numpy.ndarray
+        Coefficients of x^1..x^kt_degree [1/m^p], shape (kt_degree,).
+    fr_poly : numpy.ndarray
+        Coefficients of x^0..x^f0_degree [N/m^p] (x^1 set to 0), shape (f0_degree + 1,).
+    provenance : str
+        Where the profile came from.
     """
     from nanopos.actuator.profile import mma_force_profile
 
@@ -373,6 +533,29 @@ def single_axis_physical(eddy: bool = False, identified: dict | None = None,
     ``mma``: shape of K_t(x) and the reluctance force: "parametric" (twin.toml: 9 %/5.4 %
     asymmetric drop, 0.8 N centring at 5 mm) or the actuator engineer's curves ("thesis" or
     "fe", :func:`actuator_profile_coefficients`); K_t(0) stays the identified 29.95 N/A.
+
+    Parameters
+    ----------
+    eddy : bool
+        Add the aluminium shorted turn.
+    identified : dict, optional
+        Identified parameters (default :func:`identify_single_axis` with ``back_emf``).
+    back_emf : {"physical", "none"}
+        Back-EMF model for the identification.
+    mma : {"parametric", "thesis", "fe"}
+        Shape of K_t(x) and the reluctance force.
+    twin : ParameterSet or None
+        Twin parameter set (default: the bundled ``twin``).
+
+    Returns
+    -------
+    PlantModel
+        One channel, voltage drive; inputs [V, N, V], outputs [m, A, m/s, V].
+
+    Raises
+    ------
+    NanoposError
+        If ``mma`` or ``back_emf`` is not an allowed value.
     """
     if mma not in MMA_PROFILES:
         raise NanoposError(f"mma profile must be one of {', '.join(MMA_PROFILES)}, got {mma!r}")
@@ -406,7 +589,19 @@ def single_axis_physical(eddy: bool = False, identified: dict | None = None,
 
 
 def eddy_effect(f_hz: float = 240.0) -> dict:
-    """Phase lag [deg] at ``f_hz`` and first-mode damping ratios with/without the aluminium shell."""
+    """Phase lag [deg] at ``f_hz`` and first-mode damping ratios with/without the aluminium shell.
+
+    Parameters
+    ----------
+    f_hz : float
+        Frequency of the phase comparison [Hz].
+
+    Returns
+    -------
+    dict
+        ``aluminium`` and ``plastic``: ``phase_deg`` [deg], ``zeta_first`` [-], ``f_first_hz``
+        [Hz] each; ``extra_lag_deg`` [deg], the shell's added lag at ``f_hz``.
+    """
     out = {}
     for b, eddy in (("aluminium", True), ("plastic", False)):
         m = single_axis_physical(eddy)
@@ -424,6 +619,20 @@ def single_axis_linear(single_axis=None, driver=None, twin=None) -> PlantModel:
 
     The position output is exactly Eq. (3.1); the auxiliary current i = V_a/(R + L s) and
     drive voltage V_a = 5 u (10 kHz) ignore back-EMF (used only for the limit checks).
+
+    Parameters
+    ----------
+    single_axis : ParameterSet or None
+        Single-axis set: P(s), coil resistance [Ω] and inductance [H] (default: bundled).
+    driver : ParameterSet or None
+        Driver set: voltage-mode gain [V/V] and bandwidth [Hz] (default: bundled).
+    twin : ParameterSet or None
+        Twin set: force constant [N/A] (default: bundled).
+
+    Returns
+    -------
+    PlantModel
+        One channel, voltage drive; inputs [V, N, V], outputs [m, A, m/s, V].
     """
 
     sa, dr = params.resolve(single_axis, "single_axis"), params.resolve(driver, "driver")
@@ -460,6 +669,27 @@ def xy_plant(coupling: float | None = None, twin=None, xy=None, driver=None) -> 
     sensor misalignment of e rad), so G_xy = G_yx = e G_yy: the cross terms are 1/e below the
     direct ones at every frequency (Fig. 5.2: > 50x under 100 Hz).  Auxiliary states: the
     current-mode driver (1 A/V, 1 kHz) gives the coil current for the power checks.
+
+    Parameters
+    ----------
+    coupling : float, optional
+        Cross-axis coupling e [rad], |e| < 1; default the twin set's ``cross_axis_coupling``.
+    twin : ParameterSet or None
+        Twin set (coupling, voice-coil resistance [Ω] and inductance [H]; default: bundled).
+    xy : ParameterSet or None
+        XY set: G_yy(s) and the voice-coil force constant [N/A] (default: bundled).
+    driver : ParameterSet or None
+        Driver set: current-mode gain [A/V] and bandwidth [Hz] (default: bundled).
+
+    Returns
+    -------
+    PlantModel
+        Two channels, current drive; inputs [V x2, N x2, V x2], outputs [m, A, m/s, V] x 2.
+
+    Raises
+    ------
+    NanoposError
+        If the coupling is not finite with |e| < 1.
     """
 
     tw, dr = params.resolve(twin, "twin"), params.resolve(driver, "driver")

@@ -40,6 +40,20 @@ def rms_of_psd(psd, fs: float, n: int = 1 << 16) -> float:
 
     sigma^2 = int_0^{fs/2} S(f) df, evaluated on the FFT grid of an ``n``-sample record
     (the same grid the generators use, so it is the generators' expected RMS).
+
+    Parameters
+    ----------
+    psd : callable
+        ``psd(f_hz) -> S`` [unit²/Hz], one-sided, vectorised over f [Hz].
+    fs : float
+        Sample rate [Hz].
+    n : int
+        Record length that sets the frequency grid [samples].
+
+    Returns
+    -------
+    float
+        RMS [unit].
     """
     f = np.fft.rfftfreq(n, 1.0 / fs)
     s = psd(f)
@@ -56,6 +70,29 @@ def shaped_noise(n: int, fs: float, psd, rng: np.random.Generator, channels: int
     Each frequency bin k (0 < f_k < fs/2) gets X_k = N sqrt(S(f_k) df / 2) Z_k with Z_k complex
     unit-variance Gaussian, df = fs/N; x = irfft(X) then has E[x^2] = sum S(f_k) df (the
     periodogram of x is S on average).  DC is zero.  Returns (n,) or (n, channels).
+
+    Parameters
+    ----------
+    n : int
+        Number of samples.
+    fs : float
+        Sample rate [Hz].
+    psd : callable
+        ``psd(f_hz) -> S`` [unit²/Hz], one-sided, vectorised over f [Hz].
+    rng : numpy.random.Generator
+        Random generator.
+    channels : int, optional
+        Number of channels; None: a 1-D record.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (n,) or (n, channels), in [unit].
+
+    Raises
+    ------
+    NanoposError
+        If ``n`` or ``fs`` is invalid, or the PSD is negative or not finite above 0 Hz.
     """
     _check(n, fs)
     m = 1 if channels is None else int(channels)
@@ -87,6 +124,22 @@ def floor_vibration_shape(f, corner: float, highpass: float, order: float) -> np
     / table motion) rises as (f/f_c)^4.  Their product is flat between f_hp and f_c and falls
     as f^-4 (m = 2) above f_c.  The resonant peak at f_c is left out (its height depends on
     the stage damping, which the loop changes).
+
+    Parameters
+    ----------
+    f : float or array_like
+        Frequencies [Hz].
+    corner : float
+        Corner f_c (the stage's first mode) [Hz].
+    highpass : float
+        Table mount resonance f_hp [Hz].
+    order : float
+        Roll-off order m above f_c [-].
+
+    Returns
+    -------
+    numpy.ndarray
+        h(f) [-], same shape as ``f``.
     """
     f = np.asarray(f, dtype=float)
     hp = (f / highpass) ** 2 / (1.0 + (f / highpass) ** 2)
@@ -98,6 +151,31 @@ def floor_vibration_psd(f, rms: float, fs: float, corner: float, highpass: float
 
     S(f) = S0 h(f) (:func:`floor_vibration_shape`), S0 set so that int_0^{fs/2} S df = rms^2
     at the sample rate ``fs`` [Hz].
+
+    Parameters
+    ----------
+    f : float or array_like
+        Frequencies [Hz].
+    rms : float
+        RMS over 0..fs/2 [m].
+    fs : float
+        Sample rate [Hz].
+    corner : float
+        Corner f_c [Hz].
+    highpass : float
+        Table mount resonance f_hp [Hz].
+    order : float
+        Roll-off order m above f_c [-], > 0.
+
+    Returns
+    -------
+    numpy.ndarray
+        S(f) [m²/Hz], same shape as ``f``.
+
+    Raises
+    ------
+    NanoposError
+        If not 0 < highpass < corner < fs/2, or ``order`` <= 0.
     """
     if not (0 < highpass < corner < fs / 2):
         raise NanoposError(f"floor vibration needs 0 < highpass < corner < fs/2, got highpass={highpass!r}, "
@@ -113,6 +191,35 @@ def floor_vibration(n: int, fs: float, rms: float, rng: np.random.Generator, *, 
     """Floor-vibration output disturbance [m]: Gaussian with :func:`floor_vibration_psd`.
 
     Expected RMS ``rms`` [m] (a random record's RMS scatters about it; it is not rescaled).
+
+    Parameters
+    ----------
+    n : int
+        Number of samples.
+    fs : float
+        Sample rate [Hz].
+    rms : float
+        Expected RMS [m], >= 0.
+    rng : numpy.random.Generator
+        Random generator.
+    corner : float
+        Corner f_c [Hz].
+    highpass : float
+        Table mount resonance f_hp [Hz].
+    order : float
+        Roll-off order m above f_c [-].
+    channels : int, optional
+        Number of channels; None: a 1-D record.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (n,) or (n, channels) [m].
+
+    Raises
+    ------
+    NanoposError
+        If ``rms`` < 0 or the shape parameters are invalid (:func:`floor_vibration_psd`).
     """
     if not rms >= 0:
         raise NanoposError(f"floor vibration RMS must be >= 0 [m], got {rms!r}")
@@ -129,6 +236,22 @@ def amplifier_noise_psd(f, white_rms: float, fs: float, flicker_corner: float = 
     the Appendix B SNR of 110 dB: 21.2 uV at the 19 V pp test signal); below the 1/f corner
     ``flicker_corner`` f_k [Hz] the flicker part dominates (f_k is an assumption: Fig. B.3 is
     not available).  f_k = 0: white.
+
+    Parameters
+    ----------
+    f : float or array_like
+        Frequencies [Hz] (inf at 0 Hz).
+    white_rms : float
+        RMS σ_w of the white part over 0..fs/2 [V or A].
+    fs : float
+        Sample rate [Hz].
+    flicker_corner : float
+        1/f corner f_k [Hz]; 0: white.
+
+    Returns
+    -------
+    numpy.ndarray
+        PSD [V²/Hz or A²/Hz], same shape as ``f``.
     """
     f = np.asarray(f, dtype=float)
     sw = 2.0 * white_rms ** 2 / fs
@@ -138,7 +261,28 @@ def amplifier_noise_psd(f, white_rms: float, fs: float, flicker_corner: float = 
 
 def flicker_noise(n: int, fs: float, white_rms: float, flicker_corner: float, rng: np.random.Generator,
                   channels: int | None = None) -> np.ndarray:
-    """The 1/f part alone [V or A]: Gaussian with PSD S_w f_k / f (DC excluded)."""
+    """The 1/f part alone [V or A]: Gaussian with PSD S_w f_k / f (DC excluded).
+
+    Parameters
+    ----------
+    n : int
+        Number of samples.
+    fs : float
+        Sample rate [Hz].
+    white_rms : float
+        RMS σ_w of the white part [V or A] (sets S_w = 2σ_w²/fs).
+    flicker_corner : float
+        1/f corner f_k [Hz]; <= 0 gives zeros.
+    rng : numpy.random.Generator
+        Random generator.
+    channels : int, optional
+        Number of channels; None: a 1-D record.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (n,) or (n, channels) [V or A].
+    """
     if flicker_corner <= 0 or white_rms <= 0:
         return np.zeros(n) if channels is None else np.zeros((n, int(channels)))
     sw = 2.0 * white_rms ** 2 / fs
@@ -151,6 +295,31 @@ def amplifier_noise(n: int, fs: float, white_rms: float, rng: np.random.Generato
 
     The white part is drawn first, sample by sample (``rng.standard_normal``), the 1/f part after
     it by FFT shaping, so a record with ``flicker_corner = 0`` is the plain white stream.
+
+    Parameters
+    ----------
+    n : int
+        Number of samples.
+    fs : float
+        Sample rate [Hz].
+    white_rms : float
+        RMS of the white part [V or A].
+    rng : numpy.random.Generator
+        Random generator.
+    flicker_corner : float
+        1/f corner f_k [Hz]; 0: white only.
+    channels : int, optional
+        Number of channels; None: a 1-D record.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (n,) or (n, channels) [V or A].
+
+    Raises
+    ------
+    NanoposError
+        If ``n`` or ``fs`` is invalid.
     """
     _check(n, fs)
     shape = (n,) if channels is None else (n, int(channels))
@@ -170,6 +339,27 @@ def amplifier_noise_power_factor(power, exponent: float, power_scale: float, pow
     equals the quiescent part; ``exponent`` a [-]: 0.5 is a noise *power* growing linearly
     with the electrical power (e.g. supply ripple coupling with the load current).  The thesis
     states only the direction (§2.3, App. B, §5.3), so a and P_s are assumptions.  a = 0: 1.
+
+    Parameters
+    ----------
+    power : float or array_like
+        Delivered electrical power P [W] (negative values count as 0).
+    exponent : float
+        Exponent a [-].
+    power_scale : float
+        P_s [W], > 0 (unless a = 0).
+    power_ref : float
+        P_ref [W].
+
+    Returns
+    -------
+    numpy.ndarray
+        σ(P)/σ_ref [-], same shape as ``power``.
+
+    Raises
+    ------
+    NanoposError
+        If ``exponent`` is non-zero and ``power_scale`` <= 0.
     """
     if exponent == 0:
         return np.ones_like(np.asarray(power, dtype=float))
@@ -185,6 +375,22 @@ def expected_drive_power(signal_in, fs: float, response, resistance) -> np.ndarr
     ``signal_in`` (n,) or (n, ch); ``response(f)`` -> (nf, ch) complex: current per unit of
     the input (e.g. per metre of reference: the current the open-loop plant needs to follow it).
     Parseval on the FFT grid: mean(i^2) = sum_k w_k |I_k|^2 / N^2 (w = 1 at DC and Nyquist, 2 else).
+
+    Parameters
+    ----------
+    signal_in : array_like
+        Input record [unit], shape (n,) or (n, ch).
+    fs : float
+        Sample rate [Hz].
+    response : callable
+        ``response(f_hz) -> (nf, ch)`` complex current per unit of input [A/unit].
+    resistance : float or array_like
+        Coil resistance [Ω], scalar or per channel.
+
+    Returns
+    -------
+    numpy.ndarray
+        Mean power [W], shape (ch,).
     """
     x = np.asarray(signal_in, dtype=float)
     x2 = x[:, None] if x.ndim == 1 else x
@@ -206,6 +412,22 @@ def sensor_jitter(n: int, rms: float, rng: np.random.Generator, channels: int | 
 
     One-sided PSD 2 rms^2 / fs, flat to the Nyquist frequency (the jitter is 'mainly caused due
     to the electronic noise in the interpolation hardware', §3.3).
+
+    Parameters
+    ----------
+    n : int
+        Number of samples.
+    rms : float
+        RMS [m].
+    rng : numpy.random.Generator
+        Random generator.
+    channels : int, optional
+        Number of channels; None: a 1-D record.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (n,) or (n, channels) [m].
     """
     shape = (n,) if channels is None else (n, int(channels))
     return rng.standard_normal(shape) * rms
@@ -217,6 +439,24 @@ def scale_expansion_drift(position, t, expansion: float, delta_t0: float, rate: 
     The reading is x / (1 + alpha dT(t)) (§2.3.2: 0.6 ppm/K, 60 nm over 10 mm for 10 K); the
     drift relative to the run's start, e(t) = x (1/(1 + alpha dT(t)) - 1/(1 + alpha dT0)) with
     dT(t) = dT0 + rate t, t [s] from the start of the run, position x [m] (n,) or (n, ch).
+
+    Parameters
+    ----------
+    position : array_like
+        Position x [m], shape (n,) or (n, ch).
+    t : array_like
+        Time from the start of the run [s], shape (n,).
+    expansion : float
+        Scale expansion coefficient α [1/K].
+    delta_t0 : float
+        Temperature offset at the start ΔT0 [K].
+    rate : float
+        Warming rate [K/s].
+
+    Returns
+    -------
+    numpy.ndarray
+        Reading error [m], shape of ``position``.
     """
     x = np.asarray(position, dtype=float)
     tt = np.asarray(t, dtype=float)
@@ -241,7 +481,18 @@ class DisturbanceModel:
 
     @classmethod
     def from_section(cls, dist) -> "DisturbanceModel":
-        """From a :class:`~nanopos.system.schema.Section` (``System.disturbances``)."""
+        """From a :class:`~nanopos.system.schema.Section` (``System.disturbances``).
+
+        Parameters
+        ----------
+        dist : Section
+            The ``[disturbances]`` section; missing keys take the defaults of the class.
+
+        Returns
+        -------
+        DisturbanceModel
+            The settings (SI: m, Hz, W, K/s).
+        """
         g = dist.get
         return cls(g("floor_vibration_rms", 0.0), g("floor_vibration_corner", 20.0), g("floor_vibration_highpass", 1.0),
                    g("floor_vibration_rolloff", 2.0), g("amplifier_flicker_corner", 0.0),
