@@ -1,4 +1,5 @@
-"""An ILC run: RMS error per iteration, the error before and after learning, and their spectra."""
+"""An ILC run: RMS error per iteration, the error before and after learning, and their spectra;
+ILC runs against the actuator limits (:func:`ilc_limits`)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from matplotlib.figure import Figure
 
 from nanopos.errors import NanoposError
 
-__all__ = ["ilc_run", "ilc_history"]
+__all__ = ["ilc_run", "ilc_history", "ilc_limits"]
 
 
 def ilc_history(history, fs_hz: float | None = None) -> dict:
@@ -120,6 +121,86 @@ def ilc_run(history, fs_hz: float | None = None, *, axis: int | None = None, ite
     a3.legend(fontsize=7)
     if first is None:
         a2.set_title("first trial not kept (log the run, or keep_history=True)", fontsize=8)
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def ilc_limits(runs: dict, traces: dict, limits: dict, fs_hz: float, *, tripped: dict | None = None,
+               tripped_label: str = "", run_label: str = "every record", title: str = "") -> Figure:
+    """ILC runs against the actuator limits: RMS error per iteration with each run's first trip, the
+    peak command of every record, and one run's command and current against their limits.
+
+    Parameters
+    ----------
+    runs : dict
+        ``{label: {"rms_m": [...] [m], "trip_iteration": int or None, "peak_command_v": [...] [V]}}``:
+        RMS error per iteration, solid up to the trip (marked x) and dashed after it (the run went on
+        past the limit); optional ``peak_command_v``: max |command| of every record, in run order.
+    traces : dict
+        ``{"command_v": (K, N) [V], "current_a": (K, N) [A]}``: every record of the run whose signals
+        are drawn (one period each).
+    limits : dict
+        ``command_v`` [V] (drawn ±, dashed), optional ``dac_v`` [V] (±, dotted) and ``current_a`` [A] (±).
+    fs_hz : float
+        Sample rate [Hz] (time axis of the traces).
+    tripped : dict, optional
+        ``{"command_v": (N,), "current_a": (N,)}`` of a record outside a limit, drawn in red for contrast.
+    tripped_label, run_label, title : str
+        Legend labels of the tripped record and of the traced run; figure title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        2 x 2 axes: RMS tracking error [nm] vs iteration [-]; peak |command| [V] vs record [-];
+        command [V] and coil current [A] vs time within the period [ms].
+    """
+    fig = Figure(figsize=(12, 8), layout="constrained")
+    (a1, a2), (a3, a4) = fig.subplots(2, 2)
+    for k, (lab, r) in enumerate(runs.items()):
+        rms = np.asarray(r["rms_m"], float) * 1e9
+        j = r.get("trip_iteration")
+        it = np.arange(rms.size)
+        col = f"C{k}"
+        if j is None:
+            a1.semilogy(it, rms, "o-", ms=2.5, lw=1.1, color=col, label=f"{lab}: within limits")
+        else:
+            a1.semilogy(it[: j + 1], rms[: j + 1], "o-", ms=2.5, lw=1.1, color=col,
+                        label=f"{lab}: exceeds a limit at iteration {j}")
+            a1.semilogy(it[j:], rms[j:], "o--", ms=2.0, lw=0.8, color=col, alpha=0.6)
+            a1.plot([j], [rms[j]], "x", ms=9, mew=2, color=col)
+        if r.get("peak_command_v") is not None:
+            pk = np.asarray(r["peak_command_v"], float)
+            a2.plot(np.arange(pk.size), pk, ".-", ms=3, lw=0.7, color=col, label=lab)
+    a1.set_xlabel("iteration [-]")
+    a1.set_ylabel("RMS tracking error [nm]")
+    a1.grid(True, which="both", alpha=0.3)
+    a1.legend(fontsize=7)
+    a2.set_xlabel("record (every twin period, in run order) [-]")
+    a2.set_ylabel("peak |command| [V]")
+    a2.grid(True, alpha=0.3)
+    for ax, key, unit, name in ((a3, "command_v", "V", "command"), (a4, "current_a", "A", "coil current")):
+        x = np.atleast_2d(np.asarray(traces[key], float))
+        t = np.arange(x.shape[1]) / fs_hz * 1e3
+        if tripped is not None:
+            ax.plot(np.arange(len(tripped[key])) / fs_hz * 1e3, tripped[key], color="C3", lw=0.8,
+                    label=tripped_label or "record outside a limit")
+        for k, row in enumerate(x):
+            ax.plot(t, row, color="C2", lw=0.5, alpha=0.35, label=f"{run_label} ({x.shape[0]})" if k == 0 else None)
+        ax.set_xlabel("time in the period [ms]")
+        ax.set_ylabel(f"{name} [{unit}]")
+    for ax, key, unit in ((a2, "command_v", "V"), (a3, "command_v", "V"), (a4, "current_a", "A")):
+        b = limits.get(key)
+        if b is not None:
+            ax.axhline(b, color="k", ls="--", lw=1, label=f"limit {'' if ax is a2 else '±'}{b:.3g} {unit}")
+            if ax is not a2:
+                ax.axhline(-b, color="k", ls="--", lw=1)
+        if key == "command_v" and limits.get("dac_v") is not None:
+            d = limits["dac_v"]
+            ax.axhline(d, color="k", ls=":", lw=1, label=f"DAC range {'' if ax is a2 else '±'}{d:g} V")
+            if ax is not a2:
+                ax.axhline(-d, color="k", ls=":", lw=1)
+        ax.legend(fontsize=7, loc="lower left" if ax is not a2 else "best")
     if title:
         fig.suptitle(title)
     return fig
