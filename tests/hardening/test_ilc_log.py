@@ -99,13 +99,14 @@ def cli_log(tmp_path_factory):
 def test_log_records_the_run_identity(cli_log):
     with h5py.File(cli_log) as f:
         a = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+        ident = {k: (v.item() if hasattr(v, "item") else v) for k, v in f["identity"].attrs.items()}
         ref = f["reference"][()]
         sums = f["row_sha256"].asstr()[()]
     assert "ClassicalIlc" in a["law"] and "0.5·z^6" in a["law"] and "Butterworth 7th 400 Hz" in a["law"]
     assert len(a["law_sha256"]) == 64 and a["rig"] == "LinearLoopRig" and a["fs_hz"] == FS
     want = hashlib.sha256(repr(ref.shape).encode() + np.ascontiguousarray(ref, "<f8").tobytes()).hexdigest()
     assert a["reference_sha256"] == want
-    ident = json.loads(a["identity"])
+    assert "identity" not in a                     # one attribute per field in /identity, no JSON string
     assert ident["--system"] == "single-axis" and ident["--backend"] == "linear" and ident["--law"] == "classical"
     assert ident["--amplitude-mm"] == 4.0 and ident["--frequency-hz"] == 5.0 and ident["--seed"] == 0
     assert ident["--q-cutoff-hz"] == 400.0 and ident["--waveform"] == "sine"

@@ -65,6 +65,35 @@ def test_bad_csv_logs_are_refused(tmp_path, config, problem, match):
         IO.read_recorded_iteration(p, config)
 
 
+@pytest.mark.parametrize("body, match", [
+    ("t,e,u\n0,1e-6,0\n1e-4,2e-6\n", r"data row 2 has 2 fields, the header has 3 \(line 3\)"),
+    ("# note\nt,e,u\n0,1e-6,0\n\n1e-4,abc,0\n", r"non-numeric value in data row 2, column 2 \('e'\): 'abc' \(line 5\)"),
+    ("t,e,u\n0,,0\n", r"data row 1, column 2 \('e'\): ''"),
+    ("t,e,u\n", "at least one data row"),
+    ("# fs_hz = fast\nt,e,u\n0,0,0\n", "bad '# fs_hz = ...' comment"),
+])
+def test_csv_reader_names_the_bad_row_and_column(tmp_path, config, body, match):
+    """The CSV is read by numpy.loadtxt; a row it cannot read is named (data row, column, file line)."""
+    p = tmp_path / "bad.csv"
+    p.write_text(body)
+    with pytest.raises(NanoposError, match=match):
+        IO.read_recorded_iteration(p, config)
+
+
+def test_csv_reader_comments_blank_lines_and_quotes(tmp_path, config):
+    e, u = _signals()
+    lines = ["# fs_hz = 10000", "t,e,u"] + [f"{k / FS!r}, {float(a)!r} ,\"{float(b)!r}\"" for k, (a, b) in enumerate(zip(e, u))]
+    lines.insert(5, "")
+    lines.insert(9, "# a comment between rows")
+    lines[12] += "   # and one after a row"
+    p = tmp_path / "trial.csv"
+    p.write_text("\n".join(lines) + "\n")
+    rec = IO.read_recorded_iteration(p, config)
+    np.testing.assert_array_equal(rec.error, e)
+    np.testing.assert_array_equal(rec.ilc_input, u)
+    assert rec.fs_hz == pytest.approx(FS)
+
+
 def test_mat_flat_and_dspace_struct(tmp_path, config):
     e, u = _signals()
     p = tmp_path / "flat.mat"

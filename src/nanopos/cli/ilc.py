@@ -171,7 +171,12 @@ def run(
     iterations: int = typer.Option(40, help="Number of ILC iterations."),
     law: str = typer.Option("classical", help="classical (Eq. 3.9), three-buffer (Eq. 3.13), norm-optimal, ccilc (xy), gradient "
                              "(adjoint of the loop model, --gain = β in (0, 2)), model-free (adjoint trial on the rig; "
-                             "needs --trial-mode reset)."),
+                             "needs --trial-mode reset), constrained (norm-optimal within the system's limits x 0.9; "
+                             "one-axis systems; --constraint to change them)."),
+    constraint: list[str] = typer.Option(None, "--constraint", metavar="KEY=VALUE",
+                                         help="--law constrained: a limit or setting of the [constraints] table "
+                                              "(SI, unit in the key: command_max_v=4.5, power_max_w=15, stroke_m=false, "
+                                              "margin=0.8, rate_weight=1); repeat for several."),
     learning: str = typer.Option("", help="Learning filter (default: phase-lead single_axis, zpetc xy)."),
     gain: float = typer.Option(0.5, help="Learning gain λ [-]."),
     lead: int = typer.Option(6, help="Phase lead γ \\[samples]."),
@@ -255,9 +260,14 @@ def run(
     elif law == "ccilc":
         require(two, "ccilc is for two-axis systems (xy)")
         base = None
+    elif law == "constrained":
+        require(not two, "--law constrained runs one-axis systems from the command line (per axis on an XY "
+                "stage: PerAxisIlc of ConstrainedIlc in the library, docs/ilc.md)")
+        base, con_table = _constrained_law(sysd, constraint, ref, loop_gain_factor, trial_mode)
     else:
-        raise NanoposError(f"--law must be classical, three-buffer, norm-optimal, ccilc, gradient or model-free, "
-                           f"got '{law}'")
+        raise NanoposError(f"--law must be classical, three-buffer, norm-optimal, ccilc, gradient, model-free or "
+                           f"constrained, got '{law}'")
+    require(not constraint or law == "constrained", "--constraint applies to --law constrained")
     if two:
         ilc_law = base if law == "model-free" else (   # model-free: one (N, 2) law on the coupled rig
                    U.CrossCoupledIlc([U.ClassicalIlc(L, Q), U.ClassicalIlc(L, Q)], ref, 1.0) if law == "ccilc"
@@ -275,7 +285,9 @@ def run(
     opts = {"--backend": backend, "--waveform": waveform}
     opts.update({"--diameter-mm": diameter_mm} if waveform == "circle" else {"--amplitude-mm": amplitude_mm})
     opts.update({"--frequency-hz": frequency_hz, "--law": law, "--loop-gain-factor": loop_gain_factor, "--seed": seed})
-    if law != "norm-optimal":
+    if law == "constrained":        # every effective setting, so that resume names the one that differs
+        opts.update({f"--constraint {k}": ("false" if v is None else v) for k, v in con_table.items()})
+    elif law != "norm-optimal":
         opts.update({"--learning": learning, "--gain": gain, "--q-order": q_order, "--q-cutoff-hz": q_cut})
         if learning in ("phase-lead", "shaped"):
             opts["--lead"] = lead
@@ -285,7 +297,8 @@ def run(
     require(settle_periods >= 0, f"--settle-periods must be >= 0, got {settle_periods}")
     kw.update(identity=_run_identity(sysd, ref, opts), trial_mode=trial_mode, settle_periods=settle_periods,
               settling_time_s=max(settling_time(R.system_loop(sysd, j, loop_gain_factor)[0]) for j in range(sysd.n_axes)),
-              on_note=lambda m: typer.echo(f"nanopos: warning: {m}", err=True))
+              on_note=lambda m: typer.echo(f"nanopos: warning: {m}", err=True),
+              axis_names=[a.name for a in sysd.axes] if two else None)
     import warnings
 
     with warnings.catch_warnings(record=True) as caught:     # the slow-settling warning: one stderr line
@@ -304,6 +317,18 @@ def run(
            "stop_reason": res.stop_reason, "message": res.message, "rms_error_nm": rms_nm,
            "initial_rms_nm": rms_nm[0] if rms_nm else None, "final_rms_nm": rms_nm[-1] if rms_nm else None,
            "trial_mode": trial_mode, "settle_periods": settle_periods, "trial_warning": slow or None}
+    active = [None] * (res.iterations - len(res.active)) + list(res.active)    # None: not run in this process
+    if law == "constrained":
+        if log is not None and res.iterations:           # a resumed run: the earlier iterations' flags are logged
+            from nanopos.control.ilc.runner import read_log
+
+            logged = read_log(log)
+            if logged["constraint_active"] is not None:
+                cols = logged["active_columns"]
+                active = [[c for c, f in zip(cols, row) if f] for row in logged["constraint_active"][:res.iterations]]
+        out["constraints"] = dict(con_table)
+        out["active_columns"] = res.active_columns
+        out["constraint_active"] = active    # per iteration: the limits active in the update that made its input
     if waveform == "circle" and res.iterations:
         rad = U.radial_error(np.zeros(2), res.last_output, diameter_mm * 0.5e-3)
         out["final_rms_radial_error_nm"] = float(np.sqrt(np.mean(rad ** 2)) * 1e9)
@@ -318,7 +343,10 @@ def run(
         emit_json(out)
     else:
         for j, v in enumerate(rms_nm):
-            typer.echo(f"iteration {j:3d}: RMS error {v:12.2f} nm")
+            act = ""
+            if law == "constrained" and j < len(active) and active[j] is not None:
+                act = f"   active limits: {', '.join(active[j]) or 'none'}"
+            typer.echo(f"iteration {j:3d}: RMS error {v:12.2f} nm{act}")
         if "final_rms_radial_error_nm" in out:
             typer.echo(f"RMS radial (contour) error, last iteration: {out['final_rms_radial_error_nm']:.2f} nm")
     if not res.completed and res.stop_reason != "interrupted":
@@ -326,6 +354,41 @@ def run(
         raise typer.Exit(3)
     if slow and not json_out:          # with --json the warning is the "trial_warning" key
         typer.echo(f"nanopos: warning: {slow}", err=True)
+
+
+#: weights of `ilc run --law constrained` (rate_weight 1, as its norm-optimal law: smaller first steps,
+#: so that the switch to the new input at the period boundary stays within the limits more often)
+RUN_WEIGHTS = {"error_weight": 1.0, "input_weight": 0.0, "rate_weight": 1.0}
+
+
+def _constrained_law(sysd, pairs: list[str] | None, ref, loop_gain_factor: float, trial_mode: str):
+    """The ConstrainedIlc of ``ilc run --law constrained`` and its effective settings (limits x margin
+    from the system, ``--constraint KEY=VALUE`` overrides, weights)."""
+    from nanopos.control.ilc import io as IO
+    from nanopos.control.ilc.constrained import ConstrainedIlc, constraints_from_system, system_paths
+    from nanopos.control.ilc.io import quiet_paths
+
+    table = {}
+    for pair in pairs or []:
+        key, sep, text = pair.partition("=")
+        key, text = key.strip(), text.strip()
+        require(sep and key and text, f"--constraint expects KEY=VALUE (e.g. command_max_v=4.5), got '{pair}'")
+        require(key not in table, f"--constraint {key} given twice")
+        if text.lower() == "false":
+            table[key] = False
+        else:
+            try:
+                table[key] = float(text)
+            except ValueError:
+                raise NanoposError(f"--constraint {key}: '{text}' is not a number (or false for no limit)") from None
+    table = IO.check_constraints(table, "", "--constraint")
+    over = {k: v for k, v in table.items() if k not in ("margin",) + tuple(IO.DEFAULT_WEIGHTS)}
+    limits = constraints_from_system(sysd, table.get("margin", IO.DEFAULT_MARGIN), **over)
+    weights = {k: table.get(k, v) for k, v in RUN_WEIGHTS.items()}
+    law = ConstrainedIlc(quiet_paths(system_paths, sysd, loop_gain_factor), limits, np.asarray(ref, float),
+                         boundary="pad" if trial_mode == "reset" else "periodic", **weights)
+    effective = {**limits.as_dict(), **weights}
+    return law, effective
 
 
 @app.command("update")
@@ -341,6 +404,8 @@ def update(
     """Offline ILC step for rigs with their own real-time loop: read one iteration, write u_next.
 
     Refuses recordings of the wrong length, with NaNs, or at a sample rate other than the config's.
+    With law = "constrained" the step keeps the config's [constraints] limits (default: the
+    system's x 0.9) and says which were active (also as comment lines in --out).
     Example: nanopos ilc update --log trial.mat --config ilc.toml --out u_next.csv
     """
     from nanopos.control.ilc import io as IO
@@ -355,22 +420,49 @@ def update(
 
     require(math.isfinite(max_input_mm) and 0 < max_input_mm <= 1000,
             f"--max-input-mm must be in (0, 1000] mm, got {max_input_mm}")
-    u_next = IO.next_input(rec, cfg)
+    # the inputs are checked first, then --out, before the (possibly long) step
+    require(not out.is_dir(), f"{out} is a folder; give --out a file name")
+    require(not out.exists() or force, f"{out}: exists; pass --force to overwrite")
+    u_next, step = IO.update_step(rec, cfg)
     peak = float(np.max(np.abs(u_next))) if np.all(np.isfinite(u_next)) else math.inf
     require(peak <= max_input_mm * 1e-3,
             f"the next ILC input would reach {peak * 1e3:.4g} mm, beyond --max-input-mm {max_input_mm:g} mm; "
             "nothing written (check the learning gain in the config)")
-    path = IO.write_input_csv(out, u_next, cfg.fs_hz, force)
-    summary = {"source": rec.source, "samples": int(u_next.size), "fs_hz": cfg.fs_hz,
+    notes, con = [], None          # other laws: the file as before (two comment lines)
+    if step is not None:
+        con = _step_summary(cfg.build_constraints(), step, cfg.weights())
+        active = ", ".join(con["active_limits"]) or "none"
+        used = ", ".join(f"{k} = {v:.6g}" for k, v in con["limits"].items() if v is not None and k != "margin")
+        notes = [f"law = {cfg.law}", f"constrained step: {con['status']}; active limits: {active}",
+                 f"limits (x margin {con['limits']['margin']:g}): {used}"]
+    path = IO.write_input_csv(out, u_next, cfg.fs_hz, force, notes)
+    summary = {"source": rec.source, "samples": int(u_next.size), "fs_hz": cfg.fs_hz, "law": cfg.law,
                "sample_rate_recorded": rec.fs_hz is not None, "input_recorded": rec.input_recorded,
                "error_rms_m": float(np.sqrt(np.mean(rec.error ** 2))),
                "u_next_rms_m": float(np.sqrt(np.mean(u_next ** 2))), "out": str(path)}
+    if con is not None:
+        summary["constrained"] = con
     if json_out:
         emit_json(summary)
     else:
         note = "" if rec.fs_hz is not None else " (no sample rate in the file: config's assumed)"
         typer.echo(f"read {u_next.size} samples from {rec.source}{note}; error RMS {summary['error_rms_m'] * 1e9:.2f} nm")
+        if con is not None:
+            typer.echo(f"constrained step ({con['status']}, {con['solve_s']:.3g} s): active limits: "
+                       f"{', '.join(con['active_limits']) or 'none'}; predicted error RMS "
+                       f"{con['predicted_error_rms_m'] * 1e9:.2f} nm")
         typer.echo(f"wrote {path} (u_next RMS {summary['u_next_rms_m'] * 1e9:.2f} nm)")
+
+
+def _step_summary(limits, step, weights: dict) -> dict:
+    """What a constrained step used and found, JSON-able: limits [SI], weights, active flags, margins."""
+    lim = limits.as_dict()
+    return {"status": step.status, "solve_s": float(step.solve_s), "limits": lim, "weights": dict(weights),
+            "active": {k: bool(v) for k, v in step.active.items()},
+            "active_limits": sorted(k for k, v in step.active.items() if v),
+            # peak of each family over its limit as configured (the update keeps it <= margin)
+            "peak_fraction_of_limit": {k: float((1.0 + v) * lim["margin"]) for k, v in step.violation.items()},
+            "predicted_error_rms_m": float(np.sqrt(np.mean(np.square(step.predicted_error))))}
 
 
 @app.command("config")
@@ -379,6 +471,8 @@ def config(
     out: Path = typer.Option(Path("ilc.toml"), "--out", help="Where to write it (.toml)."),
     system: str = typer.Option("single-axis", help=SYSTEM_HELP + " Sets fs_hz and learning.loop."),
     frequency_hz: float = typer.Option(2.0, help="Reference frequency [Hz]: one period is one iteration."),
+    law: str = typer.Option("classical", help="The law line: classical, excess-zero, norm-optimal, gradient or "
+                            "constrained (writes the [constraints] table with the system's limits)."),
     force: bool = typer.Option(False, "--force", help="Overwrite an existing --out."),
 ) -> None:
     """Write an ILC configuration template for `nanopos ilc update` (edit it for your rig).
@@ -387,10 +481,11 @@ def config(
     """
     import math
 
-    from nanopos.control.ilc.io import config_template
+    from nanopos.control.ilc.io import LAWS, config_template
     from nanopos.fileio import write_text_atomic
 
     require(template, "nothing to do: pass --template to write a configuration template")
+    require(law in LAWS, f"--law must be one of {', '.join(LAWS)}, got '{law}'")
     require(out.suffix == ".toml", f"--out must name a .toml file, got '{out}'")
     require(math.isfinite(frequency_hz) and frequency_hz > 0, f"--frequency-hz must be positive [Hz], got {frequency_hz}")
     sysd = _system(system, None)
@@ -400,5 +495,10 @@ def config(
                                         f"{sysd.rate_hz / 8:g} Hz)")
     n = int(round(n_float))
     loop = sysd.name if is_bundled(system) else str(Path(system).resolve())
-    path = write_text_atomic(out, config_template(loop, sysd.rate_hz, n), overwrite=force)
+    limits = None
+    if law == "constrained":
+        from nanopos.control.ilc.constrained import constraints_from_system
+
+        limits = constraints_from_system(sysd).as_dict()
+    path = write_text_atomic(out, config_template(loop, sysd.rate_hz, n, law, limits), overwrite=force)
     typer.echo(f"wrote {path} ({sysd.name}: fs_hz = {sysd.rate_hz:g}, n_samples = {n})")

@@ -9,7 +9,7 @@ Config (TOML, SI units)::
 
     fs_hz = 10000.0            # loop / sample rate [Hz]
     n_samples = 5000           # samples per iteration
-    law = "classical"          # classical | excess-zero | norm-optimal | gradient
+    law = "classical"          # classical | excess-zero | norm-optimal | gradient | constrained
     boundary = "periodic"      # periodic (continuous operation) | pad (finite trials)
     trial_mode = "settle"      # reset | settle | periodic (docs/ilc.md, Trial modes); reset implies boundary = "pad"
 
@@ -26,17 +26,36 @@ Config (TOML, SI units)::
     order = 7
     cutoff_hz = 400.0
 
+    [constraints]              # law = "constrained" only; absent keys: the system's (learning.loop)
+    command_max_v = 5.0        # limits [SI, unit in the name]: input_max_m, command_max_v, current_max_a,
+    power_max_w = 20.0         #   power_max_w, slew_max_m_per_s, error_band_m, stroke_m (false: no limit)
+    margin = 0.9               # every limit x margin (0 < margin <= 1)
+    rate_weight = 0.1          # weights of J: error_weight (1), input_weight (0), rate_weight (0.1)
+
     [signals]                  # names of the recorded signals (defaults shown)
     error = ["e", "error", "tracking_error"]
     input = ["u", "ilc_input", "u_ilc"]
     time = ["t", "time", "t_s"]
+    reference = ["r", "reference", "y_d"]     # constrained law: the reference [m] (else e + output)
+    output = ["y", "position", "output"]      #   the measured output [m]
+    command = ["command", "command_v"]        #   measured controller command [V] (optional)
+    current = ["current", "current_a"]        #   measured coil current [A] (optional)
 
 Recorded iterations: a nanopos HDF5 log (last iteration), a MAT file (flat variables, or a
 dSPACE ControlDesk-style struct with ``X.Data`` time and ``Y(i).Name/Data`` signals; MATLAB
 v7.3 files, which are HDF5, with flat variables) or a CSV file with a header row (``t, e, u``
-by default; ``# fs_hz = ...`` comment allowed; every column name once).  Only regular files
+by default; ``# fs_hz = ...`` comment allowed; every column name once; numbers read by
+:func:`numpy.loadtxt`).  Only regular files
 are read (a FIFO, device or folder is refused at once), up to a size cap per format
 (:data:`nanopos.validate.MAX_FILE_BYTES`).
+
+The constrained law (:mod:`nanopos.control.ilc.constrained`) needs the loop's paths to the
+command and current, so ``learning.loop`` must name a system (``single-axis``, ``xy``: its
+first axis, or a system file) at the config's ``fs_hz``; the limits of ``[constraints]``
+default to the system's (:func:`~nanopos.control.ilc.constrained.constraints_from_system`)
+scaled by ``margin`` (default :data:`DEFAULT_MARGIN`).  The command, current and stroke
+limits need the reference of the recorded iteration (``reference``, or ``error + output``;
+a nanopos HDF5 log stores it) or the measured command / current.
 """
 
 from __future__ import annotations
@@ -44,22 +63,80 @@ from __future__ import annotations
 import csv
 import io as _io
 import math
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from nanopos.control.ilc import filters as F
+from nanopos.control.ilc.constrained import LIMIT_KEYS
 from nanopos.params import load_model_tf
 from nanopos.control.ilc import update as U
 from nanopos.fileio import read_hdf5_numeric, reading_hdf5, write_text_atomic
 from nanopos.errors import NanoposError, require
 from nanopos.validate import MAX_FILE_BYTES, regular_file
 
-LAWS = ("classical", "excess-zero", "norm-optimal", "gradient")
+LAWS = ("classical", "excess-zero", "norm-optimal", "gradient", "constrained")
 LEARNING = ("phase-lead", "zpetc", "zmetc", "nmp-ignore", "shaped")
 DEFAULT_SIGNALS = {"error": ["e", "error", "tracking_error"], "input": ["u", "ilc_input", "u_ilc"],
-                   "time": ["t", "time", "t_s"]}
+                   "time": ["t", "time", "t_s"],
+                   # read for the constrained law only
+                   "reference": ["r", "reference", "y_d"], "output": ["y", "position", "output"],
+                   "command": ["command", "command_v"], "current": ["current", "current_a"]}
+#: keys of the ``[constraints]`` table: the limits [SI, unit in the name] (a positive number, or
+#: ``false`` for no limit), the coil resistance for the power limit, the margin and the weights of J
+CONSTRAINT_KEYS = LIMIT_KEYS + ("coil_resistance_ohm", "margin", "error_weight", "input_weight", "rate_weight")
+#: default ``margin`` of the constrained law (every limit x 0.9: room for noise and model error)
+DEFAULT_MARGIN = 0.9
+#: default weights q, r, s of the constrained law's cost q||e+||^2 + r||u+||^2 + s||u+ - u||^2
+DEFAULT_WEIGHTS = {"error_weight": 1.0, "input_weight": 0.0, "rate_weight": 0.1}
+_UNITS = {"m": "m", "v": "V", "a": "A", "w": "W", "s": "m/s", "ohm": "ohm"}
+
+
+def quiet_paths(system_paths, system, loop_gain_factor: float):
+    """``system_paths(system, loop_gain_factor)`` without scipy's note on the Lyapunov solve that scales
+    the states ("eigenvalue pair whose sum is very close to zero": the loop's integrator pole pair;
+    the scaling only conditions the QP, the paths are exact)."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*eigenvalue pair whose sum is very close to",
+                                category=RuntimeWarning)
+        return system_paths(system, loop_gain_factor)
+
+
+def check_constraints(table: dict, where: str, label: str = "[constraints]") -> dict:
+    """A ``[constraints]`` table (or ``--constraint KEY=VALUE`` pairs) checked: one-line errors naming
+    ``where`` (the file) and ``label`` (the table or option).
+
+    Returns the table with numbers as floats and ``false`` as None (no limit).
+    """
+    at = f"{where}: " if where else ""
+    require(isinstance(table, dict), f"{at}{label} must be a table, got {table!r}")
+    extra = sorted(set(table) - set(CONSTRAINT_KEYS))
+    require(not extra, f"{at}unknown key(s) in {label}: {', '.join(extra)}; allowed: {', '.join(CONSTRAINT_KEYS)}")
+    where = f"{at}{label}"
+    out = {}
+    for k, v in table.items():
+        num = isinstance(v, (int, float)) and not isinstance(v, bool)
+        fin = num and math.isfinite(v)
+        if k in LIMIT_KEYS or k == "coil_resistance_ohm":
+            unit = _UNITS[k.rsplit("_", 1)[-1]]
+            require(v is False or (fin and v > 0), f"{where} {k} must be a positive finite number "
+                    f"[{unit}] (or false for no limit), got {v!r}")
+            out[k] = None if v is False else float(v)
+        elif k == "margin":
+            require(fin and 0 < v <= 1, f"{where} margin must be a number in (0, 1] (every limit x "
+                                        f"margin), got {v!r}")
+            out[k] = float(v)
+        else:
+            low = "> 0" if k == "error_weight" else ">= 0"
+            require(fin and (v > 0 if k == "error_weight" else v >= 0),
+                    f"{where} {k} must be a finite number {low}, got {v!r}")
+            out[k] = float(v)
+    w = {**DEFAULT_WEIGHTS, **{k: v for k, v in out.items() if k in DEFAULT_WEIGHTS}}
+    require(w["input_weight"] + w["rate_weight"] > 0,
+            f"{where} input_weight and rate_weight cannot both be 0 (the update would be unbounded)")
+    return out
 
 
 @dataclass
@@ -75,6 +152,7 @@ class IlcConfig:
     signals: dict = field(default_factory=lambda: dict(DEFAULT_SIGNALS))
     base: Path | None = None      # folder of the config file: relative learning.loop paths start here
     trial_mode: str = "settle"    # how the rig runs its trials: reset | settle | periodic
+    constraints: dict = field(default_factory=dict)   # [constraints] (law = "constrained"), checked
 
     def __post_init__(self):
         from nanopos.control.ilc.analysis import TRIAL_MODES
@@ -97,6 +175,13 @@ class IlcConfig:
         require(self.boundary in F.BOUNDARIES, f"config: boundary must be one of {', '.join(F.BOUNDARIES)}")
         kind = self.learning.get("kind", "phase-lead")
         require(kind in LEARNING, f"config: learning.kind must be one of {', '.join(LEARNING)}, got '{kind}'")
+        require(not self.constraints or self.law == "constrained",
+                f"config: [constraints] applies to law = \"constrained\"; this config has law = \"{self.law}\"")
+        if self.law == "constrained":
+            misplaced = sorted(set(self.learning) & {"input_weight", "rate_weight"})
+            require(not misplaced, f"config: the constrained law's weights go in [constraints] "
+                                   f"({', '.join(misplaced)} found in [learning])")
+            self.constraints = check_constraints(self.constraints, "config")
 
     # ------------------------------------------------------------------ building
     def _loop(self):
@@ -117,6 +202,33 @@ class IlcConfig:
             raise NanoposError(f"config: learning.loop must be single-axis, xy, a system file or a closed-loop "
                                f"model file (.toml), got '{name}'")
         return R.system_loop(name, 0, k, self.fs_hz)[0]
+
+    def system(self):
+        """The system ``learning.loop`` names (bundled name or file), for the constrained law."""
+        name = str(self.learning.get("loop", "single-axis"))
+        name = {"single_axis": "single-axis", "xy_axis": "xy"}.get(name, name)
+        if name.endswith(".toml"):
+            path = Path(name) if Path(name).is_absolute() or self.base is None else self.base / name
+            require(not _is_model_file(path), f"config: law = \"constrained\" needs the loop's plant, controller "
+                    f"and limits: learning.loop must name a system (single-axis, xy or a system file), not the "
+                    f"closed-loop model file {path}")
+            return path
+        require(name in ("single-axis", "xy"), f"config: learning.loop must be single-axis, xy or a system file "
+                                               f"for law = \"constrained\", got '{name}'")
+        return name
+
+    def build_constraints(self):
+        """The :class:`~nanopos.control.ilc.constrained.IlcConstraints` of ``[constraints]``: each key absent
+        from the table is the system's (``learning.loop``), every limit x ``margin``."""
+        from nanopos.control.ilc.constrained import constraints_from_system
+
+        c = self.constraints
+        over = {k: v for k, v in c.items() if k in LIMIT_KEYS or k == "coil_resistance_ohm"}
+        return constraints_from_system(self.system(), float(c.get("margin", DEFAULT_MARGIN)), **over)
+
+    def weights(self) -> dict:
+        """error_weight, input_weight, rate_weight of the constrained law (``[constraints]``, else the defaults)."""
+        return {k: float(self.constraints.get(k, v)) for k, v in DEFAULT_WEIGHTS.items()}
 
     def learning_filter(self) -> F.IlcFilter:
         """L(z) from ``[learning]``."""
@@ -140,8 +252,20 @@ class IlcConfig:
         require(kind == "butterworth", f"config: robustness.kind must be butterworth or none, got '{kind}'")
         return F.butterworth_q(int(rb.get("order", 7)), float(rb.get("cutoff_hz", 400.0)), self.fs_hz)
 
-    def build_law(self):
-        """The configured update law."""
+    def build_law(self, reference=None):
+        """The configured update law (``reference`` [m]: the recorded iteration's, for the constrained law)."""
+        if self.law == "constrained":
+            from nanopos.control.ilc.constrained import ConstrainedIlc, system_paths
+
+            k = float(self.learning.get("loop_gain_factor", 1.0))
+            require(math.isfinite(k) and 0 < k <= 1e3,
+                    f"config: learning.loop_gain_factor must be in (0, 1000], got {k}")
+            paths = quiet_paths(system_paths, self.system(), k)
+            require(abs(paths.fs_hz - self.fs_hz) <= 1e-6 * self.fs_hz,
+                    f"config: fs_hz = {self.fs_hz:g} Hz but the system {self.learning.get('loop', 'single-axis')} "
+                    f"runs its loop at {paths.fs_hz:g} Hz (the constrained law's paths are the system's)")
+            return ConstrainedIlc(paths, self.build_constraints(), reference, boundary=self.boundary,
+                                  **self.weights())
         if self.law == "gradient":             # step γ = learning.gain / ||T||²∞ (0 < gain < 2)
             from nanopos.control.ilc.gradient import GradientIlc
 
@@ -193,6 +317,8 @@ def _check_types(p: Path, data: dict) -> None:
                   isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v))
             want = {"str": "a string", "int": "an integer", "num": "a finite number"}[kind]
             require(ok, f"{p}: [{table}] {k} must be {want}, got {v!r}")
+    if "constraints" in data:
+        check_constraints(data["constraints"], str(p))
     if "signals" in data:
         sig = data["signals"]
         require(isinstance(sig, dict), f"{p}: [signals] must be a table, got {sig!r}")
@@ -207,21 +333,24 @@ def load_config(path: str | Path) -> IlcConfig:
 
     p = Path(path)
     data = load_toml(p, "ILC config file")
-    known = {"fs_hz", "n_samples", "law", "boundary", "trial_mode", "learning", "robustness", "signals"}
+    known = {"fs_hz", "n_samples", "law", "boundary", "trial_mode", "learning", "robustness", "constraints", "signals"}
     extra = sorted(set(data) - known)
     require(not extra, f"{p}: unknown key(s) {', '.join(extra)}; allowed: {', '.join(sorted(known))}")
     require("fs_hz" in data and "n_samples" in data, f"{p}: fs_hz and n_samples are required")
     _check_types(p, data)
     signals = dict(DEFAULT_SIGNALS)
     for k, v in data.get("signals", {}).items():
-        require(k in DEFAULT_SIGNALS, f"{p}: unknown signal role '{k}'; allowed: error, input, time")
+        require(k in DEFAULT_SIGNALS, f"{p}: unknown signal role '{k}'; allowed: {', '.join(DEFAULT_SIGNALS)}")
         signals[k] = [v] if isinstance(v, str) else list(v)
     try:
         mode = data.get("trial_mode", "settle")
-        return IlcConfig(float(data["fs_hz"]), data["n_samples"], data.get("law", "classical"),
-                         data.get("boundary", "pad" if mode == "reset" else "periodic"), dict(data.get("learning", {})),
-                         dict(data.get("robustness", {"kind": "butterworth", "order": 7, "cutoff_hz": 400.0})),
-                         signals, p.parent, mode)
+        cfg = IlcConfig(float(data["fs_hz"]), data["n_samples"], data.get("law", "classical"),
+                        data.get("boundary", "pad" if mode == "reset" else "periodic"), dict(data.get("learning", {})),
+                        dict(data.get("robustness", {"kind": "butterworth", "order": 7, "cutoff_hz": 400.0})),
+                        signals, p.parent, mode, dict(data.get("constraints", {})))
+        if cfg.law == "constrained":
+            cfg.build_constraints()       # the system's limits with the overrides: refused here, in one line
+        return cfg
     except NanoposError as exc:
         raise NanoposError(f"{p}: {exc}") from None
 
@@ -236,6 +365,10 @@ class RecordedIteration:
     fs_hz: float | None
     source: str
     input_recorded: bool = True  # False: no input column, u = 0 assumed (first iteration only)
+    # read for the constrained law only (None: not recorded)
+    reference: np.ndarray | None = None   # y_d [m] (recorded, or error + output)
+    command_v: np.ndarray | None = None   # measured controller command [V]
+    current_a: np.ndarray | None = None   # measured coil current [A]
 
 
 def _pick(names: dict, wanted: list[str], source: str = ""):
@@ -261,17 +394,20 @@ def _fs_from_time(t: np.ndarray) -> float | None:
     return 1.0 / dt
 
 
-def _read_csv(p: Path, signals: dict) -> RecordedIteration:
+def _read_csv(p: Path, signals: dict, extra: bool = False) -> RecordedIteration:
+    """A CSV recording: a header row of column names, numbers read by :func:`numpy.loadtxt`.
+
+    ``#`` lines are comments (``# fs_hz = ...`` gives the sample rate); blank lines are skipped.
+    A row numpy cannot read is named by :func:`_csv_problem` (data row, what is wrong).
+    """
     try:
         text = p.read_text(encoding="utf-8")
     except UnicodeDecodeError:
         raise NanoposError(f"{p}: not a text CSV file (binary or not UTF-8)") from None
-    fs = None
-    rows = []
-    for line in text.splitlines():
+    lines = text.splitlines()
+    fs, header_at = None, None
+    for i, line in enumerate(lines):
         s = line.strip()
-        if not s:
-            continue
         if s.startswith("#"):
             body = s.lstrip("#").strip()
             if body.replace(" ", "").lower().startswith("fs_hz="):
@@ -279,22 +415,44 @@ def _read_csv(p: Path, signals: dict) -> RecordedIteration:
                     fs = float(body.split("=", 1)[1])
                 except ValueError:
                     raise NanoposError(f"{p}: bad '# fs_hz = ...' comment: '{s}'") from None
-            continue
-        rows.append(s)
-    require(len(rows) >= 2, f"{p}: needs a header row and at least one data row")
-    reader = csv.reader(_io.StringIO("\n".join(rows)))
-    header = [h.strip() for h in next(reader)]
+        elif s and header_at is None:
+            header_at = i
+    require(header_at is not None, f"{p}: needs a header row and at least one data row")
+    header = [h.strip() for h in next(csv.reader([lines[header_at]]))]
     _check_header(p, header)
-    values = []
-    for k, r in enumerate(reader, start=1):
-        require(len(r) == len(header), f"{p}: data row {k} has {len(r)} fields, the header has {len(header)}")
-        try:
-            values.append([float(v) for v in r])
-        except ValueError as exc:
-            raise NanoposError(f"{p}: non-numeric value in data row {k} ({exc})") from None
-    data = np.array(values, dtype=float)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)            # numpy: "input contained no data"
+            data = np.loadtxt(_io.StringIO(text), delimiter=",", comments="#", skiprows=header_at + 1,
+                              ndmin=2, dtype=float, quotechar='"')
+    except ValueError:
+        raise _csv_problem(p, lines, header_at, header) from None
+    require(data.size > 0, f"{p}: needs a header row and at least one data row")
+    if data.shape[1] != len(header):
+        raise _csv_problem(p, lines, header_at, header)
     cols = {h: data[:, i] for i, h in enumerate(header)}
-    return _assemble(cols, signals, fs, str(p))
+    return _assemble(cols, signals, fs, str(p), extra)
+
+
+def _csv_problem(p: Path, lines: list[str], header_at: int, header: list[str]) -> NanoposError:
+    """The one-line error for the first data row :func:`numpy.loadtxt` could not read (rows counted from 1
+    after the header, comments and blank lines not counted; the file line in brackets)."""
+    k, n_fields = 0, len(header)
+    for i in range(header_at + 1, len(lines)):
+        body = lines[i].split("#", 1)[0]
+        if not body.strip():
+            continue
+        k += 1
+        row = next(csv.reader([body]))
+        if len(row) != n_fields:
+            return NanoposError(f"{p}: data row {k} has {len(row)} fields, the header has {n_fields} (line {i + 1})")
+        for j, v in enumerate(row):
+            try:
+                float(v)
+            except ValueError:
+                return NanoposError(f"{p}: non-numeric value in data row {k}, column {j + 1} "
+                                    f"('{header[j] if j < len(header) else j + 1}'): {v.strip()[:40]!r} (line {i + 1})")
+    return NanoposError(f"{p}: unreadable CSV data")
 
 
 def _check_header(p: Path, header: list[str]) -> None:
@@ -307,7 +465,7 @@ def _check_header(p: Path, header: list[str]) -> None:
         seen[h.lower()] = h
 
 
-def _read_mat(p: Path, signals: dict) -> RecordedIteration:
+def _read_mat(p: Path, signals: dict, extra: bool = False) -> RecordedIteration:
     import scipy.io
 
     try:
@@ -334,7 +492,7 @@ def _read_mat(p: Path, signals: dict) -> RecordedIteration:
             break
     if "fs_hz" in cols or "fs" in cols:
         fs = _scalar_fs(cols.get("fs_hz", cols.get("fs")), str(p))
-    return _assemble({k: np.asarray(v) for k, v in cols.items()}, signals, fs, str(p))
+    return _assemble({k: np.asarray(v) for k, v in cols.items()}, signals, fs, str(p), extra)
 
 
 def _scalar_fs(v, source: str) -> float:
@@ -348,7 +506,7 @@ def _scalar_fs(v, source: str) -> float:
     return float(a[0])
 
 
-def _read_h5(p: Path, signals: dict) -> RecordedIteration:
+def _read_h5(p: Path, signals: dict, extra: bool = False) -> RecordedIteration:
     import h5py
 
     from nanopos.control.ilc.runner import LOG_FORMAT
@@ -364,11 +522,14 @@ def _read_h5(p: Path, signals: dict) -> RecordedIteration:
                 require("fs_hz" in f.attrs, f"{p}: damaged ILC log (no fs_hz attribute)")
                 require(f["e"].shape[0] >= 1, f"{p}: the ILC log holds no iteration yet")
                 src = f"{p} (iteration {f['e'].shape[0] - 1})"
+                ref = None
+                if extra and "reference" in f and isinstance(f["reference"], h5py.Dataset):
+                    ref = _signal(f["reference"][()], "reference", src)
                 return RecordedIteration(_signal(f["e"][-1], "error", src), _signal(f["u"][-1], "ILC input", src),
-                                         _scalar_fs(f.attrs["fs_hz"], str(p)), src)
+                                         _scalar_fs(f.attrs["fs_hz"], str(p)), src, reference=ref)
             cols = {k: f[k][()] for k in f.keys() if isinstance(f[k], h5py.Dataset)}
             fs = _scalar_fs(f.attrs["fs_hz"], str(p)) if "fs_hz" in f.attrs else None
-    return _assemble(cols, signals, fs, str(p))
+    return _assemble(cols, signals, fs, str(p), extra)
 
 
 def _signal(x, name: str, source: str) -> np.ndarray:
@@ -381,7 +542,8 @@ def _signal(x, name: str, source: str) -> np.ndarray:
     return a
 
 
-def _assemble(cols: dict, signals: dict, fs: float | None, source: str) -> RecordedIteration:
+def _assemble(cols: dict, signals: dict, fs: float | None, source: str, extra: bool = False) -> RecordedIteration:
+    """The recording's signals by role (``extra``: also reference/output/command/current, for the constrained law)."""
     e = _pick(cols, signals["error"], source)
     require(e is not None, f"{source}: no error signal named {' / '.join(signals['error'])} "
                            f"(found: {', '.join(sorted(cols)) or 'nothing'})")
@@ -399,7 +561,19 @@ def _assemble(cols: dict, signals: dict, fs: float | None, source: str) -> Recor
     recorded = u is not None
     u = np.zeros_like(e) if u is None else _signal(u, "ILC input", source)
     require(u.shape == e.shape, f"{source}: error and ILC input have different lengths ({e.size} vs {u.size})")
-    return RecordedIteration(e, u, fs, source, recorded)
+    rec = RecordedIteration(e, u, fs, source, recorded)
+    if extra:
+        names = {"reference": "reference", "output": "output", "command": "command", "current": "current"}
+        got = {}
+        for role, what in names.items():
+            x = _pick(cols, signals[role], source)
+            if x is not None:
+                got[role] = _signal(x, what, source)
+                require(got[role].shape == e.shape, f"{source}: the {what} and the error have different lengths "
+                                                    f"({got[role].size} vs {e.size})")
+        rec.reference = got.get("reference", e + got["output"] if "output" in got else None)
+        rec.command_v, rec.current_a = got.get("command"), got.get("current")
+    return rec
 
 
 def read_recorded_iteration(path: str | Path, config: IlcConfig) -> RecordedIteration:
@@ -411,12 +585,13 @@ def read_recorded_iteration(path: str | Path, config: IlcConfig) -> RecordedIter
         raise NanoposError(f"{p}: unsupported log type '{ext}'; use .h5, .mat or .csv")
     # an ILC log holds every iteration and only the last is read: no size cap for .h5
     regular_file(p, "recorded iteration", None if fmt == "hdf5" else MAX_FILE_BYTES[fmt])
+    extra = config.law == "constrained"
     if ext in (".h5", ".hdf5"):
-        rec = _read_h5(p, config.signals)
+        rec = _read_h5(p, config.signals, extra)
     elif ext == ".mat":
-        rec = _read_mat(p, config.signals)
+        rec = _read_mat(p, config.signals, extra)
     elif ext == ".csv":
-        rec = _read_csv(p, config.signals)
+        rec = _read_csv(p, config.signals, extra)
     else:
         raise NanoposError(f"{p}: unsupported log type '{ext}'; use .h5, .mat or .csv")
     validate_iteration(rec, config)
@@ -425,7 +600,12 @@ def read_recorded_iteration(path: str | Path, config: IlcConfig) -> RecordedIter
 
 def validate_iteration(rec: RecordedIteration, config: IlcConfig) -> None:
     """Refuse NaNs, wrong length and a mismatched sample rate (one-line NanoposError)."""
-    for name, x in (("error", rec.error), ("ILC input", rec.ilc_input)):
+    for name, x in (("error", rec.error), ("ILC input", rec.ilc_input), ("reference", rec.reference),
+                    ("measured command", rec.command_v), ("measured current", rec.current_a)):
+        if x is None:
+            continue
+        require(x.shape == rec.error.shape,
+                f"{rec.source}: the {name} has {x.size} samples, the error {rec.error.size}")
         bad = int(np.count_nonzero(~np.isfinite(x)))
         require(bad == 0, f"{rec.source}: the {name} contains {bad} NaN/infinite sample(s); refusing to learn from it")
     require(rec.error.size == config.n_samples,
@@ -437,21 +617,54 @@ def validate_iteration(rec: RecordedIteration, config: IlcConfig) -> None:
 
 def next_input(rec: RecordedIteration, config: IlcConfig) -> np.ndarray:
     """u_next [m] from one recorded iteration with the configured law."""
+    return update_step(rec, config)[0]
+
+
+def update_step(rec: RecordedIteration, config: IlcConfig):
+    """(u_next [m], the constrained step's :class:`~nanopos.control.ilc.constrained.StepResult` or None).
+
+    The constrained law takes the recorded reference and, where recorded, the measured command
+    and current (the incremental form); a limit that needs a signal the recording lacks is
+    refused in one line naming the signals it could use.
+    """
+    if config.law == "constrained":
+        law = config.build_law(rec.reference)
+        lim = law.limits
+        names = lambda role: " / ".join(config.signals[role])  # noqa: E731
+        if rec.reference is None:
+            for need, measured, role, keys in ((lim.needs_command, rec.command_v, "command", "command_max_v"),
+                                               (lim.needs_current, rec.current_a, "current",
+                                                "current_max_a / power_max_w"),
+                                               (lim.stroke_m is not None, None, None, "stroke_m")):
+                if need and measured is None:
+                    alt = f" or the measured {role} ({names(role)})" if role else ""
+                    raise NanoposError(f"{rec.source}: the constrained law's {keys} limit needs the reference "
+                                       f"({names('reference')}, or the output {names('output')}){alt}; the "
+                                       "recording has neither (or set the limit to false in [constraints])")
+        res = law.step(rec.ilc_input, rec.error, rec.command_v, rec.current_a)
+        return res.u_next, res
     law = config.build_law()
     if hasattr(law, "L"):
         require(abs(law.L.fs - config.fs_hz) < 1e-9 * config.fs_hz, "learning filter rate differs from fs_hz")
-    return law.update([rec.ilc_input], [rec.error])
+    return law.update([rec.ilc_input], [rec.error]), None
 
 
-def write_input_csv(path: str | Path, u: np.ndarray, fs_hz: float, force: bool = False) -> Path:
-    """Write ``t_s, u_m`` CSV atomically; refuse to overwrite unless ``force``."""
+def write_input_csv(path: str | Path, u: np.ndarray, fs_hz: float, force: bool = False,
+                    notes: list[str] | tuple = ()) -> Path:
+    """Write ``t_s, u_m`` CSV atomically; refuse to overwrite unless ``force``.
+
+    ``notes``: extra ``#`` comment lines (e.g. the constrained step's limits and active flags).
+    """
     p = Path(path)
     require(not p.is_dir(), f"{p} is a folder; give --out a file name")
     require(not p.exists() or force, f"{p}: exists; pass --force to overwrite")
     require(bool(np.all(np.isfinite(u))), "refusing to write a non-finite ILC input")
     t = np.arange(len(u)) / fs_hz
     buf = _io.StringIO()
-    buf.write(f"# fs_hz = {fs_hz:.10g}\n# nanopos ILC input for the next iteration [m]\nt_s,u_m\n")
+    buf.write(f"# fs_hz = {fs_hz:.10g}\n# nanopos ILC input for the next iteration [m]\n")
+    for note in notes:
+        buf.write("# " + " ".join(str(note).split()) + "\n")
+    buf.write("t_s,u_m\n")
     np.savetxt(buf, np.column_stack([t, u]), delimiter=",", fmt="%.12g")
     return write_text_atomic(p, buf.getvalue(), overwrite=force)
 
@@ -465,12 +678,41 @@ def _is_model_file(path: Path) -> bool:
     return "tf" in data and "axis" not in data
 
 
-def config_template(loop: str = "single-axis", fs_hz: float = 10_000.0, n_samples: int = 5000) -> str:
-    """An annotated offline-ILC configuration (``nanopos ilc config --template``), SI units."""
+def config_template(loop: str = "single-axis", fs_hz: float = 10_000.0, n_samples: int = 5000,
+                    law: str = "classical", limits: dict | None = None) -> str:
+    """An annotated offline-ILC configuration (``nanopos ilc config --template``), SI units.
+
+    ``law = "constrained"`` writes the ``[constraints]`` table active (else commented out);
+    ``limits``: the system's limits to show as the defaults (``IlcConstraints.as_dict()``).
+    """
+    require(law in LAWS, f"law must be one of {', '.join(LAWS)}, got '{law}'")
+    lim = dict(limits or {})
+    c = "" if law == "constrained" else "# "
+
+    def limit_line(key: str, what: str) -> str:
+        v = lim.get(key)
+        value = "false" if v is None else f"{float(v):.6g}"
+        return f"{c}{key} = {value}".ljust(30) + f"# {what}"
+
+    cons = "\n".join([
+        f"{c}[constraints]".ljust(30) + "# law = \"constrained\": limits of the update, SI units in the key names;",
+        "#".rjust(31) + " an absent key is the system's (learning.loop); false: no limit",
+        limit_line("command_max_v", "controller command = DAC volts (min of DAC range, supply / amplifier gain)"),
+        limit_line("current_max_a", "coil current (peak-force rating / force constant)"),
+        limit_line("power_max_w", "coil power, as |i| <= sqrt(P / R) on every sample"),
+        limit_line("stroke_m", "stage position |r - e| (the stroke)"),
+        limit_line("input_max_m", "ILC input |u|"),
+        limit_line("slew_max_m_per_s", "ILC input slew |du/dt|"),
+        limit_line("error_band_m", "error band |e|"),
+        f"{c}margin = {DEFAULT_MARGIN}".ljust(30) + "# every limit x margin, room for noise and model error (0..1]",
+        f"{c}error_weight = 1.0".ljust(30) + "# q of J = q||e+||^2 + r||u+||^2 + s||u+ - u||^2",
+        f"{c}input_weight = 0.0".ljust(30) + "# r",
+        f"{c}rate_weight = 0.1".ljust(30) + "# s (larger: smaller, safer steps)",
+    ])
     return f"""# nanopos offline ILC configuration: `nanopos ilc update --log TRIAL --config THIS --out u_next.csv`
 fs_hz = {float(fs_hz)!r}            # loop / sample rate of the recorded iteration [Hz]
 n_samples = {int(n_samples)}            # samples per iteration (one period of the reference)
-law = "classical"          # classical (Eq. 3.9) | excess-zero | norm-optimal | gradient
+law = "{law}"          # classical (Eq. 3.9) | excess-zero | norm-optimal | gradient | constrained
 boundary = "periodic"      # periodic (continuous operation, as the thesis ran it) | pad (finite trials)
 trial_mode = "settle"      # settle (record after the loop settled with the new input) | reset (pad boundary)
 
@@ -478,7 +720,7 @@ trial_mode = "settle"      # settle (record after the loop settled with the new 
 kind = "phase-lead"        # phase-lead | zpetc | zmetc | nmp-ignore | shaped
 gain = 0.5                 # learning gain lambda [-]
 lead_samples = 6           # phase lead gamma [samples] (phase-lead, shaped)
-loop = "{loop}"   # T(z) for zpetc/zmetc/nmp-ignore/norm-optimal: single-axis | xy | a system file | a closed-loop model .toml
+loop = "{loop}"   # T(z) for zpetc/zmetc/nmp-ignore/norm-optimal (and the constrained law's system): single-axis | xy | a system file | a closed-loop model .toml
 loop_gain_factor = 1.0     # scale of the feedback controller [-]
 
 [robustness]
@@ -486,8 +728,14 @@ kind = "butterworth"       # butterworth (zero-phase Q) | none
 order = 7
 cutoff_hz = 400.0          # Q cutoff [Hz]
 
+{cons}
+
 [signals]                  # column / variable names accepted in the recording
 error = ["e", "error", "tracking_error"]
 input = ["u", "ilc_input", "u_ilc"]
 time = ["t", "time", "t_s"]
+reference = ["r", "reference", "y_d"]   # constrained law: the reference [m] (or error + output)
+output = ["y", "position", "output"]    # constrained law: the measured output [m]
+command = ["command", "command_v"]      # constrained law: measured controller command [V] (optional)
+current = ["current", "current_a"]      # constrained law: measured coil current [A] (optional)
 """

@@ -2,7 +2,8 @@
 
 For a log ``LOG`` (e.g. ``run.h5``) a run writes three files:
 
-``LOG`` - HDF5, ``format = "nanopos-ilc-log/1"``, flushed every iteration::
+``LOG`` - HDF5, ``format = "nanopos-ilc-log/1"``, flushed every iteration, self-describing
+(readable with h5py alone)::
 
     /reference        (N[,k])      y_d [m]
     /u, /e, /y        (J, N[,k])   ILC input applied, error y_d - y, measured output [m]
@@ -10,14 +11,30 @@ For a log ``LOG`` (e.g. ``run.h5``) a run writes three files:
     /rig_state        (J,)         JSON strings (empty when the rig has no string state)
     /rig_states/<j>   group        the rig's array state after iteration j (one dataset per key;
                                    only for rigs whose get_state returns a dict of arrays)
-    /row_sha256       (J,)         sha256 (hex) of iteration j: u, e, y, rms_error and the rig
-                                   state (:meth:`Row.digest`); written last, so an iteration
-                                   counts only once its checksum is there
-    attrs: format, fs_hz, n_samples, n_axes, warmup_iterations, fade_in, created,
-           log_id (random; the journal carries the same), reference_sha256 (of the reference's
-           float64 bytes), law (the law's class and filter names), law_sha256 (of its
-           coefficients), rig (the rig's class), identity (JSON object: what the caller names
-           the run by - the CLI stores its options there)
+    /constraint_active (J, L)      constrained laws only: 1 where the update that made iteration
+                                   j's input had limit family l active (``columns`` names them;
+                                   row 0, the initial input, is all 0)
+    /row_sha256       (J,)         sha256 (hex) of iteration j: u, e, y, rms_error, the rig
+                                   state and the active flags (:meth:`Row.digest`); written
+                                   last, so an iteration counts only once its checksum is there
+    attrs: format, fs_hz, n_samples, n_axes, warmup_iterations, fade_in, trial_mode,
+           settle_periods, created, log_id (random; the journal carries the same),
+           reference_sha256 (of the reference's float64 bytes), law (the law's class and filter
+           names), law_sha256 (of its coefficients), rig (the rig's class), axis_names (two or
+           more axes: the columns of the last dimension)
+    /identity         group        attrs: what the caller names the run by, one attribute per
+                                   field (the CLI: its options, ``--law``, ``--amplitude-mm``, ...)
+    /constraints      group        constrained laws only: attrs, one per limit used, the unit in
+                                   the name (``command_max_v``, ``power_max_w``, ...; an ``x.``
+                                   prefix per axis for per-axis laws), ``margin``,
+                                   ``coil_resistance_ohm``, the weights, ``not_set`` (limits not
+                                   imposed) and ``active_columns``
+
+Every dataset has a ``unit`` attribute (``"m"``; ``"1"`` for flags; ``"none"`` for text and
+rig-internal states), a ``description`` and ``axes`` naming its dimensions (``["iteration",
+"time", "axis"]``); datasets with an axis dimension name its columns in ``columns`` (as the
+twin's logs do, :mod:`nanopos.sim.log`).  Logs written before this layout stored the identity
+as one JSON string attribute ``identity``; they are read and resumed as they are.
 
 ``LOG.journal`` - append-only, the same data as a sequence of self-delimiting records::
 
@@ -80,6 +97,24 @@ _MAGIC = b"NPJ1"
 _HEAD = len(_MAGIC) + 8 + 32
 _ROW_SETS = ("u", "e", "y", "rms_error", "rig_state")
 _HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+#: header keys ``"<group>/<name>"`` are stored as attribute ``name`` of the group ``/<group>``
+HEADER_GROUPS = ("identity", "constraints")
+ACTIVE = "constraint_active"
+#: unit and description of each dataset of the log
+DATASETS = {
+    "reference": ("m", "reference y_d"),
+    "u": ("m", "ILC input applied in the iteration (added to the loop's reference)"),
+    "e": ("m", "tracking error y_d - y"),
+    "y": ("m", "measured output"),
+    "rms_error": ("m", "RMS of the error over the iteration (all axes together)"),
+    "rig_state": ("none", "the rig's state after the iteration as a JSON string (empty when the rig has none or "
+                          "logs arrays in rig_states/<j>)"),
+    "row_sha256": ("none", "sha256 (hex) of the iteration's data, written last: an iteration counts once it is here"),
+    ACTIVE: ("1", "1 where the update that computed this iteration's input had the limit family active "
+                  "(input: input_max_m, slew: slew_max_m_per_s, command: command_max_v, current: current_max_a / "
+                  "power_max_w, output: error_band_m / stroke_m; limits in /constraints); row 0 (the initial "
+                  "input) is all 0"),
+}
 
 
 def journal_path(path: str | Path) -> Path:
@@ -121,13 +156,15 @@ def _fsync_dir(path: Path) -> None:
 
 @dataclass
 class Row:
-    """One logged iteration: u, e, y [m], RMS error [m] and the rig state (str or dict of arrays)."""
+    """One logged iteration: u, e, y [m], RMS error [m], the rig state (str or dict of arrays) and, for
+    constrained laws, the active flags (uint8, one per limit family; None for other laws)."""
 
     u: np.ndarray
     e: np.ndarray
     y: np.ndarray
     rms: float
     state: str | dict
+    active: np.ndarray | None = None
 
     def digest(self) -> str:
         """sha256 (hex) over the row's bytes (the value stored in ``/row_sha256``)."""
@@ -143,10 +180,13 @@ class Row:
                 h.update(f"{key}\0{a.dtype.str}\0{a.shape}\0".encode() + a.tobytes())
         else:
             h.update(b"S" + self.state.encode())
+        if self.active is not None:          # absent for other laws: their digests are as before
+            a = np.ascontiguousarray(self.active, dtype="u1")
+            h.update(b"A" + repr(a.shape).encode() + a.tobytes())
         return h.hexdigest()
 
 
-def make_row(u, e, y, rms, state) -> Row:
+def make_row(u, e, y, rms, state, active=None) -> Row:
     """A :class:`Row` from one iteration, with the rig state checked (str, dict of arrays or None)."""
     if state is None:
         state = ""
@@ -161,7 +201,7 @@ def make_row(u, e, y, rms, state) -> Row:
     elif not isinstance(state, str):
         raise NanoposError(f"rig.get_state() must return a str or a dict of arrays, got {type(state).__name__}")
     f8 = lambda a: np.asarray(a, dtype=float)  # noqa: E731
-    return Row(f8(u), f8(e), f8(y), float(rms), state)
+    return Row(f8(u), f8(e), f8(y), float(rms), state, None if active is None else np.asarray(active, dtype="u1"))
 
 
 # ============================================================================ lock
@@ -226,6 +266,8 @@ def _row_arrays(row: Row, j: int) -> dict:
         a.update({f"state.{k}": v for k, v in row.state.items()})
     else:
         a["state"] = np.array(row.state)
+    if row.active is not None:
+        a["active"] = np.asarray(row.active, dtype="u1")
     return a
 
 
@@ -238,7 +280,7 @@ def _row_from(arrays: dict, j: int) -> Row | None:
             state = {k[len("state."):]: v for k, v in arrays.items() if k.startswith("state.")}
         else:
             state = str(arrays["state"])
-        row = Row(arrays["u"], arrays["e"], arrays["y"], float(arrays["rms"]), state)
+        row = Row(arrays["u"], arrays["e"], arrays["y"], float(arrays["rms"]), state, arrays.get("active"))
         return row if row.digest() == str(arrays["digest"]) else None
     except (KeyError, ValueError, TypeError):
         return None
@@ -368,12 +410,78 @@ class _Journal:
 
 # ============================================================================ HDF5
 def _py(v):
-    """An HDF5 attribute as a plain Python value."""
+    """An HDF5 attribute as a plain Python value (string arrays as lists of str)."""
     if isinstance(v, bytes):
         return v.decode()
     if isinstance(v, np.generic):
         return v.item()
+    if isinstance(v, np.ndarray) and v.ndim == 1 and v.dtype.kind in "OSU":
+        return [x.decode() if isinstance(x, bytes) else str(x) for x in v.tolist()]
     return v
+
+
+def _attr(value):
+    """A header value as an HDF5 attribute (lists of str as string arrays)."""
+    if isinstance(value, (list, tuple)):
+        import h5py
+
+        return np.asarray([str(x) for x in value], dtype=h5py.string_dtype())
+    return value
+
+
+def _split(key: str) -> tuple[str | None, str]:
+    """(group, attribute name) of a header key: ``"identity/--law"`` -> ("identity", "--law")."""
+    grp, sep, name = key.partition("/")
+    return (grp, name) if sep and grp in HEADER_GROUPS and name else (None, key)
+
+
+def write_header(f, header: dict) -> None:
+    """The header's keys as attributes of the file, ``"<group>/<name>"`` keys of the group (HEADER_GROUPS)."""
+    for key, value in header.items():
+        grp, name = _split(key)
+        (f if grp is None else f.require_group(grp)).attrs[name] = _attr(value)
+
+
+def header_attrs(f, strict: bool = True) -> dict:
+    """The file's attributes and those of its header groups (as ``"<group>/<name>"``), as plain values.
+
+    ``strict``: raise ValueError for an attribute that is not a string, number or list of strings.
+    """
+    import h5py
+
+    items = list(f.attrs.items())
+    for grp in HEADER_GROUPS:
+        g = f.get(grp)
+        if isinstance(g, h5py.Group):
+            items += [(f"{grp}/{k}", v) for k, v in g.attrs.items()]
+    out = {}
+    for k, v in items:
+        v = _py(v)
+        ok = v is None or isinstance(v, (str, int, float, bool)) or (
+            isinstance(v, list) and all(isinstance(x, str) for x in v))
+        if not ok:
+            if strict or not isinstance(k, str):
+                raise ValueError(f"attribute {k!r} is not a string, a number or a list of strings")
+            v = np.asarray(v).tolist() if isinstance(v, np.ndarray) else str(v)
+        out[k] = v
+    return out
+
+
+def _describe_dataset(ds, name: str, n_axes: int, axis_names, iterations: bool = True) -> None:
+    """``unit``, ``description``, ``axes`` (dimension names) and ``columns`` (axis names) of a dataset."""
+    import h5py
+
+    unit, text = DATASETS[name]
+    ds.attrs["unit"] = unit
+    ds.attrs["description"] = text
+    strs = lambda xs: np.asarray(list(xs), dtype=h5py.string_dtype())  # noqa: E731
+    if name in ("rms_error", "rig_state", "row_sha256"):
+        ds.attrs["axes"] = strs(["iteration"])
+        return
+    dims = (["iteration"] if iterations else []) + ["time"] + (["axis"] if n_axes > 1 else [])
+    ds.attrs["axes"] = strs(dims)
+    if n_axes > 1:
+        ds.attrs["columns"] = strs(axis_names)
 
 
 class _H5:
@@ -394,16 +502,26 @@ class _H5:
             raise
         h = cls(path, fh, f)
         try:
-            for key, value in header.items():
-                f.attrs[key] = value
-            f.create_dataset("reference", data=reference)
+            write_header(f, header)
+            k = 1 if reference.ndim == 1 else int(reference.shape[1])
+            names = header.get("axis_names") or [f"axis {j}" for j in range(k)]
+            _describe_dataset(f.create_dataset("reference", data=reference), "reference", k, names, False)
             shape = (0,) + reference.shape
             for name in ("u", "e", "y"):
-                f.create_dataset(name, shape=shape, maxshape=(None,) + reference.shape, dtype="f8",
-                                 chunks=(1,) + reference.shape)
-            f.create_dataset("rms_error", shape=(0,), maxshape=(None,), dtype="f8")
+                _describe_dataset(f.create_dataset(name, shape=shape, maxshape=(None,) + reference.shape, dtype="f8",
+                                                   chunks=(1,) + reference.shape), name, k, names)
+            _describe_dataset(f.create_dataset("rms_error", shape=(0,), maxshape=(None,), dtype="f8"),
+                              "rms_error", k, names)
             for name in ("rig_state", "row_sha256"):
-                f.create_dataset(name, shape=(0,), maxshape=(None,), dtype=h5py.string_dtype())
+                _describe_dataset(f.create_dataset(name, shape=(0,), maxshape=(None,), dtype=h5py.string_dtype()),
+                                  name, k, names)
+            columns = header.get("constraints/active_columns")
+            if columns:
+                d = f.create_dataset(ACTIVE, shape=(0, len(columns)), maxshape=(None, len(columns)), dtype="u1")
+                unit, text = DATASETS[ACTIVE]
+                d.attrs["unit"], d.attrs["description"] = unit, text
+                d.attrs["axes"] = np.asarray(["iteration", "limit"], dtype=h5py.string_dtype())
+                d.attrs["columns"] = np.asarray(list(columns), dtype=h5py.string_dtype())
             h.flush()
         except BaseException:
             h.close()
@@ -474,14 +592,14 @@ class _H5:
 
     @property
     def header(self) -> dict:
-        """The attrs as JSON-able values (raises ValueError for an attribute of another kind)."""
-        out = {}
-        for k, v in self.f.attrs.items():
-            v = _py(v)
-            if not isinstance(k, str) or not (v is None or isinstance(v, (str, int, float, bool))):
-                raise ValueError(f"attribute {k!r} is not a string or a number")
-            out[k] = v
-        return out
+        """The attrs (and the header groups' as ``"<group>/<name>"``) as JSON-able values (raises ValueError
+        for an attribute of another kind)."""
+        return header_attrs(self.f)
+
+    @property
+    def row_sets(self) -> tuple:
+        """The datasets with one entry per iteration (besides ``row_sha256``)."""
+        return _ROW_SETS + ((ACTIVE,) if ACTIVE in self.f else ())
 
     @property
     def reference(self) -> np.ndarray:
@@ -494,7 +612,7 @@ class _H5:
     @property
     def stored(self) -> int:
         """Rows present in any dataset (more than :attr:`rows` after a kill inside an append)."""
-        return max(int(self.f[k].shape[0]) for k in _ROW_SETS + ("row_sha256",))
+        return max(int(self.f[k].shape[0]) for k in self.row_sets + ("row_sha256",))
 
     def read_row(self, j: int) -> Row:
         f = self.f
@@ -503,11 +621,12 @@ class _H5:
         grp = f.get("rig_states")
         if grp is not None and str(j) in grp:
             state = {key: np.asarray(ds[()]) for key, ds in grp[str(j)].items()}
-        return Row(f["u"][j], f["e"][j], f["y"][j], float(f["rms_error"][j]), state)
+        active = np.asarray(f[ACTIVE][j], dtype="u1") if ACTIVE in f else None
+        return Row(f["u"][j], f["e"][j], f["y"][j], float(f["rms_error"][j]), state, active)
 
     def verify(self) -> int:
         """Number of leading rows whose data match their checksum."""
-        n = min(int(self.f[k].shape[0]) for k in _ROW_SETS + ("row_sha256",))
+        n = min(int(self.f[k].shape[0]) for k in self.row_sets + ("row_sha256",))
         sums = self.f["row_sha256"]
         for j in range(n):
             try:
@@ -528,10 +647,18 @@ class _H5:
                 del grp[str(j)]
             g = grp.create_group(str(j))
             for key, value in row.state.items():
-                g.create_dataset(key, data=value)
-        for name, data in (("u", row.u), ("e", row.e), ("y", row.y), ("rms_error", row.rms),
-                           ("rig_state", "" if isinstance(row.state, dict) else row.state),
-                           ("row_sha256", row.digest())):
+                d = g.create_dataset(key, data=value)
+                d.attrs["unit"] = "none"
+                d.attrs["description"] = f"the rig's internal state '{key}' after iteration {j} (get_state)"
+        rows = [("u", row.u), ("e", row.e), ("y", row.y), ("rms_error", row.rms),
+                ("rig_state", "" if isinstance(row.state, dict) else row.state)]
+        if ACTIVE in f:
+            k = int(f[ACTIVE].shape[1])
+            flags = np.zeros(k, "u1") if row.active is None else np.asarray(row.active, dtype="u1")
+            require(flags.shape == (k,), f"{self.path}: {k} constraint flags expected per iteration, got {flags.shape}")
+            rows.append((ACTIVE, flags))
+        for name, data in rows + [("row_sha256", Row(row.u, row.e, row.y, row.rms, row.state,
+                                                      flags if ACTIVE in f else None).digest())]:
             ds = f[name]
             ds.resize(j + 1, axis=0)
             ds[j] = data
@@ -539,7 +666,7 @@ class _H5:
 
     def truncate(self, k: int) -> None:
         """Keep the first ``k`` rows (the checksums go first, so a kill here loses nothing more)."""
-        for name in ("row_sha256",) + _ROW_SETS:
+        for name in ("row_sha256",) + self.row_sets:
             if self.f[name].shape[0] > k:
                 self.f[name].resize(k, axis=0)
         grp = self.f.get("rig_states")
@@ -694,6 +821,7 @@ class IlcLog:
 
     def __init__(self, path: Path, lock: _Lock, h5: _H5, journal: _Journal, notes: list[str]):
         self.path, self._lock, self.h5, self.journal, self.notes = path, lock, h5, journal, notes
+        self._columns = None
 
     @property
     def rows(self) -> int:
@@ -725,9 +853,17 @@ class IlcLog:
                 raise NanoposError(f"{jp}: the journal of an earlier run exists; resume it or pass overwrite=True "
                                    "(--force)")
             ref = np.asarray(reference, dtype=float)
+            k = 1 if ref.ndim == 1 else int(ref.shape[1])
             header = {"format": LOG_FORMAT, **header, "n_samples": int(ref.shape[0]),
-                      "n_axes": 1 if ref.ndim == 1 else int(ref.shape[1]), "reference_sha256": array_sha256(ref),
+                      "n_axes": k, "reference_sha256": array_sha256(ref),
                       "created": _dt.datetime.now(_dt.timezone.utc).isoformat(), "log_id": uuid.uuid4().hex}
+            if k > 1:
+                names = header.get("axis_names") or (["X", "Y"] if k == 2 else [f"axis {j}" for j in range(k)])
+                require(len(names) == k and all(isinstance(x, str) and x for x in names),
+                        f"axis_names must name the reference's {k} columns, got {names!r}")
+                header["axis_names"] = [str(x) for x in names]
+            else:
+                header.pop("axis_names", None)
             try:
                 journal = _Journal.create(jp, header, ref)
                 h5 = _H5.create(path, ref, header)
@@ -758,9 +894,25 @@ class IlcLog:
         rms = [float(v) for v in self.h5.f["rms_error"][:j]]
         return [r.u for r in rows], [r.e for r in rows], rms, rows[-1].state if rows else ""
 
-    def append(self, u, e, y, rms, state) -> None:
-        """Log one iteration: journal record (fsync'd) first, then the HDF5 row."""
-        row = make_row(u, e, y, rms, state)
+    @property
+    def active_columns(self) -> list[str]:
+        """Names of the constraint flags logged per iteration (empty for laws without limits)."""
+        if self._columns is None:
+            self._columns = list(self.header.get("constraints/active_columns") or [])
+        return self._columns
+
+    def append(self, u, e, y, rms, state, active=None) -> None:
+        """Log one iteration: journal record (fsync'd) first, then the HDF5 row.
+
+        ``active``: the constraint flags (one per :attr:`active_columns`) of a constrained law.
+        """
+        cols = self.active_columns
+        if cols and active is None:
+            active = np.zeros(len(cols), "u1")
+        require(not (active is not None and not cols), f"{self.path}: this log records no constraint flags")
+        row = make_row(u, e, y, rms, state, active)
+        require(row.active is None or row.active.shape == (len(cols),),
+                f"{self.path}: {len(cols)} constraint flags expected per iteration, got {np.shape(active)}")
         j = self.rows
         try:
             self.journal.append(row)

@@ -47,6 +47,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import sys
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -55,7 +56,7 @@ from typing import Callable
 import numpy as np
 
 from nanopos.control.ilc.analysis import SLOW_SETTLING_FRACTION, TRIAL_MODES, trial_coupling
-from nanopos.control.ilc.log import LOG_FORMAT, IlcLog, journal_path, read_header
+from nanopos.control.ilc.log import ACTIVE, LOG_FORMAT, IlcLog, header_attrs, journal_path, read_header
 from nanopos.errors import ActuatorLimitError, NanoposError, require
 
 __all__ = ["IlcResult", "IlcRun", "LOG_FORMAT", "law_identity", "read_log"]
@@ -76,6 +77,10 @@ class IlcResult:
     errors: list = field(default_factory=list)    # kept iterations of e (if keep_history)
     inputs: list = field(default_factory=list)    # kept iterations of u (if keep_history)
     notes: list = field(default_factory=list)     # what resume found and repaired in the log
+    # constrained laws: the limit families flagged per iteration (as logged in /constraint_active)
+    active_columns: list = field(default_factory=list)
+    active: list = field(default_factory=list)    # per iteration run here: the families active in the update
+                                                  # that made its input (names from active_columns)
 
     @property
     def completed(self) -> bool:
@@ -194,6 +199,58 @@ def _mismatch(path, key: str, logged, new) -> NanoposError:
                         f"in this run; resume with the logged value or start a new log")
 
 
+# ============================================================================ constrained laws
+def constrained_laws(law, axis_names=None) -> list:
+    """[(prefix, law)] of the constrained laws in ``law`` (itself, or each axis of a PerAxisIlc: prefix
+    ``"<axis name>."``, default ``"x."``, ``"y."``); empty for other laws."""
+    mod = sys.modules.get("nanopos.control.ilc.constrained")
+    if mod is None:                  # never imported: no law can be constrained
+        return []
+    if isinstance(law, mod.ConstrainedIlc):
+        return [("", law)]
+    laws = getattr(law, "laws", None)
+    if isinstance(laws, (list, tuple)) and laws and all(isinstance(x, mod.ConstrainedIlc) for x in laws):
+        names = list(axis_names) if axis_names is not None and len(axis_names) == len(laws) else (
+            ["x", "y"] if len(laws) == 2 else [f"axis{j}" for j in range(len(laws))])
+        return [(f"{n}.", x) for n, x in zip(names, laws)]
+    return []
+
+
+def limit_families(limits) -> list[str]:
+    """The limit families of a constrained step (the keys of ``StepResult.active``) for ``limits``."""
+    fams = []
+    if limits.error_band_m is not None or limits.stroke_m is not None:
+        fams.append("output")
+    for name, on in (("input", limits.input_max_m), ("slew", limits.slew_max_m_per_s),
+                     ("command", limits.command_max_v), ("current", limits.current_bound_a())):
+        if on is not None:
+            fams.append(name)
+    return fams
+
+
+def _constraint_header(laws) -> dict:
+    """The ``constraints/...`` header keys of the constrained laws: limits (unit in the name), margin,
+    coil resistance, weights, the limits not set, and the names of the per-iteration flags."""
+    from nanopos.control.ilc.constrained import LIMIT_KEYS
+
+    out, columns = {}, []
+    for prefix, law in laws:
+        lim = law.limits.as_dict()
+        for key in LIMIT_KEYS + ("coil_resistance_ohm",):
+            if lim.get(key) is not None:
+                out[f"constraints/{prefix}{key}"] = float(lim[key])
+        out[f"constraints/{prefix}margin"] = float(lim["margin"])
+        for key in ("error_weight", "input_weight", "rate_weight"):
+            out[f"constraints/{prefix}{key}"] = float(getattr(law, key))
+        out[f"constraints/{prefix}boundary"] = str(law.boundary)
+        out[f"constraints/{prefix}not_set"] = [k for k in LIMIT_KEYS if lim.get(k) is None]
+        columns += [prefix + f for f in limit_families(law.limits)]
+    out["constraints/active_columns"] = columns
+    out["constraints/description"] = ("limits of the constrained ILC update, SI units in the names, each x margin in "
+                                      "the update; weights of J = q||e+||^2 + r||u+||^2 + s||u+ - u||^2")
+    return out
+
+
 # ============================================================================ trial modes
 def _check_mode(trial_mode: str, settle_periods) -> tuple[str, int]:
     require(trial_mode in TRIAL_MODES, f"trial mode must be one of {', '.join(TRIAL_MODES)}, got '{trial_mode}'")
@@ -264,17 +321,24 @@ class IlcRun:
     (default: :func:`warnings.warn`).  ``trial_mode`` ("settle", "reset", "periodic") and
     ``settle_periods`` [-]: how trials are run (module docstring); ``settling_time_s`` [s]:
     the closed loop's 1 % settling time for the slow-settling warning (default:
-    ``rig.settling_time()`` where the rig has it, else no check).
+    ``rig.settling_time()`` where the rig has it, else no check).  ``axis_names``: the columns
+    of a multi-axis reference, for the log (default ``X``, ``Y``).  A constrained law
+    (:class:`~nanopos.control.ilc.constrained.ConstrainedIlc`, or a PerAxisIlc of them) has its
+    limits logged (``/constraints``) and, per iteration, which limits its update had active.
     """
 
     def __init__(self, rig, law, reference, iterations: int, log: str | Path | None = None,
                  overwrite: bool = False, warmup_iterations: int = 0, input_limit: float | None = None,
                  diverge_after: int | None = 3, u0=None, keep_history: bool = False, fade_in: bool = False,
                  identity: dict | None = None, on_note: Callable[[str], None] | None = None,
-                 trial_mode: str = "settle", settle_periods: int = 0, settling_time_s: float | None = None):
+                 trial_mode: str = "settle", settle_periods: int = 0, settling_time_s: float | None = None,
+                 axis_names: list[str] | None = None):
         self.trial_mode, self.settle_periods = _check_mode(trial_mode, settle_periods)
         self.rig = rig
         self.law = mode_law(law, self.trial_mode)
+        self.axis_names = None if axis_names is None else [str(x) for x in axis_names]
+        self._constrained = constrained_laws(self.law, self.axis_names)
+        self._flags = None                 # the active flags of the update that made the current input
         self.extra_trials = 0            # unrecorded trials run by laws that measure on the rig (model-free ILC)
         require(not getattr(self.law, "needs_trial", False) or self.trial_mode == "reset",
                 f"{type(law).__name__} measures the adjoint with an extra trial from rest: it needs "
@@ -317,22 +381,30 @@ class IlcRun:
     def _header(self) -> dict:
         """The attrs that identify this run in its log."""
         desc, sha = law_identity(self.law)
-        return {"fs_hz": self.fs, "law": desc, "law_sha256": sha, "rig": type(self.rig).__name__,
+        head = {"fs_hz": self.fs, "law": desc, "law_sha256": sha, "rig": type(self.rig).__name__,
                 "warmup_iterations": self.warmup, "fade_in": int(self.fade_in),
                 "trial_mode": self.trial_mode, "settle_periods": self.settle_periods,
-                "identity": json.dumps(self.identity)}
+                **{f"identity/{k}": v for k, v in self.identity.items()}}
+        if self.axis_names is not None:
+            head["axis_names"] = self.axis_names
+        if self._constrained:
+            head.update(_constraint_header(self._constrained))
+        return head
 
     @staticmethod
     def _check_identity(path, logged: dict, identity: dict, law, rig, trial: tuple[str, int]) -> None:
         """Refuse to resume ``logged`` (a log's attrs) with another identity, law, rig or trial mode.
 
-        Logs written before trial modes existed ran their trials back to back: settle, 0 periods.
+        Logs written before trial modes existed ran their trials back to back: settle, 0 periods;
+        before the identity group, the identity was one JSON string attribute.
         """
-        try:
-            stored = json.loads(logged.get("identity", "{}"))
-            require(isinstance(stored, dict), "not an object")
-        except (TypeError, ValueError) as exc:
-            raise NanoposError(f"{path}: damaged ILC log (its identity attribute: {exc})") from None
+        stored = {k.split("/", 1)[1]: v for k, v in logged.items() if k.startswith("identity/")}
+        if "identity" in logged:         # an older log: one JSON string
+            try:
+                stored = json.loads(logged["identity"])
+                require(isinstance(stored, dict), "not an object")
+            except (TypeError, ValueError) as exc:
+                raise NanoposError(f"{path}: damaged ILC log (its identity attribute: {exc})") from None
         for key, value in identity.items():
             if key not in stored:
                 raise NanoposError(f"{path}: cannot resume: the log does not record {key} (written by another "
@@ -446,6 +518,7 @@ class IlcRun:
             else:
                 if self.log_path is not None:
                     log = IlcLog.create(self.log_path, self.reference, self._header(), self.overwrite)
+                self._flags = None                 # u0 was made by no update
                 self._start()
                 us, es, rms, u, start = [], [], [], self.u0.copy(), 0
             return self._iterate(log, us, es, rms, u, start, memory, callback)
@@ -454,7 +527,7 @@ class IlcRun:
                 log.close()
 
     def _iterate(self, log, us, es, rms, u, start, memory, callback) -> IlcResult:
-        kept_e, kept_u = [], []
+        kept_e, kept_u, kept_active = [], [], []
         y = None
         stop, message = "completed", ""
         grow = 0
@@ -485,8 +558,14 @@ class IlcRun:
                 stop, message = "diverged", f"iteration {j}: the error is not finite"
                 break
             state = self.rig.get_state() if hasattr(self.rig, "get_state") else ""
+            flags = self._flags if self._constrained else None
+            if flags is None and self._constrained:
+                flags = np.zeros(len(self._active_columns()), "u1")      # the initial input: no update
             if log is not None:
-                log.append(u, e, y, r, state)
+                log.append(u, e, y, r, state, flags)
+            if flags is not None:
+                cols = self._active_columns()
+                kept_active.append([c for c, f in zip(cols, flags) if f])
             us.append(u)
             es.append(e)
             us, es = us[-memory:], es[-memory:]
@@ -508,13 +587,30 @@ class IlcRun:
         last_e = es[-1] if es else np.zeros_like(self.reference)
         last_u = us[-1] if us else self.u0
         return IlcResult(np.asarray(rms), last_e, last_u, y if y is not None else np.zeros_like(self.reference),
-                         u, stop, message, len(rms), kept_e, kept_u, list(self.notes))
+                         u, stop, message, len(rms), kept_e, kept_u, list(self.notes),
+                         self._active_columns(), kept_active)
+
+    def _active_columns(self) -> list[str]:
+        """Names of the constraint flags (``prefix + family``), as in the log's ``constraints/active_columns``."""
+        return [p + f for p, law in self._constrained for f in limit_families(law.limits)]
 
     def _next_input(self, us, es) -> np.ndarray:
-        """The law's next input; laws with ``needs_trial`` get :meth:`_extra_trial` to measure on the rig."""
+        """The law's next input; laws with ``needs_trial`` get :meth:`_extra_trial` to measure on the rig.
+
+        For constrained laws the active flags of this update are kept (:attr:`_flags`) for the
+        iteration that applies the input.
+        """
         if getattr(self.law, "needs_trial", False):
-            return self.law.update(us, es, trial=self._extra_trial)
-        return self.law.update(us, es)
+            u = self.law.update(us, es, trial=self._extra_trial)
+        else:
+            u = self.law.update(us, es)
+        if self._constrained:
+            flags = []
+            for prefix, law in self._constrained:
+                active = getattr(law.last, "active", None) or {}
+                flags += [bool(active.get(f, False)) for f in limit_families(law.limits)]
+            self._flags = np.asarray(flags, "u1")
+        return u
 
     def _extra_trial(self, v: np.ndarray) -> np.ndarray:
         """One unrecorded trial from rest with zero reference and ILC input ``v`` [m]: the output G v [m]."""
@@ -549,7 +645,12 @@ def _logged_mode(logged: dict) -> tuple[str, int]:
 
 
 def read_log(path: str | Path) -> dict:
-    """Everything in an ILC log as numpy arrays (reference, u, e, y, rms_error, attrs)."""
+    """Everything in an ILC log as numpy arrays (reference, u, e, y, rms_error, attrs).
+
+    ``attrs``: the file's attributes and those of its ``identity`` / ``constraints`` groups (as
+    ``"identity/--law"``, ...); ``constraint_active`` (J, L) and ``active_columns`` for
+    constrained runs (None / [] otherwise).
+    """
     import h5py
 
     p = Path(path)
@@ -557,8 +658,11 @@ def read_log(path: str | Path) -> dict:
     try:
         with h5py.File(p, "r") as f:
             require(f.attrs.get("format") == LOG_FORMAT, f"{p}: not a nanopos ILC log (format {LOG_FORMAT})")
+            attrs = header_attrs(f, strict=False)
             return {"reference": f["reference"][()], "u": f["u"][()], "e": f["e"][()], "y": f["y"][()],
-                    "rms_error": f["rms_error"][()], "attrs": dict(f.attrs),
-                    "row_sha256": f["row_sha256"].asstr()[()] if "row_sha256" in f else None}
+                    "rms_error": f["rms_error"][()], "attrs": attrs,
+                    "row_sha256": f["row_sha256"].asstr()[()] if "row_sha256" in f else None,
+                    "constraint_active": f[ACTIVE][()].astype(bool) if ACTIVE in f else None,
+                    "active_columns": list(attrs.get("constraints/active_columns") or [])}
     except OSError as exc:
         raise NanoposError(f"{p}: not a readable HDF5 file ({exc})") from None
