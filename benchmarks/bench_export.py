@@ -3,8 +3,9 @@
 Compiles the exported single-axis controller C(s) of Eq. (3.2) (SOS and the twin's state space,
 double and single) with ``cc -std=c99 -O2``, times ``NAME_step_block`` over 10^6 samples through
 ctypes, and prints ns/sample, the fraction of the 100 us budget of a 10 kHz loop, and the
-baseline: the twin's controller arithmetic in numba (float64) and scipy's sosfilt in the same
-process.  The last line is one JSON object.
+baselines in the same process: the twin's own controller arithmetic in numba (float64, the
+loop kernel's strict ``nanopos.sim.engine.controller_update``, called once per sample) and
+scipy's sosfilt.  The last line is one JSON object.
 
     .venv/bin/python benchmarks/bench_export.py [--quick]
 """

@@ -1,10 +1,15 @@
 """Issue 14: generated C controllers compiled, driven by the twin's recorded error, and put in the loop.
 
-Measured bounds (stated in docs/export.md): SOS double is bit-identical (0 ulp) to
-scipy.signal.sosfilt of the same sections over 10^6 twin samples; the twin's state space in
-C double is bit-identical to a strict IEEE evaluation and within 1e-10 max|u| of the twin's
-numba kernel (which reorders and fuses multiply-adds); single precision stays inside the
-derived bound of :func:`nanopos.export.numerics.sos_error_bound`.
+Measured bounds (stated in docs/export.md), over 10^6 samples of the twin's own record:
+
+* SS, double: **bit-identical** (0 ulp) to the command the twin's loop kernel computed (the
+  kernel's controller arithmetic is strict IEEE in the generated code's order,
+  :func:`nanopos.sim.engine.controller_update`); the same for both axes of the XY twin.
+* SOS, double: bit-identical to :func:`scipy.signal.sosfilt` of the same sections; against the
+  twin's command it differs by at most 2.6e-10 max|u|, the difference of the two realisations'
+  coefficients (the twin's companion form of the expanded polynomial against sections from the
+  factors), not of the arithmetic.
+* Single precision: inside the derived bound of :func:`nanopos.export.numerics.sos_error_bound`.
 """
 
 from __future__ import annotations
@@ -34,49 +39,84 @@ def _build(tmp_path, src, form, precision, name, **kw):
     return real, Compiled(ex.source, name, precision, real.n_states, tmp_path)
 
 
+def _two_tone(n):
+    t = np.arange(n) / FS
+    return 2e-6 * np.sin(2 * np.pi * 5 * t) + 0.5e-6 * np.sin(2 * np.pi * 37 * t)
+
+
+def _exact_dac(tw):
+    """The twin with its DAC passing the controller's command through unrounded and unclipped:
+    its recorded u is then the loop kernel's own controller output, bit for bit."""
+    tw.dac_step = 0.0
+    tw.dac_limits = (-np.inf, np.inf)
+    return tw
+
+
 @pytest.fixture(scope="module")
 def recorded():
     """The single-axis twin's controller input e = r_loop - y over 10^6 samples, and its record."""
     from nanopos.sim import SingleAxisTwin
 
-    t = np.arange(1_000_000) / FS
-    r = 2e-6 * np.sin(2 * np.pi * 5 * t) + 0.5e-6 * np.sin(2 * np.pi * 37 * t)
     tw = SingleAxisTwin(seed=0)
-    rec = tw.run_closed_loop(r)
+    rec = tw.run_closed_loop(_two_tone(1_000_000))
     return rec.r_loop - rec.y, rec, tw
 
 
+@pytest.fixture(scope="module")
+def recorded_exact():
+    """As :func:`recorded` with the DAC rounding off: (e, the twin kernel's command u) over 10^6."""
+    from nanopos.sim import SingleAxisTwin
+
+    rec = _exact_dac(SingleAxisTwin(seed=0)).run_closed_loop(_two_tone(1_000_000))
+    return rec.r_loop - rec.y, rec.u
+
+
+def _ulps(a, b):
+    """Largest distance in units in the last place between float64 arrays (0: bit-identical)."""
+    ia, ib = (np.asarray(x, np.float64).view(np.int64) for x in (a, b))
+    ia = np.where(ia < 0, np.int64(-2 ** 63) - ia, ia)            # monotone integer order
+    ib = np.where(ib < 0, np.int64(-2 ** 63) - ib, ib)
+    return int(np.max(np.abs(ia - ib))) if ia.size else 0
+
+
 @needs_cc
-def test_sos_double_is_bit_identical_over_a_million_twin_samples(tmp_path, recorded):
+def test_ss_double_is_bit_identical_to_the_twin_kernel(tmp_path, recorded_exact):
+    e, u_twin = recorded_exact
+    src = load_sources("single-axis", 0)[0]
+    real, c = _build(tmp_path, src, "ss", "double", "sa_ss_d")
+    u = c.block(e)
+    assert _ulps(u, u_twin) == 0                                        # measured: 0 ulp over 10^6
+    assert np.array_equal(u, ss_run(real.A, real.B, real.C, real.D, e))    # the reference is the kernel's
+
+
+@needs_cc
+def test_sos_double_is_bit_identical_to_sosfilt_and_near_the_twin(tmp_path, recorded, recorded_exact):
     e, rec, tw = recorded
     src = load_sources("single-axis", 0)[0]
     real, c = _build(tmp_path, src, "sos", "double", "sa_sos_d")
     u = c.block(e)
     assert np.array_equal(u, sos_run(real.sos, real.gain, e))          # 0 ulp
-    ss = realise(src, "ss")
-    u_twin = ss_run(ss.A, ss.B, ss.C, ss.D, e)                          # the twin's kernel arithmetic
-    assert np.max(np.abs(u - u_twin)) <= 1e-9 * np.max(np.abs(u_twin))   # measured 2.6e-10
     # the twin's recorded command is this one through the 16-bit DAC (round to nearest step)
     assert np.max(np.abs(u - rec.u)) <= 0.5 * tw.dac_step * (1 + 1e-6)
+    # against the twin kernel's own (unrounded) command: the realisations' coefficients differ
+    e_x, u_twin = recorded_exact
+    c.reset()
+    d = np.max(np.abs(c.block(e_x) - u_twin)) / np.max(np.abs(u_twin))
+    assert d <= 5e-10                                                   # measured 2.6e-10
 
 
 @needs_cc
-def test_ss_double_matches_strict_ieee_and_the_twin_kernel(tmp_path, recorded):
-    e = recorded[0][:20_000]
-    src = load_sources("single-axis", 0)[0]
-    real, c = _build(tmp_path, src, "ss", "double", "sa_ss_d")
-    u = c.block(e)
-    A, B, C, D = real.A, real.B[:, 0], real.C[0], real.D[0, 0]
-    x, strict = np.zeros(A.shape[0]), np.empty_like(e)
-    for k, ek in enumerate(e.tolist()):                # strict IEEE, left-to-right, the C order
-        s = 0.0
-        for j in range(x.size):
-            s += C[j] * x[j]
-        strict[k] = s + D * ek
-        x = np.array([sum((A[j, i] * x[i] for i in range(x.size)), 0.0) + B[j] * ek for j in range(x.size)])
-    assert np.array_equal(u, strict)
-    u_twin = ss_run(real.A, real.B, real.C, real.D, e)
-    assert np.max(np.abs(u - u_twin)) <= 1e-10 * np.max(np.abs(u_twin))  # measured 1.3e-11 (10^6 samples)
+def test_xy_ss_double_is_bit_identical_to_the_twin_kernel_per_axis(tmp_path):
+    from nanopos.sim import XYTwin
+
+    n = 200_000
+    t = np.arange(n) / FS
+    r = 1e-6 * np.column_stack([np.sin(2 * np.pi * 10 * t), np.cos(2 * np.pi * 10 * t) - 1])
+    rec = _exact_dac(XYTwin(seed=0)).run_closed_loop(r)
+    e = rec.r_loop - rec.y
+    for j, src in enumerate(load_sources("xy")):
+        _, c = _build(tmp_path, src, "ss", "double", f"xy_ss_{src.label}")
+        assert _ulps(c.block(e[:, j]), rec.u[:, j]) == 0
 
 
 @needs_cc
@@ -117,22 +157,29 @@ def test_closed_loop_single_axis_same_tracking_error(tmp_path, form):
     src = load_sources("single-axis", 0)[0]
     _, c = _build(tmp_path, src, form, "double", f"cl_{form}")
     e_in, e_c = _closed_loop(SingleAxisTwin, dict(seed=0, noise=False, on_limit="ignore"), [c], n, r)
-    # a last-bit difference may flip one 5 nm encoder step; the tracking error is otherwise the same
+    _same_tracking(form, e_in, e_c)
+
+
+def _same_tracking(form, e_in, e_c):
+    if form == "ss":                  # the twin's own controller arithmetic: the same loop, bit for bit
+        assert np.array_equal(e_in, e_c)
+    # sos: a last-bit difference of the command may flip one 16-bit DAC step and then a 5 nm
+    # encoder step (measured: it does not, the errors are equal); otherwise the same
     assert np.max(np.abs(e_in - e_c)) <= 1e-8
     assert abs(np.sqrt(np.mean(e_c ** 2)) / np.sqrt(np.mean(e_in ** 2)) - 1) < 1e-3
 
 
 @needs_cc
-def test_closed_loop_xy_same_tracking_error(tmp_path):
+@pytest.mark.parametrize("form", ["sos", "ss"])
+def test_closed_loop_xy_same_tracking_error(tmp_path, form):
     from nanopos.sim import XYTwin
 
     n = 1500
     t = np.arange(n) / FS
     r = 1e-6 * np.column_stack([np.sin(2 * np.pi * 10 * t), np.cos(2 * np.pi * 10 * t) - 1])
-    cs = [_build(tmp_path, s, "sos", "double", f"xy_{s.label}")[1] for s in load_sources("xy")]
+    cs = [_build(tmp_path, s, form, "double", f"xy_{form}_{s.label}")[1] for s in load_sources("xy")]
     e_in, e_c = _closed_loop(XYTwin, dict(seed=0, fidelity="linear", noise=False, on_limit="ignore"), cs, n, r)
-    assert np.max(np.abs(e_in - e_c)) <= 1e-8
-    assert abs(np.sqrt(np.mean(e_c ** 2)) / np.sqrt(np.mean(e_in ** 2)) - 1) < 1e-3
+    _same_tracking(form, e_in, e_c)
 
 
 @needs_cc
@@ -151,6 +198,33 @@ def test_saturation_antiwindup_scaling_and_ilc_playback(tmp_path, form):
     c.reset()
     got = [c.ilc_next() * q for _ in range(2 * table.size + 1)]
     assert np.allclose(got, np.concatenate([table, table, table[:1]]), rtol=1e-15, atol=0)
+
+
+@needs_cc
+@pytest.mark.parametrize("precision", ["double", "single"])
+def test_header_exposes_the_scaling_and_the_limits(tmp_path, precision):
+    import re
+    import subprocess
+
+    src = load_sources("single-axis", 0)[0]
+    ex = export_c(realise(src, "sos"), tmp_path, "hdr", precision=precision, in_scale=5e-9, out_scale=3276.8,
+                  saturation=(-2.0, 10.0))
+    h = ex.header.read_text()
+    got = {m: float.fromhex(v.rstrip("f")) for m, v in
+           re.findall(r"#define HDR_(IN_SCALE|OUT_SCALE|SAT_LO|SAT_HI) \(?(-?0x[0-9a-fp.+-]+f?)\)?", h)}
+    rnd = (lambda v: float(np.float32(v))) if precision == "single" else float
+    assert got == {"IN_SCALE": rnd(5e-9), "OUT_SCALE": rnd(3276.8), "SAT_LO": -2.0, "SAT_HI": 10.0}
+    assert "HDR_IN_SCALE =" not in ex.source.read_text()       # one definition: the .c uses the header's
+    user = tmp_path / "user.c"                       # a caller converting with the header's constants
+    user.write_text('#include "hdr.h"\n'
+                    "hdr_real to_volts(hdr_real out) { return out / HDR_OUT_SCALE; }\n"
+                    "hdr_real counts(hdr_real metres) { return metres / HDR_IN_SCALE; }\n"
+                    "int in_range(hdr_real v) { return v >= HDR_SAT_LO && v <= HDR_SAT_HI; }\n")
+    subprocess.run([compiler(), "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-c", str(user), "-o",
+                    str(tmp_path / "user.o")], check=True, capture_output=True, cwd=tmp_path)
+    ex2 = export_c(realise(src, "sos"), tmp_path, "nosat", precision=precision)
+    assert "#define NOSAT_IN_SCALE" in ex2.header.read_text()
+    assert "#define NOSAT_SAT_LO" not in ex2.header.read_text()
 
 
 def _sos(src):

@@ -24,7 +24,9 @@ ITER = 20
 
 
 def _ctx(tmp_path, selected):
-    return ProducerContext({}, tmp_path, "xy_chain", XC.CHAPTERS, catalog={}, selected=selected)
+    from nanopos.reproduce.registry import load_catalog
+
+    return ProducerContext({}, tmp_path, "xy_chain", XC.CHAPTERS, catalog=load_catalog(), selected=selected)
 
 
 @pytest.fixture(scope="module")
@@ -44,7 +46,7 @@ def produced(tmp_path_factory):
 def test_skipped_when_ch5_is_not_selected(tmp_path):
     ctx = _ctx(tmp_path, {"ch3"})
     XC.produce(ctx)
-    assert ctx.extra == {} and ctx.figures == []
+    assert ctx.extra == {} and ctx.figures == [] and ctx.tables == []
 
 
 def test_producer_writes_its_figure_and_numbers(produced):
@@ -56,6 +58,11 @@ def test_producer_writes_its_figure_and_numbers(produced):
     assert f"{closed:.3g}" in fig.caption and "not catalogued" in fig.caption.lower()
     for v in res["variants"].values():
         assert all(np.isfinite(x) for x in (*v["fb_rms_m"].values(), *v["ilc_rms_m"].values()))
+    tables = {t.name: t for t in produced.tables}
+    assert set(tables) == {"disturbance_model", "ch5_claims_three_twins"}
+    assert tables["disturbance_model"].claims == ("ch5.hold.open_to_closed_ratio",)
+    row = next(r for r in tables["ch5_claims_three_twins"].rows if r[1] == "ch5.hold.noise_rms_nm")
+    assert row[3] == pytest.approx(closed)
 
 
 def test_quiet_linear_hold_is_the_white_noise_prediction(produced):

@@ -7,7 +7,8 @@ The generated pair ``NAME.h`` / ``NAME.c``:
 * ``NAME_init`` / ``NAME_reset`` (zero state, ILC index 0), ``NAME_step`` (one sample: error in
   input units -> command in output units), ``NAME_step_block`` (n samples, for tests/timing);
 * input scaling ``NAME_IN_SCALE`` [m per input unit, e.g. per encoder count] and output scaling
-  ``NAME_OUT_SCALE`` [output units per V, e.g. DAC codes per volt];
+  ``NAME_OUT_SCALE`` [output units per V, e.g. DAC codes per volt], macros of the header, as
+  are the saturation limits ``NAME_SAT_LO`` / ``NAME_SAT_HI`` [V] when there are any;
 * optional saturation of the command [V] with clamping anti-windup (conditional integration:
   while the command is clipped and the error pushes it further out, the controller states
   are held);
@@ -61,7 +62,7 @@ def _header(name: str, real: Realisation, precision: str, opts: dict, n_ilc: int
 #define {N}_N_STATES {real.n_states}
 #define {N}_ILC_LEN {n_ilc}u
 #define {N}_SATURATES {1 if sat is not None else 0}
-
+{_scale_defines(N, precision, opts)}
 typedef {ctype} {name}_real;
 
 /* Controller state: owned by the caller, one per loop; initialise with {name}_init. */
@@ -73,7 +74,9 @@ typedef struct {{
 
 void {name}_init({name}_state *st);
 void {name}_reset({name}_state *st);
-/* One sample: error (input units, times {N}_IN_SCALE = metres) -> command (output units). */
+/* One sample: error e_in (input units) -> command (output units): e = e_in * {N}_IN_SCALE [m],
+ * u [V] = the controller on e (clipped to [{N}_SAT_LO, {N}_SAT_HI] when {N}_SATURATES),
+ * returned as u * {N}_OUT_SCALE. */
 {name}_real {name}_step({name}_state *st, {name}_real e);
 /* n samples in a row: u[k] = {name}_step(st, e[k]). */
 void {name}_step_block({name}_state *st, const {name}_real *e, {name}_real *u, unsigned long n);
@@ -82,6 +85,22 @@ void {name}_step_block({name}_state *st, const {name}_real *e, {name}_real *u, u
 
 #endif /* {N}_H */
 """
+
+
+def _scale_defines(N: str, precision: str, opts: dict) -> str:
+    """The scaling (and saturation) constants of the header, exact literals of ``precision``."""
+    sat = opts["saturation"]
+    rows = [(f"{N}_IN_SCALE", opts["in_scale"], "m per input unit (encoder scaling): e [m] = e_in * IN_SCALE"),
+            (f"{N}_OUT_SCALE", opts["out_scale"], "output units per V (DAC scaling): output = u [V] * OUT_SCALE")]
+    if sat is not None:
+        rows += [(f"{N}_SAT_LO", sat[0], "lower command limit [V], before OUT_SCALE"),
+                 (f"{N}_SAT_HI", sat[1], "upper command limit [V], before OUT_SCALE")]
+
+    def lit(v):                  # a negative constant in parentheses, safe in any expression
+        x = literal(v, precision)
+        return f"({x})" if x.startswith("-") else x
+
+    return "".join(f"#define {m} {lit(v)} /* {float(v)!r}: {what} */\n" for m, v, what in rows)
 
 
 def _banner(name: str, real: Realisation, precision: str, opts: dict) -> str:
@@ -150,9 +169,9 @@ def _source(name: str, real: Realisation, precision: str, opts: dict, ilc) -> st
     if sat is not None:
         aw = opts["anti_windup"] == "clamp"
         pos, neg = ("e > 0", "e < 0") if real.integrator_sign() > 0 else ("e < 0", "e > 0")
-        sat_code += (f"    if (u > {literal(sat[1], p)}) {{\n        u = {literal(sat[1], p)};\n        ++st->n_saturated;\n"
+        sat_code += (f"    if (u > {N}_SAT_HI) {{\n        u = {N}_SAT_HI;\n        ++st->n_saturated;\n"
                      + (f"        hold = ({pos});\n" if aw else "") +
-                     f"    }} else if (u < {literal(sat[0], p)}) {{\n        u = {literal(sat[0], p)};\n"
+                     f"    }} else if (u < {N}_SAT_LO) {{\n        u = {N}_SAT_LO;\n"
                      f"        ++st->n_saturated;\n" + (f"        hold = ({neg});\n" if aw else "") + "    }\n")
     ilc_tab = (f"static const {name}_real {name}_ilc[{len(ilc)}] = {{\n{_array(ilc, p, 3)}\n}};\n"
                if ilc is not None else "")
@@ -162,8 +181,6 @@ def _source(name: str, real: Realisation, precision: str, opts: dict, ilc) -> st
     return f"""{_banner(name, real, precision, opts)}
 #include "{name}.h"
 
-static const {name}_real {N}_IN_SCALE = {literal(opts['in_scale'], p)};
-static const {name}_real {N}_OUT_SCALE = {literal(opts['out_scale'], p)};
 {consts}{ilc_tab}
 void {name}_reset({name}_state *st)
 {{

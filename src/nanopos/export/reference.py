@@ -2,17 +2,18 @@
 
 ``sos_run`` is :func:`scipy.signal.sosfilt` on k e (direct form II transposed: y = b0 x + z1,
 z1 = b1 x - a1 y + z2, z2 = b2 x - a2 y), the order the generated SOS code uses; ``ss_run`` is
-the controller part of the twin's loop kernel (:func:`nanopos.sim.engine.loop_kernel`: u = sum_j
-C_j x_j + D e, then x = A x + B e, compiled with numba ``fastmath`` as the kernel is);
-``ss_run_strict`` the same without ``fastmath`` (left-to-right sums, the C code's order).
-``run_with_limits`` adds the saturation and the clamping anti-windup of the generated code.
-"""
+the twin's own controller arithmetic, :func:`nanopos.sim.engine.controller_update` (the function
+the loop kernel calls: u = sum_j C_j x_j + D e, then x = A x + B e, strict IEEE, left-to-right
+sums), which is also the order of the generated SS code.
+``run_with_limits`` adds the saturation and the clamping anti-windup of the generated code."""
 
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
 from scipy import signal
+
+from nanopos.sim.engine import controller_update
 
 
 def sos_run(sos: np.ndarray, k: float, e: np.ndarray) -> np.ndarray:
@@ -47,45 +48,31 @@ def sos_states(sos: np.ndarray, k: float, e: np.ndarray):
     return x, z1, z2
 
 
+# not cached: numba's cache is keyed on this file only, so a cached copy would keep an old
+# controller_update (engine.py) compiled into it
+@njit(cache=False, fastmath=False)
 def _ss_loop(A, B, C, D, e, u):
-    n = A.shape[0]
-    x = np.zeros(n)
-    tmp = np.zeros(n)
+    # one sample at a time through the kernel's own controller function (SISO: 1-element e, u)
+    x = np.zeros(A.shape[0])
+    tmp = np.zeros(A.shape[0])
+    ek = np.zeros(1)
+    uk = np.zeros(1)
     for t in range(e.shape[0]):
-        s = 0.0
-        for j in range(n):
-            s += C[0, j] * x[j]
-        s += D[0, 0] * e[t]
-        u[t] = s
-        for j in range(n):
-            s = 0.0
-            for i in range(n):
-                s += A[j, i] * x[i]
-            s += B[j, 0] * e[t]
-            tmp[j] = s
-        for j in range(n):
-            x[j] = tmp[j]
-
-
-_ss_fast = njit(cache=True, fastmath=True)(_ss_loop)
-_ss_strict = njit(cache=True)(_ss_loop)
-
-
-def _ss_call(fn, A, B, C, D, e):
-    e = np.ascontiguousarray(e, float)
-    u = np.empty_like(e)
-    fn(*(np.ascontiguousarray(m, float) for m in (A, B, C, D)), e, u)
-    return u
+        ek[0] = e[t]
+        controller_update(A, B, C, D, x, ek, uk, tmp)
+        u[t] = uk[0]
 
 
 def ss_run(A, B, C, D, e: np.ndarray) -> np.ndarray:
-    """Output [V] of the twin's controller arithmetic (numba, fastmath as in the loop kernel)."""
-    return _ss_call(_ss_fast, A, B, C, D, e)
+    """Output [V] of the twin's controller arithmetic on ``e`` [m], from rest (float64).
 
-
-def ss_run_strict(A, B, C, D, e: np.ndarray) -> np.ndarray:
-    """As :func:`ss_run` with strict IEEE left-to-right sums (the generated code's order)."""
-    return _ss_call(_ss_strict, A, B, C, D, e)
+    The same compiled function as the loop kernel's (:func:`nanopos.sim.engine.controller_update`),
+    so equal bit for bit to the command the twin computes from the same error sequence.
+    """
+    e = np.ascontiguousarray(e, float)
+    u = np.empty_like(e)
+    _ss_loop(*(np.ascontiguousarray(m, float) for m in (A, B, C, D)), e, u)
+    return u
 
 
 def run_with_limits(real, e: np.ndarray, lo: float, hi: float, sign: float) -> np.ndarray:

@@ -4,7 +4,8 @@ The loop runs at the controller rate fs (10 kHz).  Each sample k:
 
 1. the sensors read the plant output at t_k (quantized encoder + jitter, optional
    capacitance probe summed with it, output disturbance, thermal scale factor);
-2. the discrete controller (Tustin, Eq. (3.2)/(5.3)) maps e_k = r_k - y_k to u_k;
+2. the discrete controller (Tustin, Eq. (3.2)/(5.3)) maps e_k = r_k - y_k to u_k, in strict
+   IEEE arithmetic (:func:`controller_update`, the order of the C code ``nanopos export c`` writes);
    with ``delay=1`` the command computed at k is applied at k+1 (computation delay);
 3. the DAC quantizes and clips u (saturation counted), the amplifier distortion
    polynomial and input-referred noise are applied;
@@ -170,6 +171,39 @@ def _round_to(x, q):
     return q * np.round(x / q)
 
 
+# fastmath=False explicitly: a callee that leaves it unset inherits its caller's (numba's
+# ``inherit_if_not_set("fastmath")``), and the fastmath kernel would contract it to FMAs
+@njit(cache=True, nogil=True, fastmath=False)
+def controller_update(Ac, Bc, Cc, Dc, xc, e, u, tmp):
+    """One sample of the discrete controller: u = Cc xc + Dc e, then xc = Ac xc + Bc e.
+
+    Strict IEEE double arithmetic, each sum accumulated left to right from 0.0 (the state terms,
+    then the error terms), every product rounded before it is added: the order of the C code that
+    ``nanopos export c --form ss`` writes (:mod:`nanopos.export.ccode`), so the compiled
+    controller reproduces the twin's command bit for bit.  Compiled without ``fastmath`` on
+    purpose (no contraction to FMA, no reassociation), also when called from the fastmath
+    :func:`loop_kernel`, whose other arithmetic keeps it.  Mutates xc, u, tmp (scratch, len(xc)).
+    """
+    nch = u.shape[0]
+    nxc = xc.shape[0]
+    for c in range(nch):
+        s = 0.0
+        for j in range(nxc):
+            s += Cc[c, j] * xc[j]
+        for i in range(nch):
+            s += Dc[c, i] * e[i]
+        u[c] = s
+    for j in range(nxc):
+        s = 0.0
+        for i in range(nxc):
+            s += Ac[j, i] * xc[i]
+        for i in range(nch):
+            s += Bc[j, i] * e[i]
+        tmp[j] = s
+    for j in range(nxc):
+        xc[j] = tmp[j]
+
+
 @njit(cache=True, fastmath=True, nogil=True)
 def loop_kernel(rf, u_ol, n_amp, n_s1, n_s2, d_out,
                 Ac, Bc, Cc, Dc, xc,
@@ -237,27 +271,12 @@ def loop_kernel(rf, u_ol, n_amp, n_s1, n_s2, d_out,
                 ym += b
             y_meas[k, c] = ym
             e[c] = rf[k, c] - ym
-        # controller
-        for c in range(nch):
-            if closed:
-                s = 0.0
-                for j in range(nxc):
-                    s += Cc[c, j] * xc[j]
-                for i in range(nch):
-                    s += Dc[c, i] * e[i]
-                u[c] = s
-            else:
-                u[c] = u_ol[k, c]
+        # controller: strict IEEE, in the generated C code's order (see controller_update)
         if closed:
-            for j in range(nxc):
-                s = 0.0
-                for i in range(nxc):
-                    s += Ac[j, i] * xc[i]
-                for i in range(nch):
-                    s += Bc[j, i] * e[i]
-                tmp_c[j] = s
-            for j in range(nxc):
-                xc[j] = tmp_c[j]
+            controller_update(Ac, Bc, Cc, Dc, xc, e, u, tmp_c)
+        else:
+            for c in range(nch):
+                u[c] = u_ol[k, c]
         # delay, DAC, amplifier distortion + noise
         for c in range(nch):
             uc = u[c]
