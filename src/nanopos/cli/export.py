@@ -13,6 +13,7 @@ from __future__ import annotations
 import re
 from enum import Enum
 from pathlib import Path
+from typing import Annotated, Optional
 
 import typer
 
@@ -46,22 +47,25 @@ def _stem(controller: str, label: str, several: bool) -> str:
 
 @app.command("c")
 def c_code(
-    controller: str = typer.Option(..., "--controller", help="single-axis, xy, a system/controller/model .toml."),
-    out: Path = typer.Option(..., "--out", help="Folder for NAME.h and NAME.c (created if missing)."),
-    precision: Precision = typer.Option(Precision.double, "--precision", help="Arithmetic of the code."),
-    form: Form = typer.Option(Form.sos, "--form", help="Second-order sections or the twin's state space."),
-    axis: str = typer.Option(None, "--axis", help="One axis of a system (index or name); default every axis."),
-    name: str = typer.Option(None, "--name", help="C prefix / file stem (default from --controller)."),
-    fs: float = typer.Option(None, "--fs", help="Loop rate [Hz] for controller/model files (default 10000)."),
-    in_scale: float = typer.Option(1.0, "--in-scale", help="Metres per input unit (e.g. encoder count)."),
-    dac_scale: float = typer.Option(1.0, "--dac-scale", help="Output units per volt (e.g. DAC codes/V)."),
-    saturation: float = typer.Option(None, "--saturation", help="Command limit [V], symmetric."),
-    anti_windup: AntiWindup = typer.Option(AntiWindup.clamp, "--anti-windup", help="With --saturation."),
-    ilc_table: Path = typer.Option(None, "--ilc-table", help="Learned ILC input CSV (t_s,u_m) to embed."),
-    feedforward: bool = typer.Option(True, "--feedforward/--no-feedforward",
-                                     help="Also export the system's command pre-filter (e.g. F(s))."),
-    force: bool = typer.Option(False, "--force", help="Overwrite existing files."),
-    as_json: bool = typer.Option(False, "--json", help="Print the numerics report as JSON."),
+    controller: Annotated[str, typer.Option("--controller", help="single-axis, xy, a system/controller/model .toml.")],
+    out: Annotated[Path, typer.Option("--out", help="Folder for NAME.h and NAME.c (created if missing).")],
+    precision: Annotated[Precision, typer.Option("--precision", help="Arithmetic of the code.")] = Precision.double,
+    form: Annotated[Form, typer.Option("--form", help="Second-order sections or the twin's state space.")] = Form.sos,
+    axis: Annotated[Optional[str], typer.Option("--axis", help="One axis of a system (index or name); default every "
+                                                "axis.")] = None,
+    name: Annotated[Optional[str], typer.Option("--name", help="C prefix / file stem (default from --controller).")] = None,
+    fs: Annotated[Optional[float], typer.Option("--fs", help="Loop rate \\[Hz] for controller/model files (default "
+                                                "10000).")] = None,
+    in_scale: Annotated[float, typer.Option("--in-scale", help="Metres per input unit (e.g. encoder count).")] = 1.0,
+    dac_scale: Annotated[float, typer.Option("--dac-scale", help="Output units per volt (e.g. DAC codes/V).")] = 1.0,
+    saturation: Annotated[Optional[float], typer.Option("--saturation", help="Command limit \\[V], symmetric.")] = None,
+    anti_windup: Annotated[AntiWindup, typer.Option("--anti-windup", help="With --saturation.")] = AntiWindup.clamp,
+    ilc_table: Annotated[Optional[Path], typer.Option("--ilc-table", help="Learned ILC input CSV (t_s,u_m) to "
+                                                      "embed.")] = None,
+    feedforward: Annotated[bool, typer.Option("--feedforward/--no-feedforward",
+                                              help="Also export the system's command pre-filter (e.g. F(s)).")] = True,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite existing files.")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the numerics report as JSON.")] = False,
 ) -> None:
     """Write C99 code of the controller(s), checked for rounding; refuses an unstable realisation.
 
