@@ -78,7 +78,7 @@ candidates = {
 crit = {name: IA.convergence_criterion(T, L, Q) for name, (_, L) in candidates.items()}
 for name, c in crit.items():
     print(f"L = {candidates[name][1].name:12s}: max|Q(1-LT)| = {c.max_value:.3f} at {c.f_at_max_hz:.0f} Hz "
-          f"({'monotonic' if c.monotonic else 'NOT monotonic'})")
+          f"({'< 1: criterion met' if c.monotonic else '>= 1: criterion not met'})")
 best = min(crit, key=lambda n: crit[n].max_value)
 print(f"chosen: {best}")
 

@@ -16,8 +16,9 @@ import pytest
 
 CLI = Path(__file__).resolve().parents[2] / "src" / "nanopos" / "cli"
 
-#: Modules converted to the Annotated style (ilc.py and export.py to be added once converted).
-CONVERTED = ["control", "design", "flexure", "identify", "init", "main", "reproduce", "simulate", "sweep"]
+#: Modules in the Annotated style: every command module of the CLI.
+CONVERTED = ["control", "design", "export", "flexure", "identify", "ilc", "init", "main", "reproduce", "simulate",
+             "sweep"]
 
 
 def _is_typer_param_call(node: ast.expr) -> bool:

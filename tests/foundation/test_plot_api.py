@@ -106,6 +106,36 @@ def test_ilc_run_panels():
     assert plot.ilc_run(xy, fs, axis=1).axes[1].get_ylabel() == "Y tracking error [nm]"
 
 
+def test_ilc_criterion_draws_the_curve_the_bound_and_the_maximum():
+    from nanopos.control.ilc import analysis as A
+    from nanopos.control.ilc import filters as F
+
+    from nanopos.control.ilc.rig import system_loop
+
+    T = system_loop("single-axis")[0]                    # the printed loop: max 1.44, above 1 from ~352 Hz
+    c = A.convergence_criterion(T, F.phase_lead(0.5, 6, FS), F.butterworth_q(7, 400.0, FS), n=2000)
+    fig = plot.ilc_criterion(c, title="t")
+    assert isinstance(fig, Figure) and len(fig.axes) == 2
+    am, anyq = fig.axes
+    (curve,) = _lines(am, "criterion")
+    assert np.allclose(curve.get_xdata(), c.f_hz) and np.allclose(curve.get_ydata(), np.abs(c.values))
+    (bound,) = _lines(am, "bound")
+    assert list(bound.get_ydata()) == [1.0, 1.0]
+    (peak,) = _lines(am, "max")
+    assert peak.get_xdata()[0] == pytest.approx(c.f_at_max_hz) and peak.get_ydata()[0] == pytest.approx(c.max_value)
+    (exit_line,) = _lines(am, "exit")                   # where |Q(1-LT)| first exceeds 1
+    assert c.exit_hz is not None and exit_line.get_xdata()[0] == pytest.approx(c.exit_hz)
+    assert (am.get_xlabel(), am.get_ylabel(), am.get_xscale()) == ("frequency [Hz]", "|Q(1-LT)| [-]", "log")
+    assert (anyq.get_xlabel(), anyq.get_ylabel()) == ("Re Q(1-LT) [-]", "Im Q(1-LT) [-]")
+    (nyq,) = _lines(anyq, "criterion")
+    assert np.allclose(nyq.get_xdata(), c.values.real) and _lines(anyq, "unit-circle")
+    # several criteria on one figure, no Nyquist panel
+    two = plot.ilc_criterion({"a": c, "b": SimpleNamespace(f_hz=c.f_hz, values=0.5 * c.values)}, nyquist=False)
+    assert len(two.axes) == 1 and len(_lines(two.axes[0], "criterion")) == 2 and len(_lines(two.axes[0], "max")) == 2
+    with pytest.raises(NanoposError, match="differ in shape"):
+        plot.ilc_criterion(SimpleNamespace(f_hz=c.f_hz[:3], values=c.values))
+
+
 # --------------------------------------------------------------------------- twin record
 @pytest.fixture(scope="module")
 def sine():
@@ -182,6 +212,15 @@ def test_ilc_run_plot_uses_plot_ilc_run(monkeypatch, tmp_path, capsys):
     assert len(calls) == 1 and png.stat().st_size > 10_000
     a2 = calls[0][2].axes[1]
     assert [ln.get_label() for ln in a2.get_lines()] == ["feedback only", "iteration 2"]
+
+
+def test_ilc_analyze_plot_uses_plot_ilc_criterion(monkeypatch, tmp_path, capsys):
+    calls = _spy(monkeypatch, "ilc_criterion")
+    png = tmp_path / "c.png"
+    assert main(["ilc", "analyze", "--plot", str(png)]) == 0
+    assert len(calls) == 1 and png.stat().st_size > 10_000
+    fig = calls[0][2]
+    assert isinstance(fig, Figure) and _lines(fig.axes[0], "criterion") and _lines(fig.axes[0], "bound")
 
 
 def test_flexure_modes_plot_uses_plot_modes(monkeypatch, tmp_path, capsys):

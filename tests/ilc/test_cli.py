@@ -112,7 +112,6 @@ def test_update_bad_recordings_one_line(tmp_path, capsys):
     (["run", "--frequency-hz", "1e-9", "--iterations", "1"], "at most"),
     (["run", "--amplitude-mm", "inf", "--iterations", "1"], "positive finite"),
     (["run", "--input-limit-mm", "nan", "--iterations", "1"], "--input-limit-mm"),
-    (["run", "--seed", "-1", "--iterations", "1"], "--seed"),
     (["analyze", "--q-cutoff-hz", "-5"], "--q-cutoff-hz"),
     (["analyze", "--plot", "q.foo"], "unknown image format"),
 ])
@@ -120,6 +119,81 @@ def test_run_analyze_bad_options_one_line(args, needle, capsys):
     assert main(["ilc", *args]) == 1
     err = capsys.readouterr().err
     assert err.startswith("nanopos: error:") and needle in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["run", "--seed", "-1", "--iterations", "1"],
+     "Invalid value for '--seed': Input should be greater than or equal to 0"),
+    (["run", "--diverge-after", "-1", "--iterations", "1"],
+     "Invalid value for '--diverge-after': Input should be greater than or equal to 0"),
+    (["run", "--settle-periods", "-1", "--iterations", "1"],
+     "Invalid value for '--settle-periods': Input should be greater than or equal to 0"),
+    (["analyze", "--settle-periods", "-1"],
+     "Invalid value for '--settle-periods': Input should be greater than or equal to 0"),
+])
+def test_integer_bounds_are_option_ranges(args, needle, capsys):
+    """Integer bounds are typer's min/max: a usage error (exit 2) naming the option, in one line."""
+    assert main(["ilc", *args]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("nanopos: error:") and needle in err and err.count("\n") == 1, err
+
+
+def _analyze(capsys, *args):
+    assert main(["ilc", "analyze", *args]) == 0
+    return capsys.readouterr().out
+
+
+# criterion met, trial mode not covered (xy: the loop settles in ~1.1 s, the 2 Hz trial lasts 0.5 s)
+XY_MET = ("--system", "xy", "--learning", "zpetc", "--q-cutoff-hz", "200")
+
+
+def test_analyze_never_says_guaranteed_for_a_trial_mode_the_criterion_does_not_cover(capsys):
+    """The verdict said "monotonic convergence guaranteed" next to "NOT covered by the criterion"."""
+    out = _analyze(capsys, *XY_MET)
+    lines = out.splitlines()
+    assert "< 1: criterion met" in lines[0]
+    assert "(NOT covered by the criterion)" in out
+    verdict = [ln for ln in lines if ln.startswith("verdict: ")]
+    assert len(verdict) == 1 and verdict[0].startswith("verdict: Not guaranteed: monotonic convergence")
+    assert "in trial mode settle with 0 settle periods" in verdict[0]
+    assert "--settle-periods 3 or more" in verdict[0] and "--trial-mode reset or periodic" in verdict[0]
+    # "guaranteed" appears only negated when the mode is not covered
+    assert all("not guaranteed" in ln.lower() or "guarantees it only" in ln
+               for ln in lines if "guarantee" in ln.lower())
+    js = json.loads(_analyze(capsys, *XY_MET, "--json"))
+    assert js["monotonic"] and not js["trial_mode_covered"] and not js["monotonic_convergence_guaranteed"]
+
+
+@pytest.mark.parametrize("extra", [("--trial-mode", "reset"), ("--trial-mode", "periodic"), ("--settle-periods", "3")])
+def test_analyze_guaranteed_in_a_covered_trial_mode(capsys, extra):
+    out = _analyze(capsys, *XY_MET, *extra)
+    assert "(covered by the criterion)" in out and "NOT covered" not in out
+    (verdict,) = [ln for ln in out.splitlines() if ln.startswith("verdict: ")]
+    assert verdict.startswith("verdict: Guaranteed: monotonic convergence of the trial error")
+    assert "in the 2-norm" in verdict and "Not guaranteed" not in out
+    assert json.loads(_analyze(capsys, *XY_MET, *extra, "--json"))["monotonic_convergence_guaranteed"]
+
+
+def test_analyze_criterion_not_met_is_not_guaranteed_in_any_mode(capsys):
+    for extra in ((), ("--trial-mode", "reset")):
+        out = _analyze(capsys, *extra)           # the printed single-axis loop: max 1.44
+        assert ">= 1: criterion not met" in out
+        (verdict,) = [ln for ln in out.splitlines() if ln.startswith("verdict: ")]
+        assert verdict.startswith("verdict: Not guaranteed:") and "Guaranteed:" not in out
+
+
+def test_analyze_plot_draws_the_criterion_figure(tmp_path, capsys, monkeypatch):
+    import nanopos.plot as nplot
+
+    real, figs = nplot.ilc_criterion, []
+    monkeypatch.setattr(nplot, "ilc_criterion", lambda *a, **k: figs.append(real(*a, **k)) or figs[-1])
+    png = tmp_path / "crit.png"
+    out = json.loads(_analyze(capsys, *XY_MET, "--plot", str(png), "--json"))
+    assert out["plot"] == str(png) and png.stat().st_size > 10_000
+    (fig,) = figs
+    crit = [ln for ln in fig.axes[0].get_lines() if ln.get_gid() == "criterion"]
+    (peak,) = [ln for ln in fig.axes[0].get_lines() if ln.get_gid() == "max"]
+    assert len(crit) == 1 and peak.get_ydata()[0] == pytest.approx(out["max_criterion"])
 
 
 def test_plot_not_overwritten_without_force(tmp_path, capsys):
@@ -131,3 +205,24 @@ def test_plot_not_overwritten_without_force(tmp_path, capsys):
     assert "exists" in capsys.readouterr().err and png.read_bytes() == first
     assert main(["ilc", "analyze", "--gain", "0.3", "--plot", str(png), "--force"]) == 0
     assert png.read_bytes() != first
+
+
+def _help(capsys, monkeypatch, verb):
+    monkeypatch.setenv("COLUMNS", "250")          # one line per option: no wrapping inside the checked text
+    monkeypatch.setenv("TERMINAL_WIDTH", "250")
+    assert main(["ilc", verb, "--help"]) == 0
+    return capsys.readouterr().out
+
+
+def test_help_shows_one_default_and_keeps_bracketed_text(capsys, monkeypatch):
+    run = _help(capsys, monkeypatch, "run")
+    (q,) = [ln for ln in run.splitlines() if "--q-cutoff-hz" in ln and "Q cutoff" in ln]
+    assert "(default: 400 single_axis, 200 xy)" in q and "[default:" not in q
+    assert "the [constraints] table" in run and "[mm] (xy sine" in run and "γ [samples]" in run
+    assert "[x>=0]" in [ln for ln in run.splitlines() if "--seed" in ln][0]
+    analyze = _help(capsys, monkeypatch, "analyze")
+    (q,) = [ln for ln in analyze.splitlines() if "--q-cutoff-hz" in ln and "Q cutoff" in ln]
+    assert q.count("default") == 1 and "[default: 400.0]" in q and "[Hz]" in q
+    assert "γ [samples at the loop rate]" in analyze
+    assert "the config's [constraints] limits" in _help(capsys, monkeypatch, "update")
+    assert "the [constraints] table" in _help(capsys, monkeypatch, "config")

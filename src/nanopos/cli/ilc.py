@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Annotated
 
 import numpy as np
 import typer
@@ -75,22 +76,32 @@ def _save_plot(fig, plot: Path) -> None:
 
 @app.command("analyze")
 def analyze(
-    system: str = typer.Option("single-axis", help=SYSTEM_HELP + " single-axis: Eqs. 3.1-3.2; xy: Eqs. 5.2-5.3 (one axis)."),
-    sets: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE", help=SET_HELP),
-    controller: Path = typer.Option(None, "--controller", metavar="FILE", help=CONTROLLER_HELP),
-    learning: str = typer.Option("phase-lead", help="Learning filter: phase-lead (λz^γ), zpetc, zmetc, nmp-ignore, shaped."),
-    gain: float = typer.Option(0.5, help="Learning gain λ [-]."),
-    lead: int = typer.Option(6, help="Phase lead γ \\[samples at the loop rate] (phase-lead, shaped)."),
-    q_order: int = typer.Option(7, help="Butterworth order of the zero-phase Q filter."),
-    q_cutoff_hz: float = typer.Option(400.0, help="Q cutoff [Hz]; 0 for Q = 1."),
-    loop_gain_factor: float = typer.Option(1.0, help="Scale the printed controller by this factor [-]."),
-    robustness: bool = typer.Option(False, "--robustness", help="Also find the plant-gain range keeping the criterion."),
-    trial_mode: str = typer.Option("settle", help="Trial mode the criterion is read for: reset, settle, periodic."),
-    settle_periods: int = typer.Option(0, help="Settle periods before each recorded one (settle mode)."),
-    frequency_hz: float = typer.Option(2.0, help="Reference frequency [Hz]: one period is one trial."),
-    plot: Path | None = typer.Option(None, help="Write the Nyquist plot of Q(1-LT) to this PNG file."),
-    force: bool = typer.Option(False, "--force", help="Overwrite an existing --plot file."),
-    json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+    system: Annotated[str, typer.Option(
+        "--system", help=SYSTEM_HELP + " single-axis: Eqs. 3.1-3.2; xy: Eqs. 5.2-5.3 (one axis).")] = "single-axis",
+    sets: Annotated[list[str] | None, typer.Option("--set", metavar="KEY=VALUE", help=SET_HELP)] = None,
+    controller: Annotated[Path | None, typer.Option("--controller", metavar="FILE", help=CONTROLLER_HELP)] = None,
+    learning: Annotated[str, typer.Option(
+        "--learning", help="Learning filter: phase-lead (λz^γ), zpetc, zmetc, nmp-ignore, shaped.")] = "phase-lead",
+    gain: Annotated[float, typer.Option("--gain", help="Learning gain λ [-].")] = 0.5,
+    lead: Annotated[int, typer.Option(
+        "--lead", help="Phase lead γ \\[samples at the loop rate] (phase-lead, shaped).")] = 6,
+    q_order: Annotated[int, typer.Option("--q-order", help="Butterworth order of the zero-phase Q filter.")] = 7,
+    q_cutoff_hz: Annotated[float, typer.Option("--q-cutoff-hz", help="Q cutoff \\[Hz]; 0 for Q = 1.")] = 400.0,
+    loop_gain_factor: Annotated[float, typer.Option(
+        "--loop-gain-factor", help="Scale the printed controller by this factor [-].")] = 1.0,
+    robustness: Annotated[bool, typer.Option(
+        "--robustness", help="Also find the plant-gain range keeping the criterion.")] = False,
+    trial_mode: Annotated[str, typer.Option(
+        "--trial-mode", help="Trial mode the criterion is read for: reset, settle, periodic.")] = "settle",
+    settle_periods: Annotated[int, typer.Option(
+        "--settle-periods", min=0, help="Settle periods before each recorded one (settle mode).")] = 0,
+    frequency_hz: Annotated[float, typer.Option(
+        "--frequency-hz", help="Reference frequency \\[Hz]: one period is one trial.")] = 2.0,
+    plot: Annotated[Path | None, typer.Option(
+        "--plot", help="Write |Q(1-LT)| against frequency (the bound 1 and the maximum marked) and the "
+        "Nyquist plot of Q(1-LT) to this PNG file.")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing --plot file.")] = False,
+    json_out: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
 ) -> None:
     """Monotonic-convergence criterion max|Q(1-LT)| (Eq. 3.10) on the sampled loop at the system's rate.
 
@@ -106,7 +117,6 @@ def analyze(
     import math
 
     require(math.isfinite(frequency_hz) and frequency_hz > 0, f"--frequency-hz must be positive [Hz], got {frequency_hz}")
-    require(settle_periods >= 0, f"--settle-periods must be >= 0, got {settle_periods}")
     cov = A.trial_coupling(trial_mode, A.settling_time(T), 1.0 / frequency_hz, settle_periods)
     out = {"system": sysd.name, "loop_rate_hz": sysd.rate_hz, "learning": L.name, "q": "1" if Q is None else Q.name,
            "loop_gain_factor": loop_gain_factor, "max_criterion": c.max_value, "f_at_max_hz": c.f_at_max_hz,
@@ -120,30 +130,56 @@ def analyze(
         out.update({"gain_factor_min": rob.lower_factor, "gain_factor_max": rob.upper_factor,
                     "symmetric_variation_pct": rob.symmetric_pct})
     if plot is not None:
-        from matplotlib.figure import Figure
+        import nanopos.plot as nplot
 
-        fig = Figure(figsize=(5, 5))
-        ax = fig.subplots()
-        th = np.linspace(0, 2 * np.pi, 400)
-        ax.plot(np.cos(th), np.sin(th), "k:", lw=1)
-        ax.plot(c.values.real, c.values.imag, lw=1.2)
-        ax.set_aspect("equal")
-        ax.set_xlabel("Re Q(1-LT) [-]")
-        ax.set_ylabel("Im Q(1-LT) [-]")
-        ax.set_title(f"max {c.max_value:.3f}", fontsize=9)
+        q = "Q = 1" if Q is None else f"Q {Q.name}"
+        fig = nplot.ilc_criterion(c, title=f"{sysd.name}: L {L.name}, {q}, loop gain x {loop_gain_factor:g}")
         _save_plot(fig, plot)
         out["plot"] = str(plot)
+    out["monotonic_convergence_guaranteed"] = c.monotonic and cov.covered
+    out["verdict"] = _verdict(c, cov)
     if json_out:
         emit_json(out)
         return
     typer.echo(f"max |Q(1-LT)| = {c.max_value:.4f} at {c.f_at_max_hz:.1f} Hz "
-               f"({'monotonic convergence guaranteed' if c.monotonic else 'NOT monotonic'})")
+               f"({'< 1: criterion met' if c.monotonic else '>= 1: criterion not met'})")
     if c.exit_hz is not None:
         typer.echo(f"|Q(1-LT)| exceeds 1 from {c.exit_hz:.1f} Hz")
-    typer.echo(f"{cov.statement} ({'covered' if cov.covered else 'NOT covered by the criterion'})")
+    typer.echo(f"{cov.statement} ({'covered' if cov.covered else 'NOT covered'} by the criterion)")
+    typer.echo(f"verdict: {out['verdict']}")
     if robustness:
         typer.echo(f"plant gain factors {out['gain_factor_min']:.3f}..{out['gain_factor_max']:.3f} keep it "
                    f"(±{out['symmetric_variation_pct']:.1f} %)")
+
+
+def _mode_name(cov) -> str:
+    """``trial mode settle with 0 settle periods`` / ``trial mode reset``."""
+    if cov.mode != "settle":
+        return f"trial mode {cov.mode}"
+    return f"trial mode settle with {cov.settle_periods} settle period{'' if cov.settle_periods == 1 else 's'}"
+
+
+def _verdict(c, cov) -> str:
+    """What max|Q(1-LT)| < 1 (Eq. 3.10) guarantees here, in one sentence: monotonic convergence of the trial
+    error to e∞ (Eq. 3.12) in the 2-norm, and only in a trial mode that the criterion covers
+    (:func:`~nanopos.control.ilc.analysis.trial_coupling`), so never "guaranteed" for a mode it does not cover."""
+    import math
+
+    mode = _mode_name(cov)
+    what = "monotonic convergence of the trial error to e∞ (Eq. 3.12) in the 2-norm"
+    if cov.covered:
+        if c.monotonic:
+            return f"Guaranteed: {what} in {mode} (max|Q(1-LT)| < 1, and the criterion covers this mode)."
+        return (f"Not guaranteed: {what} in {mode}; max|Q(1-LT)| >= 1 (Eq. 3.10 is a sufficient condition, "
+                "and it does not hold).")
+    # settle mode on a loop that settles slower than the trial: name the modes that are covered
+    n = math.ceil(cov.settling_time_s / cov.trial_s) if math.isfinite(cov.settling_time_s) else None
+    covered = "--trial-mode reset or periodic" + (f", or --settle-periods {n} or more" if n is not None else "")
+    if c.monotonic:
+        return (f"Not guaranteed: {what} in {mode}; max|Q(1-LT)| < 1 guarantees it only in a trial mode the "
+                f"criterion covers, and the criterion does not cover this one (it covers {covered}).")
+    return (f"Not guaranteed: {what} in {mode}; max|Q(1-LT)| >= 1, and the criterion does not cover this trial "
+            f"mode either (it covers {covered}).")
 
 
 def _run_identity(sysd, ref, options: dict) -> dict:
@@ -160,40 +196,56 @@ def _run_identity(sysd, ref, options: dict) -> dict:
 
 @app.command("run")
 def run(
-    system: str = typer.Option("single-axis", help=SYSTEM_HELP),
-    sets: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE", help=SET_HELP),
-    controller: Path = typer.Option(None, "--controller", metavar="FILE", help=CONTROLLER_HELP),
-    backend: str = typer.Option("twin", help="twin (nanopos.sim, nonlinear + noise) or linear (sampled P, C, F)."),
-    waveform: str = typer.Option("sine", help="sine, triangle (band-limited, §3.5.2; single_axis) or circle (xy)."),
-    amplitude_mm: float = typer.Option(4.0, help="Sine/triangle amplitude \\[mm] (xy sine: Y axis)."),
-    frequency_hz: float = typer.Option(2.0, help="Command frequency [Hz]; one period is one iteration."),
-    diameter_mm: float = typer.Option(2.0, help="Circle diameter \\[mm]."),
-    iterations: int = typer.Option(40, help="Number of ILC iterations."),
-    law: str = typer.Option("classical", help="classical (Eq. 3.9), three-buffer (Eq. 3.13), norm-optimal, ccilc (xy), gradient "
-                             "(adjoint of the loop model, --gain = β in (0, 2)), model-free (adjoint trial on the rig; "
-                             "needs --trial-mode reset), constrained (norm-optimal within the system's limits x 0.9; "
-                             "one-axis systems; --constraint to change them)."),
-    constraint: list[str] = typer.Option(None, "--constraint", metavar="KEY=VALUE",
-                                         help="--law constrained: a limit or setting of the [constraints] table "
-                                              "(SI, unit in the key: command_max_v=4.5, power_max_w=15, stroke_m=false, "
-                                              "margin=0.8, rate_weight=1); repeat for several."),
-    learning: str = typer.Option("", help="Learning filter (default: phase-lead single_axis, zpetc xy)."),
-    gain: float = typer.Option(0.5, help="Learning gain λ [-]."),
-    lead: int = typer.Option(6, help="Phase lead γ \\[samples]."),
-    q_order: int = typer.Option(7, help="Q filter order."),
-    q_cutoff_hz: float = typer.Option(0.0, help="Q cutoff [Hz] (default: 400 single_axis, 200 xy)."),
-    loop_gain_factor: float = typer.Option(1.0, help="Scale the printed controller by this factor [-]."),
-    seed: int = typer.Option(0, help="Noise seed."),
-    log: Path | None = typer.Option(None, help="HDF5 log (flushed every iteration)."),
-    resume: bool = typer.Option(False, "--resume", help="Continue the run stored in --log."),
-    force: bool = typer.Option(False, "--force", help="Overwrite an existing --log / --plot."),
-    input_limit_mm: float = typer.Option(0.0, help="Stop if |u| would exceed this \\[mm]; 0 for no limit."),
-    diverge_after: int = typer.Option(3, help="Stop after this many consecutive RMS increases; 0 never."),
-    plot: Path | None = typer.Option(None, help="Write RMS per iteration, error before/after and spectra to this PNG."),
-    trial_mode: str = typer.Option("settle", help="reset (rest before each trial), settle (--settle-periods "
-                                   "unrecorded periods first; 0: back to back) or periodic (continuous, stream update)."),
-    settle_periods: int = typer.Option(0, help="Unrecorded periods with the new input before each recorded one (settle)."),
-    json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+    system: Annotated[str, typer.Option("--system", help=SYSTEM_HELP)] = "single-axis",
+    sets: Annotated[list[str] | None, typer.Option("--set", metavar="KEY=VALUE", help=SET_HELP)] = None,
+    controller: Annotated[Path | None, typer.Option("--controller", metavar="FILE", help=CONTROLLER_HELP)] = None,
+    backend: Annotated[str, typer.Option(
+        "--backend", help="twin (nanopos.sim, nonlinear + noise) or linear (sampled P, C, F).")] = "twin",
+    waveform: Annotated[str, typer.Option(
+        "--waveform", help="sine, triangle (band-limited, §3.5.2; single_axis) or circle (xy).")] = "sine",
+    amplitude_mm: Annotated[float, typer.Option(
+        "--amplitude-mm", help="Sine/triangle amplitude \\[mm] (xy sine: Y axis).")] = 4.0,
+    frequency_hz: Annotated[float, typer.Option(
+        "--frequency-hz", help="Command frequency \\[Hz]; one period is one iteration.")] = 2.0,
+    diameter_mm: Annotated[float, typer.Option("--diameter-mm", help="Circle diameter \\[mm].")] = 2.0,
+    iterations: Annotated[int, typer.Option("--iterations", help="Number of ILC iterations.")] = 40,
+    law: Annotated[str, typer.Option(
+        "--law", help="classical (Eq. 3.9), three-buffer (Eq. 3.13), norm-optimal, ccilc (xy), gradient "
+        "(adjoint of the loop model, --gain = β in (0, 2)), model-free (adjoint trial on the rig; "
+        "needs --trial-mode reset), constrained (norm-optimal within the system's limits x 0.9; "
+        "one-axis systems; --constraint to change them).")] = "classical",
+    constraint: Annotated[list[str] | None, typer.Option(
+        "--constraint", metavar="KEY=VALUE",
+        help="--law constrained: a limit or setting of the \\[constraints] table "
+             "(SI, unit in the key: command_max_v=4.5, power_max_w=15, stroke_m=false, "
+             "margin=0.8, rate_weight=1); repeat for several.")] = None,
+    learning: Annotated[str, typer.Option(
+        "--learning", help="Learning filter (default: phase-lead single_axis, zpetc xy).")] = "",
+    gain: Annotated[float, typer.Option("--gain", help="Learning gain λ [-].")] = 0.5,
+    lead: Annotated[int, typer.Option("--lead", help="Phase lead γ \\[samples].")] = 6,
+    q_order: Annotated[int, typer.Option("--q-order", help="Q filter order.")] = 7,
+    # 0 stands for the system's default, which the help names: typer's "[default: 0.0]" would be a second one
+    q_cutoff_hz: Annotated[float, typer.Option(
+        "--q-cutoff-hz", show_default=False, help="Q cutoff \\[Hz] (default: 400 single_axis, 200 xy).")] = 0.0,
+    loop_gain_factor: Annotated[float, typer.Option(
+        "--loop-gain-factor", help="Scale the printed controller by this factor [-].")] = 1.0,
+    seed: Annotated[int, typer.Option("--seed", min=0, help="Noise seed.")] = 0,
+    log: Annotated[Path | None, typer.Option("--log", help="HDF5 log (flushed every iteration).")] = None,
+    resume: Annotated[bool, typer.Option("--resume", help="Continue the run stored in --log.")] = False,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing --log / --plot.")] = False,
+    input_limit_mm: Annotated[float, typer.Option(
+        "--input-limit-mm", help="Stop if |u| would exceed this \\[mm]; 0 for no limit.")] = 0.0,
+    diverge_after: Annotated[int, typer.Option(
+        "--diverge-after", min=0, help="Stop after this many consecutive RMS increases; 0 never.")] = 3,
+    plot: Annotated[Path | None, typer.Option(
+        "--plot", help="Write RMS per iteration, error before/after and spectra to this PNG.")] = None,
+    trial_mode: Annotated[str, typer.Option(
+        "--trial-mode", help="reset (rest before each trial), settle (--settle-periods "
+        "unrecorded periods first; 0: back to back) or periodic (continuous, stream update).")] = "settle",
+    settle_periods: Annotated[int, typer.Option(
+        "--settle-periods", min=0,
+        help="Unrecorded periods with the new input before each recorded one (settle).")] = 0,
+    json_out: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
 ) -> None:
     """Run ILC on the digital twin (or the linear rig) and report the RMS error per iteration.
 
@@ -214,8 +266,6 @@ def run(
             f"--input-limit-mm must be >= 0 [mm] (0 for no limit), got {input_limit_mm}")
     require(math.isfinite(loop_gain_factor) and 0 < loop_gain_factor <= 1e3,
             f"--loop-gain-factor must be a finite number in (0, 1000], got {loop_gain_factor}")
-    require(diverge_after >= 0, f"--diverge-after must be >= 0 (0 for never), got {diverge_after}")
-    require(seed >= 0, f"--seed must be a non-negative integer, got {seed}")
     require(not (resume and log is None), "--resume needs --log")
     from nanopos.sim.twin import check_samples
 
@@ -294,7 +344,6 @@ def run(
     from nanopos.control.ilc.analysis import TRIAL_MODES, settling_time
 
     require(trial_mode in TRIAL_MODES, f"--trial-mode must be one of {', '.join(TRIAL_MODES)}, got '{trial_mode}'")
-    require(settle_periods >= 0, f"--settle-periods must be >= 0, got {settle_periods}")
     kw.update(identity=_run_identity(sysd, ref, opts), trial_mode=trial_mode, settle_periods=settle_periods,
               settling_time_s=max(settling_time(R.system_loop(sysd, j, loop_gain_factor)[0]) for j in range(sysd.n_axes)),
               on_note=lambda m: typer.echo(f"nanopos: warning: {m}", err=True),
@@ -393,18 +442,19 @@ def _constrained_law(sysd, pairs: list[str] | None, ref, loop_gain_factor: float
 
 @app.command("update")
 def update(
-    log: Path = typer.Option(..., help="Recorded iteration: nanopos HDF5 log (last iteration), .mat or .csv."),
-    config: Path = typer.Option(..., help="ILC configuration TOML (see docs/ilc.md)."),
-    out: Path = typer.Option(..., help="Where to write the next ILC input (CSV: t_s, u_m)."),
-    force: bool = typer.Option(False, "--force", help="Overwrite --out if it exists."),
-    max_input_mm: float = typer.Option(10.0, "--max-input-mm",
-                                       help="Refuse to write an ILC input larger than this \\[mm] (0 < value <= 1000)."),
-    json_out: bool = typer.Option(False, "--json", help="Print a JSON summary."),
+    log: Annotated[Path, typer.Option(
+        "--log", help="Recorded iteration: nanopos HDF5 log (last iteration), .mat or .csv.")],
+    config: Annotated[Path, typer.Option("--config", help="ILC configuration TOML (see docs/ilc.md).")],
+    out: Annotated[Path, typer.Option("--out", help="Where to write the next ILC input (CSV: t_s, u_m).")],
+    force: Annotated[bool, typer.Option("--force", help="Overwrite --out if it exists.")] = False,
+    max_input_mm: Annotated[float, typer.Option(
+        "--max-input-mm", help="Refuse to write an ILC input larger than this \\[mm] (0 < value <= 1000).")] = 10.0,
+    json_out: Annotated[bool, typer.Option("--json", help="Print a JSON summary.")] = False,
 ) -> None:
     """Offline ILC step for rigs with their own real-time loop: read one iteration, write u_next.
 
     Refuses recordings of the wrong length, with NaNs, or at a sample rate other than the config's.
-    With law = "constrained" the step keeps the config's [constraints] limits (default: the
+    With law = "constrained" the step keeps the config's \\[constraints] limits (default: the
     system's x 0.9) and says which were active (also as comment lines in --out).
     Example: nanopos ilc update --log trial.mat --config ilc.toml --out u_next.csv
     """
@@ -467,13 +517,17 @@ def _step_summary(limits, step, weights: dict) -> dict:
 
 @app.command("config")
 def config(
-    template: bool = typer.Option(False, "--template", help="Write an annotated configuration to start from."),
-    out: Path = typer.Option(Path("ilc.toml"), "--out", help="Where to write it (.toml)."),
-    system: str = typer.Option("single-axis", help=SYSTEM_HELP + " Sets fs_hz and learning.loop."),
-    frequency_hz: float = typer.Option(2.0, help="Reference frequency [Hz]: one period is one iteration."),
-    law: str = typer.Option("classical", help="The law line: classical, excess-zero, norm-optimal, gradient or "
-                            "constrained (writes the [constraints] table with the system's limits)."),
-    force: bool = typer.Option(False, "--force", help="Overwrite an existing --out."),
+    template: Annotated[bool, typer.Option(
+        "--template", help="Write an annotated configuration to start from.")] = False,
+    out: Annotated[Path, typer.Option("--out", help="Where to write it (.toml).")] = Path("ilc.toml"),
+    system: Annotated[str, typer.Option(
+        "--system", help=SYSTEM_HELP + " Sets fs_hz and learning.loop.")] = "single-axis",
+    frequency_hz: Annotated[float, typer.Option(
+        "--frequency-hz", help="Reference frequency \\[Hz]: one period is one iteration.")] = 2.0,
+    law: Annotated[str, typer.Option(
+        "--law", help="The law line: classical, excess-zero, norm-optimal, gradient or "
+        "constrained (writes the \\[constraints] table with the system's limits).")] = "classical",
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing --out.")] = False,
 ) -> None:
     """Write an ILC configuration template for `nanopos ilc update` (edit it for your rig).
 

@@ -9,6 +9,7 @@ Each function takes data or result objects and returns a :class:`matplotlib.figu
 - :func:`frf`: a measured FRF (magnitude, phase, coherence) and its fit
 - :func:`ilc_run`: RMS error per iteration, error before/after learning, error spectra
 - :func:`ilc_limits`: ILC runs against the actuator limits: RMS per iteration with trips, command/current vs limits
+- :func:`ilc_criterion`: the convergence criterion |Q(1-LT)| vs frequency (bound 1, maximum marked) and its Nyquist plot
 - :func:`record`: a twin record: reference, position, error, actuator signals and limits
 - :func:`modes`: a mechanism's mode shapes
 - :func:`zero_loci`: a mechanism's zero loci
@@ -21,10 +22,10 @@ from __future__ import annotations
 
 from nanopos.plot._flexure import modes, zero_loci
 from nanopos.plot._frf import frf
-from nanopos.plot._ilc import ilc_history, ilc_limits, ilc_run
+from nanopos.plot._ilc import ilc_criterion, ilc_history, ilc_limits, ilc_run
 from nanopos.plot._loop import loop, loop_response, mimo
 from nanopos.plot._record import record
 from nanopos.plotting import save_figure as save
 
 __all__ = ["loop", "mimo", "frf", "ilc_run", "record", "modes", "zero_loci", "save", "loop_response", "ilc_history",
-           "ilc_limits"]
+           "ilc_limits", "ilc_criterion"]

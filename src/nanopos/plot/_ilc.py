@@ -1,5 +1,6 @@
 """An ILC run: RMS error per iteration, the error before and after learning, and their spectra;
-ILC runs against the actuator limits (:func:`ilc_limits`)."""
+ILC runs against the actuator limits (:func:`ilc_limits`); the convergence criterion
+|Q(1 - LT)| against frequency and its Nyquist plot (:func:`ilc_criterion`)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from matplotlib.figure import Figure
 
 from nanopos.errors import NanoposError
 
-__all__ = ["ilc_run", "ilc_history", "ilc_limits"]
+__all__ = ["ilc_run", "ilc_history", "ilc_limits", "ilc_criterion"]
 
 
 def ilc_history(history, fs_hz: float | None = None) -> dict:
@@ -201,6 +202,73 @@ def ilc_limits(runs: dict, traces: dict, limits: dict, fs_hz: float, *, tripped:
             if ax is not a2:
                 ax.axhline(-d, color="k", ls=":", lw=1)
         ax.legend(fontsize=7, loc="lower left" if ax is not a2 else "best")
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def ilc_criterion(criterion, *, nyquist: bool = True, title: str = "") -> Figure:
+    """The monotonic-convergence criterion |Q(1 - LT)| (Eq. 3.10) against frequency, with the bound 1
+    and the maximum marked, and (``nyquist``) the Nyquist plot of Q(1 - LT) with the unit circle.
+
+    Parameters
+    ----------
+    criterion : Convergence or dict
+        A :class:`~nanopos.control.ilc.analysis.Convergence` (of
+        :func:`~nanopos.control.ilc.analysis.convergence_criterion`), or ``{label: Convergence}``
+        for several learning filters / loops on the same axes.  Any object with ``f_hz`` [Hz] and
+        complex ``values`` (Q(1 - LT) on that grid) will do.
+    nyquist : bool
+        Add the Nyquist plot of Q(1 - LT) [-] with the unit circle (default True).
+    title : str
+        Figure title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        |Q(1 - LT)| [-] vs frequency [Hz] (log axis): one curve per criterion (gid ``criterion``), the
+        bound 1 (gid ``bound``), each maximum marked (gid ``max``) and the lowest frequency where the
+        curve exceeds 1 (gid ``exit``, where it does); with ``nyquist`` a second axis: Im vs Re of
+        Q(1 - LT) [-] with the unit circle (gid ``unit-circle``).
+    """
+    items = criterion.items() if isinstance(criterion, dict) else [("", criterion)]
+    fig = Figure(figsize=(10, 4.4) if nyquist else (6, 4.4), layout="constrained")
+    axes = fig.subplots(1, 2 if nyquist else 1, squeeze=False)[0]
+    am = axes[0]
+    for k, (lab, c) in enumerate(items):
+        f = np.asarray(c.f_hz, float)
+        v = np.asarray(c.values, complex)
+        if f.shape != v.shape or f.size == 0:
+            raise NanoposError(f"ilc_criterion: frequencies and values differ in shape ({f.shape} vs {v.shape}) "
+                               "or are empty")
+        mag = np.abs(v)
+        i = int(np.argmax(mag))
+        col = f"C{k}"
+        name = f"{lab}: " if lab else ""
+        am.semilogx(f, mag, color=col, lw=1.2, gid="criterion", label=f"{name}|Q(1-LT)|")
+        am.plot([f[i]], [mag[i]], "o", ms=5, color=col, gid="max",
+                label=f"{name}max {mag[i]:.3f} at {f[i]:.1f} Hz")
+        above = np.nonzero(mag > 1.0)[0]
+        if above.size:
+            exit_hz = getattr(c, "exit_hz", None) or float(f[above[0]])
+            am.axvline(exit_hz, color=col, ls=":", lw=0.9, gid="exit", label=f"{name}> 1 from {exit_hz:.1f} Hz")
+        if nyquist:
+            axes[1].plot(v.real, v.imag, color=col, lw=1.2, gid="criterion", label=lab or None)
+            axes[1].plot([v[i].real], [v[i].imag], "o", ms=5, color=col, gid="max")
+    am.axhline(1.0, color="k", ls="--", lw=1, gid="bound", label="bound 1 (Eq. 3.10)")
+    am.set_xlabel("frequency [Hz]")
+    am.set_ylabel("|Q(1-LT)| [-]")
+    am.grid(True, which="both", alpha=0.3)
+    am.legend(fontsize=7)
+    if nyquist:
+        an = axes[1]
+        th = np.linspace(0, 2 * np.pi, 400)
+        an.plot(np.cos(th), np.sin(th), "k:", lw=1, gid="unit-circle", label="unit circle")
+        an.set_aspect("equal", adjustable="datalim")
+        an.set_xlabel("Re Q(1-LT) [-]")
+        an.set_ylabel("Im Q(1-LT) [-]")
+        an.grid(True, alpha=0.3)
+        an.legend(fontsize=7)
     if title:
         fig.suptitle(title)
     return fig
