@@ -19,6 +19,15 @@ def test_analyze_printed_loop_not_monotonic(capsys):
     assert out["max_criterion"] > 1 and out["exceeds_one_from_hz"] > 300
 
 
+def test_analyze_says_which_loop_it_reads(capsys):
+    assert main(["ilc", "analyze"]) == 0
+    first = capsys.readouterr().out.splitlines()[0]
+    assert "as printed" in first and "--loop-gain-factor 0.631" in first
+    assert main(["ilc", "analyze", "--loop-gain-factor", "0.631"]) == 0
+    first = capsys.readouterr().out.splitlines()[0]
+    assert "scaled by --loop-gain-factor 0.631" in first and "as printed" not in first
+
+
 def test_update_refuses_nan_and_writes(tmp_path, capsys):
     cfg = tmp_path / "ilc.toml"
     cfg.write_text("fs_hz = 10000.0\nn_samples = 100\n[learning]\nkind = 'phase-lead'\ngain = 0.5\nlead_samples = 2\n")

@@ -23,6 +23,14 @@ def _system(system: str | None, sets: list[str] | None, controller: Path | None 
     return load_cli_system(system, sets, "single-axis", controller)
 
 
+def _loop_line(name: str, k: float) -> str:
+    """Which loop the criterion is computed on (the printed one unless --loop-gain-factor is set)."""
+    what = "as printed" if k == 1.0 else f"scaled by --loop-gain-factor {k:g}"
+    hint = ("; the thesis' reported 240 Hz crossover is the printed loop scaled by 0.631 "
+            "(--loop-gain-factor 0.631, docs/thesis-notes.md)" if name == "single-axis" and k == 1.0 else "")
+    return f"loop: system {name}, T = PC/(1 + PC) with the controller {what}{hint}"
+
+
 def _loop(sysd, k: float):
     """T(z) of the system's first axis at its loop rate, controller x ``k``."""
     import math
@@ -141,6 +149,7 @@ def analyze(
     if json_out:
         emit_json(out)
         return
+    typer.echo(_loop_line(sysd.name, loop_gain_factor))
     typer.echo(f"max |Q(1-LT)| = {c.max_value:.4f} at {c.f_at_max_hz:.1f} Hz "
                f"({'< 1: criterion met' if c.monotonic else '>= 1: criterion not met'})")
     if c.exit_hz is not None:
