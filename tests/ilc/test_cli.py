@@ -160,7 +160,7 @@ def test_analyze_never_says_guaranteed_for_a_trial_mode_the_criterion_does_not_c
     """The verdict said "monotonic convergence guaranteed" next to "NOT covered by the criterion"."""
     out = _analyze(capsys, *XY_MET)
     lines = out.splitlines()
-    assert "< 1: criterion met" in lines[0]
+    assert "< 1: criterion met" in lines[1] and lines[0].startswith("loop: ")
     assert "(NOT covered by the criterion)" in out
     verdict = [ln for ln in lines if ln.startswith("verdict: ")]
     assert len(verdict) == 1 and verdict[0].startswith("verdict: Not guaranteed: monotonic convergence")
