@@ -23,15 +23,32 @@ v_k and i_k are the measured command and current of iteration k when given (the 
 form absorbs what the linear model misses, e.g. K_t(x)); otherwise the model's prediction from
 the reference (:meth:`PathModel.offsets`).
 
-Solver: H = qGᵀG + (r+s)I is circulant for periodic operation (solved by FFT, any N) and a
-dense Toeplitz Cholesky for a trial from rest (N <= DENSE_MAX).  The QP is solved exactly by
-constraint generation: start from the unconstrained optimum (the norm-optimal closed form; when
-it satisfies every limit it *is* the solution), add every limit row it exceeds, solve the
-working-set QP through its dual (a bound-constrained QP in the working rows, solved by
-``scipy.optimize.nnls``, an exact active-set method), repeat until no row exceeds its limit.
-ADMM (OSQP, and an FFT-diagonalised ADMM) converged too slowly here: the command path C/(1+PC)
-spans decades of gain over frequency, which no row scaling removes.  The result is checked on the
-exact path responses: an excess over ``tol`` of a limit raises; nothing is clipped.
+Solver (issue 13 items 2 and 6): a primal-dual interior-point method on the closed loop's state
+space.  The paths are outputs of one sampled loop x_{t+1} = A x_t + B u_t (``PathModel.ss``, or
+the paths' own realisations); diagonalised (B scaled to ones) every path is a sum of first-order
+sections, checked against the path responses to MODAL_REL_TOL.  Every operator (G, M, M_i and
+their adjoints, periodic or from rest) then costs O(N n), and each Newton system H + FᵀDF (F the
+stacked limit rows, D diagonal) is an LQ problem with time-varying weights, solved by a Riccati
+recursion in O(N n²): the diagonal dynamics make the congruence diag(λ)ᴴ P diag(λ) elementwise
+(n = 11 states on the single axis, one more holding u(t-1) for the slew).  This is the banded
+structure of the state-space KKT system, factored stage by stage.  From rest the recursions run
+once over the trial (exact); periodic trials run them round the period until they repeat, or
+solve the cyclic boundary exactly (:class:`_Lq`).  Each interior-point iteration (Mehrotra
+predictor-corrector, CVXOPT's starting point) factors once and solves twice; 10-32 iterations.
+Where the modal form fails its check (defective modes) the dense solver below is used.  The
+result is certified by its duality gap: the multipliers z >= 0 give a lower bound d(z) <= J*, the
+solver stops at a relative gap of GAP_TOL and strong convexity (H >= (r+s)I) bounds
+||u - u*||₂ <= sqrt(2·gap/(r+s)), about 1e-6 of ||u|| (``StepResult.gap`` and ``status``).  The
+result is checked on the exact path responses (FFT of :func:`ss_response`): an excess over
+``tol`` of a limit raises; nothing is clipped.
+
+Measured (docs/ilc.md, ``benchmarks/bench_ilc.py``): N = 20,000 periodic, about 6,000 active rows,
+0.5-0.6 s on one core, where the earlier dense solver (kept as ``method="dense"``: constraint
+generation, the working-set dual solved by ``scipy.optimize.nnls``) took 159 s at N = 5000.  No
+QP library is a dependency: on the same problem as a sparse state-space QP, clarabel 0.11.1 (sparse
+interior point) took 9.7 s at N = 20,000, and OSQP 1.1.3 (ADMM) did not reach 1e-6 in 200,000
+iterations (79 s) at N = 500 (the command path C/(1+PC) spans three decades of gain); docs/ilc.md
+gives the numbers.  The kernels use numba, already a dependency.
 """
 
 from __future__ import annotations
@@ -41,7 +58,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
+from numba import njit
 
 from nanopos.errors import NanoposError, require
 
@@ -189,12 +206,22 @@ class PathModel:
     rel_tol: float = 1e-9
     ss: tuple | None = None       # (A, B, C, D) of the closed loop, outputs [y, v, i] (long trials)
     _h: dict = field(default_factory=dict, repr=False)
+    _f: dict = field(default_factory=dict, repr=False, compare=False)   # responses on rfft grids (name, m)
+    _m: dict = field(default_factory=dict, repr=False, compare=False)   # modal forms for the QP (names)
 
     def freq(self, name: str, f_hz: np.ndarray) -> np.ndarray:
         """Frequency response of path ``name`` at ``f_hz`` [Hz]."""
         sys = getattr(self, name)
         require(sys is not None, f"the path model has no {name} path (needed by the constraints)")
         return ss_response(sys, f_hz, self.fs_hz)
+
+    def grid(self, name: str, m: int) -> np.ndarray:
+        """Response of path ``name`` at the ``m``-point rfft bins (cached: a long trial's
+        response costs tens of milliseconds and every update uses it several times)."""
+        key = (name, int(m))
+        if key not in self._f:
+            self._f[key] = self.freq(name, np.fft.rfftfreq(int(m), 1.0 / self.fs_hz))
+        return self._f[key]
 
     def impulse(self, name: str, n: int, periodic: bool) -> np.ndarray:
         """First column of the lifted N x N operator of path ``name`` (cached).
@@ -205,7 +232,7 @@ class PathModel:
         key = (name, n, periodic)
         if key not in self._h:
             m = n if periodic else _long_length(n)
-            self._h[key] = np.fft.irfft(self.freq(name, np.fft.rfftfreq(m, 1.0 / self.fs_hz)), n=m)[:n]
+            self._h[key] = np.fft.irfft(self.grid(name, m), n=m)[:n]
         return self._h[key]
 
     def apply(self, name: str, x: np.ndarray, periodic: bool) -> np.ndarray:
@@ -213,8 +240,7 @@ class PathModel:
         x = np.asarray(x, float)
         n = x.size
         m = n if periodic else _long_length(n)
-        H = self.freq(name, np.fft.rfftfreq(m, 1.0 / self.fs_hz))
-        return np.fft.irfft(H * np.fft.rfft(x, n=m), n=m)[:n]
+        return np.fft.irfft(self.grid(name, m) * np.fft.rfft(x, n=m), n=m)[:n]
 
     def offsets(self, reference: np.ndarray, periodic: bool) -> dict:
         """Model command [V] and current [A] of a trial with zero ILC input, from the reference."""
@@ -288,7 +314,10 @@ class StepResult:
 
     ``violation`` maps each limit family to its worst excess over the limit, relative to the
     limit (<= 0: inside; checked on the exact path responses, nothing clipped); ``iterations``
-    the working-set rounds that solved a QP (0 where the unconstrained optimum was feasible).
+    the interior-point iterations (the working-set rounds of ``method="dense"``; 0 where the
+    unconstrained optimum was feasible); ``gap`` the relative duality gap that certifies u_next
+    (J(u_next) - J* <= gap·J(u_next); 0 where the unconstrained optimum was feasible, NaN for the
+    dense solver, whose working-set solve is exact).
     """
 
     u_next: np.ndarray
@@ -298,6 +327,7 @@ class StepResult:
     predicted_error: np.ndarray
     violation: dict = field(default_factory=dict)
     iterations: int = 0
+    gap: float = 0.0
 
     @property
     def any_active(self) -> bool:
@@ -321,15 +351,13 @@ class _Family:
 
 def _families(paths, lim: IlcConstraints, ctx: dict, n: int, n_p: int, names, periodic: bool = True) -> list:
     """The QP's row blocks: bounds [physical units] on N samples (``n_p`` = N; kept for padded grids)."""
-    from scipy.fft import rfftfreq
-
-    f = rfftfreq(n_p, 1.0 / paths.fs_hz)
+    f = np.fft.rfftfreq(n_p, 1.0 / paths.fs_hz)
     inf = np.full(n_p, np.inf)
 
     def pad(x, fill):
         return np.concatenate([x, np.full(n_p - n, fill)])
 
-    fams = [_Family("output", paths.freq("output", f), -inf, inf.copy(), None, pad(ctx["c"], 0.0),
+    fams = [_Family("output", paths.grid("output", n_p), -inf, inf.copy(), None, pad(ctx["c"], 0.0),
                     pad(np.ones(n), 0.0))]
     o = fams[0]
     if lim.error_band_m is not None:                  # e⁺ = c - G u within ±band
@@ -354,7 +382,7 @@ def _families(paths, lim: IlcConstraints, ctx: dict, n: int, n_p: int, names, pe
     for name, b in (("command", lim._scaled("command_max_v")), ("current", lim.current_bound_a())):
         if b is not None and name in names:           # v⁺ = base + M u
             base = ctx[name]
-            fams.append(_Family(name, paths.freq(name, f), pad(-b - base, -np.inf), pad(b - base, np.inf), b))
+            fams.append(_Family(name, paths.grid(name, n_p), pad(-b - base, -np.inf), pad(b - base, np.inf), b))
     return fams
 
 
@@ -405,7 +433,8 @@ def _impulse_rows(h: np.ndarray, t: np.ndarray, n: int, periodic: bool) -> np.nd
 
 
 class _Qp:
-    """min ½uᵀHu + gᵀu, H = qGᵀG + (r+s)I, with the row families of the limits (see _families).
+    """The dense solver (``method="dense"``, and where the modal form is inaccurate): min ½uᵀHu + gᵀu,
+    H = qGᵀG + (r+s)I, with the row families of the limits (see _families).
 
     Periodic: H is circulant and solved by FFT; from rest: dense Toeplitz, Cholesky (N <= DENSE_MAX).
     """
@@ -415,12 +444,12 @@ class _Qp:
         self.h = {f.name: paths.impulse(f.name, n, periodic) for f in fams if f.name not in ("input", "slew")}
         self.q, self.rs = q, r + s_
         if periodic:
-            self.Hf = q * np.abs(paths.freq("output", np.fft.rfftfreq(n, 1.0 / paths.fs_hz))) ** 2 + r + s_
+            self.Hf = q * np.abs(paths.grid("output", n)) ** 2 + r + s_
         else:
             from scipy.linalg import cho_factor
 
-            require(n <= DENSE_MAX, f"constrained ILC from rest is dense: N <= {DENSE_MAX} samples (got {n}); "
-                    "use the periodic boundary for longer trials")
+            require(n <= DENSE_MAX, f"the dense constrained-ILC solver handles trials from rest up to N = "
+                    f"{DENSE_MAX} samples (got {n}); use method='auto' (the structured solver)")
             G = lifted_operator(self.h["output"], n, False, True)
             self.chol = cho_factor(q * G.T @ G + (r + s_) * np.eye(n))
         self.rhs = q * self._adjoint_output(ctx["c"]) + s_ * ctx["u_k"]
@@ -514,27 +543,604 @@ def _working_set_solve(qp: _Qp, u_free, tol: float, max_rounds: int = 60, max_ro
                        "may be infeasible for this trial")
 
 
+# ---------------------------------------------------------------------------- structured solver
+# The QP in the closed loop's modal coordinates: x_{t+1} = diag(lam) x_t + 1 u_t, path k's output
+# Re(ct_k . x_t) + d_k u_t (a partial-fraction form of each path; B scaled to ones).  Every
+# operator below costs O(N n) and the Newton systems of the interior-point method are LQ problems,
+# solved by a Riccati recursion in O(N n^2) (the diagonal dynamics make the congruence
+# diag(lam)^H P diag(lam) elementwise).  Periodic trials: the Riccati, costate and state recursions
+# are run round the period until they repeat (their contraction per period is the closed loop's).
+
+@njit(cache=True, fastmath=True, nogil=True)
+def _ric_kernel(lam, ct, d, w, rho, ws, ip, P, t_end, count, kt_out, g_out, store):   # pragma: no cover
+    """Backward Riccati of min 1/2 sum_t [sum_k w[k,t] (ct_k.x_t + d_k u_t)^2 + rho_t u_t^2
+    + ws_t (u_t - u_{t-1})^2]: ``count`` steps down from phase ``t_end`` (mod N), P (Hermitian, in
+    place) the value function's Hessian.  Stores k~_t = S_t + diag(conj lam) P 1 and g_t (u = kappa -
+    Re(k~^H x)/g).  ``ip``: index of the mode holding u_{t-1} (-1: no slew weight)."""
+    n = lam.size
+    N = w.shape[1]
+    nk = ct.shape[0]
+    L = np.empty((n, n), np.complex128)
+    for i in range(n):
+        for j in range(n):
+            L[i, j] = np.conj(lam[i]) * lam[j]
+    O = np.empty((nk, n, n), np.complex128)
+    for k in range(nk):
+        for i in range(n):
+            for j in range(n):
+                O[k, i, j] = np.conj(ct[k, i]) * ct[k, j]
+    rs = np.empty(n, np.complex128)
+    kt = np.empty(n, np.complex128)
+    wk = np.empty(nk)
+    t = t_end
+    for _ in range(count):
+        t -= 1
+        if t < 0:
+            t += N
+        gg = rho[t]
+        for i in range(n):
+            acc = 0j
+            for j in range(n):
+                acc += P[i, j]
+            rs[i] = acc
+            gg += acc.real
+        for i in range(n):
+            kt[i] = np.conj(lam[i]) * rs[i]
+        for k in range(nk):
+            wk[k] = w[k, t]
+            wd = wk[k] * d[k]
+            if wd != 0.0:
+                gg += wd * d[k]
+                for i in range(n):
+                    kt[i] += wd * np.conj(ct[k, i])
+        wsl = 0.0
+        if ip >= 0:
+            wsl = ws[t]
+            gg += wsl
+            kt[ip] -= wsl
+        ig = 1.0 / gg
+        for i in range(n):
+            ki = kt[i] * ig
+            for j in range(i, n):
+                acc = P[i, j] * L[i, j] - ki * np.conj(kt[j])
+                for k in range(nk):
+                    acc += wk[k] * O[k, i, j]
+                P[i, j] = acc
+        if ip >= 0:
+            P[ip, ip] += wsl
+        for i in range(n):
+            P[i, i] = P[i, i].real
+            for j in range(i + 1, n):
+                P[j, i] = np.conj(P[i, j])
+        if store:
+            for i in range(n):
+                kt_out[t, i] = kt[i]
+            g_out[t] = gg
+    return P
+
+
+@njit(cache=True, fastmath=True, nogil=True)
+def _lq_back_kernel(lam, kt, g, r, p, count, kap):   # pragma: no cover
+    """Costate recursion of the LQ solve for the input-space right-hand side r, ``count`` steps
+    down from phase N (mod N); p in place; kappa_t = (r_t + Re sum p)/g_t."""
+    n = lam.size
+    N = r.size
+    t = N
+    for _ in range(count):
+        t -= 1
+        if t < 0:
+            t += N
+        acc = r[t]
+        for i in range(n):
+            acc += p[i].real
+        kk = acc / g[t]
+        kap[t] = kk
+        for i in range(n):
+            p[i] = np.conj(lam[i]) * p[i] - kk * kt[t, i]
+    return p
+
+
+@njit(cache=True, fastmath=True, nogil=True)
+def _lq_fwd_kernel(lam, kt, g, kap, x, u):   # pragma: no cover
+    """Forward pass of the LQ solve over one period from state x (in place): u_t = kappa_t - Re(k~^H x)/g."""
+    n = lam.size
+    for t in range(kap.size):
+        acc = 0.0
+        for i in range(n):
+            acc += (np.conj(kt[t, i]) * x[i]).real
+        ut = kap[t] - acc / g[t]
+        u[t] = ut
+        for i in range(n):
+            x[i] = lam[i] * x[i] + ut
+    return x
+
+
+@njit(cache=True, fastmath=True, nogil=True)
+def _sim_kernel(lam, ct, d, u, x, out, write):   # pragma: no cover
+    """Outputs Re(ct_k.x_t) + d_k u_t of the modal system from state x (in place; final state returned)."""
+    n = lam.size
+    nk = ct.shape[0]
+    for t in range(u.size):
+        ut = u[t]
+        if write:
+            for k in range(nk):
+                acc = 0.0
+                for i in range(n):
+                    acc += (ct[k, i] * x[i]).real
+                out[k, t] = acc + d[k] * ut
+        for i in range(n):
+            x[i] = lam[i] * x[i] + ut
+    return x
+
+
+@njit(cache=True, fastmath=True, nogil=True)
+def _adj_kernel(lam, ct, d, w, out):   # pragma: no cover
+    """Adjoint from rest: out_tau = sum_k d_k w_k,tau + Re sum_i a_i,tau, a_tau = om_{tau+1} + lam a_{tau+1},
+    om_t = sum_k ct_k w_k,t.  Returns sum_t lam^t om_t (for the periodic wrap)."""
+    n = lam.size
+    nk = ct.shape[0]
+    N = w.shape[1]
+    a = np.zeros(n, np.complex128)
+    for tau in range(N - 1, -1, -1):
+        acc = 0.0
+        for i in range(n):
+            acc += a[i].real
+        for k in range(nk):
+            acc += d[k] * w[k, tau]
+        out[tau] = acc
+        for i in range(n):
+            om = 0j
+            for k in range(nk):
+                om += ct[k, i] * w[k, tau]
+            a[i] = om + lam[i] * a[i]
+    return a
+
+
+@njit(cache=True, fastmath=True, nogil=True)
+def _wrap_kernel(lam, c, out):   # pragma: no cover
+    """out_tau += Re sum_i lam_i^(N-1-tau) c_i (the periodic part of the adjoint)."""
+    v = c.copy()
+    floor = 0.0
+    for i in range(v.size):
+        floor = max(floor, abs(v[i]))
+    floor *= 1e-18                      # stop where the wrapped term no longer changes the result
+    for tau in range(out.size - 1, -1, -1):
+        acc = 0.0
+        big = 0.0
+        for i in range(v.size):
+            acc += v[i].real
+            vi = v[i] * lam[i]
+            av = abs(vi)
+            if av <= floor:             # flushed: denormals would cost 100x per multiply
+                vi = 0j
+                av = 0.0
+            v[i] = vi
+            big = max(big, av)
+        out[tau] += acc
+        if big <= floor:
+            break
+
+
+GAP_TOL = 1e-12            # relative duality gap at which the interior point stops (optimal)
+GAP_ACCEPT = 1e-6          # ... and the gap accepted where floating point stops it earlier
+MODAL_PATHS = ("output", "command", "current")
+MODAL_REL_TOL = 1e-9        # modal form vs the path responses, relative to each path's peak gain
+
+
+def _realisations(paths: PathModel, names) -> list:
+    """[(A, B, C rows, D)] blocks realising the paths ``names`` (one block: the loop's state space)."""
+    if paths.ss is not None:
+        A, B, C, D = (np.asarray(m, float) for m in paths.ss)
+        idx = [MODAL_PATHS.index(nm) for nm in names]
+        return [(A, B.reshape(-1), C[idx], np.asarray(D, float).reshape(-1)[idx])]
+    import control
+
+    out = []
+    for nm in names:
+        ss = control.ss(getattr(paths, nm))
+        A, B, C, D = (np.asarray(m, float) for m in (ss.A, ss.B, ss.C, ss.D))
+        out.append((A, B.reshape(-1), C.reshape(1, -1), D.reshape(-1)[:1]))
+    return out
+
+
+class _Modal:
+    """Paths ``names`` (output first) in modal coordinates (``lam``, rows ``ct``, feedthrough ``d``).
+
+    ``ok`` is False when the partial-fraction form misses the path responses by more than
+    MODAL_REL_TOL (defective or nearly defective dynamics): the dense solver is used then.
+    """
+
+    def __init__(self, paths: PathModel, names):
+        self.names = tuple(names)
+        nk = len(self.names)
+        lams, cts = [], []
+        d = np.zeros(nk)
+        blocks = _realisations(paths, self.names)
+        for b, (A, B, C, D) in enumerate(blocks):
+            rows = range(nk) if len(blocks) == 1 else [b]
+            if A.size:
+                lam, V = np.linalg.eig(A)
+                try:
+                    bt = np.linalg.solve(V, B.astype(complex))
+                except np.linalg.LinAlgError:          # defective: the check below fails it
+                    bt = np.zeros(lam.size, complex)
+                keep = np.abs(bt) > 0
+                ct = np.zeros((nk, int(keep.sum())), complex)
+                ct[list(rows)] = (C @ (V[:, keep] * bt[keep][None, :]))
+                lams.append(lam[keep])
+                cts.append(ct)
+            d[list(rows)] = D
+        self.lam = np.concatenate(lams) if lams else np.zeros(0, complex)
+        self.ct = np.ascontiguousarray(np.hstack(cts)) if cts else np.zeros((nk, 0), complex)
+        self.d = d
+        f = np.concatenate([np.linspace(0.0, 0.5, 257), np.logspace(-6, np.log10(0.5), 64)]) * paths.fs_hz
+        z = np.exp(2j * np.pi * f / paths.fs_hz)
+        self.err = 0.0
+        with np.errstate(all="ignore"):
+            for k, nm in enumerate(self.names):
+                H = paths.freq(nm, f)
+                Hm = (self.ct[k][None, :] / (z[:, None] - self.lam[None, :])).sum(axis=1) + self.d[k]
+                self.err = max(self.err, float(np.max(np.abs(Hm - H)) / max(np.max(np.abs(H)), 1e-300)))
+        self.ok = bool(np.isfinite(self.err) and self.err <= MODAL_REL_TOL and np.all(np.abs(self.lam) < 1))
+
+    def apply(self, u: np.ndarray, periodic: bool) -> np.ndarray:
+        """Outputs (len(names), N) of input ``u``: periodic steady state or from rest (exact)."""
+        n = u.size
+        x = np.zeros(self.lam.size, complex)
+        out = np.empty((len(self.names), n))
+        if periodic:
+            x = _sim_kernel(self.lam, self.ct, self.d, u, x, out, False) / (1.0 - self.lam ** n)
+        _sim_kernel(self.lam, self.ct, self.d, u, x, out, True)
+        return out
+
+    def adjoint(self, w: np.ndarray, periodic: bool) -> np.ndarray:
+        """sum_k F_k^T w_k (w: (len(names), N)), with F_k the lifted path k."""
+        n = w.shape[1]
+        out = np.empty(n)
+        s = _adj_kernel(self.lam, self.ct, self.d, w, out)
+        if periodic:
+            _wrap_kernel(self.lam, s / (1.0 - self.lam ** n), out)
+        return out
+
+
+def _modal(paths: PathModel, names) -> _Modal:
+    key = tuple(names)
+    if key not in paths._m:
+        paths._m[key] = _Modal(paths, key)
+    return paths._m[key]
+
+
+class _Lq:
+    """Solves (sum_k F_k^T diag(w_k) F_k + diag(rho) + D^T diag(ws) D) u = r: an LQ problem on the
+    modal system (plus a mode holding u_{t-1} for the slew difference D), by Riccati recursion.
+
+    From rest: one backward (Riccati, costate) and one forward pass, exact.  Periodic: the Riccati
+    recursion runs round the period from P = 0 (WARMUP steps, then stored passes until it repeats
+    to TOL_P or PASSES_P periods); whatever it missed, the solve makes up exactly: with P^ the
+    terminal and P_0 the initial Hessian of the stored pass, the cyclic optimum is the fixed point
+    of (p_N, x_0) -> (p_0 + (P^ - P_0) x_N, x_N) (costate continuity and x_N = x_0), an affine map
+    iterated with Anderson acceleration (for an affine map: GMRES) to TOL.  Slow closed-loop modes
+    (the LQ poles move towards zeros near z = 1) would otherwise need ~1e5 steps round the period.
+    """
+
+    WARMUP = 8192           # Riccati steps run before the stored period (periodic)
+    PASSES_P = 16384        # ... and at most this many steps of stored passes
+    TOL_P = 1e-10           # the periodic Riccati repeats to this (relative)
+    TOL = 1e-13             # the periodic costate and state repeat to this (relative)
+    ITER = 40               # fixed-point iterations at most (each one backward and one forward pass)
+
+    def __init__(self, ms: _Modal, n: int, periodic: bool, slew: bool):
+        self.n, self.periodic = n, periodic
+        self.lam = np.append(ms.lam, 0.0) if slew else ms.lam.copy()
+        self.ct = np.ascontiguousarray(np.hstack([ms.ct, np.zeros((ms.ct.shape[0], 1))]) if slew else ms.ct)
+        self.d = ms.d
+        self.ip = ms.lam.size if slew else -1
+        m = self.lam.size
+        self.kt = np.zeros((n, m), complex)
+        self.g = np.zeros(n)
+        self.dP = np.zeros((m, m), complex)          # P^ - P_0 of the stored pass
+        self.repeats = False
+
+    def factor(self, w, rho, ws) -> None:
+        m, n = self.lam.size, self.n
+        P = np.zeros((m, m), complex)
+        args = (self.lam, self.ct, self.d, np.ascontiguousarray(w), rho, ws, self.ip)
+        if not self.periodic:
+            _ric_kernel(*args, P, n, n, self.kt, self.g, True)
+            return
+        _ric_kernel(*args, P, self.WARMUP % n, self.WARMUP, self.kt, self.g, False)      # ends at phase 0
+        for _ in range(max(1, -(-self.PASSES_P // n))):
+            P0 = P.copy()
+            _ric_kernel(*args, P, n, n, self.kt, self.g, True)
+            self.dP = P0 - P
+            self.repeats = bool(np.max(np.abs(self.dP)) <= self.TOL_P * np.max(np.abs(P)))
+            if self.repeats:
+                return
+
+    def solve(self, r: np.ndarray) -> np.ndarray:
+        m, n = self.lam.size, self.n
+        kap, u = np.zeros(n), np.zeros(n)
+        if not self.periodic:
+            _lq_back_kernel(self.lam, self.kt, self.g, r, np.zeros(m, complex), n, kap)
+            _lq_fwd_kernel(self.lam, self.kt, self.g, kap, np.zeros(m, complex), u)
+            return u
+
+        def repeat(run) -> bool:                    # run round the period until the boundary repeats
+            z = np.zeros(m, complex)
+            for _ in range(self.ITER):
+                z0 = z.copy()
+                run(z)
+                if np.max(np.abs(z - z0)) <= self.TOL * max(np.max(np.abs(z)), 1e-300):
+                    return True
+            return False
+
+        # P^ = P_0: the costate, then the state; otherwise (or where one does not repeat within ITER
+        # periods) the coupled fixed point below
+        if (self.repeats and repeat(lambda z: _lq_back_kernel(self.lam, self.kt, self.g, r, z, n, kap))
+                and repeat(lambda z: _lq_fwd_kernel(self.lam, self.kt, self.g, kap, z, u))):
+            return u
+
+        def T(z):                                   # z = [p_N, x_0] as reals
+            c = z[:2 * m].view(complex).copy(), z[2 * m:].view(complex).copy()
+            p0 = _lq_back_kernel(self.lam, self.kt, self.g, r, c[0], n, kap)
+            xN = _lq_fwd_kernel(self.lam, self.kt, self.g, kap, c[1], u)
+            return np.concatenate([(p0 + self.dP @ xN).view(float), xN.view(float)])
+
+        x = np.zeros(4 * m)
+        X, G, hist = [], [], []
+        for _ in range(self.ITER):
+            gx = T(x)
+            f = gx - x
+            h = 2 * m                              # each half (costate, state) to TOL of itself
+            e = max(np.max(np.abs(f[:h])) / max(np.max(np.abs(gx[:h])), 1e-300),
+                    np.max(np.abs(f[h:])) / max(np.max(np.abs(gx[h:])), 1e-300))
+            hist.append(e)
+            if e <= self.TOL or (min(hist) < 1e-9 and len(hist) > 8 and min(hist[-6:]) > 0.1 * min(hist[:-6])):
+                break                              # repeats, or at its floating-point floor
+            X.append(x)
+            G.append(gx)
+            if len(X) == 1:
+                x = gx
+                continue
+            F = np.array([g_ - x_ for g_, x_ in zip(G, X)]).T         # Anderson (type II), full memory
+            dF, dG = np.diff(F, axis=1), np.diff(np.array(G).T, axis=1)
+            gam = np.linalg.lstsq(dF, F[:, -1], rcond=None)[0]
+            x = G[-1] - dG @ gam
+        return u
+
+
+class _Rows:
+    """The bounded limit rows of the QP, stacked and scaled: a = (us/b) F x for x = u/us, each row
+    bounded by [lo, hi]/b (one-sided or two-sided; ``ml``/``mh`` mark the finite sides)."""
+
+    def __init__(self, fams, ms: _Modal, us: float, n: int, periodic: bool):
+        self.ms, self.n, self.periodic = ms, n, periodic
+        self.blocks, lo, hi = [], [], []
+        for f in fams:
+            if f.b is None:
+                continue
+            k = ms.names.index(f.name) if f.name in MODAL_PATHS else -1
+            self.blocks.append((f.name, k, us / f.b, slice(len(self.blocks) * n, (len(self.blocks) + 1) * n)))
+            lo.append(f.lo[:n] / f.b)
+            hi.append(f.hi[:n] / f.b)
+        lo, hi = (np.concatenate(v) if v else np.zeros(0) for v in (lo, hi))
+        self.ml, self.mh = np.isfinite(lo), np.isfinite(hi)
+        self.lo, self.hi = np.where(self.ml, lo, 0.0), np.where(self.mh, hi, 0.0)
+        self.m = int(self.ml.sum() + self.mh.sum())
+
+    def values(self, x: np.ndarray, Y: np.ndarray) -> np.ndarray:
+        """Row values of x, given the modal outputs Y of x."""
+        out = np.empty(len(self.blocks) * self.n)
+        for name, k, alpha, sl in self.blocks:
+            if k >= 0:
+                v = Y[k]
+            elif name == "input":
+                v = x
+            else:
+                v = np.roll(x, -1) - x if self.periodic else np.append(np.diff(x), 0.0)
+            out[sl] = alpha * v
+        return out
+
+    def adjoint(self, lam: np.ndarray, wy: np.ndarray | None = None) -> np.ndarray:
+        """F^T lam (+ G^T wy on the output path)."""
+        W = np.zeros((len(self.ms.names), self.n))
+        extra = np.zeros(self.n)
+        if wy is not None:
+            W[0] += wy
+        for name, k, alpha, sl in self.blocks:
+            v = alpha * lam[sl]
+            if k >= 0:
+                W[k] += v
+            elif name == "input":
+                extra += v
+            elif self.periodic:
+                extra += np.roll(v, 1) - v
+            else:
+                v[-1] = 0.0
+                extra[1:] += v[:-1]
+                extra -= v
+        return self.ms.adjoint(W, self.periodic) + extra
+
+    def newton_weights(self, D: np.ndarray, q: float, rs: float):
+        """LQ weights of H + F^T diag(D) F: (w on the modal paths, rho on u_t, ws on u_t - u_{t-1})."""
+        w = np.zeros((len(self.ms.names), self.n))
+        w[0] += q
+        rho, ws = np.full(self.n, rs), np.zeros(self.n)
+        for name, k, alpha, sl in self.blocks:
+            v = alpha ** 2 * D[sl]
+            if k >= 0:
+                w[k] += v
+            elif name == "input":
+                rho += v
+            elif self.periodic:
+                ws += np.roll(v, 1)
+            else:
+                ws[1:] += v[:-1]
+        return w, rho, ws
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> float:
+    """a.b without BLAS (whose threads would make the solver use more than one core)."""
+    return float(np.multiply(a, b).sum())
+
+
+def _max_step(v: np.ndarray, dv: np.ndarray) -> float:
+    neg = dv < 0
+    return float(np.min(-v[neg] / dv[neg])) if np.any(neg) else np.inf
+
+
+class _Hinv:
+    """H^-1 = (q G^T G + (r+s) I)^-1: FFT (periodic) or one Riccati factorisation (from rest)."""
+
+    def __init__(self, paths, ms: _Modal, n: int, periodic: bool, q: float, rs: float):
+        self.n, self.periodic = n, periodic
+        if periodic:
+            self.Hf = q * np.abs(paths.grid("output", n)) ** 2 + rs
+        else:
+            self.lq = _Lq(ms, n, False, False)
+            w = np.zeros((len(ms.names), n))
+            w[0] = q
+            self.lq.factor(w, np.full(n, rs), np.zeros(n))
+
+    def __call__(self, b: np.ndarray) -> np.ndarray:
+        if self.periodic:
+            return np.fft.irfft(np.fft.rfft(b) / self.Hf, n=self.n)
+        return self.lq.solve(b)
+
+
+def _interior_point(ms: _Modal, hinv: _Hinv, fams, ctx, n, periodic, q, r, s_, u_free, eps: float = 1e-10,
+                    max_iter: int = 80):
+    """The QP by a primal-dual interior-point method (Mehrotra predictor-corrector).
+
+    Variables x = u/us; rows a = F x with a slack and a multiplier per finite side.  Each iteration
+    factors the Newton matrix H + F^T D F once (:class:`_Lq`) and solves it twice.  Starting point
+    as CVXOPT's ``coneqp``.  Where the primal residual (relative to each limit) and the mean
+    complementarity are below ``eps`` the iterate is certified by its duality gap: the multipliers
+    z >= 0 give the dual value d(z) = min_x L(x, z) <= J*, so J(x) - J* <= J(x) - d(z) (the gap),
+    and by strong convexity (H >= (r+s) I) ||u - u*||_2 <= sqrt(2 gap / (r+s)).  Stops at a
+    relative gap of GAP_TOL, or at the best gap below GAP_ACCEPT once it no longer improves
+    (near the end D spans ~1/mu and floating point limits the Newton directions).
+
+    Returns (u, iterations, rows with a nonzero multiplier, relative gap, bound on ||u - u*|| / ||u||).
+    """
+    us = max(float(np.max(np.abs(u_free))), float(np.max(np.abs(ctx["u_k"]))))
+    us = us if us > 0 else 1e-6                     # no error, no input: a micrometre scale
+    rows = _Rows(fams, ms, us, n, periodic)
+    slew = any(name == "slew" for name, *_ in rows.blocks)
+    lq = _Lq(ms, n, periodic, slew)
+    w0 = np.zeros((len(ms.names), n))
+    w0[0] = q * ctx["c"]
+    g = (ms.adjoint(w0, periodic) + s_ * ctx["u_k"]) / us
+    const = 0.5 * (q * _dot(ctx["c"], ctx["c"]) + s_ * _dot(ctx["u_k"], ctx["u_k"])) / us ** 2
+    ml, mh, lo, hi = rows.ml, rows.mh, rows.lo, rows.hi
+    # start: x = argmin 1/2 x'Hx - g'x + 1/2 ||G x - h||^2 over the stacked one-sided rows G x <= h,
+    # slacks h - G x and multipliers G x - h, both shifted to be positive
+    lq.factor(*rows.newton_weights(ml * 1.0 + mh * 1.0, q, r + s_))
+    x = lq.solve(g + rows.adjoint(mh * hi + ml * lo))
+    Y = ms.apply(x, periodic)
+    a = rows.values(x, Y)
+    sv = np.concatenate([(hi - a)[mh], (a - lo)[ml]])
+    shift_p = 0.0 if sv.min() > 0 else 1.0 - sv.min()
+    shift_d = 0.0 if sv.max() < 0 else 1.0 + sv.max()
+    sh, sl = np.where(mh, hi - a + shift_p, 1.0), np.where(ml, a - lo + shift_p, 1.0)
+    zh, zl = np.where(mh, shift_d - (hi - a), 0.0), np.where(ml, shift_d - (a - lo), 0.0)
+    hist, best = [], None
+    for it in range(max_iter + 1):
+        rh = np.where(mh, a + sh - hi, 0.0)
+        rl = np.where(ml, a - sl - lo, 0.0)
+        rd = rows.adjoint(zh - zl, q * Y[0]) + (r + s_) * x - g
+        mu = float((sh * zh).sum() + (sl * zl).sum()) / rows.m
+        rp = float(max(np.max(np.abs(rh)), np.max(np.abs(rl))))
+        hist.append(rp)
+        if rp <= eps and mu <= eps:                # certify: the duality gap of (x, z)
+            jp = 0.5 * (q * _dot(Y[0], Y[0]) + (r + s_) * _dot(x, x)) - _dot(g, x)
+            wv = g - rows.adjoint(zh - zl)
+            quad, bh, bl = _dot(wv, hinv(wv)), float((zh * hi)[mh].sum()), float((zl * lo)[ml].sum())
+            dual = -0.5 * quad - bh + bl
+            # rounding floor of the two values: the gap is never reported below it
+            floor = 1e-14 * (abs(jp) + const + 0.5 * abs(quad) + float(np.abs(zh * hi).sum() + np.abs(zl * lo).sum()))
+            gap = max(jp - dual, 0.0) + floor
+            rel = gap / max(jp + const, 1e-300)
+            if best is None or rel < best[0]:
+                best = (rel, x, zh, zl, mu, it, gap)
+            if rel <= GAP_TOL or (best[0] <= GAP_ACCEPT and (it - best[5] >= 3 or mu < 1e-6 * eps)):
+                break
+        if it == max_iter or (it >= 20 and rp > 0.5 * hist[-11] and rp > eps):
+            if best is not None and best[0] <= GAP_ACCEPT:
+                break
+            raise NanoposError(f"constrained ILC: no feasible solution (interior point stalled at a limit "
+                               f"excess of {rp:.2e} of the limit after {it} iterations); the limits may be "
+                               "infeasible for this trial")
+        D = zh / sh + zl / sl
+        lq.factor(*rows.newton_weights(D, q, r + s_))
+
+        def direction(ch, cl):
+            t = (ch + zh * rh) / sh - (cl - zl * rl) / sl
+            dx = lq.solve(-rd - rows.adjoint(t))
+            dF = rows.values(dx, ms.apply(dx, periodic))
+            dsh = np.where(mh, -rh - dF, 0.0)
+            dsl = np.where(ml, rl + dF, 0.0)
+            return dx, dsh, dsl, (ch - zh * dsh) / sh, (cl - zl * dsl) / sl
+
+        def step(d):
+            return min(1.0, _max_step(sh, d[1]), _max_step(sl, d[2]), _max_step(zh, d[3]), _max_step(zl, d[4]))
+
+        aff = direction(-sh * zh, -sl * zl)
+        al = step(aff)
+        mu_aff = float(((sh + al * aff[1]) * (zh + al * aff[3])).sum()
+                       + ((sl + al * aff[2]) * (zl + al * aff[4])).sum()) / rows.m
+        sig = (mu_aff / mu) ** 3
+        d = direction(np.where(mh, sig * mu - aff[1] * aff[3], 0.0) - sh * zh,
+                      np.where(ml, sig * mu - aff[2] * aff[4], 0.0) - sl * zl)
+        al = min(1.0, 0.99 * step(d))
+        x = x + al * d[0]
+        sh, sl = np.where(mh, sh + al * d[1], 1.0), np.where(ml, sl + al * d[2], 1.0)
+        zh, zl = zh + al * d[3], zl + al * d[4]
+        Y = ms.apply(x, periodic)
+        a = rows.values(x, Y)
+    rel, x, zh, zl, mu, _, gap = best
+    k = int(np.count_nonzero((zh > 1e3 * mu) | (zl > 1e3 * mu)))
+    dist = math.sqrt(2.0 * gap / (r + s_)) / max(math.sqrt(_dot(x, x)), 1e-300)
+    return x * us, it, k, rel, dist
+
+
+def _unconstrained(hinv: _Hinv, ms: _Modal, ctx, n, periodic, q, s_) -> np.ndarray:
+    """The norm-optimal update without limits, H^-1 (q G^T c + s u_k)."""
+    w0 = np.zeros((len(ms.names), n))
+    w0[0] = q * ctx["c"]
+    return hinv(ms.adjoint(w0, periodic) + s_ * ctx["u_k"])
+
+
+def _feasible(paths, fams, u, periodic, ctx, tol) -> bool:
+    """u inside every limit to 1e-2 tol (the check that ends the solvers)."""
+    viol = _post_check(paths, fams, u, periodic, ctx)
+    return all(v <= 1e-2 * tol for v in viol.values())
+
+
 def constrained_step(u_k, e_k, paths: PathModel, limits: IlcConstraints, *, periodic: bool = True,
                      error_weight: float = 1.0, input_weight: float = 0.0, rate_weight: float = 0.1,
-                     reference=None, command_v=None, current_a=None, tol: float = 1e-3) -> StepResult:
-    """One constrained ILC update (module docstring): the QP, solved exactly by constraint generation.
+                     reference=None, command_v=None, current_a=None, tol: float = 1e-3,
+                     method: str = "auto") -> StepResult:
+    """One constrained ILC update (module docstring): the QP, solved to optimality.
 
     Parameters
     ----------
     u_k, e_k : (N,) ILC input applied [m] and measured error [m] of iteration k.
     paths : PathModel of the loop; limits : IlcConstraints.
-    periodic : circulant (continuous periodic operation, any N, H solved by FFT) or from rest
-        (finite trial, dense Toeplitz, N <= DENSE_MAX).
+    periodic : circulant (continuous periodic operation) or from rest (a finite trial); any N.
     error_weight, input_weight, rate_weight : q, r, s of J [-].
     reference : (N,) y_d [m], for the stroke and, without measurements, the command/current.
     command_v, current_a : (N,) measured command [V] / current [A] of iteration k (optional).
     tol : feasibility tolerance [-], relative to each limit: the result is inside every limit
         (checked on the exact path responses); an excess over ``tol`` raises.
+    method : ``"auto"`` (the structured interior-point solver; the dense active-set solver where
+        the loop's modes are too ill-conditioned for it), ``"structured"`` or ``"dense"`` (the
+        earlier solver, N <= DENSE_MAX from rest, kept as a reference).
 
     Raises
     ------
     NanoposError
-        The working set did not settle (the limits may be infeasible) or the result exceeds a
+        The solver found no feasible point (the limits may be infeasible) or the result exceeds a
         limit by more than ``tol``.
     """
     import time
@@ -547,20 +1153,38 @@ def constrained_step(u_k, e_k, paths: PathModel, limits: IlcConstraints, *, peri
     require(q > 0 and r >= 0 and s_ >= 0 and r + s_ > 0,
             "constrained ILC weights: error_weight > 0, input/rate weights >= 0, not both 0")
     require(0 < tol < 1, f"constrained ILC tolerance must be in (0, 1), got {tol}")
+    require(method in ("auto", "structured", "dense"),
+            f"constrained ILC method must be auto, structured or dense, got {method!r}")
     ref = None if reference is None else np.asarray(reference, float).ravel()
     ctx, names = _step_context(u_k, e_k, paths, limits, periodic, ref, command_v, current_a)
     fams = _families(paths, limits, ctx, n, n, names, periodic)
-    qp_ = _Qp(paths, fams, ctx, n, periodic, q, r, s_)
-    u_free = qp_.solve(qp_.rhs)
-    u, rounds, k = _working_set_solve(qp_, u_free, tol)
+    ms = None if method == "dense" else _modal(paths, names)
+    if ms is not None and not ms.ok:
+        require(method == "auto", f"constrained ILC: the loop's modal form misses its path responses by "
+                f"{ms.err:.1e} (ill-conditioned modes); use method='dense'")
+        ms = None
+    if ms is None:
+        qp_ = _Qp(paths, fams, ctx, n, periodic, q, r, s_)
+        u, rounds, k = _working_set_solve(qp_, qp_.solve(qp_.rhs), tol)
+        iterations, gap = rounds - 1, (0.0 if rounds == 1 else math.nan)
+        status = "unconstrained optimum feasible" if rounds == 1 else \
+            f"solved (dense active set, {rounds} working-set rounds, {k} rows)"
+    else:
+        hinv = _Hinv(paths, ms, n, periodic, q, r + s_)
+        u = _unconstrained(hinv, ms, ctx, n, periodic, q, s_)
+        iterations, gap = 0, 0.0
+        status = "unconstrained optimum feasible"
+        if not _feasible(paths, fams, u, periodic, ctx, tol):
+            u, iterations, k, gap, dist = _interior_point(ms, hinv, fams, ctx, n, periodic, q, r, s_, u)
+            status = (f"solved (interior point, {iterations} iterations, {k} active rows; relative duality "
+                      f"gap {gap:.1e}, ||u - u*|| <= {dist:.1e} ||u||)")
     viol = _post_check(paths, fams, u, periodic, ctx)
-    status = "unconstrained optimum feasible" if rounds == 1 else f"solved ({rounds} working-set rounds, {k} rows)"
     worst = max(viol, key=viol.get) if viol else None
     require(worst is None or viol[worst] <= tol, f"constrained ILC: the solution exceeds the {worst} limit by "
             f"{viol[worst] if viol else 0:.2e} of the limit (tolerance {tol:g}); nothing was clipped")
     act = {k: v > -tol for k, v in viol.items()}
     return StepResult(u, act, status, time.perf_counter() - t0, ctx["c"] - paths.apply("output", u, periodic),
-                      viol, rounds - 1)
+                      viol, iterations, gap)
 
 
 @dataclass
