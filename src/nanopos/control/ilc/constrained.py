@@ -278,7 +278,13 @@ def _balanced(A, B, C, D):
     the raw plant/controller states span 20 decades, which the QP solver cannot scale)."""
     from scipy.linalg import solve_discrete_lyapunov
 
-    w = np.sqrt(np.maximum(np.diag(solve_discrete_lyapunov(A, B @ B.T)), 0.0))
+    import warnings
+
+    with warnings.catch_warnings():
+        # poles near z = 1 make scipy perturb the bilinear-mapped equation and warn; the Gramian
+        # only sets a diagonal scaling here, which a perturbed solution serves as well
+        warnings.filterwarnings("ignore", message="Input \"a\" has an eigenvalue pair", category=RuntimeWarning)
+        w = np.sqrt(np.maximum(np.diag(solve_discrete_lyapunov(A, B @ B.T)), 0.0))
     d = np.where(w > 1e-300, w, 1.0)
     return A * (1 / d)[:, None] * d[None, :], B / d[:, None], C * d[None, :], D
 
