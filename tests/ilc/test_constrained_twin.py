@@ -84,10 +84,10 @@ def test_constrained_rms_error_decreases(runs):
     assert all(0 < a <= 1 for a in r["constrained"].alpha)
 
 
-def test_switch_step_keeps_the_modelled_switch_period_inside_the_limits():
+def test_switch_fraction_keeps_the_modelled_switch_period_inside_the_limits():
     from types import SimpleNamespace
 
-    from nanopos.control.ilc.constrained import IlcConstraints
+    from nanopos.control.ilc.constrained import IlcConstraints, switch_fraction
 
     n = 200
     h = np.zeros(n)
@@ -96,7 +96,8 @@ def test_switch_step_keeps_the_modelled_switch_period_inside_the_limits():
     rec = SimpleNamespace(u=np.full(n, 3.0), current=np.zeros(n), y=np.zeros(n))
     lim = IlcConstraints(command_max_v=5.0)
     u_k, u_qp = np.zeros(n), np.full(n, 4.0)   # step of 4 at t = 0: 3 + 2*4 = 11 > 5 unless alpha <= 0.25
-    a = C.switch_step(u_k, u_qp, rec, paths, lim)
+    a = switch_fraction(u_k, u_qp, paths, lim, command_v=rec.u, current_a=rec.current, position_m=rec.y)
     assert a == pytest.approx(0.25)
-    assert C.switch_step(u_k, u_k + 0.1, rec, paths, lim) == 1.0
-    assert C.switch_step(u_k, u_qp, SimpleNamespace(u=np.full(n, 6.0), current=rec.current, y=rec.y), paths, lim) == 0.0
+    assert switch_fraction(u_k, u_k + 0.1, paths, lim, command_v=rec.u) == 1.0
+    assert switch_fraction(u_k, u_qp, paths, lim, command_v=np.full(n, 6.0)) == 0.0
+    assert switch_fraction(u_k, u_qp, paths, lim) == 1.0          # nothing measured: nothing checked

@@ -1193,6 +1193,57 @@ def constrained_step(u_k, e_k, paths: PathModel, limits: IlcConstraints, *, peri
                       viol, iterations, gap)
 
 
+def switch_fraction(u_k, u_next, paths: PathModel, limits: IlcConstraints, *, command_v=None, current_a=None,
+                    position_m=None) -> float:
+    """Largest α in [0, 1] that keeps the first period after switching u_k -> u_k + α(u_next - u_k)
+    inside the limits.
+
+    The periodic QP bounds the steady state; the period right after the input changes also holds
+    the loop's response to the step Δu at the period boundary, which the controller's
+    high-frequency gain can turn into a command spike.  For the linear loop that period is the
+    measured period k plus the response from rest to the change: b + α m, with m the convolution of
+    Δu with the path's first N impulse-response samples (``paths.impulse(path, N, periodic=False)``).
+    Each sample bounds α by (B - sign(m) b)/|m|.  Since the measured period and the QP's solution are
+    inside the steady-state limits, every α in [0, 1] keeps the steady state inside them too.
+
+    Parameters
+    ----------
+    u_k, u_next : (N,) array_like
+        ILC input applied in period k and the update's solution [m].
+    paths : PathModel
+        The loop's paths (``"command"``, ``"current"``, ``"output"``).
+    limits : IlcConstraints
+        Limits (with their margin); the command, current and stroke limits are checked.
+    command_v, current_a, position_m : (N,) array_like, optional
+        Measured command [V], coil current [A] and position [m] of period k; a limit whose
+        measurement is not given is not checked.
+
+    Returns
+    -------
+    float
+        α in [0, 1]: 0 if the measured period already exceeds a limit, 1 if the whole step fits.
+    """
+    d = np.asarray(u_next, float) - np.asarray(u_k, float)
+    rows = []
+    if limits.command_max_v is not None and command_v is not None:
+        rows.append((command_v, "command", limits.command_max_v * limits.margin))
+    if limits.current_bound_a() is not None and current_a is not None:
+        rows.append((current_a, "current", limits.current_bound_a()))
+    if limits.stroke_m is not None and position_m is not None:
+        rows.append((position_m, "output", limits.stroke_m * limits.margin))
+    alpha = 1.0
+    for base, path, bound in rows:
+        b = np.asarray(base, float)
+        require(b.shape == d.shape, f"measured {path} must have the input's length {d.size}, got {b.shape}")
+        if np.max(np.abs(b)) > bound:
+            return 0.0
+        m = np.convolve(paths.impulse(path, d.size, False), d)[: d.size]
+        big = np.abs(m) > 1e-12 * bound
+        if np.any(big):
+            alpha = min(alpha, float(np.min((bound - np.sign(m[big]) * b[big]) / np.abs(m[big]))))
+    return max(0.0, alpha)
+
+
 @dataclass
 class ConstrainedIlc:
     """Constrained norm-optimal ILC as an update law (``update(us, es)``, see :func:`constrained_step`).

@@ -15,7 +15,7 @@ faded-in first period and every settle period included) checked against every li
 * ``qp`` - :class:`~nanopos.control.ilc.constrained.ConstrainedIlc` with the system's limits
   (:func:`~nanopos.control.ilc.constrained.constraints_from_system`, margin :data:`MARGIN`), fed the
   measured command and current;
-* ``constrained`` - the same QP, with the step towards its solution shortened (:func:`switch_step`)
+* ``constrained`` - the same QP, with the step towards its solution shortened (:func:`~nanopos.control.ilc.constrained.switch_fraction`)
   so that the first period after the switch stays inside the limits too;
 * ``plain_ramped`` - Eq. (3.9) with the change ramped in over the first settle period (raised
   cosine) instead of switched: shows whether the learned steady state itself is inside the limits.
@@ -29,7 +29,7 @@ amplifier's 5 V/V), so the QP's periodic (steady-state) limit rows are not activ
 trips the same way.  The first period after the switch is, for the linear loop, the measured
 period k plus the response from rest to Δu: v = v_k + M_rest Δu (M: ILC input -> command, its first
 N impulse-response samples from ``PathModel.impulse(..., periodic=False)``), and likewise the
-current and position; :func:`switch_step` takes the largest α in [0, 1] with u_k + αΔu inside every
+current and position; :func:`~nanopos.control.ilc.constrained.switch_fraction` takes the largest α in [0, 1] with u_k + αΔu inside every
 limit there.  Since v_k and the QP's solution are inside the steady-state limits, every α in [0, 1]
 keeps the steady state inside them (convexity).  The margin covers what the linear model misses
 (measured: the switch period's peak command within 0.06 V of the model for spikes up to 4.6 V).
@@ -47,6 +47,8 @@ import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from nanopos.control.ilc.constrained import switch_fraction
 
 CHAPTERS = ("ch3",)
 ORDER = 67
@@ -106,36 +108,6 @@ def margins(peaks: dict, lim: dict) -> dict:
     if peaks["dac_saturated_samples"]:
         m["dac"] = min(m["dac"], -1e-9)
     return m
-
-
-def switch_step(u_k, u_qp, rec, paths, limits) -> float:
-    """Largest α in [0, 1] that keeps the first period after switching u_k -> u_k + α(u_qp - u_k) inside the limits.
-
-    That period, for the linear loop, is the measured period k (``rec``: command ``u`` [V], ``current``
-    [A], measured position ``y`` [m]) plus the response from rest to the change: b + α m, m the
-    convolution of Δu with the path's first N impulse-response samples
-    (``paths.impulse(path, N, periodic=False)``, cached).  Each sample bounds α by
-    (B - sign(m) b)/|m|; α = 0 if the measured period is itself outside a limit.
-    ``limits``: the :class:`~nanopos.control.ilc.constrained.IlcConstraints` (their margin applies).
-    """
-    d = np.asarray(u_qp, float) - np.asarray(u_k, float)
-    rows = []
-    if limits.command_max_v is not None:
-        rows.append((rec.u, "command", limits.command_max_v * limits.margin))
-    if limits.current_bound_a() is not None:
-        rows.append((rec.current, "current", limits.current_bound_a()))
-    if limits.stroke_m is not None:
-        rows.append((rec.y, "output", limits.stroke_m * limits.margin))
-    alpha = 1.0
-    for base, path, bound in rows:
-        b = np.asarray(base, float)
-        if np.max(np.abs(b)) > bound:
-            return 0.0
-        m = np.convolve(paths.impulse(path, d.size, False), d)[: d.size]
-        big = np.abs(m) > 1e-12 * bound
-        if np.any(big):
-            alpha = min(alpha, float(np.min((bound - np.sign(m[big]) * b[big]) / np.abs(m[big]))))
-    return max(0.0, alpha)
 
 
 @functools.lru_cache(maxsize=4)
@@ -242,7 +214,8 @@ def run_scan(name: str, ref: np.ndarray, iterations: int = ITERATIONS, settle: i
         else:
             res = law.step(u, e, command_v=rec.u, current_a=rec.current)
             run.qp_active.append(sorted(k for k, a in res.active.items() if a))
-            a = switch_step(u, res.u_next, rec, paths, qlim) if name == "constrained" else 1.0
+            a = (switch_fraction(u, res.u_next, paths, qlim, command_v=rec.u, current_a=rec.current, position_m=rec.y)
+                 if name == "constrained" else 1.0)
             run.alpha.append(a)
             u = u + a * (res.u_next - u)
         run.boundary_step_m.append(float(u[0] - u_prev[-1]))
