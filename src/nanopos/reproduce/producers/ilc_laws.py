@@ -13,10 +13,9 @@ thesis prints no number for them): the numbers go into the captions and ``ctx.ex
   4 mm stroke at 2 Hz (a sine started from rest would put the start-up transient in every trial).
 * ``ilc_contours_sharp_turns`` (ch5): contour error (signed distance to the nearest point of the
   path, :func:`nanopos.sim.metrics.path_contour_error`) vs iteration on ``XYTwin(fidelity="full")``
-  for a rounded-corner square and a figure-eight, per-axis ZPETC ILC and CCILC (§5.5), two settle
-  periods before each recorded lap (the XY loop settles in about 1.1 s).  Constrained ILC
-  (:mod:`nanopos.control.ilc.constrained`) is left out of the report run: one contour with it takes
-  about 25 s (docs/ilc.md, Contours with sharp turns).
+  for a rounded-corner square and a figure-eight, per-axis ZPETC ILC, CCILC (§5.5) and per-axis
+  constrained ILC (:func:`constrained_xy_law`), two settle periods before each recorded lap (the XY
+  loop settles in about 1.1 s).
 """
 
 from __future__ import annotations
@@ -118,6 +117,14 @@ def contour_references() -> dict:
             "figure-eight": W.figure_eight(c["side_m"], c["corner_radius_m"], c["speed_m_per_s"], FS)}
 
 
+def constrained_xy_law(ref: np.ndarray):
+    """Per-axis constrained norm-optimal ILC with the xy system's limits (periodic QP per axis)."""
+    from nanopos.control.ilc import constrained as CI
+
+    paths, lim = CI.system_paths("xy"), CI.constraints_from_system("xy")
+    return U.PerAxisIlc([CI.ConstrainedIlc(paths, lim, reference=ref[:, k]) for k in range(ref.shape[1])])
+
+
 def contour_study(iterations: int = CONTOUR_ITERATIONS) -> dict:
     """RMS contour error [m] per iteration on the XY twin, per-axis ILC and CCILC, both contours."""
     from nanopos.sim import metrics as M
@@ -126,7 +133,8 @@ def contour_study(iterations: int = CONTOUR_ITERATIONS) -> dict:
 
     out = {}
     for path_name, ref in contour_references().items():
-        for law_name, law in (("per-axis ZPETC", X.xy_law()), ("CCILC", X.xy_law(contour_gain=1.0, reference=ref))):
+        for law_name, law in (("per-axis ZPETC", X.xy_law()), ("CCILC", X.xy_law(contour_gain=1.0, reference=ref)),
+                              ("constrained", constrained_xy_law(ref))):
             rig = with_rest(XYTwin(seed=0, fidelity="full", on_limit="ignore"))
             res, _ = _run(rig, law, ref, iterations, warmup_iterations=2, trial_mode="settle", settle_periods=2,
                           keep=True)
@@ -176,7 +184,7 @@ def _contour_figure(ct: dict):
     for key, v in ct.items():
         path, _, law = key.partition(" | ")
         ax_e.semilogy(np.asarray(v["contour_rms"]) * 1e9, color="C0" if path == "rounded square" else "C3",
-                      ls="-" if law == "CCILC" else "--", label=key)
+                      ls={"CCILC": "-", "constrained": ":"}.get(law, "--"), label=key)
     ax_e.set_xlabel("iteration")
     ax_e.set_ylabel("RMS contour error [nm]")
     ax_e.grid(True, which="both", alpha=0.3)
@@ -206,8 +214,9 @@ def _contour_caption(ct: dict) -> str:
             f"radius {c['corner_radius_m'] * 1e3:g} mm, {c['speed_m_per_s'] * 1e3:g} mm/s; figure-eight "
             f"{c['side_m'] * 1e3:g} mm wide, tip radius {c['corner_radius_m'] * 1e3:g} mm, peak speed "
             f"{c['speed_m_per_s'] * 1e3:g} mm/s. RMS contour error (distance to the nearest path point), iterations "
-            f"0 -> 1 -> last: {txt}. Per-axis ZPETC (gain 0.5, Q 7th order 200 Hz) and CCILC (contour gain 1). "
-            "Constrained ILC not included (about 25 s per contour; docs/ilc.md). Computed; not a thesis claim.")
+            f"0 -> 1 -> last: {txt}. Per-axis ZPETC (gain 0.5, Q 7th order 200 Hz), CCILC (contour gain 1) and per-axis "
+            "constrained norm-optimal ILC with the xy system's limits (constraints_from_system('xy'), weights 1/0/0.1). "
+            "Computed; not a thesis claim.")
 
 
 def produce(ctx) -> None:
