@@ -37,6 +37,16 @@ MODULES = [
     "identify/frf.py",
     "identify/excitation.py",
     "fileio.py",
+    "control/ilc/analysis.py",
+    "control/ilc/filters.py",
+    "control/ilc/update.py",
+    "control/ilc/gradient.py",
+    "control/ilc/rig.py",
+    "sim/metrics.py",
+    "sim/experiments.py",
+    "system/loader.py",
+    "plant/linear.py",
+    "control/ilc/waveforms.py",
 ]
 
 _SECTION_NAMES = {

@@ -34,17 +34,74 @@ def single_axis_plant(si: bool = True, form: str = "tf", system=None):
     """P(s), Eq. (3.1): servo amplifier command [V] -> stage position [m] (printed: [um]).
 
     ``system``: another single-axis system (default: the bundled thesis stage).
+
+    Parameters
+    ----------
+    si : bool, optional
+        True: SI units ([m/V]); False: as printed.
+    form : str, optional
+        ``'tf'`` (transfer function) or ``'ss'`` (cascade of the printed factors).
+    system : nanopos.system.System or str or path-like, optional
+        System to take it from; default the bundled single-axis stage (axis 0).
+
+    Returns
+    -------
+    control.TransferFunction or control.StateSpace
+        The plant [m/V] (printed: [um/V]).
+
+    Raises
+    ------
+    NanoposError
+        If ``form`` is not ``'tf'`` or ``'ss'``, the system cannot be loaded, or its first
+        axis has no plant.
     """
     return _build(_spec(system, "single-axis", "plant"), si, form)
 
 
 def single_axis_controller(si: bool = True, form: str = "tf", system=None):
-    """C(s), Eq. (3.2): position error [m] -> amplifier command [V] (printed: per um)."""
+    """C(s), Eq. (3.2): position error [m] -> amplifier command [V] (printed: per um).
+
+    Parameters
+    ----------
+    si : bool, optional
+        True: SI units ([V/m]); False: as printed.
+    form : str, optional
+        ``'tf'`` (transfer function) or ``'ss'`` (cascade of the printed factors).
+    system : nanopos.system.System or str or path-like, optional
+        System to take it from; default the bundled single-axis stage (axis 0).
+
+    Returns
+    -------
+    control.TransferFunction or control.StateSpace
+        The controller [V/m] (printed: V per um).
+
+    Raises
+    ------
+    NanoposError
+        If ``form`` is not ``'tf'`` or ``'ss'``, the system cannot be loaded, or its first
+        axis has no controller.
+    """
     return _build(_spec(system, "single-axis", "controller"), si, form)
 
 
 def single_axis_feedforward(system=None) -> control.TransferFunction:
-    """F(s), Eq. (3.4): dimensionless lead-lag command pre-filter."""
+    """F(s), Eq. (3.4): dimensionless lead-lag command pre-filter.
+
+    Parameters
+    ----------
+    system : nanopos.system.System or str or path-like, optional
+        System to take it from; default the bundled single-axis stage (axis 0).
+
+    Returns
+    -------
+    control.TransferFunction
+        F(s) [-].
+
+    Raises
+    ------
+    NanoposError
+        If the system cannot be loaded or its first axis has no feedforward.
+    """
     return _spec(system, "single-axis", "feedforward").as_tf(True)
 
 
@@ -59,10 +116,52 @@ def _build(spec, si: bool, form: str):
 
 
 def xy_plant(si: bool = True, form: str = "tf", system=None):
-    """G_yy(s), Eq. (5.2): current-driver command [V] -> Y position [m] (printed: [um])."""
+    """G_yy(s), Eq. (5.2): current-driver command [V] -> Y position [m] (printed: [um]).
+
+    Parameters
+    ----------
+    si : bool, optional
+        True: SI units ([m/V]); False: as printed.
+    form : str, optional
+        ``'tf'`` (transfer function) or ``'ss'`` (cascade of the printed factors).
+    system : nanopos.system.System or str or path-like, optional
+        System to take it from; default the bundled xy stage (axis 0).
+
+    Returns
+    -------
+    control.TransferFunction or control.StateSpace
+        The plant [m/V] (printed: [um/V]).
+
+    Raises
+    ------
+    NanoposError
+        If ``form`` is not ``'tf'`` or ``'ss'``, the system cannot be loaded, or its first
+        axis has no plant.
+    """
     return _build(_spec(system, "xy", "plant"), si, form)
 
 
 def xy_controller(si: bool = True, form: str = "tf", system=None):
-    """C_yy(s), Eq. (5.3): Y position error [m] -> driver command [V] (printed: per um)."""
+    """C_yy(s), Eq. (5.3): Y position error [m] -> driver command [V] (printed: per um).
+
+    Parameters
+    ----------
+    si : bool, optional
+        True: SI units ([V/m]); False: as printed.
+    form : str, optional
+        ``'tf'`` (transfer function) or ``'ss'`` (cascade of the printed factors).
+    system : nanopos.system.System or str or path-like, optional
+        System to take it from; default the bundled xy stage (axis 0).
+
+    Returns
+    -------
+    control.TransferFunction or control.StateSpace
+        The controller [V/m] (printed: V per um).
+
+    Raises
+    ------
+    NanoposError
+        If ``form`` is not ``'tf'`` or ``'ss'``, the system cannot be loaded, or its first
+        axis has no controller.
+    """
     return _build(_spec(system, "xy", "controller"), si, form)

@@ -23,7 +23,23 @@ from nanopos.sim.twin import SimRecord, check_samples
 
 @dataclass
 class ExperimentResult:
-    """Record plus metrics (dict of floats, SI units; names end in their unit)."""
+    """Record plus metrics (dict of floats, SI units; names end in their unit).
+
+    Parameters
+    ----------
+    name : str
+        Experiment name (e.g. ``'sine'``).
+    record : SimRecord
+        The simulated record.
+    metrics : dict
+        Metrics, SI units, names ending in their unit (``rms_error_m`` [m], ...).
+    window : slice, optional
+        Samples the metrics were taken over; default all.
+    inputs : dict, optional
+        The experiment inputs (:func:`experiment_inputs`).
+    notes : list, optional
+        Remarks (e.g. why settling was not reached).
+    """
 
     name: str
     record: SimRecord
@@ -120,13 +136,42 @@ def _tracking_metrics(rec: SimRecord, w: slice, fs: float, f0: float | None, ste
 
 @dataclass
 class Hold:
-    """Position hold at ``position`` [m] for ``duration`` [s]; metrics after ``settle`` [s]."""
+    """Position hold at ``position`` [m] for ``duration`` [s]; metrics after ``settle`` [s].
+
+    Parameters
+    ----------
+    duration : float, optional
+        Hold time [s], > 0.
+    position : float, optional
+        Held position [m] (both axes of an XY twin).
+    settle : float, optional
+        Time before the metrics window [s], >= 0 and < ``duration``.
+    """
 
     duration: float = 2.0
     position: float = 0.0
     settle: float = 0.5
 
     def run(self, twin) -> ExperimentResult:
+        """Run the hold on ``twin``.
+
+        Parameters
+        ----------
+        twin : object
+            A digital twin (sample rate ``fs`` [Hz]; single-axis, or XY with ``nch`` = 2).
+
+        Returns
+        -------
+        ExperimentResult
+            The record, the metrics (``noise_rms_m``, ``noise_pp_m`` at 1 kHz, ``true_noise_rms_m``
+            [m], ``window_mean_power_w`` [W]) and the echoed inputs.
+
+        Raises
+        ------
+        NanoposError
+            If ``duration`` is not positive, ``settle`` is negative or not shorter than the
+            duration, ``position`` is not finite, or the run is too long.
+        """
         _check_pos(duration=self.duration)
         if not (self.settle >= 0 and math.isfinite(self.settle)):
             raise NanoposError(f"settle must be >= 0 and finite [s], got {self.settle!r}")
@@ -156,6 +201,21 @@ class Step:
     ``rise_time`` [s] shapes each step as a raised-cosine ramp (the thesis does not say how
     its 2 mm steps were commanded; a raw 2 mm step needs about 50 V and saturates the DAC,
     which the twin reports).  0 gives ideal steps.
+
+    Parameters
+    ----------
+    size : float, optional
+        Step size [m], non-zero.
+    n_steps : int, optional
+        Number of steps, >= 1.
+    dwell : float, optional
+        Time at each level [s], > 0.
+    start : float, optional
+        First level [m].
+    axis : int, optional
+        Stepped axis of an XY twin (0: X, 1: Y).
+    rise_time : float, optional
+        Raised-cosine ramp time [s], >= 0 and shorter than ``dwell``.
     """
 
     size: float = 2e-3
@@ -166,6 +226,27 @@ class Step:
     rise_time: float = 0.05
 
     def run(self, twin) -> ExperimentResult:
+        """Run the steps on ``twin``.
+
+        Parameters
+        ----------
+        twin : object
+            A digital twin (sample rate ``fs`` [Hz]; single-axis, or XY with ``nch`` = 2).
+
+        Returns
+        -------
+        ExperimentResult
+            The record, the metrics (``settling_time_s`` [s], ``settling_band_m``,
+            ``measurement_noise_rms_m``, ``steady_state_rms_m``, ``overshoot_m`` [m],
+            ``peak_power_w`` [W]; see :func:`step_metrics`) and the echoed inputs.
+
+        Raises
+        ------
+        NanoposError
+            If ``dwell`` is not positive, ``size`` is zero or not finite, ``n_steps`` is not an
+            integer >= 1, ``start`` or ``rise_time`` is invalid, ``rise_time`` is not shorter than
+            the dwell, or the run is too long.
+        """
         _check_pos(dwell=self.dwell)
         if not (math.isfinite(self.size) and self.size != 0):
             raise NanoposError(f"step size must be non-zero and finite [m], got {self.size!r}")
@@ -307,9 +388,37 @@ class _Periodic:
 
 @dataclass
 class Sine(_Periodic):
-    """A sinusoid of ``amplitude`` [m] and ``frequency`` [Hz] (4 mm, 2 Hz in §3.3)."""
+    """A sinusoid of ``amplitude`` [m] and ``frequency`` [Hz] (4 mm, 2 Hz in §3.3).
+
+    Run on an XY twin, the sine is commanded on Y (X held at 0).
+
+    Parameters
+    ----------
+    amplitude : float, optional
+        Amplitude [m], > 0.
+    frequency : float, optional
+        Frequency [Hz], > 0 and below Nyquist.
+    periods : int, optional
+        Periods run, >= 1.
+    measure_periods : int, optional
+        Last periods the metrics are taken over, <= ``periods``.
+    fade_s : float, optional
+        Raised-cosine fade-in [s].
+    """
 
     def waveform(self, t):
+        """amplitude·sin(2π·frequency·t) [m].
+
+        Parameters
+        ----------
+        t : numpy.ndarray
+            Times [s].
+
+        Returns
+        -------
+        numpy.ndarray
+            Reference [m] without fade-in.
+        """
         return self.amplitude * np.sin(2 * np.pi * self.frequency * t)
 
 
@@ -319,11 +428,43 @@ class BandLimitedTriangle(_Periodic):
 
     The Fourier series (8/pi^2) sum (-1)^k sin((2k+1) w t)/(2k+1)^2 of the unit triangle,
     scaled so that the peak of the truncated wave equals ``amplitude``.
+
+    Parameters
+    ----------
+    amplitude : float, optional
+        Amplitude [m], > 0.
+    frequency : float, optional
+        Frequency [Hz], > 0 and below Nyquist.
+    periods : int, optional
+        Periods run, >= 1.
+    measure_periods : int, optional
+        Last periods the metrics are taken over, <= ``periods``.
+    fade_s : float, optional
+        Raised-cosine fade-in [s].
+    n_harmonics : int, optional
+        Number of odd harmonics kept, >= 1.
     """
 
     n_harmonics: int = 3
 
     def waveform(self, t):
+        """The truncated triangle [m], peak ``amplitude``.
+
+        Parameters
+        ----------
+        t : numpy.ndarray
+            Times [s].
+
+        Returns
+        -------
+        numpy.ndarray
+            Reference [m] without fade-in.
+
+        Raises
+        ------
+        NanoposError
+            If ``n_harmonics`` < 1.
+        """
         if self.n_harmonics < 1:
             raise NanoposError("n_harmonics must be >= 1")
         w = 2 * np.pi * self.frequency
@@ -336,7 +477,19 @@ class BandLimitedTriangle(_Periodic):
 
 @dataclass
 class Chirp:
-    """Open-loop linear chirp of ``amplitude`` [V] from f_min to f_max [Hz] over ``duration`` [s]."""
+    """Open-loop linear chirp of ``amplitude`` [V] from f_min to f_max [Hz] over ``duration`` [s].
+
+    Parameters
+    ----------
+    amplitude : float, optional
+        Command amplitude [V], > 0.
+    f_min : float, optional
+        Start frequency [Hz], > 0.
+    f_max : float, optional
+        End frequency [Hz], f_min < f_max < Nyquist.
+    duration : float, optional
+        Sweep time [s], > 0.
+    """
 
     amplitude: float = 0.005
     f_min: float = 1.0
@@ -344,6 +497,25 @@ class Chirp:
     duration: float = 4.0
 
     def run(self, twin) -> ExperimentResult:
+        """Run the chirp open loop on ``twin`` (on X of an XY twin).
+
+        Parameters
+        ----------
+        twin : object
+            A digital twin (sample rate ``fs`` [Hz]; single-axis, or XY with ``nch`` = 2).
+
+        Returns
+        -------
+        ExperimentResult
+            The record, the metrics (``peak_displacement_m`` [m], ``peak_power_w`` [W]) and the
+            echoed inputs.
+
+        Raises
+        ------
+        NanoposError
+            If a parameter is not positive, f_min < f_max < Nyquist does not hold, or the run is
+            too long.
+        """
         from scipy import signal
 
         _check_pos(amplitude=self.amplitude, duration=self.duration, f_min=self.f_min, f_max=self.f_max)
@@ -361,7 +533,21 @@ class Chirp:
 
 @dataclass
 class Circle:
-    """Circle of ``diameter`` [m] at ``frequency`` [Hz]: X = R cos, Y = R sin (90 deg apart)."""
+    """Circle of ``diameter`` [m] at ``frequency`` [Hz]: X = R cos, Y = R sin (90 deg apart).
+
+    Parameters
+    ----------
+    diameter : float, optional
+        Diameter 2R [m], > 0.
+    frequency : float, optional
+        Frequency [Hz], > 0 and below Nyquist.
+    periods : int, optional
+        Periods run.
+    measure_periods : int, optional
+        Last periods the metrics are taken over, 1 <= measure_periods <= periods.
+    fade_s : float, optional
+        Raised-cosine fade-in [s].
+    """
 
     diameter: float = 5e-3
     frequency: float = 1.0
@@ -370,6 +556,25 @@ class Circle:
     fade_s: float = 0.5
 
     def run(self, twin) -> ExperimentResult:
+        """Run the circle on the XY ``twin``.
+
+        Parameters
+        ----------
+        twin : object
+            A digital twin (sample rate ``fs`` [Hz]; single-axis, or XY with ``nch`` = 2).
+
+        Returns
+        -------
+        ExperimentResult
+            The record, the metrics (``contour_rms_m``, ``contour_peak_m``, ``rms_error_x_m``,
+            ``rms_error_y_m`` [m], ``peak_power_w`` [W]) and the echoed inputs.
+
+        Raises
+        ------
+        NanoposError
+            If the twin is not XY, the diameter or frequency is not positive, the periods are
+            invalid, the frequency is not below Nyquist, or the run is too long.
+        """
         if _axes(twin) != 2:
             raise NanoposError("a circle needs the XY twin")
         _check_pos(diameter=self.diameter, frequency=self.frequency)
@@ -403,6 +608,23 @@ class CrossAxis(_Periodic):
     ``hold`` (X0, Y0) [m]; then X = X0 + sine (with fade-in), Y = Y0.  Metrics over the last
     ``measure_periods``: ``cross_rms_m`` / ``cross_peak_m``, the Y error about its mean (what X
     motion puts into Y), ``cross_static_m`` its mean, and ``rms_error_x_m``.
+
+    Parameters
+    ----------
+    amplitude : float, optional
+        X sine amplitude [m], > 0.
+    frequency : float, optional
+        Frequency [Hz], > 0 and below Nyquist.
+    periods : int, optional
+        Periods run, >= 1.
+    measure_periods : int, optional
+        Last periods the metrics are taken over, <= ``periods``.
+    fade_s : float, optional
+        Raised-cosine fade-in [s].
+    hold : tuple of float, optional
+        Held point (X0, Y0) [m].
+    ramp_s : float, optional
+        Ramp time to ``hold`` [s], > 0 when ``hold`` is not the origin.
     """
 
     amplitude: float = 1e-3
@@ -412,9 +634,41 @@ class CrossAxis(_Periodic):
     ramp_s: float = 1.0
 
     def waveform(self, t):
+        """amplitude·sin(2π·frequency·t) [m] (added to X0).
+
+        Parameters
+        ----------
+        t : numpy.ndarray
+            Times [s].
+
+        Returns
+        -------
+        numpy.ndarray
+            X reference about X0 [m] without fade-in.
+        """
         return self.amplitude * np.sin(2 * np.pi * self.frequency * t)
 
     def run(self, twin) -> ExperimentResult:
+        """Run the cross-axis experiment on the XY ``twin``.
+
+        Parameters
+        ----------
+        twin : object
+            A digital twin (sample rate ``fs`` [Hz]; single-axis, or XY with ``nch`` = 2).
+
+        Returns
+        -------
+        ExperimentResult
+            The record, the metrics (``cross_rms_m``, ``cross_peak_m``, ``cross_static_m``,
+            ``rms_error_x_m`` [m], ``peak_power_w`` [W]) and the echoed inputs.
+
+        Raises
+        ------
+        NanoposError
+            If the twin is not XY, ``hold`` is not a finite (X, Y) point, ``ramp_s`` is not
+            positive for a hold off the origin, the sine parameters are invalid, or the run is
+            too long.
+        """
         if _axes(twin) != 2:
             raise NanoposError("a cross-axis experiment needs the XY twin")
         h = np.asarray(self.hold, float).reshape(-1)

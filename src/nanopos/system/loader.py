@@ -262,7 +262,29 @@ _TOP = {"meta", "loop", "electronics", "limits", "disturbances", "axis"}
 
 
 def parse_system(data: Mapping[str, Any], where: str = "system", base: Path | None = None) -> System:
-    """Build a :class:`System` from a parsed TOML mapping, validating every key."""
+    """Build a :class:`System` from a parsed TOML mapping, validating every key.
+
+    Parameters
+    ----------
+    data : Mapping
+        The parsed TOML document (layout in the module docstring; values in SI units).
+    where : str, optional
+        Name of the source (file path or bundled name) for messages and the default
+        ``meta.name``.
+    base : pathlib.Path or None, optional
+        Directory that relative ``model`` and mechanism ``.toml`` files are resolved against.
+
+    Returns
+    -------
+    System
+        The validated system description.
+
+    Raises
+    ------
+    NanoposError
+        If a table or key is unknown or missing, a unit is not the canonical one, a value is
+        not finite or out of range, or there are no or more than :data:`MAX_AXES` axes.
+    """
     if not isinstance(data, Mapping):
         raise NanoposError(f"{where}: a system description must be a TOML table")
     unknown = set(data) - _TOP
@@ -301,13 +323,45 @@ def _read_toml(p: Path) -> dict:
 
 
 def bundled_text(name: str) -> str:
-    """The annotated TOML text of a bundled thesis system (``single-axis`` or ``xy``)."""
+    """The annotated TOML text of a bundled thesis system (``single-axis`` or ``xy``).
+
+    Parameters
+    ----------
+    name : str
+        Bundled system name (``single_axis`` accepted, see :func:`normalise_name`).
+
+    Returns
+    -------
+    str
+        The TOML text.
+
+    Raises
+    ------
+    NanoposError
+        If ``name`` is not a bundled system.
+    """
     key = normalise_name(name)
     return (resources.files(_DATA) / BUNDLED[key]).read_text(encoding="utf-8")
 
 
 def normalise_name(name: str) -> str:
-    """One spelling of the bundled system names: ``single-axis`` (``single_axis`` accepted) or ``xy``."""
+    """One spelling of the bundled system names: ``single-axis`` (``single_axis`` accepted) or ``xy``.
+
+    Parameters
+    ----------
+    name : str
+        A bundled system name.
+
+    Returns
+    -------
+    str
+        The hyphenated name, a key of :data:`BUNDLED`.
+
+    Raises
+    ------
+    NanoposError
+        If ``name`` is not a bundled system.
+    """
     key = str(name).replace("_", "-")
     if key not in BUNDLED:
         raise NanoposError(f"unknown system '{name}'; bundled: {', '.join(BUNDLED)} (or give a .toml file)")
@@ -319,6 +373,24 @@ def load_system(name_or_path: str | Path | System = "single-axis", overrides: Ma
 
     ``overrides``: dotted keys -> SI values (``{"axis.x.flexure.stiffness": 4e3}``), as the
     CLI's ``--set``.  A :class:`System` passed in is returned (with the overrides applied).
+
+    Parameters
+    ----------
+    name_or_path : str or pathlib.Path or System, optional
+        A bundled name, a path (anything with a suffix is read as a file), or a System.
+    overrides : Mapping of str to float, optional
+        Dotted keys -> values in the keys' SI units (see :func:`apply_overrides`).
+
+    Returns
+    -------
+    System
+        The validated system, overrides applied.
+
+    Raises
+    ------
+    NanoposError
+        If the name is not bundled, the file does not exist or is invalid, or an override is
+        refused.
     """
     if isinstance(name_or_path, System):
         sysd = name_or_path
@@ -364,7 +436,27 @@ def _override_one(sysd: System, key: str, value: float) -> System:
 
 
 def apply_overrides(sysd: System, overrides: Mapping[str, float]) -> System:
-    """Return ``sysd`` with dotted-key overrides applied (each validated against the schema)."""
+    """Return ``sysd`` with dotted-key overrides applied (each validated against the schema).
+
+    Parameters
+    ----------
+    sysd : System
+        The system.
+    overrides : Mapping of str to float
+        Dotted keys (``loop.rate``, ``limits.power``, ``axis.x.flexure.stiffness``,
+        ``axis.*.actuator.force_constant`` for all axes, ...) -> values in the keys' SI units.
+
+    Returns
+    -------
+    System
+        A new system with the values replaced (source ``user override``).
+
+    Raises
+    ------
+    NanoposError
+        If a key has an unknown form, names an unknown section, axis or key, or a value is
+        out of range.
+    """
     for key, value in overrides.items():
         parts = key.split(".")
         if len(parts) == 3 and parts[0] == "axis" and parts[1] == "*":
@@ -382,6 +474,22 @@ def load_controller_file(path: str | Path) -> FilterSpec:
 
     Validated like ``[axis.NAME.controller]`` (same keys, kinds and messages); a ``kind = "model"``
     entry is resolved relative to the file.  Other tables allowed: ``[design]``, ``[meta]``.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The controller TOML file.
+
+    Returns
+    -------
+    FilterSpec
+        The controller.
+
+    Raises
+    ------
+    NanoposError
+        If the file cannot be read as TOML, has no ``[controller]`` table, has other tables
+        than ``controller``, ``design`` and ``meta``, or the controller table is invalid.
     """
     from nanopos.validate import load_toml
 
@@ -396,7 +504,27 @@ def load_controller_file(path: str | Path) -> FilterSpec:
 
 
 def with_controller(sysd: System, spec: FilterSpec, axis: str | None = None) -> System:
-    """``sysd`` with the feedback controller of ``axis`` (every axis when None) replaced by ``spec``."""
+    """``sysd`` with the feedback controller of ``axis`` (every axis when None) replaced by ``spec``.
+
+    Parameters
+    ----------
+    sysd : System
+        The system.
+    spec : FilterSpec
+        The new controller (e.g. from :func:`load_controller_file`).
+    axis : str or None, optional
+        Axis name; None: every axis.
+
+    Returns
+    -------
+    System
+        A new system with the controller replaced.
+
+    Raises
+    ------
+    NanoposError
+        If ``axis`` is not an axis of ``sysd``.
+    """
     if axis is not None:
         sysd.axis(axis)
     axes = tuple(replace(a, controller=spec) if axis is None or a.name == axis else a for a in sysd.axes)

@@ -31,7 +31,27 @@ from nanopos.errors import NanoposError, require
 
 
 def response(sys, f_hz) -> np.ndarray:
-    """Complex response of ``sys`` at ``f_hz`` [Hz] (discrete LTI at z = e^{jωdt}, IlcFilter, or callable)."""
+    """Complex response of ``sys`` at ``f_hz`` [Hz] (discrete LTI at z = e^{jωdt}, IlcFilter, or callable).
+
+    Parameters
+    ----------
+    sys : control.LTI or IlcFilter or callable
+        A discrete-time python-control system, an
+        :class:`~nanopos.control.ilc.filters.IlcFilter`, or a callable taking an array of
+        frequencies [Hz] and returning the complex response.
+    f_hz : array_like
+        Frequencies [Hz].
+
+    Returns
+    -------
+    numpy.ndarray
+        Complex response [-], same shape as ``f_hz``.
+
+    Raises
+    ------
+    NanoposError
+        If ``sys`` is a continuous-time LTI system or cannot be evaluated.
+    """
     f = np.asarray(f_hz, dtype=float)
     if isinstance(sys, IlcFilter):
         return sys.frequency_response(f)
@@ -48,6 +68,24 @@ def zpk_response(sys, f_hz) -> np.ndarray:
 
     Much faster than state-space evaluation on dense grids and accurate for clustered
     poles; the zeros/poles are computed from the state-space form once per system.
+
+    Parameters
+    ----------
+    sys : control.LTI
+        Discrete-time SISO system.
+    f_hz : array_like
+        Frequencies [Hz].
+
+    Returns
+    -------
+    numpy.ndarray
+        Complex response [-] at z = e^{j2πf·dt}, same shape as ``f_hz``.
+
+    Raises
+    ------
+    NanoposError
+        If ``sys`` is not a discrete-time LTI system (see
+        :func:`~nanopos.control.ilc.filters.discrete_zpk`).
     """
     f = np.asarray(f_hz, dtype=float)
     zpk = getattr(sys, "_nanopos_zpk", None)
@@ -68,20 +106,73 @@ def zpk_response(sys, f_hz) -> np.ndarray:
 
 
 def frequency_grid(fs: float, n: int = 20000, f_min_hz: float = 0.1) -> np.ndarray:
-    """Linear grid from ``f_min_hz`` to just below Nyquist [Hz] (dense enough for lightly damped modes)."""
+    """Linear grid from ``f_min_hz`` to just below Nyquist [Hz] (dense enough for lightly damped modes).
+
+    Parameters
+    ----------
+    fs : float
+        Sample rate [Hz], > 0.
+    n : int, optional
+        Number of grid points.
+    f_min_hz : float, optional
+        Lowest frequency [Hz].
+
+    Returns
+    -------
+    numpy.ndarray
+        ``n`` frequencies [Hz] from ``f_min_hz`` to 0.5·fs·(1 - 1e-6).
+
+    Raises
+    ------
+    NanoposError
+        If ``fs`` is not positive.
+    """
     require(fs > 0, f"sample rate must be positive, got {fs}")
     return np.linspace(f_min_hz, 0.5 * fs * (1 - 1e-6), int(n))
 
 
 def learning_operator(T, L: IlcFilter, Q: IlcFilter | None, f_hz) -> np.ndarray:
-    """Q(e^{jω})·(1 - L(e^{jω})·T(e^{jω})) at ``f_hz`` [Hz] (Eq. 3.10, 3.11)."""
+    """Q(e^{jω})·(1 - L(e^{jω})·T(e^{jω})) at ``f_hz`` [Hz] (Eq. 3.10, 3.11).
+
+    Parameters
+    ----------
+    T : control.LTI or IlcFilter or callable
+        Closed loop T(z): a discrete python-control system (``dt`` = 1/fs), an
+        :class:`~nanopos.control.ilc.filters.IlcFilter`, or a callable returning the complex
+        response at an array of frequencies [Hz].
+    L : IlcFilter
+        Learning filter L(z); its ``fs`` [Hz] is the sample rate.
+    Q : IlcFilter or None, optional
+        Robustness filter Q(z); None: Q = 1.
+    f_hz : array_like
+        Frequencies [Hz].
+
+    Returns
+    -------
+    numpy.ndarray
+        Complex Q(1 - LT) [-] at ``f_hz``.
+    """
     q = 1.0 if Q is None else response(Q, f_hz)
     return q * (1.0 - response(L, f_hz) * response(T, f_hz))
 
 
 @dataclass(frozen=True)
 class Convergence:
-    """Result of :func:`convergence_criterion`."""
+    """Result of :func:`convergence_criterion`.
+
+    Attributes
+    ----------
+    max_value : float
+        Maximum over ω of |Q(1 - LT)| [-].
+    f_at_max_hz : float
+        Where the maximum occurs [Hz].
+    exit_hz : float or None
+        Lowest frequency where |Q(1-LT)| > 1 [Hz], None if never.
+    f_hz : numpy.ndarray
+        Frequency grid [Hz].
+    values : numpy.ndarray
+        Complex Q(1 - LT) on the grid (Nyquist plot data) [-].
+    """
 
     max_value: float          # max over ω of |Q(1 - LT)| [-]
     f_at_max_hz: float        # where the maximum occurs [Hz]
@@ -99,6 +190,27 @@ def convergence_criterion(T, L: IlcFilter, Q: IlcFilter | None = None, f_hz=None
     """Monotonic-convergence criterion max_ω |Q(1 - L·T)| (Eq. 3.10) and where it exceeds 1.
 
     The exit frequency is refined by bisection between grid points.
+
+    Parameters
+    ----------
+    T : control.LTI or IlcFilter or callable
+        Closed loop T(z): a discrete python-control system (``dt`` = 1/fs), an
+        :class:`~nanopos.control.ilc.filters.IlcFilter`, or a callable returning the complex
+        response at an array of frequencies [Hz].
+    L : IlcFilter
+        Learning filter L(z); its ``fs`` [Hz] is the sample rate.
+    Q : IlcFilter or None, optional
+        Robustness filter Q(z); None: Q = 1.
+    f_hz : array_like, optional
+        Frequency grid [Hz]; None: :func:`frequency_grid` with ``n`` points at ``L.fs``.
+    n : int, optional
+        Number of grid points when ``f_hz`` is None.
+
+    Returns
+    -------
+    Convergence
+        Maximum of |Q(1 - LT)| [-], where it occurs [Hz], the exit frequency [Hz] and the
+        values on the grid.
     """
     fs = L.fs
     f = frequency_grid(fs, n) if f_hz is None else np.asarray(f_hz, dtype=float)
@@ -128,6 +240,29 @@ def converged_error(e0, T, L: IlcFilter, Q: IlcFilter | None = None) -> np.ndarr
     """Converged periodic error e∞ = (1 - Q)/(1 - Q(1 - LT))·e0 (Eq. 3.12), applied by FFT.
 
     ``e0``: one period of the initial error [m] at the sample rate of L.
+
+    Parameters
+    ----------
+    e0 : array_like
+        One period of the initial error [m], 1-D, at least 2 samples, sampled at ``L.fs``.
+    T : control.LTI or IlcFilter or callable
+        Closed loop T(z): a discrete python-control system (``dt`` = 1/fs), an
+        :class:`~nanopos.control.ilc.filters.IlcFilter`, or a callable returning the complex
+        response at an array of frequencies [Hz].
+    L : IlcFilter
+        Learning filter L(z); its ``fs`` [Hz] is the sample rate.
+    Q : IlcFilter or None, optional
+        Robustness filter Q(z); None: Q = 1.
+
+    Returns
+    -------
+    numpy.ndarray
+        One period of the converged error e∞ [m], same length as ``e0``.
+
+    Raises
+    ------
+    NanoposError
+        If ``e0`` is not 1-D with at least 2 samples, or 1 - Q(1-LT) vanishes at an FFT bin.
     """
     e0 = np.asarray(e0, dtype=float)
     require(e0.ndim == 1 and e0.size >= 2, "e0 must be a 1-D array of at least 2 samples")
@@ -148,7 +283,15 @@ def _closed_loop_stable(Lloop) -> bool:
 
 @dataclass(frozen=True)
 class GainRobustness:
-    """Plant-gain range (factors) that keeps the loop stable and max|Q(1-LT)| < 1."""
+    """Plant-gain range (factors) that keeps the loop stable and max|Q(1-LT)| < 1.
+
+    Attributes
+    ----------
+    lower_factor : float
+        Smallest admissible gain factor [-] (e.g. 0.55).
+    upper_factor : float
+        Largest admissible gain factor [-] (e.g. 1.45).
+    """
 
     lower_factor: float       # smallest admissible gain factor (e.g. 0.55)
     upper_factor: float       # largest admissible gain factor (e.g. 1.45)
@@ -166,6 +309,32 @@ def gain_robustness(loop, L: IlcFilter, Q: IlcFilter | None = None, k_max: float
     ``loop`` is the nominal discrete loop gain P(z)C(z) the learning filter L was designed
     for; the plant gain is scaled by k, T_k = kPC/(1 + kPC), while L and Q stay fixed.  The
     admissible interval around k = 1 is scanned on a grid and refined by bisection.
+
+    Parameters
+    ----------
+    loop : control.LTI
+        Nominal discrete loop gain P(z)C(z).
+    L : IlcFilter
+        Learning filter L(z); its ``fs`` [Hz] is the sample rate.
+    Q : IlcFilter or None, optional
+        Robustness filter Q(z); None: Q = 1.
+    k_max : float, optional
+        Largest gain factor scanned [-].
+    n_grid : int, optional
+        Grid points per side of k = 1 (k = 1 included); the lower side is scanned down to
+        k = 1e-3.
+    f_hz : array_like, optional
+        Frequency grid [Hz]; None: 6000 points from :func:`frequency_grid`.
+
+    Returns
+    -------
+    GainRobustness
+        Lower and upper admissible gain factors [-].
+
+    Raises
+    ------
+    NanoposError
+        If the nominal design (k = 1) does not satisfy the criterion.
     """
     f = frequency_grid(L.fs, 6000) if f_hz is None else np.asarray(f_hz, float)
     Lf = response(loop, f)
@@ -200,7 +369,20 @@ def gain_robustness(loop, L: IlcFilter, Q: IlcFilter | None = None, k_max: float
 
 
 def iterations_to_reach(rms, target: float) -> int | None:
-    """First iteration index whose RMS is <= ``target`` (same unit), or None."""
+    """First iteration index whose RMS is <= ``target`` (same unit), or None.
+
+    Parameters
+    ----------
+    rms : array_like
+        RMS error per iteration.
+    target : float
+        Target level, in the unit of ``rms``.
+
+    Returns
+    -------
+    int or None
+        Index of the first iteration at or below ``target``; None if none is.
+    """
     r = np.asarray(rms, float)
     idx = np.nonzero(r <= target)[0]
     return int(idx[0]) if idx.size else None
@@ -210,6 +392,25 @@ def settled_iteration(rms, rel_tol: float = 0.1, window: int = 5) -> int:
     """First iteration from which the RMS stays within (1 ± rel_tol)·(final level).
 
     The final level is the median of the last ``window`` iterations.
+
+    Parameters
+    ----------
+    rms : array_like
+        RMS error per iteration, at least two.
+    rel_tol : float, optional
+        Relative tolerance band around the final level [-].
+    window : int, optional
+        Number of last iterations whose median is the final level.
+
+    Returns
+    -------
+    int
+        Index of the first iteration from which every RMS lies in the band (0 if all do).
+
+    Raises
+    ------
+    NanoposError
+        If fewer than two iterations are given.
     """
     r = np.asarray(rms, float)
     require(r.size >= 2, "need at least two iterations")
@@ -231,6 +432,23 @@ def settling_time(T, fraction: float = 0.01) -> float:
 
     t = ln(fraction) / (fs·ln|p_max|): 1 % (the default) is 4.6 time constants.  Infinite for a
     pole on or outside the unit circle, 0 for a system without poles.
+
+    Parameters
+    ----------
+    T : control.LTI
+        Discrete-time SISO system.
+    fraction : float, optional
+        Decay fraction [-] in (0, 1).
+
+    Returns
+    -------
+    float
+        Settling time [s].
+
+    Raises
+    ------
+    NanoposError
+        If ``fraction`` is not in (0, 1) or ``T`` is not a discrete-time LTI system.
     """
     require(0 < fraction < 1, f"settling fraction must lie in (0, 1), got {fraction}")
     _, p, _, dt = discrete_zpk(T)
@@ -244,7 +462,23 @@ def settling_time(T, fraction: float = 0.01) -> float:
 
 @dataclass(frozen=True)
 class TrialCoupling:
-    """Which trial mode the criterion of Eq. (3.10) covers, for a loop and a trial length."""
+    """Which trial mode the criterion of Eq. (3.10) covers, for a loop and a trial length.
+
+    Attributes
+    ----------
+    mode : str
+        Trial mode, one of :data:`TRIAL_MODES`.
+    settling_time_s : float
+        1 % settling time of the slowest closed-loop pole [s].
+    trial_s : float
+        Trial (period) length [s].
+    settle_periods : int
+        Unrecorded settle periods before each recorded one.
+    covered : bool
+        True: the criterion describes the trial-to-trial error in this mode.
+    statement : str
+        One sentence saying what the criterion covers here.
+    """
 
     mode: str
     settling_time_s: float     # 1 % settling time of the slowest closed-loop pole [s]
@@ -267,6 +501,30 @@ def trial_coupling(mode: str, settling_time_s: float, trial_s: float, settle_per
     * ``periodic``: continuous operation with the stream update of
       :class:`~nanopos.control.ilc.update.PeriodicStreamIlc`; the criterion bounds each
       period's error by the one two periods earlier, transients included (covered).
+
+    Parameters
+    ----------
+    mode : str
+        ``'reset'``, ``'settle'`` or ``'periodic'`` (:data:`TRIAL_MODES`).
+    settling_time_s : float
+        Settling time of the closed loop [s], >= 0 (e.g. from :func:`settling_time`).
+    trial_s : float
+        Trial (period) length [s], > 0.
+    settle_periods : int, optional
+        Unrecorded settle periods before each recorded one, >= 0.
+    fraction : float, optional
+        Fraction of a trial [-] above which the loop counts as slow.
+
+    Returns
+    -------
+    TrialCoupling
+        The mode, the times [s], whether the criterion covers the mode and a statement.
+
+    Raises
+    ------
+    NanoposError
+        If ``mode`` is unknown, ``trial_s`` <= 0, ``settling_time_s`` < 0 or
+        ``settle_periods`` < 0.
     """
     require(mode in TRIAL_MODES, f"trial mode must be one of {', '.join(TRIAL_MODES)}, got '{mode}'")
     require(trial_s > 0 and settling_time_s >= 0, "trial length must be > 0 s and settling time >= 0 s")

@@ -64,6 +64,29 @@ class IlcFilter:
     the causal part is applied forward and backward, giving |H|² with zero phase.
     ``lead``: samples of non-causal advance (γ of §3.4.2); ``fs``: sample rate [Hz].
     Build from coefficients with :meth:`from_ba`.
+
+    Parameters
+    ----------
+    zeros : array_like of complex
+        Zeros z_i of the causal part (1-D; stored as a complex array).
+    poles : array_like of complex
+        Poles p_i of the causal part (1-D; stored as a complex array).
+    gain : float
+        Gain k [-] (its real part is stored).
+    lead : int, optional
+        Samples of non-causal advance.
+    zero_phase : bool, optional
+        Apply the causal part forward and backward (|H|², zero phase).
+    fs : float, optional
+        Sample rate [Hz], positive and finite.
+    name : str, optional
+        Label.
+
+    Raises
+    ------
+    NanoposError
+        If the zeros or poles are not 1-D, any of zeros, poles and gain is not finite, or
+        ``fs`` is not positive and finite.
     """
 
     zeros: np.ndarray
@@ -89,7 +112,33 @@ class IlcFilter:
     @classmethod
     def from_ba(cls, b, a, lead: int = 0, zero_phase: bool = False, fs: float = 10_000.0,
                 name: str = "") -> "IlcFilter":
-        """From coefficients ``b``, ``a`` in ascending powers of z^-1 (scipy ``lfilter`` convention)."""
+        """From coefficients ``b``, ``a`` in ascending powers of z^-1 (scipy ``lfilter`` convention).
+
+        Parameters
+        ----------
+        b : array_like
+            Numerator coefficients in ascending powers of z^-1 (trailing zeros dropped).
+        a : array_like
+            Denominator coefficients in ascending powers of z^-1 (trailing zeros dropped).
+        lead : int, optional
+            Samples of non-causal advance.
+        zero_phase : bool, optional
+            Apply forward and backward.
+        fs : float, optional
+            Sample rate [Hz].
+        name : str, optional
+            Label.
+
+        Returns
+        -------
+        IlcFilter
+            The filter with the roots of ``b`` and ``a`` and gain b[0]/a[0].
+
+        Raises
+        ------
+        NanoposError
+            If ``b`` or ``a`` is empty or has a zero leading term.
+        """
         b = np.trim_zeros(np.atleast_1d(np.asarray(b, dtype=float)), "b")
         a = np.trim_zeros(np.atleast_1d(np.asarray(a, dtype=float)), "b")
         require(b.size >= 1 and a.size >= 1 and a[0] != 0 and b[0] != 0,
@@ -120,7 +169,18 @@ class IlcFilter:
         return bool(np.all(np.abs(self.poles) < 1.0))
 
     def frequency_response(self, f_hz) -> np.ndarray:
-        """Complex response at ``f_hz`` [Hz]: e^{jωT·lead}·H_causal, or |H_causal|² if zero-phase."""
+        """Complex response at ``f_hz`` [Hz]: e^{jωT·lead}·H_causal, or |H_causal|² if zero-phase.
+
+        Parameters
+        ----------
+        f_hz : array_like
+            Frequencies [Hz].
+
+        Returns
+        -------
+        numpy.ndarray
+            Complex response [-], same shape as ``f_hz``.
+        """
         w = 2 * np.pi * np.asarray(f_hz, dtype=float) / self.fs
         zi = np.exp(-1j * w)
         h = np.full(w.shape, self.gain, dtype=complex)
@@ -133,17 +193,54 @@ class IlcFilter:
         return h * np.exp(1j * w * self.lead)
 
     def rfft_response(self, n: int) -> np.ndarray:
-        """Response at the ``n//2+1`` bins of ``numpy.fft.rfft`` for an ``n``-sample iteration."""
+        """Response at the ``n//2+1`` bins of ``numpy.fft.rfft`` for an ``n``-sample iteration.
+
+        Parameters
+        ----------
+        n : int
+            Samples in the iteration.
+
+        Returns
+        -------
+        numpy.ndarray
+            Complex response [-] at ``numpy.fft.rfftfreq(n, 1/fs)``.
+        """
         return self.frequency_response(np.fft.rfftfreq(n, 1.0 / self.fs))
 
     def as_tf(self) -> control.TransferFunction:
-        """The operator as a python-control discrete TF in z (expanded: for low orders/plots)."""
+        """The operator as a python-control discrete TF in z (expanded: for low orders/plots).
+
+        Returns
+        -------
+        control.TransferFunction
+            Discrete transfer function (dt = 1/fs), zero-phase filters expanded by
+            :func:`cascade`.
+        """
         f = cascade(self) if self.zero_phase else self
         return _tf_with_lead(f.b, f.a, f.lead, 1.0 / self.fs)
 
     # ------------------------------------------------------------------ application
     def apply(self, x, boundary: str = "periodic") -> np.ndarray:
-        """Filter one iteration ``x`` (length N, or (N, k) columns) and return the result."""
+        """Filter one iteration ``x`` (length N, or (N, k) columns) and return the result.
+
+        Parameters
+        ----------
+        x : array_like
+            One iteration, shape (N,) or (N, k); same unit in and out.
+        boundary : str, optional
+            ``'periodic'`` (exact, by FFT) or ``'pad'`` (finite trial: ``sosfiltfilt`` with odd
+            padding or ``sosfilt`` from steady state, lead as edge-hold shift).
+
+        Returns
+        -------
+        numpy.ndarray
+            The filtered iteration, same shape as ``x``.
+
+        Raises
+        ------
+        NanoposError
+            If ``boundary`` is not one of :data:`BOUNDARIES`.
+        """
         x = np.asarray(x, dtype=float)
         require(boundary in BOUNDARIES, f"boundary must be one of {', '.join(BOUNDARIES)}, got '{boundary}'")
         if boundary == "periodic":
@@ -169,7 +266,22 @@ class IlcFilter:
         return np.column_stack([self._causal(x[:, k]) for k in range(x.shape[1])])
 
     def apply_with_context(self, prev, this, nxt) -> np.ndarray:
-        """Appendix A: filter the stack [prev, this, next] (lead as circular shift) and keep the middle."""
+        """Appendix A: filter the stack [prev, this, next] (lead as circular shift) and keep the middle.
+
+        Parameters
+        ----------
+        prev : array_like
+            Previous iteration.
+        this : array_like
+            Iteration to filter, N samples.
+        nxt : array_like
+            Next iteration.
+
+        Returns
+        -------
+        numpy.ndarray
+            The N filtered samples of ``this``.
+        """
         stack = np.concatenate([np.asarray(prev, float), np.asarray(this, float), np.asarray(nxt, float)])
         n = len(this)
         y = np.roll(self._causal(stack), -self.lead, axis=0)
@@ -192,7 +304,22 @@ def _tf_with_lead(num, den, lead, dt) -> control.TransferFunction:
 
 
 def shift(x, lead: int, boundary: str = "periodic") -> np.ndarray:
-    """Advance ``x`` by ``lead`` samples (y[k] = x[k+lead]); periodic wrap or edge hold."""
+    """Advance ``x`` by ``lead`` samples (y[k] = x[k+lead]); periodic wrap or edge hold.
+
+    Parameters
+    ----------
+    x : array_like
+        Samples, shape (N,) or (N, k).
+    lead : int
+        Samples of advance (negative: delay).
+    boundary : str, optional
+        ``'periodic'``: circular shift; anything else: hold the edge samples.
+
+    Returns
+    -------
+    numpy.ndarray
+        The shifted samples (a copy), same shape as ``x``.
+    """
     x = np.asarray(x, dtype=float)
     lead = int(lead)
     if lead == 0:
@@ -206,7 +333,25 @@ def shift(x, lead: int, boundary: str = "periodic") -> np.ndarray:
 
 def cascade(*filters: IlcFilter, name: str = "") -> IlcFilter:
     """Series connection; zero-phase members are expanded to their causal form |H|² =
-    H(z)·H(1/z) (mirrored zeros/poles, non-causal), so the result is never zero-phase."""
+    H(z)·H(1/z) (mirrored zeros/poles, non-causal), so the result is never zero-phase.
+
+    Parameters
+    ----------
+    *filters : IlcFilter
+        One or more filters with one sample rate.
+    name : str, optional
+        Label; default: the members' names joined by ``*``.
+
+    Returns
+    -------
+    IlcFilter
+        The series connection (not zero-phase).
+
+    Raises
+    ------
+    NanoposError
+        If no filter is given, the sample rates differ, or a zero-phase member has a root at 0.
+    """
     require(len(filters) >= 1, "cascade needs at least one filter")
     fs = filters[0].fs
     require(all(abs(f.fs - fs) < 1e-9 * fs for f in filters), "cascade: all filters must share one sample rate")
@@ -229,7 +374,27 @@ def cascade(*filters: IlcFilter, name: str = "") -> IlcFilter:
 
 # ============================================================================ L designs
 def phase_lead(gain: float, lead_samples: int, fs: float = 10_000.0) -> IlcFilter:
-    """Learning filter L(z) = λ·z^γ (§3.4.2): constant gain λ [-] with γ samples of phase lead."""
+    """Learning filter L(z) = λ·z^γ (§3.4.2): constant gain λ [-] with γ samples of phase lead.
+
+    Parameters
+    ----------
+    gain : float
+        Learning gain λ [-], positive.
+    lead_samples : int
+        Phase lead γ [samples], a whole number.
+    fs : float, optional
+        Sample rate [Hz].
+
+    Returns
+    -------
+    IlcFilter
+        The learning filter.
+
+    Raises
+    ------
+    NanoposError
+        If ``gain`` is not a positive number or ``lead_samples`` is not whole.
+    """
     require(np.isfinite(gain) and gain > 0, f"learning gain λ must be a positive number, got {gain}")
     require(float(lead_samples).is_integer(), f"phase lead γ must be a whole number of samples, got {lead_samples}")
     return IlcFilter([], [], float(gain), int(lead_samples), False, fs, f"{gain:g}·z^{int(lead_samples)}")
@@ -248,6 +413,27 @@ def discrete_zpk(T) -> tuple[np.ndarray, np.ndarray, float, float]:
 
     State-space zeros (generalised eigenvalues) stay accurate for high-order loops whose
     expanded polynomials are ill-conditioned.  k is fitted at z0 = e^{0.3j}.
+
+    Parameters
+    ----------
+    T : control.LTI
+        Discrete-time SISO system.
+
+    Returns
+    -------
+    zeros : numpy.ndarray
+        Finite zeros (complex).
+    poles : numpy.ndarray
+        Poles (complex).
+    k : float
+        Gain [-].
+    dt : float
+        Sample time [s].
+
+    Raises
+    ------
+    NanoposError
+        If ``T`` is not a discrete-time python-control system or not SISO.
     """
     require(isinstance(T, control.LTI) and control.isdtime(T, strict=True),
             "T must be a discrete-time python-control system (use control.sample_system)")
@@ -301,17 +487,88 @@ def zpetc(T, gain: float = 1.0, max_radius: float = 1.0, cancel_negative_real: b
     so that L·T = λ·|Bu(e^{jω})|²/Bu(1)² is real (zero phase error) and 1 at DC.  This is the
     structure of Eq. (5.6): the poles of L are T's stable zeros, its zeros T's poles and
     the mirrored NMP zeros, and it has ``lead`` = relative degree + #NMP excess zeros.
+
+    Parameters
+    ----------
+    T : control.LTI
+        Discrete-time, stable SISO closed loop T(z).
+    gain : float, optional
+        Learning gain λ [-], > 0.
+    max_radius : float, optional
+        Zeros with |z| >= ``max_radius`` are not cancelled (treated as NMP).
+    cancel_negative_real : bool, optional
+        Also cancel the poorly damped sampling zeros near z = -1 (real part < -0.9); False: they
+        are treated like NMP zeros.
+
+    Returns
+    -------
+    IlcFilter
+        The learning filter L(z) at the sample rate 1/dt of ``T``.
+
+    Raises
+    ------
+    NanoposError
+        If ``T`` is not a discrete-time stable SISO system, has zero gain or a zero at the
+        origin among the uncancelled zeros, or ``gain`` is not positive.
     """
     return _inverse_filter(T, gain, "zpetc", max_radius, cancel_negative_real, f"{gain:g}·ZPETC")
 
 
 def zmetc(T, gain: float = 1.0, max_radius: float = 1.0, cancel_negative_real: bool = False) -> IlcFilter:
-    """Zero-magnitude-error inverse: NMP zeros replaced by their reciprocal poles (|L·T| = λ, all-pass phase)."""
+    """Zero-magnitude-error inverse: NMP zeros replaced by their reciprocal poles (|L·T| = λ, all-pass phase).
+
+    Parameters
+    ----------
+    T : control.LTI
+        Discrete-time, stable SISO closed loop T(z).
+    gain : float, optional
+        Learning gain λ [-], > 0.
+    max_radius : float, optional
+        Zeros with |z| >= ``max_radius`` are not cancelled (treated as NMP).
+    cancel_negative_real : bool, optional
+        Also cancel the poorly damped sampling zeros near z = -1 (real part < -0.9); False: they
+        are treated like NMP zeros.
+
+    Returns
+    -------
+    IlcFilter
+        The learning filter L(z) at the sample rate 1/dt of ``T``.
+
+    Raises
+    ------
+    NanoposError
+        If ``T`` is not a discrete-time stable SISO system, has zero gain or a zero at the
+        origin among the uncancelled zeros, or ``gain`` is not positive.
+    """
     return _inverse_filter(T, gain, "zmetc", max_radius, cancel_negative_real, f"{gain:g}·ZMETC")
 
 
 def nmp_ignore(T, gain: float = 1.0, max_radius: float = 1.0, cancel_negative_real: bool = False) -> IlcFilter:
-    """NMP-zero-ignore inverse: uncancellable zeros dropped, DC gain kept (L·T = λ·z^-nu·Bu(z)/Bu(1))."""
+    """NMP-zero-ignore inverse: uncancellable zeros dropped, DC gain kept (L·T = λ·z^-nu·Bu(z)/Bu(1)).
+
+    Parameters
+    ----------
+    T : control.LTI
+        Discrete-time, stable SISO closed loop T(z).
+    gain : float, optional
+        Learning gain λ [-], > 0.
+    max_radius : float, optional
+        Zeros with |z| >= ``max_radius`` are not cancelled (treated as NMP).
+    cancel_negative_real : bool, optional
+        Also cancel the poorly damped sampling zeros near z = -1 (real part < -0.9); False: they
+        are treated like NMP zeros.
+
+    Returns
+    -------
+    IlcFilter
+        The learning filter L(z) at the sample rate 1/dt of ``T``.
+
+    Raises
+    ------
+    NanoposError
+        If ``T`` is not a discrete-time stable SISO system, has zero gain or a zero at the
+        origin among the uncancelled zeros, or ``gain`` is not positive.
+    """
     return _inverse_filter(T, gain, "ignore", max_radius, cancel_negative_real, f"{gain:g}·NPZ-ignore")
 
 
@@ -322,6 +579,30 @@ def shaped_gain(low_gain: float, high_gain: float, corner_hz: float, lead_sample
     Zero-phase first-order shelf |G(e^{jω})|² applied forward-backward, times z^γ:
     G(s) = sqrt(λ_low)·(s/ω_z + 1)/(s/ω_p + 1) with ω_p = 2π·corner, ω_z = ω_p·sqrt(λ_low/λ_high),
     discretised by the bilinear transform with prewarping at the corner.
+
+    Parameters
+    ----------
+    low_gain : float
+        Low-frequency gain λ_low [-], > 0.
+    high_gain : float
+        High-frequency gain λ_high [-], 0 < λ_high <= λ_low.
+    corner_hz : float
+        Corner frequency [Hz], in (0, fs/2).
+    lead_samples : int, optional
+        Phase lead γ [samples].
+    fs : float, optional
+        Sample rate [Hz].
+
+    Returns
+    -------
+    IlcFilter
+        Zero-phase learning filter.
+
+    Raises
+    ------
+    NanoposError
+        If a gain is not positive, ``high_gain`` > ``low_gain``, or the corner is outside
+        (0, fs/2).
     """
     require(low_gain > 0 and high_gain > 0, "shaped gain: both gains must be positive")
     require(high_gain <= low_gain, "shaped gain: the high-frequency gain must not exceed the low-frequency gain")
@@ -341,6 +622,25 @@ def butterworth_q(order: int, cutoff_hz: float, fs: float = 10_000.0) -> IlcFilt
     Designed from the spec (``order``, ``cutoff_hz`` [Hz] at ``fs`` [Hz]) with scipy
     ``butter`` in second-order sections; applied forward-backward (``filtfilt``), so its
     magnitude at the cutoff is -6 dB (|H|² of the -3 dB single pass).
+
+    Parameters
+    ----------
+    order : int
+        Butterworth order, 1 to 20.
+    cutoff_hz : float
+        -3 dB cutoff of the single pass [Hz], in (0, fs/2).
+    fs : float, optional
+        Sample rate [Hz].
+
+    Returns
+    -------
+    IlcFilter
+        Zero-phase Q filter.
+
+    Raises
+    ------
+    NanoposError
+        If ``order`` is not an integer 1..20 or the cutoff is outside (0, fs/2).
     """
     require(float(order).is_integer() and 1 <= order <= 20, f"Q order must be an integer 1..20, got {order}")
     require(0 < cutoff_hz < fs / 2, f"Q cutoff must lie in (0, {fs / 2:g}) Hz, got {cutoff_hz}")
@@ -349,7 +649,18 @@ def butterworth_q(order: int, cutoff_hz: float, fs: float = 10_000.0) -> IlcFilt
 
 
 def unity_q(fs: float = 10_000.0) -> IlcFilter:
-    """Q(z) = 1 (no robustness filtering)."""
+    """Q(z) = 1 (no robustness filtering).
+
+    Parameters
+    ----------
+    fs : float, optional
+        Sample rate [Hz].
+
+    Returns
+    -------
+    IlcFilter
+        The unit operator.
+    """
     return IlcFilter([], [], 1.0, 0, False, fs, "Q=1")
 
 
@@ -364,12 +675,33 @@ def appendix_a_q_printed(fs: float = 10_000.0) -> IlcFilter:
     The printed denominator is rounded to two decimals; its largest pole radius is 1.38,
     so the filter is unstable and its DC gain is negative.  The printed numbers agree, to
     the printed digits, with ``butter(7, 400 Hz)`` at 10 kHz: use :func:`butterworth_q`.
+
+    Parameters
+    ----------
+    fs : float, optional
+        Sample rate [Hz].
+
+    Returns
+    -------
+    IlcFilter
+        Zero-phase filter from :data:`APPENDIX_A_Q_NUM`, :data:`APPENDIX_A_Q_DEN`.
     """
     return IlcFilter.from_ba(APPENDIX_A_Q_NUM, APPENDIX_A_Q_DEN, 0, True, fs, "Appendix A Q (printed, unstable)")
 
 
 def max_pole_radius(f: IlcFilter) -> float:
-    """Largest pole radius of the causal part B/A of ``f``."""
+    """Largest pole radius of the causal part B/A of ``f``.
+
+    Parameters
+    ----------
+    f : IlcFilter
+        The filter.
+
+    Returns
+    -------
+    float
+        max |p_i| [-]; 0 without poles.
+    """
     return float(np.max(np.abs(f.poles))) if f.poles.size else 0.0
 
 
@@ -378,6 +710,24 @@ def matching_butterworth(b, a, fs: float = 10_000.0, orders=range(1, 11), cutoff
 
     Searches orders of the printed length and a 1 Hz cutoff grid; used to identify the
     design behind Appendix A's rounded coefficients.
+
+    Parameters
+    ----------
+    b : array_like
+        Printed numerator coefficients.
+    a : array_like
+        Printed denominator coefficients; the order searched is ``len(a) - 1``.
+    fs : float, optional
+        Sample rate [Hz].
+    orders : iterable of int, optional
+        Not used (the order is taken from ``a``).
+    cutoffs_hz : array_like, optional
+        Cutoffs to search [Hz]; default 50 to 1999 Hz in 1 Hz steps.
+
+    Returns
+    -------
+    tuple of (int, float, float)
+        Order, best cutoff [Hz] and the largest absolute denominator-coefficient error [-].
     """
     b = np.asarray(b, float)
     a = np.asarray(a, float)

@@ -85,6 +85,20 @@ class LiftedModel:
 
     ``model``: a discrete python-control system (SISO or square MIMO) or a k×k nested list
     of discrete SISO systems (None for a zero channel); ``fs`` [Hz].
+
+    Parameters
+    ----------
+    model : control.LTI or sequence of sequence
+        Discrete python-control system (SISO or square MIMO) or a k×k nested list of discrete
+        SISO systems (None: no path).
+    fs : float, optional
+        Sample rate [Hz]; must equal 1/dt of every channel.
+
+    Raises
+    ------
+    NanoposError
+        If the model is not discrete-time, not square, a channel is not a discrete SISO
+        system, or a sample time differs from 1/fs.
     """
 
     def __init__(self, model, fs: float = 10_000.0):
@@ -99,7 +113,18 @@ class LiftedModel:
         self._bins: dict[int, np.ndarray] = {}
 
     def response(self, f_hz) -> np.ndarray:
-        """Frequency response (F, k, k) at ``f_hz`` [Hz]."""
+        """Frequency response (F, k, k) at ``f_hz`` [Hz].
+
+        Parameters
+        ----------
+        f_hz : array_like
+            F frequencies [Hz].
+
+        Returns
+        -------
+        numpy.ndarray
+            Complex response (F, k, k) [-] (zero for channels without a path).
+        """
         f = np.asarray(f_hz, float)
         out = np.zeros((f.size, self.k, self.k), complex)
         for a, row in enumerate(self.channels):
@@ -114,7 +139,20 @@ class LiftedModel:
         return self._bins[n]
 
     def hinf_norm(self, n: int | None = None, grid: int = 20000) -> float:
-        """||T||_∞: the largest singular value of T(e^{jω}) on a dense grid (+ the rfft bins of ``n``)."""
+        """||T||_∞: the largest singular value of T(e^{jω}) on a dense grid (+ the rfft bins of ``n``).
+
+        Parameters
+        ----------
+        n : int, optional
+            Trial length [samples] whose rfft bins are added to the grid.
+        grid : int, optional
+            Points of the linear frequency grid up to Nyquist.
+
+        Returns
+        -------
+        float
+            ||T||_∞ [-].
+        """
         f = frequency_grid(self.fs, grid)
         if n is not None:
             f = np.concatenate([f, np.fft.rfftfreq(int(n), 1.0 / self.fs)])
@@ -133,11 +171,47 @@ class LiftedModel:
         return y[:, 0] if np.ndim(like) == 1 else y
 
     def apply(self, x, boundary: str = "pad") -> np.ndarray:
-        """G x: the trial response [m] to ILC input ``x`` [m] from rest (``"pad"``) or periodic."""
+        """G x: the trial response [m] to ILC input ``x`` [m] from rest (``"pad"``) or periodic.
+
+        Parameters
+        ----------
+        x : array_like
+            ILC input [m], (N,) (SISO) or (N, k).
+        boundary : str, optional
+            ``'pad'`` (trial from rest) or ``'periodic'``.
+
+        Returns
+        -------
+        numpy.ndarray
+            Output [m], shape of ``x``.
+
+        Raises
+        ------
+        NanoposError
+            If ``boundary`` is unknown or ``x`` is not (N, k).
+        """
         return self._map(x, boundary, adjoint=False)
 
     def adjoint(self, e, boundary: str = "pad") -> np.ndarray:
-        """Gᵀ e [m]: by time-reversed filtering (``"pad"``) or the conjugate response by FFT (periodic)."""
+        """Gᵀ e [m]: by time-reversed filtering (``"pad"``) or the conjugate response by FFT (periodic).
+
+        Parameters
+        ----------
+        e : array_like
+            Error [m], (N,) (SISO) or (N, k).
+        boundary : str, optional
+            ``'pad'`` (trial from rest) or ``'periodic'``.
+
+        Returns
+        -------
+        numpy.ndarray
+            Gᵀ e [m], shape of ``e``.
+
+        Raises
+        ------
+        NanoposError
+            If ``boundary`` is unknown or ``e`` is not (N, k).
+        """
         return self._map(e, boundary, adjoint=True)
 
     def _map(self, x, boundary: str, adjoint: bool) -> np.ndarray:
@@ -164,12 +238,53 @@ class LiftedModel:
 
 
 def time_reversed_adjoint(model, e, boundary: str = "pad", fs: float = 10_000.0) -> np.ndarray:
-    """Gᵀ e [m] of a discrete model (SISO, MIMO or k×k nested list) for error ``e`` [m]; see :class:`LiftedModel`."""
+    """Gᵀ e [m] of a discrete model (SISO, MIMO or k×k nested list) for error ``e`` [m]; see :class:`LiftedModel`.
+
+    Parameters
+    ----------
+    model : control.LTI or sequence of sequence
+        Discrete python-control system (SISO or square MIMO) or a k×k nested list of discrete
+        SISO systems (None: no path).
+    e : array_like
+        Error [m], (N,) or (N, k).
+    boundary : str, optional
+        ``'pad'`` (trial from rest) or ``'periodic'``.
+    fs : float, optional
+        Sample rate [Hz].
+
+    Returns
+    -------
+    numpy.ndarray
+        Gᵀ e [m], shape of ``e``.
+
+    Raises
+    ------
+    NanoposError
+        If the model or ``e`` is invalid (see :class:`LiftedModel`).
+    """
     return LiftedModel(model, fs).adjoint(e, boundary)
 
 
 def step_size(norm: float, beta: float = 1.0) -> float:
-    """γ = β/||T||²_∞ [-]: monotonic convergence of gradient ILC for 0 < β < 2 (module docstring)."""
+    """γ = β/||T||²_∞ [-]: monotonic convergence of gradient ILC for 0 < β < 2 (module docstring).
+
+    Parameters
+    ----------
+    norm : float
+        ||T||_∞ of the model [-], positive.
+    beta : float, optional
+        Relative step β [-].
+
+    Returns
+    -------
+    float
+        Step γ [-].
+
+    Raises
+    ------
+    NanoposError
+        If ``norm`` is not positive and finite.
+    """
     require(np.isfinite(norm) and norm > 0, f"the model norm must be positive, got {norm}")
     return float(beta) / float(norm) ** 2
 
@@ -195,6 +310,31 @@ class GradientIlc:
     condition); ``Q``: optional robustness filter; ``boundary``: "periodic" (circular
     adjoint) or "pad" (trial from rest, time-reversed filtering; set by the reset trial
     mode); ``check``: refuse a step outside the condition (False only to study divergence).
+
+    Parameters
+    ----------
+    T : control.LTI or sequence of sequence
+        Learning model (see :class:`LiftedModel`).
+    fs : float, optional
+        Sample rate [Hz].
+    beta : float, optional
+        Relative step β [-].
+    Q : IlcFilter or None, optional
+        Robustness filter (same ``fs``).
+    boundary : str, optional
+        ``'periodic'`` or ``'pad'``.
+    step : float or None, optional
+        Explicit step γ [-]; None: from ``beta``.
+    check : bool, optional
+        Refuse a step with γ||T||²_∞ outside (0, 2).
+    memory : int, optional
+        Recorded iterations the law needs.
+
+    Raises
+    ------
+    NanoposError
+        If ``boundary`` is unknown, Q's sample rate differs, the model is invalid, or (with
+        ``check``) γ||T||²_∞ is outside (0, 2).
     """
 
     T: object
@@ -223,7 +363,20 @@ class GradientIlc:
         return self.gamma * self.norm ** 2
 
     def criterion(self, true_model=None, n: int = 20000) -> float:
-        """max_ω ||Q(ω)(I - γ G(ω) G_m(ω)ᴴ)||₂: < 1 for monotonic convergence on ``true_model`` (default: the model)."""
+        """max_ω ||Q(ω)(I - γ G(ω) G_m(ω)ᴴ)||₂: < 1 for monotonic convergence on ``true_model`` (default: the model).
+
+        Parameters
+        ----------
+        true_model : control.LTI or sequence of sequence, optional
+            The loop the law runs on (same form as ``T``); None: the learning model.
+        n : int, optional
+            Points of the frequency grid up to Nyquist.
+
+        Returns
+        -------
+        float
+            The criterion [-].
+        """
         f = frequency_grid(self.fs, n)
         gm = self._model.response(f)
         g = gm if true_model is None else LiftedModel(true_model, self.fs).response(f)
@@ -232,6 +385,26 @@ class GradientIlc:
         return float(np.max(q * np.linalg.svd(m, compute_uv=False)[:, 0]))
 
     def update(self, us: Sequence, es: Sequence) -> np.ndarray:
+        """Next input Q[u_k + γ Gᵀ e_k] from the newest recorded iteration.
+
+        Parameters
+        ----------
+        us : sequence of array_like
+            Recorded ILC inputs u [m], oldest first, each (N,) or (N, k).
+        es : sequence of array_like
+            Recorded errors e = y_d - y [m], same length and shapes as ``us``.
+
+        Returns
+        -------
+        numpy.ndarray
+            The next ILC input [m], shape of the newest record.
+
+        Raises
+        ------
+        NanoposError
+            If the histories differ in length, are empty, differ in shape or hold non-finite
+            samples.
+        """
         u, e = _history(us, es)
         return _q_apply(self.Q, u + self.gamma * self._model.adjoint(e, self.boundary), self.boundary)
 
@@ -259,6 +432,26 @@ class ModelFreeIlc:
     k² single-channel adjoint trials (exact for a coupled rig) or one trial (decoupled or
     reciprocal rig).  ``Q``, ``boundary`` as in :class:`GradientIlc`.  Assumes an LTI rig
     started at rest in every trial: run with ``IlcRun(..., trial_mode="reset")``.
+
+    Parameters
+    ----------
+    fs : float, optional
+        Sample rate [Hz].
+    step : float or None, optional
+        Step γ [-], > 0; None: exact line search.
+    Q : IlcFilter or None, optional
+        Robustness filter.
+    coupled : bool, optional
+        k² single-channel adjoint trials (True) or one trial (False).
+    boundary : str, optional
+        ``'periodic'`` or ``'pad'`` (for Q).
+    memory : int, optional
+        Recorded iterations the law needs.
+
+    Raises
+    ------
+    NanoposError
+        If ``boundary`` is unknown or ``step`` is not positive and finite.
     """
 
     fs: float = 10_000.0
@@ -274,10 +467,44 @@ class ModelFreeIlc:
         require(self.step is None or (np.isfinite(self.step) and self.step > 0), "model-free step must be > 0")
 
     def trials_per_update(self, k: int = 1) -> int:
-        """Extra (unrecorded) trials one update runs on a k-channel rig."""
+        """Extra (unrecorded) trials one update runs on a k-channel rig.
+
+        Parameters
+        ----------
+        k : int, optional
+            Number of channels.
+
+        Returns
+        -------
+        int
+            k² (coupled MIMO) or 1, plus 1 for the line search when ``step`` is None.
+        """
         return (k * k if (k > 1 and self.coupled) else 1) + (1 if self.step is None else 0)
 
     def update(self, us: Sequence, es: Sequence, trial: Callable | None = None) -> np.ndarray:
+        """Next input Q[u_k + γ Gᵀ e_k] with Gᵀ e_k measured by extra trials on the rig.
+
+        Parameters
+        ----------
+        us : sequence of array_like
+            Recorded ILC inputs u [m], oldest first, each (N,) or (N, k).
+        es : sequence of array_like
+            Recorded errors e = y_d - y [m], same length and shapes as ``us``.
+        trial : callable, optional
+            ``trial(v)`` runs one extra trial from rest with zero reference and ILC input v [m]
+            and returns the measured output [m]; required.
+
+        Returns
+        -------
+        numpy.ndarray
+            The next ILC input [m], shape of the newest record.
+
+        Raises
+        ------
+        NanoposError
+            If ``trial`` is None, or the histories differ in length, are empty, differ in shape
+            or hold non-finite samples.
+        """
         if trial is None:
             raise NanoposError("model-free ILC measures the adjoint with an extra trial on the rig: it runs inside "
                                "IlcRun (trial_mode='reset'), not from a recorded log alone")

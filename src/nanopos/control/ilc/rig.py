@@ -35,7 +35,22 @@ from nanopos.errors import NanoposError, require
 
 
 def sampled(sys, fs: float, method: str) -> control.StateSpace:
-    """Discretise ``sys`` at ``fs`` [Hz] (``"zoh"`` for plants, ``"tustin"`` for controllers)."""
+    """Discretise ``sys`` at ``fs`` [Hz] (``"zoh"`` for plants, ``"tustin"`` for controllers).
+
+    Parameters
+    ----------
+    sys : control.LTI
+        Continuous-time system.
+    fs : float
+        Sample rate [Hz].
+    method : str
+        Discretisation method of ``control.sample_system`` (e.g. ``'zoh'``, ``'tustin'``).
+
+    Returns
+    -------
+    control.StateSpace
+        Discrete system with dt = 1/fs [s].
+    """
     return control.sample_system(control.ss(sys), 1.0 / fs, method)
 
 
@@ -46,6 +61,34 @@ def closed_loop(P, C, fs: float = 10_000.0, controller_method: str = "tustin",
     T = kPC/(1+kPC) from the loop command to the output, S = 1/(1+kPC) from sensor noise to
     the measured output; ``delay_samples`` of computation delay z^-d sit in the loop (the twin's
     ``delay``).  ``loop_gain_factor`` k = 1 is the thesis' printed models.
+
+    Parameters
+    ----------
+    P : control.LTI
+        Continuous-time plant.
+    C : control.LTI
+        Continuous-time controller.
+    fs : float, optional
+        Sample rate [Hz].
+    controller_method : str, optional
+        Discretisation method of the controller.
+    loop_gain_factor : float, optional
+        Loop gain factor k [-], > 0.
+    delay_samples : int, optional
+        Computation delay d [samples], 0 to 3.
+
+    Returns
+    -------
+    T : control.StateSpace
+        Discrete complementary sensitivity [-].
+    S : control.StateSpace
+        Discrete sensitivity [-].
+
+    Raises
+    ------
+    NanoposError
+        If ``loop_gain_factor`` <= 0, ``delay_samples`` is not 0..3, or the sampled closed
+        loop is unstable.
     """
     require(loop_gain_factor > 0, f"loop gain factor must be positive, got {loop_gain_factor}")
     Pd = sampled(P, fs, "zoh")
@@ -70,6 +113,34 @@ def system_loop(system=None, axis: int | str = 0, loop_gain_factor: float = 1.0,
     single-axis stage); ``plant``: "auto" (identified where the system gives one, else the
     physics), "physics" or "identified"; ``fs`` defaults to the system's loop rate [Hz].
     F is None when the system has no feedforward.
+
+    Parameters
+    ----------
+    system : nanopos.system.System or str or path-like, optional
+        A system, a bundled name or a system file; default the single-axis stage.
+    axis : int or str, optional
+        Axis index or name.
+    loop_gain_factor : float, optional
+        Loop gain factor k [-] (1: the printed models).
+    fs : float or None, optional
+        Sample rate [Hz]; None: the system's loop rate.
+    plant : str, optional
+        ``'auto'``, ``'physics'`` or ``'identified'``.
+
+    Returns
+    -------
+    T : control.StateSpace
+        Discrete complementary sensitivity [-].
+    S : control.StateSpace
+        Discrete sensitivity [-].
+    F : control.StateSpace or None
+        Discrete command pre-filter [-], None without feedforward.
+
+    Raises
+    ------
+    NanoposError
+        If the system cannot be loaded or the sampled closed loop is unstable (see
+        :func:`closed_loop`).
     """
     from nanopos.plant import compose
     from nanopos.system import load_system
@@ -84,17 +155,64 @@ def system_loop(system=None, axis: int | str = 0, loop_gain_factor: float = 1.0,
 
 
 def single_axis_loop(fs: float = 10_000.0, loop_gain_factor: float = 1.0, system=None):
-    """(T, S, F) of the single-axis system: Eq. (3.1)-(3.4) sampled at ``fs`` [Hz]."""
+    """(T, S, F) of the single-axis system: Eq. (3.1)-(3.4) sampled at ``fs`` [Hz].
+
+    Parameters
+    ----------
+    fs : float, optional
+        Sample rate [Hz].
+    loop_gain_factor : float, optional
+        Loop gain factor k [-] (1: the printed models).
+    system : nanopos.system.System or str or path-like, optional
+        System to use instead of the bundled single-axis stage.
+
+    Returns
+    -------
+    tuple
+        (T, S, F) as returned by :func:`system_loop`.
+    """
     return system_loop("single-axis" if system is None else system, 0, loop_gain_factor, fs)
 
 
 def xy_axis_loop(fs: float = 10_000.0, loop_gain_factor: float = 1.0, system=None):
-    """(T, S) of one XY axis: G_yy, C_yy of Eq. (5.2)-(5.3) sampled at ``fs`` [Hz]."""
+    """(T, S) of one XY axis: G_yy, C_yy of Eq. (5.2)-(5.3) sampled at ``fs`` [Hz].
+
+    Parameters
+    ----------
+    fs : float, optional
+        Sample rate [Hz].
+    loop_gain_factor : float, optional
+        Loop gain factor k [-] (1: the printed models).
+    system : nanopos.system.System or str or path-like, optional
+        System to use instead of the bundled XY stage (its first axis is used).
+
+    Returns
+    -------
+    tuple of control.StateSpace
+        (T, S), discrete complementary sensitivity and sensitivity [-].
+    """
     return system_loop("xy" if system is None else system, 0, loop_gain_factor, fs)[:2]
 
 
 def sampled_loop_gain(system=None, axis: int | str = 0, loop_gain_factor: float = 1.0, fs: float | None = None):
-    """Sampled loop gain k P_zoh(z) C_tustin(z) of one axis (for robustness analyses)."""
+    """Sampled loop gain k P_zoh(z) C_tustin(z) of one axis (for robustness analyses).
+
+    Parameters
+    ----------
+    system : nanopos.system.System or str or path-like, optional
+        A system, a bundled name or a system file; default the single-axis stage.
+    axis : int or str, optional
+        Axis index or name.
+    loop_gain_factor : float, optional
+        Loop gain factor k [-] (1: the printed models).
+    fs : float or None, optional
+        Sample rate [Hz]; None: the system's loop rate.
+
+    Returns
+    -------
+    control.StateSpace
+        Discrete loop gain [-], including the system's computation delay.
+    """
     from nanopos.plant import compose
     from nanopos.system import load_system
 
@@ -112,6 +230,21 @@ def to_sos(sys) -> np.ndarray:
 
     ``zpk2sos`` realises k·Π(1 - z_i z^-1)/Π(1 - p_i z^-1); the relative degree d of
     k·Π(z - z_i)/Π(z - p_i) is restored with pure-delay sections (b = [0, 1, 0] or [0, 0, 1]).
+
+    Parameters
+    ----------
+    sys : control.LTI
+        Discrete-time SISO system.
+
+    Returns
+    -------
+    numpy.ndarray
+        Second-order sections, shape (n_sections, 6).
+
+    Raises
+    ------
+    NanoposError
+        If ``sys`` is not a discrete SISO system or is improper.
     """
     z, p, k, _ = discrete_zpk(sys)
     require(len(z) <= len(p), "system must be proper to be simulated")
@@ -141,10 +274,30 @@ class _SosChannel:
 class LinearLoopRig:
     """Discrete closed loop of P, C, F with sensor noise; a rig for :class:`IlcRun`.
 
-    Parameters: ``T``, ``S`` discrete closed-loop systems (see :func:`single_axis_loop`),
-    ``F`` the command pre-filter (None for none), ``noise_rms`` [m] white sensor noise,
-    ``quantization`` [m] sensor step (0 for none), ``seed`` for the noise,
-    ``input_limit`` [m] on |u| (None for none) – saturation raises in the runner.
+    Parameters
+    ----------
+    T : control.LTI
+        Discrete closed loop from the loop command to the output (see :func:`single_axis_loop`).
+    S : control.LTI or None, optional
+        Discrete sensitivity from sensor noise to the measured output (used when
+        ``noise_rms`` > 0); None: no noise.
+    F : control.LTI or None, optional
+        Command pre-filter; None for none.
+    noise_rms : float, optional
+        White sensor noise RMS [m], >= 0.
+    quantization : float, optional
+        Sensor step [m], >= 0 (0 for none).
+    seed : int, optional
+        Seed of the noise generator.
+    fs : float, optional
+        Sample rate [Hz].
+    stroke : float or None, optional
+        Stroke [m]: :meth:`run_iteration` raises when |y| exceeds it; None for no limit.
+
+    Raises
+    ------
+    NanoposError
+        If ``noise_rms`` or ``quantization`` is negative, or ``stroke`` is not positive.
     """
 
     def __init__(self, T, S=None, F=None, noise_rms: float = 0.0, quantization: float = 0.0,
@@ -165,14 +318,54 @@ class LinearLoopRig:
     @classmethod
     def single_axis(cls, noise_rms: float = 4e-9, quantization: float = 0.0, seed: int = 0,
                     loop_gain_factor: float = 1.0, fs: float = 10_000.0, stroke: float | None = None) -> "LinearLoopRig":
-        """The single-axis loop of Chapter III (P, C, F of Eqs. 3.1-3.4) at ``fs``."""
+        """The single-axis loop of Chapter III (P, C, F of Eqs. 3.1-3.4) at ``fs``.
+
+        Parameters
+        ----------
+        noise_rms : float, optional
+            White sensor noise RMS [m].
+        quantization : float, optional
+            Sensor step [m].
+        seed : int, optional
+            Noise seed.
+        loop_gain_factor : float, optional
+            Loop gain factor k [-].
+        fs : float, optional
+            Sample rate [Hz].
+        stroke : float or None, optional
+            Stroke [m]; None for no limit.
+
+        Returns
+        -------
+        LinearLoopRig
+            The rig.
+        """
         T, S, F = single_axis_loop(fs, loop_gain_factor)
         return cls(T, S, F, noise_rms, quantization, seed, fs, stroke)
 
     @classmethod
     def xy_axis(cls, noise_rms: float = 4e-9, seed: int = 0, loop_gain_factor: float = 1.0,
                 fs: float = 10_000.0, stroke: float | None = None) -> "LinearLoopRig":
-        """One axis of the XY stage (G_yy, C_yy of Eqs. 5.2-5.3), no pre-filter."""
+        """One axis of the XY stage (G_yy, C_yy of Eqs. 5.2-5.3), no pre-filter.
+
+        Parameters
+        ----------
+        noise_rms : float, optional
+            White sensor noise RMS [m].
+        seed : int, optional
+            Noise seed.
+        loop_gain_factor : float, optional
+            Loop gain factor k [-].
+        fs : float, optional
+            Sample rate [Hz].
+        stroke : float or None, optional
+            Stroke [m]; None for no limit.
+
+        Returns
+        -------
+        LinearLoopRig
+            The rig.
+        """
         T, S = xy_axis_loop(fs, loop_gain_factor)
         return cls(T, S, None, noise_rms, 0.0, seed, fs, stroke)
 
@@ -193,13 +386,43 @@ class LinearLoopRig:
                 ch.reset()
 
     def settling_time(self, fraction: float = 0.01) -> float:
-        """Time [s] for the slowest closed-loop pole of T to decay to ``fraction`` (1 %: 4.6 time constants)."""
+        """Time [s] for the slowest closed-loop pole of T to decay to ``fraction`` (1 %: 4.6 time constants).
+
+        Parameters
+        ----------
+        fraction : float, optional
+            Decay fraction [-] in (0, 1).
+
+        Returns
+        -------
+        float
+            Settling time [s] (see :func:`~nanopos.control.ilc.analysis.settling_time`).
+        """
         from nanopos.control.ilc.analysis import settling_time
 
         return settling_time(self.T, fraction)
 
     def run_iteration(self, reference, ilc_input) -> np.ndarray:
-        """Run one iteration: measured output [m] for ``reference`` y_d and ILC input u [m]."""
+        """Run one iteration: measured output [m] for ``reference`` y_d and ILC input u [m].
+
+        Parameters
+        ----------
+        reference : array_like
+            Reference y_d [m], 1-D of length N.
+        ilc_input : array_like
+            ILC input u [m], same shape.
+
+        Returns
+        -------
+        numpy.ndarray
+            Measured output [m], length N.
+
+        Raises
+        ------
+        NanoposError
+            If the arrays are not 1-D of equal length or not finite, or the output exceeds
+            ``stroke``.
+        """
         r = np.asarray(reference, float)
         u = np.asarray(ilc_input, float)
         require(r.ndim == 1 and r.shape == u.shape, f"reference and ILC input must be 1-D of equal length, got {r.shape}, {u.shape}")
@@ -218,13 +441,25 @@ class LinearLoopRig:
 
     # ------------------------------------------------------------------ resume support
     def get_state(self) -> str:
-        """Everything needed to continue identically (filter states, noise generator), as JSON."""
+        """Everything needed to continue identically (filter states, noise generator), as JSON.
+
+        Returns
+        -------
+        str
+            JSON state for :meth:`set_state`.
+        """
         st = {"rng": self._rng.bit_generator.state,
               "zi": [None if ch is None or ch.zi is None else ch.zi.tolist() for ch in (self._t, self._s, self._f)]}
         return json.dumps(st)
 
     def set_state(self, state: str) -> None:
-        """Restore a state from :meth:`get_state`."""
+        """Restore a state from :meth:`get_state`.
+
+        Parameters
+        ----------
+        state : str
+            JSON state from :meth:`get_state`.
+        """
         st = json.loads(state)
         self._rng = np.random.default_rng()
         self._rng.bit_generator.state = st["rng"]
@@ -234,7 +469,18 @@ class LinearLoopRig:
 
 
 class MultiAxisRig:
-    """Independent per-axis rigs driven with (N, k) arrays (the XY stage until the XY twin exists)."""
+    """Independent per-axis rigs driven with (N, k) arrays (the XY stage until the XY twin exists).
+
+    Parameters
+    ----------
+    rigs : sequence of LinearLoopRig
+        One rig per axis, at least one; the first one's ``fs`` is used.
+
+    Raises
+    ------
+    NanoposError
+        If ``rigs`` is empty.
+    """
 
     def __init__(self, rigs):
         require(len(rigs) >= 1, "need at least one axis rig")
@@ -242,6 +488,7 @@ class MultiAxisRig:
         self.fs = self.rigs[0].fs
 
     def reset(self) -> None:
+        """Return every axis to rest and restart the noise sequences; see :meth:`LinearLoopRig.reset`."""
         for r in self.rigs:
             r.reset()
 
@@ -251,10 +498,40 @@ class MultiAxisRig:
             r.rest()
 
     def settling_time(self, fraction: float = 0.01) -> float:
-        """The slowest axis' settling time [s] (see :meth:`LinearLoopRig.settling_time`)."""
+        """The slowest axis' settling time [s] (see :meth:`LinearLoopRig.settling_time`).
+
+        Parameters
+        ----------
+        fraction : float, optional
+            Decay fraction [-] in (0, 1).
+
+        Returns
+        -------
+        float
+            Largest settling time of the axes [s].
+        """
         return max(r.settling_time(fraction) for r in self.rigs)
 
     def run_iteration(self, reference, ilc_input) -> np.ndarray:
+        """Run one iteration on every axis.
+
+        Parameters
+        ----------
+        reference : array_like
+            Reference y_d (N, k) [m].
+        ilc_input : array_like
+            ILC input u (N, k) [m].
+
+        Returns
+        -------
+        numpy.ndarray
+            Measured output (N, k) [m].
+
+        Raises
+        ------
+        NanoposError
+            If the arrays are not (N, k) with k the number of rigs, or an axis rig raises.
+        """
         r = np.asarray(reference, float)
         u = np.asarray(ilc_input, float)
         require(r.ndim == 2 and r.shape == u.shape and r.shape[1] == len(self.rigs),
@@ -262,8 +539,22 @@ class MultiAxisRig:
         return np.column_stack([rig.run_iteration(r[:, k], u[:, k]) for k, rig in enumerate(self.rigs)])
 
     def get_state(self) -> str:
+        """The states of all axis rigs, as JSON.
+
+        Returns
+        -------
+        str
+            JSON list of the rigs' :meth:`LinearLoopRig.get_state`.
+        """
         return json.dumps([r.get_state() for r in self.rigs])
 
     def set_state(self, state: str) -> None:
+        """Restore a state from :meth:`get_state`.
+
+        Parameters
+        ----------
+        state : str
+            JSON state from :meth:`get_state`.
+        """
         for r, s in zip(self.rigs, json.loads(state)):
             r.set_state(s)

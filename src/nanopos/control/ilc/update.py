@@ -75,6 +75,22 @@ class ClassicalIlc:
 
     ``boundary="periodic"`` (default) applies L and Q as exact circular operators by FFT
     (continuous periodic operation); ``"pad"`` filters a finite trial with scipy padding.
+
+    Parameters
+    ----------
+    L : IlcFilter
+        Learning filter L(z).
+    Q : IlcFilter, optional
+        Robustness filter Q(z); default Q = 1 (:func:`~nanopos.control.ilc.filters.unity_q`).
+    boundary : str, optional
+        ``'periodic'`` or ``'pad'``.
+    memory : int, optional
+        Recorded iterations the law needs (history length passed to :meth:`update`).
+
+    Raises
+    ------
+    NanoposError
+        If ``boundary`` is unknown or L and Q have different sample rates.
     """
 
     L: IlcFilter
@@ -89,6 +105,7 @@ class ClassicalIlc:
 
     @property
     def fs(self) -> float:
+        """Sample rate [Hz] (that of L)."""
         return self.L.fs
 
     def _responses(self, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -96,7 +113,20 @@ class ClassicalIlc:
                                                     self.Q.rfft_response(n) * self.L.rfft_response(n)))
 
     def step(self, u: np.ndarray, e: np.ndarray) -> np.ndarray:
-        """One update from one iteration's (u, e)."""
+        """One update from one iteration's (u, e).
+
+        Parameters
+        ----------
+        u : numpy.ndarray
+            ILC input of the iteration [m], (N,) or (N, k).
+        e : numpy.ndarray
+            Error of the iteration [m], shape of ``u``.
+
+        Returns
+        -------
+        numpy.ndarray
+            The updated input Q[u + L e], shape of ``u``, in the unit of ``u`` [m].
+        """
         if self.boundary == "periodic":
             n = u.shape[0]
             hq, hql = self._responses(n)
@@ -106,6 +136,26 @@ class ClassicalIlc:
         return self.Q.apply(u + self.L.apply(e, "pad"), "pad")
 
     def update(self, us: Sequence, es: Sequence) -> np.ndarray:
+        """Next input Q[u_j + L e_j] from the newest recorded iteration.
+
+        Parameters
+        ----------
+        us : sequence of array_like
+            Recorded ILC inputs u [m], oldest first, each (N,) or (N, k).
+        es : sequence of array_like
+            Recorded errors e = y_d - y [m], same length and shapes as ``us``.
+
+        Returns
+        -------
+        numpy.ndarray
+            The next ILC input u_{j+1} [m], shape of the newest record.
+
+        Raises
+        ------
+        NanoposError
+            If the histories differ in length, are empty, differ in shape or hold non-finite
+            samples.
+        """
         us, es = _check_history(us, es)
         return self.step(us[-1], es[-1])
 
@@ -121,6 +171,15 @@ class ThreeBufferIlc:
     at zero).  The newest iteration j is not used, which is what leaves a whole iteration
     for the computation.  Read literally, u_{j+1} depends only on iteration j-2: three
     interleaved learning sequences, each converging at the rate of Eq. (3.9).
+
+    Parameters
+    ----------
+    L : IlcFilter
+        Learning filter L(z).
+    Q : IlcFilter, optional
+        Robustness filter Q(z); default Q = 1 (:func:`~nanopos.control.ilc.filters.unity_q`).
+    memory : int, optional
+        Recorded iterations the law needs (history length passed to :meth:`update`).
     """
 
     L: IlcFilter
@@ -129,9 +188,30 @@ class ThreeBufferIlc:
 
     @property
     def fs(self) -> float:
+        """Sample rate [Hz] (that of L)."""
         return self.L.fs
 
     def update(self, us: Sequence, es: Sequence) -> np.ndarray:
+        """Next input from the middle of the filtered stack [j-3, j-2, j-1].
+
+        Parameters
+        ----------
+        us : sequence of array_like
+            Recorded ILC inputs u [m], oldest first, each (N,) or (N, k).
+        es : sequence of array_like
+            Recorded errors e = y_d - y [m], same length and shapes as ``us``.
+
+        Returns
+        -------
+        numpy.ndarray
+            The next ILC input u_{j+1} [m], shape of the newest record.
+
+        Raises
+        ------
+        NanoposError
+            If the histories differ in length, are empty, differ in shape or hold non-finite
+            samples.
+        """
         us, es = _check_history(us, es)
         zero = np.zeros_like(us[-1])
         # index from the newest (j): j-3, j-2, j-1
@@ -157,6 +237,17 @@ class ExcessZeroIlc:
     edge hold) and filtered by the causal z^-m·L.  For periodic iterations the causal
     filter is run over three periods and the last is kept (steady state); the result equals
     :class:`ClassicalIlc` to the decay of L's transient.
+
+    Parameters
+    ----------
+    L : IlcFilter
+        Learning filter L(z).
+    Q : IlcFilter, optional
+        Robustness filter Q(z); default Q = 1 (:func:`~nanopos.control.ilc.filters.unity_q`).
+    boundary : str, optional
+        ``'periodic'`` or ``'pad'``.
+    memory : int, optional
+        Recorded iterations the law needs (history length passed to :meth:`update`).
     """
 
     L: IlcFilter
@@ -166,9 +257,30 @@ class ExcessZeroIlc:
 
     @property
     def fs(self) -> float:
+        """Sample rate [Hz] (that of L)."""
         return self.L.fs
 
     def update(self, us: Sequence, es: Sequence) -> np.ndarray:
+        """Next input Q[u_j + z^-m L e_j(k+m)] from the newest recorded iteration.
+
+        Parameters
+        ----------
+        us : sequence of array_like
+            Recorded ILC inputs u [m], oldest first, each (N,) or (N, k).
+        es : sequence of array_like
+            Recorded errors e = y_d - y [m], same length and shapes as ``us``.
+
+        Returns
+        -------
+        numpy.ndarray
+            The next ILC input u_{j+1} [m], shape of the newest record.
+
+        Raises
+        ------
+        NanoposError
+            If the histories differ in length, are empty, differ in shape or hold non-finite
+            samples.
+        """
         us, es = _check_history(us, es)
         u, e = us[-1], es[-1]
         m = self.L.lead
@@ -192,6 +304,18 @@ class AveragingIlc:
     that of the base law, the random (non-repeating) part of e enters the update with
     1/sqrt(M) of its RMS, and the iteration dynamics stay stable whenever
     max|Q(1-LT)| < 1 (the characteristic roots of z^M = (a/M)·Σ z^i lie inside |z| < 1).
+
+    Parameters
+    ----------
+    base : ClassicalIlc
+        The law applied to the averages.
+    window : int, optional
+        Averaging window M [iterations], >= 1.
+
+    Raises
+    ------
+    NanoposError
+        If ``window`` < 1.
     """
 
     base: ClassicalIlc
@@ -202,13 +326,35 @@ class AveragingIlc:
 
     @property
     def memory(self) -> int:
+        """Recorded iterations the law needs: the averaging window."""
         return int(self.window)
 
     @property
     def fs(self) -> float:
+        """Sample rate [Hz] (that of the base law)."""
         return self.base.fs
 
     def update(self, us: Sequence, es: Sequence) -> np.ndarray:
+        """Next input from the means of the last ``window`` inputs and errors.
+
+        Parameters
+        ----------
+        us : sequence of array_like
+            Recorded ILC inputs u [m], oldest first, each (N,) or (N, k).
+        es : sequence of array_like
+            Recorded errors e = y_d - y [m], same length and shapes as ``us``.
+
+        Returns
+        -------
+        numpy.ndarray
+            The next ILC input u_{j+1} [m], shape of the newest record.
+
+        Raises
+        ------
+        NanoposError
+            If the histories differ in length, are empty, differ in shape or hold non-finite
+            samples.
+        """
         us, es = _check_history(us, es)
         k = min(len(us), int(self.window))
         return self.base.step(np.mean(us[-k:], axis=0), np.mean(es[-k:], axis=0))
@@ -226,6 +372,24 @@ class NormOptimalIlc:
     which is diagonal in the Fourier basis: U⁺ = ((|G|²+r)U + conj(G)E)/(|G|²+s+r).
     ``input_weight`` s [-] trades converged error for input size (s = 0: zero error),
     ``rate_weight`` r [-] slows learning and adds robustness.  Always monotone for exact G.
+
+    Parameters
+    ----------
+    T : control.LTI or IlcFilter or callable
+        Closed loop T(z), anything :func:`~nanopos.control.ilc.analysis.response` evaluates.
+    fs : float, optional
+        Sample rate [Hz].
+    input_weight : float, optional
+        Input weight s [-], >= 0.
+    rate_weight : float, optional
+        Rate weight r [-], >= 0.
+    memory : int, optional
+        Recorded iterations the law needs.
+
+    Raises
+    ------
+    NanoposError
+        If a weight is negative or both are 0.
     """
 
     T: object
@@ -243,6 +407,26 @@ class NormOptimalIlc:
         return self._cache.get(("g", n), lambda: response(self.T, np.fft.rfftfreq(n, 1.0 / self.fs)))
 
     def update(self, us: Sequence, es: Sequence) -> np.ndarray:
+        """Next input ((|G|²+r)U + conj(G)E)/(|G|²+s+r) from the newest recorded iteration.
+
+        Parameters
+        ----------
+        us : sequence of array_like
+            Recorded ILC inputs u [m], oldest first, each (N,) or (N, k).
+        es : sequence of array_like
+            Recorded errors e = y_d - y [m], same length and shapes as ``us``.
+
+        Returns
+        -------
+        numpy.ndarray
+            The next ILC input u_{j+1} [m], shape of the newest record.
+
+        Raises
+        ------
+        NanoposError
+            If the histories differ in length, are empty, differ in shape or hold non-finite
+            samples.
+        """
         us, es = _check_history(us, es)
         u, e = us[-1], es[-1]
         n = u.shape[0]
@@ -265,6 +449,25 @@ def lifted_matrix(op, n: int, structure: str = "auto") -> np.ndarray:
     :func:`scipy.linalg.toeplitz` of the impulse response), ``"general"`` for any linear
     operator (one response per unit vector), ``"auto"``: circulant for an :class:`IlcFilter`,
     general for a callable (nothing is assumed about a callable).
+
+    Parameters
+    ----------
+    op : IlcFilter or callable
+        The operator.
+    n : int
+        Samples per iteration N, 1 to 4096.
+    structure : str, optional
+        ``'auto'``, ``'circulant'``, ``'toeplitz'`` or ``'general'``.
+
+    Returns
+    -------
+    numpy.ndarray
+        The (N, N) matrix.
+
+    Raises
+    ------
+    NanoposError
+        If ``n`` is outside 1..4096 or ``structure`` is unknown.
     """
     from scipy.linalg import circulant, toeplitz
 
@@ -288,6 +491,29 @@ def norm_optimal_matrices(G: np.ndarray, input_weight: float = 0.0, rate_weight:
     ``G``: N×N lifted plant (lower-triangular Toeplitz of T's impulse response for a trial
     that starts at rest, circulant for periodic operation).  Weights as in
     :class:`NormOptimalIlc`, plus ``error_weight`` on ||e||².
+
+    Parameters
+    ----------
+    G : numpy.ndarray
+        Square (N, N) lifted plant.
+    input_weight : float, optional
+        Input weight s [-].
+    rate_weight : float, optional
+        Rate weight r [-].
+    error_weight : float, optional
+        Error weight [-].
+
+    Returns
+    -------
+    Lu : numpy.ndarray
+        (N, N) gain on the input u_j.
+    Le : numpy.ndarray
+        (N, N) gain on the error e_j.
+
+    Raises
+    ------
+    NanoposError
+        If ``G`` is not a square matrix.
     """
     G = np.asarray(G, dtype=float)
     require(G.ndim == 2 and G.shape[0] == G.shape[1], "G must be a square matrix")
@@ -301,19 +527,47 @@ def norm_optimal_matrices(G: np.ndarray, input_weight: float = 0.0, rate_weight:
 
 @dataclass
 class PerAxisIlc:
-    """Independent SISO laws per axis on (N, k) arrays (§5.3: identical ILCs along X and Y)."""
+    """Independent SISO laws per axis on (N, k) arrays (§5.3: identical ILCs along X and Y).
+
+    Parameters
+    ----------
+    laws : sequence
+        One update law per axis (column).
+    """
 
     laws: Sequence
 
     @property
     def memory(self) -> int:
+        """Recorded iterations the laws need: the largest ``memory`` of the axis laws."""
         return max(int(getattr(l, "memory", 1)) for l in self.laws)
 
     @property
     def fs(self) -> float:
+        """Sample rate [Hz] (that of the first axis law)."""
         return self.laws[0].fs
 
     def update(self, us: Sequence, es: Sequence) -> np.ndarray:
+        """Next input of each axis from its own law.
+
+        Parameters
+        ----------
+        us : sequence of array_like
+            Recorded ILC inputs u [m], oldest first, each (N,) or (N, k).
+        es : sequence of array_like
+            Recorded errors e = y_d - y [m], same length and shapes as ``us``.
+
+        Returns
+        -------
+        numpy.ndarray
+            The next ILC input u_{j+1} [m], shape of the newest record.
+
+        Raises
+        ------
+        NanoposError
+            If the histories differ in length, are empty, differ in shape or hold non-finite
+            samples, or the records are not (N, k) with k the number of laws.
+        """
         us, es = _check_history(us, es)
         require(us[-1].ndim == 2 and us[-1].shape[1] == len(self.laws),
                 f"per-axis ILC expects (N, {len(self.laws)}) arrays, got {us[-1].shape}")
@@ -329,6 +583,21 @@ def path_normals(reference: np.ndarray) -> np.ndarray:
 
     The normal is the tangent rotated by -90°, i.e. it points outward for a
     counter-clockwise circle, so n·e is the radial (contour) error.
+
+    Parameters
+    ----------
+    reference : numpy.ndarray
+        Closed reference path (N, 2) [m], N >= 3.
+
+    Returns
+    -------
+    numpy.ndarray
+        Unit normals (N, 2) [-].
+
+    Raises
+    ------
+    NanoposError
+        If ``reference`` is not (N, 2) with N >= 3 or has stationary points.
     """
     r = np.asarray(reference, dtype=float)
     require(r.ndim == 2 and r.shape[1] == 2 and r.shape[0] >= 3, "reference must be an (N, 2) array, N >= 3")
@@ -340,7 +609,25 @@ def path_normals(reference: np.ndarray) -> np.ndarray:
 
 
 def contour_error(reference: np.ndarray, error: np.ndarray) -> np.ndarray:
-    """Contour error ε = n·e [m] (component of the tracking error normal to the path)."""
+    """Contour error ε = n·e [m] (component of the tracking error normal to the path).
+
+    Parameters
+    ----------
+    reference : numpy.ndarray
+        Closed reference path (N, 2) [m].
+    error : numpy.ndarray
+        Tracking error (N, 2) [m].
+
+    Returns
+    -------
+    numpy.ndarray
+        Contour error (N,) [m].
+
+    Raises
+    ------
+    NanoposError
+        If the shapes differ or the path is invalid (see :func:`path_normals`).
+    """
     n = path_normals(reference)
     e = np.asarray(error, float)
     require(e.shape == n.shape, f"error must have the reference's shape {n.shape}, got {e.shape}")
@@ -348,7 +635,22 @@ def contour_error(reference: np.ndarray, error: np.ndarray) -> np.ndarray:
 
 
 def radial_error(reference_center, measured: np.ndarray, radius: float) -> np.ndarray:
-    """Radial deviation |p - c| - R [m] of measured points (N, 2) from a circle (centre, radius)."""
+    """Radial deviation |p - c| - R [m] of measured points (N, 2) from a circle (centre, radius).
+
+    Parameters
+    ----------
+    reference_center : array_like
+        Circle centre (2,) [m].
+    measured : numpy.ndarray
+        Measured points (N, 2) [m].
+    radius : float
+        Circle radius R [m].
+
+    Returns
+    -------
+    numpy.ndarray
+        Radial deviation (N,) [m].
+    """
     p = np.asarray(measured, float) - np.asarray(reference_center, float)[None, :]
     return np.linalg.norm(p, axis=1) - float(radius)
 
@@ -362,6 +664,23 @@ class CrossCoupledIlc:
     with n the unit normal of the reference path (so the contour error is fed back along
     the normal, as in Barton & Alleyne's CCILC [142]).  ``contour_gain`` λ_c = 0 reduces
     to independent per-axis ILC.
+
+    Parameters
+    ----------
+    laws : sequence of ClassicalIlc
+        The X and Y laws (exactly two).
+    reference : numpy.ndarray
+        Closed reference path (N, 2) [m].
+    contour_gain : float, optional
+        Contour gain λ_c [-], >= 0.
+    memory : int, optional
+        Recorded iterations the law needs.
+
+    Raises
+    ------
+    NanoposError
+        If there are not two laws, ``contour_gain`` < 0, or the path is invalid (see
+        :func:`path_normals`).
     """
 
     laws: Sequence[ClassicalIlc]
@@ -376,9 +695,30 @@ class CrossCoupledIlc:
 
     @property
     def fs(self) -> float:
+        """Sample rate [Hz] (that of the first axis law)."""
         return self.laws[0].fs
 
     def update(self, us: Sequence, es: Sequence) -> np.ndarray:
+        """Next (N, 2) input from the newest iteration with the contour error fed back.
+
+        Parameters
+        ----------
+        us : sequence of array_like
+            Recorded ILC inputs u [m], oldest first, each (N,) or (N, k).
+        es : sequence of array_like
+            Recorded errors e = y_d - y [m], same length and shapes as ``us``.
+
+        Returns
+        -------
+        numpy.ndarray
+            The next ILC input u_{j+1} [m], shape of the newest record.
+
+        Raises
+        ------
+        NanoposError
+            If the histories differ in length, are empty, differ in shape or hold non-finite
+            samples, or the records are not shaped like the reference.
+        """
         us, es = _check_history(us, es)
         u, e = us[-1], es[-1]
         require(u.shape == self._n.shape, f"CCILC expects arrays shaped like the reference {self._n.shape}")
@@ -415,6 +755,18 @@ class PeriodicStreamIlc:
 
     ``base``: a :class:`ClassicalIlc` or :class:`ExcessZeroIlc` (its L and Q are used), or
     a :class:`PerAxisIlc` of them; ``past_periods``: periods of past context [-].
+
+    Parameters
+    ----------
+    base : ClassicalIlc or ExcessZeroIlc or PerAxisIlc
+        Law of the form Q[u + L e] (or per-axis laws of that form).
+    past_periods : int, optional
+        Periods of past context [-], >= 1.
+
+    Raises
+    ------
+    NanoposError
+        If ``past_periods`` < 1 or a law is not of the form Q[u + L e].
     """
 
     base: object
@@ -432,10 +784,12 @@ class PeriodicStreamIlc:
 
     @property
     def memory(self) -> int:
+        """Recorded periods the law needs: ``past_periods`` + 2."""
         return int(self.past_periods) + 2
 
     @property
     def fs(self) -> float:
+        """Sample rate [Hz] (that of the base law)."""
         return self.base.fs
 
     def _operators(self, m: int, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -443,6 +797,26 @@ class PeriodicStreamIlc:
         return self._cache.get((m, k), lambda: (Q.rfft_response(m), Q.rfft_response(m) * L.rfft_response(m)))
 
     def update(self, us: Sequence, es: Sequence) -> np.ndarray:
+        """Next input: Q[u + L e] over period j - 1 of the stacked stream.
+
+        Parameters
+        ----------
+        us : sequence of array_like
+            Recorded ILC inputs u [m], oldest first, each (N,) or (N, k).
+        es : sequence of array_like
+            Recorded errors e = y_d - y [m], same length and shapes as ``us``.
+
+        Returns
+        -------
+        numpy.ndarray
+            The next ILC input u_{j+1} [m], shape of the newest record.
+
+        Raises
+        ------
+        NanoposError
+            If the histories differ in length, are empty, differ in shape or hold non-finite
+            samples.
+        """
         us, es = _check_history(us, es)
         if len(us) < 2:
             return self.base.update(us[-1:], es[-1:])

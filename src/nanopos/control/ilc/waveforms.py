@@ -27,21 +27,85 @@ from nanopos.errors import require
 
 
 def sine(amplitude: float, frequency_hz: float, n_samples: int, fs: float = 10_000.0, phase: float = 0.0) -> np.ndarray:
-    """One period (or ``n_samples``) of A·sin(2πft + φ) [same unit as ``amplitude``]."""
+    """One period (or ``n_samples``) of A·sin(2πft + φ) [same unit as ``amplitude``].
+
+    Parameters
+    ----------
+    amplitude : float
+        Amplitude A [any unit, e.g. m].
+    frequency_hz : float
+        Frequency f [Hz], > 0.
+    n_samples : int
+        Number of samples, >= 2.
+    fs : float, optional
+        Sample rate [Hz], > 0.
+    phase : float, optional
+        Phase φ [rad].
+
+    Returns
+    -------
+    numpy.ndarray
+        ``n_samples`` samples [unit of ``amplitude``].
+
+    Raises
+    ------
+    NanoposError
+        If ``frequency_hz`` or ``fs`` is not positive or ``n_samples`` < 2.
+    """
     require(frequency_hz > 0 and fs > 0 and n_samples >= 2, "sine: frequency, fs must be > 0 and n >= 2")
     t = np.arange(int(n_samples)) / fs
     return amplitude * np.sin(2 * np.pi * frequency_hz * t + phase)
 
 
 def samples_per_period(frequency_hz: float, fs: float = 10_000.0) -> int:
-    """Whole number of samples in one period; refuses frequencies that do not divide fs."""
+    """Whole number of samples in one period; refuses frequencies that do not divide fs.
+
+    Parameters
+    ----------
+    frequency_hz : float
+        Frequency [Hz].
+    fs : float, optional
+        Sample rate [Hz].
+
+    Returns
+    -------
+    int
+        fs / frequency_hz.
+
+    Raises
+    ------
+    NanoposError
+        If fs / frequency_hz is not a whole number.
+    """
     n = fs / frequency_hz
     require(abs(n - round(n)) < 1e-9 * n, f"{frequency_hz} Hz does not give a whole number of samples at {fs} Hz")
     return int(round(n))
 
 
 def circle(diameter: float, frequency_hz: float, fs: float = 10_000.0, periods: int = 1) -> np.ndarray:
-    """(N, 2) counter-clockwise circle of ``diameter`` [m] centred at 0: x = R cos, y = R sin (§5.4)."""
+    """(N, 2) counter-clockwise circle of ``diameter`` [m] centred at 0: x = R cos, y = R sin (§5.4).
+
+    Parameters
+    ----------
+    diameter : float
+        Diameter 2R [m], > 0.
+    frequency_hz : float
+        Frequency [Hz]; fs / frequency_hz must be whole.
+    fs : float, optional
+        Sample rate [Hz].
+    periods : int, optional
+        Number of laps.
+
+    Returns
+    -------
+    numpy.ndarray
+        Positions (N, 2) [m], N = periods·fs/frequency_hz.
+
+    Raises
+    ------
+    NanoposError
+        If ``diameter`` is not positive or the period is not a whole number of samples.
+    """
     require(diameter > 0, f"circle diameter must be positive, got {diameter}")
     n = samples_per_period(frequency_hz, fs) * int(periods)
     t = np.arange(n) / fs
@@ -52,7 +116,25 @@ def circle(diameter: float, frequency_hz: float, fs: float = 10_000.0, periods: 
 
 @dataclass(frozen=True)
 class Triangle:
-    """A designed band-limited triangle: one period of samples and its figures of merit."""
+    """A designed band-limited triangle: one period of samples and its figures of merit.
+
+    Attributes
+    ----------
+    x : numpy.ndarray
+        One period [m].
+    fs : float
+        Sample rate [Hz].
+    frequency_hz : float
+        Frequency [Hz].
+    speed : float
+        Slope in the linear region [m/s].
+    linear_range : float
+        Half-width of the linear region [m].
+    peak : float
+        max |x| [m].
+    high_harmonic_fraction : float
+        Power beyond the kept harmonics / total power [-].
+    """
 
     x: np.ndarray                 # one period [m]
     fs: float                     # [Hz]
@@ -63,7 +145,18 @@ class Triangle:
     high_harmonic_fraction: float  # power beyond the kept harmonics / total power [-]
 
     def harmonic_amplitudes(self, n: int = 15) -> np.ndarray:
-        """Amplitudes [m] of harmonics 0..n-1 of the period."""
+        """Amplitudes [m] of harmonics 0..n-1 of the period.
+
+        Parameters
+        ----------
+        n : int, optional
+            Number of harmonics.
+
+        Returns
+        -------
+        numpy.ndarray
+            Amplitudes [m] (harmonic 0: the mean).
+        """
         X = np.fft.rfft(self.x) / len(self.x) * 2
         X[0] /= 2
         return np.abs(X[:n])
@@ -155,6 +248,37 @@ def band_limited_triangle(frequency_hz: float = 2.0, linear_range: float = 2e-3,
     to find the slope that minimises the power beyond ``keep_harmonics`` for that peak.
     ``weight_order`` (default 2) weights harmonic k by k^(2·order) in the cost: the literal
     unweighted cost (0) admits micrometre jumps where the linear region ends.
+
+    Parameters
+    ----------
+    frequency_hz : float, optional
+        Frequency [Hz]; the period must hold a multiple of 4 samples.
+    linear_range : float, optional
+        Half-width of the linear region [m], > 0.
+    speed : float or None, optional
+        Slope in the linear region [m/s]; None: found from ``amplitude``.
+    amplitude : float or None, optional
+        Peak [m], > ``linear_range``; None: follows from ``speed``.
+    fs : float, optional
+        Sample rate [Hz].
+    keep_harmonics : int, optional
+        Highest harmonic kept (the cost is the power beyond it).
+    weight_order : int, optional
+        Order of the periodic difference the cost weights (0: position, 1: velocity, 2:
+        acceleration).
+
+    Returns
+    -------
+    Triangle
+        One period [m] and its figures of merit.
+
+    Raises
+    ------
+    NanoposError
+        If ``linear_range`` is not positive, neither ``speed`` nor ``amplitude`` is given,
+        ``amplitude`` <= ``linear_range``, the speed is too low for the linear region or the
+        linear region does not end before the quarter period, no design stays within the
+        amplitude, or the period is not a whole multiple of 4 samples.
     """
     require(linear_range > 0, "linear range must be positive (metres)")
     require(speed is not None or amplitude is not None, "give the speed, the amplitude, or both")
@@ -181,7 +305,27 @@ def band_limited_triangle(frequency_hz: float = 2.0, linear_range: float = 2e-3,
 
 
 def linear_region_speed(x: np.ndarray, fs: float, linear_range: float) -> float:
-    """Slope [m/s] of a least-squares line through the samples with |x| <= linear_range on the rising edge."""
+    """Slope [m/s] of a least-squares line through the samples with |x| <= linear_range on the rising edge.
+
+    Parameters
+    ----------
+    x : numpy.ndarray
+        One period [m].
+    fs : float
+        Sample rate [Hz].
+    linear_range : float
+        Half-width of the linear region [m].
+
+    Returns
+    -------
+    float
+        Slope [m/s].
+
+    Raises
+    ------
+    NanoposError
+        If fewer than 3 samples lie in the rising linear region.
+    """
     x = np.asarray(x, float)
     v = np.gradient(x) * fs
     sel = (np.abs(x) <= linear_range) & (v > 0)
@@ -208,6 +352,27 @@ def rounded_square(side: float, corner_radius: float, speed: float, fs: float = 
     number of samples.  Velocity is continuous (constant magnitude, tangent direction), the
     acceleration is bounded (v²/ρ on the arcs, 0 on the straights) and the path is periodic.
     Starts at the middle of the right side, (side/2, 0), heading +Y.
+
+    Parameters
+    ----------
+    side : float
+        Outer side length [m], > 0.
+    corner_radius : float
+        Corner radius ρ [m], 0 < ρ <= side/2.
+    speed : float
+        Path speed [m/s], > 0 (rounded).
+    fs : float, optional
+        Sample rate [Hz].
+
+    Returns
+    -------
+    numpy.ndarray
+        One lap (N, 2) [m], N >= 8.
+
+    Raises
+    ------
+    NanoposError
+        If ``side``, ``corner_radius``, ``speed`` or ``fs`` is out of range.
     """
     require(side > 0 and 0 < corner_radius <= side / 2, "need side > 0 and 0 < corner_radius <= side/2")
     h, rho = 0.5 * side, float(corner_radius)
@@ -237,6 +402,27 @@ def figure_eight(width: float, tip_radius: float, speed: float, fs: float = 10_0
     ρ = 4b²/a); ``speed`` [m/s]: the largest path speed (at the crossing, ω·sqrt(a² + 4b²)),
     rounded so that the lap is a whole number of samples.  Smooth (all derivatives
     continuous) and periodic; starts at the crossing (0, 0).
+
+    Parameters
+    ----------
+    width : float
+        Width 2a [m], > 0.
+    tip_radius : float
+        Radius of curvature at the tips ρ [m], 0 < ρ < width/2.
+    speed : float
+        Largest path speed [m/s], > 0 (rounded).
+    fs : float, optional
+        Sample rate [Hz].
+
+    Returns
+    -------
+    numpy.ndarray
+        One lap (N, 2) [m], N >= 8.
+
+    Raises
+    ------
+    NanoposError
+        If ``width``, ``tip_radius``, ``speed`` or ``fs`` is out of range.
     """
     require(width > 0 and tip_radius > 0, "figure-eight width and tip radius must be positive")
     a = 0.5 * width
