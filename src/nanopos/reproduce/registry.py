@@ -235,18 +235,23 @@ class ProducerContext:
         """True if ``chapter`` is being reproduced (producers may skip work for the others)."""
         return self.selected is None or chapter in self.selected
 
+    def _check_place(self, kind: str, name: str, chapter: str, claims: Iterable[str]) -> tuple[str, ...]:
+        """The claim ids of a figure or table, checked: its chapter is the producer's, its claims are catalogued."""
+        if chapter not in self.chapters:
+            raise KeyError(f"{self.producer}: {kind} chapter '{chapter}' not in {self.chapters}")
+        claims = tuple(claims)
+        unknown = [cid for cid in claims if cid not in self._catalog]
+        if unknown:
+            raise KeyError(f"{self.producer}: {kind} '{name}' names unknown claim id(s) {', '.join(unknown)}")
+        return claims
+
     def figure(self, chapter: str, name: str, fig, caption: str, claims: Iterable[str] = ()) -> Path:
         """Save a matplotlib Figure as ``figures/<name>.png`` and list it in the report.
 
         ``claims``: ids of the claims the figure supports; the report places it right after
         their table rows (see :func:`nanopos.reproduce.report.place_figures`).
         """
-        if chapter not in self.chapters:
-            raise KeyError(f"{self.producer}: figure chapter '{chapter}' not in {self.chapters}")
-        claims = tuple(claims)
-        unknown = [cid for cid in claims if cid not in self._catalog]
-        if unknown:
-            raise KeyError(f"{self.producer}: figure '{name}' names unknown claim id(s) {', '.join(unknown)}")
+        claims = self._check_place("figure", name, chapter, claims)
         path = self.figures_dir / f"{name}.png"
         if not self.wants(chapter):
             return path
@@ -259,12 +264,7 @@ class ProducerContext:
     def table(self, chapter: str, name: str, caption: str, columns: Iterable[str], rows: Iterable[Iterable],
               claims: Iterable[str] = ()) -> None:
         """List a table in the report (and in results.json under ``tables``); see :class:`Table`."""
-        if chapter not in self.chapters:
-            raise KeyError(f"{self.producer}: table chapter '{chapter}' not in {self.chapters}")
-        claims, columns = tuple(claims), tuple(str(c) for c in columns)
-        unknown = [cid for cid in claims if cid not in self._catalog]
-        if unknown:
-            raise KeyError(f"{self.producer}: table '{name}' names unknown claim id(s) {', '.join(unknown)}")
+        claims, columns = self._check_place("table", name, chapter, claims), tuple(str(c) for c in columns)
         rows = [tuple(r) for r in rows]
         bad = [i for i, r in enumerate(rows) if len(r) != len(columns)]
         if bad:

@@ -134,10 +134,7 @@ def constraints_from_system(system=None, margin: float = 1.0, **override) -> Ilc
     if s.amplifier_mode == "voltage" and lim.get("voltage"):
         cmd = min(cmd, float(lim["voltage"]) / abs(float(el["amplifier_gain"])))
     a = s.axes[0].actuator
-    cur = lim.get("current") or None
-    if not cur and a.values.get("peak_force"):
-        cur = a["peak_force"] / a["force_constant"]
-    kw = dict(command_max_v=cmd, current_max_a=cur, power_max_w=lim.get("power") or None,
+    kw = dict(command_max_v=cmd, current_max_a=s.current_limit_a(), power_max_w=lim.get("power") or None,
               stroke_m=lim.get("stroke") or None, coil_resistance_ohm=float(a["resistance"]), margin=margin)
     kw.update(override)
     return IlcConstraints(**kw)
@@ -1223,6 +1220,8 @@ def switch_fraction(u_k, u_next, paths: PathModel, limits: IlcConstraints, *, co
     float
         α in [0, 1]: 0 if the measured period already exceeds a limit, 1 if the whole step fits.
     """
+    from scipy.signal import fftconvolve
+
     d = np.asarray(u_next, float) - np.asarray(u_k, float)
     rows = []
     if limits.command_max_v is not None and command_v is not None:
@@ -1237,7 +1236,7 @@ def switch_fraction(u_k, u_next, paths: PathModel, limits: IlcConstraints, *, co
         require(b.shape == d.shape, f"measured {path} must have the input's length {d.size}, got {b.shape}")
         if np.max(np.abs(b)) > bound:
             return 0.0
-        m = np.convolve(paths.impulse(path, d.size, False), d)[: d.size]
+        m = fftconvolve(paths.impulse(path, d.size, False), d)[: d.size]     # O(N log N), N up to 10^5
         big = np.abs(m) > 1e-12 * bound
         if np.any(big):
             alpha = min(alpha, float(np.min((bound - np.sign(m[big]) * b[big]) / np.abs(m[big]))))
