@@ -102,6 +102,8 @@ nav:
       - nanopos.identify: api/identify.md
       - nanopos.flexure: api/flexure.md
       - nanopos.actuator: api/actuator.md
+      - nanopos.electronics: api/electronics.md
+      - nanopos.thermal: api/thermal.md
       - nanopos.export: api/export.md
       - nanopos.plot: api/plot.md
   - Reproduction report: reproduction-report.md

@@ -16,6 +16,19 @@ class ActuatorLimitError(NanoposError):
 
 
 def require(condition: bool, message: str) -> None:
-    """Raise :class:`NanoposError` with ``message`` unless ``condition`` holds."""
+    """Raise :class:`NanoposError` with ``message`` unless ``condition`` holds.
+
+    Parameters
+    ----------
+    condition : bool
+        The condition that must hold.
+    message : str
+        The one-line error message: what is wrong and what is allowed.
+
+    Raises
+    ------
+    NanoposError
+        If ``condition`` is false.
+    """
     if not condition:
         raise NanoposError(message)

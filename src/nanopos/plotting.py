@@ -14,7 +14,25 @@ FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
 
 
 def check_figure_path(path: str | Path, overwrite: bool = False) -> Path:
-    """Validate a figure target before any computation: known suffix, not a folder, no silent overwrite."""
+    """Validate a figure target before any computation: known suffix, not a folder, no silent overwrite.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        Figure file; the suffix must be one of ``FIGURE_SUFFIXES`` (.png, .pdf, .svg).
+    overwrite : bool
+        Accept an existing file (default False: refuse).
+
+    Returns
+    -------
+    pathlib.Path
+        The path.
+
+    Raises
+    ------
+    NanoposError
+        If the suffix is unsupported, the path is a folder, or it exists without ``overwrite``.
+    """
     p = Path(path)
     if p.suffix.lower() not in FIGURE_SUFFIXES:
         raise NanoposError(f"plot file {p}: unsupported extension '{p.suffix}'; use .png, .pdf or .svg")
@@ -30,6 +48,27 @@ def save_figure(fig: Figure, path: str | Path, overwrite: bool = False, dpi: int
 
     Refuses to replace an existing file unless ``overwrite``; the file gets the usual umask
     permissions (not the 0600 of the temporary file).
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        Figure to save (``bbox_inches="tight"``).
+    path : str or pathlib.Path
+        Destination (.png, .pdf or .svg).
+    overwrite : bool
+        Replace an existing file (default False: refuse).
+    dpi : int
+        Resolution for raster formats [dots per inch] (default 120).
+
+    Returns
+    -------
+    pathlib.Path
+        The path written.
+
+    Raises
+    ------
+    NanoposError
+        As :func:`check_figure_path`.
     """
     p = check_figure_path(path, overwrite)
     with atomic_path(p, overwrite) as tmp:
@@ -39,7 +78,24 @@ def save_figure(fig: Figure, path: str | Path, overwrite: bool = False, dpi: int
 
 
 def bode_figure(title: str = "", figsize=(6.4, 5.0)) -> tuple[Figure, object, object]:
-    """A two-row (magnitude, phase) figure with a shared logarithmic frequency axis."""
+    """A two-row (magnitude, phase) figure with a shared logarithmic frequency axis.
+
+    Parameters
+    ----------
+    title : str
+        Title of the magnitude axes; empty: none.
+    figsize : tuple of float
+        Figure size (width, height) [in] (default (6.4, 5.0)).
+
+    Returns
+    -------
+    fig : matplotlib.figure.Figure
+        The figure.
+    ax_m : matplotlib.axes.Axes
+        Magnitude axes, labelled in dB.
+    ax_p : matplotlib.axes.Axes
+        Phase axes [deg], frequency axis labelled in Hz.
+    """
     fig = Figure(figsize=figsize)
     ax_m, ax_p = fig.subplots(2, 1, sharex=True)
     if title:
@@ -55,7 +111,27 @@ def bode_figure(title: str = "", figsize=(6.4, 5.0)) -> tuple[Figure, object, ob
 
 def plot_bode(ax_m, ax_p, h: np.ndarray, f_hz: np.ndarray, label: str | None = None,
               scale: float = 1.0, unwrap: bool = True, **kw) -> None:
-    """Plot a complex response ``h`` (times ``scale``, e.g. 1e6 for m→µm) on Bode axes."""
+    """Plot a complex response ``h`` (times ``scale``, e.g. 1e6 for m→µm) on Bode axes.
+
+    Parameters
+    ----------
+    ax_m : matplotlib.axes.Axes
+        Magnitude axes; gets 20 log10(|h| scale) [dB].
+    ax_p : matplotlib.axes.Axes
+        Phase axes; gets the phase of ``h`` [deg].
+    h : numpy.ndarray, shape (F,)
+        Complex frequency response.
+    f_hz : numpy.ndarray, shape (F,)
+        Frequencies [Hz].
+    label : str, optional
+        Legend label on the magnitude axes; None: no legend entry.
+    scale : float
+        Factor on |h| before the dB conversion (default 1).
+    unwrap : bool
+        Unwrap the phase (default True).
+    **kw
+        Passed to both ``Axes.plot`` calls.
+    """
     mag = 20 * np.log10(np.abs(h) * scale)
     ph = np.degrees(np.unwrap(np.angle(h)) if unwrap else np.angle(h))
     ax_m.plot(f_hz, mag, label=label, **kw)
@@ -65,7 +141,24 @@ def plot_bode(ax_m, ax_p, h: np.ndarray, f_hz: np.ndarray, label: str | None = N
 
 
 def magnitude_figure(title: str = "", ylabel: str = "magnitude [dB]", figsize=(6.4, 3.6)):
-    """A single log-frequency magnitude axis."""
+    """A single log-frequency magnitude axis.
+
+    Parameters
+    ----------
+    title : str
+        Axes title; empty: none.
+    ylabel : str
+        Y-axis label (default ``"magnitude [dB]"``).
+    figsize : tuple of float
+        Figure size (width, height) [in] (default (6.4, 3.6)).
+
+    Returns
+    -------
+    fig : matplotlib.figure.Figure
+        The figure.
+    ax : matplotlib.axes.Axes
+        The axes, frequency axis labelled in Hz.
+    """
     fig = Figure(figsize=figsize)
     ax = fig.subplots()
     if title:

@@ -8,7 +8,22 @@ from typing import Callable, Iterator
 
 @contextmanager
 def progress_bar(description: str, total: int, enabled: bool = True) -> Iterator[Callable[[], None]]:
-    """A transient rich progress bar of ``total`` steps; yields ``advance()`` (a no-op when disabled)."""
+    """A transient rich progress bar of ``total`` steps; yields ``advance()`` (a no-op when disabled).
+
+    Parameters
+    ----------
+    description : str
+        Text shown left of the bar.
+    total : int
+        Number of steps of the bar.
+    enabled : bool, default True
+        False shows no bar (``rich`` is then not imported) and yields a no-op.
+
+    Yields
+    ------
+    callable
+        ``advance()``, taking no argument: advances the bar by one step.
+    """
     if not enabled:
         yield lambda: None
         return

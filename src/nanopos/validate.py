@@ -109,7 +109,25 @@ def _range_text(lo: float, hi: float, unit: str, lo_open: bool, hi_open: bool) -
 
 
 def positive(name: str, value: Any, unit: str = "", hi: float = math.inf, what: str = "a number") -> float:
-    """A finite value in ``(0, hi]`` (see :func:`in_range`)."""
+    """A finite value in ``(0, hi]`` (see :func:`in_range`).
+
+    Parameters
+    ----------
+    name : str
+        Option or key in the message.
+    value : number
+        The value to check.
+    unit : str
+        SI unit in the message; empty for a pure number.
+    hi : float, default inf
+        Inclusive upper bound (``inf`` for none).
+    what : str
+        Noun for the value (``a length``, ``a frequency``).
+
+    Returns
+    -------
+    float
+    """
     return in_range(name, value, 0.0, hi, unit, what=what, lo_open=True)
 
 

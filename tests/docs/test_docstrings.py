@@ -1,11 +1,12 @@
-"""The public API of the documented modules has numpydoc ``Parameters``/``Returns`` sections.
+"""The public API of every module (the CLI's aside) has numpydoc ``Parameters``/``Returns`` sections.
 
 The API reference (``docs/api/*.md``, mkdocstrings, ``docstring_style: numpy``) is rendered from the
-docstrings, so for the modules listed below every public function or method with two or more
+docstrings, so for the modules of :data:`MODULES` every public function or method with two or more
 parameters (``self``/``cls`` not counted) must list each parameter in a ``Parameters`` section and,
 unless it returns ``None``, have a ``Returns`` (or, for a generator, ``Yields``) section. A class
 whose ``__init__`` takes two or more parameters must list them in the class docstring or in the
-``__init__`` docstring (mkdocstrings merges the two). The sources are parsed with :mod:`ast`, so
+``__init__`` docstring (mkdocstrings merges the two), and every public dataclass lists its fields
+(inherited ones too) in an ``Attributes`` section. The sources are parsed with :mod:`ast`, so
 nothing is imported.
 """
 
@@ -19,35 +20,10 @@ import pytest
 
 SRC = Path(__file__).resolve().parents[2] / "src" / "nanopos"
 
-MODULES = [
-    "control/analysis.py",
-    "control/shaping.py",
-    "control/frf_loop.py",
-    "flexure/analysis.py",
-    "flexure/pfm.py",
-    "flexure/mechanism.py",
-    "flexure/bearing.py",
-    "actuator/mma.py",
-    "actuator/coil.py",
-    "actuator/magnetics.py",
-    "plant/physical.py",
-    "plant/compose.py",
-    "sim/disturbances.py",
-    "identify/fit.py",
-    "identify/frf.py",
-    "identify/excitation.py",
-    "fileio.py",
-    "control/ilc/analysis.py",
-    "control/ilc/filters.py",
-    "control/ilc/update.py",
-    "control/ilc/gradient.py",
-    "control/ilc/rig.py",
-    "sim/metrics.py",
-    "sim/experiments.py",
-    "system/loader.py",
-    "plant/linear.py",
-    "control/ilc/waveforms.py",
-]
+#: every module of the package except the command line (whose help text is its documentation)
+MODULES = sorted(
+    str(path.relative_to(SRC)) for path in SRC.rglob("*.py") if path.relative_to(SRC).parts[0] != "cli"
+)
 
 _SECTION_NAMES = {
     "parameters",
@@ -170,10 +146,10 @@ def _is_property_like(fn: ast.AST) -> bool:
     return False
 
 
-def _cases():
+def _cases(modules=None):
     """``(id, docstring, parameters, needs_returns, is_generator)`` for every checked callable."""
     cases = []
-    for rel in MODULES:
+    for rel in MODULES if modules is None else modules:
         tree = ast.parse((SRC / rel).read_text(encoding="utf-8"), filename=rel)
         mod = rel[:-3].replace("/", ".")
         for node in tree.body:
@@ -229,3 +205,63 @@ def test_numpydoc_sections(qualname, doc, params, needs_returns, is_gen):
         assert key in sections or "returns" in sections, f"{qualname}: no '{key.title()}' section"
     if is_gen and not needs_returns:
         assert "yields" in sections, f"{qualname}: generator with no 'Yields' section"
+
+
+def _is_dataclass(node: ast.ClassDef) -> bool:
+    for d in node.decorator_list:
+        target = d.func if isinstance(d, ast.Call) else d
+        name = target.attr if isinstance(target, ast.Attribute) else getattr(target, "id", "")
+        if name == "dataclass":
+            return True
+    return False
+
+
+def _fields(node: ast.ClassDef, classes: dict[str, ast.ClassDef] | None = None) -> list[str]:
+    """Annotated class-body names of a dataclass and of its bases defined in the same module
+    (``classes``), ``ClassVar`` and private names left out."""
+    out = []
+    for base in node.bases:
+        if classes and isinstance(base, ast.Name) and base.id in classes:
+            out.extend(f for f in _fields(classes[base.id], classes) if f not in out)
+    for item in node.body:
+        if isinstance(item, ast.AnnAssign) and isinstance(item.target, ast.Name):
+            if "ClassVar" in ast.unparse(item.annotation) or item.target.id.startswith("_"):
+                continue
+            if item.target.id not in out:
+                out.append(item.target.id)
+    return out
+
+
+def _dataclass_cases(modules=None):
+    """``(id, docstring, fields)`` of every public dataclass in the checked modules."""
+    cases = []
+    for rel in MODULES if modules is None else modules:
+        tree = ast.parse((SRC / rel).read_text(encoding="utf-8"), filename=rel)
+        mod = rel[:-3].replace("/", ".")
+        classes = {n.name: n for n in tree.body if isinstance(n, ast.ClassDef)}
+        for node in tree.body:
+            if isinstance(node, ast.ClassDef) and not node.name.startswith("_") and _is_dataclass(node):
+                fields = _fields(node, classes)
+                if fields:
+                    cases.append((f"{mod}.{node.name}", ast.get_docstring(node), fields))
+    return cases
+
+
+DATACLASS_CASES = _dataclass_cases()
+
+
+@pytest.mark.parametrize(("qualname", "doc", "fields"), DATACLASS_CASES,
+                         ids=[c[0] for c in DATACLASS_CASES])
+def test_dataclass_attributes(qualname, doc, fields):
+    """Every field of a public dataclass (inherited ones included) is listed in its ``Attributes``
+    (or ``Parameters``/``Other Parameters``) section."""
+    assert doc, f"{qualname} has no docstring"
+    sections = parse_sections(doc)
+    assert "attributes" in sections or "parameters" in sections, (
+        f"{qualname}: no 'Attributes' section")
+    listed = documented_params(sections.get("attributes", []) + sections.get("parameters", [])
+                               + sections.get("other parameters", []))
+    missing = [f for f in fields if f not in listed]
+    assert not missing, f"{qualname}: fields not documented: {missing}"
+    stale = listed - set(fields)
+    assert not stale, f"{qualname}: documents fields it does not have: {sorted(stale)}"

@@ -25,7 +25,39 @@ _LENGTHS = ("magnet_radius", "magnet_length", "mechanical_gap", "bobbin_wall", "
 
 @dataclass(frozen=True)
 class MMAGeometry:
-    """Dimensions [m] and materials of an MMA (defaults: the thesis design, params ``mma``)."""
+    """Dimensions [m] and materials of an MMA (defaults: the thesis design, params ``mma``).
+
+    Lengths must be finite, at most 1 m, and positive (``mechanical_gap``, ``bobbin_wall``
+    and ``back_iron_thickness`` may be zero); with a back iron the two coils and their
+    separation must fit inside ``back_iron_length``.
+
+    Attributes
+    ----------
+    magnet_radius : float
+        Magnet radius r_m [m] (default 12.7e-3).
+    magnet_length : float
+        Magnet length l_m [m] (default 25.4e-3).
+    mechanical_gap : float
+        Radial clearance between magnet and bobbin [m] (default 0.5e-3).
+    bobbin_wall : float
+        Radial bobbin wall thickness [m] (default 1.0e-3).
+    coil_thickness : float
+        Radial coil thickness t_c [m] (default 15e-3).
+    coil_length : float
+        Axial length of each coil l_c [m] (default 26e-3).
+    coil_separation : float
+        Axial gap between the two coils l_g [m] (default 10e-3).
+    back_iron_thickness : float
+        Radial back-iron thickness [m] (default 7.6e-3; 0: no back iron).
+    back_iron_length : float
+        Axial back-iron length [m] (default 65e-3).
+    remanence : float
+        Magnet remanence B_r [T], in (0, 2] (default 1.45).
+    iron_relative_permeability : float
+        Relative permeability mu_r of the back iron [-], in [1, 1e6] (default 1000).
+    magnet_density : float
+        Magnet density [kg/m^3], in (0, 30000) (default 7500).
+    """
 
     magnet_radius: float = 12.7e-3
     magnet_length: float = 25.4e-3
@@ -97,7 +129,17 @@ class MMAGeometry:
         return self.magnet_density * self.magnet_volume
 
     def scaled(self, alpha: float) -> "MMAGeometry":
-        """The same proportions scaled by ``alpha`` (all lengths times alpha), §2.2.1."""
+        """The same proportions scaled by ``alpha`` (all lengths times alpha), §2.2.1.
+
+        Parameters
+        ----------
+        alpha : float
+            Scale factor [-], > 0; materials are unchanged.
+
+        Returns
+        -------
+        MMAGeometry
+        """
         if not (math.isfinite(alpha) and alpha > 0):
             raise NanoposError(f"scale factor alpha must be a positive number, got {alpha!r}")
         return replace(self, **{k: getattr(self, k) * alpha for k in _LENGTHS})
@@ -107,7 +149,18 @@ class MMAGeometry:
         return (self.magnet_length - self.coil_separation) / 2
 
     def check_stroke(self, stroke: float) -> None:
-        """Refuse a stroke longer than the magnet allows (Eq. 2.10: l_m >= 2 Delta_0 + l_g)."""
+        """Refuse a stroke longer than the magnet allows (Eq. 2.10: l_m >= 2 Delta_0 + l_g).
+
+        Parameters
+        ----------
+        stroke : float
+            Stroke Delta_0 (one side) [m], >= 0.
+
+        Raises
+        ------
+        NanoposError
+            If ``stroke`` is negative or not finite, or longer than :meth:`max_stroke`.
+        """
         if not (math.isfinite(stroke) and stroke >= 0):
             raise NanoposError(f"stroke must be a non-negative length in metres, got {stroke!r}")
         smax = self.max_stroke()

@@ -21,6 +21,22 @@ def force_constant_ironfree(geometry: MMAGeometry, turns_per_coil: float, x, ord
 
     Sign convention as :func:`nanopos.actuator.magnetics.coil_solve`: positive current
     (upper coil +phi, lower coil -phi) pushes the magnet to +z.
+
+    Parameters
+    ----------
+    geometry : MMAGeometry
+        Actuator geometry [m] and magnet remanence [T]; the back iron is ignored.
+    turns_per_coil : float
+        Turns per coil [-].
+    x : float or array_like
+        Magnet positions [m] along z.
+    order : int
+        Number of Gauss-Legendre points per direction over each coil cross-section (default 10).
+
+    Returns
+    -------
+    numpy.ndarray, shape (len(x),)
+        Force constant K_t(x) [N/A].
     """
     import magpylib as magpy
 

@@ -167,7 +167,25 @@ def mesh_size(geometry: MMAGeometry, mesh: str | float = "coarse") -> float:
 
 @dataclass(frozen=True)
 class CoilSolution:
-    """Coil-only FE solve at 1 A: K_t(x) by reciprocity and the inductance."""
+    """Coil-only FE solve at 1 A: K_t(x) by reciprocity and the inductance.
+
+    Attributes
+    ----------
+    geometry : MMAGeometry
+        Actuator geometry [m] and materials that was solved.
+    turns_per_coil : float
+        Turns per coil [-].
+    x : numpy.ndarray, shape (N,)
+        Magnet positions [m].
+    force_constant : numpy.ndarray, shape (N,)
+        Force constant K_t(x) [N/A] at ``x``.
+    inductance : float
+        Inductance of both coils in series [H].
+    peak_iron_flux_density_per_amp : float
+        Peak |B| in the back iron per ampere of coil current [T/A] (saturation check).
+    n_dofs : int
+        Number of degrees of freedom of the FE solve.
+    """
 
     geometry: MMAGeometry
     turns_per_coil: float

@@ -437,7 +437,24 @@ def check_outer_radius(max_outer_radius: float | None, smallest: float) -> None:
 
 @dataclass(frozen=True)
 class ProportionOptimum:
-    """Result of :func:`optimise_proportions` (lengths in metres)."""
+    """Result of :func:`optimise_proportions` (lengths in metres).
+
+    Attributes
+    ----------
+    magnet_radius : float
+        Optimal magnet radius r_m [m].
+    coil_thickness : float
+        Optimal coil thickness t_c [m].
+    coil_length : float
+        Optimal coil length l_c [m].
+    magnet_length : float
+        Magnet length l_m [m] used (given, or the smallest of Eq. 2.10).
+    beta : float
+        Lumped beta at the optimum [sqrt(Hz)] (Eq. 2.6).
+    active : tuple of str
+        Names of the constraints active at the optimum (e.g. ``"coil length (Eq. 2.11)"``,
+        ``"outer radius"``, ``"magnet radius bound"``, ``"coil thickness bound"``).
+    """
 
     magnet_radius: float
     coil_thickness: float

@@ -10,7 +10,28 @@ from matplotlib.figure import Figure
 
 
 def fig_beta_scaling(alphas, actuator_constant, sqrt_mass, beta_line, fe_points=None, thesis_beta=14.0) -> Figure:
-    """Fig. 2.5 analog: K_t/sqrt(R) [N/sqrt(W)] vs sqrt(m_a) [sqrt(kg)] for scale factors alpha."""
+    """Fig. 2.5 analog: K_t/sqrt(R) [N/sqrt(W)] vs sqrt(m_a) [sqrt(kg)] for scale factors alpha.
+
+    Parameters
+    ----------
+    alphas : sequence of float
+        Geometric scale factors alpha [-], one per point (used as point labels).
+    actuator_constant : array_like, shape (N,)
+        Actuator constant K_t/sqrt(R) [N/sqrt(W)] of each scaled design (lumped model).
+    sqrt_mass : array_like, shape (N,)
+        Square root of the moving mass sqrt(m_a) [sqrt(kg)] of each scaled design.
+    beta_line : float
+        Slope beta [sqrt(Hz)] of the lumped-model line through the origin.
+    fe_points : tuple, optional
+        ``(sqrt_mass, actuator_constant, beta)`` of the FE points [sqrt(kg)], [N/sqrt(W)],
+        [sqrt(Hz)]; None: no FE points.
+    thesis_beta : float
+        Slope [sqrt(Hz)] of the thesis' reference line (default 14).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     fig = Figure(figsize=(6, 4.2))
     ax = fig.add_subplot()
     s = np.linspace(0, max(np.max(sqrt_mass), 0.5) * 1.1, 50)
@@ -34,6 +55,25 @@ def fig_beta_map(radius, thickness, beta, design=None, optimum=None, fe=None) ->
     """Fig. 2.6 analog: beta [sqrt(Hz)] over magnet radius and coil thickness [mm].
 
     ``fe=(radius, thickness, beta)`` adds a second panel with the FE-evaluated map.
+
+    Parameters
+    ----------
+    radius : array_like, shape (Nr,)
+        Magnet radii r_m [m] (plotted in mm).
+    thickness : array_like, shape (Nt,)
+        Coil thicknesses t_c [m] (plotted in mm).
+    beta : array_like, shape (Nt, Nr)
+        Lumped beta [sqrt(Hz)] (Eq. 2.6) on the grid, rows over ``thickness``.
+    design : tuple of float, optional
+        ``(r_m, t_c)`` [m] of the thesis design, marked with a star; None: not marked.
+    optimum : tuple of float, optional
+        ``(r_m, t_c)`` [m] of the constrained lumped optimum, marked on the lumped panel.
+    fe : tuple, optional
+        ``(radius, thickness, beta)`` of the FE map, same units and layout as the lumped one.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
     """
     fig = Figure(figsize=(11 if fe is not None else 6, 4.2))
     axes = fig.subplots(1, 2 if fe is not None else 1)
@@ -57,7 +97,29 @@ def fig_beta_map(radius, thickness, beta, design=None, optimum=None, fe=None) ->
 
 
 def fig_force_profile(x, kt, x_f0=None, f0=None, kt_ironfree=None, kt_nocoil_len=None, current=1.0) -> Figure:
-    """Fig. 2.7/2.8 analog: K_t(x) [N/A] and mover force at 0 A and ``current`` A vs stroke [mm]."""
+    """Fig. 2.7/2.8 analog: K_t(x) [N/A] and mover force at 0 A and ``current`` A vs stroke [mm].
+
+    Parameters
+    ----------
+    x : array_like, shape (N,)
+        Magnet positions [m] (plotted in mm), increasing.
+    kt : array_like, shape (N,)
+        Force constant K_t(x) [N/A] (FE, with iron).
+    x_f0 : array_like, optional
+        Magnet positions [m] of ``f0``, increasing (interpolated onto ``x``).
+    f0 : array_like, optional
+        Force on the mover at zero current [N] at ``x_f0``; None: the right panel is left empty.
+    kt_ironfree : array_like, shape (N,), optional
+        Iron-free K_t(x) [N/A] (magpylib) for comparison.
+    kt_nocoil_len : array_like, optional
+        Not used by the figure.
+    current : float
+        Coil current [A] of the second force curve (default 1 A).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     fig = Figure(figsize=(9, 3.8))
     a1, a2 = fig.subplots(1, 2)
     a1.plot(np.asarray(x) * 1e3, kt, label="FE, iron mu_r from params")
@@ -83,7 +145,21 @@ def fig_force_profile(x, kt, x_f0=None, f0=None, kt_ironfree=None, kt_nocoil_len
 
 
 def fig_coil_length(coil_lengths, drop_pct, actuator_constant) -> Figure:
-    """Fig. 2.7 analog: K_t drop at the stroke ends [%] and K_t/sqrt(R) vs coil length [mm]."""
+    """Fig. 2.7 analog: K_t drop at the stroke ends [%] and K_t/sqrt(R) vs coil length [mm].
+
+    Parameters
+    ----------
+    coil_lengths : array_like, shape (N,)
+        Coil lengths l_c [m] (plotted in mm).
+    drop_pct : array_like, shape (N,)
+        Drop of K_t at the stroke ends relative to the centre [%].
+    actuator_constant : array_like, shape (N,)
+        Actuator constant K_t/sqrt(R) [N/sqrt(W)].
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     fig = Figure(figsize=(6, 4))
     ax = fig.add_subplot()
     ax.plot(np.asarray(coil_lengths) * 1e3, drop_pct, "o-", label="K_t drop at +/-5 mm")
@@ -101,7 +177,27 @@ def fig_coil_length(coil_lengths, drop_pct, actuator_constant) -> Figure:
 
 
 def fig_wire_tradeoff(diameter, current, voltage, voltage_limit=None, chosen=None, gauges=None) -> Figure:
-    """Fig. 2.9 analog: current [A] and voltage [V] at the power limit vs wire diameter [mm]."""
+    """Fig. 2.9 analog: current [A] and voltage [V] at the power limit vs wire diameter [mm].
+
+    Parameters
+    ----------
+    diameter : array_like, shape (N,)
+        Wire diameters [m] (plotted in mm).
+    current : array_like, shape (N,)
+        Current at the power limit [A].
+    voltage : array_like, shape (N,)
+        Voltage at the power limit [V].
+    voltage_limit : float, optional
+        Supply voltage [V] drawn as a horizontal line; None: not drawn.
+    chosen : float, optional
+        Chosen wire diameter [m] drawn as a vertical line; None: not drawn.
+    gauges : array_like, shape (N,), optional
+        AWG numbers written at each diameter; None: no labels.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     fig = Figure(figsize=(6, 4))
     ax = fig.add_subplot()
     d = np.asarray(diameter) * 1e3
@@ -128,7 +224,23 @@ def fig_wire_tradeoff(diameter, current, voltage, voltage_limit=None, chosen=Non
 
 
 def fig_tradeoff(beta_values, power, fn_curves, thesis_point=None) -> Figure:
-    """Eq. (2.9) trade-off: max natural frequency [Hz] vs power [W] for several beta."""
+    """Eq. (2.9) trade-off: max natural frequency [Hz] vs power [W] for several beta.
+
+    Parameters
+    ----------
+    beta_values : sequence of float
+        Values of beta [sqrt(Hz)], one per curve (legend labels).
+    power : array_like, shape (N,)
+        Actuator power P [W].
+    fn_curves : sequence of array_like, each shape (N,)
+        Largest natural frequency [Hz] over ``power`` for each beta.
+    thesis_point : tuple of float, optional
+        ``(P, f_n)`` [W], [Hz] of the thesis design point; None: not marked.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     fig = Figure(figsize=(6, 4))
     ax = fig.add_subplot()
     for b, fn in zip(beta_values, fn_curves):
@@ -143,7 +255,23 @@ def fig_tradeoff(beta_values, power, fn_curves, thesis_point=None) -> Figure:
 
 
 def fig_thermal(t, rises_tms, rises_free, names) -> Figure:
-    """Fig. 2.18 analog: bobbin and stage temperature rise [degC] vs time [h], with/without TMS."""
+    """Fig. 2.18 analog: bobbin and stage temperature rise [degC] vs time [h], with/without TMS.
+
+    Parameters
+    ----------
+    t : array_like, shape (M,)
+        Time [s] (plotted in h).
+    rises_tms : array_like, shape (n_nodes, M)
+        Temperature rise above ambient [K] of each node with the thermal management system.
+    rises_free : array_like, shape (n_nodes, M)
+        Temperature rise above ambient [K] of each node without it.
+    names : sequence of str, length n_nodes
+        Node names in row order; must contain ``"bobbin"`` and ``"stage"``.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     fig = Figure(figsize=(7, 4))
     ax = fig.add_subplot()
     th = np.asarray(t) / 3600

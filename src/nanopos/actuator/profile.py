@@ -66,6 +66,33 @@ def fe_curves(geometry: MMAGeometry, turns_per_coil: float, mesh: str | float = 
     Returns a dict with ``x_kt`` [m], ``kt`` [N/A] (one coil solve, reciprocity),
     ``x_f0`` [m] and ``f0`` [N] (``n_f0`` magnet solves for x >= 0, mirrored: F0 is odd),
     ``inductance`` [H], ``iron_b_per_amp`` [T/A] and ``iron_b_magnet`` [T].
+
+    Parameters
+    ----------
+    geometry : MMAGeometry
+        Actuator geometry [m] and materials; must leave a stroke (l_m > l_g).
+    turns_per_coil : float
+        Turns per coil [-].
+    mesh : str or float
+        FE mesh preset (a key of ``MESH_PRESETS``) or maximum element size [m] (default ``"coarse"``).
+    n_kt : int
+        Number of K_t positions over the full stroke (default 41).
+    n_f0 : int
+        Number of magnet-only solves for x >= 0 (default 6).
+    use_cache : bool
+        Use the in-memory and on-disk JSON cache (default True).
+
+    Returns
+    -------
+    dict
+        ``x_kt`` (shape (n_kt,)) [m], ``kt`` (shape (n_kt,)) [N/A], ``x_f0`` and ``f0``
+        (shape (2 n_f0 - 1,)) [m], [N], ``inductance`` [H], ``iron_b_per_amp`` [T/A],
+        ``iron_b_magnet`` [T] and ``n_dofs`` (FE degrees of freedom).
+
+    Raises
+    ------
+    NanoposError
+        If the magnet is not longer than the coil separation (no stroke, Eq. 2.10).
     """
     xmax = geometry.max_stroke()
     if xmax <= 0:
@@ -105,7 +132,61 @@ def fe_curves(geometry: MMAGeometry, turns_per_coil: float, mesh: str | float = 
 
 @dataclass(frozen=True)
 class MMADesign:
-    """Evaluated MMA design (SI units).  See :func:`mma_design`."""
+    """Evaluated MMA design (SI units).  See :func:`mma_design`.
+
+    Attributes
+    ----------
+    geometry : MMAGeometry
+        Actuator geometry [m] and materials.
+    wire_diameter : float
+        Bare wire diameter [m].
+    copper_fill : float
+        Copper fill factor [-].
+    turns_per_coil : float
+        Turns per coil [-].
+    resistance : float
+        Coil resistance R [ohm] (all coils in series).
+    inductance : float
+        Coil inductance L [H] (FE).
+    electrical_time_constant : float
+        Electrical time constant tau_e = L/R [s].
+    force_constant : float
+        K_t at x = 0 [N/A].
+    force_constant_min : float
+        Smallest K_t over +/- stroke [N/A].
+    nonuniformity : float
+        (K_t(0) - min K_t)/K_t(0) over +/- stroke [-].
+    actuator_constant : float
+        K_t/sqrt(R) [N/sqrt(W)].
+    moving_mass : float
+        Moving (magnet) mass m_a [kg].
+    beta : float
+        beta = K_t/sqrt(R m_a) [sqrt(Hz)] (FE).
+    beta_lumped : float
+        Eq. (2.6) with the same fill [sqrt(Hz)].
+    max_current : float
+        Largest continuous current [A], min(sqrt(P/R), V/R).
+    max_voltage_at_power : float
+        Voltage at the power limit, sqrt(P R) [V].
+    force_at_max_current : float
+        K_t(0) i_max [N].
+    force_at_power_limit : float
+        (K_t/sqrt(R)) sqrt(P_max) [N], ignoring the voltage limit.
+    reluctance_force_at_stroke : float
+        F0(+stroke) [N] (negative: towards the centre).
+    peak_iron_flux_density : float
+        Peak back-iron flux density, magnet + coil at i_max [T] (upper bound).
+    stroke : float
+        Design stroke Delta_0 (one side) [m].
+    power_limit : float
+        Drive power limit P [W].
+    voltage_limit : float or None
+        Drive voltage limit V [V]; None: no voltage limit.
+    warnings : tuple of str
+        Design warnings (coil shorter than Eq. 2.11, iron saturation).
+    curves : dict
+        The FE curves of :func:`fe_curves`.
+    """
 
     geometry: MMAGeometry
     wire_diameter: float
@@ -254,6 +335,22 @@ class MMAForceProfile:
 
     ``x`` is the magnet (stage) position [m] from the centre of the stroke, ``i`` the coil
     current [A].  ``source`` says where the numbers come from; ``provenance`` explains each.
+
+    Attributes
+    ----------
+    source : str
+        Where the constants come from: ``"fe"`` or ``"thesis"``.
+    x_range : tuple of float
+        (lowest, highest) modelled magnet position [m]; positions outside are refused.
+    resistance : float
+        Coil resistance R [ohm].
+    inductance : float
+        Coil inductance L [H].
+    moving_mass : float
+        Moving (magnet) mass m_a [kg].
+    provenance : dict of str to str
+        Origin of each constant, keyed by ``"kt"``, ``"f0"``, ``"resistance"``,
+        ``"inductance"``, ``"moving_mass"``.
     """
 
     source: str
@@ -281,7 +378,25 @@ class MMAForceProfile:
         return self._f0(self._check(x))
 
     def force(self, x, current):
-        """Total axial force [N] on the mover: F0(x) + K_t(x) i."""
+        """Total axial force [N] on the mover: F0(x) + K_t(x) i.
+
+        Parameters
+        ----------
+        x : float or array_like
+            Magnet position [m], within ``x_range``.
+        current : float or array_like
+            Coil current i [A] (broadcast against ``x``).
+
+        Returns
+        -------
+        numpy.ndarray
+            Axial force [N].
+
+        Raises
+        ------
+        NanoposError
+            If ``x`` is outside ``x_range``.
+        """
         return self.f0(x) + self.kt(x) * np.asarray(current, dtype=float)
 
 
@@ -300,6 +415,30 @@ def mma_force_profile(source: str | None = None, geometry: MMAGeometry | None = 
       K_t(x) = K_t(0) (1 - u (x/Delta_0)^2) with the Table 2.1 non-uniformity u = 9 % (the
       parabolic shape is an assumption; Fig. 2.7 itself is not available), R and L of
       Table 2.1, m_a = 106 g; F0(x) is the FE curve, since the thesis gives no number for it.
+
+    Parameters
+    ----------
+    source : {"fe", "thesis"}, optional
+        Source of the constants; None: ``[twin] source`` of ``ps`` (``"thesis"`` if unset).
+    geometry : MMAGeometry, optional
+        Geometry of the FE design; default: the geometry of ``ps``.
+    mesh : str or float
+        FE mesh preset or maximum element size [m] (default ``"coarse"``).
+    use_cache : bool
+        Use the FE curve cache (default True).
+    ps : ParameterSet, optional
+        MMA parameter set (default: the bundled thesis set ``mma``).
+    driver_ps : ParameterSet, optional
+        Driver parameter set (default: the bundled thesis set ``driver``).
+
+    Returns
+    -------
+    MMAForceProfile
+
+    Raises
+    ------
+    NanoposError
+        If ``source`` is unknown, or as :func:`mma_design`.
     """
     ps = _params.resolve(ps, "mma")
     if source is None:
@@ -340,6 +479,28 @@ def beta_map_fe(magnet_radius, coil_thickness, geometry: MMAGeometry | None = No
     itself defaulting to the bundled thesis set ``mma``).  K_t(0) from one coil solve per
     point; R from the coil model; m_a the magnet mass.  beta does not depend on the wire
     diameter (K_t ~ N, R ~ N), so a nominal wire is used.  Shape (len(thickness), len(radius)).
+
+    Parameters
+    ----------
+    magnet_radius : float or array_like, shape (Nr,)
+        Magnet radii r_m [m].
+    coil_thickness : float or array_like, shape (Nt,)
+        Coil thicknesses t_c [m].
+    geometry : MMAGeometry, optional
+        Geometry for all other dimensions; default: the geometry of ``ps``.
+    copper_fill : float, optional
+        Copper fill factor [-]; default: ``copper_fill`` of ``ps``.
+    resistivity : float, optional
+        Copper resistivity [ohm m]; default: ``copper_resistivity`` of ``ps``.
+    mesh : str or float
+        FE mesh preset or maximum element size [m] (default ``"coarse"``).
+    ps : ParameterSet, optional
+        MMA parameter set (default: the bundled thesis set ``mma``).
+
+    Returns
+    -------
+    numpy.ndarray, shape (Nt, Nr)
+        FE beta [sqrt(Hz)], rows over ``coil_thickness``.
     """
     from dataclasses import replace
 
@@ -363,7 +524,23 @@ def beta_map_fe(magnet_radius, coil_thickness, geometry: MMAGeometry | None = No
 
 @dataclass(frozen=True)
 class FEProportionOptimum:
-    """Result of :func:`optimise_proportions_fe` (lengths in metres, beta in sqrt(Hz))."""
+    """Result of :func:`optimise_proportions_fe` (lengths in metres, beta in sqrt(Hz)).
+
+    Attributes
+    ----------
+    magnet_radius : float
+        Optimal magnet radius r_m [m].
+    coil_thickness : float
+        Optimal coil thickness t_c [m].
+    beta : float
+        FE beta at the optimum [sqrt(Hz)].
+    beta_design : float
+        FE beta of the starting geometry [sqrt(Hz)].
+    evaluations : int
+        Number of distinct FE beta evaluations.
+    active : tuple of str
+        Constraints active at the optimum (``"magnet radius (Eq. 2.11)"``, ``"outer radius"``).
+    """
 
     magnet_radius: float
     coil_thickness: float
@@ -384,6 +561,33 @@ def optimise_proportions_fe(geometry: MMAGeometry | None = None, stroke: float |
     Bounded Nelder-Mead on the FE beta (one coil solve per evaluation) with the radial size as
     a penalty.  ``ps`` is the MMA parameter set (geometry, stroke, coil data; default: the
     bundled thesis set ``mma``).
+
+    Parameters
+    ----------
+    geometry : MMAGeometry, optional
+        Starting geometry (l_m, l_c and the rest are kept); default: the geometry of ``ps``.
+    stroke : float, optional
+        Stroke Delta_0 (one side) [m]; default: ``stroke`` of ``ps``.
+    max_outer_radius : float or None
+        Radial size limit [m] (default 36.8e-3); None: no limit.
+    radius_bounds : tuple of float
+        (min, max) magnet radius [m] (default (4e-3, 25e-3)).
+    thickness_bounds : tuple of float
+        (min, max) coil thickness [m] (default (3e-3, 25e-3)).
+    mesh : str or float
+        FE mesh preset or maximum element size [m] (default ``"coarse"``).
+    ps : ParameterSet, optional
+        MMA parameter set (default: the bundled thesis set ``mma``).
+
+    Returns
+    -------
+    FEProportionOptimum
+
+    Raises
+    ------
+    NanoposError
+        If the stroke exceeds Eq. (2.10), Eq. (2.11) leaves no magnet radius, or the radius
+        limit is too small.
     """
     from scipy.optimize import minimize
 

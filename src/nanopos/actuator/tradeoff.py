@@ -78,7 +78,26 @@ def _check_natural_frequency(natural_frequency_hz):
 
 
 def actuation_force(total_mass, natural_frequency_hz, scan_frequency_hz, stroke):
-    """Force amplitude [N] for a sinusoidal scan, Eq. (2.8): (m + m_a) |w_n^2 - w^2| Delta_0."""
+    """Force amplitude [N] for a sinusoidal scan, Eq. (2.8): (m + m_a) |w_n^2 - w^2| Delta_0.
+
+    Inputs are not validated; arrays broadcast.
+
+    Parameters
+    ----------
+    total_mass : float or array_like
+        Moving mass m + m_a [kg] (stage plus actuator).
+    natural_frequency_hz : float or array_like
+        Natural frequency f_n [Hz].
+    scan_frequency_hz : float or array_like
+        Scan frequency f [Hz].
+    stroke : float or array_like
+        Scan amplitude Delta_0 [m].
+
+    Returns
+    -------
+    float or numpy.ndarray
+        Force amplitude [N]. (shape of the broadcast inputs)
+    """
     wn, w = 2 * math.pi * np.asarray(natural_frequency_hz), 2 * math.pi * np.asarray(scan_frequency_hz)
     return np.asarray(total_mass) * np.abs(wn ** 2 - w ** 2) * np.asarray(stroke)
 
@@ -91,6 +110,35 @@ def max_natural_frequency(beta, actuator_mass, stage_mass, power, stroke, scan_f
 
     ``power`` [W] is refused above ``driver_rating`` [W] (default: ``power_rating`` of
     ``driver_ps``, the bundled driver set when None).
+
+    Parameters
+    ----------
+    beta : float or array_like
+        Actuator beta [sqrt(Hz)], > 0.
+    actuator_mass : float or array_like
+        Actuator moving mass m_a [kg], > 0.
+    stage_mass : float or array_like
+        Stage mass m [kg], >= 0.
+    power : float or array_like
+        Actuator power P [W], in (0, driver rating].
+    stroke : float or array_like
+        Scan amplitude Delta_0 [m], > 0.
+    scan_frequency_hz : float or array_like
+        Scan frequency f [Hz], >= 0.
+    driver_rating : float, optional
+        Driver power rating [W]; None: ``power_rating`` of ``driver_ps``.
+    driver_ps : ParameterSet, optional
+        Driver parameter set read when ``driver_rating`` is None (default: the bundled ``driver``).
+
+    Returns
+    -------
+    float or numpy.ndarray
+        Largest natural frequency f_n [Hz]. (shape of the broadcast inputs)
+
+    Raises
+    ------
+    NanoposError
+        If an input is out of range or ``power`` exceeds the driver rating.
     """
     _check(beta, actuator_mass, stage_mass, power, stroke, scan_frequency_hz, driver_rating, driver_ps)
     w = 2 * math.pi * np.asarray(scan_frequency_hz, float)
@@ -100,7 +148,33 @@ def max_natural_frequency(beta, actuator_mass, stage_mass, power, stroke, scan_f
 
 
 def power_needed(beta, actuator_mass, stage_mass, natural_frequency_hz, stroke, scan_frequency_hz):
-    """Power [W] needed for the scan, Eq. (2.9) solved for P (not limited by the driver)."""
+    """Power [W] needed for the scan, Eq. (2.9) solved for P (not limited by the driver).
+
+    Parameters
+    ----------
+    beta : float or array_like
+        Actuator beta [sqrt(Hz)], > 0.
+    actuator_mass : float or array_like
+        Actuator moving mass m_a [kg], > 0.
+    stage_mass : float or array_like
+        Stage mass m [kg], >= 0.
+    natural_frequency_hz : float or array_like
+        Natural frequency f_n [Hz], > 0.
+    stroke : float or array_like
+        Scan amplitude Delta_0 [m], > 0.
+    scan_frequency_hz : float or array_like
+        Scan frequency f [Hz], >= 0.
+
+    Returns
+    -------
+    float or numpy.ndarray
+        Power P [W]. (shape of the broadcast inputs)
+
+    Raises
+    ------
+    NanoposError
+        If an input is out of range.
+    """
     _check(beta, actuator_mass, stage_mass, None, stroke, scan_frequency_hz)
     _check_natural_frequency(natural_frequency_hz)
     F = actuation_force(np.asarray(stage_mass) + actuator_mass, natural_frequency_hz, scan_frequency_hz, stroke)
@@ -113,6 +187,35 @@ def range_reachable(beta, actuator_mass, stage_mass, natural_frequency_hz, power
 
     ``power`` [W] is refused above ``driver_rating`` [W] (default: ``power_rating`` of
     ``driver_ps``, the bundled driver set when None).
+
+    Parameters
+    ----------
+    beta : float or array_like
+        Actuator beta [sqrt(Hz)], > 0.
+    actuator_mass : float or array_like
+        Actuator moving mass m_a [kg], > 0.
+    stage_mass : float or array_like
+        Stage mass m [kg], >= 0.
+    natural_frequency_hz : float or array_like
+        Natural frequency f_n [Hz], > 0.
+    power : float or array_like
+        Actuator power P [W], in (0, driver rating].
+    scan_frequency_hz : float or array_like
+        Scan frequency f [Hz], >= 0.
+    driver_rating : float, optional
+        Driver power rating [W]; None: ``power_rating`` of ``driver_ps``.
+    driver_ps : ParameterSet, optional
+        Driver parameter set read when ``driver_rating`` is None (default: the bundled ``driver``).
+
+    Returns
+    -------
+    float or numpy.ndarray
+        Largest scan amplitude Delta_0 [m] (inf where f = f_n). (shape of the broadcast inputs)
+
+    Raises
+    ------
+    NanoposError
+        If an input is out of range or ``power`` exceeds the driver rating.
     """
     _check(beta, actuator_mass, stage_mass, power, None, scan_frequency_hz, driver_rating, driver_ps)
     _check_natural_frequency(natural_frequency_hz)
@@ -123,6 +226,24 @@ def range_reachable(beta, actuator_mass, stage_mass, natural_frequency_hz, power
 
 
 def best_actuator_mass(beta, stage_mass):
-    """Actuator mass [kg] maximising sqrt(m_a)/(m + m_a) in Eq. (2.9): m_a = m (for fixed beta)."""
+    """Actuator mass [kg] maximising sqrt(m_a)/(m + m_a) in Eq. (2.9): m_a = m (for fixed beta).
+
+    Parameters
+    ----------
+    beta : float or array_like
+        Actuator beta [sqrt(Hz)], > 0 (only checked; the optimum does not depend on it).
+    stage_mass : float or array_like
+        Stage mass m [kg], >= 0.
+
+    Returns
+    -------
+    numpy.ndarray
+        Best actuator mass m_a [kg] (equal to ``stage_mass``).
+
+    Raises
+    ------
+    NanoposError
+        If ``beta`` is not positive or ``stage_mass`` is negative.
+    """
     _check(beta, 1.0, stage_mass)
     return np.asarray(stage_mass, float)

@@ -729,6 +729,7 @@ def conditioned_ss(sys):
     Returns
     -------
     control.StateSpace
+        The balanced realisation, same frequency response and sample time as ``sys``.
     """
     _check_siso(sys)
     if not isinstance(sys, control.TransferFunction):
@@ -1216,7 +1217,25 @@ def waterbed_lower_bound(alpha: float, omega1: float, omega_c: float, epsilon: f
 
 @dataclass(frozen=True)
 class WaterbedCheck:
-    """Eq. (3.6)-(3.8) evaluated for a given loop."""
+    """Eq. (3.6)-(3.8) evaluated for a given loop.
+
+    Attributes
+    ----------
+    alpha : float
+        α = max |S| on (0, f1] [-].
+    f1_hz : float
+        Upper end f1 of the low-frequency band [Hz].
+    fc_hz : float
+        Start fc of the high-frequency band [Hz].
+    epsilon : float
+        ε, the smallest value with |T| ≤ ε(fc/f)^(1+k) for f > fc [-].
+    k : float
+        Roll-off exponent k of Eq. (3.7) [-].
+    bound_db : float
+        The lower bound of Eq. (3.8) on the peak of |S| on (f1, fc) [dB].
+    actual_peak_db : float
+        The actual peak of |S| on (f1, fc) [dB].
+    """
 
     alpha: float
     f1_hz: float

@@ -111,6 +111,7 @@ def write_frf_csv(path: str | Path, frf: FRF, fs_hz: float | None = None, averag
     Returns
     -------
     Path
+        The file written (as :func:`nanopos.fileio.write_text_atomic` returns it).
     """
     from nanopos.fileio import write_text_atomic
 
@@ -156,6 +157,8 @@ def read_frf_csv(path: str | Path, fs_hz: float | None = None) -> FrfData:
     Returns
     -------
     FrfData
+        The plant FRF (frequencies [Hz], response in the file's unit, e.g. m/V), with the
+        file's sample rate and averages.
     """
     from nanopos.identify.io import _read_csv
     from nanopos.validate import MAX_FILE_BYTES, regular_file
@@ -220,6 +223,7 @@ def controller_response(C, f_hz, fs_hz: float | None = None, method: str = "tust
     Returns
     -------
     numpy.ndarray
+        Complex C at ``f_hz`` [V/m for a position controller], same shape as ``f_hz``.
     """
     an._check_siso(C, "controller")
     f = np.asarray(f_hz, float)
@@ -314,6 +318,7 @@ def frf_loop(plant, C, fs_hz: float | None = None, delay_samples: float = 0.0, m
     Returns
     -------
     FrfLoop
+        The loop L = P·C·z^-d (dimensionless) on the FRF's frequencies.
     """
     data = plant if isinstance(plant, FrfData) else FrfData(plant)
     frf = data.frf
@@ -562,6 +567,9 @@ class FrfConfidence:
         min over f of |1 + L| - radius: > 0 means no L within the disks reaches -1.
     min_coherence_near_crossover : float
         Lowest coherence within ±20 % of the gain crossover (nan without coherence).
+    notes : tuple of str
+        Warnings about the estimate (low coherence near the crossover, unknown number of
+        averages); empty when there are none.
     """
 
     level: float
@@ -584,14 +592,22 @@ def frf_confidence(loop: FrfLoop, margins: an.LoopMargins | None = None,
     Parameters
     ----------
     loop : FrfLoop
+        The FRF loop; its plant variance or coherence sets the disks.
     margins : LoopMargins, optional
         Of the loop (computed if not given).
     level : float
-        Probability in (0, 1) for the disks.
+        Probability in (0, 1) for the disks (default ``DEFAULT_CONFIDENCE``).
 
     Returns
     -------
     FrfConfidence or None
+        The disks, margin intervals and notes; None when the loop has neither variance nor
+        coherence.
+
+    Raises
+    ------
+    NanoposError
+        If ``level`` is not in (0, 1).
     """
     if not 0 < level < 1:
         raise NanoposError(f"confidence level must be in (0, 1), got {level!r}")

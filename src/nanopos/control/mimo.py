@@ -143,7 +143,20 @@ def gershgorin_radii(M, by: str = "column") -> tuple[np.ndarray, np.ndarray]:
 
 
 def diagonal_dominance(M, by: str = "column") -> np.ndarray:
-    """Gershgorin ratio r_i / |M_ii| [-], (..., n): M is diagonally dominant where all are < 1."""
+    """Gershgorin ratio r_i / |M_ii| [-], (..., n): M is diagonally dominant where all are < 1.
+
+    Parameters
+    ----------
+    M : array_like
+        (n, n) or (n_f, n, n) complex matrix (any units).
+    by : {"column", "row"}
+        Disc orientation, as in :func:`gershgorin_radii` (default ``"column"``).
+
+    Returns
+    -------
+    numpy.ndarray
+        Ratios (..., n) [-]; inf where M_ii = 0.
+    """
     c, r = gershgorin_radii(M, by)
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(np.abs(c) > 0, r / np.abs(c), np.inf)
@@ -159,6 +172,21 @@ class GershgorinCheck:
     (Rosenbrock) the MIMO loop is stable iff the diagonal loops L_ii, each with its band, encircle
     -1 as the open loop's unstable poles require; ``worst_ratio`` and ``worst_hz``: the largest
     ratio and where.
+
+    Attributes
+    ----------
+    f_hz : numpy.ndarray, shape (n_f,)
+        Frequencies [Hz].
+    ratio : numpy.ndarray, shape (n_f, n)
+        Disc radius / |1 + L_ii| [-].
+    excluded : numpy.ndarray of bool, shape (n_f,)
+        All discs exclude the origin at that frequency.
+    dominant : bool
+        ``excluded`` at every frequency.
+    worst_ratio : float
+        The largest ratio [-].
+    worst_hz : float
+        Where it occurs [Hz].
     """
 
     f_hz: np.ndarray
@@ -180,6 +208,16 @@ def gershgorin_check(Ljw, f_hz, by: str = "column") -> GershgorinCheck:
         The frequencies of ``Ljw`` [Hz], (n_f,).
     by : {"column", "row"}
         Disc orientation (either one suffices for the theorem).
+
+    Returns
+    -------
+    GershgorinCheck
+        The discs' ratios over frequency and the verdict.
+
+    Raises
+    ------
+    NanoposError
+        If ``Ljw`` is not (n_f, n, n) with n_f = len(f_hz) or holds non-finite values.
     """
     L = _square(np.asarray(Ljw, complex), "L")
     f = np.asarray(f_hz, float).reshape(-1)
@@ -232,6 +270,28 @@ class GeneralizedNyquist:
     region (the realisation's; poles on the boundary count as stable: the contour passes
     ``offset`` outside it); ``closed_loop_unstable`` = open_loop_unstable - encirclements;
     ``stable``: it is 0.  ``discrete``: z-plane (unit circle) rather than s-plane.
+
+    Attributes
+    ----------
+    f_hz : numpy.ndarray, shape (n_f,)
+        Frequencies of the upper half contour [Hz].
+    loci : numpy.ndarray, shape (n_f, n)
+        Characteristic loci (eigenvalues of L) [-], complex.
+    det : numpy.ndarray, shape (n_f,)
+        det(I + L) on the contour, complex.
+    encirclements : int
+        Net anticlockwise encirclements N of -1.
+    open_loop_unstable : int
+        Open-loop poles P outside the stability region.
+    closed_loop_unstable : int
+        Z = P - N.
+    stable : bool
+        Z == 0.
+    discrete : bool
+        z-plane contour (discrete L).
+    offset : float
+        The contour's distance from the stability boundary: in rad/s (s-plane, the relative offset
+        times the largest pole magnitude, at least 1) or relative to |z| = 1 (z-plane).
     """
 
     f_hz: np.ndarray
@@ -302,6 +362,17 @@ def generalized_nyquist(L, per_decade: int = 200, offset: float | None = None) -
         Log-grid density before refinement.
     offset : float, optional
         Relative contour offset (default :data:`CONTOUR_OFFSET`).
+
+    Returns
+    -------
+    GeneralizedNyquist
+        The loci, det(I + L), the encirclement count and the verdict.
+
+    Raises
+    ------
+    NanoposError
+        If L is not a square LTI system, or det(I + L) cannot be resolved on the contour
+        (a closed-loop pole on the stability boundary?).
     """
     _lti(L, "L")
     if L.ninputs != L.noutputs:
@@ -405,7 +476,21 @@ def diagonal_controller(controllers) -> control.StateSpace:
 
 
 def decoupled_controller(D, controllers) -> control.StateSpace:
-    """K = D · diag(C_x, C_y) [V/m]: per-axis controllers behind a static decoupler (u = K e)."""
+    """K = D · diag(C_x, C_y) [V/m]: per-axis controllers behind a static decoupler (u = K e).
+
+    Parameters
+    ----------
+    D : array_like
+        Real (n, n) decoupler [-] (as :func:`decoupler` returns).
+    controllers : iterable of control.LTI
+        The n SISO per-axis controllers C_i, error [m] -> command [V], all continuous or all
+        discrete.
+
+    Returns
+    -------
+    control.StateSpace
+        K, n errors [m] -> n commands [V].
+    """
     Cd = diagonal_controller(controllers)
     D = np.asarray(D, float)
     if D.shape != (Cd.noutputs, Cd.noutputs) or not np.all(np.isfinite(D)):
@@ -416,7 +501,25 @@ def decoupled_controller(D, controllers) -> control.StateSpace:
 
 
 def sampled_loop(P, K, fs_hz: float, delay_samples: int = 0) -> control.StateSpace:
-    """The loop as the twin runs it: L(z) = P_zoh(z) · K_tustin(z) · z^-d at ``fs_hz`` [Hz]."""
+    """The loop as the twin runs it: L(z) = P_zoh(z) · K_tustin(z) · z^-d at ``fs_hz`` [Hz].
+
+    Parameters
+    ----------
+    P : control.LTI
+        Plant, commands [V] -> positions [m]; continuous (sampled by ZOH) or discrete (used as it
+        is).
+    K : control.LTI
+        Controller, errors [m] -> commands [V]; continuous (Tustin) or discrete (as it is).
+    fs_hz : float
+        Loop rate [Hz], > 0.
+    delay_samples : int, optional
+        Loop delay d in samples (default 0).
+
+    Returns
+    -------
+    control.StateSpace
+        The discrete loop L(z) [-], sample time 1/fs_hz [s].
+    """
     _lti(P, "P")
     _lti(K, "K")
     if not (math.isfinite(fs_hz) and fs_hz > 0):
@@ -440,6 +543,29 @@ def xy_plant(fidelity: str = "linear", point=(0.0, 0.0), system=None, coupling: 
     current-mode driver included; ``point`` is ignored.  ``"physics"``: the Chapter IV XY
     mechanism + voice coils + current drive linearised at ``point`` (X, Y) [m] (the plant
     :class:`nanopos.sim.XYTwin` schedules; coupling from the mechanism).
+
+    Parameters
+    ----------
+    fidelity : {"linear", "full", "physics"}
+        The plant model (default ``"linear"``; ``"full"`` is the same plant).
+    point : tuple of float
+        Operating point (X, Y) [m], within ±10 mm; ``"physics"`` only (default (0, 0)).
+    system : optional
+        The system of the ``"physics"`` mechanism (passed to ``XYPhysics``); ignored otherwise.
+    coupling : float, optional
+        Cross-axis coupling e [-] for ``"linear"``/``"full"`` (default: the twin's); refused for
+        ``"physics"``.
+
+    Returns
+    -------
+    control.StateSpace
+        2 commands [V] -> 2 positions [m] (m/V).
+
+    Raises
+    ------
+    NanoposError
+        For another ``fidelity``, ``coupling`` with ``"physics"``, or a point off the ±10 mm
+        range.
     """
     from nanopos.plant import physical
 
@@ -478,6 +604,36 @@ def xy_analysis(fidelity: str = "linear", point=(0.0, 0.0), system=None, rga_hz=
     The controllers are the system's per-axis C (Eq. 5.3 for the bundled ``xy``); the loops are
     sampled as the twin runs them (ZOH plant, Tustin controller, the system's rate and delay).
     Returns a dict (frequencies [Hz]); keys starting with ``_`` hold arrays/objects for plots.
+
+    Parameters
+    ----------
+    fidelity : {"linear", "full", "physics"}
+        The plant model, as :func:`xy_plant` (default ``"linear"``).
+    point : tuple of float
+        Operating point (X, Y) [m] of the ``"physics"`` plant (default (0, 0)).
+    system : str or pathlib.Path or System, optional
+        What :func:`nanopos.system.load_system` accepts; None (default) loads ``"xy"``. Must have
+        two axes.
+    rga_hz : sequence of float
+        Frequencies [Hz] the RGA is reported at (default :data:`RGA_REPORT_HZ`).
+    decouple_hz : float
+        Design frequency of the static decoupler [Hz] (default 0).
+    n_grid : int
+        Number of log-spaced frequencies from 0.1 Hz to half the loop rate (default 2000).
+
+    Returns
+    -------
+    dict
+        ``fidelity``, ``point_m`` [m], ``loop_rate_hz`` [Hz], ``delay_samples``, ``rga`` (per
+        report frequency: ``f_hz``, ``lambda11``, ``rga_number``), ``rga_number_max`` and its
+        ``_hz``, ``plant_dominance_max`` and its ``_hz``, ``dc_gain_m_per_v`` (2, 2) [m/V],
+        ``decoupler``, ``decouple_hz``, the loop reports ``per_axis`` and ``decoupled``, and
+        ``_f_hz``, ``_rga``.
+
+    Raises
+    ------
+    NanoposError
+        If the system does not have two axes.
     """
     from nanopos.plant import compose
     from nanopos.system import load_system

@@ -383,7 +383,16 @@ BLOCKS = {"gain": gain, "integrator": integrator, "weak_integrator": weak_integr
 # --------------------------------------------------------------------------- controller
 @dataclass(frozen=True)
 class Block:
-    """One building block: ``kind`` (a key of :data:`BLOCKS`) and its keyword parameters."""
+    """One building block: ``kind`` (a key of :data:`BLOCKS`) and its keyword parameters.
+
+    Attributes
+    ----------
+    kind : str
+        A key of :data:`BLOCKS` (``"gain"``, ``"lead"``, ``"notch"``, ...).
+    params : tuple of (str, float)
+        Keyword parameters of that block's function as ``(name, value)`` pairs (sorted by name
+        when made by :meth:`make`), in the function's units (frequencies in Hz).
+    """
 
     kind: str
     params: tuple = ()
@@ -457,7 +466,15 @@ def _roots(tf: control.TransferFunction) -> tuple[np.ndarray, np.ndarray, float]
 
 @dataclass(frozen=True)
 class Controller:
-    """A controller k·Π blocks [V/m] (continuous time; discretised at the loop rate when run)."""
+    """A controller k·Π blocks [V/m] (continuous time; discretised at the loop rate when run).
+
+    Attributes
+    ----------
+    blocks : tuple of Block
+        The blocks, multiplied in order (default none).
+    k : float
+        Gain k [V/m] (default 1.0).
+    """
 
     blocks: tuple[Block, ...] = ()
     k: float = 1.0
@@ -1128,6 +1145,7 @@ class ShapeResult:
     controller : Controller
         k·Π blocks (continuous; implemented by Tustin at ``fs_hz``).
     targets : ShapeTargets
+        The targets the controller was checked against.
     achieved : dict
         Summary of the verified loop (:func:`loop_summary` or
         :func:`nanopos.control.frf_loop.analyze_frf` keys, plus ``hf_gain_db``).
@@ -1136,9 +1154,13 @@ class ShapeResult:
     loop : FrfLoop or control.LTI
         The verified loop (FRF data, or the sampled loop L(z), or L(s) without a rate).
     fs_hz : float or None
+        Loop rate [Hz]; None: a continuous loop.
     delay_samples : float
+        Implementation delay [samples].
     candidates : int
         Placements screened.
+    plant_kind : str
+        ``"model"`` (an LTI plant, default) or ``"frf"`` (FRF data).
     """
 
     controller: Controller
@@ -1214,7 +1236,7 @@ def shape(plant, crossover_hz: float, phase_margin_deg: float, *, fs_hz: float |
         Measured plant FRF [m/V] (sampled: it contains the hold) or a model (continuous:
         sampled by ZOH at ``fs_hz``; or discrete at the loop rate).
     crossover_hz, phase_margin_deg : float
-        Targets.
+        Targets: gain crossover [Hz] and phase margin [deg].
     fs_hz : float, optional
         Loop rate [Hz] (default the FRF's or discrete plant's; None with a continuous
         model: a continuous design and check).
@@ -1232,6 +1254,7 @@ def shape(plant, crossover_hz: float, phase_margin_deg: float, *, fs_hz: float |
     Returns
     -------
     ShapeResult
+        The tuned controller, verified as :func:`verify` does.
     """
     t = ShapeTargets(_pos("crossover", crossover_hz), float(phase_margin_deg), min_gain_margin_db, max_s_peak_db,
                      max_hf_gain_db).check()

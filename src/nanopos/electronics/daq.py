@@ -21,6 +21,23 @@ def quantize(x, step: float) -> np.ndarray:
 
     Units of ``x`` and ``step`` are the same (e.g. m for an encoder, V for a DAC).
     The quantization error is uniform in [-step/2, step/2]: RMS ``step/sqrt(12)``.
+
+    Parameters
+    ----------
+    x : array_like
+        Values to quantize [any unit].
+    step : float
+        Quantization step [unit of ``x``], positive and finite.
+
+    Returns
+    -------
+    numpy.ndarray, same shape as ``x``
+        Quantized values [unit of ``x``].
+
+    Raises
+    ------
+    NanoposError
+        If ``step`` is not positive and finite.
     """
     if not (step > 0 and np.isfinite(step)):
         raise NanoposError(f"quantization step must be a positive finite number, got {step!r}")
@@ -29,7 +46,17 @@ def quantize(x, step: float) -> np.ndarray:
 
 @dataclass(frozen=True)
 class ConversionResult:
-    """Converted samples and the saturation report."""
+    """Converted samples and the saturation report.
+
+    Attributes
+    ----------
+    value : numpy.ndarray
+        Quantized samples clipped to the converter range [V].
+    n_saturated : int
+        Number of samples outside the range (clipped).
+    peak_request : float
+        Largest |input| requested, in input units [V].
+    """
 
     value: np.ndarray
     n_saturated: int
@@ -37,6 +64,7 @@ class ConversionResult:
 
     @property
     def saturated(self) -> bool:
+        """True if any sample was clipped."""
         return self.n_saturated > 0
 
 
@@ -76,6 +104,7 @@ class DAC(_Converter):
 
     @classmethod
     def from_params(cls, ps=None) -> "DAC":
+        """The DS1103 DAC of the twin set ``ps``: ``dac_bits``, ``dac_range`` [V] (default set ``twin``)."""
         ps = params.resolve(ps, "twin")
         return cls(int(ps.value("dac_bits")), ps.value("dac_range"))
 
@@ -85,5 +114,6 @@ class ADC(_Converter):
 
     @classmethod
     def from_params(cls, ps=None) -> "ADC":
+        """The DS1103 ADC of the twin set ``ps``: ``dac_bits``, ``adc_range`` [V] (default set ``twin``)."""
         ps = params.resolve(ps, "twin")
         return cls(int(ps.value("dac_bits")), ps.value("adc_range"))

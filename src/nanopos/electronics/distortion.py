@@ -72,6 +72,27 @@ def harmonic_amplitudes(x, fs: float, f0: float, fmax: float = 50.0) -> dict[int
     """RMS amplitude of the fundamental (key 1) and of harmonics 2..fmax/f0 [unit of x].
 
     The noise floor (mean noise-bin power times the lobe width) is subtracted from each line.
+
+    Parameters
+    ----------
+    x : array_like, shape (N,)
+        Sampled record, N >= 64, at least 10 periods of ``f0``.
+    fs : float
+        Sample rate [Hz].
+    f0 : float
+        Fundamental frequency [Hz], 0 < f0 < fs/2.
+    fmax : float
+        Highest harmonic frequency counted [Hz] (default 50).
+
+    Returns
+    -------
+    dict of int to float
+        RMS amplitude [unit of ``x``] per harmonic number (1: the fundamental).
+
+    Raises
+    ------
+    NanoposError
+        If the record is too short, not 1-D, not finite, or ``f0``/``fs`` are out of range.
     """
     f, p, df, fund, harms, noise_bins, floor, _ = _analyse(x, fs, f0, fmax)
     out = {1: float(np.sqrt(max(p[fund].sum() - floor * fund.sum(), 0.0)))}
@@ -86,6 +107,25 @@ def snr_db(x, fs: float, f0: float) -> float:
     Appendix B footnote 1: 20 log10(RMS of the fundamental / RMS of the noise that is not
     harmonic distortion).  The noise power is the mean noise bin power times the number
     of bins of the whole band (DC, fundamental and harmonic lobes replaced by the mean).
+
+    Parameters
+    ----------
+    x : array_like, shape (N,)
+        Sampled record, N >= 64, at least 10 periods of ``f0``.
+    fs : float
+        Sample rate [Hz].
+    f0 : float
+        Frequency of the sine [Hz], 0 < f0 < fs/2.
+
+    Returns
+    -------
+    float
+        SNR [dB].
+
+    Raises
+    ------
+    NanoposError
+        If the record is invalid or has no component at ``f0`` above the noise floor.
     """
     f, p, df, fund, _, noise_bins, floor, _ = _analyse(x, fs, f0, fs / 2)
     sig = p[fund].sum() - floor * fund.sum()
@@ -102,6 +142,30 @@ def thd_db(x, fs: float, f0: float, fmax: float = 50.0, min_excess_db: float = 6
     that can be distinguished from the noise floor) / RMS of the fundamental).  A harmonic
     counts when its lobe power exceeds the noise power in the same bins by ``min_excess_db``;
     the noise power is subtracted from the counted ones.  Returns -inf if none counts.
+
+    Parameters
+    ----------
+    x : array_like, shape (N,)
+        Sampled record, N >= 64, at least 10 periods of ``f0``.
+    fs : float
+        Sample rate [Hz].
+    f0 : float
+        Frequency of the fundamental [Hz], 0 < f0 < fs/2.
+    fmax : float
+        Highest harmonic frequency counted [Hz], >= 2 f0 (default 50).
+    min_excess_db : float
+        Margin [dB] by which a harmonic's lobe power must exceed the noise power to count
+        (default 6).
+
+    Returns
+    -------
+    float
+        THD [dB]; -inf if no harmonic counts.
+
+    Raises
+    ------
+    NanoposError
+        If ``fmax`` < 2 f0, the record is invalid, or there is no component at ``f0``.
     """
     if not fmax >= 2 * f0:
         raise NanoposError(f"fmax must be at least the 2nd harmonic ({2 * f0:g} Hz), got {fmax!r}")

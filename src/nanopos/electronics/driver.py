@@ -44,6 +44,32 @@ class ServoAmplifier:
     noise_rms: output noise RMS [V or A]; c2 [1/V], c3 [1/V^2]: input-referred distortion
     polynomial; power_rating [W]; voltage_limit [V].  Left as None, the two ratings are the
     ``power_rating`` and ``supply_voltage_limit`` of the bundled driver set (20 W, 25 V).
+
+    Attributes
+    ----------
+    mode : {"voltage", "current"}
+        Operating mode: output in V (voltage mode) or A (current mode).
+    gain : float
+        Gain G [V/V in voltage mode, A/V in current mode], > 0.
+    bandwidth : float
+        First-order bandwidth f_b [Hz], > 0 (w_b = 2 pi f_b).
+    noise_rms : float
+        White output noise RMS [V or A], >= 0.
+    c2 : float
+        Second-order coefficient of the input-referred distortion polynomial [1/V].
+    c3 : float
+        Third-order coefficient of the input-referred distortion polynomial [1/V^2].
+    power_rating : float or None
+        Power rating [W], > 0 (inf: no rating); None: ``power_rating`` of the bundled driver set.
+    voltage_limit : float or None
+        Supply voltage limit [V], > 0 (inf: no limit); None: ``supply_voltage_limit`` of the
+        bundled driver set.
+
+    Raises
+    ------
+    NanoposError
+        If ``mode`` is unknown, ``gain``, ``bandwidth`` or a rating is not positive, or
+        ``noise_rms`` is negative or not finite.
     """
 
     mode: str
@@ -82,6 +108,28 @@ class ServoAmplifier:
         ``ps`` defaults to the bundled thesis set ``driver``.
         ``calibration="appendix_b"`` sets the THD at the Appendix B test signal (-87/-76 dB);
         ``"ch3"`` sets -90 dB at the 15 V amplitude of §3.3 (voltage mode only).
+
+        Parameters
+        ----------
+        mode : {"voltage", "current"}
+            Operating mode (default ``"voltage"``).
+        calibration : {"appendix_b", "ch3"}
+            THD calibration (default ``"appendix_b"``; ``"ch3"`` only in voltage mode).
+        noise : bool
+            Include the output noise (SNR calibration); False: ``noise_rms = 0``.
+        distortion : bool
+            Include the distortion polynomial; False: ``c2 = c3 = 0``.
+        ps : ParameterSet, optional
+            Driver parameter set (default: the bundled thesis set ``driver``).
+
+        Returns
+        -------
+        ServoAmplifier
+
+        Raises
+        ------
+        NanoposError
+            If ``mode`` or ``calibration`` is unknown, or ``"ch3"`` is asked for in current mode.
         """
         if mode not in MODES:
             raise NanoposError(f"amplifier mode must be one of {', '.join(MODES)}, got {mode!r}")
@@ -129,6 +177,25 @@ class ServoAmplifier:
         """Output samples [V or A] for the command samples ``u`` [V] held over 1/fs (ZOH).
 
         The low-pass is discretised exactly (ZOH) at ``fs`` [Hz]; noise is added at the output.
+
+        Parameters
+        ----------
+        u : array_like
+            Command samples [V].
+        fs : float
+            Sample rate [Hz], > 0.
+        rng : numpy.random.Generator or int or None
+            Random generator or seed for the noise (None: fresh entropy).
+
+        Returns
+        -------
+        numpy.ndarray, same shape as ``u``
+            Output samples [V in voltage mode, A in current mode].
+
+        Raises
+        ------
+        NanoposError
+            If ``fs`` is not positive.
         """
         if not fs > 0:
             raise NanoposError(f"sample rate must be positive [Hz], got {fs!r}")
@@ -141,7 +208,24 @@ class ServoAmplifier:
         return y
 
     def check_limits(self, voltage, current, resistance: float) -> dict:
-        """Peak output voltage [V] and coil dissipation i^2 R [W] against the ratings."""
+        """Peak output voltage [V] and coil dissipation i^2 R [W] against the ratings.
+
+        Parameters
+        ----------
+        voltage : array_like
+            Output voltage samples [V].
+        current : array_like
+            Coil current samples [A].
+        resistance : float
+            Coil resistance R [ohm].
+
+        Returns
+        -------
+        dict
+            ``peak_voltage_v`` [V], ``peak_power_w`` and ``mean_power_w`` [W],
+            ``voltage_limit_v`` [V], ``power_rating_w`` [W], and the flags
+            ``voltage_exceeded`` and ``power_exceeded`` (bool).
+        """
         voltage = np.asarray(voltage, dtype=float)
         current = np.asarray(current, dtype=float)
         p = current ** 2 * resistance
@@ -155,7 +239,20 @@ class ServoAmplifier:
 
 
 def test_noise_rms(signal_rms: float, snr: float) -> float:
-    """Noise RMS [same unit] for a signal RMS and an SNR [dB]: signal_rms / 10^(SNR/20)."""
+    """Noise RMS [same unit] for a signal RMS and an SNR [dB]: signal_rms / 10^(SNR/20).
+
+    Parameters
+    ----------
+    signal_rms : float
+        Signal RMS [any unit, e.g. V].
+    snr : float
+        Signal-to-noise ratio [dB].
+
+    Returns
+    -------
+    float
+        Noise RMS [unit of ``signal_rms``].
+    """
     return signal_rms / 10 ** (snr / 20.0)
 
 
@@ -165,6 +262,25 @@ def distortion_coefficients(thd: float, amplitude: float, second_share: float = 
     For u = A sin(wt): the 2nd harmonic amplitude is c2 A^2 / 2 and the 3rd c3 A^3 / 4, so
     relative to A they are h2 = c2 A / 2 and h3 = c3 A^2 / 4; THD^2 = h2^2 + h3^2 with
     h2^2 = share * THD^2.
+
+    Parameters
+    ----------
+    thd : float
+        Total harmonic distortion [dB] at the calibration amplitude.
+    amplitude : float
+        Calibration amplitude A of the command sine [V], > 0.
+    second_share : float
+        Share of THD^2 carried by the 2nd harmonic, in [0, 1] (default 0.5).
+
+    Returns
+    -------
+    tuple of float
+        ``(c2, c3)`` [1/V], [1/V^2].
+
+    Raises
+    ------
+    NanoposError
+        If ``second_share`` is outside [0, 1] or ``amplitude`` is not positive.
     """
     if not (0.0 <= second_share <= 1.0):
         raise NanoposError(f"second-harmonic share must be within [0, 1], got {second_share!r}")

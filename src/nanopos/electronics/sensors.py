@@ -26,6 +26,23 @@ def jitter_for_reading_noise(reading_rms: float, step: float) -> float:
     """Jitter RMS [m] whose quantized reading has ``reading_rms`` [m]: sqrt(r^2 - q^2/12).
 
     Valid when the jitter is large against the step (dithered quantizer, error variance q^2/12).
+
+    Parameters
+    ----------
+    reading_rms : float
+        RMS noise of the quantized reading r [m].
+    step : float
+        Quantization step q [m].
+
+    Returns
+    -------
+    float
+        Jitter RMS [m].
+
+    Raises
+    ------
+    NanoposError
+        If ``reading_rms`` is below the quantization noise step/sqrt(12).
     """
     v = reading_rms ** 2 - step ** 2 / 12.0
     if v < 0:
@@ -35,7 +52,18 @@ def jitter_for_reading_noise(reading_rms: float, step: float) -> float:
 
 @dataclass(frozen=True)
 class Encoder:
-    """Linear encoder: quantization step [m], jitter RMS [m], scale expansion [1/K]."""
+    """Linear encoder: quantization step [m], jitter RMS [m], scale expansion [1/K].
+
+    Attributes
+    ----------
+    step : float
+        Quantization step [m], > 0 (default 5e-9).
+    jitter_rms : float
+        RMS of the white Gaussian jitter added before quantization [m], >= 0 (default 4e-9;
+        :meth:`from_params` sets the jitter that gives the stated reading noise).
+    expansion : float
+        Thermal expansion coefficient of the scale alpha [1/K] (default 0.6e-6).
+    """
 
     step: float = 5e-9
     jitter_rms: float = 4e-9
@@ -60,7 +88,22 @@ class Encoder:
         return 1.0 / (1.0 + self.expansion * delta_t)
 
     def measure(self, x, rng: np.random.Generator | int | None = None, delta_t: float = 0.0) -> np.ndarray:
-        """Encoder readings [m] of the true displacement ``x`` [m]."""
+        """Encoder readings [m] of the true displacement ``x`` [m].
+
+        Parameters
+        ----------
+        x : array_like
+            True displacement [m].
+        rng : numpy.random.Generator or int or None
+            Random generator or seed for the jitter (None: fresh entropy).
+        delta_t : float
+            Temperature rise of the scale [K] (default 0).
+
+        Returns
+        -------
+        numpy.ndarray, same shape as ``x``
+            Quantized readings [m].
+        """
         x = np.asarray(x, dtype=float)
         rng = np.random.default_rng(rng)
         jit = self.jitter_rms * rng.standard_normal(x.shape) if self.jitter_rms > 0 else 0.0
@@ -69,7 +112,17 @@ class Encoder:
 
 @dataclass(frozen=True)
 class CapacitanceProbe:
-    """Capacitance probe: range [m] (full span), resolution [m RMS], ADC bits."""
+    """Capacitance probe: range [m] (full span), resolution [m RMS], ADC bits.
+
+    Attributes
+    ----------
+    span : float
+        Full measuring range [m], > 0 (default 50e-6), centred on zero.
+    resolution : float
+        RMS of the white Gaussian noise [m] (default 1e-9).
+    bits : int
+        ADC resolution [bit] over the span (default 16).
+    """
 
     span: float = 50e-6
     resolution: float = 1e-9
@@ -81,6 +134,11 @@ class CapacitanceProbe:
 
     @classmethod
     def from_params(cls, ps=None) -> "CapacitanceProbe":
+        """The Lion Precision probe of the twin set ``ps`` (default: the bundled thesis set ``twin``).
+
+        Range [m] and resolution [m RMS] from ``capacitance_probe_range`` and
+        ``capacitance_probe_resolution``; the ADC bits from ``dac_bits``.
+        """
         ps = params.resolve(ps, "twin")
         return cls(ps.value("capacitance_probe_range"), ps.value("capacitance_probe_resolution"),
                    int(ps.value("dac_bits")))
@@ -92,10 +150,26 @@ class CapacitanceProbe:
 
     @property
     def limits(self) -> tuple[float, float]:
+        """Lowest and highest reading [m]: -span/2 .. span/2 - step."""
         return -self.span / 2, self.span / 2 - self.step
 
     def measure(self, d, rng: np.random.Generator | int | None = None) -> tuple[np.ndarray, int]:
-        """Readings [m] of the gap change ``d`` [m] and the number of out-of-range samples."""
+        """Readings [m] of the gap change ``d`` [m] and the number of out-of-range samples.
+
+        Parameters
+        ----------
+        d : array_like
+            True gap change [m].
+        rng : numpy.random.Generator or int or None
+            Random generator or seed for the noise (None: fresh entropy).
+
+        Returns
+        -------
+        readings : numpy.ndarray, same shape as ``d``
+            Quantized readings [m], clipped to :attr:`limits`.
+        n_out : int
+            Number of samples outside the range.
+        """
         d = np.asarray(d, dtype=float)
         rng = np.random.default_rng(rng)
         noisy = d + (self.resolution * rng.standard_normal(d.shape) if self.resolution > 0 else 0.0)

@@ -31,7 +31,26 @@ NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,62}$")
 
 
 def literal(v: float, precision: str) -> str:
-    """An exact C99 hexadecimal floating constant of ``v`` rounded to ``precision``."""
+    """An exact C99 hexadecimal floating constant of ``v`` rounded to ``precision``.
+
+    Parameters
+    ----------
+    v : float
+        The value.
+    precision : str
+        ``"single"`` rounds to float32 and appends the ``f`` suffix; any other value keeps
+        float64.
+
+    Returns
+    -------
+    str
+        The constant, e.g. ``0x1.8000000000000p+0``.
+
+    Raises
+    ------
+    NanoposError
+        If the (rounded) value is not finite.
+    """
     if precision == "single":
         x = float(np.float32(v))
         if not math.isfinite(x):

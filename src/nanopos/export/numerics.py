@@ -39,12 +39,38 @@ def _dtype(precision: str):
 
 
 def rounded(x: np.ndarray, precision: str) -> np.ndarray:
-    """``x`` rounded to ``precision`` and returned as float64 (the values the C code stores)."""
+    """``x`` rounded to ``precision`` and returned as float64 (the values the C code stores).
+
+    Parameters
+    ----------
+    x : array_like
+        Values to round.
+    precision : {"double", "single"}
+        Target precision.
+
+    Returns
+    -------
+    ndarray
+        ``x`` rounded to ``precision``, as float64, same shape as ``x``.
+    """
     return np.asarray(x, float).astype(_dtype(precision)).astype(np.float64)
 
 
 def rounded_poles(real: Realisation, precision: str) -> np.ndarray:
-    """Poles of ``real`` with every coefficient rounded to ``precision`` (computed in float64)."""
+    """Poles of ``real`` with every coefficient rounded to ``precision`` (computed in float64).
+
+    Parameters
+    ----------
+    real : Realisation
+        The realisation (``"sos"``, ``"ss"`` or ``"tf"``).
+    precision : {"double", "single"}
+        Precision the coefficients are rounded to.
+
+    Returns
+    -------
+    ndarray of complex
+        The z-plane poles of the rounded realisation (section by section for ``"sos"``).
+    """
     if real.form == "sos":
         a = rounded(real.sos[:, 3:], precision)
         out = []
@@ -63,7 +89,30 @@ def _continuous(z: np.ndarray, fs: float) -> np.ndarray:
 
 
 def report(real: Realisation, precision: str, max_shift: float = MAX_SHIFT) -> dict:
-    """Pole sensitivity of ``real`` rounded to ``precision`` (see module doc); a JSON-ready dict."""
+    """Pole sensitivity of ``real`` rounded to ``precision`` (see module doc); a JSON-ready dict.
+
+    Parameters
+    ----------
+    real : Realisation
+        The realisation to analyse.
+    precision : {"double", "single"}
+        Precision the coefficients are rounded to.
+    max_shift : float
+        Largest accepted relative move of an equivalent continuous pole (default
+        :data:`MAX_SHIFT`, 1e-2).
+
+    Returns
+    -------
+    dict
+        ``precision``, ``form``, ``n_poles``, ``max_rel_pole_move`` (max |dp|/|p| in the
+        z-plane), ``max_pole_radius``, ``max_s_shift`` (relative to max(|s|, 2 pi rad/s)),
+        ``stable``, ``ok``, ``reason`` (empty when accepted) and ``max_shift``.
+
+    Raises
+    ------
+    NanoposError
+        If the rounded realisation has a different number of poles than the factored model.
+    """
     exact = np.asarray(real.poles, complex)
     got = rounded_poles(real, precision)
     if got.size != exact.size:
@@ -98,7 +147,28 @@ def report(real: Realisation, precision: str, max_shift: float = MAX_SHIFT) -> d
 
 
 def check(real: Realisation, precision: str, max_shift: float = MAX_SHIFT) -> dict:
-    """:func:`report`, raising a one-line :class:`NanoposError` when the realisation is refused."""
+    """:func:`report`, raising a one-line :class:`NanoposError` when the realisation is refused.
+
+    Parameters
+    ----------
+    real : Realisation
+        The realisation to check.
+    precision : {"double", "single"}
+        Precision the coefficients are rounded to.
+    max_shift : float
+        Largest accepted relative move of an equivalent continuous pole (default
+        :data:`MAX_SHIFT`).
+
+    Returns
+    -------
+    dict
+        The :func:`report` of an accepted realisation.
+
+    Raises
+    ------
+    NanoposError
+        If the rounded realisation is unstable or a pole moves by more than ``max_shift``.
+    """
     rep = report(real, precision, max_shift)
     if not rep["ok"]:
         hint = " (use --form sos)" if real.form != "sos" else " (use --precision double)"
@@ -128,6 +198,20 @@ def sos_error_bound(real: Realisation, e: np.ndarray, precision: str = "single")
        with the l1 norms over the record length (an integrator's g grows linearly with it).
 
     Returns ``{"coef": max |coef_k|, "arith": the arithmetic bound, "bound": their sum}`` [V].
+
+    Parameters
+    ----------
+    real : Realisation
+        A realisation of form ``"sos"``.
+    e : ndarray, shape (N,)
+        Error sequence in m.
+    precision : {"single", "double"}
+        Precision of the generated code (default ``"single"``).
+
+    Returns
+    -------
+    dict
+        ``coef``, ``arith`` and ``bound``, each in V.
     """
     from nanopos.export.reference import sos_run, sos_states
 

@@ -30,7 +30,21 @@ FORMS = ("sos", "ss", "tf")
 
 @dataclass
 class Source:
-    """One exportable filter: its system entry, loop rate [Hz] and a line naming where it came from."""
+    """One exportable filter: its system entry, loop rate [Hz] and a line naming where it came from.
+
+    Attributes
+    ----------
+    spec : FilterSpec
+        The filter's system entry (:class:`nanopos.system.FilterSpec`: factored tf, zpk, ss or a
+        fitted model), in SI units after its ``to_si`` factor.
+    fs_hz : float
+        Loop rate in Hz at which the filter is discretised.
+    description : str
+        One line naming where the filter came from (system and axis, or file).
+    label : str
+        Short name of the filter (the axis name, ``"ff"`` for a pre-filter); default
+        ``"controller"``.
+    """
 
     spec: FilterSpec
     fs_hz: float
@@ -45,6 +59,37 @@ class Realisation:
     sos: (n, 6) sections [b0 b1 b2 1 a1 a2] after the input ``gain``; ss: A, B, C, D (the twin's
     matrices); tf: ``b``, ``a`` (expanded, a[0] = 1, gain included).  ``poles``/``zeros``: the
     exact discrete poles and zeros computed from the factors (the reference for the numerics).
+
+    Attributes
+    ----------
+    form : str
+        ``"sos"``, ``"ss"`` or ``"tf"``.
+    fs_hz : float
+        Loop rate in Hz.
+    poles : ndarray of complex, shape (n_p,)
+        Exact discrete poles (z-plane) from the factors.
+    zeros : ndarray of complex, shape (n_z,)
+        Exact discrete zeros (z-plane) from the factors.
+    gain : float
+        Input gain of the SOS cascade in V/m (``"sos"`` only; 1.0 otherwise).
+    sos : ndarray, shape (n, 6), optional
+        Unit-gain sections ``[b0 b1 b2 1 a1 a2]`` (``"sos"`` only).
+    A : ndarray, shape (n, n), optional
+        Discrete state matrix (``"ss"`` only).
+    B : ndarray, shape (n, 1), optional
+        Input matrix, error [m] to state (``"ss"`` only).
+    C : ndarray, shape (1, n), optional
+        Output matrix, state to command [V] (``"ss"`` only).
+    D : ndarray, shape (1, 1), optional
+        Feed-through in V/m (``"ss"`` only).
+    b : ndarray, optional
+        Expanded numerator, highest power of z first, gain included (``"tf"`` only).
+    a : ndarray, optional
+        Expanded denominator with ``a[0] = 1`` (``"tf"`` only).
+    description : str
+        One line naming where the filter came from.
+    info : dict
+        Extra data; ``info["k"]`` is the zpk gain k of H(z) (see :meth:`gain_total`).
     """
 
     form: str
@@ -110,6 +155,19 @@ def load_sources(controller: str | Path, axis: int | str | None = None, fs_hz: f
         Loop rate [Hz] for controller/model files (default 10 kHz); a system gives its own.
     feedforward : bool
         Also return the system's command pre-filter (axis 0), e.g. F(s) of Eq. (3.4).
+
+    Returns
+    -------
+    list of Source
+        One :class:`Source` per axis of a system (plus the pre-filter, labelled ``"ff"``, when
+        ``feedforward`` is set and the system has one), or a single source for a controller or
+        model file.
+
+    Raises
+    ------
+    NanoposError
+        If the file does not exist, a model file has no ``[tf.NAME]`` table, the loop rate is not
+        a positive finite number, or ``fs_hz`` does not match a system's own rate.
     """
     p = Path(str(controller))
     if p.suffix == ".toml":
@@ -194,7 +252,30 @@ def _spec_zpk(spec: FilterSpec) -> tuple[np.ndarray, np.ndarray, float, str]:
 
 
 def discrete_zpk(spec: FilterSpec, fs_hz: float) -> tuple[np.ndarray, np.ndarray, float]:
-    """Exact discrete zeros, poles and gain of ``spec`` at ``fs_hz`` [Hz] (Tustin, no pre-warping)."""
+    """Exact discrete zeros, poles and gain of ``spec`` at ``fs_hz`` [Hz] (Tustin, no pre-warping).
+
+    Parameters
+    ----------
+    spec : FilterSpec
+        The filter's system entry; an s-domain entry is mapped by the bilinear transform, a
+        z-domain one is used as is.
+    fs_hz : float
+        Loop rate in Hz.
+
+    Returns
+    -------
+    zeros : ndarray of complex
+        Discrete zeros.
+    poles : ndarray of complex
+        Discrete poles; a pole within 1e-13 of z = 1 is set to exactly 1.
+    gain : float
+        zpk gain k of H(z) = k prod(z - z_i) / prod(z - p_i), SI units (V/m for a controller).
+
+    Raises
+    ------
+    NanoposError
+        If the filter has more zeros than poles (improper).
+    """
     z, p, k, domain = _spec_zpk(spec)
     if z.size > p.size:
         raise NanoposError("the controller has more zeros than poles (improper); it cannot be realised")
@@ -230,7 +311,25 @@ def _sos_from_zpk(z: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 
 def realise(source: Source, form: str = "sos") -> Realisation:
-    """The discrete realisation ``form`` ("sos", "ss" or "tf") of ``source`` at its loop rate."""
+    """The discrete realisation ``form`` ("sos", "ss" or "tf") of ``source`` at its loop rate.
+
+    Parameters
+    ----------
+    source : Source
+        The filter and its loop rate ``source.fs_hz`` [Hz].
+    form : str
+        ``"sos"`` (default), ``"ss"`` or ``"tf"``; see the module docstring.
+
+    Returns
+    -------
+    Realisation
+        The realisation, with the exact discrete poles and zeros and ``info["k"]`` the zpk gain.
+
+    Raises
+    ------
+    NanoposError
+        If ``form`` is unknown or the filter cannot be realised (improper).
+    """
     if form not in FORMS:
         raise NanoposError(f"form must be one of {', '.join(FORMS)}, got {form!r}")
     fs = source.fs_hz

@@ -32,7 +32,25 @@ MARGIN_TOL = 1e-6
 
 @dataclass
 class FlexureModel:
-    """A mechanism linearised at one or more operating points (batched ``lin``)."""
+    """A mechanism linearised at one or more operating points (batched ``lin``).
+
+    Attributes
+    ----------
+    mech : Mechanism
+        The built mechanism.
+    compiled : Compiled
+        Its compiled arrays.
+    equilibrium : Equilibrium
+        Static equilibria at the operating points (batched).
+    lin : Linearized
+        Linearised models (batched over B).
+    y_op : numpy.ndarray, shape (B,) or (B, k)
+        Operating-point values [m].
+    m_factor : numpy.ndarray, shape (B, n_stage)
+        Stage mass factors [-].
+    k_factor : numpy.ndarray, shape (B, n_pfm)
+        PFM stiffness factors [-].
+    """
 
     mech: _m.Mechanism
     compiled: _m.Compiled
@@ -403,7 +421,28 @@ def zeros_s(mu: np.ndarray) -> np.ndarray:
 
 @dataclass
 class NMPSummary:
-    """NMP result with its robustness margin (batched arrays)."""
+    """NMP result with its robustness margin (batched arrays).
+
+    Every attribute is an array of shape (B,).
+
+    Attributes
+    ----------
+    nmp_pairs : numpy.ndarray
+        Number of complex NMP pairs in the band (int).
+    nmp_pairs_total : numpy.ndarray
+        Number of complex NMP pairs at any frequency (int).
+    nmp_real : numpy.ndarray
+        Number of real positive zeros, any frequency (int).
+    nmp_margin : numpy.ndarray
+        |Re z|/|z| of the worst NMP zero [-] (0 if minimum phase).
+    damping_to_min_phase : numpy.ndarray
+        beta [s]: smallest stiffness-proportional damping D = beta K making G minimum phase
+        (0 if already minimum phase, inf where no such beta exists).
+    zeta_equivalent : numpy.ndarray
+        beta * |z| / 2 at the zero that needs the most damping [-].
+    worst_zero_hz : numpy.ndarray
+        |z| / 2 pi of the worst NMP zero [Hz] (nan if none).
+    """
 
     nmp_pairs: np.ndarray          # complex NMP pairs in the band (int)
     nmp_pairs_total: np.ndarray    # complex NMP pairs at any frequency

@@ -278,7 +278,41 @@ def beam_z_stiffness(youngs_modulus, shear_modulus, width, thickness, length, be
 
 @dataclass(frozen=True)
 class DPBearing:
-    """Result of :func:`dp_bearing` (SI units)."""
+    """Result of :func:`dp_bearing` (SI units).
+
+    Attributes
+    ----------
+    motion_stiffness : float
+        Stiffness of the bearing along its motion axis [N/m].
+    stroke : float
+        Design stroke, one side [m].
+    max_beam_stress : float
+        Largest bending stress in a beam at the stroke [Pa].
+    safety_factor : float
+        Yield strength over the stress at the stroke [-].
+    stroke_at_design_safety : float
+        Stroke allowed by the design safety factor [m].
+    natural_frequency : float
+        Natural frequency along the motion axis with the moving masses [Hz].
+    moving_mass : float
+        Effective moving mass [kg]: stage + actuator + a quarter of each of the two
+        secondary stages.
+    offaxis_x_stiffness : float
+        In-plane off-axis stiffness of the bearing (both DPFMs) at the stroke [N/m].
+    offaxis_z_stiffness : float
+        Out-of-plane (z) stiffness at the stroke [N/m].
+    offaxis_x_stiffness_centre : float
+        In-plane off-axis stiffness at zero displacement [N/m].
+    offaxis_z_stiffness_centre : float
+        Out-of-plane (z) stiffness at zero displacement [N/m].
+    negative_stiffness : float
+        The actuator's destabilising off-axis stiffness [N/m] (a positive number).
+    snap_in_margin : float
+        Smallest off-axis stiffness (x or z, at the centre and at the stroke) over
+        ``negative_stiffness`` [-]; inf when that is zero.
+    snap_in_stable : bool
+        True when ``snap_in_margin`` > 1.
+    """
 
     motion_stiffness: float            # N/m
     stroke: float                      # m (design stroke, one side)

@@ -49,6 +49,18 @@ def mech1(thickness: float | None = None, ps: "params.ParameterSet | None" = Non
 
     Frame 3 moves only in X, is held by the spring k_A = a EI/L^3 (Eq. 4.7) and carries the
     X force P; the operating point is set by a Y force on stage 1; output X of stage 1.
+
+    Parameters
+    ----------
+    thickness : float, optional
+        Beam thickness T [m]; default: ``beam_thickness`` of ``ps``.
+    ps : ParameterSet, optional
+        Mechanism parameter set (default: the bundled thesis set ``xy_mechanism``).
+
+    Returns
+    -------
+    dict
+        Builder description (schema of :func:`nanopos.flexure.mechanism.build`).
     """
     p = _p(thickness, ps)
     return {
@@ -71,6 +83,18 @@ def mech2(thickness: float | None = None, ps: "params.ParameterSet | None" = Non
 
     Stage 1 sits between DPFM (secondary 2) to frame 3 and a mirrored DPFM (secondary 4)
     to frame 5; frames 3 and 5 ride on rollers along X, held by k_A and k_A'.
+
+    Parameters
+    ----------
+    thickness : float, optional
+        Beam thickness T [m]; default: ``beam_thickness`` of ``ps``.
+    ps : ParameterSet, optional
+        Mechanism parameter set (default: the bundled thesis set ``xy_mechanism``).
+
+    Returns
+    -------
+    dict
+        Builder description (schema of :func:`nanopos.flexure.mechanism.build`).
     """
     p = _p(thickness, ps)
     kA = dpfm_stiffness(p)
@@ -101,6 +125,19 @@ def xy(thickness: float | None = None, ps: "params.ParameterSet | None" = None) 
     ground-DPFM(11)-12-DPFM(13)-1.  X actuator on 3, Y actuator on 6 (each with the
     actuator moving mass).  Layout: chain C mirrors chain A about the Y axis, chains B and D
     are chain A and C turned by 90 degrees (four-fold symmetric layout of Fig. 4.1).
+
+    Parameters
+    ----------
+    thickness : float, optional
+        Beam thickness T [m]; default: ``beam_thickness`` of ``ps``.
+    ps : ParameterSet, optional
+        Mechanism parameter set (default: the bundled thesis set ``xy_mechanism``).
+
+    Returns
+    -------
+    dict
+        Builder description (schema of :func:`nanopos.flexure.mechanism.build`); the
+        operating point is Y1 = 0 m.
     """
     p = _p(thickness, ps)
     st = [{"name": "1", "mass": p["m1"]}]
@@ -148,6 +185,27 @@ def description(name_or_path: str | Path, thickness: float | None = None,
     ``thickness`` [m] replaces the beam thickness; ``ps`` is the mechanism parameter set the
     bundled descriptions are built from (default: the bundled ``xy_mechanism``; ignored for a
     TOML file, which carries its own values).
+
+    Parameters
+    ----------
+    name_or_path : str or pathlib.Path
+        ``"mech1"``, ``"mech2"``, ``"xy"``, or the path of a ``.toml`` description.
+    thickness : float, optional
+        Beam thickness [m] replacing the description's; None: keep it.
+    ps : ParameterSet, optional
+        Mechanism parameter set for the bundled descriptions (default: the bundled
+        ``xy_mechanism``).
+
+    Returns
+    -------
+    dict
+        Builder description; a TOML file without ``name`` is named after its stem.
+
+    Raises
+    ------
+    NanoposError
+        If the name is unknown and not a ``.toml`` path, the file does not exist, or its
+        ``[beam]`` is not a table.
     """
     s = str(name_or_path)
     if s in NAMES:

@@ -83,7 +83,35 @@ def _unit(angle_deg: float) -> np.ndarray:
 
 @dataclass(frozen=True)
 class PFMElement:
-    """One parallelogram flexure module between ``base`` and ``end`` (SI units)."""
+    """One parallelogram flexure module between ``base`` and ``end`` (SI units).
+
+    Attributes
+    ----------
+    name : str
+        Element name (a DPFM ``D`` gives ``D.1`` and ``D.2``).
+    base : str
+        Base stage name (or ``"ground"``).
+    end : str
+        End stage name (or ``"ground"``).
+    beam_axis_deg : float
+        Direction of the beams from base to end [deg].
+    length : float
+        Beam length L [m].
+    thickness : float
+        Beam thickness T [m].
+    height : float
+        Beam height H [m].
+    youngs_modulus : float
+        Young's modulus E [Pa].
+    stiffness_factor : float
+        Factor on the transverse stiffness [-] (default 1).
+    attach_base : tuple of float
+        Attachment offset on the base stage [m] (rotation only; default (0, 0)).
+    attach_end : tuple of float
+        Attachment offset on the end stage [m] (rotation only; default (0, 0)).
+    half_spacing : float
+        W, half the beam spacing [m] (Eq. 4.3, rotation only; default 0).
+    """
 
     name: str
     base: str
@@ -106,7 +134,41 @@ class PFMElement:
 
 @dataclass(frozen=True)
 class Mechanism:
-    """A validated mechanism description (see module docstring)."""
+    """A validated mechanism description (see module docstring).
+
+    Attributes
+    ----------
+    name : str
+        Mechanism name.
+    stages : tuple of (str, float)
+        (name, mass [kg]) of the movable stages.
+    pfms : tuple of PFMElement
+        All PFMs (a DPFM contributes two).
+    springs : tuple of (str, str, str, float, float)
+        (name, stage a, stage b, axis [deg], stiffness k [N/m]) of the linear springs.
+    rollers : tuple of (str, str, float)
+        (name, stage, free axis [deg]) of the rollers.
+    inputs : tuple of (str, str, float)
+        (name, stage, axis [deg]) of the force inputs (axis nan for a rotation input).
+    outputs : tuple of (str, str, float)
+        (name, stage, axis [deg]) of the displacement outputs (axis nan for a rotation output).
+    model : str
+        ``"simplified"`` (kinematic axial constraint, Eq. 4.4; default) or ``"full"``.
+    operating_point : Mapping
+        ``input``, ``output`` and ``value`` [m] of the operating point (may be empty).
+    bcm : Mapping of str to float
+        Overrides of the beam constraint model coefficients ``a``, ``r``, ``i`` [-].
+    description : str
+        Free-text description.
+    positions : Mapping of str to (float, float)
+        Stage positions for drawing only.
+    rotation : bool
+        3 DoF per stage (x, y, theta) instead of 2 (default False).
+    inertias : tuple of float
+        Rotational inertia per stage [kg m^2] (rotation only).
+    roller_rotation : tuple of str
+        Stages whose roller also blocks rotation.
+    """
 
     name: str
     stages: tuple[tuple[str, float], ...]           # (name, mass [kg]) of movable stages
@@ -126,10 +188,12 @@ class Mechanism:
 
     @property
     def dof_per_stage(self) -> int:
+        """Coordinates per stage: 3 (x, y, theta) with ``rotation``, else 2 (x, y)."""
         return 3 if self.rotation else 2
 
     @property
     def stage_names(self) -> list[str]:
+        """Names of the movable stages, in order."""
         return [s for s, _ in self.stages]
 
     def stage_index(self, name: str) -> int:
@@ -158,6 +222,7 @@ class Mechanism:
 
     @property
     def n_coords(self) -> int:
+        """Number N of stage coordinates (``dof_per_stage`` x number of stages)."""
         return self.dof_per_stage * len(self.stages)
 
     def coord_names(self) -> list[str]:
@@ -546,7 +611,55 @@ def _check_connectivity(mech: Mechanism) -> None:
 
 @dataclass
 class Compiled:
-    """Arrays of a mechanism, ready for batched evaluation (N = 2 x number of stages)."""
+    """Arrays of a mechanism, ready for batched evaluation (N = 2 x number of stages).
+
+    With ``rotation`` N is 3 x the number of stages (x, y, theta per stage).
+
+    Attributes
+    ----------
+    mech : Mechanism
+        The source mechanism.
+    mass : numpy.ndarray, shape (n_stage,)
+        Stage masses [kg].
+    W : numpy.ndarray, shape (n_pfm, N)
+        Transverse selectors v.d of the PFMs.
+    A : numpy.ndarray, shape (n_pfm, N)
+        Axial selectors u.d of the PFMs.
+    gamma : numpy.ndarray, shape (n_pfm,)
+        i/L of each PFM [1/m].
+    k_pfm : numpy.ndarray, shape (n_pfm,)
+        Transverse stiffness 2 a EI/L^3 (times the element's stiffness factor) [N/m].
+    scale : numpy.ndarray, shape (n_pfm,)
+        EI/L^3 of one beam [N/m].
+    length : numpy.ndarray, shape (n_pfm,)
+        Beam lengths L [m].
+    t_over_l : numpy.ndarray, shape (n_pfm,)
+        Thickness over length T/L [-].
+    R : numpy.ndarray, shape (n_roll, N)
+        Roller (and, with rotation, rigid-rotation) constraint rows.
+    K_spring : numpy.ndarray, shape (N, N)
+        Stiffness matrix of the linear springs [N/m].
+    B : numpy.ndarray, shape (N, n_in)
+        Input (load) directions.
+    C : numpy.ndarray, shape (n_out, N)
+        Output rows.
+    r_coef : float
+        BCM axial coefficient r [-].
+    full : bool
+        True for ``model="full"`` (axial compliance), False for the simplified model.
+    Rt : numpy.ndarray or None
+        Relative rotation rows, shape (n_pfm, N) (rotation with model ``"full"``; else None).
+    lw : numpy.ndarray or None
+        L/W of each PFM [-], shape (n_pfm,) (0 where no half spacing is given).
+    c_over_a : float
+        Ratio of the BCM coefficients c/a [-].
+    inertia : numpy.ndarray or None
+        Stage inertias [kg m^2], shape (n_stage,) (rotation only; else None).
+    dep : numpy.ndarray or None
+        Coordinates eliminated by the rigid relations (pivots at q = 0).
+    ind : numpy.ndarray or None
+        Independent coordinates.
+    """
 
     mech: Mechanism
     mass: np.ndarray          # (n_stage,) kg
@@ -572,14 +685,17 @@ class Compiled:
 
     @property
     def n(self) -> int:
+        """Number N of stage coordinates."""
         return self.W.shape[1]
 
     @property
     def n_pfm(self) -> int:
+        """Number of PFMs."""
         return self.W.shape[0]
 
     @property
     def n_rigid(self) -> int:
+        """Number of rigid relations: the rows of ``R``, plus one per PFM in the simplified model."""
         return self.R.shape[0] + (0 if self.full else self.n_pfm)
 
 
@@ -812,7 +928,19 @@ def geometric_stiffness(cm: Compiled, lam: np.ndarray) -> np.ndarray:
 
 @dataclass
 class Equilibrium:
-    """Static equilibrium (batched): coordinates q [m], relation multipliers (axial forces) [N]."""
+    """Static equilibrium (batched): coordinates q [m], relation multipliers (axial forces) [N].
+
+    Attributes
+    ----------
+    q : numpy.ndarray, shape (B, N)
+        Stage coordinates [m] (rotations [rad]).
+    lam : numpy.ndarray, shape (B, n_pfm + R.shape[0])
+        Lagrange multipliers of the relations (PFM axial forces) [N].
+    load_scale : numpy.ndarray, shape (B, k)
+        Magnitudes of the operating-point loads [N].
+    iterations : int
+        Newton iterations used.
+    """
 
     q: np.ndarray
     lam: np.ndarray
@@ -928,6 +1056,25 @@ class Linearized:
     """Linearised model M z'' + K z = b u, y = c z in independent coordinates (batched).
 
     ``T`` maps the reduced coordinates z to all stage coordinates q = T z.
+
+    Attributes
+    ----------
+    M : numpy.ndarray, shape (B, n, n)
+        Reduced mass matrix [kg].
+    K : numpy.ndarray, shape (B, n, n)
+        Reduced stiffness matrix [N/m] (symmetric).
+    b : numpy.ndarray, shape (B, n, n_in)
+        Input vectors in reduced coordinates.
+    c : numpy.ndarray, shape (B, n_out, n)
+        Output rows in reduced coordinates.
+    T : numpy.ndarray, shape (B, N, n)
+        Map from the reduced coordinates z to the stage coordinates q.
+    coord_names : list of str
+        Names of the reduced coordinates (``"z1"``, ``"z2"``, ...).
+    input_names : list of str
+        Input names, one per column of ``b``.
+    output_names : list of str
+        Output names, one per row of ``c``.
     """
 
     M: np.ndarray     # (B, n, n) kg

@@ -34,7 +34,37 @@ FORMAT = "nanopos.flexure.montecarlo/1"
 
 @dataclass
 class MonteCarloSpec:
-    """What to sample. Percentages are uniform half-widths; lengths in metres."""
+    """What to sample. Percentages are uniform half-widths; lengths in metres.
+
+    Attributes
+    ----------
+    mechanism : str or pathlib.Path or dict
+        Mechanism name (``"mech1"``, ``"mech2"``, ``"xy"``), TOML path or description dict
+        (default ``"xy"``).
+    samples : int
+        Random draws per operating point, >= 1 (default 200).
+    grid : int
+        Operating points per workspace axis, in [1, ``MAX_GRID``] (default 5; 1: the centre only).
+    half_range : float
+        Workspace half range [m], in (0, ``MAX_HALF_RANGE``] (default 5e-3).
+    mass_tol_pct : float
+        Uniform half-width of the per-stage mass deviation [%], in [0, 100) (default 5).
+    stiffness_tol_pct : float
+        Uniform half-width of the per-PFM stiffness deviation [%], in [0, 100) (default 2).
+    mass_offset_pct : dict of str to float
+        Fixed mass deviation [%] per stage name, applied before the random one (default none).
+    band_hz : tuple of float
+        (low, high) band [Hz] in which NMP pairs are counted (default (100, 200)).
+    seed : int
+        Seed of the random generator, in [0, ``MAX_SEED``] (default 0).
+    chunk : int
+        Models per batched evaluation (one task), in [1, ``MAX_MODELS``] (default 500).
+    op_inputs : tuple of str, optional
+        Loads that set the operating point; None: ``("Fx", "Fy")`` for a mechanism with
+        those inputs and outputs ``X1``/``Y1``, else the description's ``operating_point.input``.
+    op_outputs : tuple of str, optional
+        Outputs the grid values refer to, one per input (with ``op_inputs``).
+    """
 
     mechanism: Any = "xy"                 # name, TOML path or description dict
     samples: int = 200                    # draws per operating point
@@ -94,7 +124,26 @@ def _ops(mech: Mm.Mechanism, spec: MonteCarloSpec) -> tuple[list[str], list[str]
 
 
 def draw(spec: MonteCarloSpec, mech: Mm.Mechanism, n_ops: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Operating-point index, mass factors (n, n_stage) and stiffness factors (n, n_pfm) of all draws."""
+    """Operating-point index, mass factors (n, n_stage) and stiffness factors (n, n_pfm) of all draws.
+
+    Parameters
+    ----------
+    spec : MonteCarloSpec
+        Tolerances, mass offsets, samples per point and seed.
+    mech : Mechanism
+        The built mechanism (stages and PFMs).
+    n_ops : int
+        Number of operating points; n = n_ops * ``spec.samples`` draws in all.
+
+    Returns
+    -------
+    op_index : numpy.ndarray, shape (n,)
+        Operating-point index of each draw (``spec.samples`` consecutive draws per point).
+    m_factor : numpy.ndarray, shape (n, n_stage)
+        Stage mass factors [-].
+    k_factor : numpy.ndarray, shape (n, n_pfm)
+        PFM stiffness factors [-].
+    """
     rng = np.random.default_rng(spec.seed)
     n = n_ops * spec.samples
     base = Mm.mass_factors(mech, spec.mass_offset_pct)
@@ -107,7 +156,36 @@ def draw(spec: MonteCarloSpec, mech: Mm.Mechanism, n_ops: int) -> tuple[np.ndarr
 def evaluate_chunk(description: Mapping[str, Any], y_op: np.ndarray, m_factor: np.ndarray,
                    k_factor: np.ndarray, band_hz=(100.0, 200.0), op_inputs=None, op_outputs=None,
                    input: str | None = None, output: str | None = None) -> dict[str, np.ndarray]:
-    """One batched evaluation (runs on a worker): NMP pairs, margin, damping, screen flag."""
+    """One batched evaluation (runs on a worker): NMP pairs, margin, damping, screen flag.
+
+    Parameters
+    ----------
+    description : Mapping
+        Mechanism description (rebuilt and compiled on the worker).
+    y_op : numpy.ndarray, shape (n,) or (n, k)
+        Operating-point values [m] of the ``op_outputs``.
+    m_factor : numpy.ndarray, shape (n, n_stage)
+        Stage mass factors [-].
+    k_factor : numpy.ndarray, shape (n, n_pfm)
+        PFM stiffness factors [-].
+    band_hz : tuple of float
+        (low, high) band [Hz] for the NMP count (default (100, 200)).
+    op_inputs : sequence of str, optional
+        Loads that set the operating point (see :func:`nanopos.flexure.analysis.linear_models`).
+    op_outputs : sequence of str, optional
+        Outputs ``y_op`` refers to.
+    input : str, optional
+        Input of the analysed SISO transfer function; None: the mechanism's default.
+    output : str, optional
+        Output of the analysed SISO transfer function; None: the mechanism's default.
+
+    Returns
+    -------
+    dict
+        Arrays of shape (n,): ``nmp_pairs`` (int16), ``nmp_margin`` [-], ``damping_beta_s``
+        [s], ``zeta`` [-], ``screen_possible`` (bool) and ``mode1_hz`` [Hz]; models the
+        residue screen rules out keep zeros.
+    """
     cm = Mm.compile_mechanism(Mm.build(description))
     fm = A.linear_models(cm, y_op, m_factor, k_factor, op_inputs=op_inputs, op_outputs=op_outputs, check=False)
     b, c = fm.siso(input, output)
@@ -133,6 +211,33 @@ def evaluate_chunk(description: Mapping[str, Any], y_op: np.ndarray, m_factor: n
 
 @dataclass
 class MonteCarloResult:
+    """Draws and per-model results of a Monte Carlo run (:func:`run`, :func:`load`).
+
+    Attributes
+    ----------
+    spec : dict
+        The :class:`MonteCarloSpec` as a plain dict (a description dict's mechanism replaced
+        by its name).
+    grid_x : numpy.ndarray, shape (gx,)
+        X grid of operating points [m] (a single 0 for a 1-D workspace).
+    grid_y : numpy.ndarray, shape (gy,)
+        Y grid of operating points [m].
+    op_index : numpy.ndarray, shape (n,)
+        Operating-point index of each model (row-major over (gy, gx)).
+    y_op : numpy.ndarray, shape (n, k)
+        Operating-point values [m] of each model.
+    m_factor : numpy.ndarray, shape (n, n_stage)
+        Stage mass factors [-].
+    k_factor : numpy.ndarray, shape (n, n_pfm)
+        PFM stiffness factors [-].
+    data : dict of str to numpy.ndarray
+        Per-model results of :func:`evaluate_chunk`, each shape (n,).
+    wall_s : float
+        Wall-clock time of the evaluations [s].
+    path : pathlib.Path or None
+        HDF5 file the results were written to or read from; None: not saved.
+    """
+
     spec: dict
     grid_x: np.ndarray     # (gx,) m
     grid_y: np.ndarray     # (gy,) m
@@ -152,6 +257,16 @@ class MonteCarloResult:
         return (hit / np.maximum(cnt, 1)).reshape(len(self.grid_y), len(self.grid_x))
 
     def summary(self) -> dict:
+        """JSON-ready overview: model count, timing, grids [m], probability map, NMP statistics.
+
+        Returns
+        -------
+        dict
+            ``models``, ``wall_s`` [s], ``models_per_s``, ``grid_x_m`` and ``grid_y_m`` [m],
+            ``map`` (:meth:`probability_map` as nested lists), ``p_nmp_overall`` [-],
+            ``median_margin_when_nmp`` [-] (0 if no model is NMP), ``screened_out_fraction``
+            [-] and ``path`` (str or None).
+        """
         n = len(self.op_index)
         return {"models": int(n), "wall_s": float(self.wall_s), "models_per_s": float(n / max(self.wall_s, 1e-9)),
                 "grid_x_m": self.grid_x.tolist(), "grid_y_m": self.grid_y.tolist(),
@@ -174,7 +289,41 @@ def _grid(spec: MonteCarloSpec, k: int) -> tuple[np.ndarray, np.ndarray, np.ndar
 def run(spec: MonteCarloSpec, out: str | Path | None = None, *, workers: int = 2, scheduler: str | None = None,
         processes: bool = True, overwrite: bool = False, progress: bool = False, client=None,
         connect_timeout: str = "10s") -> MonteCarloResult:
-    """Run the Monte Carlo; ``workers=0`` runs in this process (no dask). Writes HDF5 to ``out``."""
+    """Run the Monte Carlo; ``workers=0`` runs in this process (no dask). Writes HDF5 to ``out``.
+
+    Parameters
+    ----------
+    spec : MonteCarloSpec
+        What to sample (validated first).
+    out : str or pathlib.Path, optional
+        Results file ending in ``.h5`` or ``.hdf5``; None: not written.
+    workers : int
+        Local dask workers, in [0, ``MAX_WORKERS``] (default 2; 0 with no ``scheduler`` or
+        ``client``: run in this process).
+    scheduler : str, optional
+        Address of an existing dask scheduler.
+    processes : bool
+        Local cluster workers as processes (default True) rather than threads.
+    overwrite : bool
+        Replace an existing ``out`` (default False: refuse).
+    progress : bool
+        Show a progress bar over the chunks (default False).
+    client : dask.distributed.Client, optional
+        An existing client to submit to.
+    connect_timeout : str
+        Timeout for connecting to ``scheduler`` (dask duration string, default ``"10s"``).
+
+    Returns
+    -------
+    MonteCarloResult
+
+    Raises
+    ------
+    NanoposError
+        If the spec or ``workers`` is out of range, ``out`` is a folder, exists without
+        ``overwrite`` or has the wrong suffix, the run exceeds ``MAX_MODELS`` models, or the
+        nominal mechanism leaves the BCM's deflection range over the workspace.
+    """
     spec.validate()
     V.integer("workers", workers, 0, MAX_WORKERS, "a number of workers (0: no dask)")
     if out is not None:
@@ -239,6 +388,20 @@ def save(res: MonteCarloResult, path: str | Path, description: Mapping | None = 
 
     HDF5 writes through :class:`nanopos.fileio.GuardedFile`: a full disk or a file-size limit
     ends in one error line, with the temporary file removed (never a crash inside HDF5).
+
+    Parameters
+    ----------
+    res : MonteCarloResult
+        Results to write.
+    path : str or pathlib.Path
+        Destination HDF5 file (replaced if it exists).
+    description : Mapping, optional
+        Mechanism description stored as a JSON attribute.
+
+    Returns
+    -------
+    pathlib.Path
+        The path written.
     """
     path = Path(path)
 

@@ -14,7 +14,22 @@ from nanopos.plotting import save_figure
 
 
 def save(fig: Figure, path: str | Path, overwrite: bool = False) -> Path:
-    """Save atomically (temp file + rename) in the format given by the suffix; no silent overwrite."""
+    """Save atomically (temp file + rename) in the format given by the suffix; no silent overwrite.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        Figure to save (at 110 dpi for raster formats).
+    path : str or pathlib.Path
+        Destination; the suffix selects the format.
+    overwrite : bool
+        Replace an existing file (default False: refuse).
+
+    Returns
+    -------
+    pathlib.Path
+        The path written.
+    """
     return save_figure(fig, path, overwrite=overwrite, dpi=110)
 
 
@@ -54,7 +69,21 @@ def _layout(mech) -> dict[str, np.ndarray]:
 
 
 def mode_shapes_figure(fm, index: int = 0, max_modes: int = 10) -> Figure:
-    """Each mode as a picture of the stages moving (Figs. 4.8, 4.10): rest and displaced positions."""
+    """Each mode as a picture of the stages moving (Figs. 4.8, 4.10): rest and displaced positions.
+
+    Parameters
+    ----------
+    fm : FlexureModel
+        Linearised mechanism (:class:`nanopos.flexure.analysis.FlexureModel`).
+    index : int
+        Batch member (operating point) to draw (default 0).
+    max_modes : int
+        Largest number of modes drawn, lowest first (default 10).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     from nanopos.flexure import analysis as A
 
     f, phi = A.modes(fm.lin)
@@ -104,7 +133,23 @@ def mode_shapes_figure(fm, index: int = 0, max_modes: int = 10) -> Figure:
 
 
 def bode_figure(f_hz, curves, title: str = "") -> Figure:
-    """Magnitude [m/N] and phase [deg] of several curves (dicts with y_op_m, magnitude, phase, label)."""
+    """Magnitude [m/N] and phase [deg] of several curves (dicts with y_op_m, magnitude, phase, label).
+
+    Parameters
+    ----------
+    f_hz : array_like, shape (F,)
+        Frequencies [Hz].
+    curves : sequence of dict
+        One dict per curve with ``magnitude_m_per_n`` [m/N] and ``phase_deg`` [deg], each
+        shape (F,), and either ``label`` or ``y_op_m`` (operating point [m], used for the
+        default label).
+    title : str
+        Title of the magnitude axes.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     fig = Figure(figsize=(7, 5.5))
     a1 = fig.add_subplot(2, 1, 1)
     a2 = fig.add_subplot(2, 1, 2, sharex=a1)
@@ -126,6 +171,21 @@ def zero_locus_figure(loci, title: str = "", band_hz=(100.0, 200.0)) -> Figure:
     """Zeros in the s-plane [Hz units] for several parameter values: ``loci`` = [(label, values (P,), zeros (P, m))].
 
     Only zeros with ``band_hz[0] < |z|/2pi < band_hz[1]`` and Im z > 0 are drawn (Fig. 4.12: 100-200 Hz).
+
+    Parameters
+    ----------
+    loci : sequence of tuple
+        One panel per ``(label, values, zeros)``: the panel title, the parameter values, shape
+        (P,) (the colour scale), and the zeros in the s-plane [rad/s], shape (P, m), as from
+        :func:`nanopos.flexure.analysis.zero_locus`.
+    title : str
+        Figure title.
+    band_hz : tuple of float
+        (low, high) band of |z|/2pi [Hz] drawn (default (100, 200)).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
     """
     lo, hi = band_hz
     fig = Figure(figsize=(6.5 * len(loci), 5))
@@ -145,7 +205,24 @@ def zero_locus_figure(loci, title: str = "", band_hz=(100.0, 200.0)) -> Figure:
 
 
 def participation_figure(f_hz, terms, labels, title: str = "") -> Figure:
-    """Modal contributions r_i/(w_i^2 - w^2) [m/N] and their sum (Fig. 4.13), one panel per case."""
+    """Modal contributions r_i/(w_i^2 - w^2) [m/N] and their sum (Fig. 4.13), one panel per case.
+
+    Parameters
+    ----------
+    f_hz : array_like, shape (F,)
+        Frequencies [Hz].
+    terms : sequence of tuple
+        One ``(low, m3, m4)`` per panel: contributions [m/N], each shape (F,), of modes 1-2
+        (and any others), mode 3 and mode 4.
+    labels : sequence of str
+        Panel titles, one per entry of ``terms``.
+    title : str
+        Figure title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     fig = Figure(figsize=(5 * len(terms), 4))
     for k, (t, lab) in enumerate(zip(terms, labels)):
         ax = fig.add_subplot(1, len(terms), k + 1)

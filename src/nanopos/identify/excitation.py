@@ -93,6 +93,7 @@ def chirp_signal(f_min: float, f_max: float, duration: float, fs: float,
         Constant amplitude, or a function of the instantaneous frequency [Hz] returning the
         amplitude (amplitude scheduling, see :func:`amplitude_schedule`).
     method : {"linear", "logarithmic"}
+        Sweep law.
     taper_s : float
         Length [s] of raised-cosine fade-in/out (0 for none).  A short taper keeps the
         repeated sweep continuous at the period boundary, where the truncated last cycle

@@ -39,10 +39,31 @@ class FitResult:
     """A fitted model ``tf(s) * exp(-s delay_s)`` (times the zero-order-hold droop
     sinc(f/hold_fs) in :meth:`response` when the data came through a DAC at ``hold_fs``).
 
-    tf : control.TransferFunction (SI: output unit per input unit), including any fixed
-    known factor; delay_s : fixed delay [s] (not part of ``tf``); method : fitter used;
-    orders : (numerator, denominator) degree of ``tf``; iterations : SK iterations run;
-    converged : whether the SK iteration met its tolerance; cost : weighted squared error.
+    Attributes
+    ----------
+    tf : control.TransferFunction
+        The fitted model in s (SI: output unit per input unit, e.g. m/V), including any fixed
+        known factor.
+    delay_s : float
+        Fixed delay in s (not part of ``tf``).
+    method : str
+        Fitter used (e.g. ``"Levy + Sanathanan-Koerner"``, ``"AAA poles + LS numerator"``).
+    orders : tuple of int
+        (numerator, denominator) degree of ``tf``.
+    iterations : int
+        SK iterations run (1 for AAA).
+    converged : bool
+        Whether the SK iteration met its tolerance.
+    cost : float
+        Weighted squared error of the fit.
+    reflected : int
+        Number of unstable denominator roots reflected into the left half-plane (see
+        :func:`reflect_unstable`).
+    info : dict
+        Extra data of the fitter, e.g. ``omega0_rad_s`` (frequency scaling [rad/s]),
+        ``weights``, ``delay_scan``.
+    hold_fs : float or None
+        Rate in Hz of the zero-order hold (DAC) the data came through; None: no hold droop.
     """
 
     tf: object

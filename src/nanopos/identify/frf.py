@@ -34,9 +34,18 @@ from nanopos.errors import NanoposError
 class FRF:
     """A measured frequency response.
 
-    f_hz : frequencies [Hz]; response : complex H(j 2 pi f) [output unit / input unit];
-    coherence : magnitude-squared coherence (0..1) or None; variance : variance of the
-    complex estimate [(output/input)^2] or None; method : how it was estimated.
+    Attributes
+    ----------
+    f_hz : ndarray, shape (F,)
+        Frequencies in Hz.
+    response : ndarray of complex, shape (F,)
+        Complex H(j 2 pi f) in output unit / input unit (e.g. m/V).
+    coherence : ndarray, shape (F,), or None
+        Magnitude-squared coherence (0..1), or None.
+    variance : ndarray, shape (F,), or None
+        Variance of the complex estimate in (output unit / input unit)^2, or None.
+    method : str
+        How it was estimated (e.g. ``"H1"``).
     """
 
     f_hz: np.ndarray

@@ -25,5 +25,18 @@ def bundled(name: str) -> ParameterSet:
 
 
 def resolve(ps: ParameterSet | None, name: str) -> ParameterSet:
-    """``ps`` if given, else the bundled thesis set ``name`` (the default of every model)."""
+    """``ps`` if given, else the bundled thesis set ``name`` (the default of every model).
+
+    Parameters
+    ----------
+    ps : ParameterSet or None
+        The caller's parameter set; None selects the bundled one.
+    name : str
+        Name of the bundled thesis set (e.g. ``"driver"``, ``"mma"``), used when ``ps`` is None.
+
+    Returns
+    -------
+    ParameterSet
+        ``ps``, or the shared bundled set ``name`` (which must not be mutated).
+    """
     return ps if ps is not None else bundled(name)

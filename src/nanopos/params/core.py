@@ -43,7 +43,22 @@ _DATA_PACKAGE = "nanopos.params.data"
 
 @dataclass(frozen=True)
 class Parameter:
-    """One scalar parameter: SI value, unit and provenance."""
+    """One scalar parameter: SI value, unit and provenance.
+
+    Attributes
+    ----------
+    name : str
+        Key of the parameter in its set (the ``[param.NAME]`` table).
+    value : float
+        The value, in SI units.
+    unit : str
+        Unit of ``value`` as written in the file (e.g. ``"ohm"``).
+    source : str
+        Provenance: table, equation or section of the thesis, or a stated assumption
+        (``"user override"`` for a value set by :meth:`ParameterSet.with_values`).
+    note : str
+        Optional remark; empty if none.
+    """
 
     name: str
     value: float
@@ -54,7 +69,30 @@ class Parameter:
 
 @dataclass(frozen=True)
 class TransferFunctionSpec:
-    """A transfer function as printed in the thesis, with its units and provenance."""
+    """A transfer function as printed in the thesis, with its units and provenance.
+
+    Attributes
+    ----------
+    name : str
+        Key of the transfer function in its set (the ``[tf.NAME]`` table).
+    source : str
+        Provenance (equation of the thesis, e.g. ``"Eq. (3.1)"``).
+    gain : float
+        Leading gain of the printed factored form, in the printed units.
+    num, den : tuple of tuple of float
+        Numerator / denominator factors as printed, each a tuple of polynomial coefficients
+        (highest power first); the transfer function is ``gain * prod(num) / prod(den)``.
+    input, output : str
+        What the printed transfer function maps from / to (e.g. ``"amplifier command"``).
+    input_unit, output_unit : str
+        Printed units of the input / output (e.g. ``"V"``, ``"um"``).
+    to_si : float
+        Factor that converts the printed transfer function to SI units (default 1.0).
+    si_unit : str
+        Unit of the SI transfer function (e.g. ``"m/V"``).
+    note : str
+        Optional remark; empty if none.
+    """
 
     name: str
     source: str
@@ -123,7 +161,21 @@ class TransferFunctionSpec:
 
 @dataclass
 class ParameterSet:
-    """A named set of parameters and transfer functions loaded from one TOML file."""
+    """A named set of parameters and transfer functions loaded from one TOML file.
+
+    Attributes
+    ----------
+    name : str
+        Name of the set (``[meta] name``, else the file's name).
+    description : str
+        ``[meta] description``; empty if none.
+    params : dict of str to Parameter
+        The scalar parameters by key.
+    tfs : dict of str to TransferFunctionSpec
+        The transfer functions by key.
+    raw : dict
+        The whole parsed TOML document (for sections other than ``param``/``tf``).
+    """
 
     name: str
     description: str
@@ -227,6 +279,23 @@ def load_model_tf(path: str | Path, name: str = "fit"):
 
     Refuses a missing or non-regular file, invalid TOML, a missing table and non-finite or
     improper models with a one-line :class:`NanoposError`.
+
+    Parameters
+    ----------
+    path : str or Path
+        The model file; must be an existing ``.toml`` file.
+    name : str, default "fit"
+        Name of the ``[tf.NAME]`` table to read.
+
+    Returns
+    -------
+    control.TransferFunction
+        The transfer function scaled to SI units (``to_si`` applied).
+
+    Raises
+    ------
+    NanoposError
+        If the file, the table or the model is missing, malformed, non-finite or improper.
     """
     p = Path(path)
     if p.suffix != ".toml" or not p.is_file():

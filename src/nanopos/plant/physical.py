@@ -49,6 +49,34 @@ class PlantModel:
     coefficients of K_t(x)/K_t0 - 1 in x^1..x^P [1/m^p], fr_poly (nch, P) coefficients of the
     nonlinear reluctance force in x^0.. [N/m^p]; coil_resistance [ohm], coil_inductance [H],
     back_emf [V s/m] per channel; drive "voltage" or "current".
+
+    Attributes
+    ----------
+    sys : control.StateSpace
+        Continuous plant, inputs (3 nch) [u V, force perturbation N, coil-voltage perturbation V]
+        and outputs (4 nch) [position m, current A, velocity m/s, drive voltage V], grouped by
+        signal, one per channel within each group.
+    nch : int
+        Number of channels (axes).
+    drive : str
+        Amplifier drive: ``"voltage"`` or ``"current"``.
+    kt0 : numpy.ndarray, shape (nch,)
+        Nominal force constant K_t0 per channel [N/A].
+    kt_poly : numpy.ndarray, shape (nch, P)
+        Coefficients of K_t(x)/K_t0 - 1 in x^1..x^P [1/m^p] (zeros: uniform K_t).
+    fr_poly : numpy.ndarray, shape (nch, P)
+        Coefficients of the nonlinear reluctance force in x^0.. [N/m^p] (zeros: none).
+    coil_resistance : numpy.ndarray, shape (nch,)
+        Coil resistance per channel [ohm].
+    coil_inductance : numpy.ndarray, shape (nch,)
+        Coil inductance per channel [H].
+    back_emf : numpy.ndarray, shape (nch,)
+        Back-EMF constant per channel [V s/m].
+    description : str
+        One-line description of the model; empty if none.
+    info : dict
+        Provenance and model details (e.g. identified parameters, ``coupling``); contents
+        depend on the builder.
     """
 
     sys: control.StateSpace

@@ -88,7 +88,25 @@ def _equilibria(mechanism, thickness, ins, outs, points: np.ndarray):
 @dataclass(frozen=True)
 class ForceMap:
     """Polynomial fit F_j(X, Y) = sum c_ab (X/R)^a (Y/R)^b [N] of the actuator forces that hold the
-    motion stage at (X, Y) in the nonlinear static equilibrium (one term list per actuator)."""
+    motion stage at (X, Y) in the nonlinear static equilibrium (one term list per actuator).
+
+    Calling the map, ``fm(p)`` with ``p`` of shape (..., 2) [m], gives the fitted forces, shape
+    (..., n_actuators) [N].
+
+    Attributes
+    ----------
+    scale : float
+        Normalising half-width R of the fit [m] (:data:`FORCE_MAP_RANGE`).
+    terms : tuple of tuple of (int, int, float)
+        Per actuator j, the kept terms ``(a, b, c_ab)``: exponents of X/R and Y/R and the
+        coefficient [N].
+    max_residual_n : float
+        Largest absolute fit residual on the fitting grid [N].
+    grid : numpy.ndarray, shape (P, 2)
+        The fitting points (X, Y) [m].
+    forces : numpy.ndarray, shape (P, 2)
+        The equilibrium actuator forces at the fitting points [N].
+    """
 
     scale: float                                  # R [m]
     terms: tuple[tuple[tuple[int, int, float], ...], ...]
@@ -152,7 +170,28 @@ def _poly_kernel(p, inv_scale, ea, eb, coef, f0, K, p0, out):
 
 @functools.lru_cache(maxsize=8)
 def force_map(mechanism: str, thickness: float | None, ins: tuple[str, ...], outs: tuple[str, ...]) -> ForceMap:
-    """Fit :class:`ForceMap` to the nonlinear equilibria on a square grid (FORCE_MAP_* constants)."""
+    """Fit :class:`ForceMap` to the nonlinear equilibria on a square grid (FORCE_MAP_* constants).
+
+    The grid is :data:`FORCE_MAP_POINTS` points per axis over +-:data:`FORCE_MAP_RANGE` [m]; the
+    polynomial has total degree :data:`FORCE_MAP_DEGREE`, terms below :data:`FORCE_MAP_PRUNE_N`
+    [N] dropped.  Cached per argument tuple.
+
+    Parameters
+    ----------
+    mechanism : str
+        Mechanism of the flexure (a bundled name such as ``xy`` or a mechanism ``.toml`` file).
+    thickness : float or None
+        Beam thickness of the mechanism's flexures [m]; None: the mechanism's own.
+    ins : tuple of str
+        Input (actuator) port names, one per axis.
+    outs : tuple of str
+        Output (measured position) port names, one per axis.
+
+    Returns
+    -------
+    ForceMap
+        The fitted map.
+    """
     R = FORCE_MAP_RANGE
     g = np.linspace(-R, R, FORCE_MAP_POINTS)
     X, Y = np.meshgrid(g, g, indexing="ij")
@@ -180,6 +219,31 @@ class Linearisation:
     (actuator forces -> motion-stage outputs) of the linear model; ``modes_hz``: undamped modes;
     ``shape`` (n, 2): the model's static coordinates per output displacement, K^-1 Bm stiffness;
     ``c_out`` (2, n): outputs of the coordinates.  Plant state order: [i (n_elec), z (n), z' (n)].
+
+    Attributes
+    ----------
+    point : numpy.ndarray, shape (2,)
+        The scheduling point (X0, Y0) [m].
+    plant : PlantModel
+        The twin's plant, incremental about ``point``.
+    force : numpy.ndarray, shape (2,)
+        Actuator forces F0 that hold the point [N].
+    current : numpy.ndarray, shape (2,)
+        Coil currents i0 = F0 / K_t that hold the point [A].
+    command : numpy.ndarray, shape (2,)
+        Amplifier commands u0 = i0 / G that hold the point [V] (G: amplifier gain [A/V]).
+    z : numpy.ndarray, shape (n,)
+        The mechanism's reduced coordinates at the equilibrium.
+    stiffness : numpy.ndarray, shape (2, 2)
+        Inverse static compliance (actuator forces -> motion-stage outputs) [N/m].
+    modes_hz : numpy.ndarray, shape (n,)
+        Undamped natural frequencies at the point [Hz], ascending.
+    n_elec : int
+        Number of electrical (amplifier) states at the head of the plant state.
+    shape : numpy.ndarray, shape (n, 2)
+        Static coordinates per output displacement, K^-1 Bm ``stiffness``.
+    c_out : numpy.ndarray, shape (2, n)
+        Output (position) rows of the coordinates.
     """
 
     point: np.ndarray
@@ -261,7 +325,20 @@ class XYPhysics:
 
     def correction(self, p: np.ndarray, lin: Linearisation) -> np.ndarray:
         """dF(p) = F_lin(p) - F_nl(p) [N], (N, 2): the actuator force that makes the model linearised at
-        ``lin.point`` hold p where the nonlinear equilibrium does (zero at the point itself)."""
+        ``lin.point`` hold p where the nonlinear equilibrium does (zero at the point itself).
+
+        Parameters
+        ----------
+        p : numpy.ndarray, shape (N, 2)
+            Motion-stage positions (X, Y) [m] (anything that reshapes to (N, 2)).
+        lin : Linearisation
+            The linearisation the correction is for (its ``point`` and ``stiffness``).
+
+        Returns
+        -------
+        numpy.ndarray, shape (N, 2)
+            The correction force per actuator [N].
+        """
         p = np.ascontiguousarray(np.asarray(p, float).reshape(-1, 2))
         fm = self.force_map
         a, b, c = fm._packed
@@ -279,6 +356,20 @@ class XYPhysics:
 
         The first enters at the amplifier input (the model is incremental about the point; dF acts
         as an actuator force); the second turns the model's amplifier state back into the coil current.
+
+        Parameters
+        ----------
+        p : numpy.ndarray, shape (N, 2)
+            Trajectory estimate (X, Y) [m].
+        lin : Linearisation
+            The linearisation in use.
+
+        Returns
+        -------
+        amp : numpy.ndarray, shape (N, 2)
+            Amplifier-input offset dF/(K_t G) - u0 [V].
+        cur : numpy.ndarray, shape (N, 2)
+            Coil-current offset i0 - dF/K_t [A].
         """
         dF = self.correction(p, lin)
         g = 1.0 / (self.kt * self.gain)
@@ -313,7 +404,22 @@ class XYPhysics:
 
     def map_state(self, x: np.ndarray, old: Linearisation, new: Linearisation) -> np.ndarray:
         """Carry a plant state (physical coordinates) from the linearisation ``old`` to ``new``: the same
-        output position, velocities, dynamic remainder and coil current (see :meth:`_split`)."""
+        output position, velocities, dynamic remainder and coil current (see :meth:`_split`).
+
+        Parameters
+        ----------
+        x : numpy.ndarray, shape (n_elec + 2 n,)
+            Plant state relative to ``old``, ordered [i (n_elec), z (n), z' (n)].
+        old : Linearisation
+            The linearisation ``x`` belongs to.
+        new : Linearisation
+            The linearisation to carry it to.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n_elec + 2 n,)
+            The plant state relative to ``new``.
+        """
         return self._join(*self._split(np.asarray(x, float), old), new)
 
     def rest_state(self, lin: Linearisation) -> np.ndarray:
@@ -323,7 +429,20 @@ class XYPhysics:
 
 
 def snap(point, step: float) -> tuple[float, float]:
-    """``point`` rounded to a grid of ``step`` [m] (0: unchanged)."""
+    """``point`` rounded to a grid of ``step`` [m] (0: unchanged).
+
+    Parameters
+    ----------
+    point : array_like, shape (2,)
+        The point (X, Y) [m].
+    step : float
+        Grid step [m]; 0 (or negative) leaves the point unchanged.
+
+    Returns
+    -------
+    tuple of float
+        The snapped point (X, Y) [m].
+    """
     p = np.asarray(point, float).reshape(2)
     if step > 0:
         p = np.round(p / step) * step
@@ -332,7 +451,22 @@ def snap(point, step: float) -> tuple[float, float]:
 
 # --------------------------------------------------------------------------- analysis helpers
 def siso(lin: Linearisation, output: int, input: int) -> control.StateSpace:
-    """Command of axis ``input`` [V] -> position of axis ``output`` [m] (non-minimal state space)."""
+    """Command of axis ``input`` [V] -> position of axis ``output`` [m] (non-minimal state space).
+
+    Parameters
+    ----------
+    lin : Linearisation
+        The linearisation.
+    output : int
+        Index of the axis whose position is the output (0: X, 1: Y).
+    input : int
+        Index of the axis whose amplifier command is the input (0: X, 1: Y).
+
+    Returns
+    -------
+    control.StateSpace
+        The path, command [V] -> position [m].
+    """
     return lin.plant.position_tf(output, input)
 
 
@@ -346,6 +480,27 @@ def pole_zero_structure(system=None, point=(0.0, 0.0), output: int = 1, input: i
     D = beta K: mode damping zeta = beta w / 2, zeros from s^2 - beta mu s - mu = 0.
     Returns modes [{f_hz, zeta, residue}], zeros [{f_hz, zeta}] (complex ones: upper half; NMP
     zeros have zeta < 0), the DC compliance [m/N] and the 'mass line' c M^-1 b [1/kg].
+
+    Parameters
+    ----------
+    system : System or str or path, optional
+        The system (a :class:`~nanopos.system.System`, bundled name or file); None: the bundled
+        ``xy``.
+    point : array_like, shape (2,), default (0, 0)
+        Operating point (X, Y) [m].
+    output : int, default 1
+        Index of the output axis (0: X, 1: Y).
+    input : int, default 1
+        Index of the input (actuator) axis (0: X, 1: Y).
+    rel_tol : float, default 1e-6
+        Relative tolerance for equal mode frequencies (and, times 1e3, for cancelling zeros).
+
+    Returns
+    -------
+    dict
+        ``point_m`` [m]; ``input``, ``output``: port names; ``modes``: list of ``{f_hz [Hz],
+        zeta, residue [1/kg]}``; ``zeros``: list of ``{f_hz [Hz], zeta}``, ascending;
+        ``compliance_m_per_n`` [m/N]; ``mass_line_per_kg`` [1/kg]; ``damping_beta_s`` [s].
     """
     from nanopos.flexure import analysis as FA
 

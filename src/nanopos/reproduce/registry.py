@@ -56,7 +56,31 @@ CHAPTER_ORDER = ("ch2", "appb", "ch3", "ch4", "ch5")
 
 @dataclass(frozen=True)
 class ClaimSpec:
-    """A catalogued thesis claim (what is claimed, not what we computed)."""
+    """A catalogued thesis claim (what is claimed, not what we computed).
+
+    Attributes
+    ----------
+    id : str
+        Claim id, ``"<chapter>.<name>"``.
+    chapter : str
+        Chapter key, one of :data:`CHAPTER_ORDER`.
+    source : str
+        Where the thesis states it (section, equation, figure).
+    quantity : str
+        What is claimed.
+    unit : str
+        Unit of ``thesis``, ``tolerance`` and the computed value.
+    thesis : float or None
+        The thesis value in ``unit``; None where the thesis withholds it.
+    tolerance : float or None
+        Absolute tolerance in ``unit``; None if none is catalogued.
+    bound : str or None
+        ``"lower"`` ("more than"), ``"upper"`` ("within") or None (an equality claim).
+    role : str or None
+        None for a prediction, else one of :data:`ROLES`.
+    role_reason : str
+        Why the claim has its ``role`` (required with one).
+    """
 
     id: str
     chapter: str
@@ -72,7 +96,42 @@ class ClaimSpec:
 
 @dataclass
 class Claim:
-    """A claim with its computed value and status, as written to results.json."""
+    """A claim with its computed value and status, as written to results.json.
+
+    Attributes
+    ----------
+    id : str
+        Claim id, ``"<chapter>.<name>"``.
+    chapter : str
+        Chapter key, one of :data:`CHAPTER_ORDER`.
+    source : str
+        Where the thesis states it.
+    quantity : str
+        What is claimed.
+    unit : str
+        Unit of ``thesis``, ``computed`` and ``tolerance``.
+    thesis : float or None
+        The thesis value in ``unit``; None where withheld.
+    computed : float or None
+        The value nanopos computed, in ``unit``; None until a producer sets it.
+    tolerance : float or None
+        Absolute tolerance in ``unit``.
+    status : str
+        One of :data:`STATUSES` (see the module docstring).
+    note : str
+        The producer's remark; mandatory for a deviation.
+    reconciled : dict or None
+        ``{"value": float, "hypothesis": str}``: a second value under a stated hypothesis.
+    bound : str or None
+        ``"lower"``, ``"upper"`` or None.
+    role : str or None
+        None for a prediction, else one of :data:`ROLES`.
+    role_reason : str
+        Why the claim has its ``role``.
+    agrees : bool or None
+        For a claim with a ``role``: whether it meets the thesis value under the tolerance
+        rule; None otherwise.
+    """
 
     id: str
     chapter: str
@@ -158,6 +217,23 @@ def load_catalog() -> dict[str, ClaimSpec]:
 
 @dataclass
 class Figure:
+    """A figure a producer saved for the report.
+
+    Attributes
+    ----------
+    chapter : str
+        Chapter key the figure belongs to.
+    name : str
+        File stem of the figure.
+    path : str
+        Path of the PNG, relative to the report directory (``figures/<name>.png``).
+    caption : str
+        Caption shown in the report.
+    claims : tuple of str
+        Ids of the claims the figure supports: the report shows it right after their rows
+        (empty: placed by the thesis figure it reproduces, else at the end of its chapter).
+    """
+
     chapter: str
     name: str
     path: str  # relative to the report directory
@@ -174,6 +250,21 @@ class Table:
     ``columns`` are the header cells (units in them where not per row); ``rows`` the cells as
     strings or numbers.  ``claims``: ids of the claims it supports (the report shows it after
     their rows; empty: at the end of its chapter).
+
+    Attributes
+    ----------
+    chapter : str
+        Chapter key the table belongs to.
+    name : str
+        Name of the table.
+    caption : str
+        Caption shown in the report.
+    columns : tuple of str
+        Header cells.
+    rows : list of tuple
+        Cells of each row (strings or numbers), as many as ``columns``.
+    claims : tuple of str
+        Ids of the claims it supports.
     """
 
     chapter: str
@@ -188,6 +279,21 @@ class ProducerContext:
     """What a producer writes into: claim values and figures.
 
     Producers must only set claims of the chapters they declare in ``CHAPTERS``.
+
+    Parameters
+    ----------
+    claims : dict of str to Claim
+        The claims being reproduced, by id (written into in place).
+    out_dir : Path
+        Report directory; figures go to ``out_dir / "figures"``.
+    producer : str
+        Name of the producer module (for error messages).
+    chapters : iterable of str
+        The chapters the producer declares.
+    catalog : dict of str to ClaimSpec, optional
+        All catalogued claims (default: the keys of ``claims``).
+    selected : set of str, optional
+        The chapters being reproduced (None: all).
     """
 
     def __init__(self, claims: dict[str, Claim], out_dir: Path, producer: str, chapters: Iterable[str],
@@ -208,6 +314,24 @@ class ProducerContext:
         """Record the computed value of ``claim_id`` (booleans are stored as 1/0).
 
         ``reconciled`` is an optional ``{"value": float, "hypothesis": str}``.
+
+        Parameters
+        ----------
+        claim_id : str
+            A catalogued claim id of one of the producer's chapters.
+        computed : float, bool or None
+            The computed value in the claim's unit (None: not computed).
+        note : str
+            Remark shown with the claim (mandatory for a deviation).
+        reconciled : dict, optional
+            ``{"value": float, "hypothesis": str}``.
+
+        Raises
+        ------
+        KeyError
+            If the id is not catalogued or outside the producer's chapters.
+        ValueError
+            If ``computed`` is not finite or ``reconciled`` is malformed.
         """
         if claim_id not in self._catalog:
             raise KeyError(f"{self.producer}: unknown claim id '{claim_id}' (not in catalog.toml)")
@@ -250,6 +374,30 @@ class ProducerContext:
 
         ``claims``: ids of the claims the figure supports; the report places it right after
         their table rows (see :func:`nanopos.reproduce.report.place_figures`).
+
+        Parameters
+        ----------
+        chapter : str
+            One of the producer's chapters.
+        name : str
+            File stem of the PNG.
+        fig : matplotlib.figure.Figure
+            The figure (saved at 100 dpi).
+        caption : str
+            Caption shown in the report.
+        claims : iterable of str
+            Ids of the claims the figure supports.
+
+        Returns
+        -------
+        Path
+            ``out_dir / "figures" / f"{name}.png"`` (not written when ``chapter`` is not being
+            reproduced).
+
+        Raises
+        ------
+        KeyError
+            If the chapter is not the producer's or a claim id is unknown.
         """
         claims = self._check_place("figure", name, chapter, claims)
         path = self.figures_dir / f"{name}.png"
@@ -263,7 +411,30 @@ class ProducerContext:
 
     def table(self, chapter: str, name: str, caption: str, columns: Iterable[str], rows: Iterable[Iterable],
               claims: Iterable[str] = ()) -> None:
-        """List a table in the report (and in results.json under ``tables``); see :class:`Table`."""
+        """List a table in the report (and in results.json under ``tables``); see :class:`Table`.
+
+        Parameters
+        ----------
+        chapter : str
+            One of the producer's chapters.
+        name : str
+            Name of the table.
+        caption : str
+            Caption shown in the report.
+        columns : iterable of str
+            Header cells.
+        rows : iterable of iterable
+            Cells of each row, as many as ``columns``.
+        claims : iterable of str
+            Ids of the claims the table supports.
+
+        Raises
+        ------
+        KeyError
+            If the chapter is not the producer's or a claim id is unknown.
+        ValueError
+            If a row has a different number of cells than ``columns``.
+        """
         claims, columns = self._check_place("table", name, chapter, claims), tuple(str(c) for c in columns)
         rows = [tuple(r) for r in rows]
         bad = [i for i, r in enumerate(rows) if len(r) != len(columns)]
@@ -276,6 +447,20 @@ class ProducerContext:
 
 @dataclass
 class ProducerInfo:
+    """A discovered producer module.
+
+    Attributes
+    ----------
+    name : str
+        Module name in :mod:`nanopos.reproduce.producers`.
+    chapters : tuple of str
+        The chapters it declares (``CHAPTERS``).
+    produce : callable
+        Its ``produce(ctx)`` function, called with a :class:`ProducerContext`.
+    title : str
+        First line of the module docstring.
+    """
+
     name: str
     chapters: tuple[str, ...]
     produce: Callable[[ProducerContext], None]
@@ -301,6 +486,26 @@ def producers() -> list[ProducerInfo]:
 
 @dataclass
 class ReproductionResult:
+    """The outcome of :func:`run_reproduction`.
+
+    Attributes
+    ----------
+    claims : list of Claim
+        The claims of the selected chapters, evaluated.
+    figures : list of Figure
+        The figures the producers saved.
+    errors : dict of str to str
+        Error message and traceback of each failed producer, by name.
+    timings_s : dict of str to float
+        Run time of each producer in s, by name.
+    out_dir : Path or None
+        Report directory.
+    extra : dict of str to dict
+        Numbers the producers report beside the claims (``ctx.extra``), by producer name.
+    tables : list of Table
+        The tables the producers listed.
+    """
+
     claims: list[Claim]
     figures: list[Figure]
     errors: dict[str, str] = field(default_factory=dict)
@@ -330,7 +535,15 @@ def parse_chapters(only: str | Iterable[str] | None) -> set[str] | None:
 
 
 def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically (see :mod:`nanopos.fileio`)."""
+    """Write ``text`` to ``path`` atomically (see :mod:`nanopos.fileio`).
+
+    Parameters
+    ----------
+    path : Path
+        Target file.
+    text : str
+        Its content.
+    """
     write_text_atomic(path, text)
 
 
@@ -343,6 +556,30 @@ def run_reproduction(out_dir: str | Path = "nanopos-report", only: str | Iterabl
     ``out_dir/figures/``.  ``producer_names`` restricts the run to some producers (by module
     name); claims of the others stay ``not-implemented``.  A producer that fails is recorded in ``errors`` and its claims
     stay ``not-implemented``; the other producers still run.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        Report directory (default ``"nanopos-report"``).
+    only : str or iterable of str, optional
+        Chapters to reproduce, e.g. ``"ch3,ch5"`` (None: all); see :func:`parse_chapters`.
+    on_progress : callable, optional
+        ``on_progress(title, k, n)`` is called before producer k of n runs and before the
+        report is written.
+    write : bool
+        Write results.json and report.html (default True).
+    producer_names : iterable of str, optional
+        Run only these producers (module names).
+
+    Returns
+    -------
+    ReproductionResult
+        Claims, figures, tables, errors and timings.
+
+    Raises
+    ------
+    NanoposError
+        If a chapter or producer name is unknown.
     """
     chapters = parse_chapters(only)
     out = Path(out_dir)

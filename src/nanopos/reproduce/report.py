@@ -137,7 +137,20 @@ def split_note(note: str) -> tuple[str, str]:
 
 def note_html(note: str, label: str = "") -> str:
     """A note as its first sentence, the rest behind a ``<details>`` disclosure; ``label`` is
-    raw HTML shown before it (e.g. the note's number)."""
+    raw HTML shown before it (e.g. the note's number).
+
+    Parameters
+    ----------
+    note : str
+        The note text (HTML-escaped here).
+    label : str
+        Raw HTML put before the first sentence (default none).
+
+    Returns
+    -------
+    str
+        The HTML fragment.
+    """
     first, rest = split_note(note)
     if not rest:
         return f"{label}{html.escape(first)}"
@@ -161,7 +174,21 @@ class NoteBook:
         self.numbers: dict[str, int] = {}
 
     def cell(self, note: str, summary: str | None = None) -> str:
-        """HTML for ``note``; with ``summary``, the whole note sits behind that disclosure label."""
+        """HTML for ``note``; with ``summary``, the whole note sits behind that disclosure label.
+
+        Parameters
+        ----------
+        note : str
+            The note text; empty or None gives ``""``.
+        summary : str, optional
+            Disclosure label to put the whole note behind (None: first sentence shown, see
+            :func:`note_html`).
+
+        Returns
+        -------
+        str
+            The HTML fragment, or a "see note N" link for a shared note already shown.
+        """
         text = (note or "").strip()
         if not text:
             return ""
@@ -186,7 +213,23 @@ RATIO_LIMITS = (1e-2, 1e2)
 
 @dataclass(frozen=True)
 class SummaryPoint:
-    """One claim's mark on the summary chart."""
+    """One claim's mark on the summary chart.
+
+    Attributes
+    ----------
+    id : str
+        Claim id.
+    status : str
+        The claim's status (colours the mark).
+    role : str or None
+        The claim's role (None: a prediction, drawn in the upper panel).
+    ratio : float or None
+        computed / thesis; None where a log axis cannot show it (<= 0).
+    rel_tol : float or None
+        tolerance / |thesis| (None for a bound or a zero thesis).
+    agrees : bool
+        Whether it meets the thesis value under the tolerance rule.
+    """
 
     id: str
     status: str
@@ -272,7 +315,20 @@ def _draw_ratio_panel(ax, points: list[SummaryPoint], lo: float, hi: float) -> N
 
 def summary_figure(points: list[SummaryPoint], title: str):
     """The chart of computed/thesis for ``points`` (log axis, one mark per claim, coloured by
-    status): predictions in the upper panel, calibration and by-construction claims apart below."""
+    status): predictions in the upper panel, calibration and by-construction claims apart below.
+
+    Parameters
+    ----------
+    points : list of SummaryPoint
+        The claims to draw (at least one).
+    title : str
+        Figure title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The chart.
+    """
     from matplotlib.figure import Figure as MplFigure
     from matplotlib.lines import Line2D
 
@@ -298,7 +354,21 @@ def summary_figure(points: list[SummaryPoint], title: str):
 
 def write_summary_figures(result: "ReproductionResult", chapters: Iterable[str]) -> dict[str, "Figure"]:
     """Draw the summary chart of each chapter into ``out_dir/figures/report_summary_<ch>.png``
-    (none without an output directory, or for a chapter with no numeric claim computed)."""
+    (none without an output directory, or for a chapter with no numeric claim computed).
+
+    Parameters
+    ----------
+    result : ReproductionResult
+        The run; its ``out_dir`` receives the PNGs.
+    chapters : iterable of str
+        Chapter keys to draw.
+
+    Returns
+    -------
+    dict of str to Figure
+        The written charts as report :class:`~nanopos.reproduce.registry.Figure` entries, by
+        chapter.
+    """
     from nanopos.fileio import save_figure_atomic
     from nanopos.reproduce.registry import CHAPTER_TITLES, Figure
 
@@ -386,6 +456,20 @@ def place_figures(claims: list["Claim"], figures: list["Figure"]) -> tuple[dict[
     A figure goes after the last row of the claims it names (``Figure.claims``); one that names
     none goes after the last claim citing the thesis figure or equation it reproduces; the rest
     go to the end of the chapter.
+
+    Parameters
+    ----------
+    claims : list of Claim
+        The chapter's claims, in table order.
+    figures : list of Figure
+        The chapter's figures.
+
+    Returns
+    -------
+    after : dict of str to list of Figure
+        Figures to show after the row of each claim id.
+    rest : list of Figure
+        Figures for the end of the chapter.
     """
     pos = {c.id: i for i, c in enumerate(claims)}
     cites = {c.id: thesis_refs(c.source) for c in claims}

@@ -467,7 +467,36 @@ def scale_expansion_drift(position, t, expansion: float, delta_t0: float, rate: 
 
 @dataclass(frozen=True)
 class DisturbanceModel:
-    """The ``[disturbances]`` settings of a system that shape the twin's noise streams (SI)."""
+    """The ``[disturbances]`` settings of a system that shape the twin's noise streams (SI).
+
+    Attributes
+    ----------
+    floor_rms : float
+        Floor-vibration output disturbance, RMS over 0..fs/2 [m] (``floor_vibration_rms``;
+        default 0: off).
+    floor_corner : float
+        Floor-vibration PSD corner [Hz] (``floor_vibration_corner``; default 20).
+    floor_highpass : float
+        Floor-vibration PSD high-pass corner [Hz] (``floor_vibration_highpass``; default 1).
+    floor_order : float
+        Roll-off order m above the corner, PSD ~ f^-2m [-] (``floor_vibration_rolloff``;
+        default 2).
+    flicker_corner : float
+        1/f corner f_k of the amplifier noise [Hz] (``amplifier_flicker_corner``; default 0:
+        white).
+    power_exponent : float
+        Exponent a of the amplifier noise RMS vs delivered power [-]
+        (``amplifier_noise_power_exponent``; default 0: power-independent).
+    power_scale : float
+        Power P_s at which the load-dependent amplifier noise equals the quiescent part [W]
+        (``amplifier_noise_power_scale``; default 20).
+    power_ref : float
+        Electrical power at which the amplifier SNR was measured [W]
+        (``amplifier_noise_power_ref``; default 0).
+    drift_rate : float
+        Temperature ramp of the encoder scale during a run [K/s] (``thermal_drift_rate``;
+        default 0: none).
+    """
 
     floor_rms: float = 0.0
     floor_corner: float = 20.0

@@ -34,6 +34,29 @@ def zoh_matrices(sys: control.StateSpace, dt: float) -> tuple[np.ndarray, np.nda
     """Exact ZOH discretisation (Ad, Bd, C, D) of a continuous state-space system, step ``dt`` [s].
 
     Uses the block matrix exponential expm([[A, B], [0, 0]] dt) = [[Ad, Bd], [0, I]].
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        Continuous system (n states, m inputs).
+    dt : float
+        Step [s], > 0.
+
+    Returns
+    -------
+    Ad : numpy.ndarray, shape (n, n)
+        Discrete state matrix.
+    Bd : numpy.ndarray, shape (n, m)
+        Discrete input matrix.
+    C : numpy.ndarray
+        Output matrix (a copy of ``sys.C``).
+    D : numpy.ndarray
+        Feedthrough matrix (a copy of ``sys.D``).
+
+    Raises
+    ------
+    NanoposError
+        If ``dt`` is not positive.
     """
     if not dt > 0:
         raise NanoposError(f"time step must be positive [s], got {dt!r}")
@@ -49,7 +72,29 @@ def zoh_matrices(sys: control.StateSpace, dt: float) -> tuple[np.ndarray, np.nda
 def sample_checked(sys, dt: float, method: str, what: str = "controller"):
     """``control.sample_system(sys, dt, method)``; an ill-conditioned conversion (scipy's
     LinAlgWarning, e.g. a coefficient near 1e-300 or a pole at the Tustin point s = 2/dt) is a
-    one-line :class:`NanoposError` naming ``what`` instead of a warning and a meaningless system."""
+    one-line :class:`NanoposError` naming ``what`` instead of a warning and a meaningless system.
+
+    Parameters
+    ----------
+    sys : control.LTI
+        Continuous system.
+    dt : float
+        Sample time [s].
+    method : str
+        Conversion method of :func:`control.sample_system` (e.g. ``"tustin"``, ``"zoh"``).
+    what : str, default "controller"
+        What the system is, for the message.
+
+    Returns
+    -------
+    control.LTI
+        The discrete system, sample time ``dt``.
+
+    Raises
+    ------
+    NanoposError
+        If the conversion is ill-conditioned or fails.
+    """
     import warnings
 
     from scipy.linalg import LinAlgWarning
@@ -69,7 +114,29 @@ def closed_loop_spectral_radius(Ap, Bp, Cp, Ac, Bc, Cc, Dc, n_axes: int, delay: 
     """Largest |pole| of the sampled loop (plant Ap, Bp, Cp by ZOH; controller Ac, Bc, Cc, Dc;
     unity negative feedback on the first ``n_axes`` inputs/outputs; ``delay`` 0 or 1 sample of
     computation delay) and the frequency [Hz] of that pole at the sample rate ``fs`` [Hz].
-    Below 1: stable."""
+    Below 1: stable.
+
+    Parameters
+    ----------
+    Ap, Bp, Cp : numpy.ndarray
+        Discrete (ZOH) plant matrices; the first ``n_axes`` inputs are the commands and the
+        first ``n_axes`` outputs the positions.
+    Ac, Bc, Cc, Dc : numpy.ndarray
+        Discrete controller matrices (``n_axes`` errors -> ``n_axes`` commands).
+    n_axes : int
+        Number of fed-back channels.
+    delay : int, default 0
+        Computation delay: 0 or 1 sample.
+    fs : float, default 1.0
+        Sample rate [Hz], for the pole frequency.
+
+    Returns
+    -------
+    radius : float
+        Largest |pole| of the closed loop.
+    f_hz : float
+        Frequency of that pole [Hz] (|angle| fs / 2 pi).
+    """
     nc, nx, nu = Ac.shape[0], Ap.shape[0], n_axes
     B, Cy = Bp[:, :nu], Cp[:nu]
     if delay:               # the command of sample k is applied at k + 1
@@ -83,7 +150,29 @@ def closed_loop_spectral_radius(Ap, Bp, Cp, Ac, Bc, Cc, Dc, n_axes: int, delay: 
 
 
 def discrete_controller(C, dt: float, method: str = "tustin") -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Discrete state-space matrices of the controller ``C`` (continuous TF/SS or discrete)."""
+    """Discrete state-space matrices of the controller ``C`` (continuous TF/SS or discrete).
+
+    Parameters
+    ----------
+    C : control.TransferFunction or control.StateSpace
+        The controller: continuous (discretised with ``method``) or discrete with sample time
+        ``dt``.
+    dt : float
+        Loop sample time [s].
+    method : str, default "tustin"
+        Discretisation of a continuous controller (:func:`control.sample_system`).
+
+    Returns
+    -------
+    A, B, C, D : numpy.ndarray
+        Discrete state-space matrices.
+
+    Raises
+    ------
+    NanoposError
+        If ``C`` is not a TransferFunction/StateSpace, its sample time differs from ``dt``, or
+        it cannot be discretised.
+    """
     if isinstance(C, control.TransferFunction) or isinstance(C, control.StateSpace):
         if control.isdtime(C, strict=True):
             if abs(C.dt - dt) > 1e-12 * dt:
@@ -104,6 +193,28 @@ def modal_form(A: np.ndarray, B: np.ndarray, C: np.ndarray, max_cond: float = 1e
     (J, T^-1 B, C T, T).  The same input/output map with at most two nonzeros per row of J, so
     the per-sample update costs O(n) instead of O(n^2).  Falls back to the identity transform
     (returns the input) if the eigenvector matrix is worse conditioned than ``max_cond``.
+
+    Parameters
+    ----------
+    A : numpy.ndarray, shape (n, n)
+        Discrete state matrix.
+    B : numpy.ndarray, shape (n, m)
+        Input matrix.
+    C : numpy.ndarray, shape (p, n)
+        Output matrix.
+    max_cond : float, default 1e8
+        Largest condition number of the transform accepted.
+
+    Returns
+    -------
+    J : numpy.ndarray, shape (n, n)
+        Block-diagonal state matrix (or ``A``).
+    B : numpy.ndarray, shape (n, m)
+        T^-1 B (or ``B``).
+    C : numpy.ndarray, shape (p, n)
+        C T (or ``C``).
+    T : numpy.ndarray, shape (n, n)
+        The transform: original state = T x modal state (identity on fallback).
     """
     n = A.shape[0]
     if n == 0:
@@ -183,6 +294,19 @@ def controller_update(Ac, Bc, Cc, Dc, xc, e, u, tmp):
     controller reproduces the twin's command bit for bit.  Compiled without ``fastmath`` on
     purpose (no contraction to FMA, no reassociation), also when called from the fastmath
     :func:`loop_kernel`, whose other arithmetic keeps it.  Mutates xc, u, tmp (scratch, len(xc)).
+
+    Parameters
+    ----------
+    Ac, Bc, Cc, Dc : numpy.ndarray
+        Discrete controller matrices, shapes (nxc, nxc), (nxc, nch), (nch, nxc), (nch, nch).
+    xc : numpy.ndarray, shape (nxc,)
+        Controller state; updated in place.
+    e : numpy.ndarray, shape (nch,)
+        Tracking errors of this sample [m].
+    u : numpy.ndarray, shape (nch,)
+        Output: the commands of this sample [V].
+    tmp : numpy.ndarray, shape (nxc,)
+        Scratch space.
     """
     nch = u.shape[0]
     nxc = xc.shape[0]
@@ -225,6 +349,79 @@ def loop_kernel(rf, u_ol, n_amp, n_s1, n_s2, d_out,
     outputs [position, current, velocity, drive voltage] x nch.  kt_poly/fr_poly: (nch, P)
     polynomial coefficients (ascending, x^1.. for K_t(x)/K_t0 - 1; x^0.. for the reluctance
     force [N]).  Returns counts [dac saturations, probe out-of-range, supply-rail saturations].
+
+    Parameters
+    ----------
+    rf : numpy.ndarray, shape (N, nch)
+        Loop reference [m] (closed loop).
+    u_ol : numpy.ndarray, shape (N, nch)
+        Open-loop command [V] (used when ``closed`` is false).
+    n_amp : numpy.ndarray, shape (N, nch)
+        Amplifier input-referred noise [V].
+    n_s1 : numpy.ndarray, shape (N, nch)
+        Encoder reading noise (jitter, thermal drift) [m].
+    n_s2 : numpy.ndarray, shape (N, nch)
+        Capacitance-probe reading noise [m].
+    d_out : numpy.ndarray, shape (N, nch)
+        Output disturbance added to the true position [m].
+    Ac, Bc, Cc, Dc : numpy.ndarray
+        Discrete controller matrices (nch errors -> nch commands).
+    xc : numpy.ndarray, shape (nxc,)
+        Controller state; updated in place.
+    Ap, Bp, Cp : numpy.ndarray
+        Plant matrices discretised by ZOH at the sub-step fs/n_sub (modal form).
+    xp : numpy.ndarray, shape (nxp,)
+        Plant state; updated in place.
+    n_sub : int
+        ZOH sub-steps per sample.
+    rlo, rhi : numpy.ndarray of int64, shape (nxp,)
+        Nonzero column range of each row of ``Ap``.
+    closed : bool
+        Closed loop (controller on ``rf``) or open loop (``u_ol``).
+    delay : bool
+        One-sample computation delay.
+    u_prev : numpy.ndarray, shape (nch,)
+        Command of the previous sample [V] (delay); updated in place.
+    dac_q : float
+        DAC step [V] (<= 0: no quantization).
+    dac_lo, dac_hi : float
+        DAC output range [V].
+    dist2, dist3 : numpy.ndarray, shape (nch,)
+        Amplifier distortion coefficients: u + dist2 u^2 + dist3 u^3 (u in V).
+    rail : numpy.ndarray, shape (nch,)
+        Supply rail referred to the amplifier input [V] (inf: none).
+    nl_on : bool
+        Apply the position-dependent actuator terms.
+    kt0 : numpy.ndarray, shape (nch,)
+        Nominal force constant [N/A].
+    kt_poly : numpy.ndarray, shape (nch, P)
+        Coefficients of K_t(x)/K_t0 - 1 in x^1..x^P [1/m^p].
+    fr_poly : numpy.ndarray, shape (nch, P)
+        Coefficients of the reluctance force in x^0.. [N/m^p].
+    q1 : float
+        Encoder quantization step [m] (<= 0: none).
+    q2 : float
+        Capacitance-probe quantization step [m] (<= 0: none).
+    kappa : float
+        Fraction of the position read by the probe (0: encoder only); the encoder reads
+        (1 - kappa).
+    probe_lo, probe_hi : float
+        Probe reading range [m] (clipped, counted).
+    scale : float
+        Encoder scale factor (thermal expansion), 1/(1 + alpha dT).
+    y_meas : numpy.ndarray, shape (N, nch)
+        Output: measured position [m].
+    y_true : numpy.ndarray, shape (N, nch)
+        Output: true position (with the output disturbance) [m].
+    u_out : numpy.ndarray, shape (N, nch)
+        Output: DAC output = amplifier command [V].
+    aux : numpy.ndarray, shape (N, n_outputs)
+        Output: all plant outputs at each sample (position, current, velocity, drive voltage).
+
+    Returns
+    -------
+    numpy.ndarray of int64, shape (3,)
+        Counts of DAC saturations, probe out-of-range samples and supply-rail saturations.
     """
     N = rf.shape[0]
     nch = rf.shape[1]
@@ -351,6 +548,25 @@ def current_drive_electrical(cur, vel, R, L, Ke, dt, volt, power):
     as :func:`numpy.gradient` takes it at spacing ``dt`` (central differences inside, one-sided at
     the two ends, zero for a single sample): the same operations in the same order as the numpy
     expressions, so the same numbers.  cur, vel, volt, power: (N, nch).
+
+    Parameters
+    ----------
+    cur : numpy.ndarray, shape (N, nch)
+        Coil current [A].
+    vel : numpy.ndarray, shape (N, nch)
+        Velocity [m/s].
+    R : numpy.ndarray, shape (nch,)
+        Coil resistance [ohm].
+    L : numpy.ndarray, shape (nch,)
+        Coil inductance [H].
+    Ke : numpy.ndarray, shape (nch,)
+        Back-EMF constant [V s/m].
+    dt : float
+        Sample spacing [s].
+    volt : numpy.ndarray, shape (N, nch)
+        Output: drive voltage [V].
+    power : numpy.ndarray, shape (N, nch)
+        Output: coil power [W].
     """
     n, nch = cur.shape
     h2 = 2.0 * dt

@@ -431,18 +431,21 @@ class BandLimitedTriangle(_Periodic):
 
     Parameters
     ----------
-    amplitude : float, optional
-        Amplitude [m], > 0.
-    frequency : float, optional
-        Frequency [Hz], > 0 and below Nyquist.
-    periods : int, optional
-        Periods run, >= 1.
-    measure_periods : int, optional
-        Last periods the metrics are taken over, <= ``periods``.
-    fade_s : float, optional
-        Raised-cosine fade-in [s].
     n_harmonics : int, optional
-        Number of odd harmonics kept, >= 1.
+        Number of odd harmonics kept, >= 1 (default 3).
+
+    Other Parameters
+    ----------------
+    amplitude : float, optional
+        Amplitude [m], > 0 (default 4e-3; common to the periodic experiments, as :class:`Sine`).
+    frequency : float, optional
+        Frequency [Hz], > 0 and below Nyquist (default 2).
+    periods : int, optional
+        Periods run, >= 1 (default 4).
+    measure_periods : int, optional
+        Last periods the metrics are taken over, <= ``periods`` (default 1).
+    fade_s : float, optional
+        Raised-cosine fade-in [s] (default 0.5).
     """
 
     n_harmonics: int = 3
@@ -612,19 +615,23 @@ class CrossAxis(_Periodic):
     Parameters
     ----------
     amplitude : float, optional
-        X sine amplitude [m], > 0.
+        X sine amplitude [m], > 0 (default 1e-3).
     frequency : float, optional
-        Frequency [Hz], > 0 and below Nyquist.
+        Frequency [Hz], > 0 and below Nyquist (default 1).
     periods : int, optional
-        Periods run, >= 1.
-    measure_periods : int, optional
-        Last periods the metrics are taken over, <= ``periods``.
-    fade_s : float, optional
-        Raised-cosine fade-in [s].
+        Periods run, >= 1 (default 3).
     hold : tuple of float, optional
         Held point (X0, Y0) [m].
     ramp_s : float, optional
         Ramp time to ``hold`` [s], > 0 when ``hold`` is not the origin.
+
+    Other Parameters
+    ----------------
+    measure_periods : int, optional
+        Last periods the metrics are taken over, <= ``periods`` (default 1; common to the
+        periodic experiments, as :class:`Sine`).
+    fade_s : float, optional
+        Raised-cosine fade-in [s] (default 0.5).
     """
 
     amplitude: float = 1e-3

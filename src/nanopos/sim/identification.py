@@ -25,6 +25,28 @@ def open_loop_rig(system="single-axis", seed: int = 0, axis: int = -1):
     :class:`~nanopos.system.System` / system file (its :class:`~nanopos.sim.twin.StageTwin`;
     ``axis`` -1 = the last axis).  Each call resets the twin to rest first, so an experiment
     (and a rescaled rerun) is independent of the previous one.
+
+    Parameters
+    ----------
+    system : str or System or path, default "single-axis"
+        ``"single-axis"``, ``"xy"``, a :class:`~nanopos.system.System` or a system ``.toml`` file.
+    seed : int, default 0
+        Seed of the twin's noise streams.
+    axis : int, default -1
+        Axis driven and read (system twins; -1: the last axis).  The thesis XY twin always uses
+        its Y axis.
+
+    Returns
+    -------
+    rig : callable
+        ``rig(u)``: amplifier command record [V], shape (N,) -> measured position [m], shape (N,).
+    fs : float
+        Sample rate of the twin [Hz].
+
+    Raises
+    ------
+    NanoposError
+        If ``system`` is an unknown name or ``axis`` is out of range.
     """
     from nanopos.sim.twin import StageTwin
 
@@ -51,7 +73,22 @@ def open_loop_rig(system="single-axis", seed: int = 0, axis: int = -1):
 
 def system_setup(system, axis: int = -1) -> dict:
     """Model structure for identifying a user system: orders of its composed plant, its prior and
-    an input amplitude of 40 % of the DAC range [V]."""
+    an input amplitude of 40 % of the DAC range [V].
+
+    Parameters
+    ----------
+    system : System or str or path
+        The system description (as :func:`nanopos.system.load_system` takes it).
+    axis : int, default -1
+        Axis index (-1: the last axis).
+
+    Returns
+    -------
+    dict
+        ``nb``, ``na``: numerator / denominator degrees of the axis plant; ``known``: None (no
+        fixed factor); ``prior``: the composed plant, a :class:`control.TransferFunction`
+        [m/V]; ``equation``: a description; ``u_max``: 0.4 x the DAC range [V].
+    """
     import control
 
     from nanopos.plant import compose
@@ -72,6 +109,35 @@ def identify_on_twin(system: str = "single-axis", seed: int = 0, design: ChirpDe
     """Chirp identification of the twin with the thesis' model structure (see :func:`twin_setup`).
 
     The default design is :class:`ChirpDesign` with the system's actuator range ``u_max``.
+
+    Parameters
+    ----------
+    system : {"single-axis", "xy"}
+        The thesis twin (XY: its Y axis).
+    seed : int, default 0
+        Seed of the twin's noise streams.
+    design : ChirpDesign, optional
+        Experiment design; default ``ChirpDesign(u_max=...)`` with the twin's ``u_max`` [V]
+        (4 V single-axis, 2 V XY).
+    method : {"sk", "aaa", "best"}
+        Fitter (see :func:`~nanopos.identify.experiment.chirp_identification`).
+    nb, na : int, optional
+        Numerator / denominator degree of the model; default the thesis structure's.
+    progress : callable, optional
+        ``progress(message, fraction)`` is called as the run advances.
+    delay_s : float or "estimate"
+        Fixed delay [s], or ``"estimate"`` (default) to search it.
+
+    Returns
+    -------
+    IdentificationResult
+        The records, estimate, fit and its report.
+
+    Raises
+    ------
+    NanoposError
+        If ``system`` is not a thesis twin, or the identification fails (see
+        :func:`~nanopos.identify.experiment.chirp_identification`).
     """
     setup = twin_setup(system)
     design = design or ChirpDesign(u_max=setup["u_max"])
@@ -88,7 +154,32 @@ def identify_on_twin(system: str = "single-axis", seed: int = 0, design: ChirpDe
 
 def identify_on_twin_closed_loop(system: str = "single-axis", seed: int = 0, n_periods: int = 10,
                                  progress: Progress | None = None, **kw) -> IdentificationResult:
-    """:func:`closed_loop_identification` on the twin under its thesis controller (Eq. 3.2 / 5.3)."""
+    """:func:`closed_loop_identification` on the twin under its thesis controller (Eq. 3.2 / 5.3).
+
+    Parameters
+    ----------
+    system : {"single-axis", "xy"}
+        The thesis twin (XY: the reference and the identified path are on its Y axis).
+    seed : int, default 0
+        Seed of the twin's noise streams.
+    n_periods : int, default 10
+        Number of averaged multisine periods.
+    progress : callable, optional
+        ``progress(message, fraction)`` is called as the run advances.
+    **kw
+        Further arguments of :func:`~nanopos.identify.experiment.closed_loop_identification`
+        (``f_min``, ``f_max`` [Hz], ``bound_m`` [m], ``u_max`` [V], default the twin's, ...).
+
+    Returns
+    -------
+    IdentificationResult
+        The records, the three-point estimate, the fit and its report.
+
+    Raises
+    ------
+    NanoposError
+        If ``system`` is not a thesis twin.
+    """
     from nanopos.plant import linear
 
     setup = twin_setup(system)

@@ -53,6 +53,27 @@ def twin_rig(system: str = "single-axis", seed: int = 0, loop_gain_factor: float
 
     ``on_limit`` is passed to the twin: "ignore" (default, for the analysis runs of the report),
     "raise" (stop at the first iteration that exceeds the actuator/driver/DAC limits) or "warn".
+
+    Parameters
+    ----------
+    system : str, default "single-axis"
+        ``"single-axis"`` or ``"xy"`` (``"single_axis"`` accepted).
+    seed : int, default 0
+        Seed of the twin's noise streams.
+    loop_gain_factor : float, default 1.0
+        Factor on the feedback controller (1: the printed Eq. (3.2) / (5.3)).
+    on_limit : {"ignore", "raise", "warn"}
+        Passed to the twin (see above).
+
+    Returns
+    -------
+    SingleAxisTwin or XYTwin
+        The twin, with a ``rest()`` method (:func:`with_rest`).
+
+    Raises
+    ------
+    NanoposError
+        If ``system`` is not a thesis stage.
     """
     system = _thesis_name(system)
     if system == "single_axis":
@@ -69,7 +90,35 @@ def system_rig(system, backend: str = "twin", seed: int = 0, loop_gain_factor: f
                on_limit: str = "ignore", plant: str = "auto"):
     """A rig for any :class:`~nanopos.system.System`: its :class:`~nanopos.sim.twin.StageTwin`
     (``backend="twin"``) or the sampled linear loops of its axes (``"linear"``, sensor noise of the
-    system), feedback controllers scaled by ``loop_gain_factor``."""
+    system), feedback controllers scaled by ``loop_gain_factor``.
+
+    Parameters
+    ----------
+    system : System or str or path
+        The system description (as :func:`nanopos.system.load_system` takes it).
+    backend : {"twin", "linear"}
+        The twin (default) or the sampled linear loops.
+    seed : int, default 0
+        Seed of the noise streams (linear: axis j uses ``seed + j``).
+    loop_gain_factor : float, default 1.0
+        Factor on every axis' feedback controller.
+    on_limit : {"ignore", "raise", "warn"}
+        Passed to the twin (``backend="twin"`` only; the linear loops always limit the stage to
+        the system's stroke).
+    plant : {"auto", "physics", "identified"}
+        Which plant the system's axes use (see :func:`nanopos.plant.compose.plant_model`).
+
+    Returns
+    -------
+    StageTwin or LinearLoopRig or MultiAxisRig
+        The twin (with a ``rest()`` method), or one linear loop per axis (several axes: a
+        :class:`~nanopos.control.ilc.rig.MultiAxisRig`).
+
+    Raises
+    ------
+    NanoposError
+        If ``backend`` is unknown or the system is invalid.
+    """
     from nanopos.control.ilc import rig as R
     from nanopos.plant import compose
     from nanopos.sim.twin import StageTwin
@@ -91,7 +140,31 @@ def system_rig(system, backend: str = "twin", seed: int = 0, loop_gain_factor: f
 
 def make_rig(system: str = "single-axis", backend: str = "twin", seed: int = 0, loop_gain_factor: float = 1.0,
              on_limit: str = "ignore"):
-    """A rig for :class:`~nanopos.control.ilc.runner.IlcRun`: ``system`` single-axis | xy, ``backend`` twin | linear."""
+    """A rig for :class:`~nanopos.control.ilc.runner.IlcRun`: ``system`` single-axis | xy, ``backend`` twin | linear.
+
+    Parameters
+    ----------
+    system : str, default "single-axis"
+        ``"single-axis"`` or ``"xy"`` (``"single_axis"`` accepted).
+    backend : {"twin", "linear"}
+        :func:`twin_rig` (default) or :func:`nanopos.control.ilc.experiments.linear_rig`.
+    seed : int, default 0
+        Seed of the noise streams.
+    loop_gain_factor : float, default 1.0
+        Factor on the feedback controller (1: the printed Eq. (3.2) / (5.3)).
+    on_limit : {"ignore", "raise", "warn"}
+        Passed to the rig (linear: ``"raise"`` limits the stage to the system's stroke).
+
+    Returns
+    -------
+    SingleAxisTwin or XYTwin or LinearLoopRig or MultiAxisRig
+        The rig.
+
+    Raises
+    ------
+    NanoposError
+        If ``system`` is not a thesis stage or ``backend`` is unknown.
+    """
     system = _thesis_name(system)
     require(backend in BACKENDS, f"backend must be twin or linear, got '{backend}'")
     if backend == "twin":

@@ -52,6 +52,28 @@ def save_hdf5(path: str | Path, result, attrs: dict | None = None, force: bool =
       settings ``attrs`` (strings, numbers, booleans; lists as string arrays).
 
     Refuses to overwrite an existing file unless ``force``.
+
+    Parameters
+    ----------
+    path : str or Path
+        The HDF5 file to write.
+    result : ExperimentResult
+        The experiment's result (its ``record``, ``name``, ``inputs``, ``metrics`` and ``notes``).
+    attrs : dict, optional
+        The twin's settings, written as file attributes; None: none.
+    force : bool, default False
+        Overwrite an existing file.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    NanoposError
+        If the file exists and ``force`` is False, or the write fails (the file is then not
+        left half-written).
     """
     import h5py
 

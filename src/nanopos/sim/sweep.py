@@ -65,6 +65,22 @@ def loop_model(system, axis: int | str = 0, plant: str = "physics"):
 
     This is the loop the twin runs (:class:`~nanopos.sim.twin.StageTwin` applies
     ``loop.delay_samples``); :func:`nanopos.control.ilc.rig.system_loop` leaves the delay out.
+
+    Parameters
+    ----------
+    system : System, bundled name or system file
+        The stage.
+    axis : int or str, default 0
+        Axis index or name.
+    plant : {"physics", "auto", "identified"}
+        Which plant (see :func:`nanopos.plant.compose.axis_plant`); default ``"physics"``.
+
+    Returns
+    -------
+    Ld : control.StateSpace or control.TransferFunction
+        Sampled loop gain L(z) = P_zoh(z) C(z) (with the delay) [-], sample time 1/rate.
+    T : control.StateSpace or control.TransferFunction
+        Complementary sensitivity T(z) = L / (1 + L) [-].
     """
     from nanopos.control import analysis as CA
     from nanopos.plant import compose
@@ -113,7 +129,27 @@ def _check_settings(iterations, frequency_hz, amplitude, learning, gain, lead_sa
 
 def reference_period(waveform: str, amplitude: float, n: int) -> np.ndarray:
     """One period of the what-if reference [m], ``n`` samples: a sine, or a triangle (all its
-    harmonics, so that the converged error depends on the loop above the Q filter's cutoff)."""
+    harmonics, so that the converged error depends on the loop above the Q filter's cutoff).
+
+    Parameters
+    ----------
+    waveform : {"sine", "triangle"}
+        Shape; both start at 0 rising and peak at ``amplitude`` a quarter period in.
+    amplitude : float
+        Peak [m].
+    n : int
+        Samples per period.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n,)
+        The period [m].
+
+    Raises
+    ------
+    NanoposError
+        If ``waveform`` is unknown.
+    """
     require(waveform in WAVEFORMS, f"waveform must be one of {', '.join(WAVEFORMS)}, got {waveform!r}")
     ph = np.arange(n) / n
     if waveform == "sine":
@@ -156,23 +192,39 @@ def what_if(system, overrides: Mapping[str, float] | None = None, *, axis: int |
     ----------
     system : System, bundled name or system file
         The stage; ``overrides`` (dotted keys -> SI values) are applied with ``with_values``.
+    overrides : Mapping of str to float, optional
+        Dotted keys -> values in the keys' SI units (e.g. ``{"axis.x.flexure.thickness":
+        0.6e-3}``); None or empty: the system as it is.
     axis : int or str
-        The axis that tracks the reference (others hold zero).
+        The axis that tracks the reference (others hold zero); default 0.
     iterations : int
-        ILC iterations after one warm-up period (a fade-in period precedes it).
+        ILC iterations after one warm-up period (a fade-in period precedes it); 1..
+        :data:`MAX_ITERATIONS`, default 15.
     frequency_hz, amplitude : float
         Sine reference [Hz, m]; one period per iteration (rounded to whole samples);
-        ``amplitude`` None: half the system's stroke.
+        ``amplitude`` None: half the system's stroke.  Defaults 10 Hz and None; the frequency
+        must lie below Nyquist and give 2..:data:`MAX_PERIOD_SAMPLES` samples per period.
     waveform : "sine" | "triangle"
         Reference shape (:func:`reference_period`); a sine converges to the noise floor on most
         designs, a triangle's corners leave an error set by the loop above Q's cutoff.
     learning : "zpetc" | "phase-lead"
         L(z): ZPETC of the sampled closed loop of the *changed* design (gain λ = ``gain``), or
         λ z^γ (``gain``, ``lead_samples``).  Q: zero-phase Butterworth (``q_order``, ``q_cutoff_hz``).
-    seed, noise : the twin's noise streams.
-    plant : "physics" (default: a design what-if needs the plant composed from the physics),
+    gain : float
+        Learning gain λ [-], > 0 (default 0.6).
+    lead_samples : int
+        Phase lead γ [samples] of ``"phase-lead"``, 0..1000 (default 3).
+    q_order : int
+        Order of the Butterworth Q filter, 1..20 (default 4).
+    q_cutoff_hz : float
+        Cutoff of the Q filter [Hz], below Nyquist (default 150).
+    seed, noise : int, bool
+        The twin's noise streams: seed (default 0) and whether they are on (default True).
+    plant : {"physics", "auto", "identified"}
+        "physics" (default: a design what-if needs the plant composed from the physics),
         "auto" or "identified" (an identified model does not follow design changes).
-    margins : compute loop margins (about 0.1 s).
+    margins : bool
+        Compute loop margins (about 0.1 s); default True.
 
     Returns
     -------
@@ -188,7 +240,14 @@ def what_if(system, overrides: Mapping[str, float] | None = None, *, axis: int |
         (wall) and ``cpu_seconds`` (this process).  "diverged": the last error is above
         :data:`DIVERGED_FACTOR` times the best one (or not finite).
         Bad inputs (unknown key, value out of range) raise :class:`NanoposError`; a design
-        whose loop is unstable returns status "unstable".
+        whose loop is unstable returns status "unstable".  Also ``overrides`` and ``system``
+        (the system's name).
+
+    Raises
+    ------
+    NanoposError
+        If a key or value of ``overrides`` or a setting is refused (a value the physics
+        refuses later gives status "error" instead).
     """
     import control
 
@@ -264,7 +323,29 @@ def _finish(out: dict, t0: float, c0: float) -> dict:
 # ----------------------------------------------------------------------------- sweeps
 @dataclass
 class SweepResult:
-    """Results of :func:`sweep`: one row per what-if (``values[i]`` are the ``keys``' values)."""
+    """Results of :func:`sweep`: one row per what-if (``values[i]`` are the ``keys``' values).
+
+    Attributes
+    ----------
+    keys : list of str
+        The swept dotted keys, in grid order.
+    grid : dict of str to list of float
+        The values of each key (SI units of the key).
+    values : numpy.ndarray, shape (P, k)
+        The keys' values of each of the P what-ifs (k keys).
+    results : list of dict
+        The :func:`what_if` result of each what-if, in the order of ``values``.
+    system : str
+        Name of the system.
+    settings : dict
+        The what-if settings passed to :func:`sweep` and ``system_path``.
+    wall_s : float
+        Wall time of the sweep [s].
+    workers : int
+        Number of dask workers (0: run in this process).
+    path : Path or None
+        The results file; None if not written.
+    """
 
     keys: list[str]
     grid: dict[str, list[float]]
@@ -342,6 +423,42 @@ def sweep(system, grid: Mapping[str, Sequence[float]], *, scheduler: str | None 
     existing :class:`dask.distributed.Client` (not closed here).  ``out_h5``: results file
     (``.h5``/``.hdf5``, written atomically; an existing one is refused unless ``overwrite``).
     ``progress``: a rich progress bar.  ``what_if_kw``: passed to :func:`what_if`.
+
+    Parameters
+    ----------
+    system : System, bundled name or system file
+        The stage (a file is resolved to an absolute path so that workers find its files).
+    grid : Mapping of str to sequence of float
+        Dotted key -> 1..:data:`MAX_VALUES_PER_KEY` finite values (SI units of the key).
+    scheduler : str or None, default None
+        Address of an existing dask scheduler.
+    workers : int, default 2
+        Local cluster size, 0..256; 0 runs in this process without dask.
+    out_h5 : str or Path or None, default None
+        Results file (``.h5``/``.hdf5``); None: not written.
+    overwrite : bool, default False
+        Replace an existing ``out_h5``.
+    progress : bool, default False
+        Show a rich progress bar.
+    client : dask.distributed.Client, optional
+        An existing client (not closed here).
+    connect_timeout : str, default "10s"
+        Timeout for connecting to ``scheduler``.
+    **what_if_kw
+        Settings of :func:`what_if` (``axis``, ``iterations``, ``frequency_hz``, ``amplitude``,
+        ``waveform``, ``learning``, ``gain``, ``lead_samples``, ``q_order``, ``q_cutoff_hz``,
+        ``seed``, ``noise``, ``plant``, ``margins``).
+
+    Returns
+    -------
+    SweepResult
+        One row per what-if; a failed what-if is a row with status "error".
+
+    Raises
+    ------
+    NanoposError
+        If the grid, a combination of values, a setting, ``workers`` or ``out_h5`` is refused,
+        or the scheduler cannot be reached.
     """
     keys, lists = _check_grid(grid)
     require(isinstance(workers, (int, np.integer)) and 0 <= workers <= 256,
@@ -419,7 +536,22 @@ def _run_dask(s, combos, kw, workers, scheduler, client, advance, connect_timeou
 
 # ----------------------------------------------------------------------------- files
 def save_sweep(res: SweepResult, path: str | Path) -> Path:
-    """Write a :class:`SweepResult` to HDF5 atomically (temporary file beside it, then rename)."""
+    """Write a :class:`SweepResult` to HDF5 atomically (temporary file beside it, then rename).
+
+    An existing file at ``path`` is replaced.
+
+    Parameters
+    ----------
+    res : SweepResult
+        The results.
+    path : str or Path
+        The HDF5 file.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     import h5py
 
     path = Path(path)
@@ -489,7 +621,25 @@ def load_sweep(path: str | Path) -> SweepResult:
 # ----------------------------------------------------------------------------- figure
 def plot_sweep(result: SweepResult, metric: str = "final_rms_m"):
     """Figure of a sweep: ``metric`` (top, log scale) and the phase margin (bottom) versus the
-    first grid key, one line per combination of the other keys; failed what-ifs marked x."""
+    first grid key, one line per combination of the other keys; failed what-ifs marked x.
+
+    Parameters
+    ----------
+    result : SweepResult
+        The sweep.
+    metric : str, default "final_rms_m"
+        One of :data:`SCALARS`.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (no pyplot).
+
+    Raises
+    ------
+    NanoposError
+        If ``result`` is not a SweepResult or ``metric`` is unknown.
+    """
     from matplotlib.figure import Figure
 
     require(isinstance(result, SweepResult), f"plot_sweep needs a SweepResult, got {type(result).__name__}")

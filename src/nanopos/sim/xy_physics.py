@@ -26,6 +26,26 @@ def scheduling_errors(system=None, points=None, step: float = SCHEDULE_STEP) -> 
       sampled plant, from its discrete eigenvalues, against nanopos.flexure's at P).
     * ``modes_at_origin``: the modes at P against those the twin uses when scheduled at (0, 0), i.e.
       the error when a call's trajectory reaches P but its mean stays at the centre.
+
+    Parameters
+    ----------
+    system : System or str or path, optional
+        The system (a :class:`~nanopos.system.System`, bundled name or file); None: the bundled
+        ``xy``.
+    points : array_like, shape (P, 2), optional
+        Points (X, Y) [m]; default the eight points above (5 mm from the centre).
+    step : float, default SCHEDULE_STEP
+        Scheduling grid step [m].  Not used by the computation: each point is linearised
+        exactly where it is.
+
+    Returns
+    -------
+    dict
+        ``points``: one dict per point with ``point_mm`` [mm], ``force_nl_n`` [N],
+        ``static_force_error_n`` [N], ``static_force_error_uncorrected_n`` [N],
+        ``position_error_uncorrected_um`` [um], ``modes_nl_hz`` [Hz],
+        ``modes_scheduled_max_error_hz`` [Hz] and ``modes_at_origin_error_hz`` [Hz];
+        ``force_map_fit_residual_n`` [N]; ``modes_origin_hz`` [Hz].
     """
     from nanopos.sim.engine import zoh_matrices
 
@@ -71,6 +91,23 @@ def closed_loop_radius(system=None, point=(0.0, 0.0), controllers=None) -> tuple
     delay, the twin's timing) and the frequency [Hz] of its largest pole: radius < 1 is stable.
 
     ``controllers``: one per axis (default: the system's, C_yy of Eq. (5.3) on both for ``xy``).
+
+    Parameters
+    ----------
+    system : System or str or path, optional
+        The system (a :class:`~nanopos.system.System`, bundled name or file); None: the bundled
+        ``xy``.
+    point : array_like, shape (2,), default (0, 0)
+        Operating point (X, Y) [m] the plant is linearised at.
+    controllers : sequence of control LTI, optional
+        One SISO controller per axis (continuous: Tustin at the loop rate; or discrete at it).
+
+    Returns
+    -------
+    radius : float
+        Largest |pole| of the sampled loop (< 1: stable).
+    f_hz : float
+        Frequency of that pole [Hz].
     """
     from nanopos.sim.engine import block_diag_ss, closed_loop_spectral_radius, discrete_controller, zoh_matrices
 
@@ -87,7 +124,29 @@ def stability_boundary(system=None, direction=(0.0, 1.0), r_max: float = 5e-3, s
                        tol: float = 5e-6, controllers=None) -> float:
     """Smallest distance [m] from (0, 0) along ``direction`` where the sampled loop of
     :func:`closed_loop_radius` becomes unstable (grid of ``step``, then bisection); nan if it stays
-    stable up to ``r_max``."""
+    stable up to ``r_max``.
+
+    Parameters
+    ----------
+    system : System or str or path, optional
+        The system (a :class:`~nanopos.system.System`, bundled name or file); None: the bundled
+        ``xy``.
+    direction : array_like, shape (2,), default (0, 1)
+        Direction (X, Y) from the centre (normalised here; any length).
+    r_max : float, default 5e-3
+        Largest distance searched [m].
+    step : float, default 0.5e-3
+        Grid step of the search [m].
+    tol : float, default 5e-6
+        Width the bisection stops at [m].
+    controllers : sequence of control LTI, optional
+        One controller per axis (see :func:`closed_loop_radius`); default the system's.
+
+    Returns
+    -------
+    float
+        The distance [m] (0 if unstable at the centre), or nan.
+    """
     d = np.asarray(direction, float)
     d = d / np.linalg.norm(d)
 

@@ -31,7 +31,20 @@ from nanopos.errors import NanoposError
 
 @dataclass(frozen=True)
 class Quantity:
-    """One scalar: SI ``value``, its ``unit`` and where it comes from (``source``)."""
+    """One scalar: SI ``value``, its ``unit`` and where it comes from (``source``).
+
+    Attributes
+    ----------
+    value : float
+        The value, in the SI unit ``unit``.
+    unit : str
+        The key's canonical unit (one of the alternatives of :attr:`Spec.unit`, e.g. ``"V/V"``).
+    source : str
+        Provenance: ``"user"`` (default), ``"default"``/``"schema default"``, ``"user override"``, a
+        datasheet, or the source of a referenced bundled parameter.
+    note : str
+        Optional remark; empty if none.
+    """
 
     value: float
     unit: str
@@ -44,7 +57,24 @@ class Quantity:
 
 @dataclass(frozen=True)
 class Spec:
-    """Schema entry of one scalar key: canonical unit, allowed range, default, meaning."""
+    """Schema entry of one scalar key: canonical unit, allowed range, default, meaning.
+
+    Attributes
+    ----------
+    unit : str
+        Canonical SI unit of the key (alternatives separated by ``|``, e.g. ``"V/V|A/V"``).
+    lo, hi : float
+        Allowed range, in ``unit``: ``lo <= value <= hi`` (``value > lo`` with ``lo_open``);
+        ``hi`` may be ``inf``.
+    help : str
+        Meaning of the key, used in messages and in written TOML comments.
+    default : float or None
+        Value used when the key is not given; None: required (unless the section is optional).
+    lo_open : bool
+        True: the value must be > ``lo`` (not >=).
+    integer : bool
+        True: the value must be a whole number.
+    """
 
     unit: str
     lo: float
@@ -61,6 +91,26 @@ class Spec:
         return f"{kind} {rng} [{self.unit}]"
 
     def check(self, key: str, value: Any) -> float:
+        """``value`` as a float if it is a number within this entry's range, else a one-line error.
+
+        Parameters
+        ----------
+        key : str
+            Key path shown in the message (e.g. ``"stage.toml: axis.x.flexure.stiffness"``).
+        value : int or float
+            The value, in :attr:`unit` (bool refused).
+
+        Returns
+        -------
+        float
+            The value, in :attr:`unit`.
+
+        Raises
+        ------
+        NanoposError
+            If ``value`` is not a finite number in the allowed range, or not whole for an
+            :attr:`integer` entry.
+        """
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise NanoposError(f"{key} must be {self.allowed()}, got {value!r}")
         v = float(value)
@@ -154,7 +204,17 @@ def _q(section: str, key: str, value: float, source: str = "schema default") -> 
 
 @dataclass(frozen=True)
 class Section:
-    """A section of scalar quantities (keys of :data:`SCHEMA` [section])."""
+    """A section of scalar quantities (keys of :data:`SCHEMA` [section]).
+
+    ``sec["key"]`` is the SI value of a key (a one-line error naming the section if absent).
+
+    Attributes
+    ----------
+    values : dict of str to Quantity
+        The quantities by key (keys given or defaulted).
+    section : str
+        Key path of the section (e.g. ``"loop"``, ``"axis.x.actuator"``), for messages.
+    """
 
     values: dict[str, Quantity]
     section: str
@@ -170,6 +230,20 @@ class Section:
         return self.values[key]
 
     def get(self, key: str, default: float | None = None) -> float | None:
+        """The SI value of ``key``, or ``default`` when the section does not hold it.
+
+        Parameters
+        ----------
+        key : str
+            Key of the section.
+        default : float or None, default None
+            Returned when ``key`` is absent.
+
+        Returns
+        -------
+        float or None
+            The value in the key's SI unit, or ``default``.
+        """
         q = self.values.get(key)
         return default if q is None else q.value
 
@@ -182,6 +256,36 @@ class FilterSpec:
     ``to_si`` (as the thesis prints them); "zpk": ``zeros``/``poles`` [rad/s or z] and
     ``gain``; "ss": ``A``, ``B``, ``C``, ``D``; "model": ``file`` written by ``nanopos identify``
     (``name`` of its [tf] table).  ``domain`` "s" or "z" (z: sampled at the loop rate).
+
+    Attributes
+    ----------
+    kind : str
+        ``"tf"``, ``"zpk"``, ``"ss"`` or ``"model"`` (an identified plant may also be
+        ``"physics"`` in the file; such an entry is stored as None).
+    domain : str
+        ``"s"`` (continuous, default) or ``"z"`` (discrete, sampled at the loop rate).
+    gain : float
+        Gain of a ``tf`` (factored form) or ``zpk`` entry, default 1.0.
+    num, den : tuple of tuple of float
+        ``tf``: numerator / denominator factors, each a tuple of coefficients (highest power
+        first), as printed.
+    zeros, poles : tuple of float
+        ``zpk``: zeros and poles, in rad/s (domain "s") or in the z-plane (domain "z").
+    A, B, C, D : tuple of tuple of float
+        ``ss``: state-space matrices, one tuple per row.
+    to_si : float
+        Factor that converts the printed filter to SI units (default 1.0).
+    file : str
+        ``model``: the model TOML file written by ``nanopos identify`` (a relative path is
+        resolved against the system file's folder).
+    name : str
+        ``model``: name of the ``[tf.NAME]`` table in ``file`` (default ``"fit"``).
+    unit : str
+        SI unit of the filter (e.g. ``"m/V"``); empty if not stated.
+    source : str
+        Provenance (default ``"user"``).
+    note : str
+        Optional remark; empty if none.
     """
 
     kind: str
@@ -214,7 +318,20 @@ class _Component:
 
 @dataclass(frozen=True)
 class Actuator(_Component):
-    """kind "voice_coil" or "mma"; scalars of SCHEMA["actuator"]; ``design``: MMA parameter-set name."""
+    """kind "voice_coil" or "mma"; scalars of SCHEMA["actuator"]; ``design``: MMA parameter-set name.
+
+    ``actuator["key"]`` is the SI value of a scalar.
+
+    Attributes
+    ----------
+    kind : str
+        ``"voice_coil"`` or ``"mma"``.
+    values : Section
+        The scalars of ``SCHEMA["actuator"]``: force constant [N/A], resistance [ohm],
+        inductance [H], moving mass [kg], peak force [N].
+    design : str
+        MMA parameter-set name or file; empty if none.
+    """
 
     kind: str
     values: Section
@@ -223,7 +340,28 @@ class Actuator(_Component):
 
 @dataclass(frozen=True)
 class Flexure(_Component):
-    """kind "lumped" (mass, stiffness, damping ratio) or "mechanism" (builder file/name, ports)."""
+    """kind "lumped" (mass, stiffness, damping ratio) or "mechanism" (builder file/name, ports).
+
+    ``flexure["key"]`` is the SI value of a scalar.
+
+    Attributes
+    ----------
+    kind : str
+        ``"lumped"`` or ``"mechanism"``.
+    values : Section
+        Lumped: the scalars of ``SCHEMA["flexure"]`` (mass [kg], stiffness [N/m], damping
+        ratio [-]); mechanism: those of ``SCHEMA["mechanism"]`` (damping beta [s], operating
+        point [m]).
+    mechanism : str
+        Mechanism: a bundled mechanism name (``mech1``, ``mech2``, ``xy``) or a mechanism
+        ``.toml`` file; empty for a lumped flexure.
+    input, output : str
+        Mechanism: names of the input (force) and output (measured) ports; empty: the
+        mechanism's default.
+    thickness : float or None
+        Mechanism: beam thickness of the mechanism's flexures [m] (0 < thickness <= 0.1);
+        None: the mechanism's own.
+    """
 
     kind: str
     values: Section
@@ -235,7 +373,24 @@ class Flexure(_Component):
 
 @dataclass(frozen=True)
 class Axis:
-    """One motion axis: actuator, flexure, plant choice, controller, feedforward."""
+    """One motion axis: actuator, flexure, plant choice, controller, feedforward.
+
+    Attributes
+    ----------
+    name : str
+        Axis name (``"x"``, ``"y"``, ...).
+    actuator : Actuator
+        The axis' actuator.
+    flexure : Flexure
+        The axis' flexure (suspension).
+    controller : FilterSpec
+        The feedback controller.
+    plant : FilterSpec or None
+        An identified plant model; None (or kind ``"physics"`` in the file): the plant is
+        composed from the physics.
+    feedforward : FilterSpec or None
+        Optional command pre-filter; None: none.
+    """
 
     name: str
     actuator: Actuator
@@ -247,7 +402,32 @@ class Axis:
 
 @dataclass(frozen=True)
 class System:
-    """A whole stage; see the module docstring.  Build with :func:`nanopos.system.load_system`."""
+    """A whole stage; see the module docstring.  Build with :func:`nanopos.system.load_system`.
+
+    Attributes
+    ----------
+    name : str
+        ``meta.name`` (default: the file's stem).
+    description : str
+        ``meta.description``; empty if none.
+    amplifier_mode : str
+        ``"voltage"`` (the amplifier drives the coil voltage) or ``"current"`` (a current loop
+        drives the coil current).
+    loop : Section
+        ``[loop]``: rate [Hz], delay_samples [samples].
+    electronics : Section
+        ``[electronics]``: amplifier, DAC and sensor scalars (see :data:`SCHEMA`).
+    limits : Section
+        ``[limits]``: power [W], peak power [W], voltage [V], current [A], stroke [m].
+    disturbances : Section
+        ``[disturbances]``: floor vibration, amplifier noise and thermal drift scalars.
+    axes : tuple of Axis
+        The motion axes, in file order.
+    path : str
+        Where the description came from (file path or bundled name); empty if not given.
+    raw : dict
+        The parsed TOML document (not compared, not shown in the repr).
+    """
 
     name: str
     description: str
@@ -310,6 +490,24 @@ class System:
 
         Keyword form uses ``__`` for dots: ``with_values(loop__rate=5e3)``.  Each value is
         validated against the schema; the source becomes "user override".
+
+        Parameters
+        ----------
+        overrides : dict of str to float, optional
+            Dotted keys -> values in the keys' SI units (see
+            :func:`nanopos.system.loader.apply_overrides`).
+        **kw : float
+            More overrides, ``__`` standing for ``.`` in the key; they win over ``overrides``.
+
+        Returns
+        -------
+        System
+            A new, validated system with the values replaced.
+
+        Raises
+        ------
+        NanoposError
+            If a key is unknown or a value is out of range.
         """
         from nanopos.system.loader import apply_overrides
 
@@ -319,6 +517,22 @@ class System:
 
 
 def section_replace(sec: Section, key: str, q: Quantity) -> Section:
+    """A copy of ``sec`` with the quantity of ``key`` set to ``q`` (added if absent).
+
+    Parameters
+    ----------
+    sec : Section
+        The section.
+    key : str
+        Key to set (not checked against the schema here).
+    q : Quantity
+        The new quantity.
+
+    Returns
+    -------
+    Section
+        A new section; ``sec`` is unchanged.
+    """
     vals = dict(sec.values)
     vals[key] = q
     return replace(sec, values=vals)

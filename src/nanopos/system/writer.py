@@ -61,7 +61,22 @@ def _filter_lines(title: str, f: FilterSpec, annotate: bool) -> list[str]:
 
 
 def to_toml(system: System, annotate: bool = True) -> str:
-    """The system as TOML text that :func:`nanopos.system.load_system` reads back to an equal system."""
+    """The system as TOML text that :func:`nanopos.system.load_system` reads back to an equal system.
+
+    Parameters
+    ----------
+    system : System
+        The system to write.
+    annotate : bool, default True
+        Add one comment line per key (its meaning and allowed range, from the schema) and
+        list the optional keys that are not set.
+
+    Returns
+    -------
+    str
+        The TOML text, ending with a newline; every value written explicitly in SI units as
+        ``{ value, unit, source }``.
+    """
     lines = [f"# nanopos system description: {system.name}", "# SI units throughout; edit the values, keep the"
              " units.  `nanopos <verb> --system THIS_FILE`.", "",
              "[meta]", f"name = {_s(system.name)}", f"description = {_s(system.description)}",

@@ -31,7 +31,21 @@ MAX_DURATION_S = 30 * 86400.0
 
 @dataclass(frozen=True)
 class PhaseChange:
-    """A melting node: mass [kg], melting temperature [degC], latent heat [J/kg], specific heats."""
+    """A melting node: mass [kg], melting temperature [degC], latent heat [J/kg], specific heats.
+
+    Attributes
+    ----------
+    mass : float
+        Mass m of the phase-change material [kg].
+    melt_temperature : float
+        Melting temperature T_m [degC].
+    latent_heat : float
+        Latent heat of fusion L [J/kg].
+    solid_specific_heat : float
+        Specific heat of the solid c_s [J/(kg K)].
+    liquid_specific_heat : float
+        Specific heat of the liquid c_l [J/(kg K)].
+    """
 
     mass: float
     melt_temperature: float
@@ -54,7 +68,31 @@ class PhaseChange:
 
 @dataclass
 class ThermalNetwork:
-    """Nodes, capacities [J/K], node-node conductances [W/K], ambient conductances [W/K], heat [W]."""
+    """Nodes, capacities [J/K], node-node conductances [W/K], ambient conductances [W/K], heat [W].
+
+    Attributes
+    ----------
+    names : list of str
+        Node names, length N.
+    capacity : numpy.ndarray, shape (N,)
+        Heat capacities C_k [J/K]; > 0 for every node that is not a phase-change node.
+    conductance : numpy.ndarray, shape (N, N)
+        Symmetric node-node conductances G_kl [W/K], >= 0 (the diagonal is ignored).
+    ambient_conductance : numpy.ndarray, shape (N,)
+        Conductances g_k to the ambient [W/K], >= 0.
+    heat : numpy.ndarray, shape (N,)
+        Heat inputs q_k [W].
+    ambient_temperature : float
+        Ambient temperature T_a [degC]; also the reference of the sensible enthalpies.
+    phase_change : dict of int to PhaseChange
+        Phase-change nodes by node index (their ``capacity`` is not used).
+
+    Raises
+    ------
+    NanoposError
+        If an array does not match the number of nodes, a conductance is negative, the
+        conductance matrix is not symmetric, or a sensible node has no positive capacity.
+    """
 
     names: list[str]
     capacity: np.ndarray
@@ -82,6 +120,7 @@ class ThermalNetwork:
                 raise NanoposError(f"node '{self.names[k]}' needs a positive heat capacity (J/K)")
 
     def index(self, name: str) -> int:
+        """Index of the node ``name``; raises :class:`NanoposError` if there is none."""
         try:
             return self.names.index(name)
         except ValueError:
@@ -102,7 +141,20 @@ class ThermalNetwork:
         return T
 
     def enthalpy(self, T0: np.ndarray, melt_fraction: dict[int, float] | None = None) -> np.ndarray:
-        """Enthalpies [J] for initial temperatures [degC] (phase nodes: at T_m with a melt fraction)."""
+        """Enthalpies [J] for initial temperatures [degC] (phase nodes: at T_m with a melt fraction).
+
+        Parameters
+        ----------
+        T0 : array_like, shape (N,)
+            Node temperatures [degC]; ignored for the phase-change nodes.
+        melt_fraction : dict of int to float, optional
+            Liquid fraction [-] of phase-change nodes by node index (default 0: solid at T_m).
+
+        Returns
+        -------
+        numpy.ndarray, shape (N,)
+            Nodal enthalpies H [J].
+        """
         H = (np.asarray(T0, dtype=float) - self.ambient_temperature) * self.capacity
         for k, pc in self.phase_change.items():
             f = (melt_fraction or {}).get(k, 0.0)
@@ -129,6 +181,28 @@ class ThermalNetwork:
         """Transient from T0 [degC] (default: all at ambient) over ``duration`` [s].
 
         Returns ``t`` [s], ``T`` [degC] shape (N, n_out) and ``melt`` (phase nodes' liquid fraction).
+
+        Parameters
+        ----------
+        duration : float
+            Simulated time [s], in [``MIN_DURATION_S``, ``MAX_DURATION_S``] (1 s to 30 days).
+        T0 : array_like, shape (N,), optional
+            Initial node temperatures [degC]; default: all at ambient.
+        n_out : int
+            Number of output times, evenly spaced over [0, duration] (default 481).
+        melt_fraction : dict of int to float, optional
+            Initial liquid fraction [-] of phase-change nodes by node index (default 0).
+
+        Returns
+        -------
+        dict
+            ``t`` [s] shape (n_out,), ``T`` [degC] and ``H`` [J] shape (N, n_out), and ``melt``:
+            liquid fraction [-] shape (n_out,) per phase-change node name.
+
+        Raises
+        ------
+        NanoposError
+            If ``duration`` is out of range or the integration fails.
         """
         from scipy.integrate import solve_ivp
 
@@ -253,6 +327,27 @@ def heat_pipe_design_conductance(net: ThermalNetwork, hot: str, cold: str, targe
 
     The thesis' TMS design rule (§2.3.2): the steady-state coil bobbin temperature stays at
     room temperature at the rated power.  Solved by bracketing on the linear steady state.
+
+    Parameters
+    ----------
+    net : ThermalNetwork
+        Network without the heat-pipe link (its ``heat`` is the design heat input [W]).
+    hot : str
+        Name of the node the heat pipes start at.
+    cold : str
+        Name of the node the heat pipes end at.
+    target : str
+        Name of the node to bring to ambient temperature.
+
+    Returns
+    -------
+    float
+        Added conductance [W/K]; 0 if ``target`` is already at or below ambient.
+
+    Raises
+    ------
+    NanoposError
+        If a node name is unknown or no conductance up to 1e6 W/K is enough.
     """
     from scipy.optimize import brentq
 
@@ -285,6 +380,30 @@ def tms_run(with_tms: bool, duration: float | None = None, power: float | None =
     Defaults: ``duration`` [s] from the thermal set ``ps`` (4 h), ``power`` [W] the rating of
     the driver set ``driver_ps`` (20 W); both sets default to the bundled thesis ones.  See
     :func:`mma_network` for the other arguments.
+
+    Parameters
+    ----------
+    with_tms : bool
+        With the thermal management system (heat pipes, ice packs, acrylic box).
+    duration : float, optional
+        Simulated time [s]; default: ``duration`` of ``ps``.
+    power : float, optional
+        Heat into the coil [W]; default: the driver rating.
+    ps : ParameterSet, optional
+        Thermal parameter set (default: the bundled thesis set ``thermal``).
+    n_out : int
+        Number of output times (default 481).
+    design_target : str, optional
+        Node held at room temperature by the heat-pipe sizing (see :func:`mma_network`).
+    driver_ps : ParameterSet, optional
+        Driver parameter set (default: the bundled thesis set ``driver``).
+
+    Returns
+    -------
+    dict
+        ``t`` [s] shape (n_out,), ``names`` (the node names), ``rise`` [K] shape
+        (N, n_out) above ambient, ``melt`` (liquid fraction [-] of the ice, shape (n_out,),
+        or None without the TMS) and ``network`` (the :class:`ThermalNetwork`).
     """
     ps = _params.resolve(ps, "thermal")
     net = mma_network(with_tms, ps, power, design_target, driver_ps)
@@ -312,6 +431,19 @@ def encoder_expansion(temperature_rise, length: float | None = None, cte: float 
     length, cte : float, optional
         Scale length L [m] and expansion coefficient alpha [1/K]; default: ``encoder_length``
         and ``encoder_cte`` of the thermal set ``ps`` (default: the bundled ``thermal``).
+    ps : ParameterSet, optional
+        Thermal parameter set read for a missing ``length`` or ``cte`` (default: the bundled
+        thesis set ``thermal``).
+
+    Returns
+    -------
+    numpy.ndarray
+        Expansion dL [m], shape of ``temperature_rise``.
+
+    Raises
+    ------
+    NanoposError
+        If the length is not positive.
     """
     if length is None or cte is None:
         ps = _params.resolve(ps, "thermal")

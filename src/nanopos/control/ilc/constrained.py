@@ -73,6 +73,28 @@ class IlcConstraints:
 
     ``coil_resistance_ohm`` [Ω] converts ``power_max_w`` into the current bound sqrt(P/R).
     ``margin`` [-] (0 < margin <= 1) scales every limit, to leave room for noise and model error.
+    Every limit that is set must be a positive finite number (checked in ``__post_init__``).
+
+    Attributes
+    ----------
+    input_max_m : float or None
+        Bound on the ILC input, |u⁺| <= input_max_m, in m.
+    command_max_v : float or None
+        Bound on the controller command (DAC volts), |v⁺| <= command_max_v, in V.
+    current_max_a : float or None
+        Bound on the coil current, |i⁺| <= current_max_a, in A.
+    power_max_w : float or None
+        Coil power rating P, in W: the current bound sqrt(P/R) (needs ``coil_resistance_ohm``).
+    slew_max_m_per_s : float or None
+        Slew bound of the ILC input, |u⁺(t+1) - u⁺(t)| <= slew_max_m_per_s/fs, in m/s.
+    error_band_m : float or None
+        Output band, |e⁺| <= error_band_m, in m.
+    stroke_m : float or None
+        Stage stroke, |r - e⁺| <= stroke_m, in m.
+    coil_resistance_ohm : float or None
+        Coil resistance R, in Ω (required with ``power_max_w``).
+    margin : float
+        Factor in (0, 1] on every limit, dimensionless (default 1.0).
     """
 
     input_max_m: float | None = None
@@ -125,6 +147,23 @@ def constraints_from_system(system=None, margin: float = 1.0, **override) -> Ilc
 
     Voltage mode: command_max_v = min(DAC range, supply / amplifier gain); current mode: the DAC
     range.  ``override`` replaces any key (e.g. ``error_band_m``).
+
+    Parameters
+    ----------
+    system : str or pathlib.Path or System, optional
+        What :func:`nanopos.system.load_system` accepts; None (default) loads ``"single-axis"``.
+        Its first axis's actuator gives the coil resistance [Ω].
+    margin : float, optional
+        Factor in (0, 1] on every limit (default 1.0).
+    **override
+        :class:`IlcConstraints` fields (SI units, as named) that replace the system's values.
+
+    Returns
+    -------
+    IlcConstraints
+        ``command_max_v`` [V], ``current_max_a`` [A], ``power_max_w`` [W], ``stroke_m`` [m] and
+        ``coil_resistance_ohm`` [Ω] of the system (power and stroke None where the system has
+        none), with ``override`` applied.
     """
     from nanopos.system import load_system
 
@@ -146,6 +185,20 @@ def ss_response(sys, f_hz: np.ndarray, fs_hz: float) -> np.ndarray:
 
     Evaluated as C (zI - A)^-1 B + D by batched solves (accurate where the pole-zero form is not:
     closed loops with poles clustered near z = 1).
+
+    Parameters
+    ----------
+    sys : control.StateSpace or control.TransferFunction
+        Discrete SISO system (anything :func:`control.ss` accepts), sampled at ``fs_hz``.
+    f_hz : ndarray
+        Frequencies in Hz, any shape.
+    fs_hz : float
+        Sample rate of ``sys`` in Hz (z = exp(2πj f/fs)).
+
+    Returns
+    -------
+    ndarray of complex
+        The response at ``f_hz``, same shape (in the system's own units, output per input).
     """
     import control
 
@@ -168,6 +221,23 @@ def lifted_operator(h: np.ndarray, n: int, periodic: bool, dense: bool | None = 
 
     Sparse banded CSC (``scipy.sparse``) unless ``dense`` (default: dense for N <= DENSE_MAX).
     Assembled in one vectorised step (no loop over samples or taps).
+
+    Parameters
+    ----------
+    h : ndarray, shape (M,)
+        Impulse response (the operator's first column); periodic: a tail beyond ``n`` is folded
+        onto one period.
+    n : int
+        Trial length N in samples.
+    periodic : bool
+        True: circulant (periodic operation); False: lower-triangular Toeplitz (from rest).
+    dense : bool or None, optional
+        True: a dense array; False: sparse CSC; None (default): dense for N <= DENSE_MAX.
+
+    Returns
+    -------
+    ndarray or scipy.sparse.csc_matrix, shape (N, N)
+        The lifted operator.
     """
     h = np.asarray(h, float)
     m = min(h.size, n) if not periodic else h.size
@@ -192,6 +262,26 @@ class PathModel:
     ``output``: ILC input -> measured output [m/m] (T); ``command``: ILC input -> controller
     command [V/m]; ``current``: ILC input -> coil current [A/m]; ``ref_command``/``ref_current``:
     reference -> command / current (through the pre-filter F), for :meth:`offsets`.
+
+    Attributes
+    ----------
+    fs_hz : float
+        Sample rate of the discrete paths, in Hz.
+    output : control.StateSpace
+        ILC input -> measured output T, in m/m.
+    command : control.StateSpace or None
+        ILC input -> controller command, in V/m (needed by command limits).
+    current : control.StateSpace or None
+        ILC input -> coil current, in A/m (needed by current and power limits).
+    ref_command : control.StateSpace or None
+        Reference -> controller command (through F), in V/m.
+    ref_current : control.StateSpace or None
+        Reference -> coil current (through F), in A/m.
+    rel_tol : float
+        Relative tolerance (default 1e-9); not read by this module.
+    ss : tuple or None
+        (A, B, C, D) of the closed loop, outputs [y, v, i] (position, command, current), used
+        for long trials; None: the paths' own realisations.
     """
 
     fs_hz: float
@@ -207,14 +297,46 @@ class PathModel:
     _m: dict = field(default_factory=dict, repr=False, compare=False)   # modal forms for the QP (names)
 
     def freq(self, name: str, f_hz: np.ndarray) -> np.ndarray:
-        """Frequency response of path ``name`` at ``f_hz`` [Hz]."""
+        """Frequency response of path ``name`` at ``f_hz`` [Hz].
+
+        Parameters
+        ----------
+        name : str
+            The path: ``"output"``, ``"command"``, ``"current"``, ``"ref_command"`` or
+            ``"ref_current"``.
+        f_hz : ndarray
+            Frequencies in Hz, any shape.
+
+        Returns
+        -------
+        ndarray of complex
+            The response (m/m, V/m or A/m, by path), same shape as ``f_hz``.
+
+        Raises
+        ------
+        NanoposError
+            If the model has no such path.
+        """
         sys = getattr(self, name)
         require(sys is not None, f"the path model has no {name} path (needed by the constraints)")
         return ss_response(sys, f_hz, self.fs_hz)
 
     def grid(self, name: str, m: int) -> np.ndarray:
         """Response of path ``name`` at the ``m``-point rfft bins (cached: a long trial's
-        response costs tens of milliseconds and every update uses it several times)."""
+        response costs tens of milliseconds and every update uses it several times).
+
+        Parameters
+        ----------
+        name : str
+            The path (as in :meth:`freq`).
+        m : int
+            FFT length in samples; the bins are ``numpy.fft.rfftfreq(m, 1/fs_hz)`` [Hz].
+
+        Returns
+        -------
+        ndarray of complex, shape (m // 2 + 1,)
+            The response at the bins.
+        """
         key = (name, int(m))
         if key not in self._f:
             self._f[key] = self.freq(name, np.fft.rfftfreq(int(m), 1.0 / self.fs_hz))
@@ -225,6 +347,20 @@ class PathModel:
 
         Periodic: the impulse response folded onto one period (inverse FFT of the response at
         the N bins); from rest: the first N samples of the impulse response (from a long FFT).
+
+        Parameters
+        ----------
+        name : str
+            The path (as in :meth:`freq`).
+        n : int
+            Trial length N in samples.
+        periodic : bool
+            True: folded onto one period; False: from rest.
+
+        Returns
+        -------
+        ndarray, shape (N,)
+            The impulse response samples (path units per input unit, e.g. m/m).
         """
         key = (name, n, periodic)
         if key not in self._h:
@@ -233,14 +369,43 @@ class PathModel:
         return self._h[key]
 
     def apply(self, name: str, x: np.ndarray, periodic: bool) -> np.ndarray:
-        """Path ``name`` applied to ``x``: periodic steady state by FFT, or from rest (long FFT)."""
+        """Path ``name`` applied to ``x``: periodic steady state by FFT, or from rest (long FFT).
+
+        Parameters
+        ----------
+        name : str
+            The path (as in :meth:`freq`).
+        x : ndarray, shape (N,)
+            The path's input: the ILC input [m] (or the reference [m] for the ``ref_`` paths).
+        periodic : bool
+            True: periodic steady state; False: from rest.
+
+        Returns
+        -------
+        ndarray, shape (N,)
+            The path's output: position [m], command [V] or current [A].
+        """
         x = np.asarray(x, float)
         n = x.size
         m = n if periodic else _long_length(n)
         return np.fft.irfft(self.grid(name, m) * np.fft.rfft(x, n=m), n=m)[:n]
 
     def offsets(self, reference: np.ndarray, periodic: bool) -> dict:
-        """Model command [V] and current [A] of a trial with zero ILC input, from the reference."""
+        """Model command [V] and current [A] of a trial with zero ILC input, from the reference.
+
+        Parameters
+        ----------
+        reference : ndarray, shape (N,)
+            Reference y_d in m.
+        periodic : bool
+            True: periodic steady state; False: from rest.
+
+        Returns
+        -------
+        dict
+            ``"command_v"`` (N,) [V] where ``ref_command`` is set and ``"current_a"`` (N,) [A]
+            where ``ref_current`` is set.
+        """
         out = {}
         for key, name in (("command_v", "ref_command"), ("current_a", "ref_current")):
             if getattr(self, name) is not None:
@@ -288,7 +453,32 @@ def _balanced(A, B, C, D):
 
 def paths_from_plant(plant_sys, controller, prefilter, fs_hz: float, loop_gain_factor: float = 1.0) -> PathModel:
     """A :class:`PathModel` of a loop: plant (continuous, outputs [x, i, ...], input 0 the command),
-    controller and optional pre-filter (continuous; ZOH for the plant, Tustin for the others)."""
+    controller and optional pre-filter (continuous; ZOH for the plant, Tustin for the others).
+
+    Parameters
+    ----------
+    plant_sys : control.StateSpace
+        Continuous plant, input 0 the command [V], outputs 0 and 1 the position [m] and the coil
+        current [A] (must be strictly proper).
+    controller : control.StateSpace or control.TransferFunction
+        Continuous feedback controller C (error [m] -> command [V]).
+    prefilter : control.StateSpace or control.TransferFunction or None
+        Continuous reference pre-filter F; None: none.
+    fs_hz : float
+        Sample rate in Hz.
+    loop_gain_factor : float, optional
+        Factor on the controller (default 1.0).
+
+    Returns
+    -------
+    PathModel
+        The paths of the sampled loop, with ``ss`` set.
+
+    Raises
+    ------
+    NanoposError
+        If the plant is not strictly proper or the sampled closed loop is unstable.
+    """
     import control
 
     dt = 1.0 / float(fs_hz)
@@ -300,7 +490,20 @@ def paths_from_plant(plant_sys, controller, prefilter, fs_hz: float, loop_gain_f
 
 
 def system_paths(system=None, loop_gain_factor: float = 1.0) -> PathModel:
-    """The :class:`PathModel` of a system's first axis (its plant model, controller and F)."""
+    """The :class:`PathModel` of a system's first axis (its plant model, controller and F).
+
+    Parameters
+    ----------
+    system : str or pathlib.Path or System, optional
+        What :func:`nanopos.system.load_system` accepts; None (default) loads ``"single-axis"``.
+    loop_gain_factor : float, optional
+        Factor on the controller (default 1.0).
+
+    Returns
+    -------
+    PathModel
+        As :func:`paths_from_plant`, at the system's sample rate.
+    """
     from nanopos.plant import compose
     from nanopos.system import load_system
 
@@ -321,6 +524,25 @@ class StepResult:
     unconstrained optimum was feasible); ``gap`` the relative duality gap that certifies u_next
     (J(u_next) - J* <= gap·J(u_next); 0 where the unconstrained optimum was feasible, NaN for the
     dense solver, whose working-set solve is exact).
+
+    Attributes
+    ----------
+    u_next : ndarray, shape (N,)
+        The next ILC input u⁺ in m.
+    active : dict
+        Limit family name -> bool, True where its worst excess is above -``tol`` (active).
+    status : str
+        How the QP was solved.
+    solve_s : float
+        Wall-clock time of the update in s.
+    predicted_error : ndarray, shape (N,)
+        The model's error e⁺ = e_k - G (u⁺ - u_k) in m.
+    violation : dict
+        Limit family name -> worst relative excess over its limit (dimensionless).
+    iterations : int
+        Solver iterations (see above).
+    gap : float
+        Relative duality gap (see above).
     """
 
     u_next: np.ndarray
@@ -1128,17 +1350,34 @@ def constrained_step(u_k, e_k, paths: PathModel, limits: IlcConstraints, *, peri
 
     Parameters
     ----------
-    u_k, e_k : (N,) ILC input applied [m] and measured error [m] of iteration k.
-    paths : PathModel of the loop; limits : IlcConstraints.
-    periodic : circulant (continuous periodic operation) or from rest (a finite trial); any N.
-    error_weight, input_weight, rate_weight : q, r, s of J [-].
-    reference : (N,) y_d [m], for the stroke and, without measurements, the command/current.
-    command_v, current_a : (N,) measured command [V] / current [A] of iteration k (optional).
-    tol : feasibility tolerance [-], relative to each limit: the result is inside every limit
-        (checked on the exact path responses); an excess over ``tol`` raises.
-    method : ``"auto"`` (the structured interior-point solver; the dense active-set solver where
-        the loop's modes are too ill-conditioned for it), ``"structured"`` or ``"dense"`` (the
-        earlier solver, N <= DENSE_MAX from rest, kept as a reference).
+    u_k, e_k : array_like, shape (N,)
+        ILC input applied [m] and measured error [m] of iteration k (N >= 2).
+    paths : PathModel
+        Path models of the loop.
+    limits : IlcConstraints
+        The limits (with their margin).
+    periodic : bool, optional
+        Circulant (continuous periodic operation, default True) or from rest (a finite trial);
+        any N.
+    error_weight, input_weight, rate_weight : float, optional
+        q, r, s of J [-] (defaults 1.0, 0.0, 0.1); q > 0, r, s >= 0, not both 0.
+    reference : array_like, shape (N,), optional
+        y_d [m], for the stroke and, without measurements, the command/current.
+    command_v, current_a : array_like, shape (N,), optional
+        Measured command [V] / current [A] of iteration k.
+    tol : float, optional
+        Feasibility tolerance [-] (default 1e-3, in (0, 1)), relative to each limit: the result
+        is inside every limit (checked on the exact path responses); an excess over ``tol``
+        raises.
+    method : str, optional
+        ``"auto"`` (default; the structured interior-point solver; the dense active-set solver
+        where the loop's modes are too ill-conditioned for it), ``"structured"`` or ``"dense"``
+        (the earlier solver, N <= DENSE_MAX from rest, kept as a reference).
+
+    Returns
+    -------
+    StepResult
+        u_next [m], the active limits, the solver's status, time [s] and accuracy.
 
     Raises
     ------
@@ -1251,6 +1490,24 @@ class ConstrainedIlc:
     model; :meth:`step` takes measured command/current instead.  ``last`` holds the
     :class:`StepResult` of the latest update (a diagnostic, never used by the next update: the
     law stays a function of the recorded history, so runs resume bit-identically).
+
+    Attributes
+    ----------
+    paths : PathModel
+        Path models of the loop (``paths.fs_hz`` is the law's sample rate [Hz]).
+    limits : IlcConstraints
+        The limits.
+    reference : ndarray, shape (N,), or None
+        Reference y_d in m (default None).
+    error_weight, input_weight, rate_weight : float
+        q, r, s of J [-] (defaults 1.0, 0.0, 0.1).
+    boundary : str
+        ``"periodic"`` (default; circulant operators) or ``"pad"`` (from rest).
+    memory : int
+        Recorded iterations the runner keeps for :meth:`update` (default 1; only the newest is
+        used).
+    last : StepResult or None
+        The latest update's result (None before the first).
     """
 
     paths: PathModel
@@ -1277,7 +1534,24 @@ class ConstrainedIlc:
                 f"boundary={self.boundary}, limits={lim})")
 
     def step(self, u, e, command_v=None, current_a=None) -> StepResult:
-        """One update from iteration k's input and error (and measured command/current)."""
+        """One update from iteration k's input and error (and measured command/current).
+
+        Parameters
+        ----------
+        u : array_like, shape (N,)
+            ILC input applied in iteration k, in m.
+        e : array_like, shape (N,)
+            Measured error y_d - y of iteration k, in m.
+        command_v : array_like, shape (N,), optional
+            Measured controller command of iteration k, in V.
+        current_a : array_like, shape (N,), optional
+            Measured coil current of iteration k, in A.
+
+        Returns
+        -------
+        StepResult
+            The update (also stored in :attr:`last`).
+        """
         self.last = constrained_step(u, e, self.paths, self.limits, periodic=self.boundary == "periodic",
                                      error_weight=self.error_weight, input_weight=self.input_weight,
                                      rate_weight=self.rate_weight, reference=self.reference,
@@ -1285,6 +1559,25 @@ class ConstrainedIlc:
         return self.last
 
     def update(self, us, es) -> np.ndarray:
+        """Next input from the newest recorded iteration (:meth:`step` without measurements).
+
+        Parameters
+        ----------
+        us : sequence of array_like
+            Recorded ILC inputs u [m], oldest first, each (N,).
+        es : sequence of array_like
+            Recorded errors e = y_d - y [m], same length and shapes as ``us``.
+
+        Returns
+        -------
+        numpy.ndarray, shape (N,)
+            The next ILC input u_{j+1} [m].
+
+        Raises
+        ------
+        NanoposError
+            If the histories are invalid or the arrays are not (N,).
+        """
         from nanopos.control.ilc.update import _check_history
 
         us, es = _check_history(us, es)

@@ -157,7 +157,23 @@ def _fsync_dir(path: Path) -> None:
 @dataclass
 class Row:
     """One logged iteration: u, e, y [m], RMS error [m], the rig state (str or dict of arrays) and, for
-    constrained laws, the active flags (uint8, one per limit family; None for other laws)."""
+    constrained laws, the active flags (uint8, one per limit family; None for other laws).
+
+    Attributes
+    ----------
+    u : ndarray, shape (N,) or (N, k)
+        ILC input applied in the iteration, in m.
+    e : ndarray, shape (N,) or (N, k)
+        Tracking error y_d - y, in m.
+    y : ndarray, shape (N,) or (N, k)
+        Measured output, in m.
+    rms : float
+        RMS of ``e`` (all axes together), in m.
+    state : str or dict
+        The rig's state after the iteration: a string (empty: none) or a dict of numeric arrays.
+    active : ndarray of uint8, shape (L,), or None
+        Constrained laws: 1 where limit family l was active; None for other laws.
+    """
 
     u: np.ndarray
     e: np.ndarray
@@ -187,7 +203,29 @@ class Row:
 
 
 def make_row(u, e, y, rms, state, active=None) -> Row:
-    """A :class:`Row` from one iteration, with the rig state checked (str, dict of arrays or None)."""
+    """A :class:`Row` from one iteration, with the rig state checked (str, dict of arrays or None).
+
+    Parameters
+    ----------
+    u, e, y : array_like, shape (N,) or (N, k)
+        ILC input, error y_d - y and measured output, in m (stored as float64).
+    rms : float
+        RMS error, in m.
+    state : str or dict or None
+        The rig's state: a string, a dict of numeric arrays, or None (stored as ``""``).
+    active : array_like, shape (L,), optional
+        Constraint flags (stored as uint8); None (default) for laws without limits.
+
+    Returns
+    -------
+    Row
+        The checked row.
+
+    Raises
+    ------
+    NanoposError
+        If ``state`` is of another type or a dict entry is not a numeric array.
+    """
     if state is None:
         state = ""
     elif isinstance(state, dict):
@@ -436,7 +474,15 @@ def _split(key: str) -> tuple[str | None, str]:
 
 
 def write_header(f, header: dict) -> None:
-    """The header's keys as attributes of the file, ``"<group>/<name>"`` keys of the group (HEADER_GROUPS)."""
+    """The header's keys as attributes of the file, ``"<group>/<name>"`` keys of the group (HEADER_GROUPS).
+
+    Parameters
+    ----------
+    f : h5py.File or h5py.Group
+        Where the attributes are written.
+    header : dict
+        Header key -> value (lists and tuples are written as string arrays).
+    """
     for key, value in header.items():
         grp, name = _split(key)
         (f if grp is None else f.require_group(grp)).attrs[name] = _attr(value)
@@ -446,6 +492,24 @@ def header_attrs(f, strict: bool = True) -> dict:
     """The file's attributes and those of its header groups (as ``"<group>/<name>"``), as plain values.
 
     ``strict``: raise ValueError for an attribute that is not a string, number or list of strings.
+
+    Parameters
+    ----------
+    f : h5py.File or h5py.Group
+        Where the attributes are read.
+    strict : bool, optional
+        True (default): raise for such an attribute; False: convert it (an array to a list,
+        anything else to its str).
+
+    Returns
+    -------
+    dict
+        Attribute name (``"<group>/<name>"`` for the header groups) -> plain Python value.
+
+    Raises
+    ------
+    ValueError
+        With ``strict``, for an attribute that is not a string, number or list of strings.
     """
     import h5py
 
@@ -817,7 +881,21 @@ def read_header(path: str | Path) -> tuple[dict, np.ndarray]:
 
 
 class IlcLog:
-    """An ILC log open for writing (HDF5 + journal, lock held): create with :meth:`create`, resume with :meth:`open`."""
+    """An ILC log open for writing (HDF5 + journal, lock held): create with :meth:`create`, resume with :meth:`open`.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The log ``LOG`` (HDF5 file).
+    lock : _Lock
+        The held lock on ``LOG.lock``.
+    h5 : _H5
+        The HDF5 side, open for appending.
+    journal : _Journal
+        The journal ``LOG.journal``, open for appending.
+    notes : list of str
+        What the resume repaired (one line each; empty for a new log).
+    """
 
     def __init__(self, path: Path, lock: _Lock, h5: _H5, journal: _Journal, notes: list[str]):
         self.path, self._lock, self.h5, self.journal, self.notes = path, lock, h5, journal, notes
@@ -837,7 +915,32 @@ class IlcLog:
 
     @classmethod
     def create(cls, path: str | Path, reference: np.ndarray, header: dict, overwrite: bool = False) -> "IlcLog":
-        """A new log for ``reference`` with the run's ``header`` attrs; an existing one only if ``overwrite``."""
+        """A new log for ``reference`` with the run's ``header`` attrs; an existing one only if ``overwrite``.
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            The log file (its folder is created).
+        reference : ndarray, shape (N,) or (N, k)
+            Reference y_d, in m.
+        header : dict
+            The run's attrs (see the module docstring); ``format``, ``n_samples``, ``n_axes``,
+            ``reference_sha256``, ``created`` and ``log_id`` are added, and ``axis_names`` is
+            checked (k > 1) or dropped (k = 1).
+        overwrite : bool, optional
+            Replace an existing log and journal (default False: refuse).
+
+        Returns
+        -------
+        IlcLog
+            The new log, open with its lock held.
+
+        Raises
+        ------
+        NanoposError
+            If the log or its journal exists (without ``overwrite``), another run holds the lock,
+            ``axis_names`` does not fit the reference, or a write fails.
+        """
         path = Path(path)
         require(not path.is_dir(), f"{path} is a folder; give the log a file name")
         try:
@@ -877,7 +980,26 @@ class IlcLog:
 
     @classmethod
     def open(cls, path: str | Path, check: Callable[[dict], None] | None = None) -> "IlcLog":
-        """Lock an existing log, ``check`` its header (e.g. the run's identity), verify and repair it."""
+        """Lock an existing log, ``check`` its header (e.g. the run's identity), verify and repair it.
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            The log file.
+        check : callable, optional
+            Called with the header dict before anything is repaired; raises to refuse the log.
+
+        Returns
+        -------
+        IlcLog
+            The log, open for appending, its repairs in :attr:`notes`.
+
+        Raises
+        ------
+        NanoposError
+            If another run holds the lock, the file is not a nanopos ILC log, or it is unreadable
+            and has no intact journal.
+        """
         path = Path(path)
         lock = _Lock(path).acquire()
         try:
@@ -905,6 +1027,23 @@ class IlcLog:
         """Log one iteration: journal record (fsync'd) first, then the HDF5 row.
 
         ``active``: the constraint flags (one per :attr:`active_columns`) of a constrained law.
+
+        Parameters
+        ----------
+        u, e, y : array_like, shape (N,) or (N, k)
+            ILC input applied, error y_d - y and measured output, in m.
+        rms : float
+            RMS error, in m.
+        state : str or dict or None
+            The rig's state after the iteration (as :func:`make_row`).
+        active : array_like, shape (L,), optional
+            The constraint flags; None (default): all 0 for a log with constraint columns.
+
+        Raises
+        ------
+        NanoposError
+            If the flags do not fit the log's columns or a write fails (the message says how many
+            iterations are in the log).
         """
         cols = self.active_columns
         if cols and active is None:

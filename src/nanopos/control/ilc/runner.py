@@ -64,7 +64,40 @@ __all__ = ["IlcResult", "IlcRun", "LOG_FORMAT", "law_identity", "read_log"]
 
 @dataclass
 class IlcResult:
-    """Outcome of :meth:`IlcRun.run`: per-iteration RMS error [m] and the last iteration's data."""
+    """Outcome of :meth:`IlcRun.run`: per-iteration RMS error [m] and the last iteration's data.
+
+    Attributes
+    ----------
+    rms_error : ndarray, shape (J,)
+        RMS error of every logged iteration (a resumed run's earlier ones included), in m.
+    last_error : ndarray, shape (N,) or (N, k)
+        Error y_d - y of the last recorded iteration, in m (zeros if none).
+    last_input : ndarray, shape (N,) or (N, k)
+        ILC input of the last recorded iteration, in m (``u0`` if none).
+    last_output : ndarray, shape (N,) or (N, k)
+        Measured output of the last trial run here, in m (zeros if none).
+    next_input : ndarray, shape (N,) or (N, k), or None
+        The input the law computed for the next iteration (not applied), in m.
+    stop_reason : str
+        ``"completed"`` (default), ``"saturated"`` (``input_limit``), ``"actuator-limit"``,
+        ``"diverged"`` or ``"interrupted"`` (the callback).
+    message : str
+        One line saying why the run stopped early (empty when completed).
+    iterations : int
+        Number of logged iterations (the length of ``rms_error``).
+    errors : list of ndarray
+        The errors [m] of the iterations run here, if ``keep_history``.
+    inputs : list of ndarray
+        The ILC inputs [m] of the iterations run here, if ``keep_history``.
+    notes : list of str
+        What resume found and repaired in the log.
+    active_columns : list of str
+        Constrained laws: the limit families flagged per iteration (as logged in
+        ``/constraint_active``).
+    active : list of list of str
+        Per iteration run here: the families active in the update that made its input (names
+        from ``active_columns``).
+    """
 
     rms_error: np.ndarray
     last_error: np.ndarray
@@ -202,7 +235,21 @@ def _mismatch(path, key: str, logged, new) -> NanoposError:
 # ============================================================================ constrained laws
 def constrained_laws(law, axis_names=None) -> list:
     """[(prefix, law)] of the constrained laws in ``law`` (itself, or each axis of a PerAxisIlc: prefix
-    ``"<axis name>."``, default ``"x."``, ``"y."``); empty for other laws."""
+    ``"<axis name>."``, default ``"x."``, ``"y."``); empty for other laws.
+
+    Parameters
+    ----------
+    law : object
+        An update law.
+    axis_names : sequence of str, optional
+        Axis names for the prefixes (used when there is one per axis law); default ``x``, ``y``
+        for two axes, else ``axis0``, ``axis1``, ...
+
+    Returns
+    -------
+    list of tuple of (str, ConstrainedIlc)
+        The prefix (``""`` for a single constrained law) and each constrained law.
+    """
     mod = sys.modules.get("nanopos.control.ilc.constrained")
     if mod is None:                  # never imported: no law can be constrained
         return []
@@ -262,7 +309,22 @@ def _check_mode(trial_mode: str, settle_periods) -> tuple[str, int]:
 
 
 def mode_law(law, trial_mode: str):
-    """The law as run in ``trial_mode``: wrapped for ``periodic``, finite-record filtering for ``reset``."""
+    """The law as run in ``trial_mode``: wrapped for ``periodic``, finite-record filtering for ``reset``.
+
+    Parameters
+    ----------
+    law : object
+        An update law.
+    trial_mode : str
+        ``"settle"``, ``"reset"`` or ``"periodic"`` (module docstring).
+
+    Returns
+    -------
+    object
+        ``periodic``: the law in a :class:`~nanopos.control.ilc.update.PeriodicStreamIlc`;
+        ``reset``: a copy with ``boundary="pad"`` (per axis for a PerAxisIlc) where the law has a
+        ``boundary`` field; otherwise ``law`` itself.
+    """
     from nanopos.control.ilc import update as U
 
     if trial_mode == "periodic":
@@ -325,6 +387,52 @@ class IlcRun:
     of a multi-axis reference, for the log (default ``X``, ``Y``).  A constrained law
     (:class:`~nanopos.control.ilc.constrained.ConstrainedIlc`, or a PerAxisIlc of them) has its
     limits logged (``/constraints``) and, per iteration, which limits its update had active.
+
+    Parameters
+    ----------
+    rig : object
+        The rig: ``run_iteration(reference, ilc_input) -> measured`` [m] and ``fs`` [Hz]
+        (module docstring).
+    law : object
+        The update law (``update(us, es)``); its ``fs`` [Hz], if it has one, must equal the rig's.
+    reference : array_like, shape (N,) or (N, k)
+        Reference y_d of one iteration, in m (N >= 2, finite).
+    iterations : int
+        Number of recorded iterations (>= 1; on resume, in total).
+    log : str or pathlib.Path, optional
+        HDF5 log path (None, default: no log).
+    overwrite : bool, optional
+        Replace an existing log (default False).
+    warmup_iterations : int, optional
+        Unlogged iterations with u = 0 before learning (default 0).
+    input_limit : float, optional
+        Largest |u| allowed, in m (None, default: no limit).
+    diverge_after : int or None, optional
+        Consecutive increases of the RMS error that stop the run (default 3; None: never).
+    u0 : array_like, shape of ``reference``, optional
+        Initial ILC input, in m (default zeros).
+    keep_history : bool, optional
+        Keep every iteration's e and u in the result (default False).
+    fade_in : bool, optional
+        Run the faded-in period on a fresh start (default False).
+    identity : dict, optional
+        ``{field: str | int | float}`` naming the run (logged, compared on resume).
+    on_note : callable, optional
+        ``on_note(message)``, told what resume repaired (default: :func:`warnings.warn`).
+    trial_mode : str, optional
+        ``"settle"`` (default), ``"reset"`` or ``"periodic"``.
+    settle_periods : int, optional
+        Unrecorded periods before each recorded one, 0..1000 (default 0; ``"settle"`` only).
+    settling_time_s : float, optional
+        The closed loop's 1 % settling time in s, for the slow-settling warning.
+    axis_names : list of str, optional
+        Column names of a multi-axis reference, for the log.
+
+    Raises
+    ------
+    NanoposError
+        If an argument is out of range, the law's sample rate differs from the rig's, or the
+        law needs an extra trial and the trial mode is not ``"reset"``.
     """
 
     def __init__(self, rig, law, reference, iterations: int, log: str | Path | None = None,
@@ -437,6 +545,33 @@ class IlcRun:
         The reference, sample rate, warm-up and fade-in come from the log; the rig's state is
         restored from the last logged iteration when the rig supports ``set_state``.  The
         logged identity (``identity``, the law and the rig's class) must match this run's.
+
+        Parameters
+        ----------
+        rig : object
+            The rig (its ``fs`` [Hz] must equal the logged sample rate).
+        law : object
+            The update law (must match the logged one).
+        log : str or pathlib.Path
+            The log to continue.
+        iterations : int
+            Recorded iterations in total, the logged ones included.
+        identity : dict, optional
+            The run's identity; must match the logged one.
+        **kwargs
+            Further :class:`IlcRun` options; ``trial_mode``, ``settle_periods`` and ``fade_in``
+            default to the logged values.
+
+        Returns
+        -------
+        IlcRun
+            The run; :meth:`run` opens, repairs and continues the log.
+
+        Raises
+        ------
+        NanoposError
+            If there is no such log, it is damaged, or the identity, law, rig, trial mode or
+            sample rate differ from the logged ones.
         """
         path = Path(log)
         require(path.exists() or journal_path(path).exists(), f"{path}: no such ILC log to resume")

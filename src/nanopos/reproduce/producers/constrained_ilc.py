@@ -61,7 +61,21 @@ MARGIN = 0.97               # fraction of every limit the constrained law plans 
 
 
 def reference(amplitude_m: float = AMPLITUDE_M, frequency_hz: float = FREQUENCY_HZ):
-    """The §3.5.2 band-limited triangle (peak ``amplitude_m``, linear within ±amplitude/2) at ``frequency_hz``."""
+    """The §3.5.2 band-limited triangle (peak ``amplitude_m``, linear within ±amplitude/2) at ``frequency_hz``.
+
+    Parameters
+    ----------
+    amplitude_m : float
+        Peak of the triangle in m (default :data:`AMPLITUDE_M`, 4 mm).
+    frequency_hz : float
+        Frequency in Hz (default :data:`FREQUENCY_HZ`, 10 Hz).
+
+    Returns
+    -------
+    Triangle
+        The design of :func:`nanopos.control.ilc.waveforms.band_limited_triangle` at :data:`FS`;
+        its ``x`` is one period of the reference in m.
+    """
     from nanopos.control.ilc import waveforms as W
 
     return W.band_limited_triangle(frequency_hz, 0.5 * amplitude_m, None, amplitude_m, FS)
@@ -98,7 +112,21 @@ def record_peaks(rec) -> dict:
 
 
 def margins(peaks: dict, lim: dict) -> dict:
-    """Margin to each limit, 1 - peak/limit [-] (< 0: exceeded); DAC/supply clipping counts as 0 margin or less."""
+    """Margin to each limit, 1 - peak/limit [-] (< 0: exceeded); DAC/supply clipping counts as 0 margin or less.
+
+    Parameters
+    ----------
+    peaks : dict
+        Peaks of one record, :func:`record_peaks` [V, A, W, m].
+    lim : dict
+        Limits, :func:`system_limits` [V, A, W, m].
+
+    Returns
+    -------
+    dict
+        Margin [-] per limit: ``command``, ``dac``, ``voltage``, ``current``,
+        ``power_per_sample``, ``mean_power``, ``stroke``.
+    """
     m = {"command": 1 - peaks["command_v"] / lim["command_v"], "dac": 1 - peaks["command_v"] / lim["dac_v"],
          "voltage": 1 - peaks["voltage_v"] / lim["voltage_v"], "current": 1 - peaks["current_a"] / lim["current_a"],
          "power_per_sample": 1 - peaks["power_w"] / lim["power_w"],
@@ -123,7 +151,34 @@ def _paths(loop_gain_factor: float):
 
 @dataclass
 class ScanRun:
-    """One ILC run on the twin: RMS error per iteration [m] and the check of every record."""
+    """One ILC run on the twin: RMS error per iteration [m] and the check of every record.
+
+    Attributes
+    ----------
+    name : str
+        The law: ``"plain"``, ``"qp"`` or ``"constrained"``.
+    rms_m : list of float
+        RMS tracking error of each recorded period in m.
+    records : list of dict
+        Per record: ``iteration`` (-1: the faded-in first period), ``kind`` (``"fade-in"``,
+        ``"switch"``: the first period with a new input, ``"settle"``, ``"recorded"``) and
+        ``peaks`` (:func:`record_peaks`).
+    trip_iteration : int or None
+        Iteration of the first record outside a limit (None: none).
+    trip : dict or None
+        The first record outside a limit: iteration, record kind, worst sample, which limits.
+    alpha : list of float
+        Step fraction per update (1 for ``"qp"``; constrained: from ``switch_fraction``).
+    qp_active : list of list of str
+        QP limit families active per update.
+    boundary_step_m : list of float
+        Per update: u_next(0) - u(N-1) in m, the step of the input at the switch.
+    traces : dict of str to ndarray
+        With ``keep=True``, every record's samples, shape (K, N): ``command_v`` [V],
+        ``current_a`` [A], ``voltage_v`` [V], ``power_w`` [W], ``position_m`` [m] (true position).
+    tripped_trace : dict or None
+        ``command_v`` [V] and ``current_a`` [A] of the first record outside a limit.
+    """
 
     name: str
     rms_m: list = field(default_factory=list)
@@ -160,6 +215,35 @@ def run_scan(name: str, ref: np.ndarray, iterations: int = ITERATIONS, settle: i
     (it clips at the DAC range and the supply rail) and every record's limit report and samples are
     checked here, so a run goes on past its first trip (``trip_iteration``: where a twin with
     ``on_limit="raise"`` would have stopped it).
+
+    Parameters
+    ----------
+    name : str
+        The law: ``"plain"`` (Eq. (3.9)), ``"qp"`` or ``"constrained"``.
+    ref : ndarray, shape (N,)
+        One period of the reference in m.
+    iterations : int
+        Number of ILC iterations (default :data:`ITERATIONS`).
+    settle : int
+        Settle periods before each recorded period (default :data:`SETTLE_PERIODS`).
+    ramp : bool
+        Ramp the input change in over the first settle period (raised cosine).
+    keep : bool
+        Keep every record's samples in :attr:`ScanRun.traces`.
+    margin : float
+        Fraction of every limit the QP plans to (default :data:`MARGIN`; ``qp``/``constrained``).
+    seed : int
+        Seed of the twin.
+
+    Returns
+    -------
+    ScanRun
+        The run.
+
+    Raises
+    ------
+    ValueError
+        If ``name`` is not a known law.
     """
     from nanopos.control.ilc import experiments as X
     from nanopos.control.ilc.constrained import ConstrainedIlc, constraints_from_system
@@ -225,7 +309,23 @@ def run_scan(name: str, ref: np.ndarray, iterations: int = ITERATIONS, settle: i
 
 
 def study(iterations: int = ITERATIONS, amplitude_m: float = AMPLITUDE_M, frequency_hz: float = FREQUENCY_HZ) -> dict:
-    """All runs of the report figure, and their numbers (JSON-ready, units in the keys)."""
+    """All runs of the report figure, and their numbers (JSON-ready, units in the keys).
+
+    Parameters
+    ----------
+    iterations : int
+        Number of ILC iterations of each run (default :data:`ITERATIONS`).
+    amplitude_m : float
+        Peak of the triangle in m (default :data:`AMPLITUDE_M`).
+    frequency_hz : float
+        Frequency of the triangle in Hz (default :data:`FREQUENCY_HZ`).
+
+    Returns
+    -------
+    dict
+        ``scan`` (the setting), ``limits`` (:func:`system_limits`), ``runs`` (numbers per run),
+        ``runtime_s`` [s] and ``_runs`` (the :class:`ScanRun` objects, not JSON-ready).
+    """
     from nanopos.control.ilc import experiments as X
     from nanopos.control.ilc import waveforms as W
 

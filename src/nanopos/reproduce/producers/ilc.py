@@ -418,6 +418,20 @@ def produce(ctx) -> None:
 
 
 def U_radial(y: np.ndarray, R0: float) -> np.ndarray:
+    """Radial error of an XY record: distance from the origin minus ``R0``.
+
+    Parameters
+    ----------
+    y : ndarray, shape (N, 2)
+        Positions (x, y) in m.
+    R0 : float
+        Nominal radius in m.
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        |y| - R0 in m.
+    """
     return np.linalg.norm(y, axis=1) - R0
 
 

@@ -44,7 +44,20 @@ CONTOUR = {"side_m": 2e-3, "corner_radius_m": 0.2e-3, "speed_m_per_s": 20e-3}
 
 
 def shifted_first_mode(P, factor: float):
-    """P(s) with its lowest complex pole pair moved to ``factor`` x its natural frequency (damping and DC gain kept)."""
+    """P(s) with its lowest complex pole pair moved to ``factor`` x its natural frequency (damping and DC gain kept).
+
+    Parameters
+    ----------
+    P : control.LTI
+        Continuous plant [m/V].
+    factor : float
+        Ratio of the new to the old natural frequency of the first mode.
+
+    Returns
+    -------
+    control.StateSpace
+        P(s) times the factor that cancels the pair and puts it at ``factor`` x its frequency.
+    """
     p = np.asarray(control.poles(P))
     pair = p[p.imag > 1e-9]
     q = pair[np.argmin(np.abs(pair))]
@@ -69,7 +82,20 @@ def model_loops(loop_gain_factor: float) -> dict:
 
 
 def rest_to_rest(stroke: float = 4e-3, frequency_hz: float = 2.0) -> np.ndarray:
-    """One trial [m]: x = stroke·(1 - cos 2πft)/2, starting and ending at rest."""
+    """One trial [m]: x = stroke·(1 - cos 2πft)/2, starting and ending at rest.
+
+    Parameters
+    ----------
+    stroke : float
+        Peak-to-peak displacement in m (default 4 mm).
+    frequency_hz : float
+        Frequency f in Hz (default 2); the trial is one period at the loop rate ``FS``.
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        The reference in m.
+    """
     t = np.arange(W.samples_per_period(frequency_hz, FS)) / FS
     return 0.5 * stroke * (1 - np.cos(2 * np.pi * frequency_hz * t))
 

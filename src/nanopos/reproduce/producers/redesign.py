@@ -43,7 +43,29 @@ F_MAX_HZ = 3900.0          # top of the identification band [Hz] (--f-max 3900)
 
 @dataclass(frozen=True)
 class Stage:
-    """One thesis stage: its twin, the axis its FRF and controller belong to, and its targets."""
+    """One thesis stage: its twin, the axis its FRF and controller belong to, and its targets.
+
+    Attributes
+    ----------
+    key : str
+        Short key (``"single_axis"``, ``"xy"``).
+    system : str
+        Name of the twin's system.
+    chapter : str
+        Report chapter (``"ch3"``, ``"ch5"``).
+    axis : int
+        Axis index of the FRF and the controller.
+    crossover_hz : float
+        Target gain crossover in Hz.
+    phase_margin_deg : float
+        Target phase margin in deg.
+    min_gain_margin_db : float or None
+        Smallest gain margin asked for in dB (None: none).
+    thesis_controller : str
+        Equation of the thesis' controller (e.g. ``"Eq. (3.2)"``).
+    title : str
+        Title used in the figures.
+    """
 
     key: str
     system: str
@@ -70,6 +92,25 @@ def measure_frf(stage: Stage, seed: int = SEED):
     The same excitation, rig, rescale rule and periodic estimator as
     :func:`nanopos.identify.experiment.chirp_identification`, without its transfer-function fit
     (the loop is shaped on the FRF itself).
+
+    Parameters
+    ----------
+    stage : Stage
+        The stage.
+    seed : int
+        Seed of the twin (default :data:`SEED`).
+
+    Returns
+    -------
+    data : FrfData
+        The measured FRF [m/V] with its sample rate and number of averaged periods.
+    peak : float
+        Peak displacement of the record in m.
+
+    Raises
+    ------
+    NanoposError
+        If the stage stays above the chirp's displacement bound after the rescales.
     """
     from nanopos.control import frf_loop as fl
     from nanopos.identify import excitation as exc
@@ -103,7 +144,23 @@ def _loop_numbers(a: dict) -> dict:
 
 
 def ilc_criterion(stage: Stage, loop, C) -> dict:
-    """max|Q(1 - LT)| (Eq. 3.10) with the thesis' ILC settings, T = L/(1+L) on the FRF's lines."""
+    """max|Q(1 - LT)| (Eq. 3.10) with the thesis' ILC settings, T = L/(1+L) on the FRF's lines.
+
+    Parameters
+    ----------
+    stage : Stage
+        The stage (selects the ILC settings).
+    loop : FrfLoop
+        The sampled loop on the measured FRF (:class:`nanopos.control.frf_loop.FrfLoop`).
+    C : control.StateSpace
+        The controller [V/m] (XY: used for the loop model T of the ZPETC learning filter).
+
+    Returns
+    -------
+    dict
+        ``max`` [-], ``f_at_max_hz``, ``exit_hz``, ``monotonic``, ``settings`` (text) and
+        ``q_at_band_top`` (|Q| at the top FRF line).
+    """
     from nanopos.control.ilc import analysis as A
     from nanopos.control.ilc import experiments as X
     from nanopos.control.ilc import filters as F
@@ -149,7 +206,20 @@ def tracking_experiment(stage: Stage):
 
 def tracking_prediction(stage: Stage, loop) -> float:
     """The linear loop's steady tracking error [m] from the FRF: RMS of S·r for the sine, and the
-    radius shrink R·|1 - |T|| for the circle (its phase lag moves along the contour)."""
+    radius shrink R·|1 - |T|| for the circle (its phase lag moves along the contour).
+
+    Parameters
+    ----------
+    stage : Stage
+        The stage (selects the experiment).
+    loop : FrfLoop
+        The sampled loop on the measured FRF (:class:`nanopos.control.frf_loop.FrfLoop`).
+
+    Returns
+    -------
+    float
+        Predicted tracking error in m.
+    """
     exp = tracking_experiment(stage)
     f = exp.frequency
     L = complex(np.interp(f, loop.f_hz, loop.L.real) + 1j * np.interp(f, loop.f_hz, loop.L.imag))
@@ -159,7 +229,21 @@ def tracking_prediction(stage: Stage, loop) -> float:
 
 
 def twin_runs(stage: Stage, C) -> dict:
-    """Tracking and hold noise of controller ``C`` (None: the thesis') on a fresh full-fidelity twin each."""
+    """Tracking and hold noise of controller ``C`` (None: the thesis') on a fresh full-fidelity twin each.
+
+    Parameters
+    ----------
+    stage : Stage
+        The stage.
+    C : control.StateSpace or None
+        The controller [V/m]; None: the twin's default (the thesis').
+
+    Returns
+    -------
+    dict
+        ``tracking`` (experiment and RMS/peak errors in m), ``hold_noise_rms_m``,
+        ``hold_true_noise_rms_m`` [m] and ``warnings`` (messages raised during the runs).
+    """
     from nanopos.sim import experiments as E
 
     exp = tracking_experiment(stage)
@@ -179,7 +263,23 @@ def twin_runs(stage: Stage, C) -> dict:
 
 
 def stage_comparison(stage: Stage, seed: int = SEED) -> tuple[dict, dict]:
-    """(numbers, curves) of one stage: the designed loop and the thesis' on the same measured FRF."""
+    """(numbers, curves) of one stage: the designed loop and the thesis' on the same measured FRF.
+
+    Parameters
+    ----------
+    stage : Stage
+        The stage.
+    seed : int
+        Seed of the FRF measurement (default :data:`SEED`).
+
+    Returns
+    -------
+    numbers : dict
+        JSON-ready numbers (targets, FRF, controller, and per ``"designed"`` / ``"thesis"`` the
+        loop, ILC and twin numbers), units in the keys.
+    curves : dict
+        ``f_hz`` [Hz] and the complex loop responses ``designed`` and ``thesis``.
+    """
     from nanopos.control import frf_loop as fl
     from nanopos.control import shaping as sh
     from nanopos.plant import compose
@@ -224,7 +324,22 @@ def _phase_deg(L: np.ndarray) -> np.ndarray:
 
 
 def loop_comparison_figure(stage: Stage, nums: dict, curves: dict):
-    """Bode of L, |S| and Nyquist near -1 of the designed and the thesis' loop on the same FRF."""
+    """Bode of L, |S| and Nyquist near -1 of the designed and the thesis' loop on the same FRF.
+
+    Parameters
+    ----------
+    stage : Stage
+        The stage.
+    nums : dict
+        Its numbers (:func:`stage_comparison`).
+    curves : dict
+        Its curves (:func:`stage_comparison`).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+    """
     from matplotlib.figure import Figure
 
     f = curves["f_hz"]
@@ -264,7 +379,20 @@ def loop_comparison_figure(stage: Stage, nums: dict, curves: dict):
 
 
 def performance_figure(stage: Stage, nums: dict):
-    """Bars: tracking RMS [um], hold noise RMS [nm], ILC criterion [-], designed vs thesis controller."""
+    """Bars: tracking RMS [um], hold noise RMS [nm], ILC criterion [-], designed vs thesis controller.
+
+    Parameters
+    ----------
+    stage : Stage
+        The stage.
+    nums : dict
+        Its numbers (:func:`stage_comparison`).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+    """
     from matplotlib.figure import Figure
 
     names = ("designed", "thesis")
@@ -300,6 +428,20 @@ def _margins_text(m: dict) -> str:
 
 
 def loop_caption(stage: Stage, nums: dict) -> str:
+    """Caption of :func:`loop_comparison_figure`.
+
+    Parameters
+    ----------
+    stage : Stage
+        The stage.
+    nums : dict
+        Its numbers (:func:`stage_comparison`).
+
+    Returns
+    -------
+    str
+        The caption.
+    """
     d, t, fr = nums["designed"], nums["thesis"], nums["frf"]
     gm = f", GM ≥ {stage.min_gain_margin_db:g} dB" if stage.min_gain_margin_db is not None else ""
     met = "met" if nums["controller"]["met"] else "NOT met: " + "; ".join(nums["controller"]["violations"])
@@ -314,6 +456,20 @@ def loop_caption(stage: Stage, nums: dict) -> str:
 
 
 def performance_caption(stage: Stage, nums: dict) -> str:
+    """Caption of :func:`performance_figure`.
+
+    Parameters
+    ----------
+    stage : Stage
+        The stage.
+    nums : dict
+        Its numbers (:func:`stage_comparison`).
+
+    Returns
+    -------
+    str
+        The caption.
+    """
     d, t = nums["designed"], nums["thesis"]
 
     def one(x: dict) -> str:
@@ -332,7 +488,17 @@ def performance_caption(stage: Stage, nums: dict) -> str:
 
 
 def render(ctx, nums: dict, curves: dict) -> None:
-    """The figures of the stages whose chapter is wanted (numbers from :func:`comparison`)."""
+    """The figures of the stages whose chapter is wanted (numbers from :func:`comparison`).
+
+    Parameters
+    ----------
+    ctx : ProducerContext
+        The report context the figures go to.
+    nums : dict
+        Numbers per stage key.
+    curves : dict
+        Curves per stage key.
+    """
     for s in STAGES:
         if s.key not in nums or not ctx.wants(s.chapter):
             continue

@@ -51,6 +51,18 @@ def lowfreq_coefficients(P, order: int = 3) -> list[float]:
 
     For the lumped voltage-mode plant (amplifier aside) a_1 = L/R + K_t^2/(R k), a_2 = M/k and
     a_3 = L M/(R k): a way to read any plant through that third-order structure.
+
+    Parameters
+    ----------
+    P : control.LTI
+        A SISO continuous plant with P(0) finite and non-zero.
+    order : int
+        Number of coefficients (default 3).
+
+    Returns
+    -------
+    list of float
+        a_1 .. a_order, a_k in s^k.
     """
     tf = control.tf(P)
     num = np.ravel(tf.num[0][0])[::-1].astype(float)   # ascending powers
@@ -81,6 +93,18 @@ def physics_numbers(system=None, axis: int | str = 0) -> dict:
     sqrt(K/M) (lowest undamped mode of the suspension alone), ``quasi_static_zeta`` = that mode's
     damping with the coil's back-EMF damping K_t^2/R added (inductance neglected) and
     ``coil_pole_hz`` = R/(2 pi L).
+
+    Parameters
+    ----------
+    system : str, Path or System, optional
+        The system (default the bundled ``single-axis``).
+    axis : int or str
+        Axis index or name (default 0).
+
+    Returns
+    -------
+    dict
+        JSON-ready numbers, units in the keys (e.g. ``dc_gain_m_per_v``, ``mechanical_hz``).
     """
     s = load_system(system if system is not None else "single-axis")
     a = s.axis(axis)
@@ -122,7 +146,22 @@ def physics_numbers(system=None, axis: int | str = 0) -> dict:
 
 def comparison(system=None, axis: int | str = 0) -> dict:
     """Physics-composed plant vs the system's identified plant (Eq. 3.1 for the thesis stage), and
-    the margins of the system's controller (Eq. 3.2) on each."""
+    the margins of the system's controller (Eq. 3.2) on each.
+
+    Parameters
+    ----------
+    system : str, Path or System, optional
+        The system (default the bundled ``single-axis``).
+    axis : int or str
+        Axis index or name (default 0).
+
+    Returns
+    -------
+    dict
+        ``physics`` (:func:`physics_numbers` plus ``lowfreq_coefficients``) and
+        ``physics_margins``; where the system has an identified plant also ``identified``,
+        ``identified_margins`` and ``magnitude_ratio_db``.
+    """
     s = load_system(system if system is not None else "single-axis")
     phys = physics_numbers(s, axis)
     Pp, C = compose.physics_plant(s, axis), compose.controller(s, axis)

@@ -56,7 +56,24 @@ def quiet_system(system=None) -> System:
 
 
 def make_twin(variant: str, seed: int = 0, system=None, on_limit: str = "ignore"):
-    """The XY twin of ``variant`` (a key of :data:`VARIANTS`) as an ILC rig (``rest()`` added)."""
+    """The XY twin of ``variant`` (a key of :data:`VARIANTS`) as an ILC rig (``rest()`` added).
+
+    Parameters
+    ----------
+    variant : str
+        ``"linear"``, ``"+ mechanism"`` or ``"+ disturbances"``.
+    seed : int
+        Seed of the twin's noise.
+    system : str, Path or System, optional
+        System to build on (default the bundled ``xy``); quietened for the first two variants.
+    on_limit : str
+        Passed to the twin: ``"ignore"`` (default), ``"raise"`` or ``"warn"``.
+
+    Returns
+    -------
+    XYTwin
+        The twin, wrapped with ``rest()``.
+    """
     from nanopos.sim import XYTwin
     from nanopos.sim.ilc_experiments import with_rest
 
@@ -88,6 +105,20 @@ def hold_noise(variant: str, rigs=None, seed: int = SEED) -> dict:
     As the catalogue's ch5.hold claims: 6 s at rest, the first second dropped, measured position
     (encoder + probe) about its mean; the open loop with the next seed.  ``rigs``: a
     ``(variant, seed) -> twin`` callable (default :func:`make_twin` on the bundled ``xy``).
+
+    Parameters
+    ----------
+    variant : str
+        A key of :data:`VARIANTS`.
+    rigs : callable, optional
+        ``rigs(variant, seed)`` -> twin (default :func:`make_twin`).
+    seed : int
+        Seed of the closed-loop run; the open loop uses ``seed + 1`` (default :data:`SEED`).
+
+    Returns
+    -------
+    dict
+        ``closed_rms_m`` and ``open_rms_m`` (Y position RMS in m) and ``open_to_closed``.
     """
     rigs = make_twin if rigs is None else rigs
     fs = 10_000.0
@@ -103,7 +134,23 @@ def circles(variant: str, iterations: int, rigs=None) -> dict:
     ``iterations`` per-axis ZPETC ILC iterations (:data:`CIRCLES_ILC`), seed 0 as the catalogue;
     ``ilc_history_m``: the RMS tracking error (both axes) per iteration.  (The cross-coupled ILC of
     the catalogue's notes is left out: on the physics twin it diverges out of the stroke, see
-    docs/thesis-notes.md.)"""
+    docs/thesis-notes.md.)
+
+    Parameters
+    ----------
+    variant : str
+        A key of :data:`VARIANTS`.
+    iterations : int
+        Number of ILC iterations.
+    rigs : callable, optional
+        ``rigs(variant, seed)`` -> twin (default :func:`make_twin`).
+
+    Returns
+    -------
+    dict
+        ``fb_rms_m`` and ``ilc_rms_m`` (RMS contour error in m, keyed ``d<mm>mm_f<Hz>hz``) and
+        ``ilc_history_m`` (RMS tracking error in m per iteration, same keys).
+    """
     from nanopos.control.ilc import experiments as X
 
     rigs = make_twin if rigs is None else rigs
@@ -118,7 +165,23 @@ def circles(variant: str, iterations: int, rigs=None) -> dict:
 
 def y_sine(variant: str, iterations: int, rigs=None) -> dict:
     """Y-axis 1 mm 1 Hz sine (§5.3) with the per-axis ZPETC ILC: Y RMS error [m] at iteration 0 and at
-    ``iterations``; the RMS over both axes per iteration (``history_both_m``) and its lowest value."""
+    ``iterations``; the RMS over both axes per iteration (``history_both_m``) and its lowest value.
+
+    Parameters
+    ----------
+    variant : str
+        A key of :data:`VARIANTS`.
+    iterations : int
+        Number of ILC iterations.
+    rigs : callable, optional
+        ``rigs(variant, seed)`` -> twin (default :func:`make_twin`).
+
+    Returns
+    -------
+    dict
+        ``initial_rms_m``, ``final_rms_m`` (Y RMS error in m), ``lowest_both_rms_m`` [m],
+        ``lowest_at`` (iteration index) and ``history_both_m`` [m].
+    """
     from nanopos import params
     from nanopos.control.ilc import experiments as X
 
@@ -189,6 +252,20 @@ def chain(system=None, iterations: int | None = None) -> dict:
     """Every number of the comparison: per variant the hold, circles and Y sine; plus :func:`loop_numbers`.
 
     ``iterations``: ILC iterations (default :data:`ITERATIONS`, else the catalogue's ``xy_iterations``, 70).
+
+    Parameters
+    ----------
+    system : str, Path or System, optional
+        System to build the twins on (default the bundled ``xy``).
+    iterations : int, optional
+        Number of ILC iterations (None: :data:`ITERATIONS`, and while that is None the
+        catalogue's ``xy_iterations``).
+
+    Returns
+    -------
+    dict
+        ``iterations``, ``variants`` (per variant: ``hold``, the :func:`circles` entries and
+        ``y_sine``; values in m) and ``loops`` (:func:`loop_numbers`).
     """
     from nanopos import params
 

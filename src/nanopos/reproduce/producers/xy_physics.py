@@ -71,7 +71,22 @@ def eq52_numbers(system=None) -> dict | None:
 
 
 def physics_numbers(system=None, point=(0.0, 0.0)) -> dict:
-    """The composed G_yy at ``point``: DC gain, modes and zeros (minimal), mass line, in-band pairs."""
+    """The composed G_yy at ``point``: DC gain, modes and zeros (minimal), mass line, in-band pairs.
+
+    Parameters
+    ----------
+    system : str, Path or System, optional
+        The XY system (default the bundled ``xy``).
+    point : tuple of float
+        Stage position (x, y) in m at which the mechanism is linearised (default (0, 0)).
+
+    Returns
+    -------
+    dict
+        JSON-ready numbers, units in the keys (e.g. ``dc_gain_m_per_v``, ``stiffness_n_per_m``,
+        ``mass_line_mass_kg``; modes and zeros with ``f_hz``); the in-band pairs are those in
+        :data:`BAND_HZ`.
+    """
     ph = XP.XYPhysics(system)
     lin = ph.linearise(point)
     P = XP.siso(lin, 1, 1)
@@ -98,7 +113,22 @@ def _margins(P, C) -> dict:
 
 def comparison(system=None, boundary: bool = True) -> dict:
     """Composed G_yy at (0, 0) and (0, 5 mm) vs Eq. (5.2), the printed C_yy on each, the sampled MIMO
-    loop's stability and where along the axes it is lost (``boundary``), and the X/Y asymmetry."""
+    loop's stability and where along the axes it is lost (``boundary``), and the X/Y asymmetry.
+
+    Parameters
+    ----------
+    system : str, Path or System, optional
+        The XY system (default the bundled ``xy``).
+    boundary : bool
+        Also search the stability boundary along +Y, -Y, +X, -X and +X+Y (default True).
+
+    Returns
+    -------
+    dict
+        JSON-ready numbers (``physics``, ``eq52``, margins, ``sampled_loop_radius``,
+        ``magnitude_ratio_db``, ``stability_boundary_m`` [m], ``asymmetry``,
+        ``cross_axis_dc_at_5_5mm``), units in the keys.
+    """
     s = load_system(system if system is not None else "xy")
     ph = XP.XYPhysics(s)
     out = {"physics": {k: physics_numbers(s, p) for k, p in POINTS.items()}, "eq52": eq52_numbers(s)}
