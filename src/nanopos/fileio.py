@@ -11,20 +11,26 @@ interrupted write never leaves a truncated file and never destroys the previous 
 
 An OS error while writing (disk full, file-size limit, permission, read-only file system)
 ends in one line naming the file; the previous file is left as it was.  The module also
-holds the one reader of HDF5-based files (MATLAB v7.3 ``.mat`` included) that the
-identification and ILC readers share.
+holds the one reader of HDF5-based files (MATLAB v7.3 ``.mat`` included) and the one reader of
+CSV records (:func:`read_csv_table`) that the identification and ILC readers share.
 """
 
 from __future__ import annotations
 
+import csv
 import errno
 import io
 import os
+import re
 import time
 import tempfile
+import warnings
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
+
+import numpy as np
 
 from nanopos.errors import NanoposError
 
@@ -723,3 +729,171 @@ def json_safe(o):
     if isinstance(o, float) and not math.isfinite(o):
         return None
     return o
+
+
+# --------------------------------------------------------------------------- CSV records
+
+_META_LINE = re.compile(r"#\s*([A-Za-z_][A-Za-z0-9_]*)\s*[=:]\s*(.*?)\s*$")
+
+
+@dataclass(frozen=True)
+class CsvTable:
+    """The columns and ``# key = value`` comment lines of a CSV record (:func:`read_csv_table`).
+
+    Attributes
+    ----------
+    path : pathlib.Path
+        The file read (named in every error).
+    header : tuple of str
+        The column names, in file order (empty for a file without a header row, whose columns
+        are named ``"1"``, ``"2"``, ...).
+    columns : dict of str to ndarray
+        Column name -> samples, each a float64 array of shape (N,) (N >= 1 data rows).
+    meta : dict of str to str
+        ``# key = value`` (or ``# key: value``) comment lines of the file, value as written
+        (the last line wins where a key repeats).
+    """
+
+    path: Path
+    header: tuple[str, ...]
+    columns: dict[str, np.ndarray]
+    meta: dict[str, str]
+
+    def number(self, *keys: str) -> float | None:
+        """The first of ``keys`` present in :attr:`meta` as a float, or None if none is present.
+
+        Parameters
+        ----------
+        *keys : str
+            Comment keys to look for, in order (e.g. ``"fs_hz", "fs"``).
+
+        Returns
+        -------
+        float or None
+            The value of the first key found.
+
+        Raises
+        ------
+        NanoposError
+            If that value is not a number (one line quoting the comment).
+        """
+        for key in keys:
+            if key in self.meta:
+                try:
+                    return float(self.meta[key])
+                except ValueError:
+                    raise NanoposError(f"{self.path}: bad '# {key} = ...' comment: '{self.meta[key]}' "
+                                       "is not a number") from None
+        return None
+
+
+def read_csv_table(path: str | Path, header_optional: bool = False) -> CsvTable:
+    """Read a CSV record: comment lines, one header row of column names, rows of numbers.
+
+    Lines starting with ``#`` are comments; ``# key = value`` ones are kept as metadata (e.g.
+    ``# fs_hz = 10000``); blank lines are skipped; the numbers are parsed by
+    :func:`numpy.loadtxt` (comma separated, ``"``-quoted fields allowed, a UTF-8 byte-order
+    mark ignored).  Column names must be non-empty and distinct, ignoring case (the ILC reader
+    matches signal names case-insensitively, so ``e,E`` would be ambiguous).
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The file (the caller checks that it is a regular file of acceptable size).
+    header_optional : bool
+        Accept a file without a header row: if every field of the first row is a number, that
+        row is data and the columns are named ``"1"``, ``"2"``, ... (``CsvTable.header`` empty).
+
+    Returns
+    -------
+    CsvTable
+        Header, columns (float64) and comment metadata.
+
+    Raises
+    ------
+    NanoposError
+        One line naming the problem: not UTF-8 text, no header row, an empty or repeated
+        column name, no data rows, or the first data row that cannot be read (data row number
+        counted from 1 after the header, column, and file line).
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError:
+        raise NanoposError(f"{p}: not a text CSV file (binary or not UTF-8)") from None
+    lines = text.splitlines()
+    meta: dict[str, str] = {}
+    header_at = None
+    for i, line in enumerate(lines):          # the preamble: comment lines (metadata) and blank lines
+        s = line.strip()
+        if s.startswith("#"):
+            m = _META_LINE.match(s)
+            if m:
+                meta[m.group(1)] = m.group(2)
+        elif s:
+            header_at = i
+            break
+    if header_at is None:
+        raise NanoposError(f"{p}: no header row with column names (a row of comma-separated names, then "
+                           "rows of numbers)")
+    header = [h.strip() for h in next(csv.reader([lines[header_at].split("#", 1)[0]]))]
+    named = not (header_optional and all(_is_number(h) for h in header))
+    if named:
+        _check_csv_header(p, header)
+    else:                                  # no header row: the first row is data
+        header, header_at = [str(j + 1) for j in range(len(header))], header_at - 1
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)           # numpy: "input contained no data"
+            data = np.loadtxt(io.StringIO(text), delimiter=",", comments="#", skiprows=header_at + 1,
+                              ndmin=2, dtype=float, quotechar='"')
+    except ValueError:
+        raise _csv_problem(p, lines, header_at, header) from None
+    if data.size == 0:
+        raise NanoposError(f"{p}: a header row but no data rows (needs at least one data row)")
+    if data.shape[1] != len(header):
+        raise _csv_problem(p, lines, header_at, header)
+    columns = {h: data[:, j] for j, h in enumerate(header)}
+    return CsvTable(p, tuple(header) if named else (), columns, meta)
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _check_csv_header(p: Path, header: list[str]) -> None:
+    """Refuse empty and repeated column names (``t,e,e``; ``e,E`` too)."""
+    if not all(header):
+        raise NanoposError(f"{p}: the header row has an empty column name: {','.join(header)}")
+    seen: set[str] = set()
+    for h in header:
+        if h.lower() in seen:
+            raise NanoposError(f"{p}: column '{h}' appears twice in the header row ({','.join(header)}); "
+                               "every column name must be unique (case is ignored)")
+        seen.add(h.lower())
+
+
+def _csv_problem(p: Path, lines: list[str], header_at: int, header: list[str]) -> NanoposError:
+    """The one-line error for the first data row :func:`numpy.loadtxt` could not read (rows counted
+    from 1 after the header, comments and blank lines not counted; the file line in brackets)."""
+    k, n_fields = 0, len(header)
+    for i in range(header_at + 1, len(lines)):
+        body = lines[i].split("#", 1)[0]
+        if not body.strip():
+            continue
+        k += 1
+        row = next(csv.reader([body]))
+        if len(row) != n_fields:
+            return NanoposError(f"{p}: data row {k} has {len(row)} fields, the header has {n_fields} "
+                                f"(line {i + 1})")
+        for j, v in enumerate(row):
+            try:
+                float(v)
+            except ValueError:
+                return NanoposError(f"{p}: non-numeric value in data row {k}, column {j + 1} ('{header[j]}'): "
+                                    f"{v.strip()[:40]!r} (line {i + 1})")
+    return NanoposError(f"{p}: unreadable CSV data")

@@ -55,10 +55,15 @@ def test_mmr_radial_stiffness_agrees_with_fe():
 
 def test_radial_input_validation():
     with pytest.raises(NanoposError):
-        radial_stiffness(G, offset=0.0)
+        radial_stiffness(G, offset=0.0, engine="mmr")
     with pytest.raises(NanoposError):
         radial_stiffness(G, engine="maxwell")
     with pytest.raises(NanoposError):
         mmr_force(G, (20e-3, 0.0, 0.0))
     with pytest.raises(NanoposError):
         mmr_force(G, cells=(0, 1, 1))
+
+
+def test_radial_stiffness_default_engine_is_the_fast_fe():
+    """The library defaulted to the minutes-long MMR engine while its module and the CLI said FE."""
+    assert radial_stiffness(G) == fe.radial_stiffness_fe(G)

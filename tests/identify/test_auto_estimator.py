@@ -10,6 +10,7 @@ from scipy import signal
 from nanopos.cli.main import main
 from nanopos.identify import excitation as exc
 from nanopos.identify.frf import detect_period
+from nanopos.errors import NanoposError
 from nanopos.identify.io import read_recording, write_signal_csv
 
 FS = 5000.0
@@ -84,7 +85,7 @@ def test_csv_reader_is_numpy_loadtxt_with_one_line_errors(tmp_path):
     assert rec.fs == 1000.0 and rec.period_samples == 8 and rec.n == 32
     assert np.array_equal(rec.y, 2 * np.arange(32.0))
     p.write_text("# fs = 1000\nu,y\n" + "1,2\n" * 20 + "3\n")
-    with pytest.raises(Exception, match="line 23 has 1 fields"):
+    with pytest.raises(NanoposError, match=r"data row 21 has 1 fields, the header has 2 \(line 23\)"):
         read_recording(p)
 
 

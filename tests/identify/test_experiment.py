@@ -115,3 +115,15 @@ def test_twin_closed_loop_three_point_identification_single_axis():
     assert first_resonance_hz(res.fit) == pytest.approx(wn_true, rel=0.05)
     real = real_poles_hz(res.fit)
     assert real[np.argmin(abs(real - 53))] == pytest.approx(53.01, rel=0.06)
+
+
+def test_closed_loop_identification_refuses_an_unknown_delay_before_running():
+    """Any string used to mean "estimate" here (chirp_identification refused it); now both refuse it."""
+    from nanopos.errors import NanoposError
+    from nanopos.identify.experiment import closed_loop_identification
+
+    ran = []
+    with pytest.raises(NanoposError, match="delay must be a number of seconds or 'estimate', got 'estimat'"):
+        closed_loop_identification(lambda r: ran.append(r), 10_000.0, 0, 2, lambda s: 1 / s ** 2, lambda s: s,
+                                   delay_s="estimat")
+    assert ran == []

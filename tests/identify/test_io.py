@@ -36,9 +36,11 @@ def test_csv_rate_from_time_column(tmp_path):
 @pytest.mark.parametrize("content, match", [
     ("", "no header"),
     ("u,y\n", "no data rows"),
-    ("u,y\n1,2\n3\n", "line 3 has 1 fields"),
+    ("u,y\n1,2\n3\n", r"data row 2 has 1 fields, the header has 2 \(line 3\)"),
     ("u,y\n1,abc\n", "non-numeric"),
-    ("u,u\n1,2\n", "distinct"),
+    ("u,u\n1,2\n", "column .u. appears twice"),
+    ("U,u\n1,2\n", "column .u. appears twice"),
+    ("# fs = fast\nu,y\n1,2\n", "bad .# fs = .... comment"),
     ("a,b\n" + "1,2\n" * 20, "no input column 'u'; available: a, b"),
     ("u,y\n" + "1,2\n" * 20, "sample rate unknown"),
     ("t,u,y\n0,1,2\n1,1,2\n3,1,2\n" + "", "only 3 samples"),

@@ -164,3 +164,18 @@ def test_band_limited_triangle_design():
     tri4 = W.band_limited_triangle(2.0, 2e-3, speed=None, amplitude=4e-3, fs=FS)
     assert abs(tri4.peak - 4e-3) < 1e-9
     assert tri4.high_harmonic_fraction <= W.band_limited_triangle(2.0, 2e-3, 32e-3, 4e-3, FS).high_harmonic_fraction
+
+
+def test_circle_contour_error_is_sampled_at_the_rigs_rate():
+    """circle_rms_radial_error used the module's 10 kHz for every rig (a 5 kHz rig got twice the samples)."""
+    from nanopos.control.ilc import experiments as X
+    from nanopos.control.ilc.rig import LinearLoopRig, MultiAxisRig
+
+    rms = {}
+    for fs in (5_000.0, 10_000.0):
+        rig = MultiAxisRig([LinearLoopRig.xy_axis(noise_rms=0.0, fs=fs) for _ in range(2)])
+        rms[fs], ref, y, hist = X.circle_rms_radial_error(rig, 2e-3, 10.0, warmup_s=0.2)
+        assert ref.shape == y.shape == (int(fs / 10.0), 2) and hist is None
+        np.testing.assert_allclose(np.hypot(ref[:, 0], ref[:, 1]), 1e-3, rtol=1e-12)
+    # the same loop sampled twice as fast: the same contour error (1.021e-4 m at both rates, 0.2 % apart)
+    assert rms[5_000.0] == pytest.approx(rms[10_000.0], rel=0.01)

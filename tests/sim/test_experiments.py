@@ -146,3 +146,23 @@ def test_experiment_result_echoes_its_inputs():
     assert res.inputs["size_m"] == 1e-4 and res.inputs["dwell_s"] == 0.2 and res.inputs["n_steps"] == 1
     assert np.isfinite(res.metrics["settling_time_s"]) and res.notes == []
     assert ex.experiment_inputs(ex.Chirp(amplitude=0.01))["amplitude_v"] == 0.01
+
+
+def test_twins_build_their_plant_from_the_parameter_set_passed_in():
+    """ps was read for the encoder only; the plants came from the bundled twin set whatever ps said."""
+    from nanopos import params
+    from nanopos.sim.twin import XYTwin
+
+    tw = params.bundled("twin")
+    e = tw.value("cross_axis_coupling")
+    r = np.zeros((2000, 2))
+    r[:, 0] = 1e-4 * np.sin(2 * np.pi * 5.0 * np.arange(2000) / 10_000.0)
+    cross = []
+    for ps in (None, tw.with_values(cross_axis_coupling=4 * e)):
+        rec = XYTwin(seed=0, fidelity="linear", noise=False, ps=ps).run_closed_loop(r)
+        cross.append(float(np.sqrt(np.mean(rec.y[:, 1] ** 2))))
+    assert cross[0] > 0 and cross[1] == pytest.approx(4 * cross[0], rel=0.05)
+    k0 = SingleAxisTwin(seed=0, fidelity="linear").plant.kt0[0]
+    k1 = SingleAxisTwin(seed=0, fidelity="linear",
+                        ps=tw.with_values(force_constant=2 * tw.value("force_constant"))).plant.kt0[0]
+    assert k1 == pytest.approx(2 * k0)

@@ -33,7 +33,21 @@ DEFAULT_CELLS = (24, 2, 10)
 
 @dataclass(frozen=True)
 class MMRForce:
-    """Force [N] on the magnet from the polarised back iron (magpylib-material-response)."""
+    """Force [N] on the magnet from the polarised back iron (magpylib-material-response).
+
+    Attributes
+    ----------
+    force : tuple of float
+        Force (F_x, F_y, F_z) on the magnet [N].
+    position : tuple of float
+        Magnet centre (x, y, z) [m].
+    cells : tuple of int
+        (circumferential, radial, axial) numbers of back-iron cells.
+    magnet_cells : int
+        Number of cells the magnet is meshed into for the force integration.
+    seconds : float
+        Wall-clock time of the computation [s].
+    """
 
     force: tuple[float, float, float]
     position: tuple[float, float, float]  # magnet centre [m]
@@ -44,7 +58,32 @@ class MMRForce:
 
 def mmr_force(geometry: MMAGeometry, position=(0.0, 0.0, 0.0), cells=DEFAULT_CELLS, magnet_cells: int = 200,
               use_cache: bool = True) -> MMRForce:
-    """Force [N] on the magnet centred at ``position`` [m] (zero coil current), MMR engine."""
+    """Force [N] on the magnet centred at ``position`` [m] (zero coil current), MMR engine.
+
+    Parameters
+    ----------
+    geometry : MMAGeometry
+        Actuator geometry [m] and materials.
+    position : tuple of float
+        Magnet centre (x, y, z) [m]; the radial offset must be below the magnet-iron
+        clearance (coil outer radius minus magnet radius). Default: centred.
+    cells : tuple of int
+        (circumferential, radial, axial) back-iron cells, each >= 1 (default ``DEFAULT_CELLS``).
+    magnet_cells : int
+        Magnet mesh cells for the force integration, >= 8 (default 200).
+    use_cache : bool
+        Read and write the JSON result cache (default True).
+
+    Returns
+    -------
+    MMRForce
+
+    Raises
+    ------
+    NanoposError
+        If ``cells``, ``magnet_cells`` or ``position`` is invalid, or the optional
+        magpylib-material-response / magpylib-force packages are missing.
+    """
     from nanopos.actuator.profile import _write_json_atomic, cache_dir
 
     g = geometry
@@ -102,11 +141,39 @@ def mmr_force(geometry: MMAGeometry, position=(0.0, 0.0, 0.0), cells=DEFAULT_CEL
 
 
 def radial_stiffness(geometry: MMAGeometry, offset: float = 0.5e-3, cells=DEFAULT_CELLS, magnet_cells: int = 200,
-                     use_cache: bool = True, engine: str = "mmr", mesh: str | float = "coarse") -> float:
+                     use_cache: bool = True, engine: str = "fe", mesh: str | float = "coarse") -> float:
     """Radial stiffness [N/m] of the centred magnet (negative: destabilising).
 
     ``engine="mmr"``: k_r = -F_x(offset)/offset from magpylib-material-response (``cells``,
     ``magnet_cells``); ``engine="fe"``: the m = 1 FE perturbation (``mesh``; ``offset`` unused).
+
+    Parameters
+    ----------
+    geometry : MMAGeometry
+        Actuator geometry [m] and materials.
+    offset : float
+        Radial magnet offset e [m] for the MMR engine, in (0, 5e-3) (default 0.5e-3).
+    cells : tuple of int
+        (circumferential, radial, axial) back-iron cells (MMR engine).
+    magnet_cells : int
+        Magnet mesh cells (MMR engine, default 200).
+    use_cache : bool
+        Use the JSON result cache (MMR engine, default True).
+    engine : {"fe", "mmr"}
+        Computation engine (default ``"fe"``, about a second, as the module docstring and
+        ``nanopos design mma --radial`` use; ``"mmr"`` takes minutes).
+    mesh : str or float
+        Mesh preset or maximum element size [m] (FE engine, default ``"coarse"``).
+
+    Returns
+    -------
+    float
+        Radial stiffness k_r [N/m].
+
+    Raises
+    ------
+    NanoposError
+        If ``engine`` is unknown or ``offset`` is out of range.
     """
     if engine == "fe":
         from nanopos.actuator.magnetics import radial_stiffness_fe

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from nanopos.errors import NanoposError, require
+from nanopos.fileio import read_csv_table
 from nanopos.export import ccode, numerics
 from nanopos.export.realise import Realisation, Source, load_sources, realise
 
@@ -19,7 +20,21 @@ MAX_ILC = 10_000_000
 
 @dataclass
 class Exported:
-    """What :func:`export_c` wrote: the files, the realisation and its numerics report."""
+    """What :func:`export_c` wrote: the files, the realisation and its numerics report.
+
+    Attributes
+    ----------
+    header : Path
+        The written ``NAME.h``.
+    source : Path
+        The written ``NAME.c``.
+    name : str
+        C identifier prefix and file stem.
+    realisation : Realisation
+        The exported discrete realisation.
+    numerics : dict
+        The rounding report of :func:`nanopos.export.numerics.check` (JSON-ready).
+    """
 
     header: Path
     source: Path
@@ -88,6 +103,18 @@ def export_c(controller, out_dir, name: str = "nanopos_ctrl", fs_hz: float | Non
         Largest accepted relative pole move after rounding (see :mod:`nanopos.export.numerics`).
     overwrite : bool
         Replace existing files (else refuse).
+
+    Returns
+    -------
+    Exported
+        The two written paths, the realisation and its numerics report.
+
+    Raises
+    ------
+    NanoposError
+        If an option is invalid, the source holds more than one controller, the rounded
+        realisation is refused (:func:`nanopos.export.numerics.check`) or a file exists and
+        ``overwrite`` is not set.
     """
     from nanopos.fileio import check_writable, write_text_atomic
 
@@ -126,39 +153,41 @@ def read_ilc_csv(path, fs_hz: float | None = None) -> np.ndarray:
     """The ILC input [m] of a CSV as ``nanopos ilc update`` writes it (``t_s,u_m``) or one column.
 
     A ``# fs_hz = F`` comment, when present, must match ``fs_hz``.
+
+    Parameters
+    ----------
+    path : str or Path
+        The CSV file (:func:`nanopos.fileio.read_csv_table`): a ``t_s,u_m`` table with a header
+        row (the ``u_m`` column is read) or a single column of values in m, with or without a
+        header; ``#`` lines are comments.
+    fs_hz : float, optional
+        Loop rate [Hz] of the controller; checked against the file's ``# fs_hz`` comment when both
+        are given.
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        The ILC input in m.
+
+    Raises
+    ------
+    NanoposError
+        If the file is missing, a line is not numeric, a table of several columns has no
+        ``u_m`` column, the table is empty, too long (:data:`MAX_ILC`) or not finite, or the rates
+        do not match.
     """
     p = Path(path)
     require(p.is_file(), f"{p}: no such ILC table file")
-    lines = p.read_text(encoding="utf-8", errors="replace").splitlines()
-    file_fs, rows, col = None, [], -1
-    for ln in lines:
-        s = ln.strip()
-        if not s:
-            continue
-        if s.startswith("#"):
-            if "fs_hz" in s and "=" in s:
-                try:
-                    file_fs = float(s.split("=", 1)[1])
-                except ValueError:
-                    pass
-            continue
-        cells = [x.strip() for x in s.split(",")]
-        if not rows and not _numeric(cells[0]):
-            col = cells.index("u_m") if "u_m" in cells else -1
-            continue
-        try:
-            rows.append(float(cells[col]))
-        except (ValueError, IndexError):
-            raise NanoposError(f"{p}: line '{s[:40]}' is not numeric (expected t_s,u_m or one column [m])") from None
+    table = read_csv_table(p, header_optional=True)
+    names = list(table.columns)
+    if "u_m" in table.columns:
+        u = table.columns["u_m"]
+    else:
+        require(len(names) == 1, f"{p}: no 'u_m' column (found: {', '.join(table.header)}); the ILC table is a "
+                                 "t_s,u_m CSV as `nanopos ilc update` writes it, or one column of values [m]")
+        u = table.columns[names[0]]
+    file_fs = table.number("fs_hz")
     if file_fs is not None and fs_hz is not None:
         require(abs(file_fs - fs_hz) <= 1e-9 * fs_hz,
                 f"{p}: the ILC table was learned at {file_fs:g} Hz, the controller runs at {fs_hz:g} Hz")
-    return _ilc(rows, 1.0)
-
-
-def _numeric(s: str) -> bool:
-    try:
-        float(s)
-        return True
-    except ValueError:
-        return False
+    return _ilc(u, 1.0)

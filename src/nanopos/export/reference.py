@@ -13,11 +13,28 @@ import numpy as np
 from numba import njit
 from scipy import signal
 
+from nanopos.errors import NanoposError
 from nanopos.sim.engine import controller_update
 
 
 def sos_run(sos: np.ndarray, k: float, e: np.ndarray) -> np.ndarray:
-    """Output [V] of the SOS cascade with input gain ``k`` on ``e`` [m], from rest (float64)."""
+    """Output [V] of the SOS cascade with input gain ``k`` on ``e`` [m], from rest (float64).
+
+    Parameters
+    ----------
+    sos : ndarray, shape (n, 6)
+        Second-order sections ``[b0 b1 b2 1 a1 a2]`` (unit gain), as in
+        :attr:`nanopos.export.realise.Realisation.sos`.
+    k : float
+        Input gain applied to ``e`` before the first section, in V/m.
+    e : ndarray, shape (N,)
+        Error sequence in m, one sample per loop period.
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        Command in V.
+    """
     return signal.sosfilt(np.asarray(sos, float), k * np.asarray(e, float))
 
 
@@ -40,7 +57,25 @@ def _sos_states(sos, k, e, x, z1, z2):
 
 
 def sos_states(sos: np.ndarray, k: float, e: np.ndarray):
-    """Section inputs/outputs x (n+1, N) and the states z1, z2 (n, N) before each sample."""
+    """Section inputs/outputs x (n+1, N) and the states z1, z2 (n, N) before each sample.
+
+    Parameters
+    ----------
+    sos : ndarray, shape (n, 6)
+        Second-order sections ``[b0 b1 b2 1 a1 a2]`` (unit gain).
+    k : float
+        Input gain applied to ``e`` before the first section, in V/m.
+    e : ndarray, shape (N,)
+        Error sequence in m.
+
+    Returns
+    -------
+    x : ndarray, shape (n + 1, N)
+        ``x[0]`` is ``k * e`` and ``x[s + 1]`` the output of section ``s``; the last row is the
+        command in V.
+    z1, z2 : ndarray, shape (n, N)
+        The two direct-form II transposed states of each section before each sample.
+    """
     e = np.ascontiguousarray(e, float)
     n, N = sos.shape[0], e.size
     x, z1, z2 = np.empty((n + 1, N)), np.empty((n, N)), np.empty((n, N))
@@ -68,6 +103,24 @@ def ss_run(A, B, C, D, e: np.ndarray) -> np.ndarray:
 
     The same compiled function as the loop kernel's (:func:`nanopos.sim.engine.controller_update`),
     so equal bit for bit to the command the twin computes from the same error sequence.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        Discrete state matrix of the controller.
+    B : array_like, shape (n, 1)
+        Input matrix (error in m to state).
+    C : array_like, shape (1, n)
+        Output matrix (state to command in V).
+    D : array_like, shape (1, 1)
+        Feed-through from error [m] to command [V], in V/m.
+    e : ndarray, shape (N,)
+        Error sequence in m.
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        Command in V.
     """
     e = np.ascontiguousarray(e, float)
     u = np.empty_like(e)
@@ -76,11 +129,37 @@ def ss_run(A, B, C, D, e: np.ndarray) -> np.ndarray:
 
 
 def run_with_limits(real, e: np.ndarray, lo: float, hi: float, sign: float) -> np.ndarray:
-    """float64 run of ``real`` (sos or ss) with the output clipped to [lo, hi] [V] and clamping.
+    """float64 run of ``real`` (sos or ss) with the output clipped to ``[lo, hi]`` [V] and clamping.
 
     Clamping anti-windup as generated: while the output is clipped and the error pushes it
     further out (sign * e > 0 at the upper limit, < 0 at the lower), the states are not updated.
+
+    Parameters
+    ----------
+    real : Realisation
+        A :class:`nanopos.export.realise.Realisation` of form ``"sos"`` or ``"ss"`` (the forms
+        the C code is generated in; ``"tf"`` is refused).
+    e : ndarray, shape (N,)
+        Error sequence in m.
+    lo, hi : float
+        Lower and upper output limit in V.
+    sign : float
+        Sign of the controller's low-frequency action (e.g.
+        :meth:`~nanopos.export.realise.Realisation.integrator_sign`), which decides when the
+        error pushes a clipped output further out.
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        Clipped command in V.
+
+    Raises
+    ------
+    NanoposError
+        If ``real`` is not of form ``"sos"`` or ``"ss"``.
     """
+    if real.form not in ("sos", "ss"):
+        raise NanoposError(f"run_with_limits runs the generated forms sos and ss, got '{real.form}'")
     e = np.asarray(e, float)
     u = np.empty_like(e)
     if real.form == "sos":

@@ -37,7 +37,34 @@ class ChirpDesign:
     """Experiment design (SI): band [Hz], sweep law, period [s], number of averaged periods,
     transient periods skipped, displacement bound [m], actuator range [V], amplitude
     margin on the prior model, the fraction of the period tapered at each end, and how far
-    beyond f_max the sweep runs (so that the end taper lies outside the analysed band)."""
+    beyond f_max the sweep runs (so that the end taper lies outside the analysed band).
+
+    Attributes
+    ----------
+    f_min : float
+        Lowest frequency of the band in Hz (default 1).
+    f_max : float
+        Highest frequency of the analysed band in Hz (default 1000).
+    method : str
+        Sweep law of :func:`~nanopos.identify.excitation.chirp_signal`, ``"logarithmic"``
+        (default) or ``"linear"``.
+    period_s : float
+        Length of one chirp period in s (default 2).
+    n_periods : int
+        Number of averaged periods (default 4).
+    n_skip : int
+        Transient periods run first and skipped by the estimator (default 1).
+    bound_m : float
+        Displacement bound in m (default 10e-6, the 10 um of §3.2.1).
+    u_max : float
+        Actuator range: largest input amplitude in V (default 10).
+    margin : float
+        Fraction of ``bound_m`` the amplitude schedule aims at, in (0, 1] (default 0.5).
+    taper_fraction : float
+        Fraction of the period tapered (raised cosine) at each end (default 0.02).
+    overshoot : float
+        The sweep ends at ``overshoot * f_max`` (at most 0.45 fs) (default 1.15).
+    """
 
     f_min: float = 1.0
     f_max: float = 1000.0
@@ -54,7 +81,31 @@ class ChirpDesign:
 
 @dataclass
 class IdentificationResult:
-    """Everything an identification run produced (SI units)."""
+    """Everything an identification run produced (SI units).
+
+    Attributes
+    ----------
+    frf : FRF
+        The estimated frequency response [m/V] within the analysed band.
+    frf_fit : FRF
+        The response the model was fitted to (``frf``, or its log-binned copy).
+    fit : FitResult
+        The fitted model.
+    report : list of dict
+        Fit quality per band, :func:`~nanopos.identify.fit.fit_report` of ``frf``.
+    fs : float
+        Sample rate in Hz.
+    u : ndarray, shape (N,)
+        Input record in V (the command, for a closed-loop run).
+    y : ndarray, shape (N,)
+        Output record (position) in m.
+    peak_displacement_m : float
+        Largest |y - mean(y)| of the record in m.
+    design : ChirpDesign or None
+        The experiment design of an open-loop chirp run; None for a closed-loop run.
+    notes : list of str
+        Remarks of the run (rescales, method).
+    """
 
     frf: FRF
     frf_fit: FRF
@@ -73,6 +124,24 @@ class LinearRig:
     (``noise_rms`` [m]) and encoder quantisation (``quantum`` [m]).
 
     A linear stand-in for a rig (tests, comparison experiments); vectorised (scipy ``sosfilt``).
+
+    Parameters
+    ----------
+    G : control.TransferFunction
+        SISO plant [m/V]; proper, with distinct poles.
+    fs : float
+        Sample rate in Hz (default 10 kHz).
+    noise_rms : float
+        RMS of the white position noise added to the output, in m (0: none).
+    quantum : float
+        Encoder resolution in m; the output is rounded to multiples of it (0: none).
+    seed : int
+        Seed of the noise generator.
+
+    Raises
+    ------
+    NanoposError
+        If ``G`` is improper or has repeated poles.
     """
 
     def __init__(self, G, fs: float = 10_000.0, noise_rms: float = 0.0, quantum: float = 0.0, seed: int = 0):
@@ -118,7 +187,26 @@ def _peak(y: np.ndarray) -> float:
 
 
 def chirp_excitation(design: ChirpDesign, fs: float, prior_gain: Callable[[np.ndarray], np.ndarray] | None):
-    """One period of the scheduled chirp and the full periodic input record [V]."""
+    """One period of the scheduled chirp and the full periodic input record [V].
+
+    Parameters
+    ----------
+    design : ChirpDesign
+        The experiment design.
+    fs : float
+        Sample rate in Hz.
+    prior_gain : callable or None
+        ``prior_gain(f_hz)`` -> |G| [m/V] of a prior model, which schedules the amplitude
+        (:func:`~nanopos.identify.excitation.amplitude_schedule`); None: constant
+        ``design.u_max``.
+
+    Returns
+    -------
+    u_period : ndarray, shape (P,)
+        One chirp period in V, P = round(period_s * fs).
+    u : ndarray, shape ((n_skip + n_periods) * P,)
+        The repeated input record in V.
+    """
     if prior_gain is None:
         amp = design.u_max
     else:
@@ -147,6 +235,49 @@ def chirp_identification(rig: Callable[[np.ndarray], np.ndarray], fs: float, nb:
     periodic estimator's noise variance (maximum likelihood for output noise).  With ``zoh``
     the rig is taken to drive the plant through a zero-order hold at fs (a DAC), whose sinc
     droop is divided out of the data before fitting.
+
+    Parameters
+    ----------
+    rig : callable
+        ``rig(u)`` -> y: input record [V] to output record [m] of the same shape.
+    fs : float
+        Sample rate in Hz.
+    nb : int
+        Numerator degree of the model (including the known factor's).
+    na : int
+        Denominator degree of the model (including the known factor's).
+    design : ChirpDesign, optional
+        Experiment design; default ``ChirpDesign()``.
+    prior_gain : callable, optional
+        ``prior_gain(f_hz)`` -> |G| [m/V]; schedules the chirp amplitude (None: constant
+        ``u_max``).
+    known : tuple of array_like, optional
+        (num, den) s-polynomials of a fixed factor (e.g. :func:`~nanopos.identify.fit.nmp_pair`).
+    delay_s : float or "estimate"
+        Fixed delay in s, or ``"estimate"`` (default) to search it in [0, 10/fs].
+    method : {"sk", "aaa", "best"}
+        Fitter of :func:`~nanopos.identify.fit.fit_tf`.
+    per_decade : int
+        Log-bin the FRF to this many points per decade before fitting; 0 (default): off.
+    weights : str or array_like
+        Fit weighting (see :func:`~nanopos.identify.fit.fit_sk`); default ``"auto"``.
+    max_reruns : int
+        Largest number of rescaled reruns when the peak exceeds ``design.bound_m``.
+    progress : callable, optional
+        ``progress(message, fraction)`` is called as the run advances.
+    zoh : bool
+        The rig drives the plant through a zero-order hold at ``fs``; its droop is divided out.
+
+    Returns
+    -------
+    IdentificationResult
+        The records, estimate, fit and its report.
+
+    Raises
+    ------
+    NanoposError
+        If the rig returns a record of another shape, the peak stays above the bound after
+        ``max_reruns`` rescales, or ``delay_s`` is a string other than ``"estimate"``.
     """
     design = design or ChirpDesign()
     say = progress or (lambda msg, frac: None)
@@ -227,9 +358,58 @@ def closed_loop_identification(run_closed: Callable[[np.ndarray], tuple[np.ndarr
     reference peak is ``bound_m`` [m] and the predicted command peak at most ``u_max`` [V].
     ``run_closed(r)`` -> (u [V], y [m]) runs the loop.  See :func:`chirp_identification`
     for the fit arguments.
+
+    Parameters
+    ----------
+    run_closed : callable
+        ``run_closed(r)`` -> (u, y): runs the closed loop on the reference r [m] and returns the
+        command u [V] and the position y [m].
+    fs : float
+        Sample rate in Hz.
+    nb : int
+        Numerator degree of the model (including the known factor's).
+    na : int
+        Denominator degree of the model (including the known factor's).
+    prior_plant : callable
+        ``prior_plant(s)`` -> P(s) [m/V] of a prior plant model at complex s [rad/s].
+    prior_controller : callable
+        ``prior_controller(s)`` -> C(s) [V/m] of the controller at complex s [rad/s].
+    f_min : float
+        Lowest excited frequency in Hz (default 1).
+    f_max : float
+        Highest excited frequency in Hz (default 1000).
+    period_s : float
+        Length of one multisine period in s (default 2).
+    n_periods : int
+        Number of averaged periods (default 10).
+    n_skip : int
+        Transient periods skipped (default 1).
+    bound_m : float
+        Peak of the reference in m (default 7e-6).
+    u_max : float
+        Largest predicted command peak in V (default 4).
+    n_lines : int
+        Number of excited log-spaced FFT lines (default 400).
+    known : tuple of array_like, optional
+        (num, den) s-polynomials of a fixed factor.
+    delay_s : float or str
+        Fixed delay in s, or ``"estimate"`` (default) to search it in [0, 10/fs]; any other
+        string is refused.
+    method : {"sk", "aaa", "best"}
+        Fitter of :func:`~nanopos.identify.fit.fit_tf`.
+    progress : callable, optional
+        ``progress(message, fraction)`` is called as the run advances.
+
+    Returns
+    -------
+    IdentificationResult
+        The records, the three-point estimate (``frf`` and ``frf_fit`` alike), the fit and its
+        report; ``design`` is None.
     """
     from nanopos.identify.frf import three_point_estimate
 
+    if isinstance(delay_s, str) and delay_s != "estimate":      # before the (long) experiment runs
+        raise NanoposError(f"delay must be a number of seconds or 'estimate', got '{delay_s}'")
     say = progress or (lambda msg, frac: None)
     n = int(round(period_s * fs))
     lines = exc.multisine_lines(f_min, f_max, fs, n, grid="log", n_lines=n_lines)

@@ -4,8 +4,9 @@ Recorded data (from a real rig or the twin) is read from CSV, HDF5 or MATLAB ``.
 files holding an input column (e.g. amplifier command [V]), an output column (position
 [m]), optionally a reference column (closed-loop three-point method) and a sample rate:
 
-* CSV: a header row of column names (comma separated); comment lines starting with ``#``
-  may carry ``# fs = 10000``; a ``t`` column [s] may give the rate instead;
+* CSV (:func:`nanopos.fileio.read_csv_table`, the reader the ILC logs share): a header row of
+  distinct column names (comma separated); comment lines starting with ``#`` may carry
+  ``# fs = 10000`` (or ``# fs_hz = ...``); a ``t`` column [s] may give the rate instead;
 * HDF5: one 1-D dataset per signal (paths like ``run1/u`` allowed); the rate as a
   dataset or a root/parent attribute named ``fs`` or ``sample_rate``;
 * MAT: one variable per signal; ``fs`` as a variable (v7.3 files are read as HDF5).
@@ -19,7 +20,6 @@ atomically and never overwritten without ``overwrite=True``.
 
 from __future__ import annotations
 
-import csv
 import io as _io
 import math
 import re
@@ -28,11 +28,11 @@ from pathlib import Path
 
 import numpy as np
 
-from nanopos.fileio import read_hdf5_numeric, write_bytes_atomic
+from nanopos.fileio import read_csv_table, read_hdf5_numeric, write_bytes_atomic
 from nanopos.errors import NanoposError
 from nanopos.validate import MAX_FILE_BYTES, load_toml, regular_file
 
-FS_NAMES = ("fs", "sample_rate", "Fs", "samplerate")
+FS_NAMES = ("fs", "fs_hz", "sample_rate", "Fs", "samplerate")
 #: Largest magnitude of a recorded sample accepted (the spectra square and sum them).
 MAX_ABS_SAMPLE = 1e100
 _FORMAT = {".csv": "csv", ".txt": "csv", ".h5": "hdf5", ".hdf5": "hdf5", ".hdf": "hdf5", ".mat": "mat"}
@@ -40,7 +40,23 @@ _FORMAT = {".csv": "csv", ".txt": "csv", ".h5": "hdf5", ".hdf5": "hdf5", ".hdf":
 
 @dataclass(frozen=True)
 class Recording:
-    """An identification record: input u, output y (and reference r), sampled at fs [Hz]."""
+    """An identification record: input u, output y (and reference r), sampled at fs [Hz].
+
+    Attributes
+    ----------
+    u : ndarray, shape (N,)
+        The input (e.g. amplifier command [V]).
+    y : ndarray, shape (N,)
+        The output (e.g. position [m]).
+    fs : float
+        Sample rate [Hz].
+    r : ndarray, shape (N,), or None
+        The reference (closed-loop three-point method), if recorded.
+    source : str
+        The file read.
+    period_samples : int or None
+        Samples per period of a periodic excitation, where the file records it.
+    """
 
     u: np.ndarray
     y: np.ndarray
@@ -64,60 +80,22 @@ class Recording:
 
 
 def _read_csv(path: Path) -> tuple[dict[str, np.ndarray], dict[str, float]]:
-    """Columns and ``# key = value`` metadata of a CSV record (numbers parsed by :func:`numpy.loadtxt`)."""
-    import warnings
+    """Columns and numeric ``# key = value`` metadata of a CSV record (:func:`nanopos.fileio.read_csv_table`).
 
-    try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError:
-        raise NanoposError(f"{path}: not a text CSV file (cannot decode as UTF-8)") from None
-    lines = text.splitlines()
+    The sample rate (``# fs = ...`` or another of :data:`FS_NAMES`) and ``# period_samples = N`` must
+    be numbers where present; other comment lines are kept only where they hold a number.
+    """
+    table = read_csv_table(path)
     meta: dict[str, float] = {}
-    body_start = 0
-    for i, line in enumerate(lines):          # the preamble: comment lines (metadata) and blank lines
-        if line.lstrip().startswith("#"):
-            m = re.match(r"#\s*([A-Za-z_]+)\s*[=:]\s*([-+0-9.eE]+)\s*$", line.strip())
-            if m:
-                try:
-                    meta[m.group(1)] = float(m.group(2))
-                except ValueError:
-                    pass
-        elif line.strip():
-            body_start = i
-            break
-    else:
-        raise NanoposError(f"{path}: no header row with column names")
-    header = [h.strip() for h in next(csv.reader([lines[body_start]]))]
-    if len(set(header)) != len(header) or any(h == "" for h in header):
-        raise NanoposError(f"{path}: header row must hold distinct, non-empty column names, got {header}")
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)           # "input contained no data"
-            data = np.loadtxt(_io.StringIO(text), delimiter=",", comments="#", skiprows=body_start + 1,
-                              ndmin=2, dtype=float)
-    except ValueError:
-        raise _csv_problem(path, lines, body_start, len(header)) from None
-    if data.size == 0:
-        raise NanoposError(f"{path}: header but no data rows")
-    if data.shape[1] != len(header):
-        raise _csv_problem(path, lines, body_start, len(header))
-    return {h: data[:, j] for j, h in enumerate(header)}, meta
-
-
-def _csv_problem(path: Path, lines: list[str], body_start: int, n_fields: int) -> NanoposError:
-    """The one-line error naming the first data line that :func:`numpy.loadtxt` could not read."""
-    for k in range(body_start + 1, len(lines)):
-        line = lines[k].split("#", 1)[0]
-        if not line.strip():
-            continue
-        row = next(csv.reader([line]))
-        if len(row) != n_fields:
-            return NanoposError(f"{path}: line {k + 1} has {len(row)} fields, the header has {n_fields}")
-        try:
-            [float(c) for c in row]
-        except ValueError:
-            return NanoposError(f"{path}: line {k + 1} holds a non-numeric value: {','.join(row)[:60]}")
-    return NanoposError(f"{path}: unreadable CSV data")
+    for key, value in table.meta.items():
+        if key in FS_NAMES or key == "period_samples":
+            meta[key] = table.number(key)
+        else:
+            try:
+                meta[key] = float(value)
+            except ValueError:
+                pass
+    return table.columns, meta
 
 
 def _attr_rate(path: Path, key: str, v) -> float:
@@ -199,9 +177,31 @@ def read_recording(path: str | Path, input: str = "u", output: str = "y", refere
                    fs: float | None = None, time: str = "t") -> Recording:
     """Read an identification record from CSV/HDF5/MAT (see the module docstring).
 
-    ``input``/``output``/``reference`` name the columns (datasets, variables); ``fs`` [Hz]
-    overrides the file's rate; otherwise the rate comes from the file's ``fs`` metadata or
-    from a uniformly sampled time column ``time`` [s].
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The record: ``.csv``/``.txt``, ``.h5``/``.hdf5``/``.hdf`` or ``.mat``.
+    input : str
+        Name of the input column (dataset, variable).
+    output : str
+        Name of the output column.
+    reference : str, optional
+        Name of the reference column (closed-loop three-point method); None: not read.
+    fs : float, optional
+        Sample rate [Hz], overriding the file's; otherwise the rate comes from the file's ``fs``
+        metadata or from a uniformly sampled time column.
+    time : str
+        Name of the time column [s] that may give the rate.
+
+    Returns
+    -------
+    Recording
+        The signals (at least 16 samples, all finite) and their rate.
+
+    Raises
+    ------
+    NanoposError
+        One line naming the problem (format, column, length, rate, period).
     """
     p = check_recording_path(path)
     suffix = p.suffix.lower()
@@ -262,7 +262,20 @@ def _write_atomic_bytes(path: Path, data: bytes, overwrite: bool) -> None:
 
 
 def real_factors(roots: np.ndarray, tol: float = 1e-9) -> list[list[float]]:
-    """Monic real factors [1, -p] / [1, -2 Re r, |r|^2] of a root set, slowest first."""
+    """Monic real factors [1, -p] / [1, -2 Re r, |r|^2] of a root set, slowest first.
+
+    Parameters
+    ----------
+    roots : array_like
+        Roots (complex ones in conjugate pairs; the one with positive imaginary part is used).
+    tol : float
+        A root with ``|Im r| <= tol * max(|r|, 1)`` counts as real.
+
+    Returns
+    -------
+    list of list of float
+        The factors' coefficients, highest power first, sorted by ``|r|``.
+    """
     roots = np.asarray(roots, dtype=complex)
     out: list[tuple[float, list[float]]] = []
     for r in roots:
@@ -283,6 +296,39 @@ def write_model_toml(path: str | Path, fit, name: str = "fit", *, input: str = "
     first/second-order factors of numerator and denominator (SI coefficients, ``to_si =
     1``).  The delay, method, orders and ``extra`` (e.g. the fit report) go to the
     ``[identify]`` table.  Readable with :func:`read_model_toml` or ``nanopos.params.load``.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The model file (must end in ``.toml``).
+    fit : FitResult
+        The fitted model (``num``, ``den``, ``delay_s`` [s], ``method``, ``orders``, ...).
+    name : str
+        The transfer function's name, ``[tf.<name>]`` (an identifier).
+    input : str
+        Name of the model's input signal.
+    input_unit : str
+        Its unit.
+    output : str
+        Name of the model's output signal.
+    output_unit : str
+        Its unit.
+    source : str
+        Provenance text written with the model.
+    extra : dict, optional
+        More ``[identify]`` entries (e.g. the fit-quality bands); None values are left out.
+    overwrite : bool
+        Replace an existing file.
+
+    Returns
+    -------
+    pathlib.Path
+        The file written (atomically).
+
+    Raises
+    ------
+    NanoposError
+        A bad name or suffix, or an existing file without ``overwrite``.
     """
     import tomli_w
 

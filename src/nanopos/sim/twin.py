@@ -54,7 +54,27 @@ MAX_SAMPLES = 20_000_000
 
 
 def check_samples(n: float, what: str, fs: float) -> int:
-    """Return ``n`` as an int, refusing a run longer than :data:`MAX_SAMPLES` samples."""
+    """Return ``n`` as an int, refusing a run longer than :data:`MAX_SAMPLES` samples.
+
+    Parameters
+    ----------
+    n : float
+        Number of samples of the run (may be a float, e.g. a duration times a rate).
+    what : str
+        What needs the samples, for the message (e.g. ``"reference"``).
+    fs : float
+        Sample rate [Hz], for the message.
+
+    Returns
+    -------
+    int
+        ``n`` as an int.
+
+    Raises
+    ------
+    NanoposError
+        If ``n`` is not finite or exceeds :data:`MAX_SAMPLES`.
+    """
     if not math.isfinite(n) or n > MAX_SAMPLES:
         raise NanoposError(f"{what} needs {n:.3g} samples at {fs:g} Hz; at most {MAX_SAMPLES:.0e} "
                            f"({MAX_SAMPLES / fs:g} s) fit in one run")
@@ -70,6 +90,35 @@ class SimRecord:
     true position [m], current [A], voltage: drive voltage [V], power: coil dissipation i^2 R
     [W]; limits: the actuator-limit report (DAC range, peak drive voltage vs 25 V, mean coil
     power per channel vs the 20 W continuous rating; Appendix B's own test ran at 20.5 W mean).
+
+    ``record["y"]`` is ``record.y`` (dict-style access).
+
+    Attributes
+    ----------
+    t : numpy.ndarray, shape (N,)
+        Sample times [s] (the twin's clock: continues across calls; from 0 in a batch run).
+    r : numpy.ndarray, shape (N,) or (N, 2)
+        Reference as given [m] (zeros in an open-loop record).
+    r_loop : numpy.ndarray, shape (N,) or (N, 2)
+        Reference seen by the loop after F(s) and the ILC input [m] (zeros in open loop).
+    u : numpy.ndarray, shape (N,) or (N, 2)
+        DAC output = amplifier command [V].
+    y : numpy.ndarray, shape (N,) or (N, 2)
+        Measured position [m].
+    y_true : numpy.ndarray, shape (N,) or (N, 2)
+        True position [m].
+    current : numpy.ndarray, shape (N,) or (N, 2)
+        Coil current [A].
+    voltage : numpy.ndarray, shape (N,) or (N, 2)
+        Drive voltage [V].
+    power : numpy.ndarray, shape (N,) or (N, 2)
+        Coil dissipation i^2 R [W].
+    fs : float
+        Sample (loop) rate [Hz].
+    limits : dict
+        The actuator-limit report: peaks and ratings (``peak_voltage_v``, ``run_mean_power_w``,
+        ``peak_current_a``, ``peak_position_m``, ...), saturation counts, ``exceeded`` (the
+        limits violated) and ``warnings`` (advisory ratings exceeded).
     """
 
     t: np.ndarray
@@ -600,6 +649,53 @@ class SingleAxisTwin(_Twin):
     15 V); floor_vibration_rms [m], thermal_delta_t [K] (encoder scale expansion): None takes the
     system file's ``[disturbances]`` (floor vibration only with noise); mma: K_t(x)
     and reluctance-force shape, "parametric" (twin.toml) or "thesis"/"fe" (nanopos.actuator curves).
+
+    Parameters
+    ----------
+    seed : int or None, default 0
+        Seed of the noise streams (a non-negative integer); None: fresh entropy.
+    fidelity : {"full", "linear"}
+        ``"linear"``: the Eq. (3.1) plant, no nonlinearity, no amplifier distortion; ``"full"``
+        (default): the physical plant with K_t(x), reluctance force and amplifier distortion.
+    eddy : bool, default False
+        Add the explicit aluminium-bobbin shorted turn (Fig. 2.20); ``fidelity="full"`` only.
+    noise : bool, default True
+        Amplifier noise and encoder jitter (and the system's floor vibration and 1/f,
+        power-dependent and drift terms); False: noise-free.
+    feedforward : bool, default False
+        Apply the system's pre-filter F(s) (Eq. (3.4)) to the reference.
+    delay : bool, default False
+        One-sample computation delay.
+    n_sub : int, default 1
+        Exact ZOH sub-steps of the plant per sample, 1..100.
+    thd : {"appendix_b", "ch3"}
+        Amplifier THD calibration: -87 dB at 19 V pp (default) or -90 dB at 15 V.
+    on_limit : {"raise", "warn", "ignore"}
+        What an actuator-limit violation does: raise :class:`~nanopos.errors.ActuatorLimitError`
+        (default), warn, or only report it in the record.
+    floor_vibration_rms : float or None, default None
+        Floor-vibration output disturbance RMS [m], >= 0; None: the system's ``[disturbances]``
+        value (applied with ``noise`` only).
+    thermal_delta_t : float or None, default None
+        Temperature change of the encoder scale [K], |value| < 1000; None: the system's.
+    controller : control.TransferFunction or control.StateSpace, optional
+        Feedback controller, continuous (discretised by Tustin) or discrete at the loop rate;
+        default: the system's controller (C(s) of Eq. (3.2) for the bundled stage).
+    mma : {"parametric", "thesis", "fe"}
+        K_t(x) and reluctance-force shape (``fidelity="full"`` only).
+    system : System or str or path, optional
+        System description (loop rate, DAC, sensors, limits, disturbances, controller); default
+        the bundled ``"single-axis"``.
+    ps : ParameterSet, optional
+        Twin parameter set (default: the bundled ``twin``): the plant's twin parameters (force
+        constant, bearing stiffness, secondary modes, damping, force non-uniformity, ...) and
+        the encoder scale's expansion coefficient [1/K].
+
+    Raises
+    ------
+    NanoposError
+        If an option is not allowed (unknown ``fidelity``/``on_limit``/``thd``, ``eddy`` or
+        ``mma`` with ``fidelity="linear"``, ``n_sub`` or ``seed`` out of range, ...).
     """
 
     def __init__(self, seed: int | None = 0, fidelity: str = "full", *, eddy: bool = False,
@@ -614,8 +710,8 @@ class SingleAxisTwin(_Twin):
                                "(the linear twin is Eq. (3.1) as printed)")
         s = load_system("single-axis" if system is None else system)
         tw = params.resolve(ps, "twin")
-        plant = (physical.single_axis_linear() if fidelity == "linear"
-                 else physical.single_axis_physical(eddy, mma=mma))
+        plant = (physical.single_axis_linear(twin=tw) if fidelity == "linear"
+                 else physical.single_axis_physical(eddy, mma=mma, twin=tw))
         amp = ServoAmplifier.from_params("voltage", thd, noise=noise, distortion=(fidelity == "full"))
         self.fidelity = fidelity
         self.use_feedforward = bool(feedforward)
@@ -645,6 +741,54 @@ class XYTwin(_Twin):
       change), a pair (X, Y) [m] fixes it; the static nonlinearity about it enters as an actuator
       force along the call's trajectory (the loop reference; in open loop, a first pass).
       ``run_batch`` linearises at (0, 0), where each of its runs starts.
+
+    Parameters
+    ----------
+    seed : int or None, default 0
+        Seed of the noise streams (a non-negative integer); None: fresh entropy.
+    fidelity : {"full", "linear", "physics"}
+        Plant and sensor model (see above); default ``"full"``.
+    noise : bool, default True
+        Amplifier noise, encoder jitter and probe noise (and the system's floor vibration and
+        1/f, power-dependent and drift terms); False: noise-free.
+    delay : bool, default False
+        One-sample computation delay.
+    coupling : float or None, default None
+        Cross-axis coupling (misalignment) [rad] of fidelity ``"linear"``/``"full"``; None: the
+        twin set's ``cross_axis_coupling``.  Refused with ``"physics"``.
+    on_limit : {"raise", "warn", "ignore"}
+        What an actuator-limit violation does: raise :class:`~nanopos.errors.ActuatorLimitError`
+        (default), warn, or only report it in the record.
+    floor_vibration_rms : float or None, default None
+        Floor-vibration output disturbance RMS [m], >= 0; None: the system's ``[disturbances]``
+        value (applied with ``noise`` only).
+    thermal_delta_t : float or None, default None
+        Temperature change of the encoder scale [K], |value| < 1000; None: the system's.
+    controller : control LTI or list of control LTI, optional
+        One SISO controller (used on both axes), one per axis, or one 2x2 MIMO controller
+        (errors -> commands); continuous (discretised by Tustin) or discrete at the loop rate.
+        Default: the system's controller(s) (C_yy(s) of Eq. (5.3) for the bundled stage).
+    system : System or str or path, optional
+        System description; default the bundled ``"xy"``.
+    ps : ParameterSet, optional
+        Twin parameter set (default: the bundled ``twin``); supplies the plant's default
+        cross-axis coupling and voice-coil resistance [ohm] and inductance [H] (fidelities
+        ``"linear"``/``"full"``), the encoder scale's expansion coefficient [1/K] and, for
+        fidelities other than ``"linear"``, the
+        capacitance probe's range [m], resolution [m] and bits (``dac_bits``) and the
+        intermediate-stage fraction [-].
+    schedule : "mean" or (float, float)
+        Scheduling point of fidelity ``"physics"``: ``"mean"`` (default) or a fixed point (X, Y)
+        [m] within +-10 mm.
+    schedule_step : float or None, default None
+        Grid the mean is snapped to [m], 0..5e-3 (0: not snapped); None:
+        :data:`nanopos.plant.xy_physical.SCHEDULE_STEP` (0.5 mm).  Fidelity ``"physics"`` only.
+
+    Raises
+    ------
+    NanoposError
+        If an option is not allowed or applies to another fidelity (``coupling`` with
+        ``"physics"``, ``schedule``/``schedule_step`` without it).
     """
 
     nch = 2
@@ -692,7 +836,7 @@ class XYTwin(_Twin):
         else:
             if not (isinstance(schedule, str) and schedule == "mean") or schedule_step is not None:
                 raise NanoposError("schedule and schedule_step apply to fidelity='physics' only")
-            plant = physical.xy_plant(coupling)
+            plant = physical.xy_plant(coupling, twin=tw)
             ctrl = controller if controller is not None else compose.controller(s)
         amp = ServoAmplifier.from_params("current", noise=noise, distortion=(fidelity != "linear"))
         self.fidelity = fidelity
@@ -892,6 +1036,33 @@ class XYTwin(_Twin):
         return yt
 
     def run_batch(self, references, ilc_inputs=None, seeds=None) -> list[SimRecord]:
+        """Run several independent closed-loop experiments from rest, in parallel.
+
+        As the single-axis twin's ``run_batch`` (each record bit-identical to a single run from
+        rest with the same seed; the twin's own state untouched).  With fidelity ``"physics"``
+        every run is linearised at (0, 0), where it starts, and the loop stability along each
+        reference is checked and added to its record's ``limits["loop_stability"]``.
+
+        Parameters
+        ----------
+        references : sequence of array_like, each shape (N, 2)
+            Equally long references [m] (columns X, Y), or an array with a leading batch axis.
+        ilc_inputs : sequence of array_like, each shape (N, 2), optional
+            Serial ILC inputs [m], one per reference; None: none.
+        seeds : sequence of int, optional
+            One seed per experiment; default: the twin's seed + index.
+
+        Returns
+        -------
+        list of SimRecord
+            One record per experiment, in order.
+
+        Raises
+        ------
+        NanoposError
+            If the references are empty or of unequal length, the seeds do not match them, or
+            (physics) the twin has a fixed scheduling point other than (0, 0).
+        """
         if self._xyp is None:
             return super().run_batch(references, ilc_inputs, seeds)
         if not isinstance(self._schedule, str) and self._start != (0.0, 0.0):
@@ -955,6 +1126,35 @@ class StageTwin(_Twin):
     per-axis controllers and the pre-filter of axis 0 come from the system; DAC, sensor, loop
     rate, delay, amplifier noise/distortion, disturbances and limits likewise.  Arrays are (N,)
     for one axis, (N, k) for k axes.
+
+    Parameters
+    ----------
+    system : System or str or path
+        The system description (a :class:`~nanopos.system.System`, a bundled name or a TOML
+        file).
+    seed : int or None, default 0
+        Seed of the noise streams (a non-negative integer); None: fresh entropy.
+    plant : {"auto", "physics", "identified"}
+        Which plant :func:`nanopos.plant.compose.plant_model` composes (default ``"auto"``).
+    noise : bool, default True
+        Amplifier noise, sensor reading noise and the system's floor vibration, 1/f,
+        power-dependent and drift terms; False: noise-free (the scale's temperature change
+        ``thermal_delta_t`` still applies).
+    distortion : bool, default True
+        Apply the amplifier's distortion (``electronics.amplifier_thd``).
+    feedforward : bool, default True
+        Apply the system's pre-filter (axis 0's feedforward) where it has one.
+    on_limit : {"raise", "warn", "ignore"}
+        What an actuator-limit violation does: raise :class:`~nanopos.errors.ActuatorLimitError`
+        (default), warn, or only report it in the record.
+    controller : control LTI or list of control LTI, optional
+        Feedback controller(s) in place of the system's: one per axis, one SISO used on every
+        axis, or one k x k MIMO controller; continuous (Tustin) or discrete at the loop rate.
+
+    Raises
+    ------
+    NanoposError
+        If the system, the plant choice or an option is invalid.
     """
 
     def __init__(self, system, seed: int | None = 0, *, plant: str = "auto", noise: bool = True,

@@ -60,7 +60,6 @@ a nanopos HDF5 log stores it) or the measured command / current.
 
 from __future__ import annotations
 
-import csv
 import io as _io
 import math
 import warnings
@@ -73,7 +72,7 @@ from nanopos.control.ilc import filters as F
 from nanopos.control.ilc.constrained import LIMIT_KEYS
 from nanopos.params import load_model_tf
 from nanopos.control.ilc import update as U
-from nanopos.fileio import read_hdf5_numeric, reading_hdf5, write_text_atomic
+from nanopos.fileio import read_csv_table, read_hdf5_numeric, reading_hdf5, write_text_atomic
 from nanopos.errors import NanoposError, require
 from nanopos.validate import MAX_FILE_BYTES, regular_file
 
@@ -97,7 +96,23 @@ _UNITS = {"m": "m", "v": "V", "a": "A", "w": "W", "s": "m/s", "ohm": "ohm"}
 def quiet_paths(system_paths, system, loop_gain_factor: float):
     """``system_paths(system, loop_gain_factor)`` without scipy's note on the Lyapunov solve that scales
     the states ("eigenvalue pair whose sum is very close to zero": the loop's integrator pole pair;
-    the scaling only conditions the QP, the paths are exact)."""
+    the scaling only conditions the QP, the paths are exact).
+
+    Parameters
+    ----------
+    system_paths : callable
+        :func:`nanopos.control.ilc.constrained.system_paths` (passed in, so this module imports it lazily).
+    system : str or pathlib.Path
+        A bundled system name (``single-axis``, ``xy``) or a system file.
+    loop_gain_factor : float
+        Scale of the feedback controller [-].
+
+    Returns
+    -------
+    LoopPaths
+        What ``system_paths`` returns: the closed loop's paths from the ILC input to error, command
+        and current.
+    """
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*eigenvalue pair whose sum is very close to",
                                 category=RuntimeWarning)
@@ -108,7 +123,26 @@ def check_constraints(table: dict, where: str, label: str = "[constraints]") -> 
     """A ``[constraints]`` table (or ``--constraint KEY=VALUE`` pairs) checked: one-line errors naming
     ``where`` (the file) and ``label`` (the table or option).
 
-    Returns the table with numbers as floats and ``false`` as None (no limit).
+    Parameters
+    ----------
+    table : dict
+        The table: keys of :data:`CONSTRAINT_KEYS`; limits positive numbers in the unit their name
+        ends in (``_m``, ``_v``, ``_a``, ``_w``, ``_m_per_s``, ``_ohm``) or ``false``; ``margin`` in
+        (0, 1]; ``error_weight`` > 0, ``input_weight`` and ``rate_weight`` >= 0, not both 0.
+    where : str
+        The file named at the start of an error ("" for none).
+    label : str
+        The table or option named in an error.
+
+    Returns
+    -------
+    dict
+        The table with numbers as floats and ``false`` as None (no limit).
+
+    Raises
+    ------
+    NanoposError
+        An unknown key or a value out of its range.
     """
     at = f"{where}: " if where else ""
     require(isinstance(table, dict), f"{at}{label} must be a table, got {table!r}")
@@ -141,7 +175,31 @@ def check_constraints(table: dict, where: str, label: str = "[constraints]") -> 
 
 @dataclass
 class IlcConfig:
-    """A parsed offline-ILC configuration (see module docstring)."""
+    """A parsed offline-ILC configuration (see module docstring); built by :func:`load_config`.
+
+    Attributes
+    ----------
+    fs_hz : float
+        Loop / sample rate of the recorded iterations [Hz].
+    n_samples : int
+        Samples per iteration (>= 8).
+    law : str
+        One of :data:`LAWS`.
+    boundary : str
+        ``periodic`` (continuous operation) or ``pad`` (finite trials).
+    learning : dict
+        The ``[learning]`` table (``kind`` of :data:`LEARNING`, ``gain``, ``lead_samples``, ``loop``, ...).
+    robustness : dict
+        The ``[robustness]`` table (``kind`` butterworth or none, ``order``, ``cutoff_hz`` [Hz]).
+    signals : dict of str to list of str
+        Accepted names of each recorded signal, by role (:data:`DEFAULT_SIGNALS`).
+    base : pathlib.Path or None
+        Folder of the config file: a relative ``learning.loop`` path starts here.
+    trial_mode : str
+        How the rig runs its trials: ``reset``, ``settle`` or ``periodic`` (refused: needs a stream).
+    constraints : dict
+        The checked ``[constraints]`` table (:func:`check_constraints`), law ``constrained`` only.
+    """
 
     fs_hz: float
     n_samples: int
@@ -204,7 +262,13 @@ class IlcConfig:
         return R.system_loop(name, 0, k, self.fs_hz)[0]
 
     def system(self):
-        """The system ``learning.loop`` names (bundled name or file), for the constrained law."""
+        """The system ``learning.loop`` names (bundled name or file), for the constrained law.
+
+        Returns
+        -------
+        str or pathlib.Path
+            ``single-axis``, ``xy`` or the system file's path.
+        """
         name = str(self.learning.get("loop", "single-axis"))
         name = {"single_axis": "single-axis", "xy_axis": "xy"}.get(name, name)
         if name.endswith(".toml"):
@@ -253,7 +317,20 @@ class IlcConfig:
         return F.butterworth_q(int(rb.get("order", 7)), float(rb.get("cutoff_hz", 400.0)), self.fs_hz)
 
     def build_law(self, reference=None):
-        """The configured update law (``reference`` [m]: the recorded iteration's, for the constrained law)."""
+        """The configured update law.
+
+        Parameters
+        ----------
+        reference : ndarray, shape (n_samples,), optional
+            The recorded iteration's reference [m]; used by the constrained law only.
+
+        Returns
+        -------
+        object
+            A :class:`~nanopos.control.ilc.update.ClassicalIlc`, ``ExcessZeroIlc``, ``NormOptimalIlc``,
+            :class:`~nanopos.control.ilc.gradient.GradientIlc` or
+            :class:`~nanopos.control.ilc.constrained.ConstrainedIlc`.
+        """
         if self.law == "constrained":
             from nanopos.control.ilc.constrained import ConstrainedIlc, system_paths
 
@@ -328,7 +405,24 @@ def _check_types(p: Path, data: dict) -> None:
 
 
 def load_config(path: str | Path) -> IlcConfig:
-    """Parse an ``ilc.toml`` (errors name the file and the bad key)."""
+    """Parse an ``ilc.toml`` (errors name the file and the bad key).
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The configuration file (TOML, SI units; see the module docstring).
+
+    Returns
+    -------
+    IlcConfig
+        The checked configuration (for ``law = "constrained"`` its limits are built once here, so a
+        bad override is refused at load time).
+
+    Raises
+    ------
+    NanoposError
+        One line naming the file and the key at fault.
+    """
     from nanopos.validate import load_toml
 
     p = Path(path)
@@ -358,7 +452,27 @@ def load_config(path: str | Path) -> IlcConfig:
 # ============================================================================ recorded data
 @dataclass
 class RecordedIteration:
-    """One recorded iteration: error e [m], applied ILC input u [m], sample rate [Hz] (None if not recorded)."""
+    """One recorded iteration: error e [m], applied ILC input u [m], sample rate [Hz] (None if not recorded).
+
+    Attributes
+    ----------
+    error : ndarray, shape (N,)
+        Tracking error e [m].
+    ilc_input : ndarray, shape (N,)
+        The ILC input u [m] that was applied (zeros where the recording has none).
+    fs_hz : float or None
+        Sample rate [Hz] from the file or its time vector; None if the file does not say.
+    source : str
+        Where it was read from (file, and iteration for a nanopos log), named in errors.
+    input_recorded : bool
+        False: the recording has no input column and u = 0 is assumed (first iteration only).
+    reference : ndarray, shape (N,), or None
+        The reference y_d [m] (recorded, or error + output); read for the constrained law only.
+    command_v : ndarray, shape (N,), or None
+        Measured controller command [V]; constrained law only.
+    current_a : ndarray, shape (N,), or None
+        Measured coil current [A]; constrained law only.
+    """
 
     error: np.ndarray
     ilc_input: np.ndarray
@@ -395,74 +509,10 @@ def _fs_from_time(t: np.ndarray) -> float | None:
 
 
 def _read_csv(p: Path, signals: dict, extra: bool = False) -> RecordedIteration:
-    """A CSV recording: a header row of column names, numbers read by :func:`numpy.loadtxt`.
-
-    ``#`` lines are comments (``# fs_hz = ...`` gives the sample rate); blank lines are skipped.
-    A row numpy cannot read is named by :func:`_csv_problem` (data row, what is wrong).
-    """
-    try:
-        text = p.read_text(encoding="utf-8")
-    except UnicodeDecodeError:
-        raise NanoposError(f"{p}: not a text CSV file (binary or not UTF-8)") from None
-    lines = text.splitlines()
-    fs, header_at = None, None
-    for i, line in enumerate(lines):
-        s = line.strip()
-        if s.startswith("#"):
-            body = s.lstrip("#").strip()
-            if body.replace(" ", "").lower().startswith("fs_hz="):
-                try:
-                    fs = float(body.split("=", 1)[1])
-                except ValueError:
-                    raise NanoposError(f"{p}: bad '# fs_hz = ...' comment: '{s}'") from None
-        elif s and header_at is None:
-            header_at = i
-    require(header_at is not None, f"{p}: needs a header row and at least one data row")
-    header = [h.strip() for h in next(csv.reader([lines[header_at]]))]
-    _check_header(p, header)
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)            # numpy: "input contained no data"
-            data = np.loadtxt(_io.StringIO(text), delimiter=",", comments="#", skiprows=header_at + 1,
-                              ndmin=2, dtype=float, quotechar='"')
-    except ValueError:
-        raise _csv_problem(p, lines, header_at, header) from None
-    require(data.size > 0, f"{p}: needs a header row and at least one data row")
-    if data.shape[1] != len(header):
-        raise _csv_problem(p, lines, header_at, header)
-    cols = {h: data[:, i] for i, h in enumerate(header)}
-    return _assemble(cols, signals, fs, str(p), extra)
-
-
-def _csv_problem(p: Path, lines: list[str], header_at: int, header: list[str]) -> NanoposError:
-    """The one-line error for the first data row :func:`numpy.loadtxt` could not read (rows counted from 1
-    after the header, comments and blank lines not counted; the file line in brackets)."""
-    k, n_fields = 0, len(header)
-    for i in range(header_at + 1, len(lines)):
-        body = lines[i].split("#", 1)[0]
-        if not body.strip():
-            continue
-        k += 1
-        row = next(csv.reader([body]))
-        if len(row) != n_fields:
-            return NanoposError(f"{p}: data row {k} has {len(row)} fields, the header has {n_fields} (line {i + 1})")
-        for j, v in enumerate(row):
-            try:
-                float(v)
-            except ValueError:
-                return NanoposError(f"{p}: non-numeric value in data row {k}, column {j + 1} "
-                                    f"('{header[j] if j < len(header) else j + 1}'): {v.strip()[:40]!r} (line {i + 1})")
-    return NanoposError(f"{p}: unreadable CSV data")
-
-
-def _check_header(p: Path, header: list[str]) -> None:
-    """Refuse empty and duplicate column names (``t,e,e``; ``e,E`` too: signals match case-insensitively)."""
-    require(all(header), f"{p}: the header row has an empty column name: {','.join(header)}")
-    seen: dict[str, str] = {}
-    for h in header:
-        require(h.lower() not in seen, f"{p}: column '{h}' appears twice in the header row "
-                                       f"({','.join(header)}); every column name must be unique")
-        seen[h.lower()] = h
+    """A CSV recording (:func:`nanopos.fileio.read_csv_table`): a header row of column names, then rows
+    of numbers; ``# fs_hz = ...`` (or ``# fs = ...``) gives the sample rate [Hz]."""
+    table = read_csv_table(p)
+    return _assemble(table.columns, signals, table.number("fs_hz", "fs"), str(p), extra)
 
 
 def _read_mat(p: Path, signals: dict, extra: bool = False) -> RecordedIteration:
@@ -577,7 +627,25 @@ def _assemble(cols: dict, signals: dict, fs: float | None, source: str, extra: b
 
 
 def read_recorded_iteration(path: str | Path, config: IlcConfig) -> RecordedIteration:
-    """Read and validate one recorded iteration against ``config`` (length, NaN, sample rate)."""
+    """Read and validate one recorded iteration against ``config`` (length, NaN, sample rate).
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        A nanopos ILC log (``.h5``, its last iteration), a MAT file or a CSV file (module docstring).
+    config : IlcConfig
+        The configuration: signal names, ``n_samples`` and ``fs_hz`` to check against.
+
+    Returns
+    -------
+    RecordedIteration
+        The iteration (with reference, command and current where the constrained law reads them).
+
+    Raises
+    ------
+    NanoposError
+        An unreadable file, a missing signal, a wrong length or rate, or NaN samples.
+    """
     p = Path(path)
     ext = p.suffix.lower()
     fmt = {".h5": "hdf5", ".hdf5": "hdf5", ".mat": "mat", ".csv": "csv"}.get(ext)
@@ -599,7 +667,20 @@ def read_recorded_iteration(path: str | Path, config: IlcConfig) -> RecordedIter
 
 
 def validate_iteration(rec: RecordedIteration, config: IlcConfig) -> None:
-    """Refuse NaNs, wrong length and a mismatched sample rate (one-line NanoposError)."""
+    """Refuse NaNs, wrong length and a mismatched sample rate (one-line NanoposError).
+
+    Parameters
+    ----------
+    rec : RecordedIteration
+        The iteration read.
+    config : IlcConfig
+        Gives ``n_samples`` and ``fs_hz`` [Hz] (a rate within 1e-6 relative is accepted).
+
+    Raises
+    ------
+    NanoposError
+        The first problem found.
+    """
     for name, x in (("error", rec.error), ("ILC input", rec.ilc_input), ("reference", rec.reference),
                     ("measured command", rec.command_v), ("measured current", rec.current_a)):
         if x is None:
@@ -616,7 +697,20 @@ def validate_iteration(rec: RecordedIteration, config: IlcConfig) -> None:
 
 
 def next_input(rec: RecordedIteration, config: IlcConfig) -> np.ndarray:
-    """u_next [m] from one recorded iteration with the configured law."""
+    """u_next [m] from one recorded iteration with the configured law.
+
+    Parameters
+    ----------
+    rec : RecordedIteration
+        The recorded iteration (error and applied input).
+    config : IlcConfig
+        The configuration that builds the law.
+
+    Returns
+    -------
+    ndarray, shape (n_samples,)
+        The ILC input for the next iteration [m].
+    """
     return update_step(rec, config)[0]
 
 
@@ -626,6 +720,25 @@ def update_step(rec: RecordedIteration, config: IlcConfig):
     The constrained law takes the recorded reference and, where recorded, the measured command
     and current (the incremental form); a limit that needs a signal the recording lacks is
     refused in one line naming the signals it could use.
+
+    Parameters
+    ----------
+    rec : RecordedIteration
+        The recorded iteration.
+    config : IlcConfig
+        The configuration that builds the law.
+
+    Returns
+    -------
+    u_next : ndarray, shape (n_samples,)
+        The ILC input for the next iteration [m].
+    step : StepResult or None
+        The constrained step's result (active limits, duality gap); None for the other laws.
+
+    Raises
+    ------
+    NanoposError
+        A limit that needs a signal the recording lacks.
     """
     if config.law == "constrained":
         law = config.build_law(rec.reference)
@@ -653,7 +766,28 @@ def write_input_csv(path: str | Path, u: np.ndarray, fs_hz: float, force: bool =
                     notes: list[str] | tuple = ()) -> Path:
     """Write ``t_s, u_m`` CSV atomically; refuse to overwrite unless ``force``.
 
-    ``notes``: extra ``#`` comment lines (e.g. the constrained step's limits and active flags).
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The output CSV file.
+    u : ndarray, shape (N,)
+        The ILC input [m] (must be finite).
+    fs_hz : float
+        Sample rate [Hz], written as ``# fs_hz = ...`` and used for the ``t_s`` column [s].
+    force : bool
+        Replace an existing file.
+    notes : sequence of str
+        Extra ``#`` comment lines (e.g. the constrained step's limits and active flags).
+
+    Returns
+    -------
+    pathlib.Path
+        The file written.
+
+    Raises
+    ------
+    NanoposError
+        ``path`` is a folder or exists without ``force``, or ``u`` is not finite.
     """
     p = Path(path)
     require(not p.is_dir(), f"{p} is a folder; give --out a file name")
@@ -682,8 +816,24 @@ def config_template(loop: str = "single-axis", fs_hz: float = 10_000.0, n_sample
                     law: str = "classical", limits: dict | None = None) -> str:
     """An annotated offline-ILC configuration (``nanopos ilc config --template``), SI units.
 
-    ``law = "constrained"`` writes the ``[constraints]`` table active (else commented out);
-    ``limits``: the system's limits to show as the defaults (``IlcConstraints.as_dict()``).
+    Parameters
+    ----------
+    loop : str
+        ``learning.loop``: ``single-axis``, ``xy``, a system file or a closed-loop model file.
+    fs_hz : float
+        Loop / sample rate [Hz].
+    n_samples : int
+        Samples per iteration.
+    law : str
+        One of :data:`LAWS`; ``constrained`` writes the ``[constraints]`` table active (else it is
+        commented out).
+    limits : dict, optional
+        The system's limits to show as the defaults (``IlcConstraints.as_dict()``; None: no limit).
+
+    Returns
+    -------
+    str
+        The TOML text.
     """
     require(law in LAWS, f"law must be one of {', '.join(LAWS)}, got '{law}'")
     lim = dict(limits or {})
