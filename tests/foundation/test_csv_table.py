@@ -94,3 +94,11 @@ def test_ilc_table_reader_takes_u_m_or_one_column_and_refuses_a_guess(tmp_path):
     p.write_text("1e-9\n2e-9,3\n")
     with pytest.raises(NanoposError, match=r"data row 2 has 2 fields, the header has 1 \(line 2\)"):
         read_ilc_csv(p)
+
+
+def test_constant_input_record_is_refused_naming_the_file(tmp_path):
+    """A damaged HDF5 whose data were zeroed read as a valid record; the error then named no file."""
+    p = tmp_path / "flat.csv"
+    p.write_text("# fs = 1000\nu,y\n" + "".join(f"0.5,{k}\n" for k in range(32)))
+    with pytest.raises(NanoposError, match=r"flat.csv: the input 'u' is constant \(0.5 in every sample\)"):
+        read_recording(p)

@@ -145,6 +145,10 @@ def test_figure_with_claims_appears_right_after_their_rows(tmp_path):
     assert seq.index("figures/elsewhere.png") > seq.index("ch3.h")     # its claims are in another chapter
     assert seq.index("figures/elsewhere.png") < seq.index("ch5.a")
     assert page.count("<table class='claims'>") == 2                   # still one table per chapter
+    # the figures that support no claim of the chapter sit under their own heading, after the table
+    beyond = page.index("id='ch3-beyond'")
+    assert page.index("id='claim-ch3.h'") < beyond < page.index("figures/other.png")
+    assert page.count("-beyond'") == 1                                 # ch5 has none of its own
 
 
 def test_place_figures_and_thesis_refs():

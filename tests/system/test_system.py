@@ -247,3 +247,54 @@ def test_cli_sweep_in_process(tmp_path):
         assert len(f.keys()) > 0
     r = _cli("sweep", "--system", str(stage), "--grid", "axis.x.actuator.force_constant=4,nan", cwd=tmp_path)
     assert r.returncode != 0 and r.stderr.startswith("nanopos: error:")
+
+
+def test_model_plant_with_a_fitted_delay_says_what_the_loop_does_not_model(tmp_path):
+    """An identified plant put in a system lost its fitted delay without a word (margins looked better)."""
+    import warnings
+
+    from nanopos.identify.fit import FitResult
+    from nanopos.identify.io import write_model_toml
+    from nanopos.system import bundled_text
+
+    G = control.tf([26.49], [1.0, 2.007, 1.349e4])
+    fit = FitResult(G, delay_s=181.7e-6, method="sk", orders=(0, 2), iterations=3)
+    write_model_toml(tmp_path / "plant.toml", fit)
+    text = bundled_text("single-axis").replace('from = "single_axis:P"', 'kind = "model"\nfile = "plant.toml"')
+    text = text.replace("delay_samples = { value = 0,", "delay_samples = { value = 1,")
+    (tmp_path / "s.toml").write_text(text)
+    with pytest.warns(UserWarning) as got:
+        P = compose.identified_plant(tmp_path / "s.toml", form="tf")
+    msg = str(got[0].message)
+    assert "fitted delay of 181.7 us" in msg and "hold's 50.0 us and delay_samples = 1 (100 us)" in msg
+    assert "31.7 us stay unmodelled if the recording went through that computation delay, 131.7 us if not" in msg
+    assert control.dcgain(P) == pytest.approx(26.49 / 1.349e4, rel=1e-9)
+    fit0 = FitResult(G, delay_s=150e-6, method="sk", orders=(0, 2), iterations=3)
+    write_model_toml(tmp_path / "plant.toml", fit0, overwrite=True)       # = T/2 + 1 sample: nothing to say
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        compose.identified_plant(tmp_path / "s.toml")
+
+
+def test_system_controller_can_name_a_shaped_controller_file(tmp_path):
+    """`kind = "model"` read only identify's model files: a `control shape --out` file was refused
+    ("parameter set 'c' has no transfer function 'fit'"), so the design could not go back into the system."""
+    from nanopos.control.shaping import read_controller_file
+    from nanopos.system import bundled_text
+
+    c = tmp_path / "c.toml"
+    c.write_text('[controller]\nkind = "tf"\ndomain = "s"\ngain = 4.9e4\nnum = [[1.0, 75.4], [1.0, 95.6]]\n'
+                 'den = [[1.0, 0.0], [1.0, 3126.0]]\nunit = "V/m"\nsource = "nanopos control shape"\n'
+                 '[design]\ntool = "nanopos control shape"\n')
+    text = bundled_text("single-axis")
+    i, j = text.index("[axis.x.controller]"), text.index("[axis.x.feedforward]")
+    (tmp_path / "s.toml").write_text(text[:i] + '[axis.x.controller]\nkind = "model"\nfile = "c.toml"\n\n' + text[j:])
+    f = 2j * np.pi * np.array([1.0, 60.0, 1e3])
+    want = compose.lti(read_controller_file(c), 1e-4, "tf")(f)
+    np.testing.assert_allclose(compose.controller(tmp_path / "s.toml")(f), want, rtol=1e-12)
+    from nanopos.export import load_sources
+
+    assert load_sources(str(tmp_path / "s.toml"), axis=0)[0].spec == read_controller_file(c)   # C export too
+    c.write_text('[controller]\nkind = "model"\nfile = "c.toml"\n')          # names itself: one line, no recursion
+    with pytest.raises(NanoposError, match="must name a model file"):
+        compose.controller(tmp_path / "s.toml")

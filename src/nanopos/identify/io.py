@@ -196,7 +196,7 @@ def read_recording(path: str | Path, input: str = "u", output: str = "y", refere
     Returns
     -------
     Recording
-        The signals (at least 16 samples, all finite) and their rate.
+        The signals (at least 16 samples, all finite, the input not constant) and their rate.
 
     Raises
     ------
@@ -222,6 +222,9 @@ def read_recording(path: str | Path, input: str = "u", output: str = "y", refere
     if u.size < 16:
         raise NanoposError(f"{p}: only {u.size} samples; need at least 16")
     rate = _sample_rate(fs, cols, meta, time, p, u.size)
+    if float(np.ptp(u)) == 0.0:
+        raise NanoposError(f"{p}: the input '{input}' is constant ({u[0]:g} in every sample); it does not "
+                           "excite the system (a damaged file, or the wrong column?)")
     period = meta.get("period_samples")
     if period is not None and not (float(period).is_integer() and 4 <= period <= u.size):
         raise NanoposError(f"{p}: period_samples must be a whole number of samples from 4 to {u.size}, got {period:g}")

@@ -12,6 +12,7 @@ units) together with the factors that convert them to SI.
 """
 
 from nanopos.params.bundled import bundled, resolve
-from nanopos.params.core import Parameter, ParameterSet, TransferFunctionSpec, available, load, load_model_tf
+from nanopos.params.core import (Parameter, ParameterSet, TransferFunctionSpec, available, load, load_model_tf,
+                                 model_delay_s)
 
-__all__ = ["Parameter", "ParameterSet", "TransferFunctionSpec", "available", "bundled", "load", "load_model_tf", "resolve"]
+__all__ = ["Parameter", "ParameterSet", "TransferFunctionSpec", "available", "bundled", "load", "load_model_tf", "model_delay_s", "resolve"]

@@ -313,3 +313,34 @@ def load_model_tf(path: str | Path, name: str = "fit"):
     if np.trim_zeros(num, "f").size > np.trim_zeros(den, "f").size:
         raise NanoposError(f"{p}: [tf.{name}] has more zeros than poles (improper)")
     return tf
+
+
+def model_delay_s(path: str | Path) -> float:
+    """The fitted pure delay [s] of a model TOML file (``[identify] delay_s``; 0 when absent).
+
+    :func:`load_model_tf` returns the rational part only; this is the delay the fit found beside
+    it (the hold's half sample, any computation delay the recording went through and the
+    amplifier/transport lag, docs/identify.md).
+
+    Parameters
+    ----------
+    path : str or Path
+        The model file (as written by ``nanopos identify``).
+
+    Returns
+    -------
+    float
+        The delay [s], >= 0.
+
+    Raises
+    ------
+    NanoposError
+        If the file is unreadable or ``delay_s`` is not a finite, non-negative number.
+    """
+    from nanopos.validate import load_toml
+
+    ident = load_toml(Path(path), "model file").get("identify", {})
+    d = ident.get("delay_s", 0.0) if isinstance(ident, dict) else 0.0
+    if isinstance(d, bool) or not isinstance(d, (int, float)) or not math.isfinite(d) or d < 0:
+        raise NanoposError(f"{path}: [identify] delay_s must be a non-negative number of seconds, got {d!r}")
+    return float(d)

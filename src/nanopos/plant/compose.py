@@ -21,6 +21,7 @@ From a :class:`nanopos.system.System`:
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import control
 import numpy as np
@@ -61,6 +62,40 @@ def tf_spec(spec: FilterSpec, name: str = "") -> TransferFunctionSpec:
         raise NanoposError(f"{name or 'filter'} is of kind '{spec.kind}', not a factored transfer function")
     return TransferFunctionSpec(name=name, source=spec.source, gain=spec.gain, num=spec.num, den=spec.den,
                                 to_si=spec.to_si, si_unit=spec.unit, note=spec.note)
+
+
+def controller_file_spec(spec: FilterSpec) -> FilterSpec | None:
+    """The ``[controller]`` of a ``kind = "model"`` entry's file when that file is a controller file
+    (as ``nanopos control shape --out`` writes), else None (a model file of ``nanopos identify``).
+
+    Parameters
+    ----------
+    spec : FilterSpec
+        A system entry.
+
+    Returns
+    -------
+    FilterSpec or None
+        The controller file's entry, or None when ``spec`` is not a ``kind = "model"`` entry
+        naming a controller file.
+
+    Raises
+    ------
+    NanoposError
+        If the controller file is invalid or names another controller file.
+    """
+    if spec.kind != "model":
+        return None
+    from nanopos.system.loader import load_controller_file
+    from nanopos.validate import load_toml
+
+    if "controller" not in load_toml(Path(spec.file), "model file"):
+        return None
+    inner = load_controller_file(spec.file)
+    if inner.kind == "model" and "controller" in load_toml(Path(inner.file), "model file"):
+        raise NanoposError(f"{spec.file}: a controller file's kind = \"model\" must name a model file "
+                           f"(nanopos identify), not another controller file ({inner.file})")
+    return inner
 
 
 def _model_file(spec: FilterSpec):
@@ -120,6 +155,8 @@ def lti(spec: FilterSpec, dt: float, form: str = "ss", name: str = ""):
         except (ValueError, control.ControlDimension) as exc:
             raise NanoposError(f"{name or 'state space'}: inconsistent A, B, C, D ({exc})") from None
         sys = sys * spec.to_si if spec.to_si != 1.0 else sys
+    elif (inner := controller_file_spec(spec)) is not None:
+        return lti(inner, dt, form, name)         # a controller file (`nanopos control shape --out`)
     else:
         sys = _model_file(spec)
         if spec.domain == "z":
@@ -232,7 +269,53 @@ def identified_plant(system=None, axis: int | str = 0, form: str = "ss"):
     """
     s = _system(system)
     a = s.axis(axis)
-    return None if a.plant is None else lti(a.plant, s.dt, form, f"axis.{a.name}.plant")
+    if a.plant is None:
+        return None
+    if a.plant.kind == "model":
+        _warn_unmodelled_delay(s, a)
+    return lti(a.plant, s.dt, form, f"axis.{a.name}.plant")
+
+
+def model_delay_note(fitted_s: float, dt: float, delay_samples: int) -> str:
+    """What a model file's fitted delay holds beside what the sampled loop already models.
+
+    The fit's pure delay (``[identify] delay_s``) holds the hold's half sample (T/2, which the
+    ZOH-sampled loop models), any computation delay the recording went through (the loop's
+    ``delay_samples`` x T, when the excitation ran through the rig's controller task) and the
+    amplifier/transport lag; only the rational part of the model becomes the plant.
+
+    Parameters
+    ----------
+    fitted_s : float
+        The fitted delay [s].
+    dt : float
+        Loop sample time T [s].
+    delay_samples : int
+        The system's computation delay [samples].
+
+    Returns
+    -------
+    str
+        One line for the user, with the unmodelled remainder [µs] for both readings.
+    """
+    rest_with = fitted_s - dt / 2 - delay_samples * dt
+    rest_without = fitted_s - dt / 2
+    return (f"the plant model's fitted delay of {fitted_s * 1e6:.1f} us ([identify] delay_s) is not part of the "
+            f"plant: the sampled loop models the hold's {dt * 5e5:.1f} us and delay_samples = {delay_samples} "
+            f"({delay_samples * dt * 1e6:.0f} us); {rest_with * 1e6:.1f} us stay unmodelled if the recording "
+            f"went through that computation delay, {rest_without * 1e6:.1f} us if not (docs/identify.md)")
+
+
+def _warn_unmodelled_delay(s: System, a) -> None:
+    """Warn (once per message) when a model-file plant carries a fitted delay the loop does not hold."""
+    import warnings
+
+    from nanopos.params import model_delay_s
+
+    fitted = model_delay_s(a.plant.file)
+    d = int(s.loop["delay_samples"])
+    if fitted > 0 and abs(fitted - s.dt / 2 - d * s.dt) > 0.05 * s.dt:
+        warnings.warn(f"axis.{a.name}.plant: " + model_delay_note(fitted, s.dt, d), UserWarning, stacklevel=3)
 
 
 # ----------------------------------------------------------------------------- physics

@@ -521,6 +521,13 @@ def table_html(t: "Table") -> str:
             f"<thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
 
 
+#: heading and lead text of a chapter's figures and tables that support no catalogued claim
+BEYOND_HEADING = "Beyond the catalogued claims"
+BEYOND_TEXT = ("Figures and tables of this chapter that support no claim of the table above: analyses "
+               "beyond the thesis (new methods, other stages, sensitivity studies) or views of the whole "
+               "chapter. Their captions say what was computed and how.")
+
+
 def _chapter_html(result: "ReproductionResult", ch: str, notes: NoteBook) -> str:
     """A chapter's section: its claims table, each figure after the rows it supports, the rest below."""
     from nanopos.reproduce.registry import CHAPTER_TITLES
@@ -546,8 +553,11 @@ def _chapter_html(result: "ReproductionResult", ch: str, notes: NoteBook) -> str
     parts.append("</tbody></table>")
     for i, hyp in enumerate(hypotheses, 1):
         parts.append(f"<p class='fn'>[{i}] reconciled under the hypothesis: {html.escape(hyp)}</p>")
-    parts += [_figure_html(f, out_dir) for f in tail]
-    parts += [table_html(t) for t in placed.get(None, [])]
+    loose = [_figure_html(f, out_dir) for f in tail] + [table_html(t) for t in placed.get(None, [])]
+    if loose:
+        parts.append(f"<h3 id='{ch}-beyond'>{html.escape(BEYOND_HEADING)}</h3>"
+                     f"<p class='fn'>{html.escape(BEYOND_TEXT)}</p>")
+        parts += loose
     parts.append("</section>")
     return "\n".join(parts)
 
