@@ -300,10 +300,14 @@ def model_delay_note(fitted_s: float, dt: float, delay_samples: int) -> str:
     """
     rest_with = fitted_s - dt / 2 - delay_samples * dt
     rest_without = fitted_s - dt / 2
-    return (f"the plant model's fitted delay of {fitted_s * 1e6:.1f} us ([identify] delay_s) is not part of the "
-            f"plant: the sampled loop models the hold's {dt * 5e5:.1f} us and delay_samples = {delay_samples} "
-            f"({delay_samples * dt * 1e6:.0f} us); {rest_with * 1e6:.1f} us stay unmodelled if the recording "
-            f"went through that computation delay, {rest_without * 1e6:.1f} us if not (docs/identify.md)")
+    head = (f"the plant model's fitted delay of {fitted_s * 1e6:.1f} us ([identify] delay_s) is not part of the "
+            f"plant: the sampled loop models the hold's {dt * 5e5:.1f} us")
+    where = " (docs/getting-started.md, Your own stage)"
+    if delay_samples == 0:
+        return f"{head} and no computation delay; {rest_without * 1e6:.1f} us stay unmodelled{where}"
+    return (f"{head} and delay_samples = {delay_samples} ({delay_samples * dt * 1e6:.0f} us); "
+            f"{rest_with * 1e6:.1f} us stay unmodelled if the recording went through that computation delay, "
+            f"{rest_without * 1e6:.1f} us if not{where}")
 
 
 def _warn_unmodelled_delay(s: System, a) -> None:
