@@ -218,3 +218,19 @@ def test_mode_shape_plot_shows_every_stage_arrow(tmp_path):
             (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
             for a in arrows:
                 assert x0 <= a.xy[0] <= x1 and y0 <= a.xy[1] <= y1, (mech, ax.get_title(), a.xy)
+
+
+def test_a_system_file_is_analysed_through_its_mechanism(capsys, tmp_path):
+    """A system file was read as a mechanism and refused with a list of mechanism sections."""
+    from nanopos.system import bundled_text
+
+    xy = tmp_path / "xy.toml"
+    xy.write_text(bundled_text("xy"))
+    rc, out, _ = run(capsys, "modes", str(xy), "--json")
+    rc0, out0, _ = run(capsys, "modes", "xy", "--json")
+    assert rc == rc0 == 0 and json.loads(out)["modes_hz"] == json.loads(out0)["modes_hz"]
+    single = tmp_path / "single.toml"
+    single.write_text(bundled_text("single-axis"))
+    rc, _, err = run(capsys, "modes", str(single))
+    assert rc == 1 and err.count("\n") == 1
+    assert "is a system file whose flexure is lumped" in err and "control analyze --system" in err

@@ -61,6 +61,7 @@ def _description(mech: str, thickness, model):
         V.in_range("--thickness", thickness, *THICKNESS_RANGE, "m", what="a beam thickness")
     if mech.endswith(".toml"):   # a user's file: a regular file of bounded size, parseable without recursion limits
         V.regular_file(mech, "mechanism file", V.MAX_FILE_BYTES["toml"])
+        mech, thickness = _system_mechanism(mech, thickness)
     try:
         desc = L.description(mech, thickness)
     except RecursionError:
@@ -71,6 +72,29 @@ def _description(mech: str, thickness, model):
             raise NanoposError(f"--model must be 'simplified' or 'full', got '{model}'")
         desc["model"] = model
     return desc
+
+
+def _system_mechanism(path: str, thickness):
+    """A system file's mechanism (its first axis with a mechanism flexure) as (mechanism, thickness);
+    any other file is returned as it is (a mechanism file)."""
+    from nanopos import validate as V
+
+    try:
+        doc = V.load_toml(Path(path), "mechanism file")
+    except RecursionError:
+        return path, thickness                  # the mechanism reader gives the nesting message
+    if not ("axis" in doc and "loop" in doc):
+        return path, thickness
+    from nanopos.system import load_system
+
+    s = load_system(path)
+    for a in s.axes:
+        if a.flexure.kind == "mechanism":
+            return a.flexure.mechanism, thickness if thickness is not None else a.flexure.thickness
+    raise NanoposError(f"{path} is a system file whose flexure is lumped (mass, stiffness, damping ratio): it has "
+                       "no mechanism to analyse. `nanopos flexure` takes mech1, mech2, xy, a mechanism file "
+                       "(docs/flexure.md) or a system whose axis.NAME.flexure is a mechanism; for the lumped "
+                       f"stage's loop use `nanopos control analyze --system {path}`")
 
 
 def _check_y_op(y_op) -> None:
