@@ -195,13 +195,15 @@ def _check_numbers(f_min, f_max, fs, output_scale, bound_um, u_max, nmp_pair) ->
         V.in_range("--nmp-pair", nmp_pair, *NMP_PAIR_RANGE, "rad/s", what="a zero location")
 
 
-def _dac_limit(system: str | None = None) -> tuple[float, str, float]:
-    """(+-DAC range [V], where it comes from, loop rate [Hz]) of the system (default: single-axis)."""
+def _dac_limit(system: str | None = None) -> tuple[float, str, float, int, str]:
+    """(+-DAC range [V], where it comes from, loop rate [Hz], DAC bits, system name) of the system
+    (default: single-axis)."""
     from nanopos.system import load_system
 
     s = load_system(system or "single-axis")
     q = s.electronics.quantity("dac_range")
-    return q.value, f"+-{q.value:g} V DAC range of system '{s.name}' (electronics.dac_range: {q.source})", s.rate_hz
+    return (q.value, f"+-{q.value:g} V DAC range of system '{s.name}' (electronics.dac_range: {q.source})",
+            s.rate_hz, int(s.electronics["dac_bits"]), s.name)
 
 
 @app.callback(invoke_without_command=True)
@@ -315,6 +317,7 @@ def identify(
 
     known = _nmp(nmp_pair) if nmp_pair is not None else None
     reference_model = None
+    excite_warns: list[str] = []
     with _progress() as prog:
         task = prog.add_task("starting", total=1.0)
 
@@ -358,6 +361,10 @@ def identify(
                                     else "linear", period_s=period_s, n_periods=periods, bound_m=bound_um * 1e-6,
                                     u_max=setup["u_max"] if u_max is None else u_max)
             prior = setup["prior"]
+            if not closed_loop:
+                low = ex.chirp_dac_warning(design, lambda f: np.abs(prior(2j * np.pi * np.asarray(f))),
+                                           int(sysd.electronics["dac_bits"]), dac, f"system '{sysd.name}'")
+                excite_warns += [low] if low else []
             if closed_loop:
                 res = twin_ident.identify_on_twin_closed_loop(system, seed, n_periods=periods, progress=say, f_min=f_min,
                                                       f_max=f_max, period_s=period_s, bound_m=0.7 * bound_um * 1e-6,
@@ -437,6 +444,9 @@ def identify(
                 header += f" ({choice})"
             in_name, out_name = input, output
         say("writing results", 0.95)
+    from nanopos.identify.fit import fit_warnings
+
+    warns = excite_warns + fit_warnings(frf, fit, report)
     summ = _summary(fit, report)
     written = []
     if frf_out is not None:
@@ -447,7 +457,7 @@ def identify(
     if out is not None:
         from nanopos.identify.io import write_model_toml
 
-        extra.update({"f_band_hz": [f_min, f_max], "quality": report})
+        extra.update({"f_band_hz": [f_min, f_max], "quality": report, "warnings": warns})
         write_model_toml(out, fit, name, input=in_name, output=out_name, extra=extra, overwrite=force,
                          source=f"nanopos identify ({fit.method})")
         written.append(str(out))
@@ -458,8 +468,10 @@ def identify(
                         reference_label="thesis model (prior)")
         _save_plot(fig, plot, force)
         written.append(str(plot))
+    for w in warns:
+        typer.echo(f"nanopos: warning: {w}", err=True)
     if as_json:
-        emit_json({"summary": header, **summ, "written": written})
+        emit_json({"summary": header, **summ, "warnings": warns, "written": written})
         return
     _print_summary(summ, header)
     for w in written:
@@ -501,7 +513,7 @@ def excite(
         raise NanoposError(f"excite writes CSV; FILE must end in .csv, got '{out.name}'")
     from nanopos import validate as V
 
-    dac, dac_note, rate = _dac_limit(system)
+    dac, dac_note, rate, dac_bits, sys_name = _dac_limit(system)
     fs = rate if fs is None else fs
     V.in_range("--u-max", u_max, MIN_U_MAX, np.inf, "V", what="an amplitude")
     if u_max > dac:
@@ -525,6 +537,10 @@ def excite(
             amp = exc.amplitude_schedule(lambda f: np.abs(G(2j * np.pi * np.asarray(f))), bound_um * 1e-6, u_max)
         _, u1 = exc.chirp_signal(f_min, f_max, n / fs, fs, amp, "logarithmic" if sweep == Sweep.logarithmic
                                  else "linear", taper_s=0.02 * period_s)
+        low = exc.dac_step_warning(amp, f_min, f_max, dac_bits, dac, f"system '{sys_name}'",
+                                   None if bound_um is None else bound_um * 1e-6)
+        if low:
+            typer.echo(f"nanopos: warning: {low}", err=True)
     elif kind == "multisine":
         lines = exc.multisine_lines(f_min, f_max, fs, n)
         u1 = exc.schroeder_multisine(lines, n, rms=u_max)
@@ -541,6 +557,8 @@ def excite(
 
 
 def _load_prior(prior: str):
+    """The prior plant [m/V] of ``excite --prior``: a thesis plant, a model file's only (or
+    ``fit``) transfer function, or the composed plant of a system file's last axis."""
     from nanopos.plant import linear
 
     if prior == "single-axis":
@@ -548,8 +566,27 @@ def _load_prior(prior: str):
     if prior == "xy":
         return linear.xy_plant()
     from nanopos.identify.io import read_model_toml
+    from nanopos.validate import load_toml
 
-    tf, _, _ = read_model_toml(prior)
+    p = Path(prior)
+    if p.suffix != ".toml":
+        raise NanoposError(f"--prior must be single-axis, xy, a model file (.toml from `nanopos identify --out`) "
+                           f"or a system file (.toml), got '{prior}'")
+    doc = load_toml(p, "prior file")
+    if "axis" in doc and "tf" not in doc:           # a system file: its composed plant
+        import control
+
+        from nanopos.plant import compose
+        from nanopos.system import load_system
+
+        s = load_system(p)
+        return control.tf(compose.axis_plant(s, s.n_axes - 1))
+    tfs = doc.get("tf", {}) if isinstance(doc.get("tf", {}), dict) else {}
+    if "fit" not in tfs and len(tfs) != 1:
+        names = ", ".join(sorted(tfs)) or "none"
+        raise NanoposError(f"--prior {p}: need a model file with one transfer function [tf.NAME] (or [tf.fit]) or a "
+                           f"system file with [axis.*] tables; this file has transfer functions: {names}")
+    tf, _, _ = read_model_toml(p, "fit" if "fit" in tfs else next(iter(tfs)))
     return tf
 
 
@@ -575,7 +612,10 @@ def show(
         missing = [k for k in QUALITY_KEYS if k not in band]
         if missing:
             raise NanoposError(f"{model}: [identify] quality band lacks {', '.join(missing)}")
+    warns = [str(w) for w in info.get("warnings", [])] if isinstance(info.get("warnings", []), list) else []
+    for w in warns:
+        typer.echo(f"nanopos: warning: {w}", err=True)
     if as_json:
-        emit_json(summ)
+        emit_json({**summ, "warnings": warns})
         return
     _print_summary(summ, f"{model} [{name}]")

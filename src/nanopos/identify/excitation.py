@@ -407,3 +407,107 @@ def repeat_periods(u_period: np.ndarray, n_periods: int) -> np.ndarray:
         raise NanoposError(f"number of periods must be at least 1, got {n_periods}")
     u = np.asarray(u_period)
     return np.concatenate([u] * int(n_periods), axis=0)
+
+
+def dac_step_v(bits: int, range_v: float) -> float:
+    """One step [V] of a ``bits``-bit DAC spanning +-``range_v``: 2 range / 2^bits.
+
+    Parameters
+    ----------
+    bits : int
+        DAC resolution [bit], >= 1.
+    range_v : float
+        Output range +- [V], > 0.
+
+    Returns
+    -------
+    float
+        The step [V] (305 uV for 16 bit over +-10 V).
+
+    Raises
+    ------
+    NanoposError
+        If ``bits`` is not a positive integer or ``range_v`` not a positive number.
+    """
+    if int(bits) != bits or bits < 1:
+        raise NanoposError(f"DAC resolution must be a positive whole number of bits, got {bits!r}")
+    if not (np.isfinite(range_v) and range_v > 0):
+        raise NanoposError(f"DAC range must be a positive number of volts, got {range_v!r}")
+    return 2.0 * float(range_v) / 2.0 ** int(bits)
+
+
+def bands_below(amplitude: Callable[[np.ndarray], np.ndarray] | float, f_min: float, f_max: float,
+                level: float, points_per_decade: int = 400) -> list[tuple[float, float, float]]:
+    """Frequency bands [Hz] of ``f_min..f_max`` where a chirp amplitude is below ``level``.
+
+    Parameters
+    ----------
+    amplitude : callable or float
+        Constant amplitude, or ``amplitude(f_hz)`` (e.g. :func:`amplitude_schedule`), in the
+        unit of ``level`` (V).
+    f_min : float
+        Lowest frequency [Hz], > 0.
+    f_max : float
+        Highest frequency [Hz], > ``f_min``.
+    level : float
+        Threshold, e.g. one DAC step (:func:`dac_step_v`) [V].
+    points_per_decade : int
+        Log-spaced frequencies per decade at which the amplitude is evaluated.
+
+    Returns
+    -------
+    list of (float, float, float)
+        (low [Hz], high [Hz], smallest amplitude in the band [V]) per band, ascending; empty
+        when the amplitude stays at or above ``level``.
+    """
+    n = max(int(np.log10(f_max / f_min) * points_per_decade) + 1, 2)
+    f = np.geomspace(f_min, f_max, n)
+    a = np.asarray(amplitude(f), dtype=float) if callable(amplitude) else np.full(n, float(amplitude))
+    low = a < level
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], low.astype(int), [0]])))
+    return [(float(f[i]), float(f[j - 1]), float(np.min(a[i:j]))) for i, j in zip(edges[::2], edges[1::2])]
+
+
+def dac_step_warning(amplitude: Callable[[np.ndarray], np.ndarray] | float, f_min: float, f_max: float,
+                     bits: int, range_v: float, where: str = "", bound_m: float | None = None) -> str | None:
+    """One-line warning when a chirp amplitude falls below one DAC step in ``f_min..f_max`` [Hz].
+
+    Below one step the DAC output holds no trace of the excitation there (it is quantisation),
+    so the FRF of that band is not measured.
+
+    Parameters
+    ----------
+    amplitude : callable or float
+        Constant amplitude [V] or ``amplitude(f_hz)`` [V].
+    f_min : float
+        Lowest frequency [Hz].
+    f_max : float
+        Highest frequency [Hz].
+    bits : int
+        DAC resolution [bit].
+    range_v : float
+        DAC range +- [V].
+    where : str
+        Where the DAC comes from (e.g. "system 'my-stage'"), for the message.
+    bound_m : float, optional
+        Displacement bound [m] the amplitude was scheduled for (the amplitude scales with it):
+        the message names the bound that lifts the amplitude to one step; None: it names the
+        amplitude [V].
+
+    Returns
+    -------
+    str or None
+        The warning, or None if the amplitude stays at or above one step.
+    """
+    step = dac_step_v(bits, range_v)
+    bands = bands_below(amplitude, f_min, f_max, step)
+    if not bands:
+        return None
+    lo, hi, a = min(bands, key=lambda b: b[2])
+    fix = (f"raise the displacement bound to at least {bound_m * step / a * 1e6:.3g} um if the stage allows it "
+           "(the scheduled amplitude scales with it)" if bound_m else f"raise the amplitude to at least {step:.3g} V")
+    more = f" (and {len(bands) - 1} more band(s))" if len(bands) > 1 else ""
+    return (f"the excitation amplitude falls to {a * 1e6:.3g} uV over {lo:.4g}-{hi:.4g} Hz{more}, below one DAC "
+            f"step of {step * 1e6:.3g} uV ({int(bits)} bit over +-{range_v:g} V{', ' + where if where else ''}): "
+            f"the input there is quantisation and the FRF of that band is not measured; {fix} or use a finer "
+            "DAC (electronics.dac_bits, dac_range)")

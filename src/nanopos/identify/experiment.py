@@ -217,6 +217,35 @@ def chirp_excitation(design: ChirpDesign, fs: float, prior_gain: Callable[[np.nd
     return u1, exc.repeat_periods(u1, design.n_skip + design.n_periods)
 
 
+def chirp_dac_warning(design: ChirpDesign, prior_gain: Callable[[np.ndarray], np.ndarray] | None, bits: int,
+                      range_v: float, where: str = "") -> str | None:
+    """Warning when the chirp of ``design`` falls below one DAC step somewhere in its band.
+
+    Parameters
+    ----------
+    design : ChirpDesign
+        The experiment design (band [Hz], bound [m], ``u_max`` [V], margin).
+    prior_gain : callable or None
+        ``prior_gain(f_hz)`` -> |G| [m/V] scheduling the amplitude (as :func:`chirp_excitation`);
+        None: constant ``design.u_max``.
+    bits : int
+        DAC resolution [bit].
+    range_v : float
+        DAC range +- [V].
+    where : str
+        Where the DAC comes from, for the message.
+
+    Returns
+    -------
+    str or None
+        :func:`~nanopos.identify.excitation.dac_step_warning`'s line, or None.
+    """
+    amp = design.u_max if prior_gain is None else exc.amplitude_schedule(prior_gain, design.bound_m, design.u_max,
+                                                                         design.margin)
+    return exc.dac_step_warning(amp, design.f_min, design.f_max, bits, range_v, where,
+                                None if prior_gain is None else design.bound_m)
+
+
 def chirp_identification(rig: Callable[[np.ndarray], np.ndarray], fs: float, nb: int, na: int,
                          design: ChirpDesign | None = None,
                          prior_gain: Callable[[np.ndarray], np.ndarray] | None = None,

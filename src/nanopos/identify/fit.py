@@ -799,3 +799,147 @@ def fit_with_delay_search(frf: FRF, nb: int, na: int, max_delay_s: float, n_grid
                               "scan_points": int(scan.f_hz.size)}
     out.info["delay_estimated"] = True
     return out
+
+
+# --------------------------------------------------------------------------- data-support warnings
+
+#: Median coherence [-] below which a band's data are called noise-dominated.
+MIN_COHERENCE = 0.5
+#: Median relative error [-] of a band above which the fit is said to miss the data there.
+MAX_MEDIAN_REL_ERROR = 0.3
+#: Full turns [-] the data phase may turn beyond the fitted model's before it is called unresolved.
+MAX_EXTRA_PHASE_TURNS = 1.0
+#: Line spacings the half-power bandwidth 2 zeta f of a mode must span for its damping to be resolved.
+RESOLUTION_LINES = 2.0
+
+
+def _band_mask(f_hz: np.ndarray, band: Sequence[float], top: float) -> np.ndarray:
+    lo, hi = band
+    return (f_hz >= lo) & ((f_hz < hi) | ((hi == top) & (f_hz <= hi)))
+
+
+def _coherence_warnings(frf: FRF, report: list[dict]) -> list[str]:
+    """One line per band of ``report`` whose median coherence is below :data:`MIN_COHERENCE`."""
+    if frf.coherence is None or not report:
+        return []
+    top = max(b["band_hz"][1] for b in report)
+    out = []
+    for b in report:
+        m = _band_mask(frf.f_hz, b["band_hz"], top)
+        if np.any(m) and (c := float(np.median(frf.coherence[m]))) < MIN_COHERENCE:
+            out.append(f"median coherence {c:.2f} over {b['band_hz'][0]:g}-{b['band_hz'][1]:g} Hz "
+                       f"(below {MIN_COHERENCE:g}): the output there is mostly noise; raise the excitation "
+                       "in that band (amplitude schedule) or average more periods")
+    return out
+
+
+def _error_warnings(report: list[dict]) -> list[str]:
+    """One line per band whose median relative error exceeds :data:`MAX_MEDIAN_REL_ERROR`."""
+    return [f"the fit misses the data over {b['band_hz'][0]:g}-{b['band_hz'][1]:g} Hz (median relative "
+            f"error {b['median_rel_error']:.3g} > {MAX_MEDIAN_REL_ERROR:g}): the data do not support the "
+            "model there (noise) or the orders are too low; do not trust the model in that band"
+            for b in report if b["median_rel_error"] > MAX_MEDIAN_REL_ERROR]
+
+
+def phase_turns(f_hz: np.ndarray, response: np.ndarray) -> float:
+    """Span of the unwrapped phase of ``response`` over ``f_hz`` [Hz], in full turns [-].
+
+    Parameters
+    ----------
+    f_hz : numpy.ndarray
+        Frequencies [Hz], ascending.
+    response : numpy.ndarray
+        Complex response at ``f_hz`` (any unit).
+
+    Returns
+    -------
+    float
+        (max - min) of the unwrapped phase / 2 pi [turns].
+    """
+    ph = np.unwrap(np.angle(np.asarray(response, dtype=complex)))
+    return float(np.ptp(ph) / (2 * np.pi)) if ph.size else 0.0
+
+
+def _phase_warnings(frf: FRF, fit: FitResult) -> list[str]:
+    """A line when the data phase turns more than :data:`MAX_EXTRA_PHASE_TURNS` beyond the model's."""
+    n_data = phase_turns(frf.f_hz, frf.response)
+    n_fit = phase_turns(frf.f_hz, fit.response(frf.f_hz))
+    if n_data - n_fit <= MAX_EXTRA_PHASE_TURNS:
+        return []
+    end = float(np.degrees(np.unwrap(np.angle(frf.response))[-1]))
+    return [f"the data phase turns {n_data:.1f} times ({end:.0f} deg at {frf.f_hz[-1]:g} Hz), the fitted model "
+            f"{n_fit:.1f} times: the phase is unresolved (noise or quantisation between adjacent lines, or a delay longer "
+            "than the lines resolve); the fitted delay and high-frequency model are not supported by the data"]
+
+
+def local_line_spacing_hz(f_hz: np.ndarray, f0_hz: float) -> float:
+    """Spacing [Hz] of the frequency lines around ``f0_hz`` (the widest gap at or next to it).
+
+    Parameters
+    ----------
+    f_hz : numpy.ndarray
+        Frequency lines [Hz], ascending, at least two.
+    f0_hz : float
+        Frequency of interest [Hz].
+
+    Returns
+    -------
+    float
+        Line spacing [Hz] at ``f0_hz`` (fs/N for an N-sample period or segment at fs).
+    """
+    f = np.asarray(f_hz, dtype=float)
+    gaps = np.diff(f)
+    k = int(np.clip(np.searchsorted(f, f0_hz) - 1, 0, gaps.size - 1))   # the gap holding f0
+    return float(np.max(gaps[max(k - 1, 0):k + 2]))
+
+
+def _resolution_warnings(frf: FRF, fit: FitResult) -> list[str]:
+    """A line per fitted pole pair in the data band whose half-power bandwidth 2 zeta f is below
+    :data:`RESOLUTION_LINES` line spacings: its damping is not resolved by the data."""
+    out = []
+    if frf.f_hz.size < 2:
+        return out
+    for m in modal_table(fit.poles()):
+        f0, z = m["f_hz"], m["zeta"]
+        if m["kind"] != "complex" or not (0 < z < 1) or not frf.f_hz[0] <= f0 <= frf.f_hz[-1]:
+            continue
+        df = local_line_spacing_hz(frf.f_hz, f0)
+        bw = 2 * z * f0
+        if bw < RESOLUTION_LINES * df:
+            period = RESOLUTION_LINES / bw
+            out.append(f"the mode at {f0:.4g} Hz has a fitted half-power bandwidth 2*zeta*f = {bw:.3g} Hz, "
+                       f"below {RESOLUTION_LINES:g} line spacings ({RESOLUTION_LINES:g} x {df:.3g} Hz): its "
+                       f"damping (zeta = {z:.3g}) is not resolved; record a period >= "
+                       f"{RESOLUTION_LINES:g}/(2*zeta*f) = {period:.3g} s (Welch: segment; line spacing 1/period)")
+    return out
+
+
+def fit_warnings(frf: FRF, fit: FitResult, report: list[dict] | None = None) -> list[str]:
+    """Warnings, one line each, where the data do not support the fitted model.
+
+    * low coherence: a band (of ``report``) whose median coherence is below :data:`MIN_COHERENCE`
+      (only where the estimate has a coherence);
+    * large error: a band whose median relative error exceeds :data:`MAX_MEDIAN_REL_ERROR`;
+    * unresolved phase: the unwrapped data phase turns more than :data:`MAX_EXTRA_PHASE_TURNS`
+      full turns beyond the fitted model's (noise, or a delay the line spacing does not resolve);
+    * unresolved damping: a fitted pole pair in the band whose half-power bandwidth 2 zeta f is
+      below :data:`RESOLUTION_LINES` line spacings (local spacing of ``frf``, fs/N for an N-sample
+      period); the line names the period 2/(2 zeta f) [s] that resolves it.
+
+    Parameters
+    ----------
+    frf : FRF
+        The measured response the model is judged on (not log-binned).
+    fit : FitResult
+        The fitted model.
+    report : list of dict, optional
+        :func:`fit_report` of ``frf`` and ``fit`` (computed if None).
+
+    Returns
+    -------
+    list of str
+        The warnings (empty when the data support the fit).
+    """
+    report = fit_report(frf, fit) if report is None else report
+    return (_coherence_warnings(frf, report) + _error_warnings(report) + _phase_warnings(frf, fit)
+            + _resolution_warnings(frf, fit))
