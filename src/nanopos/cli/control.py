@@ -208,31 +208,63 @@ def _hz_list(xs, n: int = 6) -> str:
     return txt + (f" ... ({len(xs)} in all)" if len(xs) > n else "")
 
 
+def _at(x) -> str:
+    return f" at {x:.1f} Hz" if math.isfinite(x) else ""
+
+
+def gain_margin_lines(a: dict) -> list[str]:
+    """The upper (gain increase) and lower (gain reduction) gain margins, each on its own labelled line.
+
+    The one nearest to instability (python-control's ``gm``, ``gain_margin_db``) is marked.
+    """
+    band = " in the measured band" if "f_band_hz" in a else ""
+    up, lo, near = a["upper_gain_margin_db"], a["lower_gain_margin_db"], a["gain_margin_db"]
+    mark = {True: ", the nearest to instability", False: ""}
+    up_txt = (f"{up:.1f} dB{_at(a['upper_phase_crossover_hz'])} (gain increase that puts L on -1"
+              f"{mark[math.isfinite(lo) and near == up]})" if math.isfinite(up) else
+              f"none (no phase crossover with |L| < 1{band}: no gain increase puts L on -1)")
+    lo_txt = (f"{lo:.1f} dB{_at(a['lower_phase_crossover_hz'])} (gain reduction that puts L on -1: conditionally "
+              f"stable{mark[math.isfinite(up) and near == lo]})" if math.isfinite(lo) else
+              f"none (no phase crossover with |L| > 1{band}: no gain reduction puts L on -1)")
+    return [f"gain margin (upper)   {up_txt}", f"gain margin (lower)   {lo_txt}"]
+
+
+def _stability_line(a: dict) -> str:
+    stable = a.get("closed_loop_stable")
+    if stable is None:
+        return f"closed loop stable    unknown: {a.get('stability_note') or 'undecided'}"
+    return f"closed loop stable    {'yes' if stable else 'NO'} ({a.get('stability_from', '')})"
+
+
+def _confidence_lines(a: dict) -> list[str]:
+    conf = a.get("confidence")
+    if not conf:
+        return []
+    pct = f"{conf['level'] * 100:.0f} %"
+    mm = 10 ** (-a["s_peak_db"] / 20)
+    return [f"confidence ({pct})      phase margin {conf['phase_margin_deg'][0]:.1f}..{conf['phase_margin_deg'][1]:.1f}"
+            f" deg, gain margin {conf['gain_margin_db'][0]:.1f}..{conf['gain_margin_db'][1]:.1f} dB",
+            f"robust distance to -1 {conf['robust_distance']:.3f}{_at(conf.get('robust_distance_hz', math.nan))} "
+            f"(min over f of |1+L| less the {pct} disk radius, linear, in units of L; modulus margin "
+            f"min|1+L| = 1/max|S| = {mm:.3f}; < 0: a disk covers -1)"]
+
+
 def summary_lines(a: dict) -> list[str]:
     """Text lines of a loop summary (:func:`nanopos.control.shaping.loop_summary` / ``analyze_frf``)."""
-    def at(x):
-        return f" at {x:.1f} Hz" if math.isfinite(x) else ""
-
-    stable = {True: "yes", False: "NO", None: "undecided"}[a.get("closed_loop_stable")]
+    at = _at
     lines = [f"phase margin          {a['phase_margin_deg']:.1f} deg{at(a['gain_crossover_hz'])}"
              f"   (gain crossovers: {_hz_list(a['gain_crossovers_hz']) or 'none'} Hz)",
-             f"gain margin           {a['gain_margin_db']:.1f} dB{at(a['phase_crossover_hz'])}"
-             f"   (upper {a['upper_gain_margin_db']:.1f} dB{at(a['upper_phase_crossover_hz'])}, "
-             f"lower {a['lower_gain_margin_db']:.1f} dB{at(a['lower_phase_crossover_hz'])})",
+             *gain_margin_lines(a),
              f"|S| peak              {a['s_peak_db']:.1f} dB{at(a['s_peak_hz'])}",
              f"|T| peak              {a['t_peak_db']:.1f} dB{at(a['t_peak_hz'])}",
              f"disk margin           alpha {a['disk_margin_alpha']:.3f}: +-{a['disk_gain_margin_db']:.1f} dB, "
              f"+-{a['disk_phase_margin_deg']:.1f} deg",
              f"closed-loop bandwidth {a['closed_loop_bandwidth_hz']:.1f} Hz (|T| -3 dB)",
              f"sensitivity bandwidth {a['sensitivity_bandwidth_hz']:.1f} Hz (|S| = -3 dB)",
-             f"closed loop stable    {stable} ({a.get('stability_from', '')})"]
+             _stability_line(a)]
     if "hf_gain_db" in a:
         lines.append(f"high-frequency gain   {a['hf_gain_db']:.1f} dB above |C(f_c)|")
-    conf = a.get("confidence")
-    if conf:
-        lines.append(f"confidence ({conf['level'] * 100:.0f} %)      phase margin {conf['phase_margin_deg'][0]:.1f}.."
-                     f"{conf['phase_margin_deg'][1]:.1f} deg, gain margin {conf['gain_margin_db'][0]:.1f}.."
-                     f"{conf['gain_margin_db'][1]:.1f} dB, robust distance to -1 {conf['robust_distance']:.3f}")
+    lines += _confidence_lines(a)
     lines += [f"note: {n}" for n in a.get("notes", [])]
     return lines
 
@@ -326,10 +358,13 @@ def shape(
                    max_hf_gain_db=max_hf_gain)
     written = _write_design(res, out, plot, domain, force, what)
     rate_txt = f"{rate:g} Hz (Tustin), delay {delay} samples" if rate else "continuous (no loop rate)"
-    header = [f"plant: {what}; loop: {rate_txt}", f"controller: {res.controller.describe()}",
-              "targets met" if res.met else "targets missed: " + "; ".join(res.violations)]
+    verdict = "targets met" if res.met else "targets missed: " + "; ".join(res.violations)
+    if res.unverified:
+        verdict += "; closed-loop stability UNVERIFIED on these data (see 'closed loop stable')"
+    header = [f"plant: {what}; loop: {rate_txt}", f"controller: {res.controller.describe()}", verdict]
     extra = {"plant": what, "loop_rate_hz": rate, "delay_samples": delay, "met": res.met,
-             "violations": list(res.violations), "controller": res.controller.describe(),
+             "violations": list(res.violations), "verified": not res.unverified,
+             "unverified": list(res.unverified), "controller": res.controller.describe(),
              "blocks": [b.as_dict() for b in res.controller.blocks], "gain_v_per_m": res.controller.k,
              "written": written}
     _emit(res.achieved, header, extra, as_json)

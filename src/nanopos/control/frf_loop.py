@@ -9,6 +9,14 @@ evaluated as its discrete implementation (Tustin by default, ``C_d(e^{j2πf/f_s}
 implementation delay ``d`` samples is a factor ``e^{-j2πf·d/f_s}``; without a loop rate the
 controller is evaluated at s = j2πf.
 
+Closed-loop stability is read from the data by counting the crossings of the real axis left
+of -1 (:func:`nyquist_crossings`), which is the winding of 1 + L around 0 summed line by line.
+The lines only fix that winding if the curve between two adjacent lines is resolved: the
+count is withheld (``closed_loop_stable`` None, with the reason) where both arg L and
+arg(1 + L) turn by more than ``MAX_LINE_STEP_DEG`` between adjacent lines, or where a peak of |L| >= 1 is
+narrower than two line spacings at half power (a lightly damped mode whose half-power width
+2ζf is below two lines), see :func:`winding_resolution`.
+
 Where the FRF carries a coherence γ² (Welch estimators) or the variance of the estimate
 (periodic estimator), the loop gets a confidence: the relative standard deviation of P,
 σ/|P| = sqrt(var)/|P| or sqrt((1 - γ²)/(n γ²)) for n averages (Bendat & Piersol, Random
@@ -37,6 +45,10 @@ from nanopos.identify.frf import FRF
 #: columns of an FRF CSV (re/im may be replaced by mag/phase_deg; coherence, variance optional)
 FRF_COLUMNS = ("f_hz", "re", "im", "coherence", "variance")
 MIN_POINTS = 8
+#: largest turn of arg(1 + L) between adjacent lines for which the Nyquist count is trusted [deg]
+MAX_LINE_STEP_DEG = 90.0
+#: a peak of |L| whose neighbours both lie below it times this is narrower than 2 lines at half power
+HALF_POWER = 1.0 / np.sqrt(2.0)
 MAX_POINTS = 2_000_000
 DEFAULT_CONFIDENCE = 0.95
 
@@ -435,11 +447,152 @@ def nyquist_crossings(loop: FrfLoop) -> tuple[int, np.ndarray]:
     return net, np.array(where)
 
 
-def nyquist_stable(loop: FrfLoop) -> bool | None:
-    """Closed-loop stability judged from the data by :func:`nyquist_crossings` (None if undecidable).
+@dataclass(frozen=True)
+class WindingResolution:
+    """Whether adjacent lines resolve the Nyquist curve around -1 (see :func:`winding_resolution`).
 
-    Undecidable when |L| is still above 1 at the highest measured frequency or below 1 at
-    the lowest (a crossover may lie outside the data).
+    Attributes
+    ----------
+    reliable : bool
+        True if no step is steeper than the limit and no |L| >= 1 peak is narrower than 2 lines.
+    max_step_deg : float
+        Largest min(|Δ arg L|, |Δ arg(1 + L)|) between adjacent lines [deg] (180 where L or
+        1 + L is 0 at a line).
+    max_step_hz : tuple of float
+        The two lines [Hz] of that step.
+    steep_steps : int
+        Number of steps above the limit.
+    narrow_peaks_hz : tuple of float
+        Lines [Hz] of the peaks of |L| >= 1 narrower than two line spacings at half power.
+    reason : str
+        One sentence on why the count is unreliable and what to do; empty when reliable.
+    """
+
+    reliable: bool
+    max_step_deg: float
+    max_step_hz: tuple[float, float]
+    steep_steps: int = 0
+    narrow_peaks_hz: tuple[float, ...] = field(default=())
+    reason: str = ""
+
+
+def _line_steps_deg(L: np.ndarray) -> np.ndarray:
+    """min(|Δ arg L|, |Δ arg(1 + L)|) between adjacent lines [deg]; 180 where L or 1 + L is 0 at a line."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        own = np.abs(np.degrees(np.angle(L[1:] / L[:-1])))
+        around = np.abs(np.degrees(np.angle((1 + L[1:]) / (1 + L[:-1]))))
+    return np.minimum(np.where(np.isfinite(own), own, 180.0), np.where(np.isfinite(around), around, 180.0))
+
+
+def _narrow_peaks(L: np.ndarray) -> np.ndarray:
+    """Indices of interior peaks of |L| >= 1 with both neighbours below HALF_POWER times the peak."""
+    m = np.abs(L)
+    k = np.arange(1, m.size - 1)
+    return k[(m[k] >= 1) & (m[k - 1] < HALF_POWER * m[k]) & (m[k + 1] < HALF_POWER * m[k])]
+
+
+def _resolution_reason(f: np.ndarray, step: np.ndarray, steep: np.ndarray, peaks: np.ndarray,
+                       max_step_deg: float) -> str:
+    parts, where = [], []
+    if steep.size:
+        i = int(steep[np.argmax(step[steep])])
+        more = f" ({steep.size} such steps)" if steep.size > 1 else ""
+        parts.append(f"L and 1+L turn by {step[i]:.0f} deg or more between the adjacent lines {f[i]:.5g} and "
+                     f"{f[i + 1]:.5g} Hz, more than {max_step_deg:g} deg{more}")
+        where.append(i)
+    if peaks.size:
+        hz = ", ".join(f"{f[k]:.5g}" for k in peaks[:4]) + (" ..." if peaks.size > 4 else "")
+        parts.append(f"the |L| peak at {hz} Hz is narrower than 2 line spacings at half power (a lightly "
+                     "damped mode with half-power width 2*zeta*f below 2 lines)")
+        where.append(int(peaks[0]))
+    i = min(where[0], f.size - 2)
+    df = float(f[i + 1] - f[i])
+    uniform = bool(np.allclose(np.diff(f), df, rtol=1e-6, atol=0.0))
+    period = f", a {1 / df:.4g} s excitation period" if uniform else ""
+    return ("Nyquist count unreliable: " + "; ".join(parts) + f"; the lines ({df:.4g} Hz apart there{period}) "
+            "do not resolve the curve around -1: use a longer excitation period (lines at most half a mode's "
+            "half-power width apart) or analyse a fitted model")
+
+
+def winding_resolution(f_hz, L, max_step_deg: float = MAX_LINE_STEP_DEG) -> WindingResolution:
+    """Do the lines resolve the winding of L around -1 that :func:`nyquist_crossings` counts?
+
+    The count is the sum over adjacent lines of the step of arg(1 + L), each taken in
+    (-180°, 180°]; the true step may differ by a multiple of 360° (an encirclement more or
+    less) if the curve is not resolved between the lines, and the data cannot tell.  A step
+    is suspect where the curve itself turns fast (|Δ arg L| large: between the lines it is
+    not the chord) and that turn counts around -1 (|Δ arg(1 + L)| large; where |L| << 1 it
+    does not).  The count is trusted only if min(|Δ arg L|, |Δ arg(1 + L)|) is at most
+    ``max_step_deg`` for every pair of adjacent lines (90°: for one lightly damped mode where
+    |L| >> 1 the step is 2·atan(Δf/(2ζf)) at most, so 90° is a line spacing Δf equal to the
+    half-power width 2ζf; a resolved curve passing close to -1 turns 1 + L fast but not L)
+    and no peak of |L| >= 1 has both neighbours below 1/√2 of it (its half-power width,
+    whatever the line placement, is below two spacings).
+
+    Parameters
+    ----------
+    f_hz : array_like
+        Increasing frequencies [Hz] of the lines.
+    L : array_like
+        Loop response at ``f_hz`` (dimensionless).
+    max_step_deg : float
+        Largest trusted step [deg], in (0, 180).
+
+    Returns
+    -------
+    WindingResolution
+        Verdict, the largest step and where, the narrow peaks and the reason.
+
+    Raises
+    ------
+    NanoposError
+        If ``max_step_deg`` is not in (0, 180).
+    """
+    if not (np.isfinite(max_step_deg) and 0 < max_step_deg < 180):
+        raise NanoposError(f"largest trusted line step must be in (0, 180) deg, got {max_step_deg!r}")
+    f, L = np.asarray(f_hz, float), np.asarray(L, complex)
+    step = _line_steps_deg(L)
+    i = int(np.argmax(step))
+    steep, peaks = np.where(step > max_step_deg)[0], _narrow_peaks(L)
+    ok = not (steep.size or peaks.size)
+    reason = "" if ok else _resolution_reason(f, step, steep, peaks, max_step_deg)
+    return WindingResolution(ok, float(step[i]), (float(f[i]), float(f[i + 1])), int(steep.size),
+                             tuple(float(f[k]) for k in peaks), reason)
+
+
+def nyquist_verdict(loop: FrfLoop) -> tuple[bool | None, str]:
+    """Closed-loop stability from the data (:func:`nyquist_crossings`) and, if undecided, why.
+
+    Undecided when |L| is still above 1 at the highest measured frequency or below 1 at
+    the lowest (a crossover may lie outside the data), or when the lines do not resolve
+    the curve around -1 (:func:`winding_resolution`).
+
+    Parameters
+    ----------
+    loop : FrfLoop
+        The loop on its measured frequencies.
+
+    Returns
+    -------
+    (bool or None, str)
+        True if the net crossing count is 0, False if not, None if undecided; and the
+        reason it is undecided (empty when decided).
+    """
+    L, f = loop.L, loop.f_hz
+    mag = np.abs(L)
+    if mag[-1] >= 1:
+        return None, (f"undecided: |L| is still above 1 at the highest measured frequency {f[-1]:.5g} Hz "
+                      "(a gain crossover may lie above the data)")
+    if mag[0] <= 1:
+        return None, f"undecided: |L| is at or below 1 at the lowest measured frequency {f[0]:.5g} Hz"
+    res = winding_resolution(f, L)
+    if not res.reliable:
+        return None, res.reason
+    return nyquist_crossings(loop)[0] == 0, ""
+
+
+def nyquist_stable(loop: FrfLoop) -> bool | None:
+    """Closed-loop stability judged from the data (None if undecided; see :func:`nyquist_verdict`).
 
     Parameters
     ----------
@@ -449,12 +602,10 @@ def nyquist_stable(loop: FrfLoop) -> bool | None:
     Returns
     -------
     bool or None
-        True if the net crossing count is 0, False if not, None if undecidable.
+        True if the net crossing count is 0, False if not, None if undecided (a crossover
+        may lie outside the data, or the lines do not resolve the curve around -1).
     """
-    mag = np.abs(loop.L)
-    if mag[-1] >= 1 or mag[0] <= 1:
-        return None
-    return nyquist_crossings(loop)[0] == 0
+    return nyquist_verdict(loop)[0]
 
 
 def frf_waterbed(loop: FrfLoop, f1_hz: float, fc_hz: float, k: float) -> an.WaterbedCheck:
@@ -564,12 +715,17 @@ class FrfConfidence:
         (low, high) intervals of the nominal margins from the relative radius at their
         crossovers (phase ±asin(r), gain ∓20·log10(1 ± r)); (nan, nan) where undefined.
     robust_distance : float
-        min over f of |1 + L| - radius: > 0 means no L within the disks reaches -1.
+        min over f of |1 + L| - radius, linear and dimensionless (distances in the Nyquist
+        plane, in units of L; not dB): the modulus margin min |1 + L| = 1/max |S| less the
+        disk radius.  > 0 means no L within the disks reaches -1; < 0 means some disk
+        covers -1.
     min_coherence_near_crossover : float
         Lowest coherence within ±20 % of the gain crossover (nan without coherence).
     notes : tuple of str
         Warnings about the estimate (low coherence near the crossover, unknown number of
         averages); empty when there are none.
+    robust_distance_hz : float
+        Frequency [Hz] where ``robust_distance`` occurs.
     """
 
     level: float
@@ -579,6 +735,7 @@ class FrfConfidence:
     robust_distance: float
     min_coherence_near_crossover: float = float("nan")
     notes: tuple[str, ...] = field(default=())
+    robust_distance_hz: float = float("nan")
 
 
 def _interp_log(f: np.ndarray, v: np.ndarray, x: float) -> float:
@@ -633,9 +790,10 @@ def frf_confidence(loop: FrfLoop, margins: an.LoopMargins | None = None,
                 notes.append(f"coherence drops to {coh:.2f} near the gain crossover: the margins there are uncertain")
     if loop.variance is None and loop.averages is None:
         notes.append("number of averages unknown: the coherence is read as one average (conservative)")
-    dist = float(np.min(np.abs(1 + loop.L) - radius))
-    return FrfConfidence(level, radius, tuple(float(x) for x in pm), tuple(float(x) for x in gm), dist, coh,
-                         tuple(notes))
+    gap = np.abs(1 + loop.L) - radius
+    i = int(np.argmin(gap))
+    return FrfConfidence(level, radius, tuple(float(x) for x in pm), tuple(float(x) for x in gm), float(gap[i]), coh,
+                         tuple(notes), float(f[i]))
 
 
 # --------------------------------------------------------------------------- summary
@@ -680,7 +838,11 @@ def analyze_frf(loop: FrfLoop, level: float = DEFAULT_CONFIDENCE) -> dict:
     Returns
     -------
     dict
-        JSON-ready summary (see :func:`nanopos.control.shaping.loop_summary` for the keys).
+        JSON-ready summary (see :func:`nanopos.control.shaping.loop_summary` for the keys),
+        with ``closed_loop_stable`` (None if undecided), ``stability_note`` (why undecided,
+        empty if decided), ``nyquist_max_line_step_deg`` [deg] / ``nyquist_max_line_step_hz``
+        [Hz] and ``nyquist_narrow_peaks_hz`` [Hz] (:func:`winding_resolution`), and the
+        ``confidence`` (``robust_distance``: linear, dimensionless; ``robust_distance_hz``).
 
     Raises
     ------
@@ -699,8 +861,12 @@ def analyze_frf(loop: FrfLoop, level: float = DEFAULT_CONFIDENCE) -> dict:
     out.update({"disk_margin_alpha": dm["alpha"], "disk_gain_margin_db": dm["gain_margin_db"],
                 "disk_phase_margin_deg": dm["phase_margin_deg"]})
     net, _ = nyquist_crossings(loop)
-    out.update({"closed_loop_stable": nyquist_stable(loop), "stability_from": "Nyquist crossings of the data "
-                "(open-loop stable plant assumed)", "nyquist_net_crossings": net,
+    stable, why = nyquist_verdict(loop)
+    res = winding_resolution(loop.f_hz, loop.L)
+    out.update({"closed_loop_stable": stable, "stability_from": "Nyquist crossings of the data "
+                "(open-loop stable plant assumed)", "stability_note": why, "nyquist_net_crossings": net,
+                "nyquist_max_line_step_deg": res.max_step_deg, "nyquist_max_line_step_hz": list(res.max_step_hz),
+                "nyquist_narrow_peaks_hz": list(res.narrow_peaks_hz),
                 "f_band_hz": [float(loop.f_hz[0]), float(loop.f_hz[-1])], "loop_rate_hz": loop.fs_hz,
                 "delay_samples": loop.delay_samples})
     conf = frf_confidence(loop, m, level)
@@ -708,6 +874,7 @@ def analyze_frf(loop: FrfLoop, level: float = DEFAULT_CONFIDENCE) -> dict:
     if conf is not None:
         out["confidence"] = {"level": conf.level, "phase_margin_deg": list(conf.phase_margin_deg),
                              "gain_margin_db": list(conf.gain_margin_db), "robust_distance": conf.robust_distance,
+                             "robust_distance_hz": conf.robust_distance_hz,
                              "min_coherence_near_crossover": conf.min_coherence_near_crossover}
         notes += list(conf.notes)
     out["notes"] = notes

@@ -1161,6 +1161,10 @@ class ShapeResult:
         Placements screened.
     plant_kind : str
         ``"model"`` (an LTI plant, default) or ``"frf"`` (FRF data).
+    unverified : tuple of str
+        Checks the data could not decide (the closed-loop stability of an FRF loop whose
+        lines do not resolve the Nyquist curve, or whose band stops short of a crossover),
+        each with its reason; such a design is not rejected for them (empty: all verified).
     """
 
     controller: Controller
@@ -1172,6 +1176,7 @@ class ShapeResult:
     delay_samples: float
     candidates: int = 0
     plant_kind: str = "model"
+    unverified: tuple[str, ...] = field(default=())
 
     @property
     def met(self) -> bool:
@@ -1191,9 +1196,12 @@ def _candidate(pl: _Plant, base: Controller, n: int, beta: float, t: ShapeTarget
         return None
     C = replace(base, blocks=base.blocks + (Block.make("lead", f_hz=beta * fw, ratio=ratio),) * n)
     C = C.with_gain(1.0 / abs(pl.at(fc) * complex(C.response(fc, pl.fs_hz))))
-    a = screen_loop(pl.f_hz, pl.h * C.response(pl.f_hz, pl.fs_hz))
+    L = pl.h * C.response(pl.f_hz, pl.fs_hz)
+    a = screen_loop(pl.f_hz, L)
     a["hf_gain_db"] = hf_gain_db(C, fc, pl.fs_hz)
     a["closed_loop_stable"] = a["nyquist_net"] == 0
+    if pl.data is not None and not fl.winding_resolution(pl.f_hz, L).reliable:
+        a["closed_loop_stable"] = None  # the lines cannot decide it: no penalty, reported as unverified
     return C, a
 
 
@@ -1311,8 +1319,10 @@ def verify(plant, controller: Controller, targets: ShapeTargets, *, fs_hz: float
         achieved = loop_summary(loop)
         kind = "model"
     achieved["hf_gain_db"] = hf_gain_db(controller, targets.crossover_hz, fs_hz)
+    unverified = ((achieved.get("stability_note") or "closed-loop stability undecided",)
+                  if achieved.get("closed_loop_stable") is None else ())
     return ShapeResult(controller, targets, achieved, tuple(violations(achieved, targets)), loop, fs_hz,
-                       float(delay_samples), candidates, kind)
+                       float(delay_samples), candidates, kind, unverified)
 
 
 def sampled_or_continuous_loop(P, C, fs_hz: float | None = None, delay_samples: float = 0,
@@ -1394,6 +1404,8 @@ def design_table(result: ShapeResult) -> dict:
             out[k] = float(v)
     out["met"] = result.met
     out["violations"] = list(result.violations)
+    out["verified"] = not result.unverified
+    out["unverified"] = list(result.unverified)
     out["achieved"] = {k: float(a[k]) for k in keep if k in a}
     out["blocks"] = [b.as_dict() for b in result.controller.blocks]
     out["gain_v_per_m"] = float(result.controller.k)
