@@ -139,3 +139,15 @@ def test_existing_outputs_need_force(capsys, tmp_path, frf_csv):
 def test_control_group_is_listed(capsys):
     rc, o, e = _run(capsys, "--help")
     assert rc == 0 and "control" in o and "Controller design and loop analysis on measured FRFs." in o
+
+
+def test_analyze_figure_of_a_model_loop_draws_p_and_c_and_delay_wording():
+    """The docs said the Bode shows L with P and C; for a model loop only L was drawn."""
+    from nanopos.cli.control import _figure, _samples
+    from nanopos.plant import compose
+
+    P, C = compose.identified_plant("single-axis"), compose.controller("single-axis")
+    fig = _figure(None, {}, "t", (P, C, 10_000.0, 1))
+    labels = {ln.get_label() for ax in fig.axes for ln in ax.get_lines()}
+    assert {"L = P C", "P [dB m/V]", "C [dB V/m]"} <= labels
+    assert (_samples(0), _samples(1), _samples(2)) == ("0 samples", "1 sample", "2 samples")

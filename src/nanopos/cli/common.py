@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 import typer
 
-from nanopos.errors import NanoposError
+from nanopos.errors import ActuatorLimitError, NanoposError
 from nanopos.fileio import json_safe as _json_safe
 
 
@@ -94,3 +94,55 @@ def is_bundled(system: str | None) -> bool:
     from nanopos.system import BUNDLED
 
     return system is None or str(system).replace("_", "-") in BUNDLED
+
+
+#: What a command line user can do when a run on the twin exceeds an actuator limit, by command
+#: (the longest matching prefix of the command words wins).  The library's hint names the Python
+#: argument ``on_limit``, which no command has under that name.
+LIMIT_HINTS: dict[tuple[str, ...], str] = {
+    ("identify",): "lower --u-max [V] or --bound-um [um] of the chirp",
+    ("ilc", "run"): "give a smaller --amplitude-mm, or --diameter-mm for a circle",
+    ("simulate",): "reduce --amplitude, --size or --diameter, or pass --on-limit warn to simulate anyway",
+}
+
+
+def command_words(argv: list[str]) -> tuple[str, ...]:
+    """The verb words of a command line: the arguments before the first option, e.g.
+    ``("ilc", "run")`` for ``ilc run --system f.toml``.
+
+    Parameters
+    ----------
+    argv : list of str
+        The arguments after the program name.
+
+    Returns
+    -------
+    tuple of str
+        The leading arguments that do not start with ``-``.
+    """
+    words = []
+    for a in argv:
+        if a.startswith("-"):
+            break
+        words.append(a)
+    return tuple(words)
+
+
+def cli_limit_message(exc: ActuatorLimitError, words: tuple[str, ...]) -> str:
+    """The one-line message of an actuator-limit error on the command line.
+
+    Parameters
+    ----------
+    exc : ActuatorLimitError
+        The error (its hint may name the Python argument ``on_limit``).
+    words : tuple of str
+        The command's verb words (:func:`command_words`).
+
+    Returns
+    -------
+    str
+        ``<what was exceeded> (<what to do with this command's options>)``.
+    """
+    best = max((k for k in LIMIT_HINTS if words[:len(k)] == k), key=len, default=None)
+    hint = LIMIT_HINTS[best] if best is not None else "reduce the amplitude of the experiment"
+    return str(exc.with_hint(hint))

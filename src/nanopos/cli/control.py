@@ -281,10 +281,20 @@ def _loop_of(plant, C, rate, delay):
     return loop, sh.loop_summary(loop)
 
 
-def _figure(loop, a: dict, title: str):
-    """Bode / Nyquist / S-T figure of an FRF loop or an LTI loop (:func:`nanopos.plot.loop`)."""
-    import nanopos.plot as nplot
+def _samples(n) -> str:
+    """``"1 sample"``, ``"2 samples"``."""
+    return f"{n:g} sample" + ("" if n == 1 else "s")
 
+
+def _figure(loop, a: dict, title: str, pc=None):
+    """Bode / Nyquist / S-T figure of an FRF loop or an LTI loop (:func:`nanopos.plot.loop`);
+    ``pc = (P, C, rate, delay)`` of a model loop draws P and C beside L."""
+    import nanopos.plot as nplot
+    from nanopos.control.frf_loop import FrfData
+
+    if pc is not None and not isinstance(pc[0], FrfData):
+        P, C, rate, delay = pc
+        return nplot.loop((P, C), rate or None, delay_samples=delay if rate else 0.0, title=title)
     return nplot.loop(loop, title=title)
 
 
@@ -357,7 +367,7 @@ def shape(
                    integrator_hz=integ, lowpass_hz=lp, min_gain_margin_db=gain_margin, max_s_peak_db=max_s_peak,
                    max_hf_gain_db=max_hf_gain)
     written = _write_design(res, out, plot, domain, force, what)
-    rate_txt = f"{rate:g} Hz (Tustin), delay {delay} samples" if rate else "continuous (no loop rate)"
+    rate_txt = f"{rate:g} Hz (Tustin), delay {_samples(delay)}" if rate else "continuous (no loop rate)"
     verdict = "targets met" if res.met else "targets missed: " + "; ".join(res.violations)
     if res.unverified:
         verdict += "; closed-loop stability UNVERIFIED on these data (see 'closed loop stable')"
@@ -428,12 +438,13 @@ def analyze(
                          "bound_db": w.bound_db, "actual_peak_db": w.actual_peak_db}
         a.setdefault("notes", []).append(f"waterbed: sup |S| on ({wb[0]:g}, {wb[1]:g}) Hz >= {w.bound_db:.2f} dB "
                                          f"(Eq. 3.8); actual peak {w.actual_peak_db:.2f} dB")
-    rate_txt = f"{rate:g} Hz (Tustin), delay {delay} samples" if rate else "continuous (no loop rate)"
+    rate_txt = f"{rate:g} Hz (Tustin), delay {_samples(delay)}" if rate else "continuous (no loop rate)"
     written = []
     if plot is not None:
         from nanopos.fileio import save_figure_atomic
 
-        save_figure_atomic(_figure(loop, a, f"{what} x {cwhat}"), plot, overwrite=force, dpi=110, bbox_inches="tight")
+        save_figure_atomic(_figure(loop, a, f"{what} x {cwhat}", (P, C, rate, delay)), plot, overwrite=force,
+                           dpi=110, bbox_inches="tight")
         written.append(str(plot))
     _emit(a, [f"plant: {what}", f"{cwhat}; loop: {rate_txt}"],
           {"plant": what, "controller": cwhat, "loop_rate_hz": rate, "delay_samples": delay, "written": written},
@@ -466,7 +477,7 @@ def _mimo_lines(r: dict, what: str) -> list[str]:
         return "stable" if ok else "UNSTABLE"
 
     lines = [f"plant: {what}; loop: {r['loop_rate_hz']:g} Hz (ZOH plant, Tustin controller), "
-             f"delay {r['delay_samples']} samples",
+             f"delay {_samples(r['delay_samples'])}",
              "RGA of P:  " + ";  ".join(f"{x['f_hz']:g} Hz: lambda11 {x['lambda11'].real:.4f}{x['lambda11'].imag:+.4f}j"
                                         f" (RGA number {x['rga_number']:.3g})" for x in r["rga"]),
              f"           largest RGA number {r['rga_number_max']:.3g} at {r['rga_number_max_hz']:.1f} Hz; plant "

@@ -95,8 +95,26 @@ def c_code(
     for e in done:
         n = e.numerics
         typer.echo(f"wrote {e.header} and {e.source}: {e.realisation.description}, {form.value}, {precision.value}; "
-                   f"poles after rounding move by <= {n['max_rel_pole_move']:.2g} (relative), "
-                   f"max |p| = {n['max_pole_radius']:.12g}")
+                   f"{pole_move_text(n['max_rel_pole_move'])}, max |p| = {n['max_pole_radius']:.12g}")
+
+
+def pole_move_text(rel_move: float) -> str:
+    """How far rounding moved the poles, for the summary line.
+
+    Parameters
+    ----------
+    rel_move : float
+        The largest relative pole move max |dp|/|p| [-] (``max_rel_pole_move``).
+
+    Returns
+    -------
+    str
+        ``"poles unchanged by rounding (exact)"`` for 0, else ``"poles after rounding move by at most
+        1.3e-16 (relative)"``.
+    """
+    if rel_move == 0:
+        return "poles unchanged by rounding (exact)"
+    return f"poles after rounding move by at most {rel_move:.2g} (relative)"
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -465,7 +465,8 @@ def identify(
         import nanopos.plot as nplot
 
         fig = nplot.frf(frf, fit, title=header, reference=reference_model,
-                        reference_label="thesis model (prior)")
+                        reference_label=("thesis model (prior)" if on_twin in ("single-axis", "xy")
+                                         else "prior model (the system's composed plant)"))
         _save_plot(fig, plot, force)
         written.append(str(plot))
     for w in warns:

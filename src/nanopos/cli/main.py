@@ -16,7 +16,7 @@ import typer
 from typer.exceptions import Abort, Exit, TyperException
 
 from nanopos import __version__
-from nanopos.errors import NanoposError
+from nanopos.errors import ActuatorLimitError, NanoposError
 
 app = typer.Typer(
     name="nanopos",
@@ -95,6 +95,12 @@ def main(argv: list[str] | None = None) -> int:
         hint = f" (see '{ctx.command_path} --help')" if ctx is not None else ""
         typer.echo(f"nanopos: error: {msg}{hint}", err=True)
         return exc.exit_code
+    except ActuatorLimitError as exc:       # its hint names the Python argument: say the command's options
+        from nanopos.cli.common import cli_limit_message, command_words
+
+        words = command_words(argv if argv is not None else sys.argv[1:])
+        typer.echo(f"nanopos: error: {cli_limit_message(exc, words)}", err=True)
+        return 1
     except NanoposError as exc:
         typer.echo(f"nanopos: error: {exc}", err=True)
         return 1

@@ -75,10 +75,40 @@ def _run(exp, twin):
     return result
 
 
-def _finish(result, twin_name: str, attrs: dict, log: Path | None, force: bool, as_json: bool, plot: Path | None):
+def _axis_inputs(result, axis_names: list[str]) -> None:
+    """Make the stepped ``axis`` of ``result.inputs`` readable: dropped on a one-axis twin (where
+    it means nothing), named next to its index on a two-axis one (0: the first axis, 1: the second)."""
+    inputs = result.inputs
+    if "axis" not in inputs:
+        return
+    if len(axis_names) < 2:
+        del inputs["axis"]
+    elif 0 <= int(inputs["axis"]) < len(axis_names):
+        items = list(inputs.items())
+        k = [key for key, _ in items].index("axis")
+        items.insert(k + 1, ("axis_name", axis_names[int(inputs["axis"])]))
+        result.inputs = dict(items)
+
+
+def _set_hint(rerun: str, checks_off: list[str], system_file: bool) -> str:
+    """The ``not checked`` line: the ratings left out and the command (``rerun``, with ``{set}``
+    where the option goes) that adds one; ``system_file``: also point to the user's file."""
+    key = checks_off[0] if checks_off else "KEY"
+    where = "in the system file or " if system_file else ""
+    return (f"  not checked (no rating in the system): {', '.join(checks_off)}; add one {where}"
+            f"with `{rerun.format(set=f'--set {key}=VALUE')}` (SI units)")
+
+
+def _finish(result, twin_name: str, attrs: dict, log: Path | None, force: bool, as_json: bool, plot: Path | None,
+            rerun: str = "nanopos simulate {set} EXPERIMENT", axis_names: list[str] | None = None,
+            system_file: bool = False):
+    """Save, plot and print a run.  ``rerun`` is the command that ran it with ``{set}`` where a
+    ``--set KEY=VALUE`` goes; ``axis_names`` the twin's axes (for the step's ``axis`` input);
+    ``system_file``: the twin is of the user's system file (not a bundled stage)."""
     from nanopos.sim.log import save_hdf5
 
     _check_outputs(log, plot, force)
+    _axis_inputs(result, axis_names or [""])
     saved = None
     if log is not None:
         saved = save_hdf5(log, result, attrs, force=force)
@@ -106,8 +136,7 @@ def _finish(result, twin_name: str, attrs: dict, log: Path | None, force: bool, 
     for p in lim.get("exceeded", []):
         typer.echo(f"  LIMIT: {p}")
     if lim.get("checks_off"):
-        typer.echo(f"  not checked (no rating in the system; add one with `nanopos simulate --set KEY=VALUE "
-                   f"TWIN EXPERIMENT`): {', '.join(lim['checks_off'])}")
+        typer.echo(_set_hint(rerun, list(lim["checks_off"]), system_file))
     if saved:
         typer.echo(f"log: {saved}")
 
@@ -229,7 +258,8 @@ def single_axis(
     result = _run(exp, twin)
     attrs = {"twin": "single-axis", "fidelity": fidelity, "seed": seed, "feedforward": feedforward,
              "eddy": eddy, "mma": mma, "noise": not no_noise, "delay": delay}
-    _finish(result, "single-axis", attrs, log, force, as_json, plot)
+    _finish(result, "single-axis", attrs, log, force, as_json, plot,
+            rerun=f"nanopos simulate {{set}} single-axis {experiment}", axis_names=["x"])
 
 
 @app.command("xy")
@@ -280,7 +310,8 @@ def xy(
     result = _run(exp, twin)
     attrs = {"twin": "xy", "fidelity": fidelity, "seed": seed, "noise": not no_noise, "delay": delay,
              "coupling": twin.plant.info["coupling"]}
-    _finish(result, "xy", attrs, log, force, as_json, plot)
+    _finish(result, "xy", attrs, log, force, as_json, plot, rerun=f"nanopos simulate {{set}} xy {experiment}",
+            axis_names=["x", "y"])
 
 
 _GENERIC = ("hold", "step", "sine", "triangle", "circle", "chirp")
@@ -306,7 +337,17 @@ def _system_experiment(ctx: typer.Context, name: str, amplitude: float, frequenc
     attrs = {"twin": "system", "system": sysd.name, "system_file": sysd.path, "plant": plant, "seed": seed,
              "noise": not no_noise, "overrides": ";".join(o["sets"]),
              "controller_file": str(o["controller"] or "")}
-    _finish(result, sysd.name, attrs, log, force, as_json, plot)
+    own = not is_bundled(o["system"])
+    _finish(result, sysd.name, attrs, log, force, as_json, plot,
+            rerun=f"nanopos simulate --system {_shell_word(str(o['system']))} {{set}} {name}",
+            axis_names=[a.name for a in sysd.axes], system_file=own)
+
+
+def _shell_word(text: str) -> str:
+    """``text`` quoted for a shell where it needs it (a path with spaces)."""
+    import shlex
+
+    return shlex.quote(text)
 
 
 def _make_generic(name: str):

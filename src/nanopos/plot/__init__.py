@@ -21,11 +21,11 @@ never :mod:`nanopos.reproduce` or :mod:`nanopos.cli` (which use it).
 from __future__ import annotations
 
 from nanopos.plot._flexure import modes, zero_loci
-from nanopos.plot._frf import frf
+from nanopos.plot._frf import data_phase_deg, frf, model_phase_deg
 from nanopos.plot._ilc import ilc_criterion, ilc_history, ilc_limits, ilc_run
-from nanopos.plot._loop import loop, loop_response, mimo
+from nanopos.plot._loop import loop, loop_phase_deg, loop_response, mimo
 from nanopos.plot._record import record
 from nanopos.plotting import save_figure as save
 
 __all__ = ["loop", "mimo", "frf", "ilc_run", "record", "modes", "zero_loci", "save", "loop_response", "ilc_history",
-           "ilc_limits", "ilc_criterion"]
+           "ilc_limits", "ilc_criterion", "loop_phase_deg", "model_phase_deg", "data_phase_deg"]

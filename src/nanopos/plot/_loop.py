@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import control
 import numpy as np
 from matplotlib.figure import Figure
 
@@ -10,7 +11,51 @@ from nanopos.control import frf_loop as fl
 from nanopos.errors import NanoposError
 from nanopos.identify.frf import FRF
 
-__all__ = ["loop", "loop_response", "mimo"]
+__all__ = ["loop", "loop_response", "mimo", "loop_phase_deg"]
+
+
+def _model_parts(P, C, fs_hz: float | None):
+    """P and C as the loop runs them: at ``fs_hz`` P by ZOH and C by Tustin (as
+    :func:`~nanopos.control.shaping.sampled_or_continuous_loop`); already discrete ones as given."""
+    if fs_hz is None:
+        return P, C
+    dt = 1.0 / fs_hz
+    Pd = P if control.isdtime(P, strict=True) else control.sample_system(an.conditioned_ss(P), dt, "zoh")
+    Cd = C if control.isdtime(C, strict=True) else control.sample_system(an.conditioned_ss(C), dt, "tustin")
+    return Pd, Cd
+
+
+def loop_phase_deg(L: np.ndarray) -> tuple[np.ndarray, tuple[float, float]]:
+    """Phase of a loop response for a Bode plot: continuous, and the axis range to show it.
+
+    The phase is unwrapped from the lowest frequency upwards (no jump of more than 180 deg
+    between neighbouring points, so no line across the panel at a ±180 deg wrap) and put on
+    the branch where its first value lies in (-270, 90] deg: an integrator starts at -90, a
+    double integrator at -180, a loop with gain at DC at 0.  A delay near the Nyquist
+    frequency then runs on below -360 deg, continuously.
+
+    Parameters
+    ----------
+    L : numpy.ndarray
+        Complex loop response [-] at increasing frequencies.
+
+    Returns
+    -------
+    phase_deg : numpy.ndarray
+        The unwrapped phase [deg] (NaN where L is not finite or zero).
+    ylim : tuple of float
+        Axis range [deg]: the phase's extent widened to multiples of 90 deg.
+    """
+    L = np.asarray(L, complex)
+    ok = np.isfinite(L) & (L != 0)
+    ph = np.full(L.shape, np.nan)
+    if not ok.any():
+        return ph, (-360.0, 0.0)
+    p = np.degrees(np.unwrap(np.angle(L[ok])))
+    p -= 360.0 * np.ceil((p[0] - 90.0) / 360.0)          # first value into (-270, 90]
+    ph[ok] = p
+    lo, hi = 90.0 * np.floor(p.min() / 90.0), 90.0 * np.ceil(p.max() / 90.0)
+    return ph, (float(lo), float(hi if hi > lo else lo + 90.0))
 
 
 def loop_response(system, fs_hz: float | None = None, delay_samples: float = 0.0,
@@ -34,7 +79,8 @@ def loop_response(system, fs_hz: float | None = None, delay_samples: float = 0.0
     dict
         ``f_hz`` [Hz], ``L`` [-], ``margins`` (:class:`~nanopos.control.analysis.LoopMargins`),
         ``radius`` (confidence radius of L on FRF data, or None), ``plant`` and ``controller``
-        (P [m/V] and C [V/m] on FRF data, or None).
+        (P [m/V] and C [V/m] where the loop was given as its parts: FRF data or a ``(P, C)``
+        pair, sampled as the loop runs them; None for a loop L given whole).
     """
     if isinstance(system, tuple):
         if len(system) != 2:
@@ -45,7 +91,11 @@ def loop_response(system, fs_hz: float | None = None, delay_samples: float = 0.0
         else:
             from nanopos.control.shaping import sampled_or_continuous_loop
 
-            system = sampled_or_continuous_loop(P, C, fs_hz, delay_samples)
+            L = sampled_or_continuous_loop(P, C, fs_hz, delay_samples)
+            f = an.default_grid(L, 4000) if f_hz is None else np.asarray(f_hz, float)
+            Pr, Cr = _model_parts(P, C, 1.0 / L.dt if control.isdtime(L, strict=True) else None)
+            return {"f_hz": f, "L": an.freqresp(L, f), "margins": an.loop_margins(L), "radius": None,
+                    "plant": an.freqresp(Pr, f), "controller": an.freqresp(Cr, f)}
     elif fs_hz is not None or delay_samples:
         raise NanoposError("fs_hz and delay_samples sample a (P, C) pair; a loop L is drawn as given")
     if isinstance(system, fl.FrfLoop):
@@ -95,8 +145,9 @@ def loop(system, fs_hz: float | None = None, *, delay_samples: float = 0.0, f_hz
     Returns
     -------
     matplotlib.figure.Figure
-        Four axes: magnitude of L [dB] (and P, C on FRF data), phase of L [deg], Nyquist of L
-        [-] and |S|, |T| [dB].
+        Four axes: magnitude of L [dB] and phase of L [deg] (and of P, C where the loop was
+        given as its parts: FRF data or a ``(P, C)`` pair; the phase unwrapped from the lowest
+        frequency, see :func:`loop_phase_deg`), Nyquist of L [-] and |S|, |T| [dB].
 
     Examples
     --------
@@ -115,19 +166,27 @@ def loop(system, fs_hz: float | None = None, *, delay_samples: float = 0.0, f_hz
             am.semilogx(f_hz, 20 * np.log10(np.abs(r["plant"])), lw=0.8, alpha=0.7, label="P [dB m/V]")
         if r["controller"] is not None:
             am.semilogx(f_hz, 20 * np.log10(np.abs(r["controller"])), lw=0.8, alpha=0.7, label="C [dB V/m]")
-        ph = -np.mod(-np.degrees(np.angle(L)), 360.0)  # wrapped to (-360, 0], broken at the wraps
-        ph[1:][np.abs(np.diff(ph)) > 180] = np.nan
-        ap.semilogx(f_hz, ph, lw=1.0)
+        ph, ylim = loop_phase_deg(L)
+        ap.semilogx(f_hz, ph, lw=1.0, label="L = P C", gid="phase-L")
+        for key, lab in (("plant", "P"), ("controller", "C")):
+            if r[key] is not None:
+                ph_k, lim_k = loop_phase_deg(r[key])
+                ap.semilogx(f_hz, ph_k, lw=0.8, alpha=0.7, label=lab, gid=f"phase-{lab}")
+                ylim = (min(ylim[0], lim_k[0]), max(ylim[1], lim_k[1]))
         ast.semilogx(f_hz, 20 * np.log10(np.abs(1 / (1 + L))), label="|S|")
         ast.semilogx(f_hz, 20 * np.log10(np.abs(L / (1 + L))), label="|T|")
     am.axhline(0, color="k", lw=0.6)
     if margins:
         mark_margins(am, ap, f_hz, L, r["margins"])
+    ap.legend(fontsize=8)
     am.set_title("Bode of L", fontsize=9)
     am.set_ylabel("magnitude [dB]")
     ap.set_ylabel("phase of L [deg]")
-    ap.set_ylim(-360, 0)
-    ap.set_yticks(np.arange(-360, 1, 90))
+    ap.set_ylim(*ylim)
+    step = 90.0 if ylim[1] - ylim[0] <= 720 else 180.0
+    ap.set_yticks(np.arange(ylim[0], ylim[1] + 1, step))
+    for k in range(int(np.ceil((ylim[0] + 180) / 360)), int(np.floor((ylim[1] + 180) / 360)) + 1):
+        ap.axhline(-180.0 + 360.0 * k, color="0.5", lw=0.6)        # the phase crossover levels
     ap.set_xlabel("frequency [Hz]")
     am.legend(fontsize=8)
     nyquist_axes(an_, L, r["radius"])
