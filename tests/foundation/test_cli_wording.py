@@ -139,3 +139,27 @@ def test_export_prints_the_measured_pole_move(stage, capsys):
     out = capsys.readouterr().out.splitlines()
     assert "poles unchanged by rounding (exact)" in out[1]            # F(s): a real pole, exact
     assert "<= 0" not in "".join(out) and "move by at most" in out[0]
+
+
+def test_python_warnings_of_a_command_are_one_nanopos_line(tmp_path, capsys):
+    """A library warning used to print as 'path/compose.py:506: UserWarning: ...' plus a source line."""
+    import warnings
+
+    import control
+
+    from nanopos.cli.main import main
+    from nanopos.identify.fit import FitResult
+    from nanopos.identify.io import write_model_toml
+    from nanopos.system import bundled_text
+
+    write_model_toml(tmp_path / "plant.toml", FitResult(control.tf([26.49e3], [1.0, 2.007, 1.349e4]),
+                                                        delay_s=181.7e-6, method="sk", orders=(0, 2)))
+    (tmp_path / "s.toml").write_text(bundled_text("single-axis").replace(
+        'from = "single_axis:P"', 'kind = "model"\nfile = "plant.toml"'))
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        main(["control", "analyze", "--system", str(tmp_path / "s.toml")])
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if "warning" in ln.lower()]
+    assert lines and all(ln.startswith("nanopos: warning: ") for ln in lines), err
+    assert "131.7 us stay unmodelled" in lines[0] and "UserWarning" not in err and ".py:" not in err

@@ -155,3 +155,18 @@ def test_log_is_self_describing_with_h5py_alone(tmp_path, capsys):
             assert d.dtype == "float64" and d.shape == () and d[()] == v and d.attrs["unit"].lower() == k.rsplit("_", 1)[-1]
         assert h["limits/run_mean_power_w"].attrs["unit"] == "W"
         assert "metrics" not in h.attrs and "limits" not in h.attrs      # no JSON strings
+
+
+def test_default_periods_measure_after_the_fade_in(tmp_path, capsys):
+    """4 periods at 10 Hz ended inside the 0.5 s fade-in: a warning and a metric 21 % low (11.1 vs 14.1 um)."""
+    from nanopos.sim.experiments import steady_periods
+
+    assert [steady_periods(f) for f in (1.0, 2.0, 5.0, 10.0, 11.0)] == [4, 4, 4, 6, 7]
+    assert main(["simulate", "single-axis", "sine", "--amplitude", "0.5e-3", "--frequency", "10", "--json",
+                 "--log", str(tmp_path / "s.h5"), "--fidelity", "linear"]) == 0
+    cap = capsys.readouterr()
+    out = json.loads(cap.out)
+    assert out["inputs"]["periods"] == 6 and out["warnings"] == [] and "fade-in" not in cap.err
+    assert main(["simulate", "single-axis", "sine", "--frequency", "10", "--periods", "4", "--json",
+                 "--log", str(tmp_path / "s4.h5"), "--fidelity", "linear", "--amplitude", "0.5e-3"]) == 0
+    assert "fade-in reaches into the measured period" in capsys.readouterr().err

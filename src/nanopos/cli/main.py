@@ -7,6 +7,7 @@ Verb groups live in their own modules (``nanopos.cli.<verb>``), each exposing a
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import os
 import sys
@@ -73,6 +74,21 @@ for _name, _help in _GROUPS.items():
     app.add_typer(_mod.app, name=_name, help=_help)
 
 
+@contextlib.contextmanager
+def _warnings_as_lines():
+    """Python warnings raised while a command runs are printed as ``nanopos: warning: ...`` lines
+    (one line each, no source path or code line); the previous handler is restored afterwards."""
+    import warnings
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        text = " ".join(str(message).split())
+        typer.echo(f"nanopos: warning: {text}", err=True)
+
+    with warnings.catch_warnings():
+        warnings.showwarning = show
+        yield
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; returns the exit code (0 ok, 1 failure, 2 bad usage)."""
     cmd = typer.main.get_command(app)
@@ -81,8 +97,9 @@ def main(argv: list[str] | None = None) -> int:
     if hasattr(signal, "SIGXFSZ"):      # a file-size limit: let the write fail (one line), not kill us
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
     try:
-        rv = cmd.main(args=argv if argv is not None else sys.argv[1:], prog_name="nanopos",
-                      standalone_mode=False)
+        with _warnings_as_lines():
+            rv = cmd.main(args=argv if argv is not None else sys.argv[1:], prog_name="nanopos",
+                          standalone_mode=False)
         return rv if isinstance(rv, int) else 0
     except Exit as exc:
         return exc.exit_code

@@ -7,7 +7,7 @@ overwrite without --force) and optionally a plot.  Lengths in metres, times in s
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Optional
 
 import typer
 
@@ -35,6 +35,18 @@ SINGLE = ("hold", "step", "sine", "triangle", "chirp")
 XY = ("hold", "step", "sine", "circle", "chirp")
 
 
+def _auto(periods, frequency, kind) -> int:
+    """``--periods``, or the fewest that measure after the fade-in (:func:`~nanopos.sim.experiments.steady_periods`)."""
+    from nanopos.sim import experiments as ex
+
+    if periods is not None:
+        return periods
+    if frequency is None or not frequency > 0:
+        return 4                                # the experiment refuses the frequency in one line
+    d = kind()
+    return ex.steady_periods(frequency, d.fade_s, d.measure_periods)
+
+
 def _experiment(name: str, allowed, amplitude, frequency, periods, duration, size, steps, diameter, dwell):
     from nanopos.sim import experiments as ex
 
@@ -51,11 +63,12 @@ def _experiment(name: str, allowed, amplitude, frequency, periods, duration, siz
     if name == "step":
         return ex.Step(size=size, n_steps=steps, dwell=dwell)
     if name == "sine":
-        return ex.Sine(amplitude=amplitude, frequency=frequency, periods=periods)
+        return ex.Sine(amplitude=amplitude, frequency=frequency, periods=_auto(periods, frequency, ex.Sine))
     if name == "triangle":
-        return ex.BandLimitedTriangle(amplitude=amplitude, frequency=frequency, periods=periods)
+        return ex.BandLimitedTriangle(amplitude=amplitude, frequency=frequency,
+                                      periods=_auto(periods, frequency, ex.BandLimitedTriangle))
     if name == "circle":
-        return ex.Circle(diameter=diameter, frequency=frequency, periods=periods)
+        return ex.Circle(diameter=diameter, frequency=frequency, periods=_auto(periods, frequency, ex.Circle))
     # --amplitude is the chirp's command amplitude [V] here; the experiment and the twin's
     # limit check refuse what the DAC/driver cannot do (no silent substitution)
     return ex.Chirp(amplitude=amplitude, duration=4.0 if duration is None else duration)
@@ -200,7 +213,9 @@ def _figure(result):
 _Amplitude = Annotated[float, typer.Option("--amplitude",
                                            help="Amplitude \\[m] (sine/triangle) or chirp amplitude \\[V].")]
 _Frequency = Annotated[float, typer.Option("--frequency", help="Frequency \\[Hz] of sine/triangle/circle.")]
-_Periods = Annotated[int, typer.Option("--periods", min=1, help="Periods to run (the last one is measured).")]
+_Periods = Annotated[Optional[int], typer.Option(
+    "--periods", min=1, help="Periods to run (the last one is measured); default: the fewest (at least 4) "
+    "that end after the 0.5 s fade-in, so the measured period is steady state.")]
 _Duration = Annotated[float, typer.Option("--duration", help="Duration \\[s] of hold/chirp (default 2 s / 4 s).")]
 _Size = Annotated[float, typer.Option("--size", help="Step size \\[m] (thesis: 2e-3 and 20e-9; XY 1.5e-3).")]
 _Steps = Annotated[int, typer.Option("--steps", min=1, help="Number of steps.")]
@@ -223,7 +238,7 @@ _Plot = Annotated[Path, typer.Option("--plot", help="Save a plot of reference, p
 def single_axis(
     ctx: typer.Context,
     experiment: Annotated[str, typer.Argument(help=f"One of: {', '.join(SINGLE)}.")],
-    amplitude: _Amplitude = 4e-3, frequency: _Frequency = 2.0, periods: _Periods = 4,
+    amplitude: _Amplitude = 4e-3, frequency: _Frequency = 2.0, periods: _Periods = None,
     duration: _Duration = None, size: _Size = 2e-3, steps: _Steps = 2,
     dwell: _Dwell = 0.5, seed: _Seed = 0, fidelity: _Fidelity = "full",
     feedforward: Annotated[bool, typer.Option(
@@ -269,7 +284,7 @@ def xy(
     amplitude: Annotated[float, typer.Option(
         "--amplitude", help="Amplitude \\[m] of a Y sine or chirp amplitude \\[V].")] = 1e-3,
     frequency: Annotated[float, typer.Option("--frequency", help="Frequency \\[Hz] of sine/circle.")] = 1.0,
-    periods: _Periods = 4, duration: _Duration = None,
+    periods: _Periods = None, duration: _Duration = None,
     size: Annotated[float, typer.Option("--size", help="Y step size \\[m] (Fig. 5.8: 1.5e-3 and 20e-9).")] = 1.5e-3,
     steps: _Steps = 2, dwell: _Dwell = 0.5,
     diameter: Annotated[float, typer.Option("--diameter", help="Circle diameter \\[m] (§5.2: 5e-3).")] = 5e-3,
@@ -356,7 +371,7 @@ def _make_generic(name: str):
         amplitude: Annotated[float, typer.Option(
             "--amplitude", help="Amplitude \\[m] (sine/triangle) or chirp amplitude \\[V].")] = 1e-3,
         frequency: Annotated[float, typer.Option("--frequency", help="Frequency \\[Hz] of sine/triangle/circle.")] = 1.0,
-        periods: _Periods = 4, duration: _Duration = None,
+        periods: _Periods = None, duration: _Duration = None,
         size: Annotated[float, typer.Option("--size", help="Step size \\[m].")] = 1e-4,
         steps: _Steps = 2, dwell: _Dwell = 0.5,
         diameter: Annotated[float, typer.Option("--diameter", help="Circle diameter \\[m] (two-axis systems).")] = 1e-3,

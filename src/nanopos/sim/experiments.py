@@ -90,6 +90,39 @@ def _result(exp, name: str, rec: SimRecord, metrics: dict, window: slice | None 
                             experiment_inputs(exp), list(notes or []))
 
 
+def steady_periods(frequency: float, fade_s: float = 0.5, measure_periods: int = 1, minimum: int = 4) -> int:
+    """Fewest periods of a periodic experiment whose measured period(s) follow the whole fade-in.
+
+    The fade-in takes ``ceil(fade_s * frequency)`` periods; the measured ones come after it, so
+    ``measure_periods + ceil(fade_s * frequency)`` periods (at least ``minimum``) give metrics
+    without the fade-in warning.
+
+    Parameters
+    ----------
+    frequency : float
+        Frequency [Hz], > 0.
+    fade_s : float
+        Raised-cosine fade-in [s], >= 0.
+    measure_periods : int
+        Last periods the metrics are taken over, >= 1.
+    minimum : int
+        Fewest periods returned (4: the §3.3 default).
+
+    Returns
+    -------
+    int
+        Periods to run.
+
+    Raises
+    ------
+    NanoposError
+        If ``frequency`` is not positive or ``fade_s`` is negative.
+    """
+    if not (math.isfinite(frequency) and frequency > 0) or not (math.isfinite(fade_s) and fade_s >= 0):
+        raise NanoposError(f"frequency must be > 0 [Hz] and fade_s >= 0 [s], got {frequency!r}, {fade_s!r}")
+    return max(int(minimum), int(measure_periods) + int(math.ceil(fade_s * frequency - 1e-9)))
+
+
 def _fade(n: int, n_fade: int, n_measure: int = 0, need_periods: int = 0) -> np.ndarray:
     """Raised-cosine fade-in of ``n_fade`` samples over ``n``; a warning when it reaches into the
     last ``n_measure`` (measured) samples, whose metrics are then not steady state."""
