@@ -733,7 +733,7 @@ def json_safe(o):
 
 # --------------------------------------------------------------------------- CSV records
 
-_META_LINE = re.compile(r"#\s*([A-Za-z_][A-Za-z0-9_]*)\s*[=:]\s*(.*?)\s*$")
+_META_LINES = re.compile(r"^[ \t]*#[ \t]*([A-Za-z_][A-Za-z0-9_]*)[ \t]*[=:][ \t]*(.*?)[ \t]*\r?$", re.MULTILINE)
 
 
 @dataclass(frozen=True)
@@ -750,8 +750,8 @@ class CsvTable:
     columns : dict of str to ndarray
         Column name -> samples, each a float64 array of shape (N,) (N >= 1 data rows).
     meta : dict of str to str
-        ``# key = value`` (or ``# key: value``) comment lines of the file, value as written
-        (the last line wins where a key repeats).
+        ``# key = value`` (or ``# key: value``) comment lines anywhere in the file, the key in
+        lower case, the value as written (the last line wins where a key repeats).
     """
 
     path: Path
@@ -765,7 +765,7 @@ class CsvTable:
         Parameters
         ----------
         *keys : str
-            Comment keys to look for, in order (e.g. ``"fs_hz", "fs"``).
+            Comment keys to look for, in order (e.g. ``"fs_hz", "fs"``; case is ignored).
 
         Returns
         -------
@@ -778,23 +778,25 @@ class CsvTable:
             If that value is not a number (one line quoting the comment).
         """
         for key in keys:
-            if key in self.meta:
+            value = self.meta.get(key.lower())
+            if value is not None:
                 try:
-                    return float(self.meta[key])
+                    return float(value)
                 except ValueError:
-                    raise NanoposError(f"{self.path}: bad '# {key} = ...' comment: '{self.meta[key]}' "
+                    raise NanoposError(f"{self.path}: bad '# {key} = ...' comment: '{value}' "
                                        "is not a number") from None
         return None
 
 
-def read_csv_table(path: str | Path, header_optional: bool = False) -> CsvTable:
+def read_csv_table(path: str | Path, header_optional: bool = False, ignore_case: bool = False) -> CsvTable:
     """Read a CSV record: comment lines, one header row of column names, rows of numbers.
 
     Lines starting with ``#`` are comments; ``# key = value`` ones are kept as metadata (e.g.
     ``# fs_hz = 10000``); blank lines are skipped; the numbers are parsed by
     :func:`numpy.loadtxt` (comma separated, ``"``-quoted fields allowed, a UTF-8 byte-order
-    mark ignored).  Column names must be non-empty and distinct, ignoring case (the ILC reader
-    matches signal names case-insensitively, so ``e,E`` would be ambiguous).
+    mark ignored).  Column names must be non-empty and distinct (ignoring case with
+    ``ignore_case``: the ILC reader matches signal names case-insensitively, so ``e,E`` would be
+    ambiguous there).
 
     Parameters
     ----------
@@ -803,6 +805,8 @@ def read_csv_table(path: str | Path, header_optional: bool = False) -> CsvTable:
     header_optional : bool
         Accept a file without a header row: if every field of the first row is a number, that
         row is data and the columns are named ``"1"``, ``"2"``, ... (``CsvTable.header`` empty).
+    ignore_case : bool
+        Refuse column names that differ only in case.
 
     Returns
     -------
@@ -822,15 +826,11 @@ def read_csv_table(path: str | Path, header_optional: bool = False) -> CsvTable:
     except UnicodeDecodeError:
         raise NanoposError(f"{p}: not a text CSV file (binary or not UTF-8)") from None
     lines = text.splitlines()
-    meta: dict[str, str] = {}
+    meta = {m.group(1).lower(): m.group(2) for m in _META_LINES.finditer(text)}
     header_at = None
-    for i, line in enumerate(lines):          # the preamble: comment lines (metadata) and blank lines
+    for i, line in enumerate(lines):          # the preamble: comment lines and blank lines
         s = line.strip()
-        if s.startswith("#"):
-            m = _META_LINE.match(s)
-            if m:
-                meta[m.group(1)] = m.group(2)
-        elif s:
+        if s and not s.startswith("#"):
             header_at = i
             break
     if header_at is None:
@@ -839,7 +839,7 @@ def read_csv_table(path: str | Path, header_optional: bool = False) -> CsvTable:
     header = [h.strip() for h in next(csv.reader([lines[header_at].split("#", 1)[0]]))]
     named = not (header_optional and all(_is_number(h) for h in header))
     if named:
-        _check_csv_header(p, header)
+        _check_csv_header(p, header, ignore_case)
     else:                                  # no header row: the first row is data
         header, header_at = [str(j + 1) for j in range(len(header))], header_at - 1
     try:
@@ -865,16 +865,17 @@ def _is_number(text: str) -> bool:
     return True
 
 
-def _check_csv_header(p: Path, header: list[str]) -> None:
-    """Refuse empty and repeated column names (``t,e,e``; ``e,E`` too)."""
+def _check_csv_header(p: Path, header: list[str], ignore_case: bool) -> None:
+    """Refuse empty and repeated column names (``t,e,e``; ``e,E`` too with ``ignore_case``)."""
     if not all(header):
         raise NanoposError(f"{p}: the header row has an empty column name: {','.join(header)}")
     seen: set[str] = set()
     for h in header:
-        if h.lower() in seen:
+        key = h.lower() if ignore_case else h
+        if key in seen:
             raise NanoposError(f"{p}: column '{h}' appears twice in the header row ({','.join(header)}); "
-                               "every column name must be unique (case is ignored)")
-        seen.add(h.lower())
+                               "every column name must be unique" + (" (case is ignored)" if ignore_case else ""))
+        seen.add(key)
 
 
 def _csv_problem(p: Path, lines: list[str], header_at: int, header: list[str]) -> NanoposError:

@@ -15,6 +15,7 @@ from nanopos.cli.main import main
 from nanopos.control import analysis as an
 from nanopos.control import frf_loop as fl
 from nanopos.control import shaping as sh
+from nanopos.errors import NanoposError
 from nanopos.identify.frf import FRF
 
 FS = 10_000.0
@@ -108,6 +109,22 @@ def test_unverified_stability_costs_no_penalty():
     a = {"phase_margin_deg": 40.0, "gain_margin_db": 10.0, "s_peak_db": 3.0, "hf_gain_db": 0.0}
     assert sh._penalty({**a, "closed_loop_stable": None}, t) == 0.0
     assert sh._penalty({**a, "closed_loop_stable": False}, t) == 10.0
+    # an unreliable count that says unstable is not discarded, but a count that says stable wins
+    assert sh._penalty({**a, "closed_loop_stable": None, "nyquist_net": 1}, t) == sh.UNVERIFIED_PENALTY == 1.0
+    assert sh._penalty({**a, "closed_loop_stable": None, "nyquist_net": 0}, t) == 0.0
+
+
+def test_a_single_outlier_line_does_not_withhold_the_verdict():
+    """One line raised 1.6x (mains pickup, |L| = 3.7 far from -1) was called an unresolved mode."""
+    f = np.arange(1.0, 2000.0, 1.0)
+    s = 2j * np.pi * f
+    L = 2 * np.pi * 100 / s * (1 + s / (2 * np.pi * 30)) / (s / (2 * np.pi * 30)) * np.exp(-s * 1e-4)
+    ones = np.ones_like(L)
+    assert fl.nyquist_verdict(fl.FrfLoop(f, L, ones, ones))[0] is True
+    L[49] *= 1.6
+    assert fl.winding_resolution(f, L).reliable and fl.nyquist_verdict(fl.FrfLoop(f, L, ones, ones))[0] is True
+    with pytest.raises(NanoposError, match="two or more lines"):
+        fl.winding_resolution([1.0], [2 + 0j])
 
 
 def test_analyze_text_labels_margins_distance_and_verdict(capsys, tmp_path):

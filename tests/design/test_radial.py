@@ -67,3 +67,6 @@ def test_radial_input_validation():
 def test_radial_stiffness_default_engine_is_the_fast_fe():
     """The library defaulted to the minutes-long MMR engine while its module and the CLI said FE."""
     assert radial_stiffness(G) == fe.radial_stiffness_fe(G)
+    for kw in ({"offset": 0.0}, {"cells": (48, 4, 20)}, {"magnet_cells": 400}, {"use_cache": False}):
+        with pytest.raises(NanoposError, match="apply to engine='mmr'"):     # not silently ignored
+            radial_stiffness(G, **kw)

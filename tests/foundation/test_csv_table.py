@@ -52,17 +52,15 @@ def test_byte_order_mark_and_crlf_are_read_by_both_readers(tmp_path):
 @pytest.mark.parametrize("body, message", [
     ("t,e,u\n0,1,2\n0,1\n", "data row 2 has 2 fields, the header has 3 (line 3)"),
     ("t,e,u\n0,x,2\n", "non-numeric value in data row 1, column 2 ('e'): 'x' (line 2)"),
-    ("t,e,E\n0,1,2\n", "column 'E' appears twice in the header row (t,e,E); every column name must be unique"),
     ("t,,u\n0,1,2\n", "the header row has an empty column name: t,,u"),
     ("t,e,u\n", "a header row but no data rows"),
     ("# only a comment\n", "no header row with column names"),
-    ("# fs_hz = fast\nt,e,u\n0,1,2\n", "bad '# fs_hz = ...' comment: 'fast' is not a number"),
 ])
 def test_identification_and_ilc_readers_give_the_same_one_line_error(tmp_path, body, message):
     p = tmp_path / "bad.csv"
     p.write_text(body)
     errors = []
-    for read in (lambda: read_recording(p, input="u", output="e", fs=None if "fs_hz" in body else FS),
+    for read in (lambda: read_recording(p, input="u", output="e", fs=FS),
                  lambda: IO.read_recorded_iteration(p, _config(tmp_path))):
         with pytest.raises(NanoposError) as err:
             read()
@@ -102,3 +100,29 @@ def test_constant_input_record_is_refused_naming_the_file(tmp_path):
     p.write_text("# fs = 1000\nu,y\n" + "".join(f"0.5,{k}\n" for k in range(32)))
     with pytest.raises(NanoposError, match=r"flat.csv: the input 'u' is constant \(0.5 in every sample\)"):
         read_recording(p)
+
+
+def test_rate_comments_anywhere_any_case_and_names_by_reader(tmp_path):
+    """The ILC reader used to find '# FS_HZ = 5000' and a rate comment below the data; the shared reader
+    first read only the preamble in lower case, so a wrong rate went unchecked."""
+    t, e, u = _rows()
+    body = "t,e,u\n" + "".join(f"{float(a)!r},{float(b)!r},{float(c)!r}\n" for a, b, c in zip(t, e, u))
+    p = tmp_path / "r.csv"
+    no_t = "e,u\n" + "".join(f"{float(b)!r},{float(c)!r}\n" for b, c in zip(e, u))
+    for text in ("# FS_HZ = 5000\n" + no_t, no_t + "# fs_hz = 5000\n"):
+        p.write_text(text)
+        assert read_csv_table(p).number("fs_hz") == 5000.0
+        with pytest.raises(NanoposError, match="recorded at 5000 Hz, the config expects fs_hz = 10000 Hz"):
+            IO.read_recorded_iteration(p, _config(tmp_path))
+    # a bad rate comment: refused where the rate is read from the file, ignored where --fs gives it
+    p.write_text("# fs = 1 kHz\n" + body.replace("t,e,u", "t_s,u,y"))
+    with pytest.raises(NanoposError, match="bad '# fs = ...' comment: '1 kHz' is not a number"):
+        read_recording(p, time="none")
+    assert read_recording(p, fs=1000.0).fs == 1000.0
+    # names differing only in case: one ILC signal would be ambiguous; identification looks names up exactly
+    p.write_text("t,u,y,T\n" + "".join(f"{k / FS!r},{k % 3},{k % 5},{20 + k}\n" for k in range(32)))
+    assert read_recording(p, fs=FS).n == 32
+    p.write_text("t,e,E\n0,1,2\n")
+    with pytest.raises(NanoposError, match=r"column 'E' appears twice in the header row \(t,e,E\); every column "
+                                           r"name must be unique \(case is ignored\)"):
+        IO.read_recorded_iteration(p, _config(tmp_path))

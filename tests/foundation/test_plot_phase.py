@@ -127,3 +127,17 @@ def test_frf_without_a_model_unwraps_from_the_low_end():
     fig = nplot.frf(frf)
     dots = next(ln for ln in fig.axes[1].get_lines() if ln.get_gid() == "phase-data").get_ydata()
     assert abs(dots[0]) < 5.0
+
+
+def test_noisy_lines_far_below_crossover_do_not_stretch_the_phase_axis():
+    """Unwrapped noise above the noise floor random-walked: an axis of -1890..9990 deg, crossover flat."""
+    from nanopos.plot import loop_phase_deg
+
+    rng = np.random.default_rng(0)
+    f = np.arange(1, 5000, 1.0)
+    L = 3e4 / (1j * f) ** 2 * np.exp(-2j * np.pi * f / 1e4) + (rng.normal(size=f.size)
+                                                                + 1j * rng.normal(size=f.size)) * 0.01
+    ph, (lo, hi) = loop_phase_deg(L)
+    near = np.abs(L) >= 0.1
+    assert hi - lo <= 1080.0 and lo <= np.nanmin(ph[near]) and np.nanmax(ph[near]) <= hi
+    assert np.nanmax(ph) - np.nanmin(ph) > 1080.0            # the data do wander; the axis frames the loop

@@ -132,3 +132,20 @@ def test_chirp_design_below_dac_step():
     w = chirp_dac_warning(d, gain(G), 16, 10.0, "system 'vc'")
     assert w is not None and "falls to 50" in w and "below one DAC step of 305 uV" in w
     assert chirp_dac_warning(d, gain(single_axis_plant()), 16, 10.0) is None     # the thesis stage: fine
+
+
+def test_a_discrete_system_plant_is_a_prior_in_s():
+    """A z-domain plant was evaluated at z = 2*pi*j*f: |G| flat at 1e-7 instead of 1.7e-4 .. 3e-7 m/V."""
+    import control
+
+    from nanopos.errors import NanoposError
+    from nanopos.sim.identification import continuous_plant
+
+    P = control.tf([26.49e3], [1.0, 2.007, 1.349e4])
+    Pd = control.sample_system(P, 1e-4, "zoh")
+    Pc = continuous_plant(Pd)
+    f = np.array([1.0, 100.0, 1000.0])
+    np.testing.assert_allclose(Pc(2j * np.pi * f), P(2j * np.pi * f), rtol=1e-6)
+    np.testing.assert_allclose(continuous_plant(P)(2j * np.pi * f), P(2j * np.pi * f), rtol=1e-12)
+    with pytest.raises(NanoposError, match="no real continuous equivalent"):
+        continuous_plant(control.tf([1.0], [1.0, 0.5], 1e-4))         # a pole at z = -0.5

@@ -267,7 +267,8 @@ def test_model_plant_with_a_fitted_delay_says_what_the_loop_does_not_model(tmp_p
         P = compose.identified_plant(tmp_path / "s.toml", form="tf")
     msg = str(got[0].message)
     assert "fitted delay of 181.7 us" in msg and "hold's 50.0 us and delay_samples = 1 (100 us)" in msg
-    assert "31.7 us stay unmodelled if the recording went through that computation delay, 131.7 us if not" in msg
+    assert ("31.7 us stay unmodelled if the recording went through that computation delay, 131.7 us stay "
+            "unmodelled if not") in msg
     assert control.dcgain(P) == pytest.approx(26.49 / 1.349e4, rel=1e-9)
     fit0 = FitResult(G, delay_s=150e-6, method="sk", orders=(0, 2), iterations=3)
     write_model_toml(tmp_path / "plant.toml", fit0, overwrite=True)       # = T/2 + 1 sample: nothing to say
@@ -295,6 +296,10 @@ def test_system_controller_can_name_a_shaped_controller_file(tmp_path):
     from nanopos.export import load_sources
 
     assert load_sources(str(tmp_path / "s.toml"), axis=0)[0].spec == read_controller_file(c)   # C export too
+    wrong = text.replace('from = "single_axis:P"', 'kind = "model"\nfile = "c.toml"')   # the plant names it
+    (tmp_path / "wrong.toml").write_text(wrong)
+    with pytest.raises(NanoposError, match="c.toml is a controller file .* only \\[axis.NAME.controller\\] can"):
+        compose.identified_plant(tmp_path / "wrong.toml")
     c.write_text('[controller]\nkind = "model"\nfile = "c.toml"\n')          # names itself: one line, no recursion
     with pytest.raises(NanoposError, match="must name a model file"):
         compose.controller(tmp_path / "s.toml")

@@ -173,10 +173,17 @@ def radial_stiffness(geometry: MMAGeometry, offset: float = 0.5e-3, cells=DEFAUL
     Raises
     ------
     NanoposError
-        If ``engine`` is unknown or ``offset`` is out of range.
+        If ``engine`` is unknown, ``offset`` is out of range, or MMR-only arguments (``offset``,
+        ``cells``, ``magnet_cells``, ``use_cache``) are given with ``engine="fe"``.
     """
     if engine == "fe":
         from nanopos.actuator.magnetics import radial_stiffness_fe
+
+        given = [k for k, v, d in (("offset", offset, 0.5e-3), ("cells", tuple(cells), DEFAULT_CELLS),
+                                   ("magnet_cells", magnet_cells, 200), ("use_cache", use_cache, True)) if v != d]
+        if given:
+            raise NanoposError(f"{', '.join(given)} apply to engine='mmr' (the moment method); the default "
+                               "engine 'fe' takes mesh only: pass engine='mmr' or drop them")
 
         return radial_stiffness_fe(geometry, mesh)
     if engine != "mmr":

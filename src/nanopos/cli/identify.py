@@ -574,14 +574,10 @@ def _load_prior(prior: str):
         raise NanoposError(f"--prior must be single-axis, xy, a model file (.toml from `nanopos identify --out`) "
                            f"or a system file (.toml), got '{prior}'")
     doc = load_toml(p, "prior file")
-    if "axis" in doc and "tf" not in doc:           # a system file: its composed plant
-        import control
+    if "axis" in doc and "tf" not in doc:           # a system file: its composed plant (as --on-twin uses it)
+        from nanopos.sim.identification import system_setup
 
-        from nanopos.plant import compose
-        from nanopos.system import load_system
-
-        s = load_system(p)
-        return control.tf(compose.axis_plant(s, s.n_axes - 1))
+        return system_setup(p)["prior"]
     tfs = doc.get("tf", {}) if isinstance(doc.get("tf", {}), dict) else {}
     if "fit" not in tfs and len(tfs) != 1:
         names = ", ".join(sorted(tfs)) or "none"

@@ -484,11 +484,20 @@ def _line_steps_deg(L: np.ndarray) -> np.ndarray:
     return np.minimum(np.where(np.isfinite(own), own, 180.0), np.where(np.isfinite(around), around, 180.0))
 
 
+#: turn of arg L across a narrow |L| peak [deg] above which the peak is a mode the lines cut
+#: (a single outlier line, e.g. mains pickup, raises |L| without turning the phase)
+PEAK_TURN_DEG = 45.0
+
+
 def _narrow_peaks(L: np.ndarray) -> np.ndarray:
-    """Indices of interior peaks of |L| >= 1 with both neighbours below HALF_POWER times the peak."""
+    """Indices of interior peaks of |L| >= 1 with both neighbours below HALF_POWER times the peak and
+    arg L turning by more than PEAK_TURN_DEG from the line before it to the line after it."""
     m = np.abs(L)
     k = np.arange(1, m.size - 1)
-    return k[(m[k] >= 1) & (m[k - 1] < HALF_POWER * m[k]) & (m[k + 1] < HALF_POWER * m[k])]
+    narrow = (m[k] >= 1) & (m[k - 1] < HALF_POWER * m[k]) & (m[k + 1] < HALF_POWER * m[k])
+    with np.errstate(all="ignore"):
+        turn = np.degrees(np.abs(np.angle(L[k + 1] / L[k - 1])))
+    return k[narrow & (turn > PEAK_TURN_DEG)]
 
 
 def _resolution_reason(f: np.ndarray, step: np.ndarray, steep: np.ndarray, peaks: np.ndarray,
@@ -526,8 +535,9 @@ def winding_resolution(f_hz, L, max_step_deg: float = MAX_LINE_STEP_DEG) -> Wind
     ``max_step_deg`` for every pair of adjacent lines (90°: for one lightly damped mode where
     |L| >> 1 the step is 2·atan(Δf/(2ζf)) at most, so 90° is a line spacing Δf equal to the
     half-power width 2ζf; a resolved curve passing close to -1 turns 1 + L fast but not L)
-    and no peak of |L| >= 1 has both neighbours below 1/√2 of it (its half-power width,
-    whatever the line placement, is below two spacings).
+    and no peak of |L| >= 1 has both neighbours below 1/√2 of it while arg L turns by more
+    than :data:`PEAK_TURN_DEG` across it (its half-power width, whatever the line placement, is
+    below two spacings; a lone outlier line turns no phase).
 
     Parameters
     ----------
@@ -546,11 +556,14 @@ def winding_resolution(f_hz, L, max_step_deg: float = MAX_LINE_STEP_DEG) -> Wind
     Raises
     ------
     NanoposError
-        If ``max_step_deg`` is not in (0, 180).
+        If ``max_step_deg`` is not in (0, 180), or fewer than two lines are given.
     """
     if not (np.isfinite(max_step_deg) and 0 < max_step_deg < 180):
         raise NanoposError(f"largest trusted line step must be in (0, 180) deg, got {max_step_deg!r}")
     f, L = np.asarray(f_hz, float), np.asarray(L, complex)
+    if f.ndim != 1 or f.shape != L.shape or f.size < 2:
+        raise NanoposError(f"winding_resolution needs two or more lines, f_hz and L of one length, got "
+                           f"{f.shape} and {L.shape}")
     step = _line_steps_deg(L)
     i = int(np.argmax(step))
     steep, peaks = np.where(step > max_step_deg)[0], _narrow_peaks(L)

@@ -1098,6 +1098,10 @@ def violations(achieved: dict, t: ShapeTargets) -> list[str]:
     return out
 
 
+#: penalty of a design whose crossing count is unreliable on the lines and non-zero (possibly unstable)
+UNVERIFIED_PENALTY = 1.0
+
+
 def _penalty(a: dict, t: ShapeTargets) -> float:
     """How far a screened design is from meeting ``t`` (0: meets it)."""
     p = max(0.0, t.phase_margin_deg - a["phase_margin_deg"]) / t.phase_margin_deg
@@ -1110,7 +1114,11 @@ def _penalty(a: dict, t: ShapeTargets) -> float:
     # a shortfall at rounding level (the lead is solved for exactly the target phase: 37 - 1e-14 deg)
     # is a met target, so that all designs meeting the limits compete on the |S| peak alone
     p = 0.0 if p < PENALTY_TOL else p
-    return p + (10.0 if a.get("closed_loop_stable") is False else 0.0)
+    if a.get("closed_loop_stable") is False:
+        return p + 10.0
+    # an unverified count that says unstable: not discarded (the lines may be wrong), but a design
+    # whose count says stable is preferred
+    return p + (UNVERIFIED_PENALTY if a.get("closed_loop_stable") is None and a.get("nyquist_net", 0) else 0.0)
 
 
 # --------------------------------------------------------------------------- tuning

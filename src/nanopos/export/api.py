@@ -183,7 +183,7 @@ def read_ilc_csv(path, fs_hz: float | None = None) -> np.ndarray:
     if "u_m" in table.columns:
         u = table.columns["u_m"]
     else:
-        require(len(names) == 1, f"{p}: no 'u_m' column (found: {', '.join(table.header)}); the ILC table is a "
+        require(len(names) == 1, f"{p}: no 'u_m' column (found: {', '.join(table.header or names)}); the ILC table is a "
                                  "t_s,u_m CSV as `nanopos ilc update` writes it, or one column of values [m]")
         u = table.columns[names[0]]
     file_fs = table.number("fs_hz")

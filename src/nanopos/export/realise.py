@@ -192,13 +192,8 @@ def load_sources(controller: str | Path, axis: int | str | None = None, fs_hz: f
     if fs_hz is not None and abs(fs_hz - s.rate_hz) > 1e-9 * s.rate_hz:
         raise NanoposError(f"system '{s.name}' runs at {s.rate_hz:g} Hz; --fs {fs_hz:g} would not match the twin")
     axes = list(s.axes) if axis is None else [s.axis(axis)]
-    from nanopos.plant.compose import controller_file_spec
-
-    out = []
-    for a in axes:                      # a controller file named by the system (kind = "model") is read here
-        spec = controller_file_spec(a.controller) or a.controller
-        out.append(Source(spec, s.rate_hz, f"system '{s.name}' axis {a.name} controller ({spec.source})",
-                          label=f"{a.name}"))
+    out = [Source(a.controller, s.rate_hz, f"system '{s.name}' axis {a.name} controller ({a.controller.source})",
+                  label=f"{a.name}") for a in axes]
     ff = s.axes[0].feedforward
     if feedforward and ff is not None:
         out.append(Source(ff, s.rate_hz, f"system '{s.name}' axis {s.axes[0].name} feedforward ({ff.source})",

@@ -82,19 +82,20 @@ class Recording:
 def _read_csv(path: Path) -> tuple[dict[str, np.ndarray], dict[str, float]]:
     """Columns and numeric ``# key = value`` metadata of a CSV record (:func:`nanopos.fileio.read_csv_table`).
 
-    The sample rate (``# fs = ...`` or another of :data:`FS_NAMES`) and ``# period_samples = N`` must
-    be numbers where present; other comment lines are kept only where they hold a number.
+    ``# period_samples = N`` must be a number; a sample-rate comment (``# fs = ...`` or another of
+    :data:`FS_NAMES`, case ignored) that is not a number is kept as text and refused only where the
+    rate is taken from the file (no ``fs`` given); other comment lines are kept where they hold a number.
     """
     table = read_csv_table(path)
-    meta: dict[str, float] = {}
+    meta: dict[str, float | str] = {}
     for key, value in table.meta.items():
-        if key in FS_NAMES or key == "period_samples":
-            meta[key] = table.number(key)
-        else:
-            try:
-                meta[key] = float(value)
-            except ValueError:
-                pass
+        try:
+            meta[key] = float(value)
+        except ValueError:
+            if key in FS_NAMES:                 # refused only where the rate is taken from the file
+                meta[key] = value
+            elif key == "period_samples":
+                table.number(key)               # raises: the period must be a number
     return table.columns, meta
 
 
@@ -236,6 +237,9 @@ def _sample_rate(fs, cols, meta, time, p, n) -> float:
         rate = float(fs)
     else:
         from_meta = next((meta[k] for k in FS_NAMES if k in meta), None)
+        if isinstance(from_meta, str):
+            key = next(k for k in FS_NAMES if k in meta)
+            raise NanoposError(f"{p}: bad '# {key} = ...' comment: '{from_meta}' is not a number")
         if from_meta is None:
             from_meta = next((float(np.ravel(cols[k])[0]) for k in FS_NAMES if k in cols and np.size(cols[k]) == 1), None)
         if from_meta is not None:

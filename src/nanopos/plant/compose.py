@@ -64,43 +64,14 @@ def tf_spec(spec: FilterSpec, name: str = "") -> TransferFunctionSpec:
                                 to_si=spec.to_si, si_unit=spec.unit, note=spec.note)
 
 
-def controller_file_spec(spec: FilterSpec) -> FilterSpec | None:
-    """The ``[controller]`` of a ``kind = "model"`` entry's file when that file is a controller file
-    (as ``nanopos control shape --out`` writes), else None (a model file of ``nanopos identify``).
-
-    Parameters
-    ----------
-    spec : FilterSpec
-        A system entry.
-
-    Returns
-    -------
-    FilterSpec or None
-        The controller file's entry, or None when ``spec`` is not a ``kind = "model"`` entry
-        naming a controller file.
-
-    Raises
-    ------
-    NanoposError
-        If the controller file is invalid or names another controller file.
-    """
-    if spec.kind != "model":
-        return None
-    from nanopos.system.loader import load_controller_file
-    from nanopos.validate import load_toml
-
-    if "controller" not in load_toml(Path(spec.file), "model file"):
-        return None
-    inner = load_controller_file(spec.file)
-    if inner.kind == "model" and "controller" in load_toml(Path(inner.file), "model file"):
-        raise NanoposError(f"{spec.file}: a controller file's kind = \"model\" must name a model file "
-                           f"(nanopos identify), not another controller file ({inner.file})")
-    return inner
-
-
 def _model_file(spec: FilterSpec):
     from nanopos.params import load_model_tf
+    from nanopos.validate import load_toml
 
+    f = Path(spec.file)
+    if f.suffix == ".toml" and f.is_file() and "controller" in load_toml(f, "model file"):
+        raise NanoposError(f"{f} is a controller file (nanopos control shape); only [axis.NAME.controller] can "
+                           "name one: a plant or feedforward entry needs a model file (nanopos identify --out)")
     return load_model_tf(spec.file, spec.name)
 
 
@@ -155,8 +126,6 @@ def lti(spec: FilterSpec, dt: float, form: str = "ss", name: str = ""):
         except (ValueError, control.ControlDimension) as exc:
             raise NanoposError(f"{name or 'state space'}: inconsistent A, B, C, D ({exc})") from None
         sys = sys * spec.to_si if spec.to_si != 1.0 else sys
-    elif (inner := controller_file_spec(spec)) is not None:
-        return lti(inner, dt, form, name)         # a controller file (`nanopos control shape --out`)
     else:
         sys = _model_file(spec)
         if spec.domain == "z":
@@ -303,11 +272,15 @@ def model_delay_note(fitted_s: float, dt: float, delay_samples: int) -> str:
     head = (f"the plant model's fitted delay of {fitted_s * 1e6:.1f} us ([identify] delay_s) is not part of the "
             f"plant: the sampled loop models the hold's {dt * 5e5:.1f} us")
     where = " (docs/getting-started.md, Your own stage)"
+
+    def rest(x):
+        return f"{x * 1e6:.1f} us stay unmodelled" if x >= 0 else f"the fit found {-x * 1e6:.1f} us less than the loop models"
+
     if delay_samples == 0:
-        return f"{head} and no computation delay; {rest_without * 1e6:.1f} us stay unmodelled{where}"
+        return f"{head} and no computation delay; {rest(rest_without)}{where}"
     return (f"{head} and delay_samples = {delay_samples} ({delay_samples * dt * 1e6:.0f} us); "
-            f"{rest_with * 1e6:.1f} us stay unmodelled if the recording went through that computation delay, "
-            f"{rest_without * 1e6:.1f} us if not{where}")
+            f"{rest(rest_with)} if the recording went through that computation delay, "
+            f"{rest(rest_without)} if not{where}")
 
 
 def _warn_unmodelled_delay(s: System, a) -> None:
@@ -318,7 +291,8 @@ def _warn_unmodelled_delay(s: System, a) -> None:
 
     fitted = model_delay_s(a.plant.file)
     d = int(s.loop["delay_samples"])
-    if fitted > 0 and abs(fitted - s.dt / 2 - d * s.dt) > 0.05 * s.dt:
+    tol = 0.05 * s.dt                 # either reading explaining the fitted delay: nothing to say
+    if fitted > 0 and abs(fitted - s.dt / 2 - d * s.dt) > tol and abs(fitted - s.dt / 2) > tol:
         warnings.warn(f"axis.{a.name}.plant: " + model_delay_note(fitted, s.dt, d), UserWarning, stacklevel=3)
 
 

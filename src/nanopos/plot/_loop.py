@@ -25,6 +25,10 @@ def _model_parts(P, C, fs_hz: float | None):
     return Pd, Cd
 
 
+#: widest phase-axis span [deg]; beyond it the axis frames the lines where |L| >= 0.1
+MAX_PHASE_SPAN_DEG = 1080.0
+
+
 def loop_phase_deg(L: np.ndarray) -> tuple[np.ndarray, tuple[float, float]]:
     """Phase of a loop response for a Bode plot: continuous, and the axis range to show it.
 
@@ -44,7 +48,9 @@ def loop_phase_deg(L: np.ndarray) -> tuple[np.ndarray, tuple[float, float]]:
     phase_deg : numpy.ndarray
         The unwrapped phase [deg] (NaN where L is not finite or zero).
     ylim : tuple of float
-        Axis range [deg]: the phase's extent widened to multiples of 90 deg.
+        Axis range [deg]: the phase's extent widened to multiples of 90 deg; where it spans more
+        than :data:`MAX_PHASE_SPAN_DEG` (noise far from crossover), the extent over the lines with
+        |L| >= 0.1, at most that span.
     """
     L = np.asarray(L, complex)
     ok = np.isfinite(L) & (L != 0)
@@ -54,7 +60,13 @@ def loop_phase_deg(L: np.ndarray) -> tuple[np.ndarray, tuple[float, float]]:
     p = np.degrees(np.unwrap(np.angle(L[ok])))
     p -= 360.0 * np.ceil((p[0] - 90.0) / 360.0)          # first value into (-270, 90]
     ph[ok] = p
-    lo, hi = 90.0 * np.floor(p.min() / 90.0), 90.0 * np.ceil(p.max() / 90.0)
+    view = p
+    if np.ptp(p) > MAX_PHASE_SPAN_DEG:    # noisy lines far below crossover random-walk the unwrapped phase:
+        near = np.abs(L[ok]) >= 0.1       # frame the lines where the loop matters (|L| >= -20 dB)
+        view = p[near] if near.any() else p
+        if np.ptp(view) > MAX_PHASE_SPAN_DEG:
+            view = np.clip(view, view[0] - MAX_PHASE_SPAN_DEG + 180.0, view[0] + 180.0)
+    lo, hi = 90.0 * np.floor(view.min() / 90.0), 90.0 * np.ceil(view.max() / 90.0)
     return ph, (float(lo), float(hi if hi > lo else lo + 90.0))
 
 

@@ -71,6 +71,47 @@ def open_loop_rig(system="single-axis", seed: int = 0, axis: int = -1):
     return rig, float(twin.fs)
 
 
+def continuous_plant(P, what: str = "plant"):
+    """A plant as a continuous transfer function, to be evaluated at s = 2πjf [m/V].
+
+    A discrete plant (a ``domain = "z"`` entry, held by a ZOH) is mapped back exactly:
+    [[A_c, B_c], [0, 0]] = logm([[A_d, B_d], [0, I]]) / T, the inverse of the ZOH discretisation.
+    Evaluating the discrete transfer function at s = 2πjf instead (z = s) gave a flat, wrong
+    magnitude and hence a wrong amplitude schedule.
+
+    Parameters
+    ----------
+    P : control.LTI
+        The plant, continuous or discrete (sample time T [s]).
+    what : str
+        Name used in messages.
+
+    Returns
+    -------
+    control.TransferFunction
+        The continuous plant.
+
+    Raises
+    ------
+    NanoposError
+        If a discrete plant has no real continuous equivalent (a pole on the negative real axis).
+    """
+    import control
+    from scipy.linalg import logm
+
+    if not P.isdtime(strict=True):
+        return control.tf(P)
+    ss = control.ss(P)
+    n, m = ss.A.shape[0], ss.B.shape[1]
+    M = np.block([[ss.A, ss.B], [np.zeros((m, n)), np.eye(m)]])
+    Lm = logm(M) / float(P.dt)
+    if np.max(np.abs(np.imag(Lm))) > 1e-9 * max(1.0, np.max(np.abs(Lm))):
+        raise NanoposError(f"{what}: the discrete plant has no real continuous equivalent (a pole on the "
+                           "negative real axis); give the plant in the s domain")
+    Lm = np.real(Lm)
+    return control.tf(control.ss(Lm[:n, :n], Lm[:n, n:], ss.C, ss.D))
+
+
 def system_setup(system, axis: int = -1) -> dict:
     """Model structure for identifying a user system: orders of its composed plant, its prior and
     an input amplitude of 40 % of the DAC range [V].
@@ -96,7 +137,7 @@ def system_setup(system, axis: int = -1) -> dict:
 
     s = load_system(system)
     j = s.n_axes - 1 if axis < 0 else axis
-    P = control.tf(compose.axis_plant(s, j))
+    P = continuous_plant(compose.axis_plant(s, j), f"{s.name} axis {s.axes[j].name} plant")
     nb = int(np.trim_zeros(np.asarray(P.num[0][0], float), "f").size - 1)
     na = int(np.asarray(P.den[0][0], float).size - 1)
     return {"nb": nb, "na": na, "known": None, "prior": P, "equation": f"{s.name} axis {s.axes[j].name} plant",

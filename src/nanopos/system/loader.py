@@ -242,6 +242,26 @@ SCHEMA_THICKNESS = Spec("m", 0.0, 0.1, "beam thickness of the mechanism's flexur
 _AXIS_KEYS = {"actuator", "flexure", "plant", "controller", "feedforward"}
 
 
+def _is_controller_file(path: str) -> bool:
+    """True for a controller file (a ``[controller]`` table, as ``nanopos control shape --out`` writes)."""
+    from nanopos.validate import load_toml
+
+    f = Path(path)
+    return f.suffix == ".toml" and f.is_file() and "controller" in load_toml(f, "model file")
+
+
+def _controller(spec: FilterSpec) -> FilterSpec:
+    """``[axis.NAME.controller]``; a ``kind = "model"`` entry naming a controller file is that file's
+    controller (a model file of ``nanopos identify`` stays a model entry)."""
+    if spec.kind != "model" or not _is_controller_file(spec.file):
+        return spec
+    inner = load_controller_file(spec.file)
+    if inner.kind == "model" and _is_controller_file(inner.file):
+        raise NanoposError(f"{spec.file}: a controller file's kind = \"model\" must name a model file "
+                           f"(nanopos identify), not another controller file ({inner.file})")
+    return inner
+
+
 def _axis(name: str, raw: Any, where, base: Path | None) -> Axis:
     path = f"axis.{name}"
     _check_table(raw, _AXIS_KEYS, where, path)
@@ -253,7 +273,7 @@ def _axis(name: str, raw: Any, where, base: Path | None) -> Axis:
     ff = raw.get("feedforward")
     return Axis(name, _actuator(raw["actuator"], where, f"{path}.actuator"),
                 _flexure(raw["flexure"], where, f"{path}.flexure", base),
-                _filter(raw["controller"], where, f"{path}.controller", FILTER_KINDS, base),
+                _controller(_filter(raw["controller"], where, f"{path}.controller", FILTER_KINDS, base)),
                 plant if plant is None or plant.kind != "physics" else None,
                 None if ff is None else _filter(ff, where, f"{path}.feedforward", FILTER_KINDS, base))
 

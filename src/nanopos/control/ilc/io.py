@@ -511,7 +511,7 @@ def _fs_from_time(t: np.ndarray) -> float | None:
 def _read_csv(p: Path, signals: dict, extra: bool = False) -> RecordedIteration:
     """A CSV recording (:func:`nanopos.fileio.read_csv_table`): a header row of column names, then rows
     of numbers; ``# fs_hz = ...`` (or ``# fs = ...``) gives the sample rate [Hz]."""
-    table = read_csv_table(p)
+    table = read_csv_table(p, ignore_case=True)
     return _assemble(table.columns, signals, table.number("fs_hz", "fs"), str(p), extra)
 
 
