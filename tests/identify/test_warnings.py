@@ -95,6 +95,19 @@ def test_excite_warns_below_dac_step_and_accepts_system_prior(tmp_path, capsys):
                  "--u-max", "4", "--period-s", "0.5", "--periods", "2", "--force"]) == 0
     res = capsys.readouterr()
     assert "wrote" in res.out and "no transfer function" not in res.err
+    # ... and it is the schedule of that plant: the template's plant is Eq. (3.1), the bundled prior
+    ref = tmp_path / "ref.csv"
+    assert main(["identify", "excite", str(ref), "--system", str(sysf), "--bound-um", "10", "--prior",
+                 "single-axis", "--u-max", "4", "--period-s", "0.5", "--periods", "2"]) == 0
+    flat = tmp_path / "flat.csv"
+    assert main(["identify", "excite", str(flat), "--system", str(sysf), "--u-max", "4", "--period-s", "0.5",
+                 "--periods", "2"]) == 0
+    capsys.readouterr()
+    from nanopos.fileio import read_csv_table
+
+    u_sys, u_ref, u_flat = (read_csv_table(f).columns["u"] for f in (out, ref, flat))
+    np.testing.assert_allclose(u_sys, u_ref, rtol=0, atol=1e-8)
+    assert np.max(np.abs(u_sys - u_flat)) > 0.5             # scheduled, not the flat chirp
     bad = tmp_path / "empty.toml"
     bad.write_text('[meta]\nname = "x"\n')
     assert main(["identify", "excite", str(out), "--bound-um", "10", "--prior", str(bad), "--force"]) == 1
