@@ -61,3 +61,18 @@ def test_one_dimensional_mechanism_and_validation(tmp_path):
     (tmp_path / "junk.h5").write_text("x")
     with pytest.raises(NanoposError):
         mc.load(tmp_path / "junk.h5")
+
+
+def test_the_analysed_input_and_output_are_the_specs():
+    """run() never passed input/output on: the mechanism's default pair was analysed whatever was asked."""
+    s = spec(samples=3, grid=2, input="Fy", output="Y1")
+    res = mc.run(s, workers=0)
+    cm = Mm.compile_mechanism(Mm.build(mc._description(s)))
+    for j in (0, 5, 11):
+        fm = A.linear_models(cm, res.y_op[j][None], res.m_factor[j][None], res.k_factor[j][None],
+                             op_inputs=["Fx", "Fy"], op_outputs=["X1", "Y1"])
+        n = A.nmp_summary(A.zeros_mu(fm.lin, *fm.siso("Fy", "Y1")))
+        assert res.data["nmp_pairs"][j] == n.nmp_pairs[0]
+    assert res.spec["input"] == "Fy" and res.spec["output"] == "Y1"
+    with pytest.raises(NanoposError, match="Z9"):
+        mc.run(spec(samples=3, grid=2, output="Z9"), workers=0)

@@ -371,6 +371,10 @@ def montecarlo(
         "--scheduler", metavar="ADDRESS", help="Use an existing dask scheduler (tcp://host:port).")] = None,
     chunk: Annotated[int, typer.Option("--chunk", min=1, max=MC_MAX_MODELS, help="Models per task (one batched eigen-problem each), "
                                        "1..5000000.")] = 500,
+    input: Annotated[Optional[str], typer.Option("--input", help="Input of the analysed transfer function "
+                                                 "(default: the mechanism's first, e.g. P or Fx).")] = None,
+    output: Annotated[Optional[str], typer.Option("--output", help="Output of the analysed transfer function "
+                                                  "(default: the mechanism's first, e.g. X1).")] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite FILE if it exists.")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the NMP probability map as JSON.")] = False,
 ) -> None:
@@ -381,7 +385,7 @@ def montecarlo(
     spec = mc.MonteCarloSpec(mechanism=_description(mechanism, None, model), samples=samples, grid=grid, half_range=y_max,
                              mass_tol_pct=mass_tol, stiffness_tol_pct=stiffness_tol,
                              mass_offset_pct=parse_assignments(mass_dev, "STAGE=PERCENT"),
-                             band_hz=_band(band), seed=seed, chunk=chunk)
+                             band_hz=_band(band), seed=seed, chunk=chunk, input=input, output=output)
     res = mc.run(spec, out, workers=workers, scheduler=scheduler, overwrite=force, progress=not as_json)
     if as_json:
         emit_json(res.summary())

@@ -64,6 +64,11 @@ class MonteCarloSpec:
         those inputs and outputs ``X1``/``Y1``, else the description's ``operating_point.input``.
     op_outputs : tuple of str, optional
         Outputs the grid values refer to, one per input (with ``op_inputs``).
+    input : str, optional
+        Input (force) of the analysed transfer function; None: the mechanism's default.
+    output : str, optional
+        Output (measured displacement) of the analysed transfer function; None: the mechanism's
+        default.
     """
 
     mechanism: Any = "xy"                 # name, TOML path or description dict
@@ -78,6 +83,8 @@ class MonteCarloSpec:
     chunk: int = 500
     op_inputs: tuple[str, ...] | None = None
     op_outputs: tuple[str, ...] | None = None
+    input: str | None = None
+    output: str | None = None
 
     def validate(self) -> None:
         """Refuse sizes, seeds and ranges outside their bounds (one line naming the field)."""
@@ -345,11 +352,12 @@ def run(spec: MonteCarloSpec, out: str | Path | None = None, *, workers: int = 2
     # the nominal mechanism over the workspace must stay inside the BCM's range (|y| <= 0.1 L, §4.4.1)
     cm = Mm.compile_mechanism(mech)
     nominal = A.linear_models(cm, ops, op_inputs=ins, op_outputs=outs, check=False)
+    nominal.siso(spec.input, spec.output)          # an unknown input/output: one line, before any work
     A.check_deflection_range(cm, nominal.equilibrium)
     op_idx, mf, kf = draw(spec, mech, len(ops))
     y = ops[op_idx]
     chunks = [slice(a, min(a + spec.chunk, len(op_idx))) for a in range(0, len(op_idx), spec.chunk)]
-    args = [(desc, y[s], mf[s], kf[s], tuple(spec.band_hz), ins, outs) for s in chunks]
+    args = [(desc, y[s], mf[s], kf[s], tuple(spec.band_hz), ins, outs, spec.input, spec.output) for s in chunks]
     t0 = time.perf_counter()
     results: list[dict | None] = [None] * len(chunks)
     with progress_bar("Monte Carlo chunks", len(chunks), progress) as advance:
