@@ -280,3 +280,20 @@ def test_cli_controller_file_and_ilc_csv(tmp_path, capsys):
     ilc.write_text("# fs_hz = 5000\nt_s,u_m\n0,1e-9\n")
     assert main(["export", "c", "--controller", str(ctrl), "--out", str(tmp_path / "p"), "--ilc-table", str(ilc)]) == 1
     assert "learned at 5000 Hz" in capsys.readouterr().err
+
+
+def test_a_shaped_controller_file_is_exported_at_its_design_rate(tmp_path):
+    """`control shape` records [design] loop_rate_hz, which the export did not read: a 5 kHz design was
+    discretised at 10 kHz; a z-domain one is refused at another rate."""
+    from nanopos.errors import NanoposError
+
+    c = tmp_path / "c.toml"
+    c.write_text('[controller]\nkind = "tf"\ndomain = "s"\ngain = 4.9e4\nnum = [[1.0, 75.4]]\nden = [[1.0, 0.0]]\n'
+                 'unit = "V/m"\nsource = "nanopos control shape"\n[design]\nloop_rate_hz = 5000.0\n')
+    assert load_sources(str(c))[0].fs_hz == 5000.0
+    assert load_sources(str(c), fs_hz=8000.0)[0].fs_hz == 8000.0          # an s-domain design: any rate
+    c.write_text(c.read_text().replace('domain = "s"', 'domain = "z"').replace("[[1.0, 75.4]]", "[[1.0, -0.9]]")
+                 .replace("[[1.0, 0.0]]", "[[1.0, -1.0]]"))
+    assert load_sources(str(c))[0].fs_hz == 5000.0
+    with pytest.raises(NanoposError, match="designed at 5000 Hz .* cannot run at the loop rate 10000 Hz"):
+        load_sources(str(c), fs_hz=10_000.0)

@@ -303,3 +303,30 @@ def test_system_controller_can_name_a_shaped_controller_file(tmp_path):
     c.write_text('[controller]\nkind = "model"\nfile = "c.toml"\n')          # names itself: one line, no recursion
     with pytest.raises(NanoposError, match="must name a model file"):
         compose.controller(tmp_path / "s.toml")
+
+
+def test_a_z_domain_controller_file_runs_only_at_the_rate_it_was_designed_for(tmp_path, capsys):
+    """A z-domain controller designed at 10 kHz was silently run at another system's loop rate."""
+    from nanopos.cli.main import main
+    from nanopos.system import bundled_text
+
+    c = tmp_path / "cz.toml"
+    c.write_text('[controller]\nkind = "tf"\ndomain = "z"\ngain = 0.5\nnum = [[1.0, -0.9]]\nden = [[1.0, -1.0]]\n'
+                 'unit = "V/m"\nsource = "nanopos control shape"\n[design]\nloop_rate_hz = 10000.0\n')
+    text = bundled_text("single-axis")
+    i, j = text.index("[axis.x.controller]"), text.index("[axis.x.feedforward]")
+    body = text[:i] + '[axis.x.controller]\nkind = "model"\nfile = "cz.toml"\n\n' + text[j:]
+    (tmp_path / "s10.toml").write_text(body)
+    assert compose.controller(tmp_path / "s10.toml").dt == pytest.approx(1e-4)      # same rate: runs
+    slow = body.replace('rate = { from = "single_axis:loop_rate" }', 'rate = { value = 5000.0, unit = "Hz" }')
+    assert slow != body
+    (tmp_path / "s5.toml").write_text(slow)
+    with pytest.raises(NanoposError, match="designed at 10000 Hz .* cannot run at the loop rate 5000 Hz"):
+        compose.controller(tmp_path / "s5.toml")
+    (tmp_path / "plain5.toml").write_text(text.replace('rate = { from = "single_axis:loop_rate" }',
+                                                       'rate = { value = 5000.0, unit = "Hz" }'))
+    assert main(["control", "analyze", "--system", str(tmp_path / "plain5.toml"), "--controller", str(c)]) == 1
+    assert "cannot run at the loop rate 5000 Hz" in capsys.readouterr().err
+    assert main(["simulate", "--system", str(tmp_path / "plain5.toml"), "--controller", str(c), "hold",
+                 "--duration", "0.1", "--no-log"]) == 1
+    assert "cannot run at the loop rate 5000 Hz" in capsys.readouterr().err

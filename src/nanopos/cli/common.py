@@ -83,10 +83,15 @@ def load_cli_system(system: str | None, sets: list[str] | None, default: str, co
     """The system named on the command line (``--system``) with ``--set`` overrides applied and,
     with ``--controller FILE``, its feedback controller (every axis) replaced."""
     from nanopos.system import load_controller_file, load_system, with_controller
+    from nanopos.system.loader import check_controller_rate
 
     overrides = parse_assignments(sets, "KEY=VALUE (e.g. axis.x.flexure.stiffness=4e3)")
     s = load_system(system if system else default, overrides)
-    return s if controller is None else with_controller(s, load_controller_file(controller))
+    if controller is None:
+        return s
+    spec = load_controller_file(controller)
+    check_controller_rate(controller, spec, s.rate_hz)
+    return with_controller(s, spec)
 
 
 def is_bundled(system: str | None) -> bool:

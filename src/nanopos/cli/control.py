@@ -174,7 +174,10 @@ def _controller(path: Path | None, system, rate):
     from nanopos.control import shaping as sh
 
     if path is not None:
+        from nanopos.system.loader import check_controller_rate
+
         spec = sh.read_controller_file(path)
+        check_controller_rate(path, spec, rate)
         return sh.controller_lti(spec, rate), f"controller {path.name} ({spec.kind}, {spec.domain} domain)"
     if system is None:
         raise NanoposError("--controller FILE is required with --frf (a controller file from `nanopos control "

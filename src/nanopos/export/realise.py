@@ -179,8 +179,12 @@ def load_sources(controller: str | Path, axis: int | str | None = None, fs_hz: f
         if "controller" in doc:
             from nanopos.system.loader import load_controller_file
 
+            from nanopos.system.loader import check_controller_rate
+
             spec = load_controller_file(p)
-            return [Source(spec, _rate(fs_hz, doc), f"controller file {p.name} ({spec.source})")]
+            rate = _rate(fs_hz, doc)
+            check_controller_rate(p, spec, rate)
+            return [Source(spec, rate, f"controller file {p.name} ({spec.source})")]
         if "tf" in doc and "axis" not in doc:
             names = sorted(doc["tf"]) if isinstance(doc["tf"], dict) else []
             if not names:
@@ -204,7 +208,8 @@ def load_sources(controller: str | Path, axis: int | str | None = None, fs_hz: f
 def _rate(fs_hz: float | None, doc: dict) -> float:
     if fs_hz is None:
         design = doc.get("design", {}) if isinstance(doc.get("design"), dict) else {}
-        fs_hz = design.get("fs_hz", design.get("fs", 10_000.0))
+        # `nanopos control shape` records loop_rate_hz; fs_hz / fs are read as before
+        fs_hz = design.get("loop_rate_hz", design.get("fs_hz", design.get("fs", 10_000.0)))
     try:
         fs = float(fs_hz)
     except (TypeError, ValueError):

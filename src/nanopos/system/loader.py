@@ -242,6 +242,35 @@ SCHEMA_THICKNESS = Spec("m", 0.0, 0.1, "beam thickness of the mechanism's flexur
 _AXIS_KEYS = {"actuator", "flexure", "plant", "controller", "feedforward"}
 
 
+def check_controller_rate(path, spec: FilterSpec, rate_hz: float | None) -> None:
+    """Refuse a z-domain controller file whose ``[design] loop_rate_hz`` is not ``rate_hz``.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The controller file (its ``[design]`` table is read).
+    spec : FilterSpec
+        Its ``[controller]`` entry.
+    rate_hz : float or None
+        The loop rate [Hz] it is to run at; None: not checked.
+
+    Raises
+    ------
+    NanoposError
+        If the entry is in the z domain and the file records another loop rate.
+    """
+    from nanopos.validate import load_toml
+
+    if spec.domain != "z" or rate_hz is None:
+        return
+    design = load_toml(Path(path), "controller file").get("design", {})
+    fs = design.get("loop_rate_hz") if isinstance(design, dict) else None
+    if isinstance(fs, (int, float)) and not isinstance(fs, bool) and abs(fs - rate_hz) > 1e-9 * rate_hz:
+        raise NanoposError(f"{path}: a z-domain controller designed at {fs:g} Hz ([design] loop_rate_hz) cannot "
+                           f"run at the loop rate {rate_hz:g} Hz: its coefficients hold at {fs:g} Hz only "
+                           "(redesign at this rate, or write it in the s domain)")
+
+
 def _is_controller_file(path: str) -> bool:
     """True for a controller file (a ``[controller]`` table, as ``nanopos control shape --out`` writes)."""
     from nanopos.validate import load_toml
@@ -250,19 +279,22 @@ def _is_controller_file(path: str) -> bool:
     return f.suffix == ".toml" and f.is_file() and "controller" in load_toml(f, "model file")
 
 
-def _controller(spec: FilterSpec) -> FilterSpec:
+def _controller(spec: FilterSpec, rate_hz: float | None = None) -> FilterSpec:
     """``[axis.NAME.controller]``; a ``kind = "model"`` entry naming a controller file is that file's
-    controller (a model file of ``nanopos identify`` stays a model entry)."""
+    controller (a model file of ``nanopos identify`` stays a model entry).  A z-domain controller
+    designed at another loop rate (its ``[design] loop_rate_hz``) than the system's ``rate_hz`` is
+    refused: its coefficients hold only at the rate they were computed for."""
     if spec.kind != "model" or not _is_controller_file(spec.file):
         return spec
     inner = load_controller_file(spec.file)
+    check_controller_rate(spec.file, inner, rate_hz)
     if inner.kind == "model" and _is_controller_file(inner.file):
         raise NanoposError(f"{spec.file}: a controller file's kind = \"model\" must name a model file "
                            f"(nanopos identify), not another controller file ({inner.file})")
     return inner
 
 
-def _axis(name: str, raw: Any, where, base: Path | None) -> Axis:
+def _axis(name: str, raw: Any, where, base: Path | None, rate_hz: float | None = None) -> Axis:
     path = f"axis.{name}"
     _check_table(raw, _AXIS_KEYS, where, path)
     for k in ("actuator", "flexure", "controller"):
@@ -273,7 +305,7 @@ def _axis(name: str, raw: Any, where, base: Path | None) -> Axis:
     ff = raw.get("feedforward")
     return Axis(name, _actuator(raw["actuator"], where, f"{path}.actuator"),
                 _flexure(raw["flexure"], where, f"{path}.flexure", base),
-                _controller(_filter(raw["controller"], where, f"{path}.controller", FILTER_KINDS, base)),
+                _controller(_filter(raw["controller"], where, f"{path}.controller", FILTER_KINDS, base), rate_hz),
                 plant if plant is None or plant.kind != "physics" else None,
                 None if ff is None else _filter(ff, where, f"{path}.feedforward", FILTER_KINDS, base))
 
@@ -330,7 +362,7 @@ def parse_system(data: Mapping[str, Any], where: str = "system", base: Path | No
         raise NanoposError(f"{where}: needs at least one [axis.NAME] table (e.g. [axis.x.actuator])")
     if len(axes_raw) > MAX_AXES:
         raise NanoposError(f"{where}: at most {MAX_AXES} axes are supported, got {len(axes_raw)}")
-    axes = tuple(_axis(str(n), a, where, base) for n, a in axes_raw.items())
+    axes = tuple(_axis(str(n), a, where, base, loop["rate"]) for n, a in axes_raw.items())
     return System(name, desc, mode, loop, el, lim, dist, axes, str(where), dict(data))
 
 
