@@ -66,10 +66,10 @@ def tf_spec(spec: FilterSpec, name: str = "") -> TransferFunctionSpec:
 
 def _model_file(spec: FilterSpec):
     from nanopos.params import load_model_tf
-    from nanopos.validate import load_toml
+    from nanopos.system.loader import is_controller_file
 
     f = Path(spec.file)
-    if f.suffix == ".toml" and f.is_file() and "controller" in load_toml(f, "model file"):
+    if is_controller_file(f):
         raise NanoposError(f"{f} is a controller file (nanopos control shape); only [axis.NAME.controller] can "
                            "name one: a plant or feedforward entry needs a model file (nanopos identify --out)")
     return load_model_tf(spec.file, spec.name)

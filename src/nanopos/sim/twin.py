@@ -476,7 +476,7 @@ class _Twin:
         if problems:
             msg = "experiment exceeds actuator limits: " + "; ".join(problems)
             if self.on_limit == "raise":
-                raise ActuatorLimitError(msg + " (reduce the amplitude, or pass on_limit='warn' to simulate anyway)")
+                raise ActuatorLimitError(f"{msg} ({ActuatorLimitError.PYTHON_HINT})")
             if self.on_limit == "warn":
                 warnings.warn(msg, RuntimeWarning, stacklevel=4)
         return lim

@@ -271,8 +271,19 @@ def check_controller_rate(path, spec: FilterSpec, rate_hz: float | None) -> None
                            "(redesign at this rate, or write it in the s domain)")
 
 
-def _is_controller_file(path: str) -> bool:
-    """True for a controller file (a ``[controller]`` table, as ``nanopos control shape --out`` writes)."""
+def is_controller_file(path) -> bool:
+    """True for a controller file (a ``[controller]`` table, as ``nanopos control shape --out`` writes).
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        A file.
+
+    Returns
+    -------
+    bool
+        True if it is an existing ``.toml`` file with a ``[controller]`` table.
+    """
     from nanopos.validate import load_toml
 
     f = Path(path)
@@ -284,11 +295,11 @@ def _controller(spec: FilterSpec, rate_hz: float | None = None) -> FilterSpec:
     controller (a model file of ``nanopos identify`` stays a model entry).  A z-domain controller
     designed at another loop rate (its ``[design] loop_rate_hz``) than the system's ``rate_hz`` is
     refused: its coefficients hold only at the rate they were computed for."""
-    if spec.kind != "model" or not _is_controller_file(spec.file):
+    if spec.kind != "model" or not is_controller_file(spec.file):
         return spec
     inner = load_controller_file(spec.file)
     check_controller_rate(spec.file, inner, rate_hz)
-    if inner.kind == "model" and _is_controller_file(inner.file):
+    if inner.kind == "model" and is_controller_file(inner.file):
         raise NanoposError(f"{spec.file}: a controller file's kind = \"model\" must name a model file "
                            f"(nanopos identify), not another controller file ({inner.file})")
     return inner

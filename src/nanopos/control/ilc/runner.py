@@ -681,7 +681,7 @@ class IlcRun:
                 y = self._trial(u)
             except ActuatorLimitError as exc:
                 stop = "actuator-limit"
-                why = str(exc).split(" (reduce the amplitude")[0]
+                why = exc.problem
                 message = (f"iteration {j}: {why}; learning stopped, this trial not recorded. Check "
                            "max|Q(1-LT)| < 1 (nanopos ilc analyze) or reduce the amplitude")
                 break
